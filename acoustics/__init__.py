@@ -1,0 +1,1 @@
+"""Recordings of bouncing balls: read, detect impacts, synthesise, measure."""

@@ -1,0 +1,73 @@
+"""The ``bouncelab`` command-line tool.
+
+Each subcommand lives in ``bouncelab/commands/<name>.py`` and exposes
+``register(subparsers)``, which adds its parser and sets ``func`` to a function
+``run(args) -> int`` (the exit status). This module only dispatches and turns
+errors into one line on stderr:
+
+* exit 0: success;
+* exit 1: a batch in which some inputs failed (the others were processed);
+* exit 2: bad input or parameters (:class:`bouncelab.errors.BounceLabError`, usage errors);
+* exit 3: an unexpected internal error (set ``BOUNCELAB_DEBUG=1`` for the traceback);
+* exit 130: interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+
+from bouncelab import __version__
+from bouncelab.errors import BounceLabError
+
+COMMANDS = ("analyse", "simulate", "synth", "fit", "budget", "cool")
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose usage errors are one line (no usage dump)."""
+
+    def error(self, message):  # noqa: D401 - argparse API
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog="bouncelab",
+        description="Coefficient of restitution from the sound of a bouncing ball.",
+    )
+    parser.add_argument("--version", action="version", version=f"bouncelab {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub.required = True
+    for name in COMMANDS:
+        module = importlib.import_module(f"bouncelab.commands.{name}")
+        module.register(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the console script; returns the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except BounceLabError as exc:
+        print(f"bouncelab {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"bouncelab {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # never a traceback for the user
+        if os.environ.get("BOUNCELAB_DEBUG"):
+            raise
+        print(
+            f"bouncelab {args.command}: internal error: {type(exc).__name__}: {exc} "
+            "(set BOUNCELAB_DEBUG=1 for the traceback and please report it)",
+            file=sys.stderr,
+        )
+        return 3
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

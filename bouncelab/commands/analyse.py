@@ -1,0 +1,12 @@
+"""`bouncelab analyse` (placeholder until its issue lands)."""
+
+from bouncelab.errors import BounceLabError
+
+
+def register(sub):
+    p = sub.add_parser("analyse", help="(not yet available)")
+    p.set_defaults(func=run)
+
+
+def run(args):
+    raise BounceLabError("'analyse' is not available yet")

@@ -1,0 +1,12 @@
+"""`bouncelab budget` (placeholder until its issue lands)."""
+
+from bouncelab.errors import BounceLabError
+
+
+def register(sub):
+    p = sub.add_parser("budget", help="(not yet available)")
+    p.set_defaults(func=run)
+
+
+def run(args):
+    raise BounceLabError("'budget' is not available yet")

@@ -1,0 +1,12 @@
+"""`bouncelab cool` (placeholder until its issue lands)."""
+
+from bouncelab.errors import BounceLabError
+
+
+def register(sub):
+    p = sub.add_parser("cool", help="(not yet available)")
+    p.set_defaults(func=run)
+
+
+def run(args):
+    raise BounceLabError("'cool' is not available yet")

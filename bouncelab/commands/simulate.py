@@ -1,0 +1,12 @@
+"""`bouncelab simulate` (placeholder until its issue lands)."""
+
+from bouncelab.errors import BounceLabError
+
+
+def register(sub):
+    p = sub.add_parser("simulate", help="(not yet available)")
+    p.set_defaults(func=run)
+
+
+def run(args):
+    raise BounceLabError("'simulate' is not available yet")

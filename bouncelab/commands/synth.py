@@ -1,0 +1,12 @@
+"""`bouncelab synth` (placeholder until its issue lands)."""
+
+from bouncelab.errors import BounceLabError
+
+
+def register(sub):
+    p = sub.add_parser("synth", help="(not yet available)")
+    p.set_defaults(func=run)
+
+
+def run(args):
+    raise BounceLabError("'synth' is not available yet")

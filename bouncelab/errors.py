@@ -1,0 +1,25 @@
+"""Error types shared by all bouncelab packages.
+
+Every error a user can cause derives from :class:`BounceLabError`; the command-line
+tool turns it into one line on stderr and a non-zero exit status.
+"""
+
+
+class BounceLabError(Exception):
+    """Base class of all errors a user can cause (bad input, bad parameters)."""
+
+
+class ParameterError(BounceLabError, ValueError):
+    """A parameter is missing, of the wrong type or outside its physical range."""
+
+
+class AudioError(BounceLabError):
+    """A recording cannot be read or does not contain usable audio."""
+
+
+class SceneError(ParameterError):
+    """A scene file (TOML) is malformed: unknown key, wrong type, value out of range."""
+
+
+class FitError(BounceLabError):
+    """A statistical fit cannot be carried out on the data given."""

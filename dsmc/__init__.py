@@ -1,0 +1,1 @@
+"""Direct simulation Monte Carlo of the homogeneous cooling state (never imports ``acoustics``)."""

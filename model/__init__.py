@@ -1,0 +1,1 @@
+"""Mechanics of one impact and its statistics (imports neither ``acoustics`` nor ``dsmc``)."""
