@@ -1,12 +1,157 @@
-"""`bouncelab budget` (placeholder until its issue lands)."""
+"""`bouncelab budget`: the error budget of a COR measurement (seed paper Sec. 2.1).
 
-from bouncelab.errors import BounceLabError
+Two modes:
+
+* ``bouncelab budget SCENE.toml``: simulate and analyse the scene with one error source
+  at a time, then all together (:func:`acoustics.budget.error_budget`);
+* ``bouncelab budget --recording REC``: the timing part of a real recording estimated
+  from the data, and what is left for the ball (:func:`acoustics.budget.recording_budget`).
+
+The Markdown report goes to stdout (and to ``--report``), ``--json`` prints one JSON
+object instead, ``--plot DIR`` writes the figure.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from bouncelab.errors import ParameterError, SceneError
 
 
 def register(sub):
-    p = sub.add_parser("budget", help="(not yet available)")
+    p = sub.add_parser(
+        "budget",
+        help="error budget of a COR measurement: per error source, or of a real recording",
+        description="Simulate SCENE.toml with one error source at a time (timing, location, "
+                    "air_drag, wear, roughness, eccentricity) and all together, and report "
+                    "bias, std and relative error of 1-eps per impact-speed bin; or, with "
+                    "--recording, estimate the timing part of a real recording's scatter.",
+    )
+    p.add_argument("scene", nargs="?", metavar="SCENE.toml", help="scene file")
+    p.add_argument("--recording", metavar="REC", help="budget of a real recording instead")
+    p.add_argument("--channel", type=int, default=None,
+                   help="channel of --recording (default: the most impulsive one)")
+    p.add_argument("--report", metavar="FILE.md", help="also write the Markdown report here")
+    p.add_argument("--plot", metavar="DIR", help="write the figure (PNG) into DIR")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of Markdown")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--drops", type=int, default=None,
+                   help="number of drops to simulate (overrides the scene)")
+    p.add_argument("--sources", default=None,
+                   help="comma-separated subset of the declared sources (default: all)")
+    p.add_argument("--bins", type=int, default=None, help="number of V bins")
+    p.add_argument("--no-total", action="store_true", help="skip the all-sources-together run")
     p.set_defaults(func=run)
 
 
-def run(args):
-    raise BounceLabError("'budget' is not available yet")
+def _scene_with_drops(scene: dict, drops: int | None) -> dict:
+    if drops is None:
+        return scene
+    if not 1 <= drops <= 10_000_000:
+        raise ParameterError(f"--drops: must be in 1..1e7, got {drops}")
+    if "drop" not in scene:
+        raise SceneError("--drops needs a [drop] section in the scene")
+    scene["drop"]["count"] = drops
+    if scene.get("drops", {}).get("count") is not None:
+        scene["drops"]["count"] = drops
+    return scene
+
+
+def _save_plot(fig, path: Path) -> None:
+    from bouncelab.outputs import save_figure
+
+    try:
+        save_figure(fig, path)
+    except OSError as exc:
+        raise ParameterError(f"--plot: cannot write {path} ({exc.strerror or exc})") from None
+
+
+def _emit(args, markdown: str, obj: dict) -> None:
+    from bouncelab.outputs import atomic_path, to_json
+
+    if args.report:
+        try:
+            with atomic_path(args.report) as tmp:
+                tmp.write_text(markdown, encoding="utf-8")
+        except OSError as exc:
+            raise ParameterError(f"--report: cannot write {args.report} "
+                                 f"({exc.strerror or exc})") from None
+    if args.json:
+        print(to_json(obj))
+    else:
+        print(markdown, end="")
+
+
+def _run_recording(args) -> int:
+    path = Path(args.recording)
+    if args.scene is not None:
+        raise ParameterError("give either SCENE.toml or --recording REC, not both")
+    for opt in ("drops", "sources"):
+        if getattr(args, opt) is not None:
+            raise ParameterError(f"--{opt} applies to a scene, not to --recording")
+
+    from acoustics.budget import recording_budget, recording_json, recording_markdown
+    from acoustics.pipeline import analyse_recording
+
+    t0 = time.perf_counter()
+    table, _summary = analyse_recording(path, channel=args.channel)
+    t1 = time.perf_counter()
+    rb = recording_budget(table, **({"V_bins": args.bins} if args.bins else {}))
+    t2 = time.perf_counter()
+    md = recording_markdown(rb, title=f"Timing budget of {path.name}")
+    md += f"\nRun time: analyse {t1 - t0:.2f} s, budget {t2 - t1:.3f} s.\n"
+    obj = recording_json(rb)
+    obj["recording"] = str(path)
+    obj["seconds"] = {"analyse": t1 - t0, "budget": t2 - t1}
+    if args.plot:
+        from acoustics.figures_budget import recording_budget_figure
+
+        _save_plot(recording_budget_figure(table, rb, title=path.name),
+                   Path(args.plot) / f"{path.stem}_budget.png")
+    _emit(args, md, obj)
+    return 0
+
+
+def run(args) -> int:
+    if args.seed < 0:
+        raise ParameterError(f"--seed: must be >= 0, got {args.seed}")
+    if args.recording is not None:
+        return _run_recording(args)
+    if args.scene is None:
+        raise ParameterError("give a scene file (bouncelab budget SCENE.toml) or --recording REC")
+    if args.channel is not None:
+        raise ParameterError("--channel applies to --recording, not to a scene")
+
+    import numpy as np
+    from tqdm import tqdm
+
+    from acoustics.budget import budget_json, budget_markdown, declared_sources, error_budget
+    from bouncelab.scene import load_scene
+
+    scene_path = Path(args.scene)
+    scene = _scene_with_drops(load_scene(scene_path), args.drops)
+    sources = None
+    if args.sources is not None:
+        sources = [s.strip() for s in args.sources.split(",") if s.strip()]
+        if not sources:
+            raise ParameterError("--sources: give at least one source name")
+    n_parts = len(sources if sources is not None else declared_sources(scene))
+    n_parts += 0 if args.no_total else 1
+    with tqdm(total=n_parts, desc="budget", unit="part", file=sys.stderr,
+              disable=None) as bar:
+        def progress(name):
+            bar.set_postfix_str(name)
+            bar.update(1)
+
+        result = error_budget(scene, rng=np.random.default_rng(args.seed), sources=sources,
+                              V_bins=args.bins, total=not args.no_total, progress=progress)
+    md = budget_markdown(result, title=f"Error budget of {scene_path.name} (seed {args.seed})")
+    if args.plot:
+        from acoustics.figures_budget import budget_figure
+
+        _save_plot(budget_figure(result, title=scene_path.name),
+                   Path(args.plot) / f"{scene_path.stem}_budget.png")
+    _emit(args, md, budget_json(result))
+    return 0

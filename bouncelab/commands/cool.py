@@ -1,12 +1,238 @@
-"""`bouncelab cool` (placeholder until its issue lands)."""
+"""`bouncelab cool`: DSMC of a cooling granular gas with a constant, viscoelastic or stochastic COR.
 
-from bouncelab.errors import BounceLabError
+    bouncelab cool --cor constant:0.9 | viscoelastic[:BETA] | stochastic[:calib.json]
+                   [--particles N] [--decades D | --until T] [--until-tau TAU] [--seed S]
+                   --out T.csv [--plot fig.png] [--json]
+
+Writes ``T.csv`` (columns ``tau, T, collisions_per_particle, T_theory``) atomically, prints
+a summary (or, with ``--json``, one JSON object) and optionally the seed paper's Fig. 12.
+Units: ``m = 1``, ``n sigma^2 = 1``, ``T0 = 1`` (see :mod:`dsmc.theory`); ``eps`` laws are
+evaluated at the pair's normal relative speed ``g_n`` read as m/s.
+
+The late-time exponent ``k`` (with ``tau0``) is fitted as ``T0/(1 + tau/tau0)^k`` over the
+last ``--window`` decades of T (default the last two), ``T0`` fixed; ``tau0_fixed_k`` is the
+same fit with ``k = k_theory`` (the prefactor measurement). ``k_theory`` is the asymptotic
+exponent ``2/(1 + eta)``, ``tau0_theory`` the leading-order time scale; ``k_theory_window``,
+``tau0_theory_window`` and ``tau0_fixed_k_theory_window`` are the same fits applied to the
+numeric kinetic theory curve over the same window (the like-for-like comparison).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+import pandas as pd
+
+from bouncelab.errors import FitError, ParameterError
+from bouncelab.outputs import save_figure, to_json, write_csv
 
 
 def register(sub):
-    p = sub.add_parser("cool", help="(not yet available)")
+    p = sub.add_parser(
+        "cool", help="DSMC of the homogeneous cooling state (T(tau), exponent, Fig. 12)",
+        description="Direct simulation Monte Carlo of a granular gas cooling freely, with a "
+                    "constant, viscoelastic (Eq. (9)) or stochastic (Eq. (47)) COR.")
+    p.add_argument("--cor", required=True, metavar="LAW",
+                   help="constant:EPS (-1 < EPS <= 1) | viscoelastic[:BETA] (default 0.0467) | "
+                        "stochastic[:CALIBRATION.json] (default: the seed paper's)")
+    p.add_argument("--particles", type=int, default=100_000, metavar="N",
+                   help="number of quasi-particles (default 100000)")
+    stop = p.add_mutually_exclusive_group()
+    stop.add_argument("--decades", type=float, metavar="D",
+                      help="run until T has fallen by D decades (default 4)")
+    stop.add_argument("--until", type=float, metavar="T", help="run until T <= this (T0 = 1)")
+    p.add_argument("--until-tau", type=float, metavar="TAU",
+                   help="also stop at this time (required for constant:1, which does not cool)")
+    p.add_argument("--window", type=float, default=2.0, metavar="DECADES",
+                   help="fit the exponent over the last DECADES decades of T (default 2)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--out", required=True, metavar="T.csv", help="CSV of T(tau) to write")
+    p.add_argument("--plot", metavar="FIG.png", help="also write Fig. 12 (PNG, PDF, SVG)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.set_defaults(func=run)
 
 
+def parse_cor(spec):
+    """``constant:EPS``, ``viscoelastic[:BETA]`` or ``stochastic[:FILE]`` -> CorModel."""
+    from dsmc import laws
+    from model.calibration import load_calibration
+
+    if not isinstance(spec, str) or not spec.strip():
+        raise ParameterError("--cor: give constant:EPS, viscoelastic[:BETA] or stochastic[:FILE]")
+    kind, _, arg = spec.strip().partition(":")
+    kind = kind.lower()
+    if kind == "constant":
+        if not arg:
+            raise ParameterError("--cor constant needs a value, e.g. constant:0.9")
+        try:
+            eps = float(arg)
+        except ValueError:
+            raise ParameterError(f"--cor constant:{arg}: {arg!r} is not a number") from None
+        if not math.isfinite(eps):
+            raise ParameterError(f"--cor constant:{arg}: must be finite")
+        return laws.constant(eps)
+    if kind == "viscoelastic":
+        if not arg:
+            return laws.viscoelastic()
+        try:
+            beta = float(arg)
+        except ValueError:
+            raise ParameterError(f"--cor viscoelastic:{arg}: {arg!r} is not a number") from None
+        return laws.viscoelastic(beta)
+    if kind == "stochastic":
+        if not arg:
+            return laws.stochastic()
+        calib = load_calibration(arg)
+        calib["source"].setdefault("file", arg)
+        return laws.stochastic(calib)
+    raise ParameterError(
+        f"--cor: unknown law {kind!r}; use constant:EPS, viscoelastic[:BETA] or stochastic[:FILE]")
+
+
+def summarise(run_, cor, *, window=2.0):
+    """Fits and theory for a :class:`dsmc.cooling.CoolingRun` (the numbers ``cool`` reports)."""
+    from dsmc import cooling, theory
+
+    T0 = run_.T0
+    out = {"cor": cor.label, "n_particles": run_.n_particles}
+    notes = []
+    try:
+        T_th = theory.theory_temperature(run_.tau, cor, T0=T0, n_sigma2=run_.n_sigma2, m=run_.m)
+    except ParameterError as exc:
+        T_th = np.full_like(run_.T, np.nan)
+        notes.append(f"no theory curve: {exc}")
+    cools = not (cor.kind == "constant" and abs(cor.eps) == 1.0)
+    k_th = tau0_th = k_ald = math.nan
+    if not cools:
+        k_th, tau0_th, k_ald = 0.0, math.inf, 0.0
+    else:
+        try:
+            k_th = theory.exponent_theory(cor)
+            tau0_th = theory.tau0_theory(cor, T0=T0, n_sigma2=run_.n_sigma2, m=run_.m)
+        except ParameterError as exc:
+            notes.append(str(exc))
+        try:
+            k_ald = theory.exponent_theory(cor, from_ald=True)
+        except ParameterError as exc:
+            notes.append(str(exc))
+    out["k_theory"] = k_th
+    out["k_theory_ald"] = k_ald  # asymptotic limit of the sampled ALD (may differ, see laws)
+    out["tau0_theory"] = tau0_th
+    keys = ("k", "k_err", "tau0", "tau0_err", "tau0_fixed_k", "tau0_fixed_k_err",
+            "k_theory_window", "tau0_theory_window", "tau0_fixed_k_theory_window")
+    out.update(dict.fromkeys(keys, math.nan))
+    out["fit_window_T"] = None
+    out["fit_note"] = ""
+    if cools:
+        try:
+            f = cooling.fit_cooling(run_.tau, run_.T, T0=T0, window_decades=window)
+            out.update(k=f["k"], k_err=f["k_err"], tau0=f["tau0"], tau0_err=f["tau0_err"],
+                       fit_window_T=f["T_window"])
+            out["fit_note"] = (f"T0/(1+tau/tau0)^k fitted over the last {window:g} decades of T "
+                               f"({f['n_points']} points), T0 fixed")
+            if not math.isfinite(k_th) or not np.all(np.isfinite(T_th)):
+                raise FitError("; ".join(notes))
+            fk = cooling.fit_cooling(run_.tau, run_.T, T0=T0, window_decades=window, k=k_th)
+            ft = cooling.fit_cooling(run_.tau, T_th, T0=T0, window_decades=window)
+            ftk = cooling.fit_cooling(run_.tau, T_th, T0=T0, window_decades=window, k=k_th)
+            out.update(k=f["k"], k_err=f["k_err"], tau0=f["tau0"], tau0_err=f["tau0_err"],
+                       tau0_fixed_k=fk["tau0"], tau0_fixed_k_err=fk["tau0_err"],
+                       k_theory_window=ft["k"], tau0_theory_window=ft["tau0"],
+                       tau0_fixed_k_theory_window=ftk["tau0"],
+                       fit_window_T=f["T_window"])
+            if abs(ft["k"] - k_th) > 0.02:
+                notes.append(f"the theory curve's exponent over this window ({ft['k']:.4f}) is "
+                             f"not yet the asymptotic {k_th:.4f}: compare k with k_theory_window")
+        except FitError as exc:
+            notes.append(str(exc))
+    if cor.kind == "stochastic":
+        # typical normal relative speed <|g_n|> = sqrt(2/pi) v_T = sqrt(4T/(pi m)), start and end
+        g_hi = math.sqrt(4.0 * T0 / (math.pi * run_.m))
+        g_lo = math.sqrt(4.0 * float(run_.T[-1]) / (math.pi * run_.m))
+        lo, hi = cor.calibration["V_range_mps"]
+        out["typical_gn_range"] = [g_lo, g_hi]
+        if g_lo < lo or g_hi > hi:
+            notes.append(f"typical normal speeds {g_lo:.3g}..{g_hi:.3g} leave the calibrated range "
+                         f"V = {lo:g}..{hi:g} m/s: the laws are extrapolated")
+    if notes:
+        out["fit_note"] = "; ".join([out["fit_note"], *notes]).strip("; ")
+    out.update(
+        T_final=float(run_.T[-1]), tau_final=float(run_.tau[-1]),
+        decades_reached=float(math.log10(T0 / run_.T[-1])) if run_.T[-1] > 0 else math.inf,
+        reached_target=bool(run_.reached_target),
+        collisions_per_particle=float(run_.collisions_per_particle[-1]),
+        accepted=run_.accepted, candidates=run_.candidates,
+        accepted_per_s=run_.accepted_per_s, candidates_per_s=run_.candidates_per_s,
+        accepted_per_cpu_s=run_.accepted_per_cpu_s, cpu_time_s=run_.cpu_time_s,
+        bound_violations=run_.bound_violations,
+        bound_violation_fraction=run_.violation_fraction,
+        gmax_factor_final=run_.gmax_factor_final, run_time_s=run_.run_time_s,
+        max_rel_dev_from_theory=float(np.max(np.abs(run_.T / T_th - 1.0))),
+    )
+    return out, T_th
+
+
 def run(args):
-    raise BounceLabError("'cool' is not available yet")
+    from dsmc import cooling, figures
+
+    cor = parse_cor(args.cor)
+    if args.particles is None or args.particles < 2:
+        raise ParameterError(f"--particles: need at least 2, got {args.particles}")
+    if args.decades is not None and not (0 < args.decades <= cooling.MAX_DECADES):
+        raise ParameterError(
+            f"--decades: must be in (0, {cooling.MAX_DECADES}], got {args.decades:g}")
+    if args.until is not None and not (0 < args.until < 1):
+        raise ParameterError(
+            f"--until: must be a temperature in (0, 1) (T0 = 1), got {args.until:g}")
+    if not (args.window > 0):
+        raise ParameterError(f"--window: must be > 0 decades, got {args.window:g}")
+    rng = np.random.default_rng(args.seed)
+    res = cooling.run_cooling(cor, n_particles=args.particles, decades=args.decades,
+                              until=args.until, tau_max=args.until_tau, rng=rng)
+    summary, T_th = summarise(res, cor, window=args.window)
+    summary["seed"] = args.seed
+    summary["out"] = args.out
+    df = pd.DataFrame({"tau": res.tau, "T": res.T,
+                       "collisions_per_particle": res.collisions_per_particle,
+                       "T_theory": T_th})
+    write_csv(df, args.out, float_format="%.10g")
+    if args.plot:
+        fig = figures.cooling_figure(
+            res.tau, res.T, T_theory=T_th, T0=res.T0,
+            k_fit=None if math.isnan(summary["k"]) else summary["k"],
+            tau0_fit=None if math.isnan(summary["tau0"]) else summary["tau0"],
+            label=f"DSMC, N = {res.n_particles}", title=cor.label)
+        save_figure(fig, args.plot)
+        summary["plot"] = args.plot
+    if args.json:
+        clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                 for k, v in summary.items()}  # strict JSON: no NaN/Infinity
+        print(to_json(clean, indent=None))
+    else:
+        s = summary
+        lines = [
+            f"bouncelab cool: {s['cor']}, N = {s['n_particles']}, seed {s['seed']}",
+            f"  T fell by {s['decades_reached']:.2f} decades to T = {s['T_final']:.4g} at "
+            f"tau = {s['tau_final']:.4g} "
+            f"({s['collisions_per_particle']:.1f} collisions per particle)",
+            f"  k = {s['k']:.4f} +- {s['k_err']:.2g} (fit), theory {s['k_theory']:.4f} "
+            f"(same window on theory curve: {s['k_theory_window']:.4f}; "
+            f"asymptote of the sampled ALD: {s['k_theory_ald']:.4f})",
+            f"  tau0 = {s['tau0']:.4g} +- {s['tau0_err']:.2g} (theory curve, same fit: "
+            f"{s['tau0_theory_window']:.4g}); with k = k_theory: {s['tau0_fixed_k']:.4g} "
+            f"(theory curve: {s['tau0_fixed_k_theory_window']:.4g}, "
+            f"leading order: {s['tau0_theory']:.4g})",
+            f"  {s['fit_note']}",
+            f"  max |T/T_theory - 1| = {s['max_rel_dev_from_theory']:.2e}",
+            f"  bound violations: {s['bound_violations']} of {s['candidates']} candidates "
+            f"({s['bound_violation_fraction']:.2e})",
+            f"  {s['accepted']} collisions in {s['run_time_s']:.2f} s = "
+            f"{s['accepted_per_s']:.3g} collisions/s ({s['candidates_per_s']:.3g} candidates/s)",
+            f"  wrote {args.out}" + (f" and {args.plot}" if args.plot else ""),
+        ]
+        if not res.reached_target and args.until_tau is None:
+            lines.append("  warning: the target temperature was not reached")
+        print("\n".join(lines), file=sys.stdout)
+    return 0

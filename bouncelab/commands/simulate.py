@@ -1,12 +1,104 @@
-"""`bouncelab simulate` (placeholder until its issue lands)."""
+"""`bouncelab simulate`: event-driven bouncing of the particle a scene describes.
 
-from bouncelab.errors import BounceLabError
+    bouncelab simulate SCENE.toml --out impacts.csv [--seed N] [--plot DIR]
+
+Writes one CSV row per impact (columns of :func:`model.simulate.simulate_scene`),
+atomically. ``--plot DIR`` also writes the figures for the particle type: eps against
+V coloured by frequency (Figs. 5/8) and sigma_r(V) of Eq. (10) (Figs. 6/9). A progress
+line and a summary go to stderr.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bouncelab.errors import ParameterError
 
 
 def register(sub):
-    p = sub.add_parser("simulate", help="(not yet available)")
+    p = sub.add_parser(
+        "simulate", help="simulate drops of a sphere, rough sphere or dumbbell (CSV of impacts)",
+        description="Simulate the drops of SCENE.toml ([ball], [drop]; optional [material], "
+                    "[roughness], [eccentricity], [air], [wear]) and write one row per impact.")
+    p.add_argument("scene", metavar="SCENE.toml", help="scene file")
+    p.add_argument("--out", required=True, metavar="IMPACTS.csv", help="CSV file to write")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--plot", metavar="DIR", help="also write the figures (PNG) into DIR")
+    p.add_argument("--quiet", action="store_true", help="no progress line on stderr")
     p.set_defaults(func=run)
 
 
-def run(args):
-    raise BounceLabError("'simulate' is not available yet")
+def _progress(total, quiet):
+    start = time.monotonic()
+    last = [0.0]
+
+    def report(done, impacts):
+        now = time.monotonic()
+        if quiet or (now - last[0] < 0.5 and done < total):
+            return
+        last[0] = now
+        print(f"\rsimulate: {done}/{total} drops, {impacts} impacts, {now - start:.1f} s",
+              end="" if done < total else "\n", file=sys.stderr, flush=True)
+
+    return report
+
+
+def run(args) -> int:
+    from bouncelab.outputs import write_csv
+    from bouncelab.scene import load_scene
+    from model.simulate import simulate_scene
+
+    if args.seed < 0:
+        raise ParameterError(f"--seed must be >= 0, got {args.seed}")
+    scene = load_scene(args.scene)
+    if "drop" not in scene:
+        raise ParameterError(f"{args.scene}: [drop] section is missing (height_m, count)")
+    t0 = time.monotonic()
+    df = simulate_scene(scene, rng=np.random.default_rng(args.seed),
+                        progress=_progress(scene["drop"]["count"], args.quiet))
+    elapsed = time.monotonic() - t0
+    write_csv(df, args.out)
+    kind = ("dumbbell" if "eccentricity" in scene else
+            "rough sphere" if "roughness" in scene else "sphere")
+    eps = df["eps"].to_numpy()
+    fin = np.isfinite(eps)
+    print(f"wrote {args.out}: {len(df)} impacts of {df['sequence'].nunique()} drops of a {kind} "
+          f"in {elapsed:.2f} s ({len(df) / max(elapsed, 1e-9):.3g} impacts/s); eps mean "
+          f"{np.mean(eps[fin]) if fin.any() else float('nan'):.5f}, "
+          f"{np.mean(eps[fin] < 0) * 100 if fin.any() else 0:.2f} % negative",
+          file=sys.stderr)
+    status = df.attrs.get("drop_status")
+    if status:
+        counts = {k: status.count(k) for k in sorted(set(status))}
+        print("drops ended by: " + ", ".join(f"{k} {v}" for k, v in counts.items()),
+              file=sys.stderr)
+    if args.plot:
+        for path in write_plots(df, scene, Path(args.plot)):
+            print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+def write_plots(df, scene, outdir: Path):
+    """Write the figures of the particle type into ``outdir``; returns the paths."""
+    from bouncelab.outputs import save_figure
+    from model import figures
+
+    outdir.mkdir(parents=True, exist_ok=True)
+    if "eccentricity" in scene:
+        q = scene["eccentricity"]["L_over_R"]
+        figs = {"fig8_eps_vs_V.png": figures.fig8_eps_vs_V(df, L_over_R=q),
+                "fig9_sigma_r.png": figures.fig9_sigma_r({q: df})}
+    else:
+        what = "rough sphere" if "roughness" in scene else "sphere"
+        figs = {"fig5_eps_vs_V.png": figures.fig5_eps_vs_V(df, title=f"ε against V, {what}"),
+                "fig6_sigma_r.png": figures.fig6_sigma_r(df, title=f"σ_r(V), {what}")}
+    paths = []
+    for name, fig in figs.items():
+        path = outdir / name
+        save_figure(fig, path)
+        paths.append(path)
+    return paths

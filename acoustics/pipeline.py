@@ -1,0 +1,198 @@
+"""From a recording (or a signal in memory) to the impact table and its summary.
+
+:func:`analyse_recording` is what ``bouncelab analyse`` does for one file: it reads the
+file block-wise (bounded memory for any length), detects the impacts
+(:mod:`acoustics.onset`), splits them into drop sequences and computes Eq. (2)
+(:mod:`acoustics.sequence`). :func:`analyse_signal` does the same for a signal in memory.
+Both return ``(table, summary)``.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from acoustics import io, onset, sequence
+from bouncelab.errors import ParameterError
+
+__all__ = ["analyse_recording", "analyse_signal", "TABLE_COLUMNS", "finish_table"]
+
+# Columns of the impact table, in order (units in the names; see README "bouncelab analyse").
+TABLE_COLUMNS = ["sequence", "i", "tau_s", "tau_err_s", "dtau_s", "V_mps", "V_err_mps", "eps",
+                 "eps_err", "amplitude", "snr_dB", "flag"]
+
+_SEQUENCE_OPTS = ("split", "eps_range", "split_factor", "max_flight_s", "missed_factor",
+                  "double_factor")
+
+
+def _split_opts(opts: dict) -> tuple[dict, dict]:
+    seq = {k: opts.pop(k) for k in list(opts) if k in _SEQUENCE_OPTS}
+    return opts, seq
+
+
+def finish_table(impacts: pd.DataFrame, *, g_mps2: float = 9.81, resolve_s: float = 2.5e-3,
+                 speed_from_dtau=None, launch_speed_from_dtau=None,
+                 **sequence_opts) -> pd.DataFrame:
+    """Impact table (Eq. (2), flags) from detected impacts (``tau_s``, ``tau_err_s``, ...).
+
+    Detector columns ``amplitude``, ``snr_dB`` are carried over; a ``clipped`` impact gets
+    the flag ``clipped`` added. ``impacts`` must be sorted by ``tau_s``.
+    """
+    amp = impacts["amplitude"].to_numpy() if "amplitude" in impacts else None
+    tab = sequence.impact_table(impacts["tau_s"].to_numpy(), impacts["tau_err_s"].to_numpy(),
+                                amplitude=amp, g_mps2=g_mps2, resolve_s=resolve_s,
+                                speed_from_dtau=speed_from_dtau,
+                                launch_speed_from_dtau=launch_speed_from_dtau, **sequence_opts)
+    rows = tab["row"].to_numpy()  # impact_table sorts its input; impacts are sorted already
+    for col in ("amplitude", "snr_dB"):
+        tab[col] = impacts[col].to_numpy()[rows] if col in impacts else np.nan
+    if "clipped" in impacts and len(tab):
+        clipped = impacts["clipped"].to_numpy()[rows]
+        tab.loc[clipped, "flag"] = [f"{f};clipped" if f else "clipped"
+                                    for f in tab.loc[clipped, "flag"]]
+    out = tab[TABLE_COLUMNS].copy()
+    out.attrs["rejected_tau_s"] = tab.attrs.get("rejected_tau_s", [])
+    return out
+
+
+def _summary(tab: pd.DataFrame, imp: pd.DataFrame, *, fs_Hz: float, n_samples: int,
+             method: str, settings: onset.DetectorSettings, g_mps2: float,
+             elapsed_s: float) -> dict:
+    notes = []
+    if len(tab) == 0:
+        notes.append("no impacts found (silence or only non-impact sounds)")
+    elif len(tab) == 1:
+        notes.append("a single impact: no flight time, no COR")
+    eps = tab["eps"].to_numpy(dtype=float)
+    n_flagged = int((tab["flag"] != "").sum()) if len(tab) else 0
+    return {
+        "n_impacts": int(len(tab)),
+        "n_sequences": int(tab["sequence"].nunique()) if len(tab) else 0,
+        "n_eps": int(np.isfinite(eps).sum()),
+        "eps_median": float(np.nanmedian(eps)) if np.isfinite(eps).any() else None,
+        "n_flagged": n_flagged,
+        "fs_Hz": fs_Hz,
+        "n_samples": int(n_samples),
+        "duration_s": n_samples / fs_Hz,
+        "g_mps2": g_mps2,
+        "method": method,
+        "detector": settings.as_dict(),
+        "elapsed_s": elapsed_s,
+        "x_real_time": (n_samples / fs_Hz) / elapsed_s if elapsed_s > 0 else None,
+        "n_clutter_removed": int(imp.attrs.get("n_clutter_removed", 0)),
+        "n_rejected": len(tab.attrs.get("rejected_tau_s", [])),
+        "rejected_tau_s": list(tab.attrs.get("rejected_tau_s", [])),
+        "notes": notes,
+    }
+
+
+def analyse_signal(x: np.ndarray, *, fs_Hz: float, method: str = "aic", g_mps2: float = 9.81,
+                   speed_from_dtau=None, launch_speed_from_dtau=None,
+                   **detector_opts) -> tuple[pd.DataFrame, dict]:
+    """Impact table and summary of a signal in memory (whole-signal processing).
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+        One channel.
+    fs_Hz : float
+        Sample rate, Hz.
+    method : {"aic", "threshold"}
+        Onset method (:mod:`acoustics.onset`).
+    g_mps2 : float
+        Gravitational acceleration for Eq. (2).
+    speed_from_dtau, launch_speed_from_dtau : callable, optional
+        Drag hook of :func:`acoustics.sequence.impact_table`.
+    **detector_opts
+        :class:`acoustics.onset.DetectorSettings` fields, and the sequence options
+        ``split_factor``, ``max_flight_s``, ``missed_factor``, ``double_factor``.
+
+    Returns
+    -------
+    table : DataFrame
+        Columns :data:`TABLE_COLUMNS`.
+    summary : dict
+        ``n_impacts``, ``n_sequences``, ``fs_Hz``, ``duration_s``, detector settings, ...
+    """
+    t0 = time.perf_counter()
+    det_opts, seq_opts = _split_opts(dict(detector_opts))
+    settings = onset.settings_from_options(**det_opts)
+    imp = onset.detect_impacts(x, fs_Hz=fs_Hz, method=method, settings=settings)
+    tab = finish_table(imp, g_mps2=g_mps2, resolve_s=settings.min_interval_s,
+                       speed_from_dtau=speed_from_dtau,
+                       launch_speed_from_dtau=launch_speed_from_dtau, **seq_opts)
+    summ = _summary(tab, imp, fs_Hz=fs_Hz, n_samples=np.asarray(x).size, method=method,
+                    settings=settings, g_mps2=g_mps2, elapsed_s=time.perf_counter() - t0)
+    return tab, summ
+
+
+def analyse_recording(path: str | os.PathLike, *, channel: int | None = None,
+                      method: str = "aic", g_mps2: float = 9.81, block_s: float = 60.0,
+                      speed_from_dtau=None, launch_speed_from_dtau=None,
+                      **detector_opts) -> tuple[pd.DataFrame, dict]:
+    """Impact table and summary of a recording file, processed block-wise.
+
+    Parameters
+    ----------
+    path : str or Path
+        WAV/FLAC/OGG file (see :mod:`acoustics.io`).
+    channel : int, optional
+        Channel index (from 0); default the most impulsive channel.
+    method, g_mps2, speed_from_dtau, launch_speed_from_dtau, **detector_opts
+        As :func:`analyse_signal`.
+    block_s : float
+        Nominal block length in seconds (60 s at 96 kHz = 46 MB of float64 per block plus
+        ~1.3 s of overlap on each side); the result does not depend on it.
+
+    Returns
+    -------
+    table, summary
+        As :func:`analyse_signal`; the summary also has ``path``, ``channel``,
+        ``n_channels``, ``subtype``.
+
+    Raises
+    ------
+    AudioError
+        Unreadable file, NaN/inf samples, bad channel index (:mod:`acoustics.io`).
+    ParameterError
+        Unknown method or option.
+    """
+    t0 = time.perf_counter()
+    info = io.probe(path)
+    det_opts, seq_opts = _split_opts(dict(detector_opts))
+    settings = onset.settings_from_options(**det_opts)
+    det = onset.BlockDetector(fs_Hz=info.fs_Hz, method=method, settings=settings)
+    if not (np.isfinite(block_s) and block_s > 0):
+        raise ParameterError(f"block_s must be > 0, got {block_s!r}")
+    ch = io.select_channel(path) if channel is None else channel
+    frame = det.geo["frame"]
+    block = max(frame, int(block_s * info.fs_Hz) // frame * frame)
+    ctx = det.context
+    parts = []
+    n_total = 0
+    blocks = io.iter_blocks(path, channel=ch, block_frames=block, overlap_frames=ctx)
+    for k, (start, x, last) in enumerate(blocks):
+        core_lo = k * block  # the nominal range of block k; the last one runs to the end
+        core_hi = start + x.size if last else core_lo + block
+        n_total = max(n_total, start + x.size)
+        parts.append(det.process(x, start, core_lo, core_hi))
+    imp = pd.concat(parts, ignore_index=True) if parts else onset._empty_table()
+    imp = imp[imp["tau_s"].notna()].sort_values("tau_s", kind="stable").reset_index(drop=True)
+    imp, n_weak = onset.remove_clutter(imp, settings)
+    imp.attrs.update(n_clutter_removed=n_weak)
+    tab = finish_table(imp, g_mps2=g_mps2, resolve_s=settings.min_interval_s,
+                       speed_from_dtau=speed_from_dtau,
+                       launch_speed_from_dtau=launch_speed_from_dtau, **seq_opts)
+    summ = _summary(tab, imp, fs_Hz=info.fs_Hz, n_samples=n_total, method=method, settings=settings,
+                    g_mps2=g_mps2, elapsed_s=time.perf_counter() - t0)
+    if n_total < info.n_frames:
+        summ["notes"].append(
+            f"only {n_total} of the {info.n_frames} frames in the header could be decoded "
+            "(truncated file?)")
+    summ.update(path=str(Path(path)), channel=int(ch), n_channels=info.n_channels,
+                subtype=info.subtype)
+    return tab, summ

@@ -1,0 +1,99 @@
+"""Round trip: synthesise a multi-drop recording, analyse it, compare with the truth.
+
+``bouncelab analyse`` (acoustics.pipeline.analyse_recording) must find every impact of
+every drop, keep the drops apart, and report eps with a calibrated uncertainty: about
+68 % of the true eps (from the true arrival times, Eq. (2)) lie within +-eps_err. With
+~170 eps values whose errors are correlated between neighbours (they share impact
+times) the coverage fraction is tested in [0.55, 0.80] (68 % +- ~3.5 binomial sigma).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from acoustics.synth import synthesise_scene
+from bouncelab.scene import validate_scene
+
+SCENE = {
+    "ball": {"radius_m": 0.003, "mass_kg": 0.0009, "beta": 0.0467},
+    "material": {"youngs_modulus_Pa": 200e9, "poisson_ratio": 0.29},
+    "drop": {"height_m": [0.09, 0.10], "count": 6, "v_min_mps": 0.3,
+             "horizontal_spread_m": 0.01},
+    "plate": {"sensor_x_m": [0.0354], "sensor_y_m": [0.0354]},
+    "recording": {"sample_rate_Hz": 48000, "subtype": "PCM_16"},
+    "noise": {"white_rms": 1e-3, "pink_rms": 1e-3, "hum_amplitude": 1e-3},
+    "drops": {"pause_s": 1.0, "pickup_noise_rms": 0.005},
+}
+MATCH_S = 1e-3  # a detection within 1 ms of a true arrival is that impact
+
+
+def _synth_and_analyse(tmp, scene, seed):
+    from acoustics.pipeline import analyse_recording
+
+    wav, csv = tmp / "rec.wav", tmp / "truth.csv"
+    synthesise_scene(validate_scene(scene), rng=np.random.default_rng(seed), out_path=wav,
+                     truth_path=csv)
+    table, _ = analyse_recording(wav)
+    return table, pd.read_csv(csv)
+
+
+@pytest.fixture(scope="module")
+def roundtrip(tmp_path_factory):
+    return _synth_and_analyse(tmp_path_factory.mktemp("rt"), SCENE, 11)
+
+
+def _match(table, truth):
+    d = np.abs(table["tau_s"].to_numpy()[:, None] - truth["tau_s"].to_numpy()[None, :])
+    j = d.argmin(axis=0)
+    return j, d[j, np.arange(truth.shape[0])]
+
+
+def test_every_impact_of_every_drop_is_found(roundtrip):
+    table, truth = roundtrip
+    assert truth["sequence"].nunique() == 6 and len(truth) > 100
+    j, dist = _match(table, truth)
+    missed = truth[dist > MATCH_S]
+    assert missed.empty, f"missed {len(missed)} impacts:\n{missed[['sequence', 'i', 'tau_s']]}"
+    assert np.unique(j).size == j.size  # one detection per impact
+    # no extra detection inside a drop (pick-up noise in the pauses may be flagged 'short')
+    extra = np.setdiff1d(np.arange(len(table)), j)
+    for _, grp in truth.groupby("sequence"):
+        lo, hi = grp["tau_s"].min(), grp["tau_s"].max()
+        inside = table["tau_s"].to_numpy()[extra]
+        assert not np.any((inside > lo) & (inside < hi))
+    # the drops are kept apart: each true drop is one detected sequence
+    seq = table["sequence"].to_numpy()[j]
+    for s in truth["sequence"].unique():
+        assert np.unique(seq[truth["sequence"].to_numpy() == s]).size == 1
+
+
+def _coverage(table, truth):
+    j, dist = _match(table, truth)
+    eps_m = table["eps"].to_numpy()[j]
+    err = table["eps_err"].to_numpy()[j]
+    eps_t = truth["eps"].to_numpy()
+    ok = np.isfinite(eps_m) & np.isfinite(eps_t) & np.isfinite(err) & (dist <= MATCH_S)
+    cover = float(np.mean(np.abs(eps_m[ok] - eps_t[ok]) <= err[ok]))
+    return cover, ok, eps_m, eps_t, err
+
+
+def test_eps_err_is_calibrated(roundtrip):
+    cover, ok, eps_m, eps_t, err = _coverage(*roundtrip)
+    assert ok.sum() > 100
+    assert 0.55 <= cover <= 0.80, (
+        f"eps_err coverage {cover:.3f} over {ok.sum()} eps (calibrated: 0.68); median "
+        f"|error|/eps_err = {np.median(np.abs(eps_m[ok] - eps_t[ok]) / err[ok]):.3f}")
+
+
+@pytest.mark.slow
+def test_eps_err_is_calibrated_long_run(tmp_path):
+    """30 drops (~900 eps): the coverage within 0.68 +- 0.06."""
+    scene = {**SCENE, "drop": {**SCENE["drop"], "count": 30}}
+    table, truth = _synth_and_analyse(tmp_path, scene, 12)
+    j, dist = _match(table, truth)
+    assert np.all(dist <= MATCH_S)
+    cover, ok, *_ = _coverage(table, truth)
+    assert ok.sum() > 700
+    assert 0.62 <= cover <= 0.74, f"eps_err coverage {cover:.3f} over {ok.sum()} eps"
