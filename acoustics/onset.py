@@ -7,23 +7,31 @@ are 30-40 dB weaker. The detector works in three stages:
 1. **High-pass** (causal Butterworth, order 4, default 1 kHz): removes DC, mains hum
    (50/60 Hz and harmonics: >= 40 dB down at 300 Hz) and rumble. A causal filter cannot
    respond before its input, so the onset stays where it is.
-2. **Trigger** on a hop grid (hop ~0.125 ms): the mean power of the high-passed signal
-   in a short *forward* window (0.5 ms) against the mean power in the *back* window just
-   before it (1 ms) plus the local noise floor (10 % quantile of 8 ms frame powers over
-   1 s). An impact triggers when forward/(back + floor) >= ``ratio_min`` (the onset
-   stands out of whatever precedes it: noise or the decaying ring-down of the previous
-   impact) and forward/floor >= ``snr_min``. Slow sounds (speech, machinery, fans) do not
-   grow by ``ratio_min`` within a millisecond; stationary ones raise the floor.
+2. **Trigger** on a hop grid (hop 0.25 ms): the mean power of the high-passed signal
+   in a short *forward* window (0.5 ms) against a reference plus the local noise floor
+   (10 % quantile of 16 ms frame powers over 1 s). Out of quiet (the 1 ms before is
+   within 20 dB of the floor) the reference is that 1 ms; while busy it is the loudest
+   1 ms of the last 20 ms, so vowels (pitch pulses), machines and ring-downs do not
+   trigger. An impact triggers when forward/(reference + floor) >= ``ratio_min`` and
+   forward/floor >= ``snr_min``. *Inside the ring-down* of an impact found this way
+   (up to ``tail_s`` after it, while the tail decays) a second trigger watches the
+   error of an AR(4) linear predictor refitted every ~4 ms on the 2 ms before (the
+   better of the current and the previous fit): a ring-down is predictable, a new
+   onset is not, even when its waveform cancels the tail's power. Candidates closer
+   than ``min_interval_s`` are reduced to the strongest (a weak precursor does not
+   shadow the onset); detections 26 dB below a neighbour are clutter.
 3. **Onset pick**, sample level by the AIC change point (Maeda 1985) of the high-passed
-   signal in a window around the trigger, then sub-sample by the method chosen:
+   signal in a window around the trigger (inside a tail: the predictor's error spike),
+   then sub-sample by the method chosen:
 
    ``"aic"`` (precise, default)
        The ring-down of the previous impact (if any is above the floor) is removed by a
        linear predictor (autoregressive model, Levinson-Durbin, fitted on the 3 ms
        before the onset and run forward across it: a sum of damped modes is exactly
        linearly predictable). On the residual, the first half-wave of the new impact
-       is fitted by ``r(t) = H(t - t0) [c1 (t - t0) + c2 (t - t0)^2]`` in least
-       squares, with ``t0`` continuous (grid + parabolic refinement). ``tau_s = t0``:
+       (to one sample past its first extremum) is fitted by
+       ``r(t) = H(t - t0) [c1 (t - t0) + c2 (t - t0)^2]`` in least squares, with ``t0``
+       continuous (grid + parabolic refinement). ``tau_s = t0``:
        the *arrival* of the wave. The model is linear in amplitude, so in the
        noise-free limit ``t0`` does not depend on the amplitude of the impact (a
        constant offset that depends on the waveform only cancels in Eq. (2)).
@@ -35,9 +43,10 @@ are 30-40 dB weaker. The detector works in three stages:
        arrival, and it is disturbed by a preceding ring-down.
 
 Timing uncertainty ``tau_err_s`` of "aic": the least-squares standard error of ``t0``
-from the Jacobian of the onset model, with the noise level taken as the larger of the
-prediction-error RMS before the onset and the fit residual RMS (so model mismatch and an
-imperfectly removed tail widen it), combined with a model error of 0.02 sample (the RMS
+from the Jacobian of the onset model, with the noise level of the 3 ms before the onset
+(the prediction-error RMS where a tail was removed; the fit residual is *not* used: a
+mismatch of the onset shape is a bias common to impacts of the same shape, which
+cancels in Eq. (2)), combined with a model error of 0.02 sample (the RMS
 dependence of ``t0`` on the sub-sample position of the onset for 2-4 kHz bursts at
 44.1 kHz, noise-free); for "threshold": noise RMS / slope at the crossing.
 Both are calibrated against hand-built signals in ``tests/test_onset.py``.
@@ -67,7 +76,7 @@ __all__ = ["DetectorSettings", "METHODS", "detect_impacts", "highpass", "BlockDe
            "remove_clutter", "weak_mask", "settings_from_options"]
 
 METHODS = ("aic", "threshold")
-TAIL_TRIGGER_ORDER = 6  # AR order of the in-tail trigger (3 modes; the fit uses lpc_order)
+TAIL_TRIGGER_ORDER = 4  # AR order of the in-tail trigger (2 modes; the fit uses lpc_order)
 MODEL_ERR_SAMPLES = 0.02  # onset-model error of "aic" in samples (hand-built bursts, 2-4 kHz)
 
 
@@ -76,15 +85,15 @@ class DetectorSettings:
     """Tuned defaults of the detector, each with its physical meaning (all SI)."""
 
     highpass_Hz: float = 1000.0  # removes DC, hum (50/60 Hz + harmonics), rumble; order 4
-    hop_s: float = 1.25e-4  # trigger grid; sample-level pick follows, so only speed matters
+    hop_s: float = 2.5e-4  # trigger grid; sample-level pick follows, so only speed matters
     fwd_s: float = 5e-4  # forward window: an onset reaches its first peaks within 0.5 ms
     back_s: float = 1e-3  # back window: what precedes the onset (noise or the previous tail)
     recent_s: float = 0.02  # when busy, an onset must exceed the loudest back window of 20 ms
     busy_ratio: float = 100.0  # "busy" (a ring-down, sustained sound): 20 dB above the floor
     ratio_min: float = 10.0  # 10 dB jump of power over what precedes: a new onset
-    tail_ratio_min: float = 12.0  # 10.8 dB jump of the prediction error inside a ring-down
+    tail_ratio_min: float = 16.0  # 12 dB jump of the prediction error inside a ring-down
     snr_min: float = 10.0  # 10 dB above the noise floor in power
-    floor_window_s: float = 1.0  # noise floor: 10 % quantile of 8 ms frames over 1 s
+    floor_window_s: float = 1.0  # noise floor: 10 % quantile of 16 ms frames over 1 s
     floor_quantile: float = 0.1
     floor_min: float = 1e-10  # -100 dBFS per sample: below 16-bit quantisation noise
     min_interval_s: float = 2.5e-3  # shortest flight resolved (forward + back windows)
@@ -135,41 +144,47 @@ def highpass(x: np.ndarray, *, fs_Hz: float, cutoff_Hz: float = 1000.0) -> np.nd
 
 @numba.njit(cache=True)
 def _hp_energy_kernel(x, sos, hop, y, e_hop):
-    """Biquad cascade (direct form II transposed, zero initial state) and hop powers.
+    """Two-section biquad cascade (direct form II transposed, zero initial state), hop powers.
 
     Also returns the peak |x| and the number of samples within 0.1 % of the running
     peak (a flat top: clipping), counted in the same pass.
     """
     n = x.shape[0]
-    nsec = sos.shape[0]
-    z1 = np.zeros(nsec)
-    z2 = np.zeros(nsec)
     nh = e_hop.shape[0]
+    # two second-order sections (order 4), coefficients and states in scalars
+    b00, b01, b02, a01, a02 = sos[0, 0], sos[0, 1], sos[0, 2], sos[0, 4], sos[0, 5]
+    b10, b11, b12, a11, a12 = sos[1, 0], sos[1, 1], sos[1, 2], sos[1, 4], sos[1, 5]
+    u1 = 0.0
+    u2 = 0.0
+    w1 = 0.0
+    w2 = 0.0
     peak = 0.0
     n_top = 0
-    for i in range(n):
-        v = x[i]
-        av = abs(v)
-        if av >= 0.999 * peak:
-            if av > peak:
-                n_top = 1 if 0.999 * av > peak else n_top + 1
-                peak = av
-            else:
-                n_top += 1
-        for s in range(nsec):
-            b0 = sos[s, 0]
-            b1 = sos[s, 1]
-            b2 = sos[s, 2]
-            a1 = sos[s, 4]
-            a2 = sos[s, 5]
-            out = b0 * v + z1[s]
-            z1[s] = b1 * v - a1 * out + z2[s]
-            z2[s] = b2 * v - a2 * out
-            v = out
-        y[i] = v
-        k = i // hop
+    top = 0.0  # 0.999 * peak
+    for k in range(nh + 1):
+        i0 = k * hop
+        i1 = min(i0 + hop, n)
+        acc = 0.0
+        for i in range(i0, i1):
+            v = x[i]
+            av = abs(v)
+            if av >= top:
+                if av > peak:
+                    n_top = 1 if 0.999 * av > peak else n_top + 1
+                    peak = av
+                    top = 0.999 * av
+                else:
+                    n_top += 1
+            o = b00 * v + u1
+            u1 = b01 * v - a01 * o + u2
+            u2 = b02 * v - a02 * o
+            v = b10 * o + w1
+            w1 = b11 * o - a11 * v + w2
+            w2 = b12 * o - a12 * v
+            y[i] = v
+            acc += v * v
         if k < nh:
-            e_hop[k] += v * v
+            e_hop[k] = acc
     return peak, n_top
 
 
@@ -257,6 +272,7 @@ def _residual_trigger_kernel(y, e_hop, floor_hop, hop, nb, busy_ratio, p, upd, w
     spike = np.zeros(nh, dtype=np.int64)
     spike_v = np.zeros(nh)
     a = np.zeros(p + 1)
+    a_prev = np.zeros(p + 1)
     last_upd = -1
     ac = np.zeros(p + 1)
     for k in range(nb, nh):
@@ -274,19 +290,43 @@ def _residual_trigger_kernel(y, e_hop, floor_hop, hop, nb, busy_ratio, p, upd, w
                 for i in range(s0 + lag, s1):
                     acc += y[i] * y[i - lag]
                 ac[lag] = acc
+            a_prev = a if last_upd == k0 - upd else np.zeros(p + 1)
             a, _ = _levinson(ac, p)
             last_upd = k0
+        # the error of the better of the current and the previous predictor: a fit window
+        # that contains an onset spoils one predictor for a while, not both
         acc = 0.0
+        acc_p = 0.0
+        sv = 0.0
+        sn = k * hop
+        sv_p = 0.0
+        sn_p = k * hop
         for n in range(k * hop, (k + 1) * hop):
             pred = 0.0
+            pred_p = 0.0
             for q in range(1, p + 1):
                 pred += a[q] * y[n - q]
+                pred_p += a_prev[q] * y[n - q]
             e = y[n] - pred
-            acc += e * e
-            if e * e > spike_v[k]:
-                spike_v[k] = e * e
-                spike[k] = n
-        res[k] = acc
+            e = e * e
+            acc += e
+            if e > sv:
+                sv = e
+                sn = n
+            ep = y[n] - pred_p
+            ep = ep * ep
+            acc_p += ep
+            if ep > sv_p:
+                sv_p = ep
+                sn_p = n
+        if acc_p < acc:
+            res[k] = acc_p
+            spike_v[k] = sv_p
+            spike[k] = sn_p
+        else:
+            res[k] = acc
+            spike_v[k] = sv
+            spike[k] = sn
     out = np.empty(nh, dtype=np.int64)
     ratio = np.empty(nh)
     where = np.empty(nh, dtype=np.int64)
@@ -664,32 +704,36 @@ def _refine_kernel(y, x, onsets, prev, floor_s, clip_level, method, w_post, k_pr
             s1 = s0 + 3
             if s1 > m - 1:
                 s1 = m - 1
-        # grid search of t0 in [s0 - 1, s1), step 0.05 sample, then parabola
+        # grid search of t0 in [s0 - 1, s1): step 0.25 sample, then 0.05 sample around the
+        # best, then a parabola through the three best fine points
         lo_t = s0 - 1.0
         hi_t = float(s1)
         best = 1e300
         bt = lo_t
+        nc = int((hi_t - lo_t) / 0.25) + 1
+        for g in range(nc):
+            t0 = lo_t + g * 0.25
+            rss, c1, c2, vt = _fit_rss(r, s0, s1, t0, False)
+            if rss < best:
+                best = rss
+                bt = t0
         step = 0.05
-        ng = int((hi_t - lo_t) / step) + 1
+        f0 = bt - 0.3
+        ng = 13
         rs = np.empty(ng)
         for g in range(ng):
-            t0 = lo_t + g * step
+            t0 = f0 + g * step
             rss, c1, c2, vt = _fit_rss(r, s0, s1, t0, False)
             rs[g] = rss
             if rss < best:
                 best = rss
                 bt = t0
-        gi = int(round((bt - lo_t) / step))
-        if 0 < gi < ng - 1:
+        gi = int(round((bt - f0) / step))
+        if 0 < gi < ng - 1 and abs(f0 + gi * step - bt) < 1e-9:
             den = rs[gi - 1] - 2.0 * rs[gi] + rs[gi + 1]
             if den > 0.0:
                 bt = bt + 0.5 * step * (rs[gi - 1] - rs[gi + 1]) / den
         rss, c1, c2, vt = _fit_rss(r, s0, s1, bt, True)
-        npts = s1 - s0 + 1
-        if npts > 3:
-            res2 = rss / (npts - 3)
-            if res2 > sig2:
-                sig2 = res2
         out_t[j] = g0 + bt
         # statistical error (+) the model error of the onset shape: 0.02 sample RMS over
         # sub-sample positions, measured on hand-built bursts (tests/test_onset.py)
@@ -705,7 +749,7 @@ def _refine_kernel(y, x, onsets, prev, floor_s, clip_level, method, w_post, k_pr
 # --------------------------------------------------------------------------- driver
 
 
-_FRAME_HOPS = 64  # hops per noise-floor frame (8 ms at the default hop)
+_FRAME_HOPS = 64  # hops per noise-floor frame (16 ms at the default hop)
 
 
 def _geometry(fs_Hz: float, st: DetectorSettings) -> dict:
@@ -714,7 +758,8 @@ def _geometry(fs_Hz: float, st: DetectorSettings) -> dict:
     nb = max(1, int(round(st.back_s * fs_Hz / hop)))
     frame = _FRAME_HOPS * hop
     nfr = max(3, int(round(st.floor_window_s * fs_Hz / frame)) | 1)
-    upd = 32  # tail predictor update every 32 hops (4 ms); a divisor of _FRAME_HOPS
+    # tail predictor update every ~4 ms: a power of two of hops dividing _FRAME_HOPS
+    upd = int(min(_FRAME_HOPS, 2 ** max(0, round(np.log2(max(4e-3 * fs_Hz / hop, 1.0))))))
     win = max(int(round(2e-3 * fs_Hz)), 64)  # ... fitted on the 2 ms before
     nfr_res = max(1, int(round(2.5e-4 * fs_Hz / hop)))  # 0.25 ms forward window of the error
     nr = max(nb, int(round(st.recent_s * fs_Hz / hop)))
@@ -746,6 +791,7 @@ class BlockDetector:
         self.geo = _geometry(self.fs_Hz, self.st)
         self.sos = signal.butter(4, self.st.highpass_Hz, btype="highpass", fs=self.fs_Hz,
                                  output="sos")
+        assert self.sos.shape == (2, 6)  # _hp_energy_kernel is written for two sections
         self._last_onset = -(10**15)  # absolute sample index of the last accepted onset
         self.clip_level = self.st.clip_level
 

@@ -58,8 +58,10 @@ F_max = pi P / (t_c I), I = int_0^pi sin^(3/2) u du = sqrt(pi) Gamma(5/4) / Gamm
 *Scaling with impact speed.* The mode amplitude is |b_k| P |S(lambda_k t_c)| with the
 normalised pulse spectrum S(z) = int_0^1 s(x) exp(-z x) dx / int_0^1 s(x) dx,
 s = sin(pi x)^(3/2). For omega t_c << 1, S -> 1 and the amplitude is proportional to
-P = M V (1 + eps): exponent 1 in V (energy exponent 2) at constant eps. Since t_c ~
-V^(-1/5), higher modes gain: d ln|A_k| / d ln V = 1 - (1/5) d ln|S| / d ln t_c > 1.
+P = M V (1 + eps): exponent 1 in V (energy exponent 2) at constant eps, up to
+O((omega t_c)^2) and O(t_c / T) (the decay during the contact lowers it by ~t_c/(10 T)).
+Since t_c ~ V^(-1/5), higher modes gain: d ln|A_k| / d ln V = 1 - (1/5) d ln|S| /
+d ln t_c > 1 (1.26 at 40 kHz for the steel ball of Sec. 2.1).
 
 References
 ----------

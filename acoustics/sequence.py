@@ -27,9 +27,13 @@ same function), ``V_i = speed_from_dtau(dtau_i)`` and
 ``eps_i = launch_speed_from_dtau(dtau_{i+1}) / V_i``; the error is propagated through
 them by central differences. Engineer D's ``model/drag.py`` provides both maps.
 
-Sequences. A new drop starts where an interval exceeds ``split_factor`` times the
-previous one (a bouncing ball's intervals shrink; a doubled interval from a missed
-impact is at most ``1 + eps`` < 2 times the previous one) or exceeds ``max_flight_s``.
+Sequences. By default (``split="track"``, :func:`track_sequences`) the impacts of one drop
+are found as the best chain of detections with shrinking flights (echoes, rattles,
+pick-up noise and periodic clicks inside a drop are not impacts; they are listed in
+``attrs["rejected_tau_s"]``). With ``split="gap"`` every detection is an impact and a new
+drop starts where an interval exceeds ``split_factor`` times the previous one (a
+doubled interval from a missed impact is at most ``1 + eps`` < 2 times the previous one)
+or exceeds ``max_flight_s``.
 
 Flags (column ``flag``; several are joined by ``;``; empty = consistent):
 
@@ -70,6 +74,11 @@ from bouncelab.errors import ParameterError
 
 __all__ = ["impact_table", "eps_and_error", "FLAGS"]
 
+PRIOR_EPS = 0.9  # first-pass prior of the chain search (any bouncing ball: 0.5 < eps < 1)
+PRIOR_LOG_TOL = 1.0  # ... with a wide tolerance in ln(ratio) below 0.9 (eps down to 0.3)
+PRIOR_LOG_TOL_UP = 0.1  # ... and a narrow one above (equal flights: a machine, not a ball)
+ECHO_S = 0.03  # detections within 30 ms after an impact may be its echoes (skipped freely)
+MIN_LOG_TOL = 0.1  # second pass: tolerance in ln(ratio) at least 10 % (eps drifts with V)
 FLAGS = ("missed?", "double?", "unresolved", "end", "isolated", "short", "eps>1")
 
 
@@ -142,15 +151,20 @@ def eps_and_error(tau_s: np.ndarray, tau_err_s: np.ndarray, *, speed_from_dtau=N
 
 
 @numba.njit(cache=True)
-def _chain_kernel(t, w, alive, lo, hi, max_flight, max_pred, rho, sig):
+def _chain_kernel(t, w, alive, lo, hi, max_flight, max_pred, rho, sig, sig_up, la, echo_s):
     """Best chain of alive detections whose successive flight ratios lie in [lo, hi].
 
     Dynamic programming over pairs (k, j), k < j: ``score[j, q]`` is the score of the best
     chain ending with ``(k, j)`` where ``k`` is the q-th alive predecessor of ``j`` within
     ``max_flight`` (at most ``max_pred`` of them). A chain of two scores 2; each further
-    impact adds ``1 - (ln(ratio/rho)/sig)^2`` (1 if ``rho <= 0``: plain length), so a
+    impact adds ``1 - (ln(ratio/rho)/sig)^2`` (sig_up above rho; 1 if ``rho <= 0``), so a
     spurious detection that splits one flight into two (ratios far from rho) lowers the
     score; + 1e-3 * weight per impact (weights in [0, 1]: louder chains win ties).
+    A link k -> j that skips a detection as loud as the quieter of the two (within 3 dB,
+    log10 amplitudes ``la``) costs 1 per such detection, unless it comes within
+    ``echo_s`` after k and is weaker than k (an echo):
+    taking every other impact of a drop, or a subset of a machine's periodic clicks, is
+    not a bouncing ball.
     Returns the chain's indices.
     """
     n = t.shape[0]
@@ -158,6 +172,7 @@ def _chain_kernel(t, w, alive, lo, hi, max_flight, max_pred, rho, sig):
     pred = -np.ones((n, P), dtype=np.int64)
     score = np.full((n, P), -1.0)
     back = -np.ones((n, P), dtype=np.int64)
+    skip = np.zeros((n, P))
     for j in range(n):
         if not alive[j]:
             continue
@@ -166,7 +181,14 @@ def _chain_kernel(t, w, alive, lo, hi, max_flight, max_pred, rho, sig):
         while k >= 0 and q < P and t[j] - t[k] <= max_flight:
             if alive[k]:
                 pred[j, q] = k
-                score[j, q] = 2.0 + 1e-3 * (w[j] + w[k])
+                lim = min(la[k], la[j]) - 0.15  # 3 dB
+                c = 0.0
+                for i in range(k + 1, j):
+                    echo = t[i] - t[k] <= echo_s and la[i] < la[k] - 0.05  # 1 dB weaker
+                    if alive[i] and not echo and la[i] >= lim:
+                        c += 1.0
+                skip[j, q] = c
+                score[j, q] = 2.0 - c + 1e-3 * (w[j] + w[k])
                 q += 1
             k -= 1
     best = -1.0
@@ -189,9 +211,10 @@ def _chain_kernel(t, w, alive, lo, hi, max_flight, max_pred, rho, sig):
                 if lo <= ratio <= hi:
                     reward = 1.0
                     if rho > 0.0:
-                        z = np.log(ratio / rho) / sig
+                        # tolerance sig below rho, sig_up above it
+                        z = np.log(ratio / rho) / (sig if ratio < rho else sig_up)
                         reward = 1.0 - z * z
-                    c = score[k, r] + reward + 1e-3 * w[j]
+                    c = score[k, r] + reward - skip[j, q] + 1e-3 * w[j]
                     if c > score[j, q]:
                         score[j, q] = c
                         back[j, q] = r
@@ -275,7 +298,7 @@ def _plausible(t: np.ndarray, max_eps_mad: float) -> bool:
 def track_sequences(tau_s: np.ndarray, amplitude: np.ndarray | None = None, *,
                     eps_range: tuple[float, float] = (0.3, 1.5), max_flight_s: float = 5.0,
                     min_length: int = 4, max_eps_mad: float = 0.15, log_tol: float = 0.3,
-                    max_pred: int = 24) -> np.ndarray:
+                    max_pred: int = 12) -> np.ndarray:
     """Assign detections to bouncing sequences; -1 for those inside a sequence but not in it.
 
     The impacts of one drop form a chain whose successive flight ratios (the eps of
@@ -284,10 +307,15 @@ def track_sequences(tau_s: np.ndarray, amplitude: np.ndarray | None = None, *,
     it). Within each stretch of detections without a gap longer than ``max_flight_s``,
     the longest such chain (louder chains win ties) is a sequence; detections inside its
     time span that are not in it are rejected (label -1); the stretches before and after
-    it are searched again. The chain is found in two passes: the longest chain, then the
-    best-scoring one where each flight ratio ``r`` scores ``1 - (ln(r/rho)/log_tol)^2``
-    with ``rho`` the first chain's median ratio (so an echo that splits a flight into a
-    short and a long part, ratios ~0.3 and ~2, costs more than it adds). A chain needs
+    it are searched again. The chain is found in two passes, each the best-scoring chain
+    where each flight ratio ``r`` scores ``1 - (ln(r/rho)/tol)^2``: first with a prior
+    ``rho = 0.9``, ``tol = 1`` below and 0.1 above it (equal or growing flights score < 0:
+    no chain bridges two drops through pick-up clicks or follows a machine's periodic
+    clicks), then with ``rho`` the first chain's median ratio and ``tol`` five times the
+    robust (MAD) scatter of its ln ratios, between 0.1 and ``log_tol`` (so an echo that
+    splits a flight into a short and a long part, ratios ~0.3 and ~2, costs more than it
+    adds). A link that skips a detection as loud as its ends (not an echo: within 30 ms
+    and weaker) costs 1 more (:func:`_chain_kernel`). A chain needs
     ``min_length`` = 4 impacts (two eps). Two consecutive chains separated by what one
     missed impact explains (flight ratios ``rho (1 + rho)`` then ``rho^2 / (1 + rho)``,
     each within ``log_tol``) are one sequence (:func:`impact_table` flags ``missed?``).
@@ -329,14 +357,24 @@ def track_sequences(tau_s: np.ndarray, amplitude: np.ndarray | None = None, *,
             else:  # a few clicks between drops or around a chain: isolated
                 chains.extend(np.array([j]) for j in range(i0, i1))
             continue
+        # the DP runs on this stretch only (local indices, shifted back by i0)
+        ts, ws, las = t[i0:i1], w[i0:i1], la[i0:i1]
+        alive = np.ones(i1 - i0, dtype=np.bool_)
+        # first pass: a generic prior (eps ~ 0.9, wide tolerance) so that no chain can
+        # "bridge" two drops through pick-up clicks with growing flights
+        ch = _chain_kernel(ts, ws, alive, eps_range[0], eps_range[1], max_flight_s, max_pred,
+                           PRIOR_EPS, PRIOR_LOG_TOL, PRIOR_LOG_TOL_UP, las, ECHO_S)
+        if ch.size >= min_length:  # second pass: reward flight ratios near the chain's median
+            lr = np.log(np.diff(ts[ch])[1:] / np.diff(ts[ch])[:-1])
+            rho = float(np.exp(np.median(lr)))
+            # tolerance from the chain's own scatter (robust: 5 x the MAD-sigma of ln r)
+            tol = float(np.clip(5 * 1.4826 * np.median(np.abs(lr - np.median(lr))),
+                                MIN_LOG_TOL, log_tol))
+            ch = _chain_kernel(ts, ws, alive, eps_range[0], eps_range[1], max_flight_s,
+                               max_pred, rho, tol, tol, las, ECHO_S)
+        ch = ch + i0
         alive = np.zeros(n, dtype=np.bool_)
         alive[i0:i1] = True
-        ch = _chain_kernel(t, w, alive, eps_range[0], eps_range[1], max_flight_s, max_pred,
-                           0.0, 1.0)
-        if ch.size >= min_length:  # second pass: reward flight ratios near the chain's median
-            rho = float(np.median(np.diff(t[ch])[1:] / np.diff(t[ch])[:-1]))
-            ch = _chain_kernel(t, w, alive, eps_range[0], eps_range[1], max_flight_s,
-                               max_pred, rho, log_tol)
         if ch.size < min_length or not _plausible(t[ch], max_eps_mad):
             chains.extend(np.array([j]) for j in range(i0, i1))
             continue

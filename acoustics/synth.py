@@ -35,8 +35,11 @@ under the plate would record (seed paper Sec. 2.1):
    and is rendered exactly, not low-pass filtered, so the samples are those of the
    continuous signal of the retained modes (each mode starts smoothly, with the phase
    of a displacement, so its spectrum falls as 1/f^2 above the mode; the residual
-   aliasing is measured by benchmarks/bench_synth.py; no anti-alias FIR is applied and
-   no pre-ringing appears before an onset).
+   aliasing, against a 16x oversampled, FIR-filtered and decimated rendering, is
+   4.4e-4 relative RMS at the onset and 4.5e-7 after 2 ms: tests/test_synth.py,
+   benchmarks/bench_synth.py; no anti-alias FIR is applied and no pre-ringing appears
+   before an onset). The samples before an onset are exactly those of the earlier
+   impacts (zero on a silent plate).
 5. *Overlap, noise, clipping.* Ring-downs superpose; ``[noise]`` adds white, pink,
    brown noise, mains hum with harmonics and a DC offset; ``[drops]`` adds a burst of
    low-passed noise (robot arm, fan) in each pause; ``[recording] clip_level``
@@ -44,7 +47,15 @@ under the plate would record (seed paper Sec. 2.1):
 
 Rendering runs in blocks (bounded memory for any length); the mode states are carried
 from block to block and noise is drawn in fixed chunks from seeds derived from the
-generator, so the samples do not depend on the block length (bit for bit).
+generator, so the samples do not depend on the block length (bit for bit). Numerical
+detail: a mode state is advanced by repeated multiplication with exp(lambda / fs); the
+rounding error grows ~1e-16 per sample relative to the state, while the state itself
+decays (tested against the closed form to 1e-9 after 15 ms). When every mode has decayed
+below 1e-13 full scale the states are set to zero until the next impact.
+
+Not modelled: the dispersion of the arrival (one speed for all modes), plate boundary
+conditions other than simply supported, the sensor's own resonance and size, the
+change of t_c by the inelasticity.
 
 Counts: the number of drops is the number of sequences in the impact table;
 ``[drops] count``, when given, sets ``[drop] count`` for the simulation (and a
@@ -723,7 +734,7 @@ def render_recording(impacts: pd.DataFrame, scene: dict, *, rng: np.random.Gener
         (optional ``x_m, y_m`` relative to the release point, ``Vn_mps`` for the contact).
     scene : dict
         Validated scene (sections ball, optional material, plate, recording, noise, drops).
-    rng : numpy.random.Generator
+    rng : numpy.random.Generator or int
         One integer is drawn from it: the seed of all noise streams.
     block_samples : int
         Render block length (does not change the samples).
@@ -738,7 +749,7 @@ def render_recording(impacts: pd.DataFrame, scene: dict, *, rng: np.random.Gener
     """
     setup = check_measurement_scene(scene)
     scheduled, timing = schedule_impacts(impacts, setup)
-    seed = int(rng.integers(0, 2**63 - 1))
+    seed = int(np.random.default_rng(rng).integers(0, 2**63 - 1))
     truth = truth_table(scheduled, setup)
     truth.attrs.update({"duration_s": timing["duration_s"], "n_samples": timing["n_samples"],
                         "release_s": timing["release_s"],
@@ -764,6 +775,7 @@ def synthesise_scene(scene: dict, *, rng: np.random.Generator, out_path, truth_p
     from bouncelab.outputs import atomic_path, write_csv
 
     setup = check_measurement_scene(scene)
+    rng = np.random.default_rng(rng)  # a Generator (used as is) or a seed
     if impacts is None:
         from model.simulate import simulate_scene
 

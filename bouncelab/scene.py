@@ -119,8 +119,10 @@ SECTIONS: dict[str, dict[str, Key]] = {
                                doc="sensor strain per unit impulse of the explicit modes, "
                                    "1/(N s)"),
         "max_modes": Key("int", 100, lo=1, hi=5000, doc="keep at most this many (lowest) modes"),
-        "sensor_x_m": Key("floats", [0.05], lo=0.0, doc="sensor x (one per sensor channel)"),
-        "sensor_y_m": Key("floats", [0.05], lo=0.0, doc="sensor y (one per sensor channel)"),
+        "sensor_x_m": Key("floats", [0.0354], lo=0.0,
+                          doc="sensor x (one per sensor channel; default 5 cm from the corner)"),
+        "sensor_y_m": Key("floats", [0.0354], lo=0.0,
+                          doc="sensor y (one per sensor channel; default 5 cm from the corner)"),
         "drop_x_m": Key("float", None, lo=0.0, doc="release point x (default: plate centre)"),
         "drop_y_m": Key("float", None, lo=0.0, doc="release point y (default: plate centre)"),
         "wave_speed_mps": _positive(None, "flexural wave speed for the travel delay "

@@ -26,6 +26,7 @@ from model import calibration as cal
 GMAX_FACTOR = 7.0  # g_max = 7 v_T, seed paper Eq. (55)
 POINTS_PER_DECADE = 20  # output times per decade of tau: 20 resolve the log-log slope
 MAX_DECADES = 100  # of T; beyond ~300 decades T underflows double precision
+MAX_COLLISIONS_PER_PARTICLE = 1e5  # safety stop: a gas that does not cool never ends
 
 
 @dataclass
@@ -103,7 +104,8 @@ def _check_speed_range(cor, T0, T_stop, m):
 
 def run_cooling(cor, *, n_particles=100_000, T0=1.0, m=1.0, n_sigma2=1.0, decades=None,
                 until=None, tau_max=None, rng, gmax_factor=GMAX_FACTOR,
-                points_per_decade=POINTS_PER_DECADE, rescale=True, velocities=None):
+                points_per_decade=POINTS_PER_DECADE, rescale=True, velocities=None,
+                max_collisions_per_particle=MAX_COLLISIONS_PER_PARTICLE):
     """DSMC of the homogeneous cooling state with COR law ``cor``.
 
     Parameters
@@ -127,6 +129,10 @@ def run_cooling(cor, *, n_particles=100_000, T0=1.0, m=1.0, n_sigma2=1.0, decade
         Output times per decade of ``tau``; the grid starts at ``tau = 1e-3 tau0_theory``.
     velocities : ndarray (N, 3), optional
         Start from these velocities instead of a Maxwellian (tests).
+    max_collisions_per_particle : float
+        Safety stop (default 1e5; the paper's 8 decades take ~1e3): the run ends there with
+        ``reached_target = False`` and ``extra["capped"] = True`` (a gas that heats or does
+        not cool would otherwise never end).
 
     Returns
     -------
@@ -178,7 +184,9 @@ def run_cooling(cor, *, n_particles=100_000, T0=1.0, m=1.0, n_sigma2=1.0, decade
     if not rs.any():
         rs[0] = 1  # xoshiro's all-zero state is a fixed point
     kind, eps_c, beta, codes, params = cor.kernel_args()
-    fstate = np.array([0.0, 1.0, gmax_factor, 0.0])
+    cap = _positive("max_collisions_per_particle", max_collisions_per_particle)
+    max_acc = int(min(cap * N / 2.0, 2**62))
+    fstate = np.array([0.0, 1.0, gmax_factor, 0.0, 0.0])
     icount = np.zeros(3, dtype=np.int64)
 
     try:
@@ -204,10 +212,12 @@ def run_cooling(cor, *, n_particles=100_000, T0=1.0, m=1.0, n_sigma2=1.0, decade
         out_acc = np.zeros(len(chunk), dtype=np.int64)
         stop_v2 = -1.0 if no_cooling else T_stop / m
         nf = kernel._run(v, rs, fstate, icount, chunk, stop_v2, kind, eps_c, beta, codes,
-                         params, n_sigma2, rescale, out_v2, out_acc)
+                         params, n_sigma2, rescale, out_v2, out_acc, max_acc)
         taus.extend(chunk[:nf])
         Ts.extend(m * out_v2[:nf])
         accs.extend(out_acc[:nf])
+        if fstate[kernel.F_CAPPED]:
+            break
         if nf < len(chunk) or (Ts[-1] <= T_stop):
             reached = Ts[-1] <= T_stop
             break
@@ -225,6 +235,7 @@ def run_cooling(cor, *, n_particles=100_000, T0=1.0, m=1.0, n_sigma2=1.0, decade
         accepted=int(icount[1]), bound_violations=int(icount[2]),
         max_gn_over_vT=float(fstate[3]), gmax_factor_final=float(fstate[2]),
         run_time_s=run_time, reached_target=reached, cor_label=cor.label, cpu_time_s=cpu_time,
+        extra={"capped": bool(fstate[kernel.F_CAPPED])},
     )
 
 

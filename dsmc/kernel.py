@@ -84,8 +84,8 @@ from model.cor import pade14_scalar
 _TWO_PI = 2.0 * math.pi
 # counters (int64 array): candidates, accepted collisions, bound violations
 I_CAND, I_ACC, I_VIOL = 0, 1, 2
-# state (float64 array): tau, scale, gmax factor, max |g_n|/v_T seen
-F_TAU, F_SCALE, F_GFAC, F_MAXRATIO = 0, 1, 2, 3
+# state (float64 array): tau, scale, gmax factor, max |g_n|/v_T seen, 1 if stopped by max_acc
+F_TAU, F_SCALE, F_GFAC, F_MAXRATIO, F_CAPPED = 0, 1, 2, 3, 4
 
 
 @njit(cache=True)
@@ -159,11 +159,13 @@ def _sum_sq(v):
 
 @njit(cache=True)
 def _run(v, rs, fstate, icount, tau_out, stop_v2, kind, eps_c, beta, codes, params,
-         n_sigma2, rescale, out_v2, out_acc):
+         n_sigma2, rescale, out_v2, out_acc, max_acc):
     """Advance the gas through the output times ``tau_out``; return how many were filled.
 
     ``out_v2[k]`` receives the true ``<v^2>/3`` at ``tau_out[k]`` (``T/m``); the run stops
-    after the first output with ``<v^2>/3 <= stop_v2``. State in ``fstate``/``icount``/``rs``.
+    after the first output with ``<v^2>/3 <= stop_v2``, or (``fstate[F_CAPPED] = 1``, the
+    current output not filled) once ``max_acc`` collisions in total have been made. State
+    in ``fstate``/``icount``/``rs``.
     """
     N = v.shape[0]
     tau = fstate[F_TAU]
@@ -180,7 +182,11 @@ def _run(v, rs, fstate, icount, tau_out, stop_v2, kind, eps_c, beta, codes, para
     m32 = np.uint64(0xFFFFFFFF)
     for k in range(tau_out.shape[0]):
         target = tau_out[k]
+        capped = False
         while tau < target:
+            if n_acc >= max_acc:
+                capped = True
+                break
             # re-estimate the bound from the current energy; fixed for <= N candidates
             vT = math.sqrt(2.0 * sum2 / (3.0 * N))  # stored units (v_T = sqrt(2T/m))
             gmax = gfac * vT
@@ -250,6 +256,9 @@ def _run(v, rs, fstate, icount, tau_out, stop_v2, kind, eps_c, beta, codes, para
                     break
             n_cand += done
             tau = tau0 + done * dt
+        if capped:
+            fstate[F_CAPPED] = 1.0
+            break
         sum2 = _sum_sq(v)
         v2 = scale * scale * sum2 / (3.0 * N)
         out_v2[k] = v2

@@ -315,9 +315,10 @@ def test_eccentric_glass_bead_sigma_is_a_few_per_mille():
 
 
 @pytest.mark.xfail(strict=False, reason=(
-    "seed paper Sec. 2.3.2: 20-50 % of 1 - eps for L/R~ = 0.02. Measured with model/ "
-    "dumbbells and beta = 0.0467 (1 - eps = 0.035-0.05 at 0.1-1.3 m/s): 3-11 % at the "
-    "lowest speeds (sigma 1-4e-3); 20 % would need sigma >= 7e-3 or 1 - eps <= 0.015"))
+    "seed paper Sec. 2.3.2: 20-50 % of 1 - eps for L/R~ = 0.02. Measured (model/ dumbbell, "
+    "beta = 0.0467, so 1 - eps = 0.035-0.05; 30 drops, seed 11): 6.2, 4.6, 3.4 % at "
+    "V = 0.12, 0.19, 0.30 m/s (sigma 2.2, 1.8, 1.4e-3 via Eq. (2); 4.0, 2.6, 1.6e-3 via Eq. (1)); "
+    "20 % would need sigma >= 7e-3 or 1 - eps <= 0.015"))
 def test_eccentric_glass_bead_reaches_20_to_50_percent():
     r = B.error_budget(_glass_bead(), rng=np.random.default_rng(11), total=False)
     rel = np.array(r["sources"]["eccentricity"]["rel_err_1m_eps"])
@@ -416,9 +417,10 @@ def test_timing_row_of_a_clean_96k_recording():
 
 @pytest.mark.xfail(strict=False, reason=(
     "issue 5: the timing part of a clean 96 kHz recording should be orders of magnitude "
-    "below the eccentricity part. Measured (acoustics.onset aic on acoustics.synth glass "
-    "plate, 10 drops, seed 1): timing/eccentricity std = 1.5, 0.64, 0.23, 0.17, 0.10, 0.03 "
-    "at V = 0.12 ... 1.1 m/s; onsets jitter by ~25 us (cycle skips on weak impacts)"))
+    "below the eccentricity part. Measured (acoustics.onset 'aic' on the acoustics.synth glass "
+    "plate, 3 drops, seed 2): timing/eccentricity std = 0.50, 0.78, 0.20, 0.026, 0.012, 0.029 "
+    "at V = 0.12 ... 1.1 m/s (onset jitter 13 us std; late impacts arrive in the ring-down of "
+    "the previous one): about two orders above 0.4 m/s, none below 0.2 m/s"))
 def test_timing_is_orders_of_magnitude_below_eccentricity():
     r = B.error_budget(_clean_96k_glass(), rng=np.random.default_rng(2),
                        sources=["timing", "eccentricity"], total=False)
@@ -479,3 +481,18 @@ def test_recording_budget_overestimated_pick_error(rng):
     o = B.recording_budget(tab)["overall"]
     assert o["timing_explains_all"] is True
     assert o["particle_upper"] == pytest.approx(o["eps_resid_std"] + 2 * o["eps_resid_std_err"])
+
+
+def test_figures_return_figures(rng):
+    from matplotlib.figure import Figure
+
+    from acoustics.figures_budget import budget_figure, recording_budget_figure
+
+    r = B.error_budget(_scene(wear={"beta_rate_per_impact": 1e-4}),
+                       rng=np.random.default_rng(0))
+    fig = budget_figure(r, title="t")
+    assert isinstance(fig, Figure) and len(fig.axes) == 2
+    assert all(ax.get_yscale() == "log" for ax in fig.axes)
+    tab = _recording_table(rng, n=60, sigma_t=1e-3, sigma_p=1e-3)
+    fig2 = recording_budget_figure(tab, B.recording_budget(tab))
+    assert isinstance(fig2, Figure) and fig2.axes[1].get_yscale() == "log"

@@ -121,6 +121,8 @@ def test_end_to_end_with_a_fitted_calibration(tmp_path, capsys):
     assert s["k"] == pytest.approx(s["k_theory"], abs=0.02)
     assert s["k"] == pytest.approx(s["k_theory_window"], abs=0.01)
     assert s["bound_violations"] == 0
+    e_eta = c["laws"]["mean"]["errors"]["eta"]
+    assert s["k_theory_err"] == pytest.approx(2 * e_eta / (1 + eta) ** 2, rel=1e-12)
 
 
 @pytest.mark.parametrize("cor", ["constant:-0.5", "constant:0"])

@@ -56,12 +56,12 @@ def test_energy_bookkeeping_with_eps_above_one_and_negative(rng):
     for eps in (1.2, -0.4):
         w = v.copy()
         rs = np.array([1, 2, 3, 4], dtype=np.uint64)
-        fstate = np.array([0.0, 1.0, 7.0, 0.0])
+        fstate = np.array([0.0, 1.0, 7.0, 0.0, 0.0])
         icount = np.zeros(3, dtype=np.int64)
         out_v2 = np.zeros(1)
         out_acc = np.zeros(1, dtype=np.int64)
         kernel._run(w, rs, fstate, icount, np.array([0.05]), -1.0, 0, eps, 0.0,
-                    np.zeros(4, np.int64), np.zeros((4, 2)), 1.0, False, out_v2, out_acc)
+                    np.zeros(4, np.int64), np.zeros((4, 2)), 1.0, False, out_v2, out_acc, 2**62)
         assert icount[1] > 50
         np.testing.assert_allclose(w.sum(axis=0), v.sum(axis=0), atol=1e-12)
         # replay: same stream, same collisions; the energy change of each is exact, so the
@@ -287,6 +287,13 @@ def test_good_small_runs(rng):
     for n in (2, 3, 100):
         r = cooling.run_cooling(laws.constant(0.5), n_particles=n, decades=1, rng=rng)
         assert r.T[-1] <= 0.1 and np.all(np.isfinite(r.T))
+
+
+def test_collision_cap_ends_a_run_that_does_not_cool(rng):
+    res = cooling.run_cooling(laws.constant(1.0), n_particles=1000, tau_max=1e12, rng=rng,
+                              max_collisions_per_particle=50)
+    assert res.extra["capped"] and not res.reached_target
+    assert 25_000 <= res.accepted <= 25_000 + 1000  # checked after every <= N candidates
 
 
 def test_eps_one_needs_a_time_limit(rng):

@@ -424,7 +424,7 @@ GOOD = {"ball": BALL, "material": STEEL_BALL, "drop": {"height_m": 0.1, "count":
         ({"plate": {"frequencies_Hz": [30000.0]}}, "[plate] frequencies_Hz: no mode below"),
         ({"plate": {"max_modes": 0}}, "[plate] max_modes: must be >= 1"),
         ({"plate": {"sensor_x_m": [0.05, 0.1]}}, "[plate] sensor_y_m: needs as many entries"),
-        ({"plate": {"sensor_x_m": [0.5]}}, "[plate] sensor_x_m: sensor 0 at (0.5, 0.05)"),
+        ({"plate": {"sensor_x_m": [0.5]}}, "[plate] sensor_x_m: sensor 0 at (0.5, 0.0354)"),
         ({"plate": {"drop_x_m": 0.4}}, "[plate] drop_x_m: release point"),
         ({"plate": {"wave_speed_mps": 0.0}}, "[plate] wave_speed_mps: must be > 0"),
         ({"plate": {"reference_frequency_Hz": -1.0}},
@@ -435,7 +435,7 @@ GOOD = {"ball": BALL, "material": STEEL_BALL, "drop": {"height_m": 0.1, "count":
         ({"plate": {"colour": "grey"}}, "[plate] colour: unknown key"),
         ({"plate": {"length_y_m": 200.0}}, "[plate] length_y_m: must be <= 100"),
         ({"plate": {"sensor_y_m": [-0.1]}}, "[plate] sensor_y_m: must be >= 0"),
-        ({"plate": {"sensor_y_m": [0.31]}}, "[plate] sensor_x_m: sensor 0 at (0.05, 0.31)"),
+        ({"plate": {"sensor_y_m": [0.31]}}, "[plate] sensor_x_m: sensor 0 at (0.0354, 0.31)"),
         ({"plate": {"drop_y_m": 0.5}}, "[plate] drop_x_m: release point (0.15, 0.5)"),
         ({"plate": {"frequencies_Hz": [1e3], "mode_amplitudes": ["a"]}},
          "[plate] mode_amplitudes: must be a number"),
@@ -532,3 +532,48 @@ def test_rising_centre_with_hitting_contact_renders():
     tc = plate.hertz_contact_time(0.5, mass_kg=0.0009, radius_m=0.003,
                                   E_eff_Pa=check_measurement_scene(scene_with()).E_eff_Pa)
     assert truth["contact_time_s"].iat[0] == pytest.approx(tc, rel=1e-14)
+
+
+def test_band_limiting_against_oversampled_reference():
+    """Direct sampling of the closed form vs a band-limited reference: the same modes
+    rendered at 16 x fs, low-passed (linear-phase Kaiser FIR, cut-off 0.48 fs) and
+    decimated. Measured 4.4e-4 relative RMS over the first 30 ms (-67 dB, all of it at
+    the onset) and 4.5e-7 after 2 ms; asserted below 2e-3 and 1e-5."""
+    def sc(fs):
+        return scene_with(plate={"sensor_x_m": [0.0354], "sensor_y_m": [0.0354]},
+                          recording={"sample_rate_Hz": fs, "subtype": "FLOAT"},
+                          drops={"lead_in_s": 0.0, "tail_s": 0.04})
+
+    imp = one_impact(0.0101234, V=1.37, x=0.01)
+    R, fs = 16, 48000
+    x1, _, truth = render(imp, sc(fs))
+    x2, _, _ = render(imp, sc(fs * R))
+    assert check_measurement_scene(sc(fs)).modes.freq_Hz.size == \
+        check_measurement_scene(sc(fs * R)).modes.freq_Hz.size == 100  # the same modes
+    h = signal.firwin(R * 128 + 1, 0.48 * fs, fs=fs * R, window=("kaiser", 10.0))
+    y = np.convolve(x2[:, 0], h)[R * 64:][: x2.shape[0]][::R]
+    n = min(x1.shape[0], y.size)
+    t = np.arange(n) / fs
+    tau = truth["tau_s"].iat[0]
+    for lo, tol in ((-0.002, 2e-3), (0.002, 1e-5)):
+        m = (t > tau + lo) & (t < tau + 0.03)
+        rel = np.sqrt(np.mean((x1[:n, 0][m] - y[:n][m]) ** 2) / np.mean(x1[:n, 0][m] ** 2))
+        assert rel < tol, (lo, rel)
+
+
+@pytest.mark.parametrize("fs, block", [(8000, 1), (8000, 2), (8000, 3), (8000, 64),
+                                       (8000, 65), (192000, 3)])
+def test_tiny_blocks_give_the_same_samples(fs, block):
+    """Block edges inside contacts (at 192 kHz a contact spans ~4 samples), at injections
+    and at noise-chunk edges change nothing."""
+    scene = scene_with(
+        plate={"sensor_x_m": [0.15, 0.2], "sensor_y_m": [0.15, 0.1], "max_modes": 20},
+        recording={"sample_rate_Hz": fs, "channels": 2, "subtype": "FLOAT"},
+        noise={"white_rms": 1e-3, "pink_rms": 1e-3, "hum_amplitude": 1e-3},
+        drops={"lead_in_s": 0.0, "pause_s": 0.01, "tail_s": 0.01, "pickup_noise_rms": 0.01,
+               "pickup_duration_s": 0.005})
+    imp = pd.concat([one_impact(0.00311, V=1.0, i=1), one_impact(0.00622, V=0.9, i=2),
+                     one_impact(0.001, V=1.0, seq=1)], ignore_index=True)
+    ref, _, _ = render(imp, scene, block_samples=1 << 16)
+    got, _, _ = render(imp, scene, block_samples=block)
+    np.testing.assert_array_equal(got, ref)

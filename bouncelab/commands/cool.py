@@ -118,6 +118,13 @@ def summarise(run_, cor, *, window=2.0):
         except ParameterError as exc:
             notes.append(str(exc))
     out["k_theory"] = k_th
+    # propagated from the calibration's standard error of eta (mean law), if it has one
+    out["k_theory_err"] = 0.0
+    if cor.kind == "stochastic":
+        mean = cor.calibration["laws"]["mean"]
+        e_eta = mean.get("errors", {}).get("eta")
+        if "eta" in mean["params"] and e_eta is not None:
+            out["k_theory_err"] = 2.0 * e_eta / (1.0 + mean["params"]["eta"]) ** 2
     out["k_theory_ald"] = k_ald  # asymptotic limit of the sampled ALD (may differ, see laws)
     out["tau0_theory"] = tau0_th
     keys = ("k", "k_err", "tau0", "tau0_err", "tau0_fixed_k", "tau0_fixed_k_err",
@@ -161,7 +168,7 @@ def summarise(run_, cor, *, window=2.0):
     out.update(
         T_final=float(run_.T[-1]), tau_final=float(run_.tau[-1]),
         decades_reached=float(math.log10(T0 / run_.T[-1])) if run_.T[-1] > 0 else math.inf,
-        reached_target=bool(run_.reached_target),
+        reached_target=bool(run_.reached_target), capped=bool(run_.extra.get("capped")),
         collisions_per_particle=float(run_.collisions_per_particle[-1]),
         accepted=run_.accepted, candidates=run_.candidates,
         accepted_per_s=run_.accepted_per_s, candidates_per_s=run_.candidates_per_s,
@@ -218,6 +225,7 @@ def run(args):
             f"tau = {s['tau_final']:.4g} "
             f"({s['collisions_per_particle']:.1f} collisions per particle)",
             f"  k = {s['k']:.4f} +- {s['k_err']:.2g} (fit), theory {s['k_theory']:.4f} "
+            f"+- {s['k_theory_err']:.2g} "
             f"(same window on theory curve: {s['k_theory_window']:.4f}; "
             f"asymptote of the sampled ALD: {s['k_theory_ald']:.4f})",
             f"  tau0 = {s['tau0']:.4g} +- {s['tau0_err']:.2g} (theory curve, same fit: "
@@ -232,7 +240,10 @@ def run(args):
             f"{s['accepted_per_s']:.3g} collisions/s ({s['candidates_per_s']:.3g} candidates/s)",
             f"  wrote {args.out}" + (f" and {args.plot}" if args.plot else ""),
         ]
-        if not res.reached_target and args.until_tau is None:
+        if s["capped"]:
+            lines.append("  warning: stopped at the safety limit of "
+                         f"{cooling.MAX_COLLISIONS_PER_PARTICLE:g} collisions per particle")
+        elif not res.reached_target and args.until_tau is None:
             lines.append("  warning: the target temperature was not reached")
         print("\n".join(lines), file=sys.stdout)
     return 0
