@@ -9,7 +9,7 @@ are 30-40 dB weaker. The detector works in three stages:
    respond before its input, so the onset stays where it is.
 2. **Trigger** on a hop grid (hop 0.25 ms): the mean power of the high-passed signal
    in a short *forward* window (0.5 ms) against a reference plus the local noise floor
-   (10 % quantile of 16 ms frame powers over 1 s). Out of quiet (the 1 ms before is
+   (2 % quantile of 16 ms frame powers over 1 s). Out of quiet (the 1 ms before is
    within 20 dB of the floor) the reference is that 1 ms; while busy it is the loudest
    1 ms of the last 20 ms, so vowels (pitch pulses), machines and ring-downs do not
    trigger. An impact triggers when forward/(reference + floor) >= ``ratio_min`` and
@@ -41,15 +41,24 @@ are 30-40 dB weaker. The detector works in three stages:
        half the height of the first extremum of the impact, linearly interpolated.
        Also amplitude-invariant, but its reference point is half a rise later than the
        arrival, and it is disturbed by a preceding ring-down.
+   ``"xcorr"`` (relative)
+       "aic" first; then each clean impact is re-timed against one template impact (the
+       first clean one with SNR >= 40 dB) by the sub-sample maximum of the
+       cross-correlation of its first millisecond (:meth:`BlockDetector._xcorr`). Best
+       at low SNR when all impacts have the same waveform.
 
 Timing uncertainty ``tau_err_s`` of "aic": the least-squares standard error of ``t0``
 from the Jacobian of the onset model, with the noise level of the 3 ms before the onset
-(the prediction-error RMS where a tail was removed; the fit residual is *not* used: a
-mismatch of the onset shape is a bias common to impacts of the same shape, which
-cancels in Eq. (2)), combined with a model error of 0.02 sample (the RMS
-dependence of ``t0`` on the sub-sample position of the onset for 2-4 kHz bursts at
-44.1 kHz, noise-free); for "threshold": noise RMS / slope at the crossing.
-Both are calibrated against hand-built signals in ``tests/test_onset.py``.
+(the prediction-error RMS where a tail was removed), or 10 % of the fit's residual power
+if that is larger (a mismatch of the onset shape is mostly a bias common to impacts of
+the same shape, which cancels in Eq. (2), but partly a real timing error when the shape
+changes from impact to impact; the 10 % is calibrated so that eps_err covers the truth
+on the synthesised piezo recordings of ``acoustics.synth``, tests/test_roundtrip.py and
+tests/test_budget.py), combined with a model error of 0.02 sample (the RMS dependence of
+``t0`` on the sub-sample position of the onset for 2-4 kHz bursts at 44.1 kHz,
+noise-free); for "threshold": noise RMS / slope at the crossing; for "xcorr": the
+Cramer-Rao bound of a delay with the noise plus the waveform mismatch to the template.
+All are checked against hand-built signals in ``tests/test_onset.py``.
 
 References
 ----------
@@ -75,8 +84,9 @@ from bouncelab.errors import AudioError, ParameterError
 __all__ = ["DetectorSettings", "METHODS", "detect_impacts", "highpass", "BlockDetector",
            "remove_clutter", "weak_mask", "settings_from_options"]
 
-METHODS = ("aic", "threshold")
+METHODS = ("aic", "threshold", "xcorr")
 TAIL_TRIGGER_ORDER = 4  # AR order of the in-tail trigger (2 modes; the fit uses lpc_order)
+RESIDUAL_WEIGHT = 0.1  # share of the fit residual counted as timing noise (calibrated on synth)
 MODEL_ERR_SAMPLES = 0.02  # onset-model error of "aic" in samples (hand-built bursts, 2-4 kHz)
 
 
@@ -93,8 +103,8 @@ class DetectorSettings:
     ratio_min: float = 10.0  # 10 dB jump of power over what precedes: a new onset
     tail_ratio_min: float = 16.0  # 12 dB jump of the prediction error inside a ring-down
     snr_min: float = 10.0  # 10 dB above the noise floor in power
-    floor_window_s: float = 1.0  # noise floor: 10 % quantile of 16 ms frames over 1 s
-    floor_quantile: float = 0.1
+    floor_window_s: float = 1.0  # noise floor: 2 % quantile of 16 ms frames over 1 s
+    floor_quantile: float = 0.02  # low: dense ring-downs must not count as noise
     floor_min: float = 1e-10  # -100 dBFS per sample: below 16-bit quantisation noise
     min_interval_s: float = 2.5e-3  # shortest flight resolved (forward + back windows)
     lpc_order: int = 16  # autoregressive order of the tail predictor (8 damped modes)
@@ -419,6 +429,60 @@ def _suppress(k: np.ndarray, power: np.ndarray, min_gap: int) -> np.ndarray:
 
 
 @numba.njit(cache=True)
+def _xcorr_kernel(y, tmpl, t_in, starts, half, sig2, out_t, out_err):
+    """Relative timing against a template by cross-correlation (see ``method="xcorr"``).
+
+    ``starts[j]`` is the sample where impact j's window would start if it were aligned
+    like the template; the normalised cross-correlation is evaluated at integer lags
+    -half..half and the peak refined by a parabola. ``out_t[j]`` is the shift in samples
+    (fractional) to add to the template's time offset; ``out_err[j]`` its 1-sigma error
+    from the noise and the waveform mismatch (Cramer-Rao for a delay).
+    """
+    n = y.shape[0]
+    M = tmpl.shape[0]
+    tt = 0.0
+    dd = 0.0
+    for m in range(M):
+        tt += tmpl[m] * tmpl[m]
+        if m > 0:
+            d = tmpl[m] - tmpl[m - 1]
+            dd += d * d
+    nl = 2 * half + 1
+    c = np.empty(nl)
+    for j in range(starts.shape[0]):
+        s0 = starts[j]
+        out_t[j] = np.nan
+        out_err[j] = np.nan
+        if s0 - half < 0 or s0 + half + M > n or tt <= 0.0:
+            continue
+        best = -1e300
+        bl = 0
+        for li in range(nl):
+            acc = 0.0
+            for m in range(M):
+                acc += tmpl[m] * y[s0 + li - half + m]
+            c[li] = acc
+            if acc > best:
+                best = acc
+                bl = li
+        delta = 0.0
+        if 0 < bl < nl - 1:
+            den = c[bl - 1] - 2.0 * c[bl] + c[bl + 1]
+            if den < 0.0:
+                delta = 0.5 * (c[bl - 1] - c[bl + 1]) / den
+        out_t[j] = bl - half + delta
+        a = best / tt  # amplitude relative to the template
+        if a <= 0.0:
+            continue
+        res = 0.0
+        for m in range(M):
+            r = y[s0 + bl - half + m] - a * tmpl[m]
+            res += r * r
+        noise2 = sig2[j] + res / M  # noise plus mismatch per sample
+        out_err[j] = np.sqrt(noise2 / (a * a * dd) + MODEL_ERR_SAMPLES**2)
+
+
+@numba.njit(cache=True)
 def _peak_kernel(y, x, ons, na, clip):
     """Peak |y| from each onset to ``na`` samples later or the next onset; clipped flag."""
     n = y.shape[0]
@@ -734,6 +798,11 @@ def _refine_kernel(y, x, onsets, prev, floor_s, clip_level, method, w_post, k_pr
             if den > 0.0:
                 bt = bt + 0.5 * step * (rs[gi - 1] - rs[gi + 1]) / den
         rss, c1, c2, vt = _fit_rss(r, s0, s1, bt, True)
+        npts = s1 - s0 + 1
+        if npts > 3:  # a poorly fitting onset shape: part of its residual is timing noise
+            res2 = RESIDUAL_WEIGHT * rss / (npts - 3)
+            if res2 > sig2:
+                sig2 = res2
         out_t[j] = g0 + bt
         # statistical error (+) the model error of the onset shape: 0.02 sample RMS over
         # sub-sample positions, measured on hand-built bursts (tests/test_onset.py)
@@ -793,6 +862,8 @@ class BlockDetector:
                                  output="sos")
         assert self.sos.shape == (2, 6)  # _hp_energy_kernel is written for two sections
         self._last_onset = -(10**15)  # absolute sample index of the last accepted onset
+        self._template = None  # method "xcorr": (waveform, tau_s, window start in s)
+        self._xcorr_diffs: list = []  # method "xcorr": (xcorr - aic) of the first clean ones
         self.clip_level = self.st.clip_level
 
     @property
@@ -892,25 +963,91 @@ class BlockDetector:
         w_post = max(4, int(round(self.st.fwd_s * self.fs_Hz)))
         k_pre = max(3, int(round(2e-5 * self.fs_Hz)))
         lpc_len = max(4 * self.st.lpc_order, int(round(self.st.lpc_window_s * self.fs_Hz)))
-        _refine_kernel(y, x, ons, prev, floor_s, clip, 0 if self.method == "aic" else 1, w_post,
+        _refine_kernel(y, x, ons, prev, floor_s, clip, 1 if self.method == "threshold" else 0,
+                       w_post,
                        k_pre, self.st.lpc_order, lpc_len, t, err, amp0, flag)
         self._last_onset = int(ons[-1]) + start
         # amplitude: peak |y| from the onset to 2 ms later or to the next onset
         na = int(round(self.st.amplitude_window_s * self.fs_Hz))
         amp, clipped = _peak_kernel(y, x, ons, na, clip)
         flag |= clipped
+        snr = 10 * np.log10(np.maximum(amp**2, 1e-300) / np.maximum(floor_s, 1e-300))
+        if self.method == "xcorr":
+            self._xcorr(y, start, t, err, flag, snr, floor_s)
         df = pd.DataFrame({
             "tau_s": (t + start) / self.fs_Hz,
             "tau_err_s": err / self.fs_Hz,
             "amplitude": amp,
-            "snr_dB": 10 * np.log10(np.maximum(amp**2, 1e-300) / np.maximum(floor_s, 1e-300)),
+            "snr_dB": snr,
             "onset_amplitude": amp0,
             "trigger_ratio": ratio,
             "clipped": (flag & 1).astype(bool),
             "tail_removed": (flag & 2).astype(bool),
             "pick_failed": (flag & 4).astype(bool),
+            "xcorr_skipped": (flag & 8).astype(bool),
         })
         return df
+
+
+    def finalize(self, impacts: pd.DataFrame) -> pd.DataFrame:
+        """Last step after all blocks: ``xcorr`` impacts not re-timed get the offset."""
+        if self.method == "xcorr" and len(impacts) and self._xcorr_diffs:
+            off = float(np.median(self._xcorr_diffs)) / self.fs_Hz
+            impacts = impacts.copy()
+            impacts.loc[impacts["xcorr_skipped"], "tau_s"] += off
+        return impacts
+
+    def _xcorr(self, y, start, t, err, flag, snr, floor_s) -> None:
+        """``method="xcorr"``: re-time clean impacts against one template impact, in place.
+
+        The template is the first impact of the recording that is clean (no tail, not
+        clipped, fit not failed) with SNR >= 40 dB (else the best in the first block
+        with impacts), a window from 0.1 ms before to 1 ms after its "aic" onset; it is
+        kept for all later blocks, so block-wise and whole-signal results agree. Each
+        clean impact's time is the template's "aic" time plus the sub-sample lag of the
+        cross-correlation maximum (parabola through the top three lags): a *relative*
+        timing with one consistent reference point, insensitive to small changes of the
+        onset's fine structure between impacts. Impacts in a tail or clipped keep their
+        "aic" time, shifted in :meth:`finalize` by the median (xcorr - aic) difference of
+        the first 16 clean impacts (flag bit 8: not re-timed).
+        """
+        fs = self.fs_Hz
+        pre = max(2, int(round(1e-4 * fs)))
+        post = max(8, int(round(1e-3 * fs)))
+        clean = (flag & 7) == 0
+        if self._template is None:
+            cand = np.flatnonzero(clean & (snr >= 40.0))
+            if cand.size == 0:
+                cand = np.flatnonzero(clean)
+                cand = cand[np.argsort(-snr[cand])][:1]
+            if cand.size == 0:
+                flag |= 8
+                return
+            k = int(cand[0])
+            n0 = int(np.floor(t[k]))
+            if n0 - pre < 0 or n0 + post > y.size:
+                flag |= 8
+                return
+            self._template = (y[n0 - pre:n0 + post].copy(), (start + t[k]) / fs,
+                              (start + n0) / fs)
+        tmpl, t_tau, t_start = self._template
+        n_j = np.floor(t).astype(np.int64)
+        starts = n_j - pre
+        half = 3
+        lag = np.empty(t.size)
+        lerr = np.empty(t.size)
+        _xcorr_kernel(y, tmpl, t, starts, half, floor_s, lag, lerr)
+        ok = clean & np.isfinite(lag) & np.isfinite(lerr)
+        # time of impact j = template time + (start of j's aligned window - template's)
+        tx = (t_tau - t_start) * fs + n_j[ok] + lag[ok]
+        # (xcorr - aic) of the first clean impacts of the recording: their median is added
+        # to the impacts that cannot be re-timed (finalize), one reference point for all
+        need = 16 - len(self._xcorr_diffs)
+        if need > 0:
+            self._xcorr_diffs.extend((tx - t[ok])[:need].tolist())
+        t[ok] = tx
+        err[ok] = lerr[ok]
+        flag[~ok] |= 8
 
 
 def _empty_table() -> pd.DataFrame:
@@ -919,6 +1056,7 @@ def _empty_table() -> pd.DataFrame:
         "snr_dB": np.zeros(0), "onset_amplitude": np.zeros(0), "trigger_ratio": np.zeros(0),
         "clipped": np.zeros(0, bool),
         "tail_removed": np.zeros(0, bool), "pick_failed": np.zeros(0, bool),
+        "xcorr_skipped": np.zeros(0, bool),
     })
 
 
@@ -975,8 +1113,9 @@ def detect_impacts(x: np.ndarray, *, fs_Hz: float, method: str = "aic",
         One channel, any scale (DC offset and hum are removed by the high-pass).
     fs_Hz : float
         Sample rate in Hz.
-    method : {"aic", "threshold"}
-        Sub-sample onset method (see the module docstring): "aic" precise, "threshold" fast.
+    method : {"aic", "threshold", "xcorr"}
+        Sub-sample onset method (see the module docstring): "aic" precise, "threshold"
+        fast, "xcorr" relative to a template impact.
     settings : DetectorSettings, optional
         Detector parameters; or give them as keyword options (``ratio_min=...``).
 
@@ -1011,7 +1150,7 @@ def detect_impacts(x: np.ndarray, *, fs_Hz: float, method: str = "aic",
     elif detector_opts:
         raise ParameterError("give either settings or detector options, not both")
     det = BlockDetector(fs_Hz=fs_Hz, method=method, settings=settings)
-    imp = det.process(x, 0, 0, x.size) if x.size else _empty_table()
+    imp = det.finalize(det.process(x, 0, 0, x.size)) if x.size else _empty_table()
     imp, n_weak = remove_clutter(imp, det.st)
     imp.attrs.update(n_clutter_removed=n_weak)
     return imp

@@ -101,7 +101,7 @@ def analyse_signal(x: np.ndarray, *, fs_Hz: float, method: str = "aic", g_mps2: 
         One channel.
     fs_Hz : float
         Sample rate, Hz.
-    method : {"aic", "threshold"}
+    method : {"aic", "threshold", "xcorr"}
         Onset method (:mod:`acoustics.onset`).
     g_mps2 : float
         Gravitational acceleration for Eq. (2).
@@ -145,8 +145,9 @@ def analyse_recording(path: str | os.PathLike, *, channel: int | None = None,
     method, g_mps2, speed_from_dtau, launch_speed_from_dtau, **detector_opts
         As :func:`analyse_signal`.
     block_s : float
-        Nominal block length in seconds (60 s at 96 kHz = 46 MB of float64 per block plus
-        ~1.3 s of overlap on each side); the result does not depend on it.
+        Nominal block length in seconds for a mono file, divided by the number of
+        channels (60 s at 96 kHz = 46 MB of float64 per block plus ~1.3 s of overlap on
+        each side); the result does not depend on it.
 
     Returns
     -------
@@ -170,7 +171,8 @@ def analyse_recording(path: str | os.PathLike, *, channel: int | None = None,
         raise ParameterError(f"block_s must be > 0, got {block_s!r}")
     ch = io.select_channel(path) if channel is None else channel
     frame = det.geo["frame"]
-    block = max(frame, int(block_s * info.fs_Hz) // frame * frame)
+    # soundfile decodes all channels of a block: keep the block's memory independent of them
+    block = max(frame, int(block_s * info.fs_Hz / info.n_channels) // frame * frame)
     ctx = det.context
     parts = []
     n_total = 0
@@ -181,6 +183,7 @@ def analyse_recording(path: str | os.PathLike, *, channel: int | None = None,
         n_total = max(n_total, start + x.size)
         parts.append(det.process(x, start, core_lo, core_hi))
     imp = pd.concat(parts, ignore_index=True) if parts else onset._empty_table()
+    imp = det.finalize(imp)
     imp = imp[imp["tau_s"].notna()].sort_values("tau_s", kind="stable").reset_index(drop=True)
     imp, n_weak = onset.remove_clutter(imp, settings)
     imp.attrs.update(n_clutter_removed=n_weak)

@@ -8,7 +8,7 @@ onset (2.8 kHz, T = 6 ms; 5.1 kHz, T = 3 ms, half the amplitude), at non-integer
 positions; amplitudes falling by 35 dB from the first to the last impact; white noise.
 SNR = 20 log10(peak of the *weakest* impact / noise RMS) (the loudest is 35 dB above).
 
-Methods: ``aic`` and ``threshold`` (acoustics.onset); peer (a) the phone-app method
+Methods: ``aic``, ``threshold`` and ``xcorr`` (acoustics.onset); peer (a) the phone-app method
 (per 4800-sample chunk the largest positive sample, accepted above 0.1 and >= 0.1 s after
 the previous one); peer (b) librosa ``onset_detect(backtrack=True)`` if librosa is
 importable (not a dependency).
@@ -17,7 +17,7 @@ Metrics: recall and precision (a detection matches a true onset within 5 ms); RM
 error of the matched impacts in us after removing the method's mean offset (a constant
 offset of the reference point cancels in Eq. (2)); RMS error of eps over the impacts
 whose three times are matched; speed as a multiple of real time for a 60 s 48 kHz mono
-PCM-24 WAV, reading (decoding) included.
+PCM-24 WAV, reading (decoding) included, best of 2 rounds x 3 runs after a warm-up.
 """
 
 from __future__ import annotations
@@ -82,6 +82,8 @@ def methods():
         "aic": lambda x, fs: onset.detect_impacts(x, fs_Hz=fs, method="aic")["tau_s"].to_numpy(),
         "threshold": lambda x, fs: onset.detect_impacts(x, fs_Hz=fs,
                                                         method="threshold")["tau_s"].to_numpy(),
+        "xcorr": lambda x, fs: onset.detect_impacts(x, fs_Hz=fs,
+                                                    method="xcorr")["tau_s"].to_numpy(),
         "phone-app": phone_app,
     }
     try:
@@ -119,6 +121,7 @@ def speed(method_fn, rng, path, dur_s=60.0, fs=48000):
             t += x.size / fs
         x = np.concatenate(parts)[: int(dur_s * fs)]
         sf.write(str(path), x / (1.2 * np.max(np.abs(x))), fs, subtype="PCM_24")
+    method_fn(io.read_recording(path, channel=0).samples, float(fs))  # warm-up (page cache)
     best = np.inf
     for _ in range(3):
         t0 = time.perf_counter()
@@ -154,9 +157,13 @@ def main():
                       f"{np.mean(prec):7.3f} {rms:10.2f} {off:10.2f} {np.nanmean(eerr):9.2e}")
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "speed.wav"
-        for name, fn in meths.items():
-            print(f"speed {name:10s}: {speed(fn, rng, path):8.0f} x real time "
-                  "(48 kHz mono PCM-24, 60 s, reading included, best of 3, one core)")
+        best = {name: 0.0 for name in meths}
+        for _ in range(2):  # two rounds over the methods: the load of the machine varies
+            for name, fn in meths.items():
+                best[name] = max(best[name], speed(fn, rng, path))
+        for name, v in best.items():
+            print(f"speed {name:10s}: {v:8.0f} x real time "
+                  "(48 kHz mono PCM-24, 60 s, reading included, best of 2 x 3, one core)")
 
 
 if __name__ == "__main__":

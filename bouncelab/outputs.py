@@ -32,11 +32,19 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     tmp = Path(tmp)
     try:
         yield tmp
+        # mkstemp makes the file private (0600); give it the usual permissions
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def _json_default(obj):
@@ -51,10 +59,22 @@ def _json_default(obj):
     raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
 
 
+def _finite_or_none(obj):
+    """Replace non-finite floats (NaN, inf) by None, recursively: JSON has no NaN."""
+    if isinstance(obj, float | np.floating):
+        return float(obj) if np.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite_or_none(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite_or_none(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _finite_or_none(obj.tolist())
+    return obj
+
+
 def to_json(obj, *, indent: int | None = 2) -> str:
-    """JSON text of ``obj``; numpy scalars and arrays become numbers and lists, NaN becomes null."""
-    text = json.dumps(obj, default=_json_default, indent=indent, allow_nan=True)
-    return text.replace("NaN", "null")
+    """JSON text of ``obj``; numpy scalars and arrays become numbers and lists, NaN/inf become null."""
+    return json.dumps(_finite_or_none(obj), default=_json_default, indent=indent, allow_nan=False)
 
 
 def write_json(obj, path: str | os.PathLike) -> None:

@@ -64,7 +64,8 @@ def test_method_and_g_options(tmp_path, good_wav):
 def test_silence_is_not_an_error(tmp_path, capsys):
     p = tmp_path / "quiet.wav"
     sf.write(str(p), np.zeros(FS), FS, subtype="PCM_16")
-    assert main(["analyse", str(p), "--out", str(tmp_path / "o")]) == 0
+    assert main(["analyse", str(p), "--out", str(tmp_path / "o"), "--plot"]) == 0
+    assert (tmp_path / "o" / "quiet.png").exists()
     tab = pd.read_csv(tmp_path / "o" / "quiet.csv")
     assert len(tab) == 0 and "tau_s" in tab.columns
     summ = json.loads((tmp_path / "o" / "quiet.json").read_text())

@@ -165,12 +165,14 @@ def test_block_processing_equals_whole_signal(tmp_path, rng):
     fs = 44100.0
     x, times, _ = bouncing_signal(rng, fs_Hz=fs, snr_dB=40.0, hum=0.02)
     p = _write(tmp_path / "w.wav", x, fs=int(fs), subtype="DOUBLE")
-    whole, _ = analyse_signal(io.read_recording(p).samples, fs_Hz=fs)
-    for block_s in (0.07, 0.3, 1.0):  # blocks far shorter than flights and than the context
-        blk, _ = analyse_recording(p, block_s=block_s)
-        assert len(blk) == len(whole) == times.size
-        np.testing.assert_allclose(blk["tau_s"], whole["tau_s"], rtol=0, atol=1e-12)
-        np.testing.assert_allclose(blk["tau_err_s"], whole["tau_err_s"], rtol=1e-9)
+    samples = io.read_recording(p).samples
+    for method in ("aic", "xcorr"):
+        whole, _ = analyse_signal(samples, fs_Hz=fs, method=method)
+        for block_s in (0.07, 0.3, 1.0):  # blocks far shorter than flights and the context
+            blk, _ = analyse_recording(p, block_s=block_s, method=method)
+            assert len(blk) == len(whole) == times.size
+            np.testing.assert_allclose(blk["tau_s"], whole["tau_s"], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(blk["tau_err_s"], whole["tau_err_s"], rtol=1e-9)
 
 
 def test_read_limit_and_envelope(tmp_path, rng):

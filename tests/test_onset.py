@@ -322,6 +322,19 @@ def test_threshold_method_fast_and_consistent(rng):
     assert np.std(err) < 10e-6
 
 
+def test_xcorr_relative_timing(rng):
+    """method="xcorr": identical waveforms at random sub-sample positions and amplitudes
+    over 30 dB are timed relative to the template to < 1 us RMS (SNR 40 dB at the weakest),
+    with one constant offset (the template's own "aic" pick)."""
+    fs = 44100.0
+    x, times, _ = bouncing_signal(rng, fs_Hz=fs, snr_dB=40.0, dyn_dB=30.0)
+    det = onset.detect_impacts(x, fs_Hz=fs, method="xcorr")
+    rec, prec, err = match(det["tau_s"].to_numpy(), times)
+    assert (rec, prec) == (1.0, 1.0)
+    assert det["xcorr_skipped"].sum() <= 2  # in the tail of the previous: aic + offset
+    assert np.std(err) < 1e-6 and abs(np.mean(err)) < 0.2 / fs
+
+
 # ----------------------------------------------------------------- kernels vs references
 
 

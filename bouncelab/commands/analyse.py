@@ -1,6 +1,6 @@
 """`bouncelab analyse`: impact times, impact speeds and the COR of every bounce.
 
-    bouncelab analyse REC [REC ...] --out DIR [--plot] [--channel N] [--method aic|threshold]
+    bouncelab analyse REC [REC ...] --out DIR [--plot] [--channel N] [--method aic|threshold|xcorr]
                       [--g 9.81] [detector options] [--json]
 
 Per recording ``<stem>.csv`` (one row per impact, columns of
@@ -84,8 +84,9 @@ def register(sub):
     p.add_argument("--plot", action="store_true", help="also write <stem>.png")
     p.add_argument("--channel", type=int, default=None, metavar="N",
                    help="channel index from 0 (default: the most impulsive channel)")
-    p.add_argument("--method", choices=("aic", "threshold"), default="aic",
-                   help="onset timing: 'aic' precise (default), 'threshold' fast")
+    p.add_argument("--method", choices=("aic", "threshold", "xcorr"), default="aic",
+                   help="onset timing: 'aic' precise (default), 'threshold' fast, "
+                        "'xcorr' relative to a template impact")
     p.add_argument("--g", type=float, default=9.81, metavar="MPS2",
                    help="gravitational acceleration in m/s^2 (default 9.81)")
     p.add_argument("--split", choices=("track", "gap"), default="track",
