@@ -73,8 +73,10 @@ def _finite_or_none(obj):
 
 
 def to_json(obj, *, indent: int | None = 2) -> str:
-    """JSON text of ``obj``; numpy scalars and arrays become numbers and lists, NaN/inf become null."""
-    return json.dumps(_finite_or_none(obj), default=_json_default, indent=indent, allow_nan=False)
+    """JSON text of ``obj``: numpy scalars and arrays become numbers and lists, NaN/inf null."""
+    return json.dumps(
+        _finite_or_none(obj), default=_json_default, indent=indent, allow_nan=False
+    )
 
 
 def write_json(obj, path: str | os.PathLike) -> None:

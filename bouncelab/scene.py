@@ -62,7 +62,9 @@ SECTIONS: dict[str, dict[str, Key]] = {
         "poisson_ratio": Key("float", lo=-1.0, hi=0.5, doc="ball Poisson ratio"),
         "plate_youngs_modulus_Pa": _positive(None, "plate Young's modulus (default: rigid plate)"),
         "plate_poisson_ratio": Key("float", None, lo=-1.0, hi=0.5),
-        "dissipative_A_s": Key("float", None, lo=0.0, doc="dissipative constant A of Müller & Pöschel"),
+        "dissipative_A_s": Key(
+            "float", None, lo=0.0, doc="dissipative constant A of Müller & Pöschel"
+        ),
     },
     "roughness": {
         "n_asperities": Key("int", lo=1, hi=1e9, doc="number of asperities on the surface"),

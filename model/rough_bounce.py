@@ -66,22 +66,7 @@ from numba import njit
 
 from bouncelab.errors import ParameterError
 from model.bounce import (
-    C_ASP,
-    C_BETA,
-    C_E3,
-    C_EPSN,
-    C_P,
-    C_PART,
-    C_T,
-    C_V,
-    C_VN,
     C_VNP,
-    C_VP,
-    C_W,
-    C_WP,
-    C_X,
-    C_Y,
-    C_ZC,
     G_MPS2,
     MAX_ZERO_FLIGHTS,
     NCOL,
@@ -93,6 +78,7 @@ from model.bounce import (
     _ballistic_end,
     _finite_vec,
     _number,
+    record_impact,
 )
 from model.cor import pade14_scalar
 from model.impact import _impact_kernel
@@ -274,25 +260,11 @@ def _rough_drop_kernel(mode, pos, vel, W, rot, mass, R, beta0, beta_rate, n_offs
             if mode == MODE_STATISTICAL:
                 k_last = -3
             continue
-        row = out[n]
-        row[C_T] = t_total
-        row[C_X] = pos[0] + r[0]
-        row[C_Y] = pos[1] + r[1]
-        row[C_ZC] = pos[2]
+        e3 = np.empty(3)
         for i in range(3):
-            row[C_V + i] = vel[i]
-            row[C_VP + i] = Vp[i]
-            row[C_W + i] = W[i]
-            row[C_WP + i] = Wp[i]
-            row[C_P + i] = P[i]
-            row[C_E3 + i] = rot[i, 2]
-        row[C_PART] = 0
-        row[C_ASP] = idx
-        row[C_VN] = vn
-        w_last = Vp[2] + Wp[0] * r[1] - Wp[1] * r[0]
-        row[C_VNP] = w_last
-        row[C_EPSN] = eps_n
-        row[C_BETA] = beta
+            e3[i] = rot[i, 2]
+        record_impact(out[n], t_total, pos, r, vel, Vp, W, Wp, P, e3, 0, idx, vn, eps_n, beta)
+        w_last = out[n, C_VNP]
         n += 1
         for i in range(3):
             vel[i] = Vp[i]
