@@ -191,6 +191,8 @@ def test_bad_scene_values_are_scene_errors():
 @pytest.mark.parametrize("extra, names", [
     ("", ("fig5_eps_vs_V.png", "fig6_sigma_r.png")),
     ("[eccentricity]\nL_over_R = 0.1\n", ("fig8_eps_vs_V.png", "fig9_sigma_r.png")),
+    ("[roughness]\nn_asperities = 100000\nasperity_radius_m = 3e-6\n",
+     ("fig5_eps_vs_V.png", "fig6_sigma_r.png", "fig11_eps_histograms.png")),
 ])
 def test_plot_writes_the_figures_of_the_particle_type(tmp_path, extra, names):
     path = tmp_path / "s.toml"

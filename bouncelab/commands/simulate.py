@@ -82,6 +82,27 @@ def run(args) -> int:
     return 0
 
 
+def _fig11(df, scene, figures):
+    """Fig. 11 for a rough sphere: eps histograms beside the analytic p_eps.
+
+    Eq. (27) needs one component Omega_x of the pre-impact spin in axes turned so that
+    Omega_x = -Omega_y (seed paper Sec. 3.2); for a simulated spin (Omega_x, Omega_y) in the
+    plate's axes that is |Omega_xy| / sqrt(2), given as the column ``Omega_x_eq27_radps``.
+    """
+    rough, ball = scene["roughness"], scene["ball"]
+    radius_m = ball["radius_m"]
+    df = df.assign(Omega_x_eq27_radps=np.hypot(df["Omega_x_radps"], df["Omega_y_radps"])
+                   / np.sqrt(2.0))
+    return figures.fig11_eps_histograms(
+        df,
+        lam_per_m2=rough["n_asperities"] / (4.0 * np.pi * radius_m**2),
+        radius_m=radius_m,
+        asperity_radius_m=rough["asperity_radius_m"],
+        beta=df["beta"].iloc[0] if "beta" in df and len(df) else figures.BETA_DEFAULT,
+        omega_x_column="Omega_x_eq27_radps",
+    )
+
+
 def write_plots(df, scene, outdir: Path):
     """Write the figures of the particle type into ``outdir``; returns the paths."""
     from bouncelab.outputs import save_figure
@@ -96,6 +117,8 @@ def write_plots(df, scene, outdir: Path):
         what = "rough sphere" if "roughness" in scene else "sphere"
         figs = {"fig5_eps_vs_V.png": figures.fig5_eps_vs_V(df, title=f"ε against V, {what}"),
                 "fig6_sigma_r.png": figures.fig6_sigma_r(df, title=f"σ_r(V), {what}")}
+        if "roughness" in scene:
+            figs["fig11_eps_histograms.png"] = _fig11(df, scene, figures)
     paths = []
     for name, fig in figs.items():
         path = outdir / name
