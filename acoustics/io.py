@@ -132,6 +132,36 @@ def probe(path: str | os.PathLike) -> AudioInfo:
                      str(info.format))
 
 
+def wav_truncation(path: str | os.PathLike) -> tuple[int, int] | None:
+    """``(declared_bytes, present_bytes)`` of a WAV whose sample data is cut short, else None.
+
+    libsndfile silently counts the frames a truncated WAV still holds, so a file cut by a
+    full disk or an interrupted copy reads as a shorter recording. This walks the RIFF
+    chunks to the ``data`` chunk and compares its declared size with the bytes present.
+    Non-WAV files, RF64 and streaming headers (size 0 or 0xFFFFFFFF) give None.
+    """
+    path = Path(path)
+    size = path.stat().st_size
+    with open(path, "rb") as f:
+        head = f.read(12)
+        if len(head) < 12 or head[:4] != b"RIFF" or head[8:12] != b"WAVE":
+            return None
+        pos = 12
+        while pos + 8 <= size:
+            f.seek(pos)
+            chunk = f.read(8)
+            if len(chunk) < 8:
+                return None
+            cid, n = chunk[:4], int.from_bytes(chunk[4:], "little")
+            if cid == b"data":
+                if n in (0, 0xFFFFFFFF):
+                    return None
+                present = size - (pos + 8)
+                return (n, present) if present < n else None
+            pos += 8 + n + (n & 1)  # chunks are padded to an even size
+    return None
+
+
 def _check_channel(channel, n_channels: int, path) -> int:
     if isinstance(channel, bool) or not isinstance(channel, int | np.integer):
         raise ParameterError(f"channel must be an integer, got {channel!r}")

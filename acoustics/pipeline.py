@@ -17,7 +17,7 @@ import numpy as np
 import pandas as pd
 
 from acoustics import io, onset, sequence
-from bouncelab.errors import ParameterError
+from bouncelab.errors import AudioError, ParameterError
 
 __all__ = ["analyse_recording", "analyse_signal", "TABLE_COLUMNS", "finish_table"]
 
@@ -133,6 +133,7 @@ def analyse_signal(x: np.ndarray, *, fs_Hz: float, method: str = "aic", g_mps2: 
 def analyse_recording(path: str | os.PathLike, *, channel: int | None = None,
                       method: str = "aic", g_mps2: float = 9.81, block_s: float = 60.0,
                       speed_from_dtau=None, launch_speed_from_dtau=None,
+                      allow_truncated: bool = False,
                       **detector_opts) -> tuple[pd.DataFrame, dict]:
     """Impact table and summary of a recording file, processed block-wise.
 
@@ -144,6 +145,10 @@ def analyse_recording(path: str | os.PathLike, *, channel: int | None = None,
         Channel index (from 0); default the most impulsive channel.
     method, g_mps2, speed_from_dtau, launch_speed_from_dtau, **detector_opts
         As :func:`analyse_signal`.
+    allow_truncated : bool
+        A WAV whose sample data is cut short (:func:`acoustics.io.wav_truncation`) is an
+        :class:`AudioError` unless this is true; then the part present is analysed and
+        the summary's notes say how much is missing.
     block_s : float
         Nominal block length in seconds for a mono file, divided by the number of
         channels (60 s at 96 kHz = 46 MB of float64 per block plus ~1.3 s of overlap on
@@ -164,6 +169,13 @@ def analyse_recording(path: str | os.PathLike, *, channel: int | None = None,
     """
     t0 = time.perf_counter()
     info = io.probe(path)
+    cut = io.wav_truncation(path)
+    if cut is not None and not allow_truncated:
+        raise AudioError(
+            f"{info.path}: truncated WAV: the header declares {cut[0]} bytes of samples, the "
+            f"file holds {cut[1]} ({100 * cut[1] / cut[0]:.1f} %); analyse the part present "
+            "with --allow-truncated"
+        )
     det_opts, seq_opts = _split_opts(dict(detector_opts))
     settings = onset.settings_from_options(**det_opts)
     det = onset.BlockDetector(fs_Hz=info.fs_Hz, method=method, settings=settings)
@@ -192,6 +204,10 @@ def analyse_recording(path: str | os.PathLike, *, channel: int | None = None,
                        launch_speed_from_dtau=launch_speed_from_dtau, **seq_opts)
     summ = _summary(tab, imp, fs_Hz=info.fs_Hz, n_samples=n_total, method=method, settings=settings,
                     g_mps2=g_mps2, elapsed_s=time.perf_counter() - t0)
+    if cut is not None:
+        summ["notes"].append(
+            f"truncated WAV: only {cut[1]} of the {cut[0]} bytes of samples the header "
+            "declares are present; the part present was analysed")
     if n_total < info.n_frames:
         summ["notes"].append(
             f"only {n_total} of the {info.n_frames} frames in the header could be decoded "

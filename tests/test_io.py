@@ -136,14 +136,21 @@ def test_bad_files_one_line_audio_error(tmp_path, kind):
     assert "\n" not in msg and str(p.name) in msg
 
 
-def test_truncated_file_reads_what_is_there(tmp_path, rng):
-    """A WAV cut mid-way (header claims more): the decodable part is analysed, with a note."""
+def test_truncated_file_is_an_error_unless_allowed(tmp_path, rng):
+    """A WAV cut mid-way (header claims more): an error naming it; allowed, the part present
+    is analysed, with a note."""
     x, times, _ = bouncing_signal(rng, fs_Hz=FS, snr_dB=50.0)
     p = _write(tmp_path / "t.wav", x, subtype="PCM_16")
+    assert io.wav_truncation(p) is None
     raw = p.read_bytes()
     cut = tmp_path / "cut.wav"
     cut.write_bytes(raw[: 44 + 2 * int(1.0 * FS)])  # 1 s of samples
-    tab, summ = analyse_recording(cut)
+    declared, present = io.wav_truncation(cut)
+    assert present == 2 * int(1.0 * FS) and declared == 2 * x.size
+    with pytest.raises(AudioError, match="truncated WAV.*--allow-truncated"):
+        analyse_recording(cut)
+    tab, summ = analyse_recording(cut, allow_truncated=True)
+    assert any("truncated WAV" in n for n in summ["notes"])
     assert summ["duration_s"] == pytest.approx(1.0, abs=1e-3)
     assert match(tab["tau_s"].to_numpy(), times[times < 0.99])[:2] == (1.0, 1.0)
 

@@ -103,6 +103,8 @@ def register(sub):
                    help="shortest flight resolved (default 0.0025)")
     p.add_argument("--json", action="store_true",
                    help="print the summaries as JSON on stdout")
+    p.add_argument("--allow-truncated", action="store_true",
+                   help="analyse the part present of a WAV cut short (default: an error)")
     add_speed_options(p)
     p.set_defaults(func=run)
 
@@ -125,6 +127,7 @@ def _analyse_one(path: Path, out: Path, args, hooks) -> dict:
     table, summary = analyse_recording(path, channel=args.channel, method=args.method,
                                        g_mps2=args.g, split=args.split,
                                        speed_from_dtau=speed, launch_speed_from_dtau=launch,
+                                       allow_truncated=args.allow_truncated,
                                        **_detector_options(args))
     summary["speed_model"] = speed_desc
     stem = path.stem
