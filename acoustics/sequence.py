@@ -25,7 +25,7 @@ Drag hook: with ``speed_from_dtau`` (dtau -> impact speed at the end of a flight
 optionally ``launch_speed_from_dtau`` (dtau -> launch speed at its start; default the
 same function), ``V_i = speed_from_dtau(dtau_i)`` and
 ``eps_i = launch_speed_from_dtau(dtau_{i+1}) / V_i``; the error is propagated through
-them by central differences. Engineer D's ``model/drag.py`` provides both maps.
+them by central differences. ``model/drag.py`` provides both maps.
 
 Sequences. By default (``split="track"``, :func:`track_sequences`) the impacts of one drop
 are found as the best chain of detections with shrinking flights (echoes, rattles,

@@ -92,12 +92,12 @@ SECTIONS: dict[str, dict[str, Key]] = {
         "spin_radps": Key("float", 0.0, lo=0.0, hi=1e5,
                           doc="initial spin magnitude (uniformly random axis)"),
     },
-    # [wear] (engineer B2; used by simulate and, through it, synth and budget)
+    # [wear] (used by simulate and, through it, synth and budget)
     "wear": {
         "beta_rate_per_impact": Key("float", 0.0, lo=0.0, hi=1.0,
                                     doc="beta_n = beta0 (1 + rate n), n = impacts so far"),
     },
-    # --- measurement side (bouncelab synth; engineer C) -------------------------------
+    # --- measurement side (bouncelab synth) -------------------------------
     # Cross-key rules (list lengths, sensor inside the plate, FLAC subtypes, [drops] count
     # against [drop] count) are checked by acoustics.synth.check_measurement_scene.
     "plate": {
@@ -131,6 +131,10 @@ SECTIONS: dict[str, dict[str, Key]] = {
                                     "(default: from the plate at reference_frequency_Hz)", hi=1e5),
         "reference_frequency_Hz": _positive(5000.0, "frequency at which the flexural phase "
                                             "speed is evaluated", hi=1e6),
+        "field": Key("str", "coherent", choices=("coherent", "modal"),
+                     doc="wave field at the sensor: 'coherent' (direct arrival at d/c, every "
+                         "mode starting in phase: sharp onset) or 'modal' (signed modal sum "
+                         "delayed by d/c; acoustics.synth)"),
     },
     "recording": {
         "sample_rate_Hz": Key("int", 48000, lo=8000, hi=768000),

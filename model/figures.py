@@ -168,7 +168,7 @@ def fig11_eps_histograms(df, *, V_centres_mps=(0.2, 0.4, 0.6, 0.8, 1.0), dV_mps=
     return fig
 
 
-# ------------------------------------------------------------------ dumbbells (engineer B2)
+# ------------------------------------------------------------------ dumbbells
 def fig8_eps_vs_V(df, *, L_over_R, bins=(120, 120)):
     """eps against V for a dumbbell, coloured by normalised frequency (seed paper Fig. 8).
 

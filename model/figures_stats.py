@@ -94,7 +94,7 @@ def bin_histograms_figure(V_mps, eps, binfits, *, max_bins=8, title=None):
     V = np.asarray(V_mps, float)
     e = np.asarray(eps, float)
     t = binfits.table
-    fig = Figure(figsize=(7, 4.5))
+    fig = Figure(figsize=(9, 4.5))
     ax = fig.add_subplot()
     if len(t) == 0:
         ax.text(0.5, 0.5, "no bin could be fitted", ha="center", transform=ax.transAxes)
@@ -118,7 +118,8 @@ def bin_histograms_figure(V_mps, eps, binfits, *, max_bins=8, title=None):
     ax.set_yscale("log")
     ax.set_xlabel("coefficient of restitution ε")
     ax.set_ylabel("probability density")
-    ax.legend(fontsize=7, loc="upper left")
+    # beside the axes: the histograms fill the whole plot area
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     ax.set_title(title or "ε per speed bin and fitted asymmetric Laplace (cf. Fig. 2 bottom)")
     fig.tight_layout()
     return fig

@@ -9,7 +9,7 @@ Per recording ``<stem>.csv`` (one row per impact, columns of
 with running median and 5 %/95 % quantiles). All files are written atomically; inputs are
 only read.
 
-Hook for drag-corrected speeds (engineer D): :func:`add_speed_options` adds
+Hook for drag-corrected speeds: :func:`add_speed_options` adds
 ``--ball-mass KG --ball-radius M [--air-density] [--air-viscosity] [--drag-coefficient]``
 to the parser and :func:`speed_hooks` turns the parsed options into the pair
 ``(speed_from_dtau, launch_speed_from_dtau)`` of callables (``dtau_s -> speed in m/s``:
@@ -28,7 +28,7 @@ from bouncelab.errors import BounceLabError, ParameterError
 
 
 def add_speed_options(p) -> None:
-    """Options of the speed model: air drag on the ball (engineer D, model/drag.py)."""
+    """Options of the speed model: air drag on the ball (model/drag.py)."""
     g = p.add_argument_group(
         "air drag (flight model with drag instead of Eq. (2); give mass and radius)")
     g.add_argument("--ball-mass", type=float, dest="ball_mass", metavar="KG",
