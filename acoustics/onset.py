@@ -86,7 +86,7 @@ __all__ = ["DetectorSettings", "METHODS", "detect_impacts", "highpass", "BlockDe
 
 METHODS = ("aic", "threshold", "xcorr")
 TAIL_TRIGGER_ORDER = 4  # AR order of the in-tail trigger (2 modes; the fit uses lpc_order)
-RESIDUAL_WEIGHT = 1.0  # share of the fit residual counted as timing noise (calibrated on synth)
+RESIDUAL_WEIGHT = 0.1  # share of the fit residual counted as timing noise (calibrated on synth)
 MODEL_ERR_SAMPLES = 0.02  # onset-model error of "aic" in samples (hand-built bursts, 2-4 kHz)
 
 

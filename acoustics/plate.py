@@ -76,6 +76,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import erfinv
 
 from bouncelab.errors import ParameterError
 
@@ -142,23 +143,27 @@ class PlateModes:
         """Complex rates lambda_k = -1/T_k + i omega_k, shape (K,), in 1/s."""
         return -1.0 / self.decay_s + 2j * np.pi * self.freq_Hz
 
-    def response_per_impulse(self, x_m, y_m, *, sensor_x_m: float, sensor_y_m: float):
+    def response_per_impulse(self, x_m, y_m, *, sensor_x_m: float, sensor_y_m: float,
+                             coherent: bool = False):
         """Coefficients b_k (1/(N s)) of impacts at (x_m, y_m), shape (n, K), real.
 
         The sensor strain from mode k after a unit impulse at time 0 is
-        Im[b_k exp(lambda_k t)] (module docstring, *Mode response*).
+        Im[b_k exp(lambda_k t)] (module docstring, *Mode response*). ``coherent``:
+        return |b_k| (every mode starts in phase; the ``coherent`` wave field of
+        :mod:`acoustics.synth`), else the signed modal coefficients.
         """
         x = np.atleast_1d(np.asarray(x_m, dtype=float))[:, None]
         y = np.atleast_1d(np.asarray(y_m, dtype=float))[:, None]
         if self.amplitude is not None:
-            return np.broadcast_to(self.amplitude[None, :],
-                                   (x.shape[0], self.freq_Hz.size)).copy()
+            b = np.broadcast_to(self.amplitude[None, :], (x.shape[0], self.freq_Hz.size)).copy()
+            return np.abs(b) if coherent else b
         kx = np.pi * self.m / self.length_x_m
         ky = np.pi * self.n / self.length_y_m
         phi_s = np.sin(kx * sensor_x_m) * np.sin(ky * sensor_y_m)
         scale = 0.5 * self.thickness_m * (kx**2 + ky**2) / (
             self.modal_mass_kg * 2.0 * np.pi * self.freq_Hz)
-        return np.sin(kx * x) * np.sin(ky * y) * (phi_s * scale)[None, :]
+        b = np.sin(kx * x) * np.sin(ky * y) * (phi_s * scale)[None, :]
+        return np.abs(b) if coherent else b
 
 
 def bending_stiffness(*, thickness_m, youngs_modulus_Pa, poisson_ratio):
@@ -175,12 +180,34 @@ def flexural_wave_speed(frequency_Hz, *, thickness_m, youngs_modulus_Pa, density
         D / (density_kgpm3 * thickness_m)) ** 0.25
 
 
+def _mode_normals(m: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """A fixed standard-normal number for each mode index pair (m, n).
+
+    From an integer hash of (m, n), so that the detuning of a mode does not depend on
+    which other modes are kept (sample rate, ``max_modes``) nor on the run's seed: the
+    plate is one fixed imperfect plate.
+    """
+    h = (m.astype(np.uint64) * np.uint64(73856093)) ^ (n.astype(np.uint64) * np.uint64(19349663))
+    h = (h ^ (h >> np.uint64(13))) * np.uint64(0x5BD1E995) & np.uint64(0xFFFFFFFF)
+    h = h ^ (h >> np.uint64(15))
+    u = (h.astype(np.float64) + 0.5) / 2.0**32
+    return math.sqrt(2.0) * erfinv(2.0 * u - 1.0)
+
+
 def kirchhoff_modes(*, length_x_m, length_y_m, thickness_m, youngs_modulus_Pa, density_kgpm3,
-                    poisson_ratio, loss_factor, f_max_Hz, max_modes) -> PlateModes:
+                    poisson_ratio, loss_factor, f_max_Hz, max_modes,
+                    frequency_jitter: float = 0.0) -> PlateModes:
     """Modes of a simply supported rectangular Kirchhoff plate below ``f_max_Hz``.
 
     Returns the lowest ``max_modes`` modes f_mn = (pi/2) sqrt(D/(rho h)) ((m/a)^2 + (n/b)^2)
     with decay times T = 2 / (eta omega) (module docstring).
+
+    ``frequency_jitter`` detunes each mode by the relative amount ``jitter * z_mn`` with a
+    fixed standard-normal ``z_mn`` per index pair (:func:`_mode_normals`). The ideal plate's
+    frequencies are commensurate (integer combinations of one constant), so modes that
+    start in phase come back into phase at fractions of a^2/C: an ideal plate "refocuses"
+    an impact several times, which a real plate (thickness variations, clamping, the
+    sensor's mass) does not. A detuning of ~1 % removes that artefact.
 
     References
     ----------
@@ -199,6 +226,8 @@ def kirchhoff_modes(*, length_x_m, length_y_m, thickness_m, youngs_modulus_Pa, d
     f = scale * ((mm / length_x_m) ** 2 + (nn / length_y_m) ** 2)
     keep = f.ravel() < f_max_Hz
     f, mm, nn = f.ravel()[keep], mm.ravel()[keep], nn.ravel()[keep]
+    if frequency_jitter:
+        f = f * np.maximum(1.0 + frequency_jitter * _mode_normals(mm, nn), 0.5)
     order = np.lexsort((nn, mm, f))  # deterministic order, ties broken by (m, n)
     n_below = order.size
     order = order[:max_modes]

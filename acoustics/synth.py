@@ -23,7 +23,9 @@ under the plate would record (seed paper Sec. 2.1):
    plate's lower surface at the sensor (what a bonded piezo disc measures) times
    ``[recording] gain``. The signal reaches sensor c after the travel time
    ``distance / c_flex``: its onset, ``tau = t_impact + distance / c_flex``, is the
-   true arrival time of the truth table.
+   true arrival time of the truth table. How the modes are summed is ``[plate] field``
+   (*Wave field* below): ``"coherent"`` (default) every mode starts in phase at tau,
+   a sharp onset; ``"modal"`` the signed modal sum, whose onset at tau is weak.
 4. *Exact onsets.* Each mode's response is evaluated in closed form at the exact
    sample times t_n = n / fs: for samples inside the contact
    Im[b exp(lambda u) G(u)] with G the partial pulse integral (Gauss-Legendre, spectral
@@ -45,6 +47,44 @@ under the plate would record (seed paper Sec. 2.1):
    low-passed noise (robot arm, fan) in each pause; ``[recording] clip_level``
    saturates the signal (without it a PCM signal beyond full scale is an error).
 
+*Wave field* (``[plate] field``). The exact response of the plate at the sensor is the
+signed modal sum over k of phi_k(x0) phi_k(xs) x (mode k's response): it already
+contains the propagation (a dispersive flexural wave, fast high frequencies first, and
+every reflection), so delaying it once more by d / c, as ``"modal"`` does, gives a
+signal whose modes mostly cancel at tau: only a weak oscillation near the mode cut-off
+starts there (median 4-13 % of the peak in its first samples) and the main lobes follow
+150-250 us later, at a lag that changes with the impact location. ``"modal"`` is kept,
+bit for bit, as it was. ``"coherent"`` is a phenomenological model of what a piezo under
+a plate records (a sharp direct arrival followed by a long reverberant ring-down): the
+direct wave arrives at ``tau = t_impact + d / c`` and from then on the sensor rings in
+the plate's modes, every mode starting in phase at the arrival, with the amplitude
+|phi_k(x0) phi_k(xs)| x (the mode's response to the Hertz pulse), i.e. b_k is replaced
+by |b_k| (:meth:`acoustics.plate.PlateModes.response_per_impulse` ``coherent=True``;
+explicit ``mode_amplitudes`` likewise by their magnitudes). Everything else is the same
+closed form: each mode Im[|b_k| exp(lambda_k u) G_k(u)], u = t - tau, evaluated at the
+exact sample times, modes below 0.45 fs only, the Hertz pulse shaping the rise (t^(7/2)
+inside the contact; the modes add coherently, so the first extremum comes within ~t_c +
+1 / (2 f_max) of tau). *Kept:* the travel delay d / c (the onset is at tau exactly, to
+the fraction of a sample), location-dependent mode amplitudes |phi(x0) phi(xs)| (the
+spectrum and loudness change as the ball moves; an impact near a nodal line of a mode
+does not excite it), the Hertz pulse (duration t_c(V), amplitude proportional to the
+impulse, higher modes gaining with V as t_c ~ V^(-1/5)), modal frequencies and decay
+times; the RMS amplitude over modes (truth ``amplitude``) is the same as ``"modal"``'s.
+*Dropped:* the dispersion of the direct wave (every frequency arrives at d / c; the
+phase speed at ``reference_frequency_Hz`` is the one speed), the relative phases of the
+modes that encode the geometry (hence reflections as separate arrivals), and the sign of
+phi phi. Consequences, measured (tests/test_synth.py, benchmarks/bench_synth.py): (i)
+the onset is broadband, so the direct sampling of the continuous signal aliases more
+than ``"modal"``: 3.1e-2 relative RMS against the 16x oversampled, filtered reference
+over the first 30 ms (9 % of the peak in the first samples), still 4.7e-7 after 2 ms;
+(ii) the Kirchhoff frequencies of a simply supported plate are commensurate (f_mn
+proportional to (m/a)^2 + (n/b)^2), so modes that start in phase come back into phase:
+the coherent onset partly refocuses at rational fractions of the period a^2 / C (C =
+(pi/2) sqrt(D / (rho h)); 7.5 ms for the 30 cm steel plate, 19 ms for the 60 cm glass
+plate); ``bouncelab analyse`` reports some refocusings after the last impacts of a drop
+as ``isolated`` detections (sample scenes: 0-30 per recording, 0-37 dB below the last
+impact before them, which is weak and late).
+
 Rendering runs in blocks (bounded memory for any length); the mode states are carried
 from block to block and noise is drawn in fixed chunks from seeds derived from the
 generator, so the samples do not depend on the block length (bit for bit). Numerical
@@ -53,7 +93,8 @@ rounding error grows ~1e-16 per sample relative to the state, while the state it
 decays (tested against the closed form to 1e-9 after 15 ms). When every mode has decayed
 below 1e-13 full scale the states are set to zero until the next impact.
 
-Not modelled: the dispersion of the arrival (one speed for all modes), plate boundary
+Not modelled: the dispersion of the arrival (one speed for all modes; ``"modal"``
+keeps the dispersion inside the modal sum but adds the delay d / c on top), plate boundary
 conditions other than simply supported, the sensor's own resonance and size, the
 change of t_c by the inelasticity.
 
@@ -124,6 +165,7 @@ class SynthSetup:
     drops: dict
     plate_size_m: tuple[float, float]
     notes: list[str] = field(default_factory=list)
+    wave_field: str = "coherent"  # [plate] field: "coherent" or "modal" (module docstring)
 
 
 def _resolve(scene, section, key, fallback_section, fallback_key, default):
@@ -214,7 +256,8 @@ def check_measurement_scene(scene: dict) -> SynthSetup:
             modes = _plate.kirchhoff_modes(
                 length_x_m=a, length_y_m=b, thickness_m=h, youngs_modulus_Pa=E_p,
                 density_kgpm3=rho_p, poisson_ratio=nu_p, loss_factor=pl["loss_factor"],
-                f_max_Hz=f_max, max_modes=pl["max_modes"])
+                f_max_Hz=f_max, max_modes=pl["max_modes"],
+                frequency_jitter=pl["frequency_jitter"])
         except ParameterError as exc:
             raise SceneError(f"[plate] thickness_m: {exc}") from None
     if modes.freq_Hz.size == 0:
@@ -264,7 +307,8 @@ def check_measurement_scene(scene: dict) -> SynthSetup:
         n_channels=rec["channels"], wave_speed_mps=c, gain=rec["gain"],
         clip_level=rec["clip_level"], subtype=rec["subtype"], format=rec["format"],
         mass_kg=M, radius_m=R, E_eff_Pa=E_eff, drop_xy_m=(dx, dy),
-        noise=scene.get("noise"), drops=drops, plate_size_m=(a, b), notes=notes)
+        noise=scene.get("noise"), drops=drops, plate_size_m=(a, b), notes=notes,
+        wave_field=pl["field"])
 
 
 def simulation_scene(scene: dict) -> dict:
@@ -626,6 +670,7 @@ def render_blocks(scheduled: pd.DataFrame, timing: dict, setup: SynthSetup, *, s
     C = setup.n_channels
     n_sens = len(setup.sensors)
     K = lam.size
+    coherent = setup.wave_field == "coherent"
     # per-sensor impact arrays sorted by arrival time
     per = []
     tc_all = scheduled["contact_time_s"].to_numpy()
@@ -670,7 +715,7 @@ def render_blocks(scheduled: pd.DataFrame, timing: dict, setup: SynthSetup, *, s
             ev_n, ev_E, parts = [], [], []
             for j in order[lo:hi]:
                 b = modes.response_per_impulse(x_all[j], y_all[j], sensor_x_m=sx,
-                                               sensor_y_m=sy)[0]
+                                               sensor_y_m=sy, coherent=coherent)[0]
                 n_c, E, n_part, v_part = _impact_events(tau[j], tc_all[j], P_all[j], b, lam, fs)
                 if n0 <= n_c < n1:
                     ev_n.append(n_c - n0)

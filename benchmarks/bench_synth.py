@@ -17,7 +17,9 @@ Band-limiting: the renderer samples the closed-form response of the modes below 
 (no anti-alias filter). The last line compares one rendered impact with a band-limited
 reference: the same modes rendered at 16 x 48 kHz, low-passed by a linear-phase Kaiser
 FIR (cut-off 0.48 x 48 kHz, delay removed) and decimated; it prints the relative RMS
-difference over the first 30 ms and after the first 2 ms.
+difference over the first 30 ms and after the first 2 ms, for the coherent field (the
+default; all modes start in phase: a broadband onset) and the modal one. The timing rows
+use the default (coherent) field.
 """
 
 from __future__ import annotations
@@ -76,7 +78,7 @@ def run(sc, impacts, out):
     return (time.process_time() - c0, time.perf_counter() - t0), s
 
 
-def aliasing():
+def aliasing(field):
     from scipy import signal
 
     from acoustics.synth import render_recording
@@ -85,7 +87,8 @@ def aliasing():
         return validate_scene({
             "ball": {"radius_m": 0.003, "mass_kg": 0.0009},
             "material": {"youngs_modulus_Pa": 200e9, "poisson_ratio": 0.29},
-            "plate": {"sensor_x_m": [0.0354], "sensor_y_m": [0.0354], "max_modes": 100},
+            "plate": {"sensor_x_m": [0.0354], "sensor_y_m": [0.0354], "max_modes": 100,
+                      "field": field},
             "recording": {"sample_rate_Hz": fs, "subtype": "FLOAT"},
             "drops": {"lead_in_s": 0.0, "tail_s": 0.05}})
 
@@ -105,8 +108,9 @@ def aliasing():
     for lo in (-0.002, 0.002):
         m = (t > tau + lo) & (t < tau + 0.03)
         out.append(np.sqrt(np.mean((x1[:n][m] - y[:n][m]) ** 2) / np.mean(x1[:n][m] ** 2)))
-    print(f"band-limiting: direct sampling vs 16x oversampled + FIR + decimation: relative "
-          f"RMS difference {out[0]:.1e} (first 30 ms), {out[1]:.1e} (after 2 ms)")
+    print(f"band-limiting ({field} field): direct sampling vs 16x oversampled + FIR + "
+          f"decimation: relative RMS difference {out[0]:.1e} (first 30 ms), {out[1]:.1e} "
+          "(after 2 ms)")
 
 
 def main():
@@ -140,7 +144,8 @@ def main():
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3
     print(f"process max RSS {rss:.0f} MB (includes numpy/numba/pandas imports); "
           f"{s['n_modes']} modes, 48 kHz PCM_16")
-    aliasing()
+    for field in ("coherent", "modal"):
+        aliasing(field)
 
 
 if __name__ == "__main__":

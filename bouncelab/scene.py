@@ -121,6 +121,9 @@ SECTIONS: dict[str, dict[str, Key]] = {
                                doc="sensor strain per unit impulse of the explicit modes, "
                                    "1/(N s)"),
         "max_modes": Key("int", 100, lo=1, hi=5000, doc="keep at most this many (lowest) modes"),
+        "frequency_jitter": Key("float", 0.01, lo=0.0, hi=0.2,
+                                doc="relative detuning of the Kirchhoff modes (a real plate; "
+                                    "0 = ideal plate, which refocuses impacts)"),
         "sensor_x_m": Key("floats", [0.0354], lo=0.0,
                           doc="sensor x (one per sensor channel; default 5 cm from the corner)"),
         "sensor_y_m": Key("floats", [0.0354], lo=0.0,

@@ -402,9 +402,12 @@ def _clean_96k_glass(count=3):
 
 
 def test_timing_row_of_a_clean_96k_recording():
-    """Real synthesiser + real detector: nearly every onset found, the row is finite."""
-    r = B.error_budget(_clean_96k_glass(), rng=np.random.default_rng(2),
-                       sources=["timing"], total=False)
+    """Real synthesiser + real detector: nearly every onset found, the row is finite.
+    On the ``modal`` field ([plate] field), on which acoustics.onset.RESIDUAL_WEIGHT was
+    calibrated (the coherent default: test_timing_row_on_the_coherent_field)."""
+    scene = _clean_96k_glass()
+    scene["plate"]["field"] = "modal"
+    r = B.error_budget(scene, rng=np.random.default_rng(2), sources=["timing"], total=False)
     part = r["sources"]["timing"]
     info = part["info"]
     assert info["fs_Hz"] == 96000
@@ -415,12 +418,44 @@ def test_timing_row_of_a_clean_96k_recording():
     assert 0.4 < info["eps_err_coverage"] < 0.95
 
 
+def _timing_row(field, seed):
+    scene = _clean_96k_glass()
+    scene["plate"]["field"] = field
+    return B.error_budget(scene, rng=np.random.default_rng(seed), sources=["timing"],
+                          total=False)["sources"]["timing"]
+
+
+@pytest.mark.parametrize("seed", [2, 3])
+def test_timing_row_on_the_coherent_field(seed):
+    """The coherent field (sharp onset at the true arrival): the onsets are picked ~12 us
+    after it with ~2 us jitter (measured 12.3, 12.4 us and 2.2, 2.0 us at seeds 2, 3;
+    the modal field: 129 us and 14.6, 16.1 us)."""
+    part = _timing_row("coherent", seed)
+    info = part["info"]
+    assert info["n_missed"] <= 0.05 * info["n_impacts"]
+    assert 0.0 < info["onset_offset_median_s"] < 20e-6
+    assert info["onset_jitter_s"] < 4e-6
+    modal = _timing_row("modal", seed)["info"]
+    assert info["onset_jitter_s"] < 0.25 * modal["onset_jitter_s"]
+
+
+@pytest.mark.xfail(strict=False, reason=(
+    "eps_err on the coherent field of the clean 96 kHz glass plate under-covers: measured "
+    "0.18 at seed 2 on the default 1 % detuned plate (ideal plate: 0.20, 0.28 at seeds 2, 3; "
+    "modal: 0.52, 0.58): the aic tau_err (~0.4 us plus a model "
+    "error of 0.02 sample) is below the ~2 us jitter of the pick on this sharper onset"))
+def test_eps_err_is_roughly_calibrated_on_the_coherent_field():
+    assert 0.4 < _timing_row("coherent", 2)["info"]["eps_err_coverage"] < 0.95
+
+
 @pytest.mark.xfail(strict=False, reason=(
     "issue 5: the timing part of a clean 96 kHz recording should be orders of magnitude "
     "below the eccentricity part. Measured (acoustics.onset 'aic' on the acoustics.synth glass "
-    "plate, 3 drops, seed 2): timing/eccentricity std = 0.50, 0.78, 0.20, 0.026, 0.012, 0.029 "
-    "at V = 0.12 ... 1.1 m/s (onset jitter 13 us std; late impacts arrive in the ring-down of "
-    "the previous one): about two orders above 0.4 m/s, none below 0.2 m/s"))
+    "plate, coherent field, default 1 % detuning, 3 drops, seed 2): timing/eccentricity std = "
+    "0.070, 0.043, 0.039, 0.021, 0.022, 0.018 at V = 0.12 ... 1.1 m/s (ideal plate, seed 2: "
+    "0.061, 0.075, 0.035, 0.018, 0.022, 0.018; seed 3: 0.13, 0.13, 0.077, 0.061, 0.044, "
+    "0.024), onset jitter 2.0-2.2 us std: one to two orders, not below 0.01. (Modal field, "
+    "seed 2: 0.66, 0.77, 0.22, 0.025, 0.012, 0.028, jitter 14.6 us.)"))
 def test_timing_is_orders_of_magnitude_below_eccentricity():
     r = B.error_budget(_clean_96k_glass(), rng=np.random.default_rng(2),
                        sources=["timing", "eccentricity"], total=False)

@@ -5,6 +5,11 @@ every drop, keep the drops apart, and report eps with a calibrated uncertainty: 
 68 % of the true eps (from the true arrival times, Eq. (2)) lie within +-eps_err. With
 ~170 eps values whose errors are correlated between neighbours (they share impact
 times) the coverage fraction is tested in [0.55, 0.80] (68 % +- ~3.5 binomial sigma).
+
+Two renderings ([plate] field, acoustics.synth): the calibration tests of eps_err use
+``"modal"`` (the field acoustics.onset.RESIDUAL_WEIGHT was calibrated on, named
+explicitly since ``"coherent"`` became the default); the ``"coherent"`` field (sharp onset
+at the true arrival) is where the per-impact timing is checked against the truth.
 """
 
 from __future__ import annotations
@@ -21,7 +26,7 @@ SCENE = {
     "material": {"youngs_modulus_Pa": 200e9, "poisson_ratio": 0.29},
     "drop": {"height_m": [0.09, 0.10], "count": 6, "v_min_mps": 0.3,
              "horizontal_spread_m": 0.01},
-    "plate": {"sensor_x_m": [0.0354], "sensor_y_m": [0.0354]},
+    "plate": {"sensor_x_m": [0.0354], "sensor_y_m": [0.0354], "field": "modal"},
     "recording": {"sample_rate_Hz": 48000, "subtype": "PCM_16"},
     "noise": {"white_rms": 1e-3, "pink_rms": 1e-3, "hum_amplitude": 1e-3},
     "drops": {"pause_s": 1.0, "pickup_noise_rms": 0.005},
@@ -44,14 +49,23 @@ def roundtrip(tmp_path_factory):
     return _synth_and_analyse(tmp_path_factory.mktemp("rt"), SCENE, 11)
 
 
+COHERENT = {**SCENE, "plate": {**SCENE["plate"], "field": "coherent"}}
+
+
+@pytest.fixture(scope="module")
+def roundtrip_coherent(tmp_path_factory):
+    return _synth_and_analyse(tmp_path_factory.mktemp("rtc"), COHERENT, 11)
+
+
 def _match(table, truth):
     d = np.abs(table["tau_s"].to_numpy()[:, None] - truth["tau_s"].to_numpy()[None, :])
     j = d.argmin(axis=0)
     return j, d[j, np.arange(truth.shape[0])]
 
 
-def test_every_impact_of_every_drop_is_found(roundtrip):
-    table, truth = roundtrip
+@pytest.mark.parametrize("which", ["roundtrip", "roundtrip_coherent"])
+def test_every_impact_of_every_drop_is_found(which, request):
+    table, truth = request.getfixturevalue(which)
     assert truth["sequence"].nunique() == 6 and len(truth) > 100
     j, dist = _match(table, truth)
     missed = truth[dist > MATCH_S]
@@ -85,6 +99,34 @@ def test_eps_err_is_calibrated(roundtrip):
     assert 0.55 <= cover <= 0.80, (
         f"eps_err coverage {cover:.3f} over {ok.sum()} eps (calibrated: 0.68); median "
         f"|error|/eps_err = {np.median(np.abs(eps_m[ok] - eps_t[ok]) / err[ok]):.3f}")
+
+
+def test_coherent_field_onsets_are_timed_at_the_true_arrival(roundtrip_coherent):
+    """With a sharp onset at tau_s the "aic" pick is a few us after the true arrival, the
+    same for every impact. Measured (seeds 11, 12, 13): mean offset 6.6-7.3 us, RMS about
+    the mean 3.1-3.4 us, largest deviation 8.5 us, eps RMS error 5.9-6.4e-5 (the modal
+    field: offset 149-152 us, RMS 7.7-13.7 us, eps RMS error 0.6-1.5e-4)."""
+    table, truth = roundtrip_coherent
+    j, dist = _match(table, truth)
+    assert np.all(dist <= MATCH_S)
+    off = table["tau_s"].to_numpy()[j] - truth["tau_s"].to_numpy()
+    assert 0.0 < off.mean() < 15e-6
+    assert off.std() < 5e-6
+    assert np.max(np.abs(off - off.mean())) < 15e-6
+    cover, ok, eps_m, eps_t, err = _coverage(table, truth)
+    assert ok.sum() > 100
+    assert np.sqrt(np.mean((eps_m[ok] - eps_t[ok]) ** 2)) < 1e-4
+
+
+@pytest.mark.xfail(strict=False, reason=(
+    "eps_err on the coherent field is not calibrated: coverage 0.812 at seed 11 on the default "
+    "1 % detuned plate (ideal plate: 0.841, 0.777, 0.865 at seeds 11, 12, 13 with "
+    "RESIDUAL_WEIGHT 0.1; 0.847, 0.783, 0.865 with 1.0): tau_err is bimodal, 0.4 us "
+    "(below the measured 3 us scatter) or capped at the 5-7 sample fit window (flag 4) when "
+    "the first half-wave of the sharp onset is not quadratic; acoustics/onset.py"))
+def test_eps_err_is_calibrated_on_the_coherent_field(roundtrip_coherent):
+    cover, ok, *_ = _coverage(*roundtrip_coherent)
+    assert 0.55 <= cover <= 0.80, f"eps_err coverage {cover:.3f} over {ok.sum()} eps"
 
 
 @pytest.mark.slow

@@ -28,6 +28,7 @@ def test_good_scene_fills_defaults():
         ({"roughness": {"n_asperities": 10, "asperity_radius_m": 1e-6, "model": "magic"}},
          "[roughness] model: must be one of"),
         ({"drop": {}}, "[drop] height_m: required key is missing"),
+        ({"plate": {"field": "Modal"}}, "[plate] field: must be one of coherent, modal"),
     ],
 )
 def test_bad_keys_are_named(patch, message):

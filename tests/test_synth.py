@@ -10,6 +10,7 @@ tabulated to 5 digits); noise levels and spectral slopes statistically at fixed 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -152,14 +153,17 @@ def analytic_sample(t, tau, tc, P, b, lam):
     return out
 
 
+@pytest.mark.parametrize("field", ["coherent", "modal"])
 @pytest.mark.parametrize("frac", [0.0, 0.3, 0.77, 0.999])
 @pytest.mark.parametrize("fs", [48000, 192000])
-def test_onset_at_fractional_sample_time_matches_analytic(frac, fs):
-    """No rounding to the grid: samples equal the closed form at the exact onset."""
+def test_onset_at_fractional_sample_time_matches_analytic(frac, fs, field):
+    """No rounding to the grid: samples equal the closed form at the exact onset
+    (``modal``: the signed amplitudes b_k; ``coherent``: |b_k|, every mode in phase)."""
     n0 = 4800
     t_imp = (n0 + frac) / fs
     lead = 0.01
-    scene = scene_with(plate=EXPLICIT, recording={"sample_rate_Hz": fs, "subtype": "FLOAT"},
+    scene = scene_with(plate={**EXPLICIT, "field": field},
+                       recording={"sample_rate_Hz": fs, "subtype": "FLOAT"},
                        drops={"lead_in_s": lead, "tail_s": 0.02})
     x, fs_, truth = render(one_impact(t_imp - lead), scene)
     assert fs_ == fs
@@ -169,6 +173,9 @@ def test_onset_at_fractional_sample_time_matches_analytic(frac, fs):
     tc = truth["contact_time_s"].iat[0]
     P = truth["impulse_Ns"].iat[0]
     b = setup.modes.response_per_impulse(0.15, 0.15, sensor_x_m=0.15, sensor_y_m=0.15)[0]
+    assert np.array_equal(b, EXPLICIT["mode_amplitudes"])  # signed, as given
+    if field == "coherent":
+        b = np.abs(b)
     first = math.ceil(tau * fs - 1e-9)
     assert np.all(x[:first, 0] == 0.0)  # nothing before the onset, no pre-ringing
     assert x[first, 0] != 0.0 or frac == 0.0
@@ -176,6 +183,90 @@ def test_onset_at_fractional_sample_time_matches_analytic(frac, fs):
     ref = np.array([analytic_sample(n / fs, tau, tc, P, b, setup.modes.lam) for n in idx])
     got = x[idx, 0] / setup.gain
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9 * np.max(np.abs(ref)))
+
+
+def _kirchhoff_scene(field, fs=48000, **plate_kw):
+    """The ideal Kirchhoff plate (frequency_jitter = 0), on which the figures were measured."""
+    plate_kw.setdefault("frequency_jitter", 0.0)
+    return scene_with(plate={"sensor_x_m": [0.0354], "sensor_y_m": [0.0354], "field": field,
+                             **plate_kw},
+                      recording={"sample_rate_Hz": fs, "subtype": "FLOAT"},
+                      drops={"lead_in_s": 0.0, "tail_s": 0.01})
+
+
+@pytest.mark.filterwarnings("ignore::scipy.integrate.IntegrationWarning")  # quad at u ~ 0
+@pytest.mark.parametrize("frac", [0.1, 0.62])
+def test_coherent_field_onset_at_the_exact_arrival_time(frac):
+    """Kirchhoff plate, impact 13 cm from the sensor: the coherent field is zero before
+    tau = t_impact + d/c, equals sum_k Im[|b_k| exp(lam_k u) G_k(u)] (scipy quad) from the
+    fractional arrival on, and rises sharply: every mode in phase, the first extremum within
+    3 samples of tau, where the signed modal sum has not yet risen above 25 % of its peak."""
+    fs = 48000
+    x0, y0 = 0.15, 0.12
+    base = _kirchhoff_scene("coherent", fs, max_modes=40)
+    setup = check_measurement_scene(base)
+    d = math.hypot(x0 - 0.0354, y0 - 0.0354)
+    n0 = 2000
+    t_imp = (n0 + frac) / fs - d / setup.wave_speed_mps  # arrival at n0 + frac samples
+    imp = one_impact(t_imp, V=1.2, x=x0 - 0.15, y=y0 - 0.15)
+    x, _, truth = render(imp, base)
+    tau = truth["tau_s"].iat[0]
+    assert tau * fs == pytest.approx(n0 + frac, abs=1e-7)
+    assert truth["distance_m"].iat[0] == pytest.approx(d, rel=1e-12)
+    tc, P = truth["contact_time_s"].iat[0], truth["impulse_Ns"].iat[0]
+    b = setup.modes.response_per_impulse(x0, y0, sensor_x_m=0.0354, sensor_y_m=0.0354)[0]
+    assert np.any(b < 0) and np.any(b > 0)  # signed modal coefficients
+    first = n0 + 1
+    assert np.all(x[:first, 0] == 0.0)
+    idx = list(range(first - 2, first + 6)) + [first + 100]
+    ref = np.array([analytic_sample(n / fs, tau, tc, P, np.abs(b), setup.modes.lam)
+                    for n in idx])
+    got = x[idx, 0] / setup.gain
+    np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9 * np.max(np.abs(ref)))
+    # sharp: the global peak of the first 2 ms is within 3 samples after tau
+    seg = np.abs(x[first:first + int(0.002 * fs), 0])
+    assert np.argmax(seg) <= 2
+    # the signed modal sum at the same place: weak at tau (its lobes come later)
+    xm, _, _ = render(imp, _kirchhoff_scene("modal", fs, max_modes=40))
+    seg_m = np.abs(xm[first:first + int(0.002 * fs), 0])
+    assert np.max(seg_m[:3]) < 0.25 * np.max(seg_m)
+    # both fields carry the same RMS-over-modes amplitude in the truth table
+    assert render(imp, _kirchhoff_scene("modal", fs, max_modes=40))[2]["amplitude"].iat[0] == \
+        truth["amplitude"].iat[0]
+
+
+def test_coherent_field_amplitude_scales_with_the_impulse():
+    """The coherent onset peak (all modes in phase) grows like P |S(lam t_c)|: between
+    V = 0.5 and 2 m/s with eps = 0.8 the exponent lies between 1 (P ~ V) and the 1.26 of
+    the highest modes (t_c ~ V^(-1/5)); the ring-down energy after the onset likewise."""
+    scene = _kirchhoff_scene("coherent", 48000, max_modes=40)
+    peaks, ring = [], []
+    for V in (0.5, 2.0):
+        x, fs, truth = render(one_impact(0.002, V=V, eps=0.8, x=0.02), scene)
+        n = math.ceil(truth["tau_s"].iat[0] * fs)
+        peaks.append(np.max(np.abs(x[n:n + 10, 0])))
+        ring.append(np.sum(x[n + 48:, 0] ** 2))
+    k_peak = math.log(peaks[1] / peaks[0]) / math.log(4.0)
+    k_ring = math.log(ring[1] / ring[0]) / math.log(4.0) / 2.0
+    assert 1.0 < k_peak < 1.3
+    assert 1.0 < k_ring < 1.3
+
+
+def test_modal_field_is_unchanged_and_coherent_equals_it_for_positive_amplitudes():
+    """field = "modal" renders the signed sum (the behaviour before the option existed);
+    with every amplitude positive the two fields are the same samples, bit for bit."""
+    pos = {**EXPLICIT, "mode_amplitudes": [1.0, 0.5, 0.3]}
+    rec = {"subtype": "FLOAT"}
+    imp = sphere_table(1, v_min=1.0)
+    xc = render(imp, scene_with(plate={**pos, "field": "coherent"}, recording=rec))[0]
+    xm = render(imp, scene_with(plate={**pos, "field": "modal"}, recording=rec))[0]
+    assert np.array_equal(xc, xm)
+    signed = render(imp, scene_with(plate={**EXPLICIT, "field": "modal"}, recording=rec))[0]
+    flipped = {**EXPLICIT, "mode_amplitudes": [1.0, 0.5, 0.3], "field": "modal"}
+    assert not np.array_equal(signed, render(imp, scene_with(plate=flipped, recording=rec))[0])
+    coh = render(imp, scene_with(plate={**EXPLICIT, "field": "coherent"}, recording=rec))[0]
+    assert np.array_equal(coh, xm)  # coherent = magnitudes of the explicit amplitudes
+    assert validate_scene({"plate": {}})["plate"]["field"] == "coherent"  # the default
 
 
 def fit_mode(x, fs, tau, lam, start=None):
@@ -427,6 +518,8 @@ GOOD = {"ball": BALL, "material": STEEL_BALL, "drop": {"height_m": 0.1, "count":
         ({"plate": {"sensor_x_m": [0.5]}}, "[plate] sensor_x_m: sensor 0 at (0.5, 0.0354)"),
         ({"plate": {"drop_x_m": 0.4}}, "[plate] drop_x_m: release point"),
         ({"plate": {"wave_speed_mps": 0.0}}, "[plate] wave_speed_mps: must be > 0"),
+        ({"plate": {"field": "image"}}, "[plate] field: must be one of coherent, modal"),
+        ({"plate": {"field": 1}}, "[plate] field: must be a string"),
         ({"plate": {"reference_frequency_Hz": -1.0}},
          "[plate] reference_frequency_Hz: must be > 0"),
         ({"plate": {"youngs_modulus_Pa": 70e9},
@@ -534,13 +627,17 @@ def test_rising_centre_with_hitting_contact_renders():
     assert truth["contact_time_s"].iat[0] == pytest.approx(tc, rel=1e-14)
 
 
-def test_band_limiting_against_oversampled_reference():
+@pytest.mark.parametrize("field, tol_onset", [("modal", 2e-3), ("coherent", 4e-2)])
+def test_band_limiting_against_oversampled_reference(field, tol_onset):
     """Direct sampling of the closed form vs a band-limited reference: the same modes
     rendered at 16 x fs, low-passed (linear-phase Kaiser FIR, cut-off 0.48 fs) and
-    decimated. Measured 4.4e-4 relative RMS over the first 30 ms (-67 dB, all of it at
-    the onset) and 4.5e-7 after 2 ms; asserted below 2e-3 and 1e-5."""
-    def sc(fs):
-        return scene_with(plate={"sensor_x_m": [0.0354], "sensor_y_m": [0.0354]},
+    decimated. Measured (modal) 4.4e-4 relative RMS over the first 30 ms (-67 dB, all of
+    it at the onset) and 4.5e-7 after 2 ms; asserted below 2e-3 and 1e-5. The coherent
+    field's onset is broadband (all modes in phase): measured 3.1e-2 over the first 30 ms
+    (9 % of the peak in the first samples), 4.7e-7 after 2 ms; asserted below 4e-2, 1e-5."""
+    def sc(fs):  # the ideal plate, on which the figures above were measured
+        return scene_with(plate={"sensor_x_m": [0.0354], "sensor_y_m": [0.0354],
+                                 "field": field, "frequency_jitter": 0.0},
                           recording={"sample_rate_Hz": fs, "subtype": "FLOAT"},
                           drops={"lead_in_s": 0.0, "tail_s": 0.04})
 
@@ -555,7 +652,7 @@ def test_band_limiting_against_oversampled_reference():
     n = min(x1.shape[0], y.size)
     t = np.arange(n) / fs
     tau = truth["tau_s"].iat[0]
-    for lo, tol in ((-0.002, 2e-3), (0.002, 1e-5)):
+    for lo, tol in ((-0.002, tol_onset), (0.002, 1e-5)):
         m = (t > tau + lo) & (t < tau + 0.03)
         rel = np.sqrt(np.mean((x1[:n, 0][m] - y[:n][m]) ** 2) / np.mean(x1[:n, 0][m] ** 2))
         assert rel < tol, (lo, rel)
@@ -577,3 +674,50 @@ def test_tiny_blocks_give_the_same_samples(fs, block):
     ref, _, _ = render(imp, scene, block_samples=1 << 16)
     got, _, _ = render(imp, scene, block_samples=block)
     np.testing.assert_array_equal(got, ref)
+
+
+def test_frequency_jitter_detunes_each_mode_by_a_fixed_amount():
+    """[plate] frequency_jitter: each Kirchhoff mode (m, n) is detuned by jitter * z_mn with
+    a fixed standard-normal z_mn: the same for every sample rate and mode count, spread
+    as N(0, jitter), and 0 gives the ideal plate."""
+    ideal = check_measurement_scene(_kirchhoff_scene("coherent", 48000)).modes
+    real = check_measurement_scene(_kirchhoff_scene("coherent", 48000,
+                                                    frequency_jitter=0.01)).modes
+    f0 = {(m, n): f for m, n, f in zip(ideal.m, ideal.n, ideal.freq_Hz, strict=True)}
+    rel = np.array([f / f0[(m, n)] - 1.0
+                    for m, n, f in zip(real.m, real.n, real.freq_Hz, strict=True)
+                    if (m, n) in f0])
+    assert rel.size > 80
+    assert 0.006 < np.std(rel) < 0.014 and abs(np.mean(rel)) < 0.004
+    hi = check_measurement_scene(_kirchhoff_scene("coherent", 96000, max_modes=400,
+                                                  frequency_jitter=0.01)).modes
+    f_hi = {(m, n): f for m, n, f in zip(hi.m, hi.n, hi.freq_Hz, strict=True)}
+    for m, n, f in zip(real.m, real.n, real.freq_Hz, strict=True):
+        assert f_hi[(m, n)] == f
+
+
+def test_detuned_plate_does_not_refocus_impacts(tmp_path):
+    """The ideal plate's commensurate frequencies bring every mode back into phase at
+    fractions of a^2/C: in the coherent field an impact "reappears" as later onsets, which
+    analyse reports as isolated detections after the last impacts of a drop. With the
+    default 1 % detuning (sample scene rough_steel, seed 1) there is none, and every true
+    impact is found."""
+    from acoustics.pipeline import analyse_recording
+    from acoustics.synth import synthesise_scene
+    from bouncelab.scene import load_scene
+
+    sample = Path(__file__).resolve().parents[1] / "sample_data" / "rough_steel.toml"
+    n_isolated = {}
+    for jitter in (0.0, 0.01):
+        scene = load_scene(sample)
+        scene["plate"]["frequency_jitter"] = jitter
+        wav, csv = tmp_path / f"r{jitter}.wav", tmp_path / f"r{jitter}.csv"
+        synthesise_scene(scene, rng=np.random.default_rng(1), out_path=wav, truth_path=csv)
+        tab, _ = analyse_recording(wav)
+        n_isolated[jitter] = int(tab["flag"].fillna("").str.contains("isolated").sum())
+        if jitter:
+            truth = pd.read_csv(csv)
+            assert len(tab) == len(truth)
+            assert np.max(np.abs(tab["tau_s"].to_numpy() - truth["tau_s"].to_numpy())) < 50e-6
+    assert n_isolated[0.0] > 0
+    assert n_isolated[0.01] == 0

@@ -171,3 +171,32 @@ def test_sample_data_regenerates_bit_for_bit(tmp_path):
     assert (tmp_path / f"{name}.wav").read_bytes() == (SAMPLE / f"{name}.wav").read_bytes()
     assert (tmp_path / f"{name}_truth.csv").read_bytes() == \
         (SAMPLE / f"{name}_truth.csv").read_bytes()
+
+
+def test_modal_field_gives_the_recording_shipped_before_the_option(tmp_path):
+    """[plate] field = "modal" is the rendering from before the option, bit for bit: the
+    eccentric_glass example (seed 2) has the SHA-256 of the file shipped then (same
+    library versions and platform, as the regeneration test above)."""
+    import hashlib
+
+    from acoustics.synth import synthesise_scene
+    from bouncelab.scene import load_scene
+
+    scene = load_scene(SAMPLE / "eccentric_glass.toml")
+    assert "field" not in (SAMPLE / "eccentric_glass.toml").read_text()  # the default
+    scene["plate"]["field"] = "modal"
+    scene["plate"]["frequency_jitter"] = 0.0  # the ideal plate of then
+    synthesise_scene(scene, rng=np.random.default_rng(2), out_path=tmp_path / "m.wav",
+                     truth_path=tmp_path / "m.csv")
+
+    def sha(p):
+        return hashlib.sha256(p.read_bytes()).hexdigest()
+    assert sha(tmp_path / "m.wav") == \
+        "de720cf78d66447c8938d9a996efeb572f96e71c45b320905f9fa0d02a2daa89"
+    assert sha(tmp_path / "m.csv") == \
+        "9a5ae6efa21fb101e66d68a2ce2f823e438cb0966e011fb2525a5453854a37ea"
+    # the impact times do not depend on the field nor on the plate's modes; the samples do
+    cols = ["sequence", "i", "tau_s", "dtau_s", "V_mps", "eps", "t_impact_s", "x_m", "y_m"]
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "m.csv")[cols],
+                                  pd.read_csv(SAMPLE / "eccentric_glass_truth.csv")[cols])
+    assert sha(tmp_path / "m.wav") != sha(SAMPLE / "eccentric_glass.wav")
