@@ -103,9 +103,12 @@ def declared_sources(scene: dict) -> list[str]:
     own sections.
     """
     drop = scene.get("drop") or {}
-    moves = ("roughness" in scene or "eccentricity" in scene
-             or (drop.get("spin_radps") or 0.0) > 0.0
-             or (drop.get("horizontal_spread_m") or 0.0) > 0.0)
+    moves = (
+        "roughness" in scene
+        or "eccentricity" in scene
+        or (drop.get("spin_radps") or 0.0) > 0.0
+        or (drop.get("horizontal_spread_m") or 0.0) > 0.0
+    )
     have = {
         "timing": "recording" in scene,
         "location": "plate" in scene and moves,
@@ -141,8 +144,9 @@ def reference_eps(V_mps, scene: dict) -> np.ndarray:
     """ε_n(V) of Eq. (9) for the un-worn perfect sphere of ``scene`` (the budget's reference)."""
     from model.cor import eps_pade14
 
-    return np.asarray(eps_pade14(np.asarray(V_mps, dtype=float), beta=reference_beta(scene)),
-                      dtype=float)
+    return np.asarray(
+        eps_pade14(np.asarray(V_mps, dtype=float), beta=reference_beta(scene)), dtype=float
+    )
 
 
 # ------------------------------------------------------------------------ arithmetic
@@ -226,8 +230,10 @@ def default_V_edges(scene: dict, *, n_bins: int = N_BINS) -> np.ndarray:
     lo = float(drop.get("v_min_mps") or 0.1)
     hi = math.sqrt(2.0 * G_MPS2 * float(max(h)))
     if not hi > lo:
-        raise SceneError(f"[drop] v_min_mps = {lo:g} m/s is not below the first impact speed "
-                         f"{hi:.3g} m/s of height_m: nothing to measure")
+        raise SceneError(
+            f"[drop] v_min_mps = {lo:g} m/s is not below the first impact speed "
+            f"{hi:.3g} m/s of height_m: nothing to measure"
+        )
     return _log_edges(lo, hi * 1.0001, n_bins)
 
 
@@ -241,12 +247,19 @@ def _valid_edges(V_bins, scene) -> np.ndarray:
     try:
         edges = np.asarray(V_bins, dtype=float)
     except (TypeError, ValueError):
-        raise ParameterError(f"V_bins: must be a bin count or a list of edges, got {V_bins!r}"
-                             ) from None
-    if (edges.ndim != 1 or edges.size < 2 or not np.all(np.isfinite(edges))
-            or np.any(np.diff(edges) <= 0) or edges[0] < 0):
-        raise ParameterError("V_bins: edges must be >= 0, finite and strictly increasing "
-                             f"(m/s), got {V_bins!r}")
+        raise ParameterError(
+            f"V_bins: must be a bin count or a list of edges, got {V_bins!r}"
+        ) from None
+    if (
+        edges.ndim != 1
+        or edges.size < 2
+        or not np.all(np.isfinite(edges))
+        or np.any(np.diff(edges) <= 0)
+        or edges[0] < 0
+    ):
+        raise ParameterError(
+            f"V_bins: edges must be >= 0, finite and strictly increasing (m/s), got {V_bins!r}"
+        )
     return edges
 
 
@@ -274,13 +287,16 @@ def bin_errors(V_mps, err, eps_ref, edges, *, min_per_bin: int = MIN_PER_BIN) ->
     V, e, r = V[ok], e[ok], r[ok]
     which = np.searchsorted(edges, V, side="right") - 1
     m = len(edges) - 1
-    out = {k: [] for k in ("V_mps", "n", "eps_bias", "eps_bias_err", "eps_std", "eps_ref",
-                           "rel_err_1m_eps")}
+    out = {
+        k: []
+        for k in ("V_mps", "n", "eps_bias", "eps_bias_err", "eps_std", "eps_ref", "rel_err_1m_eps")
+    }
     for b in range(m):
         sel = which == b
         n = int(sel.sum())
-        out["V_mps"].append(float(math.sqrt(edges[b] * edges[b + 1]) if edges[b] > 0
-                                  else 0.5 * edges[b + 1]))
+        out["V_mps"].append(
+            float(math.sqrt(edges[b] * edges[b + 1]) if edges[b] > 0 else 0.5 * edges[b + 1])
+        )
         out["n"].append(n)
         if n < max(min_per_bin, 2):
             for k in ("eps_bias", "eps_bias_err", "eps_std", "eps_ref", "rel_err_1m_eps"):
@@ -293,8 +309,7 @@ def bin_errors(V_mps, err, eps_ref, edges, *, min_per_bin: int = MIN_PER_BIN) ->
         out["eps_bias_err"].append(std / math.sqrt(n))
         out["eps_std"].append(std)
         out["eps_ref"].append(ref)
-        out["rel_err_1m_eps"].append(math.hypot(bias, std) / (1.0 - ref) if ref < 1.0
-                                     else math.nan)
+        out["rel_err_1m_eps"].append(math.hypot(bias, std) / (1.0 - ref) if ref < 1.0 else math.nan)
     return out
 
 
@@ -347,8 +362,9 @@ def _row_positions(impacts: pd.DataFrame, other: pd.DataFrame) -> np.ndarray:
     return pos
 
 
-def _render_and_detect(impacts: pd.DataFrame, scene: dict, rng,
-                       detector: dict) -> tuple[np.ndarray, dict]:
+def _render_and_detect(
+    impacts: pd.DataFrame, scene: dict, rng, detector: dict
+) -> tuple[np.ndarray, dict]:
     """Synthesise the recording of ``impacts``, detect its onsets, match them to the truth.
 
     The onsets come from :func:`acoustics.onset.detect_impacts` (what ``bouncelab
@@ -379,8 +395,11 @@ def _render_and_detect(impacts: pd.DataFrame, scene: dict, rng,
 
     order = np.argsort(table["tau_s"].to_numpy(float)) if len(table) else np.zeros(0, int)
     det = table["tau_s"].to_numpy(float)[order] if len(table) else np.zeros(0)
-    det_err = (table["tau_err_s"].to_numpy(float)[order] if "tau_err_s" in table.columns
-               else np.full(det.size, np.nan))
+    det_err = (
+        table["tau_err_s"].to_numpy(float)[order]
+        if "tau_err_s" in table.columns
+        else np.full(det.size, np.nan)
+    )
     detected = np.full(arrival.shape, np.nan)
     detected_err = np.full(arrival.shape, np.nan)
     used = np.zeros(det.size, dtype=bool)
@@ -428,8 +447,12 @@ def _run_part(part: str, scene: dict, rng, *, merge_s: float, detector: dict) ->
     seq = imp["sequence"].to_numpy()
     V = imp["V_mps"].to_numpy(float)
     t_imp = imp["t_s"].to_numpy(float)
-    info = {"n_impacts": int(len(raw)), "n_merged": int(n_merged),
-            "n_drops_off_plate": info_cut, "seconds_simulate": t_sim}
+    info = {
+        "n_impacts": int(len(raw)),
+        "n_merged": int(n_merged),
+        "n_drops_off_plate": info_cut,
+        "seconds_simulate": t_sim,
+    }
     if part in ("timing", "total") and "recording" in scene:
         detected, det_info = _render_and_detect(imp, sub, rng, detector)
         info.update({k: v for k, v in det_info.items() if k not in ("arrival_s", "tau_err_s")})
@@ -443,8 +466,9 @@ def _run_part(part: str, scene: dict, rng, *, merge_s: float, detector: dict) ->
             # (68 % if tau_err_s is a calibrated 1-sigma error)
             eps_err = eq2_eps_err(seq, detected, det_info["tau_err_s"])
             ok = np.isfinite(eps_err) & np.isfinite(meas - ref)
-            info["eps_err_coverage"] = (float(np.mean(np.abs(meas - ref)[ok] <= eps_err[ok]))
-                                        if ok.any() else math.nan)
+            info["eps_err_coverage"] = (
+                float(np.mean(np.abs(meas - ref)[ok] <= eps_err[ok])) if ok.any() else math.nan
+            )
     elif part == "location" or (part == "total" and "location" in declared_sources(scene)):
         t_abs, arrival = _arrival_times_s(imp, sub)
         meas = eq2_eps(seq, arrival)
@@ -455,17 +479,46 @@ def _run_part(part: str, scene: dict, rng, *, merge_s: float, detector: dict) ->
         meas = eq2_eps(seq, t_imp)
         ref = reference_eps(V, scene)
     info["seconds"] = time.perf_counter() - t0
-    keep = [c for c in ("sequence", "i", "t_s", "x_m", "y_m", "V_mps", "Vpost_mps", "eps",
-                        "beta", "n_contacts") if c in imp.columns]
+    keep = [
+        c
+        for c in (
+            "sequence",
+            "i",
+            "t_s",
+            "x_m",
+            "y_m",
+            "V_mps",
+            "Vpost_mps",
+            "eps",
+            "beta",
+            "n_contacts",
+        )
+        if c in imp.columns
+    ]
     table = imp[keep].assign(eps_meas=meas, eps_ref=ref, err=meas - ref)
-    return {"V_mps": V, "err": meas - ref, "eps_ref": ref, "info": info, "impacts": table,
-            "raw": raw}
+    return {
+        "V_mps": V,
+        "err": meas - ref,
+        "eps_ref": ref,
+        "info": info,
+        "impacts": table,
+        "raw": raw,
+    }
 
 
-def error_budget(scene: dict, *, rng, sources=None, V_bins=None,
-                 min_per_bin: int = MIN_PER_BIN, merge_s: float = MERGE_S,
-                 total: bool = True, detector: dict | None = None, keep_impacts: bool = False,
-                 progress=None) -> dict:
+def error_budget(
+    scene: dict,
+    *,
+    rng,
+    sources=None,
+    V_bins=None,
+    min_per_bin: int = MIN_PER_BIN,
+    merge_s: float = MERGE_S,
+    total: bool = True,
+    detector: dict | None = None,
+    keep_impacts: bool = False,
+    progress=None,
+) -> dict:
     """Error budget of the COR measurement the scene describes, source by source.
 
     For each declared source (or each of ``sources``) the scene is simulated with only
@@ -520,8 +573,9 @@ def error_budget(scene: dict, *, rng, sources=None, V_bins=None,
     if not (isinstance(merge_s, int | float) and math.isfinite(merge_s) and merge_s >= 0):
         raise ParameterError(f"merge_s: must be a finite time >= 0 s, got {merge_s!r}")
     if not isinstance(scene, dict):
-        raise ParameterError("scene: must be the dict of bouncelab.scene.load_scene, got "
-                             f"{type(scene).__name__}")
+        raise ParameterError(
+            f"scene: must be the dict of bouncelab.scene.load_scene, got {type(scene).__name__}"
+        )
     if "ball" not in scene:
         raise SceneError("the scene has no [ball] section: nothing to simulate")
     declared = declared_sources(scene)
@@ -533,8 +587,10 @@ def error_budget(scene: dict, *, rng, sources=None, V_bins=None,
             if s not in SOURCES:
                 raise ParameterError(f"unknown error source {s!r} (known: {', '.join(SOURCES)})")
             if s not in declared:
-                raise ParameterError(f"error source {s!r} is not declared by the scene "
-                                     f"(declared: {', '.join(declared) or 'none'})")
+                raise ParameterError(
+                    f"error source {s!r} is not declared by the scene "
+                    f"(declared: {', '.join(declared) or 'none'})"
+                )
     if (scene.get("drops") or {}).get("count") is not None:
         from acoustics.synth import simulation_scene
 
@@ -543,14 +599,17 @@ def error_budget(scene: dict, *, rng, sources=None, V_bins=None,
     reference_beta(scene)  # fail early on a scene without a usable beta
     streams = dict(zip((*SOURCES, "total"), rng.spawn(len(SOURCES) + 1), strict=True))
 
-    result = {"V_edges_mps": edges.tolist(), "sources": {}, "total": None,
-              "beta": reference_beta(scene), "declared": declared}
+    result = {
+        "V_edges_mps": edges.tolist(),
+        "sources": {},
+        "total": None,
+        "beta": reference_beta(scene),
+        "declared": declared,
+    }
     parts = [*chosen, "total"] if total else list(chosen)
     for part in parts:
-        run = _run_part(part, scene, streams[part], merge_s=merge_s,
-                        detector=dict(detector or {}))
-        stats = bin_errors(run["V_mps"], run["err"], run["eps_ref"], edges,
-                           min_per_bin=min_per_bin)
+        run = _run_part(part, scene, streams[part], merge_s=merge_s, detector=dict(detector or {}))
+        stats = bin_errors(run["V_mps"], run["err"], run["eps_ref"], edges, min_per_bin=min_per_bin)
         stats["seconds"] = run["info"]["seconds"]
         stats["info"] = run["info"]
         if part in ("roughness", "eccentricity"):
@@ -558,8 +617,13 @@ def error_budget(scene: dict, *, rng, sources=None, V_bins=None,
             # velocities of every contact, about the perfect sphere's ε_n(V)
             raw = run["raw"]
             ref1 = reference_eps(raw["V_mps"].to_numpy(float), scene)
-            eq1 = bin_errors(raw["V_mps"], raw["eps"].to_numpy(float) - ref1, ref1, edges,
-                             min_per_bin=min_per_bin)
+            eq1 = bin_errors(
+                raw["V_mps"],
+                raw["eps"].to_numpy(float) - ref1,
+                ref1,
+                edges,
+                min_per_bin=min_per_bin,
+            )
             stats["info"]["eq1_eps_std"] = eq1["eps_std"]
         if keep_impacts:
             stats["impacts"] = run["impacts"]
@@ -587,12 +651,15 @@ _JSON_KEYS = ("V_mps", "eps_bias", "eps_std", "rel_err_1m_eps", "seconds")
 def budget_json(result: dict) -> dict:
     """The ``--json`` object: ``{"sources": {NAME: {V_mps, eps_bias, eps_std,
     rel_err_1m_eps, seconds}}, "total": {...}}`` (exactly these keys)."""
+
     def pick(part):
         return {k: part[k] for k in _JSON_KEYS}
 
     total = result.get("total")
-    return {"sources": {name: pick(part) for name, part in result["sources"].items()},
-            "total": pick(total) if total is not None else None}
+    return {
+        "sources": {name: pick(part) for name, part in result["sources"].items()},
+        "total": pick(total) if total is not None else None,
+    }
 
 
 def _fmt(x, spec=".2e") -> str:
@@ -601,17 +668,21 @@ def _fmt(x, spec=".2e") -> str:
     return format(x, spec)
 
 
-_MD_HEADER = ("| source | V (m/s) | n | bias of ε | std of ε | rel. error of 1−ε | time (s) |\n"
-              "|---|---:|---:|---:|---:|---:|---:|\n")
+_MD_HEADER = (
+    "| source | V (m/s) | n | bias of ε | std of ε | rel. error of 1−ε | time (s) |\n"
+    "|---|---:|---:|---:|---:|---:|---:|\n"
+)
 
 
 def _md_rows(name: str, part: dict) -> str:
     rows = []
     for k, V in enumerate(part["V_mps"]):
         sec = _fmt(part["seconds"], ".2f") if k == 0 else ""
-        rows.append(f"| {name if k == 0 else ''} | {V:.3f} | {part['n'][k]} | "
-                    f"{_fmt(part['eps_bias'][k], '+.2e')} | {_fmt(part['eps_std'][k])} | "
-                    f"{_fmt(100 * part['rel_err_1m_eps'][k], '.3g')} % | {sec} |")
+        rows.append(
+            f"| {name if k == 0 else ''} | {V:.3f} | {part['n'][k]} | "
+            f"{_fmt(part['eps_bias'][k], '+.2e')} | {_fmt(part['eps_std'][k])} | "
+            f"{_fmt(100 * part['rel_err_1m_eps'][k], '.3g')} % | {sec} |"
+        )
     return "\n".join(rows) + "\n"
 
 
@@ -624,9 +695,14 @@ def budget_markdown(result: dict, *, title: str = "Error budget") -> str:
         out.append(_md_rows("**total**", result["total"]))
     out.append("\n")
     if result["sources"]:
-        q = ", ".join(f"{v:.3f}: {_fmt(s)}" for v, s in
-                      zip(next(iter(result["sources"].values()))["V_mps"],
-                          result["quadrature_std"], strict=True))
+        q = ", ".join(
+            f"{v:.3f}: {_fmt(s)}"
+            for v, s in zip(
+                next(iter(result["sources"].values()))["V_mps"],
+                result["quadrature_std"],
+                strict=True,
+            )
+        )
         out.append(f"Quadrature sum of the single-source std's (V: std): {q}.\n\n")
     notes = []
     for name, part in [*result["sources"].items(), ("total", result.get("total"))]:
@@ -639,19 +715,26 @@ def budget_markdown(result: dict, *, title: str = "Error budget") -> str:
         if info.get("n_drops_off_plate"):
             bits.append(f"{info['n_drops_off_plate']} drops cut where the bead left the plate")
         if "n_missed" in info:
-            bits.append(f"{info['n_missed']} missed / {info['n_spurious']} spurious detections "
-                        f"at {info['fs_Hz']:.0f} Hz, onsets picked "
-                        f"{info['onset_offset_median_s'] * 1e6:.1f} µs after the true arrival "
-                        f"(median) with {info['onset_jitter_s'] * 1e6:.1f} µs std")
+            bits.append(
+                f"{info['n_missed']} missed / {info['n_spurious']} spurious detections "
+                f"at {info['fs_Hz']:.0f} Hz, onsets picked "
+                f"{info['onset_offset_median_s'] * 1e6:.1f} µs after the true arrival "
+                f"(median) with {info['onset_jitter_s'] * 1e6:.1f} µs std"
+            )
             if "eps_err_coverage" in info:
-                bits.append(f"|error| ≤ the detector's eps_err for "
-                            f"{100 * info['eps_err_coverage']:.0f} % of ε (68 % if calibrated)")
+                bits.append(
+                    f"|error| ≤ the detector's eps_err for "
+                    f"{100 * info['eps_err_coverage']:.0f} % of ε (68 % if calibrated)"
+                )
         if "travel_time_spread_s" in info:
-            bits.append("travel times to the sensor range over "
-                        f"{info['travel_time_spread_s'] * 1e6:.1f} µs")
+            bits.append(
+                f"travel times to the sensor range over {info['travel_time_spread_s'] * 1e6:.1f} µs"
+            )
         if "eq1_eps_std" in info:
-            bits.append("std of Eq. (1) ε (velocities, as Figs. 6/9) per bin: "
-                        + ", ".join(_fmt(x) for x in info["eq1_eps_std"]))
+            bits.append(
+                "std of Eq. (1) ε (velocities, as Figs. 6/9) per bin: "
+                + ", ".join(_fmt(x) for x in info["eq1_eps_std"])
+            )
         secs = [f"{k[8:]} {v:.2f} s" for k, v in info.items() if k.startswith("seconds_")]
         notes.append(f"- {name}: {', '.join(bits)}; {', '.join(secs)}.\n")
     out.extend(notes)
@@ -659,7 +742,8 @@ def budget_markdown(result: dict, *, title: str = "Error budget") -> str:
         f"\nBias and std are of ε_meas − ε_ref per V bin (true pre-impact speed); ε_ref is "
         f"Eq. (9) with the un-worn β = {result['beta']:.4g} (location: Eq. (2) on the impact "
         "times; timing: Eq. (2) on the true arrival times). Rel. error of 1−ε = "
-        "√(bias² + std²) / (1 − ⟨ε_ref⟩).\n")
+        "√(bias² + std²) / (1 − ⟨ε_ref⟩).\n"
+    )
     return "".join(out)
 
 
@@ -679,6 +763,7 @@ def _fit_power_law(V, eps):
     A = np.vstack([np.ones_like(V), np.log(V)]).T
     c, *_ = np.linalg.lstsq(A, np.log(one_m), rcond=None)
     x0 = np.array([math.exp(c[0]), float(np.clip(c[1], 0.01, 3.0))])
+
     def resid(p):
         return (1.0 - p[0] * V ** p[1]) - eps
 
@@ -736,8 +821,9 @@ def loo_running_median(V, eps, *, k: int = N_NEIGHBOURS) -> np.ndarray:
     return out
 
 
-def recording_budget(table: pd.DataFrame, *, V_bins=4, min_per_bin: int = MIN_PER_BIN,
-                     smooth: str = "median") -> dict:
+def recording_budget(
+    table: pd.DataFrame, *, V_bins=4, min_per_bin: int = MIN_PER_BIN, smooth: str = "median"
+) -> dict:
     """Timing part of the COR scatter of a real recording, estimated from the data alone.
 
     Two numbers per V bin and overall:
@@ -793,8 +879,9 @@ def recording_budget(table: pd.DataFrame, *, V_bins=4, min_per_bin: int = MIN_PE
         raise ParameterError("table: must be a pandas DataFrame (the analysed impact table)")
     missing = [c for c in ("V_mps", "eps", "eps_err") if c not in table.columns]
     if missing:
-        raise ParameterError(f"table: missing column(s) {', '.join(missing)} "
-                             "(give the output of bouncelab analyse)")
+        raise ParameterError(
+            f"table: missing column(s) {', '.join(missing)} (give the output of bouncelab analyse)"
+        )
     V = pd.to_numeric(table["V_mps"], errors="coerce").to_numpy(float)
     eps = pd.to_numeric(table["eps"], errors="coerce").to_numpy(float)
     eps_err = pd.to_numeric(table["eps_err"], errors="coerce").to_numpy(float)
@@ -804,8 +891,10 @@ def recording_budget(table: pd.DataFrame, *, V_bins=4, min_per_bin: int = MIN_PE
     V, eps, eps_err = V[ok], eps[ok], eps_err[ok]
     n_all = V.size
     if n_all < max(min_per_bin, 5):
-        raise FitError(f"only {n_all} usable impacts with ε (unflagged, finite); need at least "
-                       f"{max(min_per_bin, 5)} for a timing budget")
+        raise FitError(
+            f"only {n_all} usable impacts with ε (unflagged, finite); need at least "
+            f"{max(min_per_bin, 5)} for a timing budget"
+        )
     delta, eta, law = _fit_power_law(V, eps)
     if smooth == "power":
         smooth_eps = law(V)
@@ -826,10 +915,20 @@ def recording_budget(table: pd.DataFrame, *, V_bins=4, min_per_bin: int = MIN_PE
 
     def summary(sel):
         n = int(sel.sum())
-        nan = dict.fromkeys(("eps_pick_std", "eps_resid_std", "eps_resid_std_err",
-                             "eps_resid_robust_std",
-                             "particle_std", "particle_std_err", "particle_upper",
-                             "rel_err_1m_eps_pick", "rel_err_1m_eps_resid"), math.nan)
+        nan = dict.fromkeys(
+            (
+                "eps_pick_std",
+                "eps_resid_std",
+                "eps_resid_std_err",
+                "eps_resid_robust_std",
+                "particle_std",
+                "particle_std_err",
+                "particle_upper",
+                "rel_err_1m_eps_pick",
+                "rel_err_1m_eps_resid",
+            ),
+            math.nan,
+        )
         if n < min_per_bin:
             return {"n": n, **nan, "timing_explains_all": None}
         pick = float(np.sqrt(np.mean(eps_err[sel] ** 2)))
@@ -848,12 +947,19 @@ def recording_budget(table: pd.DataFrame, *, V_bins=4, min_per_bin: int = MIN_PE
         hi = diff + 2.0 * diff_se
         upper = math.sqrt(hi) if hi > 0 else res + 2.0 * res_se
         one_m = float(np.mean(1.0 - smooth_eps[sel]))
-        return {"n": n, "eps_pick_std": pick, "eps_resid_std": res, "eps_resid_std_err": res_se,
-                "eps_resid_robust_std": _robust_std(resid[sel]),
-                "particle_std": part, "particle_std_err": part_se, "particle_upper": upper,
-                "timing_explains_all": explains,
-                "rel_err_1m_eps_pick": pick / one_m if one_m > 0 else math.nan,
-                "rel_err_1m_eps_resid": res / one_m if one_m > 0 else math.nan}
+        return {
+            "n": n,
+            "eps_pick_std": pick,
+            "eps_resid_std": res,
+            "eps_resid_std_err": res_se,
+            "eps_resid_robust_std": _robust_std(resid[sel]),
+            "particle_std": part,
+            "particle_std_err": part_se,
+            "particle_upper": upper,
+            "timing_explains_all": explains,
+            "rel_err_1m_eps_pick": pick / one_m if one_m > 0 else math.nan,
+            "rel_err_1m_eps_resid": res / one_m if one_m > 0 else math.nan,
+        }
 
     which = np.searchsorted(edges, V, side="right") - 1
     per_bin = [summary(which == b) for b in range(len(edges) - 1)]
@@ -862,8 +968,12 @@ def recording_budget(table: pd.DataFrame, *, V_bins=4, min_per_bin: int = MIN_PE
         out[k] = [p[k] for p in per_bin]
     overall = summary(np.ones(n_all, dtype=bool))
     out["overall"] = overall
-    out["fit"] = {"form": "1 - delta*V**eta", "delta": delta, "eta": eta,
-                  "V_range_mps": [float(V.min()), float(V.max())]}
+    out["fit"] = {
+        "form": "1 - delta*V**eta",
+        "delta": delta,
+        "eta": eta,
+        "V_range_mps": [float(V.min()), float(V.max())],
+    }
     out["smooth"] = smooth
     order = np.argsort(V)
     out["smooth_curve"] = {"V_mps": V[order].tolist(), "eps": smooth_eps[order].tolist()}
@@ -874,57 +984,79 @@ def recording_budget(table: pd.DataFrame, *, V_bins=4, min_per_bin: int = MIN_PE
         out["verdict"] = (
             f"the onset-pick uncertainty (std {overall['eps_pick_std']:.2e}) explains all of the "
             f"scatter of ε about the smooth law (std {overall['eps_resid_std']:.2e}): the "
-            f"particle's own scatter is below {overall['particle_upper']:.2e} (≈95 %)")
+            f"particle's own scatter is below {overall['particle_upper']:.2e} (≈95 %)"
+        )
     else:
         out["verdict"] = (
             f"timing explains {100 * ratio**2:.2g} % of the variance of ε about the smooth law "
             f"(pick std {overall['eps_pick_std']:.2e} of residual std "
             f"{overall['eps_resid_std']:.2e}); left for the particle: std "
-            f"{overall['particle_std']:.2e} ± {overall['particle_std_err']:.1e}")
+            f"{overall['particle_std']:.2e} ± {overall['particle_std_err']:.1e}"
+        )
     rob = overall["eps_resid_robust_std"]
     if rob < 0.5 * overall["eps_resid_std"]:
-        out["verdict"] += (f"; the residual std is dominated by a few outliers (the bulk's "
-                           f"robust std is {rob:.2e}: check the flagged and the extreme ε)")
+        out["verdict"] += (
+            f"; the residual std is dominated by a few outliers (the bulk's "
+            f"robust std is {rob:.2e}: check the flagged and the extreme ε)"
+        )
     return out
 
 
 def recording_json(rb: dict) -> dict:
     """The ``--json`` object of ``budget --recording``: timing part, residual, particle."""
     keys_t = ("V_mps", "n", "eps_pick_std", "rel_err_1m_eps_pick")
-    keys_r = ("V_mps", "n", "eps_resid_std", "eps_resid_std_err", "eps_resid_robust_std",
-              "rel_err_1m_eps_resid")
-    keys_p = ("V_mps", "particle_std", "particle_std_err", "particle_upper",
-              "timing_explains_all")
-    return {"sources": {"timing": {k: rb[k] for k in keys_t}},
-            "residual": {k: rb[k] for k in keys_r},
-            "particle": {k: rb[k] for k in keys_p},
-            "overall": rb["overall"], "fit": rb["fit"], "verdict": rb["verdict"]}
+    keys_r = (
+        "V_mps",
+        "n",
+        "eps_resid_std",
+        "eps_resid_std_err",
+        "eps_resid_robust_std",
+        "rel_err_1m_eps_resid",
+    )
+    keys_p = ("V_mps", "particle_std", "particle_std_err", "particle_upper", "timing_explains_all")
+    return {
+        "sources": {"timing": {k: rb[k] for k in keys_t}},
+        "residual": {k: rb[k] for k in keys_r},
+        "particle": {k: rb[k] for k in keys_p},
+        "overall": rb["overall"],
+        "fit": rb["fit"],
+        "verdict": rb["verdict"],
+    }
 
 
 def recording_markdown(rb: dict, *, title: str = "Timing budget of a recording") -> str:
     """Markdown report of :func:`recording_budget`."""
     f = rb["fit"]
-    out = [f"## {title}\n\n",
-           f"{rb['n_used']} of {rb['n_rows']} impacts used (unflagged, with ε), V = "
-           f"{f['V_range_mps'][0]:.3f}–{f['V_range_mps'][1]:.3f} m/s. Residuals about "
-           + ("the leave-one-out running median of the "
-              f"{N_NEIGHBOURS} impacts nearest in V" if rb.get("smooth") == "median" else
-              "the fitted law")
-           + f" (fitted law for reference: ε(V) = 1 − {f['delta']:.4g}·V^{f['eta']:.3g}).\n\n",
-           "| V (m/s) | n | pick std of ε (timing) | residual std of ε | robust residual std |"
-           " left for the particle | rel. error of 1−ε (timing) | timing explains all (2σ) |\n",
-           "|---:|---:|---:|---:|---:|---:|---:|:---:|\n"]
+    out = [
+        f"## {title}\n\n",
+        f"{rb['n_used']} of {rb['n_rows']} impacts used (unflagged, with ε), V = "
+        f"{f['V_range_mps'][0]:.3f}–{f['V_range_mps'][1]:.3f} m/s. Residuals about "
+        + (
+            f"the leave-one-out running median of the {N_NEIGHBOURS} impacts nearest in V"
+            if rb.get("smooth") == "median"
+            else "the fitted law"
+        )
+        + f" (fitted law for reference: ε(V) = 1 − {f['delta']:.4g}·V^{f['eta']:.3g}).\n\n",
+        "| V (m/s) | n | pick std of ε (timing) | residual std of ε | robust residual std |"
+        " left for the particle | rel. error of 1−ε (timing) | timing explains all (2σ) |\n",
+        "|---:|---:|---:|---:|---:|---:|---:|:---:|\n",
+    ]
 
     def row(label, p):
         if p["timing_explains_all"] is None:
             return f"| {label} | {p['n']} | – | – | – | – | – | – |\n"
-        part = (f"< {_fmt(p['particle_upper'])}" if p["timing_explains_all"]
-                else f"{_fmt(p['particle_std'])} ± {_fmt(p['particle_std_err'], '.1e')}")
-        return (f"| {label} | {p['n']} | {_fmt(p['eps_pick_std'])} | "
-                f"{_fmt(p['eps_resid_std'])} ± {_fmt(p['eps_resid_std_err'], '.1e')} | "
-                f"{_fmt(p['eps_resid_robust_std'])} | {part} | "
-                f"{_fmt(100 * p['rel_err_1m_eps_pick'], '.3g')} % | "
-                f"{'yes' if p['timing_explains_all'] else 'no'} |\n")
+        part = (
+            f"< {_fmt(p['particle_upper'])}"
+            if p["timing_explains_all"]
+            else f"{_fmt(p['particle_std'])} ± {_fmt(p['particle_std_err'], '.1e')}"
+        )
+        return (
+            f"| {label} | {p['n']} | {_fmt(p['eps_pick_std'])} | "
+            f"{_fmt(p['eps_resid_std'])} ± {_fmt(p['eps_resid_std_err'], '.1e')} | "
+            f"{_fmt(p['eps_resid_robust_std'])} | {part} | "
+            f"{_fmt(100 * p['rel_err_1m_eps_pick'], '.3g')} % | "
+            f"{'yes' if p['timing_explains_all'] else 'no'} |\n"
+        )
 
     keys = [k for k in rb if isinstance(rb[k], list) and k != "V_mps"]
     for b, V in enumerate(rb["V_mps"]):

@@ -20,6 +20,7 @@ from model.stats import running_quantiles
 # "eps>1" are information, not doubt
 SUSPECT_FLAGS = {"missed?", "double?", "unresolved", "isolated", "short"}
 
+
 def _speed_window(V: np.ndarray) -> float:
     """Half-width of the running-quantile window: 0.01 m/s (paper) or wider for few points."""
     if V.size < 2:
@@ -27,8 +28,9 @@ def _speed_window(V: np.ndarray) -> float:
     return max(0.01, float(np.ptp(V)) / max(4.0, V.size / 10.0))
 
 
-def analysis_figure(table: pd.DataFrame, *, waveform: tuple | None = None,
-                    title: str | None = None) -> Figure:
+def analysis_figure(
+    table: pd.DataFrame, *, waveform: tuple | None = None, title: str | None = None
+) -> Figure:
     """Waveform with the detected impacts marked (top) and eps against V (bottom).
 
     Parameters
@@ -49,15 +51,28 @@ def analysis_figure(table: pd.DataFrame, *, waveform: tuple | None = None,
     if waveform is not None:
         ax1.plot(np.asarray(waveform[0]), np.asarray(waveform[1]), lw=0.4, color="0.35")
     t = table["tau_s"].to_numpy(float)
-    flagged = np.array([bool(set(f.split(";")) & SUSPECT_FLAGS)
-                        for f in table["flag"].astype(str)], dtype=bool)
+    flagged = np.array(
+        [bool(set(f.split(";")) & SUSPECT_FLAGS) for f in table["flag"].astype(str)], dtype=bool
+    )
     if t.size:
         amp = table["amplitude"].to_numpy(float)
-        ax1.vlines(t[~flagged], 0, amp[~flagged], color="tab:blue", lw=0.8,
-                   label=f"{int((~flagged).sum())} impacts")
+        ax1.vlines(
+            t[~flagged],
+            0,
+            amp[~flagged],
+            color="tab:blue",
+            lw=0.8,
+            label=f"{int((~flagged).sum())} impacts",
+        )
         if flagged.any():
-            ax1.vlines(t[flagged], 0, amp[flagged], color="tab:orange", lw=0.8,
-                       label=f"{int(flagged.sum())} flagged")
+            ax1.vlines(
+                t[flagged],
+                0,
+                amp[flagged],
+                color="tab:orange",
+                lw=0.8,
+                label=f"{int(flagged.sum())} flagged",
+            )
         ax1.legend(loc="upper right", fontsize=8)
     ax1.set_xlabel("time (s)")
     ax1.set_ylabel("signal (full scale)")
@@ -67,11 +82,20 @@ def analysis_figure(table: pd.DataFrame, *, waveform: tuple | None = None,
     ok = np.isfinite(V) & np.isfinite(e)
     if ok.any():
         good = ok & ~flagged
-        ax2.errorbar(V[good], e[good], yerr=table["eps_err"].to_numpy(float)[good], fmt=".",
-                     ms=3, lw=0.6, color="0.3", label=f"{int(good.sum())} eps")
+        ax2.errorbar(
+            V[good],
+            e[good],
+            yerr=table["eps_err"].to_numpy(float)[good],
+            fmt=".",
+            ms=3,
+            lw=0.6,
+            color="0.3",
+            label=f"{int(good.sum())} eps",
+        )
         if (ok & flagged).any():
-            ax2.plot(V[ok & flagged], e[ok & flagged], "x", ms=4, color="tab:orange",
-                     label="flagged")
+            ax2.plot(
+                V[ok & flagged], e[ok & flagged], "x", ms=4, color="tab:orange", label="flagged"
+            )
         if ok.sum() >= 3:
             q = running_quantiles(V[ok], e[ok], dV_mps=_speed_window(V[ok]))
             ax2.plot(q["V_mps"], q["q50"], "-", color="tab:red", lw=1.5, label="running median")

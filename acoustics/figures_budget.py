@@ -94,20 +94,32 @@ def recording_budget_figure(table, rb: dict, *, title: str | None = None) -> Fig
     f = rb["fit"]
     if "smooth_curve" in rb:
         c = rb["smooth_curve"]
-        ax_d.plot(c["V_mps"], c["eps"], "-", color="tab:orange",
-                  label="running median (leave-one-out)" if rb.get("smooth") == "median"
-                  else "smooth law")
+        ax_d.plot(
+            c["V_mps"],
+            c["eps"],
+            "-",
+            color="tab:orange",
+            label="running median (leave-one-out)"
+            if rb.get("smooth") == "median"
+            else "smooth law",
+        )
     vv = np.geomspace(*f["V_range_mps"], 200)
-    ax_d.plot(vv, 1 - f["delta"] * vv ** f["eta"], "--", color="tab:red",
-              label=f"1 − {f['delta']:.3g} V^{f['eta']:.3g}")
+    ax_d.plot(
+        vv,
+        1 - f["delta"] * vv ** f["eta"],
+        "--",
+        color="tab:red",
+        label=f"1 − {f['delta']:.3g} V^{f['eta']:.3g}",
+    )
     ax_d.set_xlabel("impact speed V (m/s)")
     ax_d.set_ylabel("ε")
     ax_d.legend(fontsize="small")
     Vb = np.asarray(rb["V_mps"], dtype=float)
     ax_s.plot(Vb, _positive(rb["eps_pick_std"]), "o-", color="tab:blue", label="timing (pick)")
     ax_s.plot(Vb, _positive(rb["eps_resid_std"]), "s-", color="black", label="residual scatter")
-    ax_s.plot(Vb, _positive(rb["particle_std"]), "^-", color="tab:orange",
-              label="left for the particle")
+    ax_s.plot(
+        Vb, _positive(rb["particle_std"]), "^-", color="tab:orange", label="left for the particle"
+    )
     ax_s.set_yscale("log")
     ax_s.set_xlabel("impact speed V (m/s)")
     ax_s.set_ylabel("std of ε")

@@ -128,8 +128,14 @@ def probe(path: str | os.PathLike) -> AudioInfo:
             f"{path}: sample rate {info.samplerate} Hz is below {MIN_FS_HZ:.0f} Hz; "
             "impact timing needs at least 8 kHz"
         )
-    return AudioInfo(path, float(info.samplerate), frames, int(info.channels), str(info.subtype),
-                     str(info.format))
+    return AudioInfo(
+        path,
+        float(info.samplerate),
+        frames,
+        int(info.channels),
+        str(info.subtype),
+        str(info.format),
+    )
 
 
 def wav_truncation(path: str | os.PathLike) -> tuple[int, int] | None:
@@ -212,8 +218,9 @@ def impulsiveness(x: np.ndarray, *, fs_Hz: float) -> float:
     return float(np.sum(e[e > 10.0 * bg] - bg))
 
 
-def select_channel(path: str | os.PathLike, *, n_probe_blocks: int = 16,
-                   block_s: float = 2.0) -> int:
+def select_channel(
+    path: str | os.PathLike, *, n_probe_blocks: int = 16, block_s: float = 2.0
+) -> int:
     """Index of the channel with the most impulsive energy (see :func:`impulsiveness`).
 
     Reads at most ``n_probe_blocks`` blocks of ``block_s`` seconds spread evenly over
@@ -237,8 +244,9 @@ def select_channel(path: str | os.PathLike, *, n_probe_blocks: int = 16,
     return int(np.argmax(scores))
 
 
-def read_recording(path: str | os.PathLike, *, channel: int | None = None,
-                   max_samples: int = MAX_WHOLE_SAMPLES) -> Recording:
+def read_recording(
+    path: str | os.PathLike, *, channel: int | None = None, max_samples: int = MAX_WHOLE_SAMPLES
+) -> Recording:
     """Read one channel of a recording into memory as float64.
 
     Parameters
@@ -262,8 +270,11 @@ def read_recording(path: str | os.PathLike, *, channel: int | None = None,
         samples, channel index out of range, too long for memory.
     """
     info = probe(path)
-    ch = select_channel(path) if channel is None else _check_channel(channel, info.n_channels,
-                                                                    info.path)
+    ch = (
+        select_channel(path)
+        if channel is None
+        else _check_channel(channel, info.n_channels, info.path)
+    )
     if info.n_frames > max_samples:
         raise AudioError(
             f"{info.path}: {info.n_frames} samples is too long to read at once "
@@ -280,13 +291,24 @@ def read_recording(path: str | os.PathLike, *, channel: int | None = None,
         raise AudioError(f"{info.path}: no samples could be decoded (truncated or corrupt file)")
     x = np.ascontiguousarray(data[:, ch])
     _check_finite(x, info.path, 0, info.fs_Hz)
-    return Recording(samples=x, fs_Hz=info.fs_Hz, channel=ch, n_channels=info.n_channels,
-                     duration_s=x.size / info.fs_Hz, subtype=info.subtype, path=info.path)
+    return Recording(
+        samples=x,
+        fs_Hz=info.fs_Hz,
+        channel=ch,
+        n_channels=info.n_channels,
+        duration_s=x.size / info.fs_Hz,
+        subtype=info.subtype,
+        path=info.path,
+    )
 
 
-def iter_blocks(path: str | os.PathLike, *, channel: int | None = None,
-                block_frames: int = 2**21, overlap_frames: int = 0,
-                ) -> Iterator[tuple[int, np.ndarray, bool]]:
+def iter_blocks(
+    path: str | os.PathLike,
+    *,
+    channel: int | None = None,
+    block_frames: int = 2**21,
+    overlap_frames: int = 0,
+) -> Iterator[tuple[int, np.ndarray, bool]]:
     """Yield ``(start_frame, samples, is_last)`` blocks of one channel, in order.
 
     Block ``k`` has the nominal range ``[k*block_frames, (k+1)*block_frames)`` and is
@@ -302,8 +324,11 @@ def iter_blocks(path: str | os.PathLike, *, channel: int | None = None,
         As :func:`read_recording` (checked block by block).
     """
     info = probe(path)
-    ch = select_channel(path) if channel is None else _check_channel(channel, info.n_channels,
-                                                                    info.path)
+    ch = (
+        select_channel(path)
+        if channel is None
+        else _check_channel(channel, info.n_channels, info.path)
+    )
     if block_frames < 1 or overlap_frames < 0:
         raise ParameterError("block_frames must be >= 1 and overlap_frames >= 0")
     got_any = False
@@ -334,8 +359,9 @@ def iter_blocks(path: str | os.PathLike, *, channel: int | None = None,
         raise AudioError(f"{info.path}: no samples could be decoded (truncated or corrupt file)")
 
 
-def read_envelope(path: str | os.PathLike, *, channel: int | None = None,
-                  n_max: int = 200_000) -> tuple[np.ndarray, np.ndarray]:
+def read_envelope(
+    path: str | os.PathLike, *, channel: int | None = None, n_max: int = 200_000
+) -> tuple[np.ndarray, np.ndarray]:
     """A min/max envelope of one channel with about ``n_max`` points, read block-wise.
 
     Returns ``(t_s, values)`` for plotting: each bucket of samples contributes its

@@ -81,8 +81,16 @@ from scipy import ndimage, signal
 
 from bouncelab.errors import AudioError, ParameterError
 
-__all__ = ["DetectorSettings", "METHODS", "detect_impacts", "highpass", "BlockDetector",
-           "remove_clutter", "weak_mask", "settings_from_options"]
+__all__ = [
+    "DetectorSettings",
+    "METHODS",
+    "detect_impacts",
+    "highpass",
+    "BlockDetector",
+    "remove_clutter",
+    "weak_mask",
+    "settings_from_options",
+]
 
 METHODS = ("aic", "threshold", "xcorr")
 TAIL_TRIGGER_ORDER = 4  # AR order of the in-tail trigger (2 modes; the fit uses lpc_order)
@@ -118,16 +126,31 @@ class DetectorSettings:
     weak_after_s: float = 5e-3  # ... or in the 5 ms after (precursor of a loud onset)
 
     def validate(self, fs_Hz: float) -> DetectorSettings:
-        for name in ("highpass_Hz", "hop_s", "fwd_s", "back_s", "floor_window_s",
-                     "min_interval_s", "lpc_window_s", "amplitude_window_s", "weak_before_s",
-                     "weak_after_s", "tail_s", "recent_s"):
+        for name in (
+            "highpass_Hz",
+            "hop_s",
+            "fwd_s",
+            "back_s",
+            "floor_window_s",
+            "min_interval_s",
+            "lpc_window_s",
+            "amplitude_window_s",
+            "weak_before_s",
+            "weak_after_s",
+            "tail_s",
+            "recent_s",
+        ):
             v = getattr(self, name)
             if not np.isfinite(v) or v <= 0:
                 raise ParameterError(f"detector setting {name} must be > 0, got {v!r}")
         if not 0 < self.floor_quantile < 1:
             raise ParameterError("floor_quantile must be in (0, 1)")
-        if (self.ratio_min <= 1 or self.snr_min <= 1 or self.tail_ratio_min <= 1
-                or self.busy_ratio <= 1):
+        if (
+            self.ratio_min <= 1
+            or self.snr_min <= 1
+            or self.tail_ratio_min <= 1
+            or self.busy_ratio <= 1
+        ):
             raise ParameterError("ratio_min and snr_min must be > 1 (they are power ratios)")
         if self.highpass_Hz >= 0.45 * fs_Hz:
             raise ParameterError(
@@ -261,8 +284,9 @@ def _trigger_kernel(e_hop, floor_hop, nf, nb, nr, ratio_min, snr_min, busy_ratio
 
 
 @numba.njit(cache=True)
-def _residual_trigger_kernel(y, e_hop, floor_hop, hop, nb, busy_ratio, p, upd, win, nfr, nbr,
-                             ratio_min, snr_min):
+def _residual_trigger_kernel(
+    y, e_hop, floor_hop, hop, nb, busy_ratio, p, upd, win, nfr, nbr, ratio_min, snr_min
+):
     """Candidate onsets inside loud ring-downs, from the linear-prediction error.
 
     A ring-down (a sum of damped modes) is linearly predictable; the onset of a new impact
@@ -630,8 +654,23 @@ def _fit_rss(r, s0, s1, t0, want_jac):
 
 
 @numba.njit(cache=True)
-def _refine_kernel(y, x, onsets, prev, floor_s, clip_level, method, w_post, k_pre, lpc_order,
-                   lpc_len, out_t, out_err, out_amp, out_flag):
+def _refine_kernel(
+    y,
+    x,
+    onsets,
+    prev,
+    floor_s,
+    clip_level,
+    method,
+    w_post,
+    k_pre,
+    lpc_order,
+    lpc_len,
+    out_t,
+    out_err,
+    out_amp,
+    out_flag,
+):
     """Sub-sample onset of each sample-level pick ``onsets[j]`` (see module docstring).
 
     method 0 = "aic" (tail predictor + onset fit), 1 = "threshold".
@@ -832,11 +871,26 @@ def _geometry(fs_Hz: float, st: DetectorSettings) -> dict:
     win = max(int(round(2e-3 * fs_Hz)), 64)  # ... fitted on the 2 ms before
     nfr_res = max(1, int(round(2.5e-4 * fs_Hz / hop)))  # 0.25 ms forward window of the error
     nr = max(nb, int(round(st.recent_s * fs_Hz / hop)))
-    context = ((nfr // 2 + 2) * frame + (nb + nf + 2) * hop + int(0.01 * fs_Hz) + win
-               + int(st.recent_s * fs_Hz))
+    context = (
+        (nfr // 2 + 2) * frame
+        + (nb + nf + 2) * hop
+        + int(0.01 * fs_Hz)
+        + win
+        + int(st.recent_s * fs_Hz)
+    )
     context = -(-context // frame) * frame  # a multiple of the frame: blocks stay aligned
-    return dict(hop=hop, nf=nf, nb=nb, frame=frame, nfr=nfr, context=context, upd=upd,
-                win=win, nfr_res=nfr_res, nr=nr)
+    return dict(
+        hop=hop,
+        nf=nf,
+        nb=nb,
+        frame=frame,
+        nfr=nfr,
+        context=context,
+        upd=upd,
+        win=win,
+        nfr_res=nfr_res,
+        nr=nr,
+    )
 
 
 class BlockDetector:
@@ -848,8 +902,9 @@ class BlockDetector:
     the whole-signal result; each block reports only the impacts triggered in its core.
     """
 
-    def __init__(self, *, fs_Hz: float, method: str = "aic",
-                 settings: DetectorSettings | None = None):
+    def __init__(
+        self, *, fs_Hz: float, method: str = "aic", settings: DetectorSettings | None = None
+    ):
         if method not in METHODS:
             raise ParameterError(f"unknown detection method {method!r}; choose one of {METHODS}")
         if not np.isfinite(fs_Hz) or fs_Hz <= 0:
@@ -858,8 +913,9 @@ class BlockDetector:
         self.method = method
         self.st = (settings or DetectorSettings()).validate(self.fs_Hz)
         self.geo = _geometry(self.fs_Hz, self.st)
-        self.sos = signal.butter(4, self.st.highpass_Hz, btype="highpass", fs=self.fs_Hz,
-                                 output="sos")
+        self.sos = signal.butter(
+            4, self.st.highpass_Hz, btype="highpass", fs=self.fs_Hz, output="sos"
+        )
         assert self.sos.shape == (2, 6)  # _hp_energy_kernel is written for two sections
         self._last_onset = -(10**15)  # absolute sample index of the last accepted onset
         self._template = None  # method "xcorr": (waveform, tau_s, window start in s)
@@ -891,11 +947,12 @@ class BlockDetector:
         if nfull >= 1:
             fr = e_hop[: nfull * nfh].reshape(nfull, nfh).mean(axis=1) / hop
             if nh > nfull * nfh:
-                fr = np.append(fr, e_hop[nfull * nfh:].mean() / hop)
+                fr = np.append(fr, e_hop[nfull * nfh :].mean() / hop)
         else:
             fr = np.array([e_hop.mean() / hop if nh else 0.0])
-        fl = ndimage.percentile_filter(fr, 100 * self.st.floor_quantile, size=g["nfr"],
-                                       mode="nearest")
+        fl = ndimage.percentile_filter(
+            fr, 100 * self.st.floor_quantile, size=g["nfr"], mode="nearest"
+        )
         fl = np.maximum(fl, self.st.floor_min)
         floor_hop = np.repeat(fl, nfh)[:nh] * hop  # same units as e_hop (summed power)
         if floor_hop.size < nh:
@@ -903,15 +960,33 @@ class BlockDetector:
         lo_h = -(-(core_lo - start) // hop)
         hi_h = -(-(core_hi - start) // hop)
         min_gap = max(1, int(round(self.st.min_interval_s * self.fs_Hz / hop)))
-        cand, ratio, power = _trigger_kernel(e_hop, floor_hop, g["nf"], g["nb"], g["nr"],
-                                             self.st.ratio_min, self.st.snr_min,
-                                             self.st.busy_ratio)
+        cand, ratio, power = _trigger_kernel(
+            e_hop,
+            floor_hop,
+            g["nf"],
+            g["nb"],
+            g["nr"],
+            self.st.ratio_min,
+            self.st.snr_min,
+            self.st.busy_ratio,
+        )
         src = np.full(cand.size, -1, dtype=np.int64)  # -1: energy trigger (AIC pick)
         if self.st.tail_trigger:
             rc, rr, rw = _residual_trigger_kernel(
-                y, e_hop, floor_hop, hop, g["nb"], self.st.busy_ratio, TAIL_TRIGGER_ORDER,
-                g["upd"], g["win"], g["nfr_res"], g["nb"], self.st.tail_ratio_min,
-                self.st.snr_min)
+                y,
+                e_hop,
+                floor_hop,
+                hop,
+                g["nb"],
+                self.st.busy_ratio,
+                TAIL_TRIGGER_ORDER,
+                g["upd"],
+                g["win"],
+                g["nfr_res"],
+                g["nb"],
+                self.st.tail_ratio_min,
+                self.st.snr_min,
+            )
             # only inside the ring-down of an impact found by the energy trigger (within
             # tail_s after it): voiced speech and tonal machinery have a spiky prediction
             # error too (glottal pulses), but no impulsive onset before it
@@ -919,8 +994,9 @@ class BlockDetector:
             if rc.size and cand.size:
                 rp = (cs[np.minimum(rc + g["nf"], nh)] - cs[rc]) / g["nf"]
                 rb = (cs[rc] - cs[np.maximum(rc - g["nb"], 0)]) / g["nb"]
-                rc, rr, rw = _gate_tail(cand, power, rc, rr, rw, rb, rp,
-                                        int(self.st.tail_s * self.fs_Hz / hop))
+                rc, rr, rw = _gate_tail(
+                    cand, power, rc, rr, rw, rb, rp, int(self.st.tail_s * self.fs_Hz / hop)
+                )
             else:
                 rc = rc[:0]
             if rc.size:
@@ -963,9 +1039,23 @@ class BlockDetector:
         w_post = max(4, int(round(self.st.fwd_s * self.fs_Hz)))
         k_pre = max(3, int(round(2e-5 * self.fs_Hz)))
         lpc_len = max(4 * self.st.lpc_order, int(round(self.st.lpc_window_s * self.fs_Hz)))
-        _refine_kernel(y, x, ons, prev, floor_s, clip, 1 if self.method == "threshold" else 0,
-                       w_post,
-                       k_pre, self.st.lpc_order, lpc_len, t, err, amp0, flag)
+        _refine_kernel(
+            y,
+            x,
+            ons,
+            prev,
+            floor_s,
+            clip,
+            1 if self.method == "threshold" else 0,
+            w_post,
+            k_pre,
+            self.st.lpc_order,
+            lpc_len,
+            t,
+            err,
+            amp0,
+            flag,
+        )
         self._last_onset = int(ons[-1]) + start
         # amplitude: peak |y| from the onset to 2 ms later or to the next onset
         na = int(round(self.st.amplitude_window_s * self.fs_Hz))
@@ -974,20 +1064,21 @@ class BlockDetector:
         snr = 10 * np.log10(np.maximum(amp**2, 1e-300) / np.maximum(floor_s, 1e-300))
         if self.method == "xcorr":
             self._xcorr(y, start, t, err, flag, snr, floor_s)
-        df = pd.DataFrame({
-            "tau_s": (t + start) / self.fs_Hz,
-            "tau_err_s": err / self.fs_Hz,
-            "amplitude": amp,
-            "snr_dB": snr,
-            "onset_amplitude": amp0,
-            "trigger_ratio": ratio,
-            "clipped": (flag & 1).astype(bool),
-            "tail_removed": (flag & 2).astype(bool),
-            "pick_failed": (flag & 4).astype(bool),
-            "xcorr_skipped": (flag & 8).astype(bool),
-        })
+        df = pd.DataFrame(
+            {
+                "tau_s": (t + start) / self.fs_Hz,
+                "tau_err_s": err / self.fs_Hz,
+                "amplitude": amp,
+                "snr_dB": snr,
+                "onset_amplitude": amp0,
+                "trigger_ratio": ratio,
+                "clipped": (flag & 1).astype(bool),
+                "tail_removed": (flag & 2).astype(bool),
+                "pick_failed": (flag & 4).astype(bool),
+                "xcorr_skipped": (flag & 8).astype(bool),
+            }
+        )
         return df
-
 
     def finalize(self, impacts: pd.DataFrame) -> pd.DataFrame:
         """Last step after all blocks: ``xcorr`` impacts not re-timed get the offset."""
@@ -1028,8 +1119,11 @@ class BlockDetector:
             if n0 - pre < 0 or n0 + post > y.size:
                 flag |= 8
                 return
-            self._template = (y[n0 - pre:n0 + post].copy(), (start + t[k]) / fs,
-                              (start + n0) / fs)
+            self._template = (
+                y[n0 - pre : n0 + post].copy(),
+                (start + t[k]) / fs,
+                (start + n0) / fs,
+            )
         tmpl, t_tau, t_start = self._template
         n_j = np.floor(t).astype(np.int64)
         starts = n_j - pre
@@ -1051,17 +1145,30 @@ class BlockDetector:
 
 
 def _empty_table() -> pd.DataFrame:
-    return pd.DataFrame({
-        "tau_s": np.zeros(0), "tau_err_s": np.zeros(0), "amplitude": np.zeros(0),
-        "snr_dB": np.zeros(0), "onset_amplitude": np.zeros(0), "trigger_ratio": np.zeros(0),
-        "clipped": np.zeros(0, bool),
-        "tail_removed": np.zeros(0, bool), "pick_failed": np.zeros(0, bool),
-        "xcorr_skipped": np.zeros(0, bool),
-    })
+    return pd.DataFrame(
+        {
+            "tau_s": np.zeros(0),
+            "tau_err_s": np.zeros(0),
+            "amplitude": np.zeros(0),
+            "snr_dB": np.zeros(0),
+            "onset_amplitude": np.zeros(0),
+            "trigger_ratio": np.zeros(0),
+            "clipped": np.zeros(0, bool),
+            "tail_removed": np.zeros(0, bool),
+            "pick_failed": np.zeros(0, bool),
+            "xcorr_skipped": np.zeros(0, bool),
+        }
+    )
 
 
-def weak_mask(tau_s: np.ndarray, amplitude: np.ndarray, *, weak_dB: float = 26.0,
-              before_s: float = 0.1, after_s: float = 5e-3) -> np.ndarray:
+def weak_mask(
+    tau_s: np.ndarray,
+    amplitude: np.ndarray,
+    *,
+    weak_dB: float = 26.0,
+    before_s: float = 0.1,
+    after_s: float = 5e-3,
+) -> np.ndarray:
     """True for detections ``weak_dB`` weaker than a detection in the ``before_s`` before
     them or in the ``after_s`` after them (``tau_s`` sorted).
 
@@ -1076,9 +1183,9 @@ def weak_mask(tau_s: np.ndarray, amplitude: np.ndarray, *, weak_dB: float = 26.0
     hi = np.searchsorted(t, t + after_s, side="right")
     weak = np.zeros(t.size, dtype=bool)
     for j in range(t.size):
-        if lo[j] < j and a[lo[j]:j].max() >= lim[j]:
+        if lo[j] < j and a[lo[j] : j].max() >= lim[j]:
             weak[j] = True
-        elif hi[j] > j + 1 and a[j + 1:hi[j]].max() >= lim[j]:
+        elif hi[j] > j + 1 and a[j + 1 : hi[j]].max() >= lim[j]:
             weak[j] = True
     return weak
 
@@ -1087,9 +1194,13 @@ def remove_clutter(impacts: pd.DataFrame, settings: DetectorSettings):
     """Drop weak clutter (:func:`weak_mask`) from a detector table; ``(table, n_removed)``."""
     n0 = len(impacts)
     if n0 and np.isfinite(settings.weak_dB):
-        w = weak_mask(impacts["tau_s"].to_numpy(), impacts["amplitude"].to_numpy(),
-                      weak_dB=settings.weak_dB, before_s=settings.weak_before_s,
-                      after_s=settings.weak_after_s)
+        w = weak_mask(
+            impacts["tau_s"].to_numpy(),
+            impacts["amplitude"].to_numpy(),
+            weak_dB=settings.weak_dB,
+            before_s=settings.weak_before_s,
+            after_s=settings.weak_after_s,
+        )
         impacts = impacts[~w].reset_index(drop=True)
     return impacts, n0 - len(impacts)
 
@@ -1103,8 +1214,14 @@ def settings_from_options(**detector_opts) -> DetectorSettings:
     return DetectorSettings(**detector_opts)
 
 
-def detect_impacts(x: np.ndarray, *, fs_Hz: float, method: str = "aic",
-                   settings: DetectorSettings | None = None, **detector_opts) -> pd.DataFrame:
+def detect_impacts(
+    x: np.ndarray,
+    *,
+    fs_Hz: float,
+    method: str = "aic",
+    settings: DetectorSettings | None = None,
+    **detector_opts,
+) -> pd.DataFrame:
     """Detect the impacts in a signal and time their onsets to a fraction of a sample.
 
     Parameters

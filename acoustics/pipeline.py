@@ -22,11 +22,29 @@ from bouncelab.errors import AudioError, ParameterError
 __all__ = ["analyse_recording", "analyse_signal", "TABLE_COLUMNS", "finish_table"]
 
 # Columns of the impact table, in order (units in the names; see README "bouncelab analyse").
-TABLE_COLUMNS = ["sequence", "i", "tau_s", "tau_err_s", "dtau_s", "V_mps", "V_err_mps", "eps",
-                 "eps_err", "amplitude", "snr_dB", "flag"]
+TABLE_COLUMNS = [
+    "sequence",
+    "i",
+    "tau_s",
+    "tau_err_s",
+    "dtau_s",
+    "V_mps",
+    "V_err_mps",
+    "eps",
+    "eps_err",
+    "amplitude",
+    "snr_dB",
+    "flag",
+]
 
-_SEQUENCE_OPTS = ("split", "eps_range", "split_factor", "max_flight_s", "missed_factor",
-                  "double_factor")
+_SEQUENCE_OPTS = (
+    "split",
+    "eps_range",
+    "split_factor",
+    "max_flight_s",
+    "missed_factor",
+    "double_factor",
+)
 
 
 def _split_opts(opts: dict) -> tuple[dict, dict]:
@@ -34,34 +52,55 @@ def _split_opts(opts: dict) -> tuple[dict, dict]:
     return opts, seq
 
 
-def finish_table(impacts: pd.DataFrame, *, g_mps2: float = 9.81, resolve_s: float = 2.5e-3,
-                 speed_from_dtau=None, launch_speed_from_dtau=None,
-                 **sequence_opts) -> pd.DataFrame:
+def finish_table(
+    impacts: pd.DataFrame,
+    *,
+    g_mps2: float = 9.81,
+    resolve_s: float = 2.5e-3,
+    speed_from_dtau=None,
+    launch_speed_from_dtau=None,
+    **sequence_opts,
+) -> pd.DataFrame:
     """Impact table (Eq. (2), flags) from detected impacts (``tau_s``, ``tau_err_s``, ...).
 
     Detector columns ``amplitude``, ``snr_dB`` are carried over; a ``clipped`` impact gets
     the flag ``clipped`` added. ``impacts`` must be sorted by ``tau_s``.
     """
     amp = impacts["amplitude"].to_numpy() if "amplitude" in impacts else None
-    tab = sequence.impact_table(impacts["tau_s"].to_numpy(), impacts["tau_err_s"].to_numpy(),
-                                amplitude=amp, g_mps2=g_mps2, resolve_s=resolve_s,
-                                speed_from_dtau=speed_from_dtau,
-                                launch_speed_from_dtau=launch_speed_from_dtau, **sequence_opts)
+    tab = sequence.impact_table(
+        impacts["tau_s"].to_numpy(),
+        impacts["tau_err_s"].to_numpy(),
+        amplitude=amp,
+        g_mps2=g_mps2,
+        resolve_s=resolve_s,
+        speed_from_dtau=speed_from_dtau,
+        launch_speed_from_dtau=launch_speed_from_dtau,
+        **sequence_opts,
+    )
     rows = tab["row"].to_numpy()  # impact_table sorts its input; impacts are sorted already
     for col in ("amplitude", "snr_dB"):
         tab[col] = impacts[col].to_numpy()[rows] if col in impacts else np.nan
     if "clipped" in impacts and len(tab):
         clipped = impacts["clipped"].to_numpy()[rows]
-        tab.loc[clipped, "flag"] = [f"{f};clipped" if f else "clipped"
-                                    for f in tab.loc[clipped, "flag"]]
+        tab.loc[clipped, "flag"] = [
+            f"{f};clipped" if f else "clipped" for f in tab.loc[clipped, "flag"]
+        ]
     out = tab[TABLE_COLUMNS].copy()
     out.attrs["rejected_tau_s"] = tab.attrs.get("rejected_tau_s", [])
     return out
 
 
-def _summary(tab: pd.DataFrame, imp: pd.DataFrame, *, fs_Hz: float, n_samples: int,
-             method: str, settings: onset.DetectorSettings, g_mps2: float,
-             elapsed_s: float) -> dict:
+def _summary(
+    tab: pd.DataFrame,
+    imp: pd.DataFrame,
+    *,
+    fs_Hz: float,
+    n_samples: int,
+    method: str,
+    settings: onset.DetectorSettings,
+    g_mps2: float,
+    elapsed_s: float,
+) -> dict:
     notes = []
     if len(tab) == 0:
         notes.append("no impacts found (silence or only non-impact sounds)")
@@ -90,9 +129,16 @@ def _summary(tab: pd.DataFrame, imp: pd.DataFrame, *, fs_Hz: float, n_samples: i
     }
 
 
-def analyse_signal(x: np.ndarray, *, fs_Hz: float, method: str = "aic", g_mps2: float = 9.81,
-                   speed_from_dtau=None, launch_speed_from_dtau=None,
-                   **detector_opts) -> tuple[pd.DataFrame, dict]:
+def analyse_signal(
+    x: np.ndarray,
+    *,
+    fs_Hz: float,
+    method: str = "aic",
+    g_mps2: float = 9.81,
+    speed_from_dtau=None,
+    launch_speed_from_dtau=None,
+    **detector_opts,
+) -> tuple[pd.DataFrame, dict]:
     """Impact table and summary of a signal in memory (whole-signal processing).
 
     Parameters
@@ -122,19 +168,39 @@ def analyse_signal(x: np.ndarray, *, fs_Hz: float, method: str = "aic", g_mps2: 
     det_opts, seq_opts = _split_opts(dict(detector_opts))
     settings = onset.settings_from_options(**det_opts)
     imp = onset.detect_impacts(x, fs_Hz=fs_Hz, method=method, settings=settings)
-    tab = finish_table(imp, g_mps2=g_mps2, resolve_s=settings.min_interval_s,
-                       speed_from_dtau=speed_from_dtau,
-                       launch_speed_from_dtau=launch_speed_from_dtau, **seq_opts)
-    summ = _summary(tab, imp, fs_Hz=fs_Hz, n_samples=np.asarray(x).size, method=method,
-                    settings=settings, g_mps2=g_mps2, elapsed_s=time.perf_counter() - t0)
+    tab = finish_table(
+        imp,
+        g_mps2=g_mps2,
+        resolve_s=settings.min_interval_s,
+        speed_from_dtau=speed_from_dtau,
+        launch_speed_from_dtau=launch_speed_from_dtau,
+        **seq_opts,
+    )
+    summ = _summary(
+        tab,
+        imp,
+        fs_Hz=fs_Hz,
+        n_samples=np.asarray(x).size,
+        method=method,
+        settings=settings,
+        g_mps2=g_mps2,
+        elapsed_s=time.perf_counter() - t0,
+    )
     return tab, summ
 
 
-def analyse_recording(path: str | os.PathLike, *, channel: int | None = None,
-                      method: str = "aic", g_mps2: float = 9.81, block_s: float = 60.0,
-                      speed_from_dtau=None, launch_speed_from_dtau=None,
-                      allow_truncated: bool = False,
-                      **detector_opts) -> tuple[pd.DataFrame, dict]:
+def analyse_recording(
+    path: str | os.PathLike,
+    *,
+    channel: int | None = None,
+    method: str = "aic",
+    g_mps2: float = 9.81,
+    block_s: float = 60.0,
+    speed_from_dtau=None,
+    launch_speed_from_dtau=None,
+    allow_truncated: bool = False,
+    **detector_opts,
+) -> tuple[pd.DataFrame, dict]:
     """Impact table and summary of a recording file, processed block-wise.
 
     Parameters
@@ -199,19 +265,35 @@ def analyse_recording(path: str | os.PathLike, *, channel: int | None = None,
     imp = imp[imp["tau_s"].notna()].sort_values("tau_s", kind="stable").reset_index(drop=True)
     imp, n_weak = onset.remove_clutter(imp, settings)
     imp.attrs.update(n_clutter_removed=n_weak)
-    tab = finish_table(imp, g_mps2=g_mps2, resolve_s=settings.min_interval_s,
-                       speed_from_dtau=speed_from_dtau,
-                       launch_speed_from_dtau=launch_speed_from_dtau, **seq_opts)
-    summ = _summary(tab, imp, fs_Hz=info.fs_Hz, n_samples=n_total, method=method, settings=settings,
-                    g_mps2=g_mps2, elapsed_s=time.perf_counter() - t0)
+    tab = finish_table(
+        imp,
+        g_mps2=g_mps2,
+        resolve_s=settings.min_interval_s,
+        speed_from_dtau=speed_from_dtau,
+        launch_speed_from_dtau=launch_speed_from_dtau,
+        **seq_opts,
+    )
+    summ = _summary(
+        tab,
+        imp,
+        fs_Hz=info.fs_Hz,
+        n_samples=n_total,
+        method=method,
+        settings=settings,
+        g_mps2=g_mps2,
+        elapsed_s=time.perf_counter() - t0,
+    )
     if cut is not None:
         summ["notes"].append(
             f"truncated WAV: only {cut[1]} of the {cut[0]} bytes of samples the header "
-            "declares are present; the part present was analysed")
+            "declares are present; the part present was analysed"
+        )
     if n_total < info.n_frames:
         summ["notes"].append(
             f"only {n_total} of the {info.n_frames} frames in the header could be decoded "
-            "(truncated file?)")
-    summ.update(path=str(Path(path)), channel=int(ch), n_channels=info.n_channels,
-                subtype=info.subtype)
+            "(truncated file?)"
+        )
+    summ.update(
+        path=str(Path(path)), channel=int(ch), n_channels=info.n_channels, subtype=info.subtype
+    )
     return tab, summ

@@ -143,8 +143,9 @@ class PlateModes:
         """Complex rates lambda_k = -1/T_k + i omega_k, shape (K,), in 1/s."""
         return -1.0 / self.decay_s + 2j * np.pi * self.freq_Hz
 
-    def response_per_impulse(self, x_m, y_m, *, sensor_x_m: float, sensor_y_m: float,
-                             coherent: bool = False):
+    def response_per_impulse(
+        self, x_m, y_m, *, sensor_x_m: float, sensor_y_m: float, coherent: bool = False
+    ):
         """Coefficients b_k (1/(N s)) of impacts at (x_m, y_m), shape (n, K), real.
 
         The sensor strain from mode k after a unit impulse at time 0 is
@@ -160,8 +161,12 @@ class PlateModes:
         kx = np.pi * self.m / self.length_x_m
         ky = np.pi * self.n / self.length_y_m
         phi_s = np.sin(kx * sensor_x_m) * np.sin(ky * sensor_y_m)
-        scale = 0.5 * self.thickness_m * (kx**2 + ky**2) / (
-            self.modal_mass_kg * 2.0 * np.pi * self.freq_Hz)
+        scale = (
+            0.5
+            * self.thickness_m
+            * (kx**2 + ky**2)
+            / (self.modal_mass_kg * 2.0 * np.pi * self.freq_Hz)
+        )
         b = np.sin(kx * x) * np.sin(ky * y) * (phi_s * scale)[None, :]
         return np.abs(b) if coherent else b
 
@@ -171,13 +176,17 @@ def bending_stiffness(*, thickness_m, youngs_modulus_Pa, poisson_ratio):
     return youngs_modulus_Pa * thickness_m**3 / (12.0 * (1.0 - poisson_ratio**2))
 
 
-def flexural_wave_speed(frequency_Hz, *, thickness_m, youngs_modulus_Pa, density_kgpm3,
-                        poisson_ratio):
+def flexural_wave_speed(
+    frequency_Hz, *, thickness_m, youngs_modulus_Pa, density_kgpm3, poisson_ratio
+):
     """Flexural phase speed c = sqrt(2 pi f) (D / (rho h))^(1/4) in m/s (module docstring)."""
-    D = bending_stiffness(thickness_m=thickness_m, youngs_modulus_Pa=youngs_modulus_Pa,
-                          poisson_ratio=poisson_ratio)
-    return np.sqrt(2.0 * np.pi * np.asarray(frequency_Hz, dtype=float)) * (
-        D / (density_kgpm3 * thickness_m)) ** 0.25
+    D = bending_stiffness(
+        thickness_m=thickness_m, youngs_modulus_Pa=youngs_modulus_Pa, poisson_ratio=poisson_ratio
+    )
+    return (
+        np.sqrt(2.0 * np.pi * np.asarray(frequency_Hz, dtype=float))
+        * (D / (density_kgpm3 * thickness_m)) ** 0.25
+    )
 
 
 def _mode_normals(m: np.ndarray, n: np.ndarray) -> np.ndarray:
@@ -194,9 +203,19 @@ def _mode_normals(m: np.ndarray, n: np.ndarray) -> np.ndarray:
     return math.sqrt(2.0) * erfinv(2.0 * u - 1.0)
 
 
-def kirchhoff_modes(*, length_x_m, length_y_m, thickness_m, youngs_modulus_Pa, density_kgpm3,
-                    poisson_ratio, loss_factor, f_max_Hz, max_modes,
-                    frequency_jitter: float = 0.0) -> PlateModes:
+def kirchhoff_modes(
+    *,
+    length_x_m,
+    length_y_m,
+    thickness_m,
+    youngs_modulus_Pa,
+    density_kgpm3,
+    poisson_ratio,
+    loss_factor,
+    f_max_Hz,
+    max_modes,
+    frequency_jitter: float = 0.0,
+) -> PlateModes:
     """Modes of a simply supported rectangular Kirchhoff plate below ``f_max_Hz``.
 
     Returns the lowest ``max_modes`` modes f_mn = (pi/2) sqrt(D/(rho h)) ((m/a)^2 + (n/b)^2)
@@ -213,15 +232,17 @@ def kirchhoff_modes(*, length_x_m, length_y_m, thickness_m, youngs_modulus_Pa, d
     ----------
     Cremer & Heckl, *Structure-Borne Sound*, Ch. 3.
     """
-    D = bending_stiffness(thickness_m=thickness_m, youngs_modulus_Pa=youngs_modulus_Pa,
-                          poisson_ratio=poisson_ratio)
+    D = bending_stiffness(
+        thickness_m=thickness_m, youngs_modulus_Pa=youngs_modulus_Pa, poisson_ratio=poisson_ratio
+    )
     scale = 0.5 * np.pi * math.sqrt(D / (density_kgpm3 * thickness_m))
     m_max = int(length_x_m * math.sqrt(f_max_Hz / scale)) + 1
     n_max = int(length_y_m * math.sqrt(f_max_Hz / scale)) + 1
     if m_max * n_max > 4_000_000:
         raise ParameterError(
             f"plate has ~{m_max * n_max} modes below {f_max_Hz:g} Hz: too many; use a smaller "
-            "or thicker plate, or give [plate] frequencies_Hz explicitly")
+            "or thicker plate, or give [plate] frequencies_Hz explicitly"
+        )
     mm, nn = np.meshgrid(np.arange(1, m_max + 1), np.arange(1, n_max + 1), indexing="ij")
     f = scale * ((mm / length_x_m) ** 2 + (nn / length_y_m) ** 2)
     keep = f.ravel() < f_max_Hz
@@ -233,14 +254,33 @@ def kirchhoff_modes(*, length_x_m, length_y_m, thickness_m, youngs_modulus_Pa, d
     order = order[:max_modes]
     f = f[order]
     decay = 2.0 / (loss_factor * 2.0 * np.pi * f)
-    return PlateModes(freq_Hz=f, decay_s=decay, m=mm[order], n=nn[order], amplitude=None,
-                      length_x_m=length_x_m, length_y_m=length_y_m,
-                      modal_mass_kg=density_kgpm3 * thickness_m * length_x_m * length_y_m / 4.0,
-                      thickness_m=thickness_m, n_dropped=n_below - order.size)
+    return PlateModes(
+        freq_Hz=f,
+        decay_s=decay,
+        m=mm[order],
+        n=nn[order],
+        amplitude=None,
+        length_x_m=length_x_m,
+        length_y_m=length_y_m,
+        modal_mass_kg=density_kgpm3 * thickness_m * length_x_m * length_y_m / 4.0,
+        thickness_m=thickness_m,
+        n_dropped=n_below - order.size,
+    )
 
 
-def explicit_modes(freq_Hz, *, decay_s, amplitude, f_max_Hz, max_modes, length_x_m,
-                   length_y_m, modal_mass_kg, thickness_m, default_amplitude) -> PlateModes:
+def explicit_modes(
+    freq_Hz,
+    *,
+    decay_s,
+    amplitude,
+    f_max_Hz,
+    max_modes,
+    length_x_m,
+    length_y_m,
+    modal_mass_kg,
+    thickness_m,
+    default_amplitude,
+) -> PlateModes:
     """Modes given explicitly; those at or above ``f_max_Hz`` (and beyond ``max_modes``) dropped.
 
     ``amplitude`` (strain per unit impulse, 1/(N s)) defaults to ``default_amplitude``
@@ -248,13 +288,24 @@ def explicit_modes(freq_Hz, *, decay_s, amplitude, f_max_Hz, max_modes, length_x
     """
     freq = np.asarray(freq_Hz, dtype=float)
     decay = np.broadcast_to(np.asarray(decay_s, dtype=float), freq.shape)
-    amp = (np.full(freq.shape, default_amplitude) if amplitude is None
-           else np.broadcast_to(np.asarray(amplitude, dtype=float), freq.shape))
+    amp = (
+        np.full(freq.shape, default_amplitude)
+        if amplitude is None
+        else np.broadcast_to(np.asarray(amplitude, dtype=float), freq.shape)
+    )
     keep = np.flatnonzero(freq < f_max_Hz)[:max_modes]
-    return PlateModes(freq_Hz=freq[keep].copy(), decay_s=decay[keep].copy(), m=None, n=None,
-                      amplitude=amp[keep].copy(), length_x_m=length_x_m,
-                      length_y_m=length_y_m, modal_mass_kg=modal_mass_kg,
-                      thickness_m=thickness_m, n_dropped=freq.size - keep.size)
+    return PlateModes(
+        freq_Hz=freq[keep].copy(),
+        decay_s=decay[keep].copy(),
+        m=None,
+        n=None,
+        amplitude=amp[keep].copy(),
+        length_x_m=length_x_m,
+        length_y_m=length_y_m,
+        modal_mass_kg=modal_mass_kg,
+        thickness_m=thickness_m,
+        n_dropped=freq.size - keep.size,
+    )
 
 
 def effective_modulus(E1_Pa, nu1, E2_Pa=None, nu2=0.0):
@@ -301,8 +352,15 @@ def _quadrature():
 
 
 _THETA, _WTHETA = _quadrature()
-_S_NORM = float(np.sum(_WTHETA * 0.5 * np.pi * np.sin(np.pi * _THETA)
-                       * np.sin(np.pi * 0.5 * (1.0 - np.cos(np.pi * _THETA))) ** 1.5))
+_S_NORM = float(
+    np.sum(
+        _WTHETA
+        * 0.5
+        * np.pi
+        * np.sin(np.pi * _THETA)
+        * np.sin(np.pi * 0.5 * (1.0 - np.cos(np.pi * _THETA))) ** 1.5
+    )
+)
 
 
 def pulse_integral(lam, *, impulse_Ns, contact_time_s, upto_s=None):
@@ -324,11 +382,14 @@ def pulse_integral(lam, *, impulse_Ns, contact_time_s, upto_s=None):
     """
     P = np.atleast_1d(np.asarray(impulse_Ns, dtype=float))
     tc = np.atleast_1d(np.asarray(contact_time_s, dtype=float))
-    xu = np.ones_like(tc) if upto_s is None else np.clip(
-        np.atleast_1d(np.asarray(upto_s, dtype=float)) / tc, 0.0, 1.0)
+    xu = (
+        np.ones_like(tc)
+        if upto_s is None
+        else np.clip(np.atleast_1d(np.asarray(upto_s, dtype=float)) / tc, 0.0, 1.0)
+    )
     # x = xu (1 - cos(pi theta)) / 2,  dx = xu (pi/2) sin(pi theta) dtheta
-    x = xu[:, None] * 0.5 * (1.0 - np.cos(np.pi * _THETA))[None, :]         # (n, Q)
+    x = xu[:, None] * 0.5 * (1.0 - np.cos(np.pi * _THETA))[None, :]  # (n, Q)
     wx = xu[:, None] * (_WTHETA * 0.5 * np.pi * np.sin(np.pi * _THETA))[None, :]
-    f = wx * np.sin(np.pi * x) ** 1.5 / _S_NORM                                # (n, Q)
+    f = wx * np.sin(np.pi * x) ** 1.5 / _S_NORM  # (n, Q)
     ph = np.exp(-(tc[:, None, None] * x[:, :, None]) * np.asarray(lam)[None, None, :])
     return P[:, None] * np.einsum("nq,nqk->nk", f, ph)

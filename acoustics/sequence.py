@@ -82,8 +82,14 @@ MIN_LOG_TOL = 0.1  # second pass: tolerance in ln(ratio) at least 10 % (eps drif
 FLAGS = ("missed?", "double?", "unresolved", "end", "isolated", "short", "eps>1")
 
 
-def eps_and_error(tau_s: np.ndarray, tau_err_s: np.ndarray, *, speed_from_dtau=None,
-                  launch_speed_from_dtau=None, g_mps2: float = 9.81):
+def eps_and_error(
+    tau_s: np.ndarray,
+    tau_err_s: np.ndarray,
+    *,
+    speed_from_dtau=None,
+    launch_speed_from_dtau=None,
+    g_mps2: float = 9.81,
+):
     """Impact speed, COR and their errors of one sequence (Eq. (2)).
 
     Parameters
@@ -120,8 +126,9 @@ def eps_and_error(tau_s: np.ndarray, tau_err_s: np.ndarray, *, speed_from_dtau=N
             d1, d2 = d[:-1], d[1:]
             s1, s2, s3 = s[:-2], s[1:-1], s[2:]
             eps[1:-1] = d2 / d1
-            eps_err[1:-1] = np.sqrt((d2 * s1 / d1**2) ** 2 + ((d1 + d2) * s2 / d1**2) ** 2
-                                    + (s3 / d1) ** 2)
+            eps_err[1:-1] = np.sqrt(
+                (d2 * s1 / d1**2) ** 2 + ((d1 + d2) * s2 / d1**2) ** 2 + (s3 / d1) ** 2
+            )
         return dtau, V, V_err, eps, eps_err
     imp = speed_from_dtau
     lau = launch_speed_from_dtau or speed_from_dtau
@@ -145,8 +152,9 @@ def eps_and_error(tau_s: np.ndarray, tau_err_s: np.ndarray, *, speed_from_dtau=N
         de_dd1 = -L * dS / S**2
         # t1 enters d1 with -, t2 enters d1 with + and d2 with -, t3 enters d2 with +
         eps[1:-1] = e
-        eps_err[1:-1] = np.sqrt((de_dd1 * s1) ** 2 + ((de_dd1 - de_dd2) * s2) ** 2
-                                + (de_dd2 * s3) ** 2)
+        eps_err[1:-1] = np.sqrt(
+            (de_dd1 * s1) ** 2 + ((de_dd1 - de_dd2) * s2) ** 2 + (de_dd2 * s3) ** 2
+        )
     return dtau, V, V_err, eps, eps_err
 
 
@@ -242,8 +250,15 @@ def _chain_kernel(t, w, alive, lo, hi, max_flight, max_pred, rho, sig, sig_up, l
     return out[:m][::-1].copy()
 
 
-def _first_arrivals(ch: np.ndarray, t: np.ndarray, a: np.ndarray, alive: np.ndarray,
-                    *, window_s: float = 0.015, frac: float = 0.5) -> np.ndarray:
+def _first_arrivals(
+    ch: np.ndarray,
+    t: np.ndarray,
+    a: np.ndarray,
+    alive: np.ndarray,
+    *,
+    window_s: float = 0.015,
+    frac: float = 0.5,
+) -> np.ndarray:
     """Replace each chain member by the earliest comparable detection just before it.
 
     The sound of an impact is its *first* loud arrival; a room echo or a reflection is
@@ -292,13 +307,21 @@ def _plausible(t: np.ndarray, max_eps_mad: float) -> bool:
     if med > 1.2 or abs(med - 1.0) < 2e-3:  # flights that do not shrink: a periodic sound
         return False
     return eps.size < 2 or float(np.median(np.abs(eps - med))) <= max_eps_mad * (
-        1.0 if eps.size > 2 else 0.5)
+        1.0 if eps.size > 2 else 0.5
+    )
 
 
-def track_sequences(tau_s: np.ndarray, amplitude: np.ndarray | None = None, *,
-                    eps_range: tuple[float, float] = (0.3, 1.5), max_flight_s: float = 5.0,
-                    min_length: int = 4, max_eps_mad: float = 0.15, log_tol: float = 0.3,
-                    max_pred: int = 12) -> np.ndarray:
+def track_sequences(
+    tau_s: np.ndarray,
+    amplitude: np.ndarray | None = None,
+    *,
+    eps_range: tuple[float, float] = (0.3, 1.5),
+    max_flight_s: float = 5.0,
+    min_length: int = 4,
+    max_eps_mad: float = 0.15,
+    log_tol: float = 0.3,
+    max_pred: int = 12,
+) -> np.ndarray:
     """Assign detections to bouncing sequences; -1 for those inside a sequence but not in it.
 
     The impacts of one drop form a chain whose successive flight ratios (the eps of
@@ -362,16 +385,41 @@ def track_sequences(tau_s: np.ndarray, amplitude: np.ndarray | None = None, *,
         alive = np.ones(i1 - i0, dtype=np.bool_)
         # first pass: a generic prior (eps ~ 0.9, wide tolerance) so that no chain can
         # "bridge" two drops through pick-up clicks with growing flights
-        ch = _chain_kernel(ts, ws, alive, eps_range[0], eps_range[1], max_flight_s, max_pred,
-                           PRIOR_EPS, PRIOR_LOG_TOL, PRIOR_LOG_TOL_UP, las, ECHO_S)
+        ch = _chain_kernel(
+            ts,
+            ws,
+            alive,
+            eps_range[0],
+            eps_range[1],
+            max_flight_s,
+            max_pred,
+            PRIOR_EPS,
+            PRIOR_LOG_TOL,
+            PRIOR_LOG_TOL_UP,
+            las,
+            ECHO_S,
+        )
         if ch.size >= min_length:  # second pass: reward flight ratios near the chain's median
             lr = np.log(np.diff(ts[ch])[1:] / np.diff(ts[ch])[:-1])
             rho = float(np.exp(np.median(lr)))
             # tolerance from the chain's own scatter (robust: 5 x the MAD-sigma of ln r)
-            tol = float(np.clip(5 * 1.4826 * np.median(np.abs(lr - np.median(lr))),
-                                MIN_LOG_TOL, log_tol))
-            ch = _chain_kernel(ts, ws, alive, eps_range[0], eps_range[1], max_flight_s,
-                               max_pred, rho, tol, tol, las, ECHO_S)
+            tol = float(
+                np.clip(5 * 1.4826 * np.median(np.abs(lr - np.median(lr))), MIN_LOG_TOL, log_tol)
+            )
+            ch = _chain_kernel(
+                ts,
+                ws,
+                alive,
+                eps_range[0],
+                eps_range[1],
+                max_flight_s,
+                max_pred,
+                rho,
+                tol,
+                tol,
+                las,
+                ECHO_S,
+            )
         ch = ch + i0
         alive = np.zeros(n, dtype=np.bool_)
         alive[i0:i1] = True
@@ -379,7 +427,7 @@ def track_sequences(tau_s: np.ndarray, amplitude: np.ndarray | None = None, *,
             chains.extend(np.array([j]) for j in range(i0, i1))
             continue
         ch = _first_arrivals(ch, t, a, alive)
-        lab[ch[0]:ch[-1] + 1] = -1
+        lab[ch[0] : ch[-1] + 1] = -1
         chains.append(ch)
         stack.append((i0, int(ch[0])))
         stack.append((int(ch[-1]) + 1, i1))
@@ -420,8 +468,9 @@ def _flags(dtau, eps, resolve_s, missed_factor, double_factor):
         pred_prev = dtau[j - 1] * rho
         ok_next = j + 1 < n
         pred_next = dtau[j + 1] / rho if ok_next else np.nan
-        if dtau[j] >= missed_factor * pred_prev and (not ok_next or
-                                                     dtau[j] >= missed_factor * pred_next):
+        if dtau[j] >= missed_factor * pred_prev and (
+            not ok_next or dtau[j] >= missed_factor * pred_next
+        ):
             flags[j].append("missed?")
         if dtau[j] <= double_factor * pred_prev:
             flags[j].append("double?")
@@ -436,13 +485,22 @@ def _flags(dtau, eps, resolve_s, missed_factor, double_factor):
     return flags
 
 
-def impact_table(tau_s, tau_err_s=None, *, amplitude=None, g_mps2: float = 9.81,
-                 split: str = "track", eps_range: tuple[float, float] = (0.3, 1.5),
-                 split_factor: float = 3.0, max_flight_s: float = 5.0,
-                 resolve_s: float = 2.5e-3, missed_factor: float = 1.5,
-                 double_factor: float = 0.6,
-                 speed_from_dtau: Callable | None = None,
-                 launch_speed_from_dtau: Callable | None = None) -> pd.DataFrame:
+def impact_table(
+    tau_s,
+    tau_err_s=None,
+    *,
+    amplitude=None,
+    g_mps2: float = 9.81,
+    split: str = "track",
+    eps_range: tuple[float, float] = (0.3, 1.5),
+    split_factor: float = 3.0,
+    max_flight_s: float = 5.0,
+    resolve_s: float = 2.5e-3,
+    missed_factor: float = 1.5,
+    double_factor: float = 0.6,
+    speed_from_dtau: Callable | None = None,
+    launch_speed_from_dtau: Callable | None = None,
+) -> pd.DataFrame:
     """Split impacts into drop sequences and compute Eq. (2) with errors and flags.
 
     Parameters
@@ -514,16 +572,19 @@ def impact_table(tau_s, tau_err_s=None, *, amplitude=None, g_mps2: float = 9.81,
     rows = np.flatnonzero(seq >= 0)
     rejected = t[seq < 0]
     t, s, seq = t[rows], s[rows], seq[rows]
-    cols = {k: np.full(t.size, np.nan) for k in ("dtau_s", "V_mps", "V_err_mps", "eps",
-                                                 "eps_err")}
+    cols = {k: np.full(t.size, np.nan) for k in ("dtau_s", "V_mps", "V_err_mps", "eps", "eps_err")}
     flag = np.empty(t.size, dtype=object)
     idx = np.zeros(t.size, dtype=np.int64)
     for k in np.unique(seq):
         m = np.flatnonzero(seq == k)
-        res = eps_and_error(t[m], s[m], speed_from_dtau=speed_from_dtau,
-                            launch_speed_from_dtau=launch_speed_from_dtau, g_mps2=g_mps2)
-        for name, v in zip(("dtau_s", "V_mps", "V_err_mps", "eps", "eps_err"), res,
-                           strict=True):
+        res = eps_and_error(
+            t[m],
+            s[m],
+            speed_from_dtau=speed_from_dtau,
+            launch_speed_from_dtau=launch_speed_from_dtau,
+            g_mps2=g_mps2,
+        )
+        for name, v in zip(("dtau_s", "V_mps", "V_err_mps", "eps", "eps_err"), res, strict=True):
             cols[name][m] = v
         idx[m] = np.arange(1, m.size + 1)
         fl = _flags(res[0], res[3], resolve_s, missed_factor, double_factor)
@@ -531,8 +592,16 @@ def impact_table(tau_s, tau_err_s=None, *, amplitude=None, g_mps2: float = 9.81,
             flag[j] = ";".join(f)
     # renumber sequences 0, 1, ... in time order
     _, seq = np.unique(seq, return_inverse=True)
-    tab = pd.DataFrame({"sequence": seq.astype(np.int64), "i": idx, "tau_s": t, "tau_err_s": s,
-                        **cols, "flag": flag.astype(str) if t.size else np.zeros(0, dtype=str),
-                        "row": order[rows]})
+    tab = pd.DataFrame(
+        {
+            "sequence": seq.astype(np.int64),
+            "i": idx,
+            "tau_s": t,
+            "tau_err_s": s,
+            **cols,
+            "flag": flag.astype(str) if t.size else np.zeros(0, dtype=str),
+            "row": order[rows],
+        }
+    )
     tab.attrs["rejected_tau_s"] = rejected.tolist()
     return tab

@@ -173,8 +173,10 @@ def _resolve(scene, section, key, fallback_section, fallback_key, default):
     own = scene.get(section, {}).get(key)
     other = scene.get(fallback_section, {}).get(fallback_key)
     if own is not None and other is not None and not math.isclose(own, other, rel_tol=1e-12):
-        raise SceneError(f"[{section}] {key} = {own:g} disagrees with [{fallback_section}] "
-                         f"{fallback_key} = {other:g}: give it once")
+        raise SceneError(
+            f"[{section}] {key} = {own:g} disagrees with [{fallback_section}] "
+            f"{fallback_key} = {other:g}: give it once"
+        )
     if own is not None:
         return own
     return other if other is not None else default
@@ -202,8 +204,10 @@ def check_measurement_scene(scene: dict) -> SynthSetup:
     from bouncelab.scene import validate_scene
 
     if "ball" not in scene:
-        raise SceneError("[ball] section is required by synth (radius_m and mass_kg or "
-                         "density_kgpm3 set the impulse and the Hertz contact)")
+        raise SceneError(
+            "[ball] section is required by synth (radius_m and mass_kg or "
+            "density_kgpm3 set the impulse and the Hertz contact)"
+        )
     defaults = validate_scene({"plate": {}, "recording": {}, "drops": {}})
     pl = {**defaults["plate"], **scene.get("plate", {})}
     rec = {**defaults["recording"], **scene.get("recording", {})}
@@ -219,16 +223,30 @@ def check_measurement_scene(scene: dict) -> SynthSetup:
     else:
         raise SceneError("[ball] mass_kg: give mass_kg or density_kgpm3")
 
-    E_p = _resolve(scene, "plate", "youngs_modulus_Pa", "material", "plate_youngs_modulus_Pa",
-                   _plate.STEEL["youngs_modulus_Pa"])
-    nu_p = _resolve(scene, "plate", "poisson_ratio", "material", "plate_poisson_ratio",
-                    _plate.STEEL["poisson_ratio"])
-    rho_p = pl["density_kgpm3"] if pl["density_kgpm3"] is not None else _plate.STEEL[
-        "density_kgpm3"]
+    E_p = _resolve(
+        scene,
+        "plate",
+        "youngs_modulus_Pa",
+        "material",
+        "plate_youngs_modulus_Pa",
+        _plate.STEEL["youngs_modulus_Pa"],
+    )
+    nu_p = _resolve(
+        scene,
+        "plate",
+        "poisson_ratio",
+        "material",
+        "plate_poisson_ratio",
+        _plate.STEEL["poisson_ratio"],
+    )
+    rho_p = (
+        pl["density_kgpm3"] if pl["density_kgpm3"] is not None else _plate.STEEL["density_kgpm3"]
+    )
     a, b, h = pl["length_x_m"], pl["length_y_m"], pl["thickness_m"]
     if "material" in scene:  # Hertz contact of the ball's material with the plate
-        E_eff = _plate.effective_modulus(scene["material"]["youngs_modulus_Pa"],
-                                         scene["material"]["poisson_ratio"], E_p, nu_p)
+        E_eff = _plate.effective_modulus(
+            scene["material"]["youngs_modulus_Pa"], scene["material"]["poisson_ratio"], E_p, nu_p
+        )
     else:  # no [material]: rigid ball, the plate alone deforms
         E_eff = _plate.effective_modulus(E_p, nu_p)
 
@@ -239,76 +257,132 @@ def check_measurement_scene(scene: dict) -> SynthSetup:
         freq = np.asarray(pl["frequencies_Hz"], dtype=float)
         for key in ("decay_times_s", "mode_amplitudes"):
             if pl[key] is not None and len(pl[key]) not in (1, freq.size):
-                raise SceneError(f"[plate] {key}: needs 1 or {freq.size} entries (one per "
-                                 f"frequencies_Hz), got {len(pl[key])}")
-        decay = (np.asarray(pl["decay_times_s"], dtype=float) if pl["decay_times_s"] is not None
-                 else 2.0 / (pl["loss_factor"] * 2.0 * np.pi * freq))
+                raise SceneError(
+                    f"[plate] {key}: needs 1 or {freq.size} entries (one per "
+                    f"frequencies_Hz), got {len(pl[key])}"
+                )
+        decay = (
+            np.asarray(pl["decay_times_s"], dtype=float)
+            if pl["decay_times_s"] is not None
+            else 2.0 / (pl["loss_factor"] * 2.0 * np.pi * freq)
+        )
         D = _plate.bending_stiffness(thickness_m=h, youngs_modulus_Pa=E_p, poisson_ratio=nu_p)
         modes = _plate.explicit_modes(
-            freq, decay_s=decay, amplitude=pl["mode_amplitudes"], f_max_Hz=f_max,
-            max_modes=pl["max_modes"], length_x_m=a, length_y_m=b, modal_mass_kg=modal_mass,
-            thickness_m=h, default_amplitude=0.5 * h * math.sqrt(rho_p * h / D) / modal_mass)
+            freq,
+            decay_s=decay,
+            amplitude=pl["mode_amplitudes"],
+            f_max_Hz=f_max,
+            max_modes=pl["max_modes"],
+            length_x_m=a,
+            length_y_m=b,
+            modal_mass_kg=modal_mass,
+            thickness_m=h,
+            default_amplitude=0.5 * h * math.sqrt(rho_p * h / D) / modal_mass,
+        )
     else:
         for key in ("decay_times_s", "mode_amplitudes"):
             if pl[key] is not None:
                 raise SceneError(f"[plate] {key}: only with explicit frequencies_Hz")
         try:
             modes = _plate.kirchhoff_modes(
-                length_x_m=a, length_y_m=b, thickness_m=h, youngs_modulus_Pa=E_p,
-                density_kgpm3=rho_p, poisson_ratio=nu_p, loss_factor=pl["loss_factor"],
-                f_max_Hz=f_max, max_modes=pl["max_modes"],
-                frequency_jitter=pl["frequency_jitter"])
+                length_x_m=a,
+                length_y_m=b,
+                thickness_m=h,
+                youngs_modulus_Pa=E_p,
+                density_kgpm3=rho_p,
+                poisson_ratio=nu_p,
+                loss_factor=pl["loss_factor"],
+                f_max_Hz=f_max,
+                max_modes=pl["max_modes"],
+                frequency_jitter=pl["frequency_jitter"],
+            )
         except ParameterError as exc:
             raise SceneError(f"[plate] thickness_m: {exc}") from None
     if modes.freq_Hz.size == 0:
-        raise SceneError(f"[plate] frequencies_Hz: no mode below 0.45 x sample rate "
-                         f"= {f_max:g} Hz; raise [recording] sample_rate_Hz")
+        raise SceneError(
+            f"[plate] frequencies_Hz: no mode below 0.45 x sample rate "
+            f"= {f_max:g} Hz; raise [recording] sample_rate_Hz"
+        )
 
     xs, ys = pl["sensor_x_m"], pl["sensor_y_m"]
     if len(xs) != len(ys):
-        raise SceneError(f"[plate] sensor_y_m: needs as many entries as sensor_x_m "
-                         f"({len(xs)}), got {len(ys)}")
+        raise SceneError(
+            f"[plate] sensor_y_m: needs as many entries as sensor_x_m ({len(xs)}), got {len(ys)}"
+        )
     for k, (x, y) in enumerate(zip(xs, ys, strict=True)):
         if not (0.0 <= x <= a and 0.0 <= y <= b):
-            raise SceneError(f"[plate] sensor_x_m: sensor {k} at ({x:g}, {y:g}) m is outside "
-                             f"the {a:g} x {b:g} m plate")
+            raise SceneError(
+                f"[plate] sensor_x_m: sensor {k} at ({x:g}, {y:g}) m is outside "
+                f"the {a:g} x {b:g} m plate"
+            )
     if rec["channels"] < len(xs):
-        raise SceneError(f"[recording] channels: {rec['channels']} is fewer than the "
-                         f"{len(xs)} sensors of [plate] sensor_x_m")
+        raise SceneError(
+            f"[recording] channels: {rec['channels']} is fewer than the "
+            f"{len(xs)} sensors of [plate] sensor_x_m"
+        )
     if rec["format"] == "FLAC" and rec["subtype"] not in ("PCM_16", "PCM_24"):
-        raise SceneError(f"[recording] subtype: FLAC stores PCM_16 or PCM_24, got "
-                         f"{rec['subtype']!r} (use format = \"WAV\")")
+        raise SceneError(
+            f"[recording] subtype: FLAC stores PCM_16 or PCM_24, got "
+            f'{rec["subtype"]!r} (use format = "WAV")'
+        )
     dx = pl["drop_x_m"] if pl["drop_x_m"] is not None else a / 2.0
     dy = pl["drop_y_m"] if pl["drop_y_m"] is not None else b / 2.0
     if dx > a or dy > b:
-        raise SceneError(f"[plate] drop_x_m: release point ({dx:g}, {dy:g}) m is outside the "
-                         f"{a:g} x {b:g} m plate")
+        raise SceneError(
+            f"[plate] drop_x_m: release point ({dx:g}, {dy:g}) m is outside the "
+            f"{a:g} x {b:g} m plate"
+        )
     if pl["wave_speed_mps"] is not None:
         c = pl["wave_speed_mps"]
     else:
-        c = float(_plate.flexural_wave_speed(pl["reference_frequency_Hz"], thickness_m=h,
-                                             youngs_modulus_Pa=E_p, density_kgpm3=rho_p,
-                                             poisson_ratio=nu_p))
+        c = float(
+            _plate.flexural_wave_speed(
+                pl["reference_frequency_Hz"],
+                thickness_m=h,
+                youngs_modulus_Pa=E_p,
+                density_kgpm3=rho_p,
+                poisson_ratio=nu_p,
+            )
+        )
     n_drop = scene.get("drop", {}).get("count", 1)
     if drops["count"] is not None and n_drop not in (1, drops["count"]):
-        raise SceneError(f"[drops] count = {drops['count']} disagrees with [drop] count = "
-                         f"{n_drop}: give the number of drops once")
+        raise SceneError(
+            f"[drops] count = {drops['count']} disagrees with [drop] count = "
+            f"{n_drop}: give the number of drops once"
+        )
     notes = []
     if modes.m is not None:
         for k, (x, y) in enumerate(zip(xs, ys, strict=True)):
             if min(x, a - x, y, b - y) < 1e-9 * max(a, b):
-                notes.append(f"sensor {k} is on the plate edge, where every mode of the "
-                             "simply supported plate vanishes: its channel is silent")
+                notes.append(
+                    f"sensor {k} is on the plate edge, where every mode of the "
+                    "simply supported plate vanishes: its channel is silent"
+                )
     if modes.n_dropped:
-        notes.append(f"{modes.n_dropped} modes dropped (above {f_max:g} Hz or beyond "
-                     f"max_modes = {pl['max_modes']})")
+        notes.append(
+            f"{modes.n_dropped} modes dropped (above {f_max:g} Hz or beyond "
+            f"max_modes = {pl['max_modes']})"
+        )
     return SynthSetup(
-        fs_Hz=fs, modes=modes, sensors=list(zip(xs, ys, strict=True)),
-        n_channels=rec["channels"], wave_speed_mps=c, gain=rec["gain"],
-        clip_level=rec["clip_level"], subtype=rec["subtype"], format=rec["format"],
-        mass_kg=M, radius_m=R, E_eff_Pa=E_eff, drop_xy_m=(dx, dy),
-        noise=scene.get("noise"), drops=drops, plate_size_m=(a, b), notes=notes,
-        wave_field=pl["field"])
+        fs_Hz=fs,
+        modes=modes,
+        sensors=list(zip(xs, ys, strict=True)),
+        n_channels=rec["channels"],
+        wave_speed_mps=c,
+        gain=rec["gain"],
+        clip_level=rec["clip_level"],
+        subtype=rec["subtype"],
+        format=rec["format"],
+        mass_kg=M,
+        radius_m=R,
+        E_eff_Pa=E_eff,
+        drop_xy_m=(dx, dy),
+        noise=scene.get("noise"),
+        drops=drops,
+        plate_size_m=(a, b),
+        notes=notes,
+        wave_field=pl["field"],
+    )
 
 
 def simulation_scene(scene: dict) -> dict:
@@ -340,8 +414,10 @@ def _valid_impacts(impacts: pd.DataFrame) -> pd.DataFrame:
     V = df["V_mps"].to_numpy(dtype=float)
     Vn = df["Vn_mps"].to_numpy(dtype=float) if "Vn_mps" in df.columns else V
     if np.any((V <= 0) & ~(Vn > 0)):  # a dumbbell's centre may rise while its contact hits
-        raise ParameterError("impact table: V_mps (pre-impact downward speed) must be > 0 "
-                             "(or the contact speed Vn_mps)")
+        raise ParameterError(
+            "impact table: V_mps (pre-impact downward speed) must be > 0 "
+            "(or the contact speed Vn_mps)"
+        )
     if np.any(df["t_s"].to_numpy() < 0):
         raise ParameterError("impact table: t_s (time since release) must be >= 0")
     df = df.sort_values(["sequence", "t_s"], kind="stable").reset_index(drop=True)
@@ -368,8 +444,10 @@ def schedule_impacts(impacts: pd.DataFrame, setup: SynthSetup) -> tuple[pd.DataF
     df = _valid_impacts(impacts)
     dr = setup.drops
     if dr["count"] is not None and df.size and df["sequence"].nunique() != dr["count"]:
-        raise SceneError(f"[drops] count = {dr['count']} but the impact table has "
-                         f"{df['sequence'].nunique()} drops")
+        raise SceneError(
+            f"[drops] count = {dr['count']} but the impact table has "
+            f"{df['sequence'].nunique()} drops"
+        )
     # plate coordinates; a ball that leaves the plate ends its drop there (it rolls off)
     notes = []
     df["x_m"] = df["x_m"] + setup.drop_xy_m[0]
@@ -379,13 +457,18 @@ def schedule_impacts(impacts: pd.DataFrame, setup: SynthSetup) -> tuple[pd.DataF
     if off.any():
         gone = pd.Series(off).groupby(df["sequence"].to_numpy()).cummax().to_numpy()
         for seq, grp in df[gone].groupby("sequence", sort=True):
-            notes.append(f"drop {seq} leaves the {a:g} x {b:g} m plate at impact "
-                         f"{int(grp['i'].iloc[0])}: its {len(grp)} impacts from there on "
-                         "are not recorded")
-        if gone[df["i"].to_numpy() == df.groupby("sequence")["i"].transform("min").to_numpy()
-                ].any():
-            raise SceneError("[plate] drop_x_m: a drop's first impact is off the plate; move "
-                             "the release point or reduce [drop] horizontal_spread_m")
+            notes.append(
+                f"drop {seq} leaves the {a:g} x {b:g} m plate at impact "
+                f"{int(grp['i'].iloc[0])}: its {len(grp)} impacts from there on "
+                "are not recorded"
+            )
+        if gone[
+            df["i"].to_numpy() == df.groupby("sequence")["i"].transform("min").to_numpy()
+        ].any():
+            raise SceneError(
+                "[plate] drop_x_m: a drop's first impact is off the plate; move "
+                "the release point or reduce [drop] horizontal_spread_m"
+            )
         df = df[~gone].reset_index(drop=True)
     release, bursts = [], []
     t_rel = dr["lead_in_s"]
@@ -410,8 +493,9 @@ def schedule_impacts(impacts: pd.DataFrame, setup: SynthSetup) -> tuple[pd.DataF
         P = np.where(np.isfinite(P_sim), P_sim, P)
     if np.any(P < 0):
         raise ParameterError("impact table: V_mps + Vpost_mps < 0 (negative normal impulse)")
-    tc = _plate.hertz_contact_time(Vn, mass_kg=setup.mass_kg, radius_m=setup.radius_m,
-                                   E_eff_Pa=setup.E_eff_Pa)
+    tc = _plate.hertz_contact_time(
+        Vn, mass_kg=setup.mass_kg, radius_m=setup.radius_m, E_eff_Pa=setup.E_eff_Pa
+    )
     df["impulse_Ns"] = P
     df["contact_time_s"] = tc
     df["peak_force_N"] = _plate.pulse_peak_force(P, tc)
@@ -422,14 +506,18 @@ def schedule_impacts(impacts: pd.DataFrame, setup: SynthSetup) -> tuple[pd.DataF
             df["distance_m"] = d
             df["travel_time_s"] = d / setup.wave_speed_mps
         df[name] = df["t_impact_s"] + d / setup.wave_speed_mps
-    end = (df[[n for n in df.columns if n.startswith("tau")]].to_numpy().max()
-           if len(df) else t_rel)
+    end = df[[n for n in df.columns if n.startswith("tau")]].to_numpy().max() if len(df) else t_rel
     duration = float(end + dr["tail_s"])
     n_samples = int(math.ceil(duration * setup.fs_Hz - 1e-6))  # 1e-6: float noise of sums
     order = np.argsort(df["t_impact_s"].to_numpy(), kind="stable")
     df = df.iloc[order].reset_index(drop=True)
-    return df, {"duration_s": n_samples / setup.fs_Hz, "n_samples": n_samples,
-                "release_s": release, "pauses_s": bursts, "notes": notes}
+    return df, {
+        "duration_s": n_samples / setup.fs_Hz,
+        "n_samples": n_samples,
+        "release_s": release,
+        "pauses_s": bursts,
+        "notes": notes,
+    }
 
 
 def truth_table(scheduled: pd.DataFrame, setup: SynthSetup, *, g_mps2: float = G_MPS2):
@@ -451,32 +539,60 @@ def truth_table(scheduled: pd.DataFrame, setup: SynthSetup, *, g_mps2: float = G
         g = grp.assign(dtau_s=dtau, V_mps_eq2=0.5 * g_mps2 * dtau, eps_eq2=eps)
         rows.append(g)
     if not rows:
-        cols = ["sequence", "i", "tau_s", "dtau_s", "V_mps", "eps", "t_impact_s", "x_m", "y_m",
-                "eps_true", "V_true_mps", "Vpost_true_mps", "amplitude"]
+        cols = [
+            "sequence",
+            "i",
+            "tau_s",
+            "dtau_s",
+            "V_mps",
+            "eps",
+            "t_impact_s",
+            "x_m",
+            "y_m",
+            "eps_true",
+            "V_true_mps",
+            "Vpost_true_mps",
+            "amplitude",
+        ]
         return pd.DataFrame({c: pd.Series(dtype=float) for c in cols})
     t = pd.concat(rows).sort_values("t_impact_s", kind="stable").reset_index(drop=True)
     sx, sy = setup.sensors[0]
     amp = np.empty(len(t))
     for lo in range(0, len(t), 256):  # in chunks: memory independent of the impact count
         sl = slice(lo, lo + 256)
-        b = setup.modes.response_per_impulse(t["x_m"].to_numpy()[sl], t["y_m"].to_numpy()[sl],
-                                             sensor_x_m=sx, sensor_y_m=sy)
-        G = _plate.pulse_integral(setup.modes.lam, impulse_Ns=t["impulse_Ns"].to_numpy()[sl],
-                                  contact_time_s=t["contact_time_s"].to_numpy()[sl])
+        b = setup.modes.response_per_impulse(
+            t["x_m"].to_numpy()[sl], t["y_m"].to_numpy()[sl], sensor_x_m=sx, sensor_y_m=sy
+        )
+        G = _plate.pulse_integral(
+            setup.modes.lam,
+            impulse_Ns=t["impulse_Ns"].to_numpy()[sl],
+            contact_time_s=t["contact_time_s"].to_numpy()[sl],
+        )
         amp[sl] = setup.gain * np.sqrt(np.sum(np.abs(b * G) ** 2, axis=1))
-    out = pd.DataFrame({
-        "sequence": t["sequence"].to_numpy(), "i": t["i"].to_numpy(),
-        "tau_s": t["tau_s"].to_numpy(), "dtau_s": t["dtau_s"].to_numpy(),
-        "V_mps": t["V_mps_eq2"].to_numpy(), "eps": t["eps_eq2"].to_numpy(),
-        "t_impact_s": t["t_impact_s"].to_numpy(), "x_m": t["x_m"].to_numpy(),
-        "y_m": t["y_m"].to_numpy(),
-        "eps_true": np.where(t["V_mps"] > 0, t["Vpost_mps"] / t["V_mps"].where(
-            t["V_mps"] > 0, np.nan), np.nan),
-        "V_true_mps": t["V_mps"].to_numpy(), "Vpost_true_mps": t["Vpost_mps"].to_numpy(),
-        "impulse_Ns": t["impulse_Ns"].to_numpy(), "contact_time_s": t["contact_time_s"].to_numpy(),
-        "peak_force_N": t["peak_force_N"].to_numpy(), "distance_m": t["distance_m"].to_numpy(),
-        "travel_time_s": t["travel_time_s"].to_numpy(), "amplitude": amp,
-    })
+    out = pd.DataFrame(
+        {
+            "sequence": t["sequence"].to_numpy(),
+            "i": t["i"].to_numpy(),
+            "tau_s": t["tau_s"].to_numpy(),
+            "dtau_s": t["dtau_s"].to_numpy(),
+            "V_mps": t["V_mps_eq2"].to_numpy(),
+            "eps": t["eps_eq2"].to_numpy(),
+            "t_impact_s": t["t_impact_s"].to_numpy(),
+            "x_m": t["x_m"].to_numpy(),
+            "y_m": t["y_m"].to_numpy(),
+            "eps_true": np.where(
+                t["V_mps"] > 0, t["Vpost_mps"] / t["V_mps"].where(t["V_mps"] > 0, np.nan), np.nan
+            ),
+            "V_true_mps": t["V_mps"].to_numpy(),
+            "Vpost_true_mps": t["Vpost_mps"].to_numpy(),
+            "impulse_Ns": t["impulse_Ns"].to_numpy(),
+            "contact_time_s": t["contact_time_s"].to_numpy(),
+            "peak_force_N": t["peak_force_N"].to_numpy(),
+            "distance_m": t["distance_m"].to_numpy(),
+            "travel_time_s": t["travel_time_s"].to_numpy(),
+            "amplitude": amp,
+        }
+    )
     for c in range(1, len(setup.sensors)):
         out[f"tau_ch{c}_s"] = t[f"tau_ch{c}_s"].to_numpy()
     if "part" in t.columns:
@@ -569,8 +685,9 @@ def _impact_events(row_tau, row_tc, row_P, b, lam, fs):
     n_part = np.arange(n0, n_c)
     if n_part.size:
         u = n_part / fs - row_tau
-        Gp = _plate.pulse_integral(lam, impulse_Ns=np.full(u.size, row_P),
-                                   contact_time_s=np.full(u.size, row_tc), upto_s=u)
+        Gp = _plate.pulse_integral(
+            lam, impulse_Ns=np.full(u.size, row_P), contact_time_s=np.full(u.size, row_tc), upto_s=u
+        )
         v_part = np.sum(np.imag(b[None, :] * np.exp(lam[None, :] * u[:, None]) * Gp), axis=1)
     else:
         v_part = np.zeros(0)
@@ -613,16 +730,17 @@ class _NoiseStream:
 
     def _next_chunk(self):
         self.chunk += 1
-        gen = np.random.default_rng(np.random.SeedSequence(
-            [self.seed, self.channel, self.stream, self.chunk]))
+        gen = np.random.default_rng(
+            np.random.SeedSequence([self.seed, self.channel, self.stream, self.chunk])
+        )
         x = gen.standard_normal(NOISE_CHUNK)
         if self.b is not None:
             if self.zi is None:
                 self.zi = np.zeros(max(len(self.a), len(self.b)) - 1)
                 # start in the stationary state: run the filter through one warm-up chunk
-                warm = np.random.default_rng(np.random.SeedSequence(
-                    [self.seed, self.channel, self.stream, 1 << 40])).standard_normal(
-                        NOISE_CHUNK)
+                warm = np.random.default_rng(
+                    np.random.SeedSequence([self.seed, self.channel, self.stream, 1 << 40])
+                ).standard_normal(NOISE_CHUNK)
                 _, self.zi = signal.lfilter(self.b, self.a, warm, zi=self.zi)
             x, self.zi = signal.lfilter(self.b, self.a, x, zi=self.zi)
         return x / self.norm
@@ -638,14 +756,20 @@ class _NoiseStream:
                 self.buf = self._next_chunk()
                 continue
             m = min(self.buf.size - i, n1 - n0 - k)
-            out[k:k + m] = self.buf[i:i + m]
+            out[k : k + m] = self.buf[i : i + m]
             k += m
         return out
 
 
 # --------------------------------------------------------------------------- rendering
-def render_blocks(scheduled: pd.DataFrame, timing: dict, setup: SynthSetup, *, seed: int,
-                  block_samples: int = 1 << 16) -> Iterator[np.ndarray]:
+def render_blocks(
+    scheduled: pd.DataFrame,
+    timing: dict,
+    setup: SynthSetup,
+    *,
+    seed: int,
+    block_samples: int = 1 << 16,
+) -> Iterator[np.ndarray]:
     """Yield the recording block by block, each block an array of shape (n, channels).
 
     Parameters
@@ -694,13 +818,15 @@ def render_blocks(scheduled: pd.DataFrame, timing: dict, setup: SynthSetup, *, s
             if noise.get(f"{kind}_rms", 0.0) > 0:
                 s[kind] = _NoiseStream(seed, c, kind, fs)
         if timing["pauses_s"]:
-            s["pickup"] = _NoiseStream(seed, c, "pickup", fs,
-                                       cutoff_Hz=min(setup.drops["pickup_cutoff_Hz"], 0.45 * fs))
+            s["pickup"] = _NoiseStream(
+                seed, c, "pickup", fs, cutoff_Hz=min(setup.drops["pickup_cutoff_Hz"], 0.45 * fs)
+            )
         streams.append(s)
     hum_amp = noise.get("hum_amplitude", 0.0)
     if hum_amp > 0:
         ph = np.random.default_rng(np.random.SeedSequence([seed, 0, 5])).uniform(
-            0, 2 * np.pi, noise["hum_harmonics"])
+            0, 2 * np.pi, noise["hum_harmonics"]
+        )
     bursts = np.asarray(timing["pauses_s"], dtype=float).reshape(-1, 2)
 
     for n0 in range(0, n_total, block_samples):
@@ -714,8 +840,9 @@ def render_blocks(scheduled: pd.DataFrame, timing: dict, setup: SynthSetup, *, s
             hi = np.searchsorted(nc_approx, n1 + max_part + 1, side="right")
             ev_n, ev_E, parts = [], [], []
             for j in order[lo:hi]:
-                b = modes.response_per_impulse(x_all[j], y_all[j], sensor_x_m=sx,
-                                               sensor_y_m=sy, coherent=coherent)[0]
+                b = modes.response_per_impulse(
+                    x_all[j], y_all[j], sensor_x_m=sx, sensor_y_m=sy, coherent=coherent
+                )[0]
                 n_c, E, n_part, v_part = _impact_events(tau[j], tc_all[j], P_all[j], b, lam, fs)
                 if n0 <= n_c < n1:
                     ev_n.append(n_c - n0)
@@ -732,8 +859,9 @@ def render_blocks(scheduled: pd.DataFrame, timing: dict, setup: SynthSetup, *, s
             else:
                 ev_n_a = np.zeros(0, dtype=np.int64)
                 ev_E_a = np.zeros((0, K), dtype=np.complex128)
-            _modal_block(y, Zr[c], Zi[c], rho.real.copy(), rho.imag.copy(), n0, ev_n_a,
-                         ev_E_a, thr2)
+            _modal_block(
+                y, Zr[c], Zi[c], rho.real.copy(), rho.imag.copy(), n0, ev_n_a, ev_E_a, thr2
+            )
             for idx, val in parts:
                 y[idx] += val
             out[:, c] = setup.gain * y
@@ -752,8 +880,11 @@ def render_blocks(scheduled: pd.DataFrame, timing: dict, setup: SynthSetup, *, s
                 out[:, c] += setup.drops["pickup_noise_rms"] * math.sqrt(8.0 / 3.0) * env * w
             if hum_amp > 0:
                 for k in range(noise["hum_harmonics"]):
-                    out[:, c] += hum_amp / (k + 1) * np.sin(
-                        2.0 * np.pi * (k + 1) * noise["hum_Hz"] * t + ph[k])
+                    out[:, c] += (
+                        hum_amp
+                        / (k + 1)
+                        * np.sin(2.0 * np.pi * (k + 1) * noise["hum_Hz"] * t + ph[k])
+                    )
             if noise.get("dc_offset", 0.0):
                 out[:, c] += noise["dc_offset"]
         if setup.clip_level is not None:
@@ -764,12 +895,14 @@ def render_blocks(scheduled: pd.DataFrame, timing: dict, setup: SynthSetup, *, s
                 raise SceneError(
                     f"[recording] gain: the signal reaches {peak:.3g} x full scale at "
                     f"t = {(n0 + int(np.argmax(np.max(np.abs(out), axis=1)))) / fs:.4f} s; lower "
-                    "gain or set [recording] clip_level to let loud impacts clip")
+                    "gain or set [recording] clip_level to let loud impacts clip"
+                )
         yield out
 
 
-def render_recording(impacts: pd.DataFrame, scene: dict, *, rng: np.random.Generator,
-                     block_samples: int = 1 << 16):
+def render_recording(
+    impacts: pd.DataFrame, scene: dict, *, rng: np.random.Generator, block_samples: int = 1 << 16
+):
     """Render an impact table as the recording the scene describes.
 
     Parameters
@@ -796,17 +929,29 @@ def render_recording(impacts: pd.DataFrame, scene: dict, *, rng: np.random.Gener
     scheduled, timing = schedule_impacts(impacts, setup)
     seed = int(np.random.default_rng(rng).integers(0, 2**63 - 1))
     truth = truth_table(scheduled, setup)
-    truth.attrs.update({"duration_s": timing["duration_s"], "n_samples": timing["n_samples"],
-                        "release_s": timing["release_s"],
-                        "notes": setup.notes + timing["notes"],
-                        "wave_speed_mps": setup.wave_speed_mps,
-                        "n_modes": int(setup.modes.freq_Hz.size)})
+    truth.attrs.update(
+        {
+            "duration_s": timing["duration_s"],
+            "n_samples": timing["n_samples"],
+            "release_s": timing["release_s"],
+            "notes": setup.notes + timing["notes"],
+            "wave_speed_mps": setup.wave_speed_mps,
+            "n_modes": int(setup.modes.freq_Hz.size),
+        }
+    )
     blocks = render_blocks(scheduled, timing, setup, seed=seed, block_samples=block_samples)
     return blocks, setup.fs_Hz, truth
 
 
-def synthesise_scene(scene: dict, *, rng: np.random.Generator, out_path, truth_path=None,
-                     impacts: pd.DataFrame | None = None, block_samples: int = 1 << 16) -> dict:
+def synthesise_scene(
+    scene: dict,
+    *,
+    rng: np.random.Generator,
+    out_path,
+    truth_path=None,
+    impacts: pd.DataFrame | None = None,
+    block_samples: int = 1 << 16,
+) -> dict:
     """Simulate the scene's drops, render the recording and write it (and the truth).
 
     The bounce sequences come from :func:`model.simulate.simulate_scene` (unless
@@ -831,13 +976,20 @@ def synthesise_scene(scene: dict, *, rng: np.random.Generator, out_path, truth_p
     start = np.ceil(truth["tau_s"].to_numpy() * fs).astype(np.int64)
     order = np.argsort(start, kind="stable")
     s_sorted = start[order]
-    stop = np.minimum(np.append(s_sorted[1:], np.iinfo(np.int64).max),
-                      s_sorted + int(CLIP_WINDOW_S * fs))
+    stop = np.minimum(
+        np.append(s_sorted[1:], np.iinfo(np.int64).max), s_sorted + int(CLIP_WINDOW_S * fs)
+    )
     clipped = np.zeros(len(truth), dtype=bool)
     peak, n0 = 0.0, 0
     with atomic_path(out_path) as tmp:
-        with sf.SoundFile(tmp, "w", samplerate=fs, channels=setup.n_channels,
-                          subtype=setup.subtype, format=setup.format) as f:
+        with sf.SoundFile(
+            tmp,
+            "w",
+            samplerate=fs,
+            channels=setup.n_channels,
+            subtype=setup.subtype,
+            format=setup.format,
+        ) as f:
             for blk in blocks:
                 if blk.size:
                     peak = max(peak, float(np.max(np.abs(blk))))
@@ -851,8 +1003,16 @@ def synthesise_scene(scene: dict, *, rng: np.random.Generator, out_path, truth_p
     truth["clipped"] = clipped
     if truth_path is not None:
         write_csv(truth, truth_path, float_format="%.12g")
-    return {"out": str(out_path), "truth": None if truth_path is None else str(truth_path),
-            "fs_Hz": fs, "channels": setup.n_channels, "duration_s": truth.attrs["duration_s"],
-            "n_drops": int(truth["sequence"].nunique()) if len(truth) else 0,
-            "n_impacts": len(truth), "peak": peak, "n_modes": truth.attrs["n_modes"],
-            "wave_speed_mps": setup.wave_speed_mps, "notes": truth.attrs["notes"]}
+    return {
+        "out": str(out_path),
+        "truth": None if truth_path is None else str(truth_path),
+        "fs_Hz": fs,
+        "channels": setup.n_channels,
+        "duration_s": truth.attrs["duration_s"],
+        "n_drops": int(truth["sequence"].nunique()) if len(truth) else 0,
+        "n_impacts": len(truth),
+        "peak": peak,
+        "n_modes": truth.attrs["n_modes"],
+        "wave_speed_mps": setup.wave_speed_mps,
+        "notes": truth.attrs["notes"],
+    }

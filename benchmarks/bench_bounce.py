@@ -21,8 +21,10 @@ from model.stats import sigma_r
 
 
 def scene(count, *, q=None, air=False, v_min=0.1):
-    raw = {"ball": {"radius_m": 0.003, "mass_kg": 0.0009, "beta": 0.0467},
-           "drop": {"height_m": [0.09, 0.10], "count": count, "v_min_mps": v_min}}
+    raw = {
+        "ball": {"radius_m": 0.003, "mass_kg": 0.0009, "beta": 0.0467},
+        "drop": {"height_m": [0.09, 0.10], "count": count, "v_min_mps": v_min},
+    }
     if q is not None:
         raw["eccentricity"] = {"L_over_R": q}
     if air:
@@ -31,8 +33,9 @@ def scene(count, *, q=None, air=False, v_min=0.1):
 
 
 def rate(sc, seed=1):
-    simulate_scene(scene(2, q=sc.get("eccentricity", {}).get("L_over_R"), air="air" in sc),
-                   rng=0)  # compile / warm up
+    simulate_scene(
+        scene(2, q=sc.get("eccentricity", {}).get("L_over_R"), air="air" in sc), rng=0
+    )  # compile / warm up
     t = time.perf_counter()
     df = simulate_scene(sc, rng=seed)
     dt = time.perf_counter() - t
@@ -66,9 +69,11 @@ def main():
     for lo, hi in ((0.1, 2.0), (0.05, 0.1), (0.02, 0.05), (0.0, 0.02)):
         m = (V >= lo) & (V < hi)
         fin = m & np.isfinite(e)
-        print(f"L/R=0.1, V in [{lo:g}, {hi:g}) m/s: {m.sum()} impacts, "
-              f"{np.mean(e[fin] < 0) * 100:.3f} % eps < 0, std(eps) = {np.std(e[fin]):.3g}, "
-              f"{np.sum(m & ~np.isfinite(e))} with V <= 0")
+        print(
+            f"L/R=0.1, V in [{lo:g}, {hi:g}) m/s: {m.sum()} impacts, "
+            f"{np.mean(e[fin] < 0) * 100:.3f} % eps < 0, std(eps) = {np.std(e[fin]):.3g}, "
+            f"{np.sum(m & ~np.isfinite(e))} with V <= 0"
+        )
 
 
 if __name__ == "__main__":

@@ -39,8 +39,13 @@ def main() -> None:
     t0 = time.perf_counter()
     result = error_budget(scene, rng=np.random.default_rng(args.seed))
     wall = time.perf_counter() - t0
-    print(budget_markdown(result, title=f"Error budget of {SCENE.name} "
-                                        f"({scene['drop']['count']} drops, seed {args.seed})"))
+    print(
+        budget_markdown(
+            result,
+            title=f"Error budget of {SCENE.name} "
+            f"({scene['drop']['count']} drops, seed {args.seed})",
+        )
+    )
     print(f"Whole budget: {wall:.2f} s wall time for {len(result['sources']) + 1} parts.\n")
     if not (REAL / "SOURCES.md").exists():
         print(f"(no real recordings at {REAL})")

@@ -49,8 +49,9 @@ def signal(rng, fs, snr_dB, *, t_first=0.1):
     for t0, a in zip(times, amps, strict=True):
         i0 = max(0, int(t0 * fs) - 1)
         i1 = min(n, i0 + int(0.06 * fs))
-        x[i0:i1] += (burst(t[i0:i1], t0, a, f_Hz=2800.0, T_s=6e-3)
-                     + burst(t[i0:i1], t0, 0.5 * a, f_Hz=5100.0, T_s=3e-3))
+        x[i0:i1] += burst(t[i0:i1], t0, a, f_Hz=2800.0, T_s=6e-3) + burst(
+            t[i0:i1], t0, 0.5 * a, f_Hz=5100.0, T_s=3e-3
+        )
     x += rng.normal(0, amps[-1] / 10 ** (snr_dB / 20), n)
     return x, times
 
@@ -73,17 +74,20 @@ def phone_app(x, fs):
 def librosa_onsets(x, fs):
     import librosa
 
-    return librosa.onset.onset_detect(y=x.astype(np.float32), sr=int(fs), backtrack=True,
-                                      units="time")
+    return librosa.onset.onset_detect(
+        y=x.astype(np.float32), sr=int(fs), backtrack=True, units="time"
+    )
 
 
 def methods():
     out = {
         "aic": lambda x, fs: onset.detect_impacts(x, fs_Hz=fs, method="aic")["tau_s"].to_numpy(),
-        "threshold": lambda x, fs: onset.detect_impacts(x, fs_Hz=fs,
-                                                        method="threshold")["tau_s"].to_numpy(),
-        "xcorr": lambda x, fs: onset.detect_impacts(x, fs_Hz=fs,
-                                                    method="xcorr")["tau_s"].to_numpy(),
+        "threshold": lambda x, fs: onset.detect_impacts(x, fs_Hz=fs, method="threshold")[
+            "tau_s"
+        ].to_numpy(),
+        "xcorr": lambda x, fs: onset.detect_impacts(x, fs_Hz=fs, method="xcorr")[
+            "tau_s"
+        ].to_numpy(),
         "phone-app": phone_app,
     }
     try:
@@ -106,8 +110,10 @@ def eps_error(det, times):
     e = []
     for i in range(1, times.size - 1):
         if ok[i - 1] and ok[i] and ok[i + 1] and len({j[i - 1], j[i], j[i + 1]}) == 3:
-            e.append((tm[i + 1] - tm[i]) / (tm[i] - tm[i - 1])
-                     - (times[i + 1] - times[i]) / (times[i] - times[i - 1]))
+            e.append(
+                (tm[i + 1] - tm[i]) / (tm[i] - tm[i - 1])
+                - (times[i + 1] - times[i]) / (times[i] - times[i - 1])
+            )
     return float(np.sqrt(np.mean(np.square(e)))) if e else np.nan
 
 
@@ -136,8 +142,10 @@ def main():
     meths = methods()
     # compile the numba kernels before timing anything
     onset.detect_impacts(signal(rng, 48000.0, 40.0)[0], fs_Hz=48000.0)
-    print(f"{'method':10s} {'fs/kHz':>6s} {'SNR/dB':>6s} {'recall':>7s} {'prec.':>7s} "
-          f"{'RMS dt/us':>10s} {'offset/us':>10s} {'RMS eps':>9s}")
+    print(
+        f"{'method':10s} {'fs/kHz':>6s} {'SNR/dB':>6s} {'recall':>7s} {'prec.':>7s} "
+        f"{'RMS dt/us':>10s} {'offset/us':>10s} {'RMS eps':>9s}"
+    )
     for fs in (44100.0, 48000.0, 96000.0):
         for snr in (60.0, 40.0, 20.0, 10.0):
             sigs = [signal(rng, fs, snr) for _ in range(3)]
@@ -153,8 +161,10 @@ def main():
                 e = np.concatenate(errs)
                 rms = np.std(e) * 1e6 if e.size > 1 else np.nan
                 off = np.mean(e) * 1e6 if e.size else np.nan
-                print(f"{name:10s} {fs / 1e3:6.1f} {snr:6.0f} {np.mean(rec):7.3f} "
-                      f"{np.mean(prec):7.3f} {rms:10.2f} {off:10.2f} {np.nanmean(eerr):9.2e}")
+                print(
+                    f"{name:10s} {fs / 1e3:6.1f} {snr:6.0f} {np.mean(rec):7.3f} "
+                    f"{np.mean(prec):7.3f} {rms:10.2f} {off:10.2f} {np.nanmean(eerr):9.2e}"
+                )
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "speed.wav"
         best = {name: 0.0 for name in meths}
@@ -162,8 +172,10 @@ def main():
             for name, fn in meths.items():
                 best[name] = max(best[name], speed(fn, rng, path))
         for name, v in best.items():
-            print(f"speed {name:10s}: {v:8.0f} x real time "
-                  "(48 kHz mono PCM-24, 60 s, reading included, best of 2 x 3, one core)")
+            print(
+                f"speed {name:10s}: {v:8.0f} x real time "
+                "(48 kHz mono PCM-24, 60 s, reading included, best of 2 x 3, one core)"
+            )
 
 
 if __name__ == "__main__":

@@ -46,30 +46,37 @@ def main(argv=None):
     args = ap.parse_args(argv)
     cases = {n: d for n, d in CASES.items() if not (args.quick and n > 100_000)}
     print("DSMC (bench_dsmc.py)")
-    print(f"python {platform.python_version()}, {os.cpu_count()} cores, "
-          f"load average {os.getloadavg()[0]:.1f} at start, serial kernel (no threads)")
+    print(
+        f"python {platform.python_version()}, {os.cpu_count()} cores, "
+        f"load average {os.getloadavg()[0]:.1f} at start, serial kernel (no threads)"
+    )
     # warm-up: compile (or load the numba cache) outside the timings
     for cor in (laws.constant(0.9), laws.stochastic()):
         cooling.run_cooling(cor, n_particles=1000, decades=0.5, rng=np.random.default_rng(0))
-    print(f"{'law':<11}{'N':>9}{'decades':>8}{'coll/part':>10}{'acc/cpu-s':>11}"
-          f"{'cand/cpu-s':>12}{'acc/wall-s':>11}{'mem MB':>8}{'k-k_inf':>9}{'k-k_win':>9}"
-          f"{'fit err':>9}")
+    print(
+        f"{'law':<11}{'N':>9}{'decades':>8}{'coll/part':>10}{'acc/cpu-s':>11}"
+        f"{'cand/cpu-s':>12}{'acc/wall-s':>11}{'mem MB':>8}{'k-k_inf':>9}{'k-k_win':>9}"
+        f"{'fit err':>9}"
+    )
     rates = {}
     for N, decades in cases.items():
         for name, cor in (("constant", laws.constant(0.9)), ("stochastic", laws.stochastic())):
             best = None
             for rep in range(2 if N <= 100_000 else 1):  # best of 2: the machine is shared
-                res = cooling.run_cooling(cor, n_particles=N, decades=decades,
-                                          rng=np.random.default_rng(100 + rep))
+                res = cooling.run_cooling(
+                    cor, n_particles=N, decades=decades, rng=np.random.default_rng(100 + rep)
+                )
                 if best is None or res.accepted_per_cpu_s > best.accepted_per_cpu_s:
                     best = res
             dk, dkw, kerr = _fit_error(best, cor)
             mem = N * 3 * 8 / 1e6
             rates[(name, N)] = best.accepted_per_cpu_s
-            print(f"{name:<11}{N:>9}{decades:>8.1f}{best.collisions_per_particle[-1]:>10.1f}"
-                  f"{best.accepted_per_cpu_s:>11.3g}{best.candidates / best.cpu_time_s:>12.3g}"
-                  f"{best.accepted_per_s:>11.3g}{mem:>8.1f}{dk:>+9.4f}{dkw:>+9.4f}{kerr:>9.4f}",
-                  flush=True)
+            print(
+                f"{name:<11}{N:>9}{decades:>8.1f}{best.collisions_per_particle[-1]:>10.1f}"
+                f"{best.accepted_per_cpu_s:>11.3g}{best.candidates / best.cpu_time_s:>12.3g}"
+                f"{best.accepted_per_s:>11.3g}{mem:>8.1f}{dk:>+9.4f}{dkw:>+9.4f}{kerr:>9.4f}",
+                flush=True,
+            )
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak RSS of the process: {rss:.0f} MB (velocities: 24 bytes per particle)")
     for N in cases:
@@ -81,22 +88,30 @@ def main(argv=None):
     cor = laws.constant(0.9)
     tau_out = np.geomspace(0.05, 20.0, 20)  # T falls ~1 decade
     t0 = time.process_time()
-    ta, T, acc, cand, viol = reference.numpy_cooling(cor, n_particles=N, tau_out=tau_out,
-                                                     rng=np.random.default_rng(1))
+    ta, T, acc, cand, viol = reference.numpy_cooling(
+        cor, n_particles=N, tau_out=tau_out, rng=np.random.default_rng(1)
+    )
     t_np = time.process_time() - t0
-    res = cooling.run_cooling(cor, n_particles=N, decades=3, tau_max=float(ta[-1]),
-                              rng=np.random.default_rng(2))
+    res = cooling.run_cooling(
+        cor, n_particles=N, decades=3, tau_max=float(ta[-1]), rng=np.random.default_rng(2)
+    )
     np_rate = acc / t_np
     print(f"same problem (eps = 0.9, N = {N}, tau to {ta[-1]:.1f}, T -> {T[-1]:.3g}):")
     print(f"  numpy reference: {acc} collisions in {t_np:.2f} cpu-s = {np_rate:.3g}/s")
-    print(f"  numba kernel:    {res.accepted} collisions in {res.cpu_time_s:.2f} cpu-s = "
-          f"{res.accepted_per_cpu_s:.3g}/s")
-    print(f"  speed-up kernel/numpy = {res.accepted_per_cpu_s / np_rate:.1f}x; "
-          f"T at the end: numpy {T[-1]:.4g}, kernel {res.T[-1]:.4g}, "
-          f"Haff {theory.haff_temperature(ta[-1], eps=0.9):.4g}")
+    print(
+        f"  numba kernel:    {res.accepted} collisions in {res.cpu_time_s:.2f} cpu-s = "
+        f"{res.accepted_per_cpu_s:.3g}/s"
+    )
+    print(
+        f"  speed-up kernel/numpy = {res.accepted_per_cpu_s / np_rate:.1f}x; "
+        f"T at the end: numpy {T[-1]:.4g}, kernel {res.T[-1]:.4g}, "
+        f"Haff {theory.haff_temperature(ta[-1], eps=0.9):.4g}"
+    )
     target = rates[("constant", 100_000)]
-    print(f"target >= 5e6 accepted/s (constant, N = 1e5): measured {target:.3g} -> "
-          f"{'met' if target >= 5e6 else 'NOT met'}")
+    print(
+        f"target >= 5e6 accepted/s (constant, N = 1e5): measured {target:.3g} -> "
+        f"{'met' if target >= 5e6 else 'NOT met'}"
+    )
     print(f"load average at end {os.getloadavg()[0]:.1f}")
     return 0
 

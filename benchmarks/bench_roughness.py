@@ -65,11 +65,14 @@ def run_drops(sphere, seed):
     rng = np.random.default_rng(seed)
     heights = rng.uniform(0.09, 0.10, N_DROPS)
     rots = random_rotation(rng, N_DROPS)
-    bounce_rough_drop(sphere, mass_kg=M, position_m=[0, 0, R + 0.1], rot=rots[0], rng=rng,
-                      max_impacts=3)  # JIT warm-up
+    bounce_rough_drop(
+        sphere, mass_kg=M, position_m=[0, 0, R + 0.1], rot=rots[0], rng=rng, max_impacts=3
+    )  # JIT warm-up
     t0 = time.process_time()
-    out = [bounce_rough_drop(sphere, mass_kg=M, position_m=[0, 0, R + h], rot=Q, rng=rng)[0]
-           for h, Q in zip(heights, rots, strict=True)]
+    out = [
+        bounce_rough_drop(sphere, mass_kg=M, position_m=[0, 0, R + h], rot=Q, rng=rng)[0]
+        for h, Q in zip(heights, rots, strict=True)
+    ]
     dt = time.process_time() - t0
     rows = np.concatenate(out)
     V = -rows[:, C_V + 2]
@@ -96,13 +99,16 @@ def main():
     fixed = ExplicitRoughSphere(R, n_asperities=N, asperity_radius_m=RHO, rng=1)
     t_fixed = time.process_time() - t0
     t0 = time.process_time()
-    unif = ExplicitRoughSphere(R, n_asperities=N, asperity_radius_m=RHO,
-                               radius_distribution="uniform", rng=2)
+    unif = ExplicitRoughSphere(
+        R, n_asperities=N, asperity_radius_m=RHO, radius_distribution="uniform", rng=2
+    )
     t_unif = time.process_time() - t0
     stat = StatisticalRoughSphere(R, n_asperities=N, asperity_radius_m=RHO)
     print(f"R = {R} m, N = {N:.0e} asperities, rho = {RHO} m, {N_DROPS} drops of 9-10 cm")
-    print(f"index build: fixed radii {t_fixed:.2f} s, {fixed.nbytes / 1e6:.0f} MB; "
-          f"uniform radii {t_unif:.2f} s, {unif.nbytes / 1e6:.0f} MB")
+    print(
+        f"index build: fixed radii {t_fixed:.2f} s, {fixed.nbytes / 1e6:.0f} MB; "
+        f"uniform radii {t_unif:.2f} s, {unif.nbytes / 1e6:.0f} MB"
+    )
 
     for name, sph in (("fixed", fixed), ("uniform", unif)):
         fast, slow = query_rates(sph, np.random.default_rng(3))
@@ -115,13 +121,16 @@ def main():
     rng = np.random.default_rng(14)
     V0 = np.sqrt(2 * 9.81 * rng.uniform(0.09, 0.10, N_DROPS))
     t0 = time.process_time()
-    mc = monte_carlo_sec33(rng=rng, n_sequences=N_DROPS, V0_mps=V0, n_asperities=N,
-                           radius_m=R, asperity_radius_m=RHO)[["V_mps", "eps"]].to_numpy()
+    mc = monte_carlo_sec33(
+        rng=rng, n_sequences=N_DROPS, V0_mps=V0, n_asperities=N, radius_m=R, asperity_radius_m=RHO
+    )[["V_mps", "eps"]].to_numpy()
     dt = time.process_time() - t0
     rate_a = len(mc) / dt
     print(f"impacts per drop (explicit): mean {np.mean(counts):.1f}")
-    print(f"{'model':<22s} {'impacts/s':>11s}  " + "  ".join(
-        f"KS D at V={Vc:<4g}     " for Vc in WINDOWS))
+    print(
+        f"{'model':<22s} {'impacts/s':>11s}  "
+        + "  ".join(f"KS D at V={Vc:<4g}     " for Vc in WINDOWS)
+    )
     print("(KS of eps - eps_n(V) against the explicit fixed-rho model)")
     ks_row("explicit (2nd seed)", rate_x2, Vx2, ex2, Vx, ex)
     ks_row("explicit rho uniform", rate_u, Vu, eu, Vx, ex)
@@ -130,8 +139,12 @@ def main():
     print(f"explicit reference: {rate_x:.3g} impacts/s, {len(Vx)} impacts")
     print("scatter in the windows: sigma_r of Eq. (10) (delta V = 0.01) / std of eps - eps_n(V)")
     print(f"{'model':<22s} " + "  ".join(f"V={Vc:<4g}            " for Vc in WINDOWS))
-    for name, V, e in (("explicit", Vx, ex), ("explicit rho uniform", Vu, eu),
-                       ("statistical", Vs, es), ("analytic p_eps (MC)", mc[:, 0], mc[:, 1])):
+    for name, V, e in (
+        ("explicit", Vx, ex),
+        ("explicit rho uniform", Vu, eu),
+        ("statistical", Vs, es),
+        ("analytic p_eps (MC)", mc[:, 0], mc[:, 1]),
+    ):
         cells = []
         for Vc in WINDOWS:
             sel = np.abs(V - Vc) < 0.01

@@ -44,8 +44,10 @@ def main():
     x = stats.laplace_asymmetric.rvs(1.2, loc=0.9, scale=0.01, size=100_000, random_state=rng)
     _, t_ours = _t(lambda: fit_ald(x, gof=False))
     _, t_scipy = _t(lambda: stats.laplace_asymmetric.fit(x))
-    print(f"ALD MLE n = 1e5: exact profile {t_ours * 1e3:.1f} ms, scipy fit {t_scipy * 1e3:.1f} ms "
-          f"(ratio {t_scipy / t_ours:.1f})")
+    print(
+        f"ALD MLE n = 1e5: exact profile {t_ours * 1e3:.1f} ms, scipy fit {t_scipy * 1e3:.1f} ms "
+        f"(ratio {t_scipy / t_ours:.1f})"
+    )
     _, t = _t(lambda: fit_bins(V, e, bins=12, n_boot=200, rng=rng))
     print(f"fit_bins n = {n}, 12 bins, 200 bootstrap resamples each: {t:.2f} s")
     Vb, eb = sample_bouncing(paper_calibration(), n_sequences=5000, rng=rng)

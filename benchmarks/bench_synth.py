@@ -56,20 +56,21 @@ def sphere_table(n_drops, *, eps=0.95, v_min=0.35, seed=0):
             t += 2 * eps * V / G
             V *= eps
             i += 1
-    return pd.DataFrame(rows, columns=["sequence", "i", "t_s", "x_m", "y_m", "V_mps",
-                                       "Vpost_mps"])
+    return pd.DataFrame(rows, columns=["sequence", "i", "t_s", "x_m", "y_m", "V_mps", "Vpost_mps"])
 
 
 def scene(n_drops):
-    return validate_scene({
-        "ball": {"radius_m": 0.003, "mass_kg": 0.0009, "beta": 0.0467},
-        "material": {"youngs_modulus_Pa": 200e9, "poisson_ratio": 0.29},
-        "drop": {"height_m": [0.09, 0.10], "count": n_drops, "v_min_mps": 0.35},
-        "plate": {"sensor_x_m": [0.0354], "sensor_y_m": [0.0354]},
-        "recording": {"sample_rate_Hz": 48000, "subtype": "PCM_16"},
-        "noise": {"white_rms": 3e-4, "pink_rms": 3e-4, "hum_amplitude": 5e-4},
-        "drops": {"pause_s": 1.0, "pickup_noise_rms": 0.01},
-    })
+    return validate_scene(
+        {
+            "ball": {"radius_m": 0.003, "mass_kg": 0.0009, "beta": 0.0467},
+            "material": {"youngs_modulus_Pa": 200e9, "poisson_ratio": 0.29},
+            "drop": {"height_m": [0.09, 0.10], "count": n_drops, "v_min_mps": 0.35},
+            "plate": {"sensor_x_m": [0.0354], "sensor_y_m": [0.0354]},
+            "recording": {"sample_rate_Hz": 48000, "subtype": "PCM_16"},
+            "noise": {"white_rms": 3e-4, "pink_rms": 3e-4, "hum_amplitude": 5e-4},
+            "drops": {"pause_s": 1.0, "pickup_noise_rms": 0.01},
+        }
+    )
 
 
 def run(sc, impacts, out):
@@ -84,23 +85,41 @@ def aliasing(field):
     from acoustics.synth import render_recording
 
     def sc(fs):
-        return validate_scene({
-            "ball": {"radius_m": 0.003, "mass_kg": 0.0009},
-            "material": {"youngs_modulus_Pa": 200e9, "poisson_ratio": 0.29},
-            "plate": {"sensor_x_m": [0.0354], "sensor_y_m": [0.0354], "max_modes": 100,
-                      "field": field},
-            "recording": {"sample_rate_Hz": fs, "subtype": "FLOAT"},
-            "drops": {"lead_in_s": 0.0, "tail_s": 0.05}})
+        return validate_scene(
+            {
+                "ball": {"radius_m": 0.003, "mass_kg": 0.0009},
+                "material": {"youngs_modulus_Pa": 200e9, "poisson_ratio": 0.29},
+                "plate": {
+                    "sensor_x_m": [0.0354],
+                    "sensor_y_m": [0.0354],
+                    "max_modes": 100,
+                    "field": field,
+                },
+                "recording": {"sample_rate_Hz": fs, "subtype": "FLOAT"},
+                "drops": {"lead_in_s": 0.0, "tail_s": 0.05},
+            }
+        )
 
-    imp = pd.DataFrame([{"sequence": 0, "i": 1, "t_s": 0.0101234, "x_m": 0.01, "y_m": 0.0,
-                         "V_mps": 1.37, "Vpost_mps": 1.3}])
+    imp = pd.DataFrame(
+        [
+            {
+                "sequence": 0,
+                "i": 1,
+                "t_s": 0.0101234,
+                "x_m": 0.01,
+                "y_m": 0.0,
+                "V_mps": 1.37,
+                "Vpost_mps": 1.3,
+            }
+        ]
+    )
     R, fs = 16, 48000
     b1, _, tr = render_recording(imp, sc(fs), rng=np.random.default_rng(0))
     b2, _, _ = render_recording(imp, sc(fs * R), rng=np.random.default_rng(0))
     x1 = np.concatenate(list(b1))[:, 0]
     x2 = np.concatenate(list(b2))[:, 0]
     h = signal.firwin(R * 128 + 1, 0.48 * fs, fs=fs * R, window=("kaiser", 10.0))
-    y = np.convolve(x2, h)[R * 64:][: x2.size][::R]
+    y = np.convolve(x2, h)[R * 64 :][: x2.size][::R]
     n = min(x1.size, y.size)
     t = np.arange(n) / fs
     tau = tr["tau_s"].iat[0]
@@ -108,9 +127,11 @@ def aliasing(field):
     for lo in (-0.002, 0.002):
         m = (t > tau + lo) & (t < tau + 0.03)
         out.append(np.sqrt(np.mean((x1[:n][m] - y[:n][m]) ** 2) / np.mean(x1[:n][m] ** 2)))
-    print(f"band-limiting ({field} field): direct sampling vs 16x oversampled + FIR + "
-          f"decimation: relative RMS difference {out[0]:.1e} (first 30 ms), {out[1]:.1e} "
-          "(after 2 ms)")
+    print(
+        f"band-limiting ({field} field): direct sampling vs 16x oversampled + FIR + "
+        f"decimation: relative RMS difference {out[0]:.1e} (first 30 ms), {out[1]:.1e} "
+        "(after 2 ms)"
+    )
 
 
 def main():
@@ -118,13 +139,17 @@ def main():
         out = Path(tmp) / "bench.wav"
         run(scene(1), sphere_table(1), out)  # compile
         print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
-        print(f"{'scene':<24}{'audio s':>8}{'impacts':>8}{'CPU s':>8}{'x RT (CPU)':>11}"
-              f"{'wall s':>8}{'x RT (wall)':>12}{'peak MB':>8}")
+        print(
+            f"{'scene':<24}{'audio s':>8}{'impacts':>8}{'CPU s':>8}{'x RT (CPU)':>11}"
+            f"{'wall s':>8}{'x RT (wall)':>12}{'peak MB':>8}"
+        )
 
         def row(name, s, cpu, wall, peak=""):
             peak = f"{peak:8.1f}" if peak != "" else f"{'':>8}"
-            print(f"{name:<24}{s['duration_s']:8.1f}{s['n_impacts']:8d}{cpu:8.3f}"
-                  f"{s['duration_s'] / cpu:11.0f}{wall:8.3f}{s['duration_s'] / wall:12.0f}{peak}")
+            print(
+                f"{name:<24}{s['duration_s']:8.1f}{s['n_impacts']:8d}{cpu:8.3f}"
+                f"{s['duration_s'] / cpu:11.0f}{wall:8.3f}{s['duration_s'] / wall:12.0f}{peak}"
+            )
 
         for name, n in (("short (2 drops)", 2), ("long (60 drops)", 60)):
             sc, imp = scene(n), sphere_table(n)
@@ -142,8 +167,10 @@ def main():
             times.append((time.process_time() - c0, time.perf_counter() - t0))
         row("short + model.simulate", s, min(t[0] for t in times), min(t[1] for t in times))
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e3
-    print(f"process max RSS {rss:.0f} MB (includes numpy/numba/pandas imports); "
-          f"{s['n_modes']} modes, 48 kHz PCM_16")
+    print(
+        f"process max RSS {rss:.0f} MB (includes numpy/numba/pandas imports); "
+        f"{s['n_modes']} modes, 48 kHz PCM_16"
+    )
     for field in ("coherent", "modal"):
         aliasing(field)
 

@@ -26,8 +26,9 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part" + path.suffix,
-                               dir=path.parent)
+    fd, tmp = tempfile.mkstemp(
+        prefix=f".{path.name}.", suffix=".part" + path.suffix, dir=path.parent
+    )
     os.close(fd)
     tmp = Path(tmp)
     try:
@@ -74,9 +75,7 @@ def _finite_or_none(obj):
 
 def to_json(obj, *, indent: int | None = 2) -> str:
     """JSON text of ``obj``: numpy scalars and arrays become numbers and lists, NaN/inf null."""
-    return json.dumps(
-        _finite_or_none(obj), default=_json_default, indent=indent, allow_nan=False
-    )
+    return json.dumps(_finite_or_none(obj), default=_json_default, indent=indent, allow_nan=False)
 
 
 def write_json(obj, path: str | os.PathLike) -> None:

@@ -98,14 +98,30 @@ def _check_speed_range(cor, T0, T_stop, m):
         return
     vmax = 15.0 * math.sqrt(2.0 * T0 / m)  # |g_n| beyond 15 v_T has probability < 1e-50
     vmin = 1e-6 * math.sqrt(2.0 * T_stop / m)  # 1e-6 v_T: below it collisions are negligible
-    cal.check_positive_widths(cor.calibration, np.geomspace(vmin, vmax, 400),
-                              where=f"the speeds this run visits, [{vmin:.3g}, {vmax:.3g}]")
+    cal.check_positive_widths(
+        cor.calibration,
+        np.geomspace(vmin, vmax, 400),
+        where=f"the speeds this run visits, [{vmin:.3g}, {vmax:.3g}]",
+    )
 
 
-def run_cooling(cor, *, n_particles=100_000, T0=1.0, m=1.0, n_sigma2=1.0, decades=None,
-                until=None, tau_max=None, rng, gmax_factor=GMAX_FACTOR,
-                points_per_decade=POINTS_PER_DECADE, rescale=True, velocities=None,
-                max_collisions_per_particle=MAX_COLLISIONS_PER_PARTICLE):
+def run_cooling(
+    cor,
+    *,
+    n_particles=100_000,
+    T0=1.0,
+    m=1.0,
+    n_sigma2=1.0,
+    decades=None,
+    until=None,
+    tau_max=None,
+    rng,
+    gmax_factor=GMAX_FACTOR,
+    points_per_decade=POINTS_PER_DECADE,
+    rescale=True,
+    velocities=None,
+    max_collisions_per_particle=MAX_COLLISIONS_PER_PARTICLE,
+):
     """DSMC of the homogeneous cooling state with COR law ``cor``.
 
     Parameters
@@ -211,8 +227,24 @@ def run_cooling(cor, *, n_particles=100_000, T0=1.0, m=1.0, n_sigma2=1.0, decade
         out_v2 = np.zeros(len(chunk))
         out_acc = np.zeros(len(chunk), dtype=np.int64)
         stop_v2 = -1.0 if no_cooling else T_stop / m
-        nf = kernel._run(v, rs, fstate, icount, chunk, stop_v2, kind, eps_c, beta, codes,
-                         params, n_sigma2, rescale, out_v2, out_acc, max_acc)
+        nf = kernel._run(
+            v,
+            rs,
+            fstate,
+            icount,
+            chunk,
+            stop_v2,
+            kind,
+            eps_c,
+            beta,
+            codes,
+            params,
+            n_sigma2,
+            rescale,
+            out_v2,
+            out_acc,
+            max_acc,
+        )
         taus.extend(chunk[:nf])
         Ts.extend(m * out_v2[:nf])
         accs.extend(out_acc[:nf])
@@ -230,11 +262,22 @@ def run_cooling(cor, *, n_particles=100_000, T0=1.0, m=1.0, n_sigma2=1.0, decade
     cpu_time = time.process_time() - cpu_start
     acc = np.asarray(accs, dtype=float)
     return CoolingRun(
-        tau=np.asarray(taus), T=np.asarray(Ts), collisions_per_particle=2.0 * acc / N,
-        n_particles=N, T0=T0, m=m, n_sigma2=n_sigma2, candidates=int(icount[0]),
-        accepted=int(icount[1]), bound_violations=int(icount[2]),
-        max_gn_over_vT=float(fstate[3]), gmax_factor_final=float(fstate[2]),
-        run_time_s=run_time, reached_target=reached, cor_label=cor.label, cpu_time_s=cpu_time,
+        tau=np.asarray(taus),
+        T=np.asarray(Ts),
+        collisions_per_particle=2.0 * acc / N,
+        n_particles=N,
+        T0=T0,
+        m=m,
+        n_sigma2=n_sigma2,
+        candidates=int(icount[0]),
+        accepted=int(icount[1]),
+        bound_violations=int(icount[2]),
+        max_gn_over_vT=float(fstate[3]),
+        gmax_factor_final=float(fstate[2]),
+        run_time_s=run_time,
+        reached_target=reached,
+        cor_label=cor.label,
+        cpu_time_s=cpu_time,
         extra={"capped": bool(fstate[kernel.F_CAPPED])},
     )
 
@@ -268,18 +311,24 @@ def fit_cooling(tau, T, *, T0, window_decades=2.0, k=None):
     T = np.asarray(T, dtype=float)
     sel = _window(tau, T, window_decades)
     if sel.sum() < 4:
-        raise FitError(f"cooling fit: only {int(sel.sum())} points in the last "
-                       f"{window_decades:g} decades of T; run longer or give more output points")
+        raise FitError(
+            f"cooling fit: only {int(sel.sum())} points in the last "
+            f"{window_decades:g} decades of T; run longer or give more output points"
+        )
     x = tau[sel]
     y = np.log(T[sel] / T0)
     lt_guess = math.log(x[0]) - (-y[0]) / (2.0 if k is None else k)
     if k is None:
+
         def model(xx, kk, lt0):
             return -kk * np.log1p(xx / math.exp(lt0))
+
         p0 = [-(y[-1] - y[0]) / max(math.log(x[-1] / x[0]), 1e-12), lt_guess]
     else:
+
         def model(xx, lt0):
             return -k * np.log1p(xx / math.exp(lt0))
+
         p0 = [lt_guess]
     try:
         popt, pcov = optimize.curve_fit(model, x, y, p0=p0, maxfev=20000)
@@ -292,8 +341,14 @@ def fit_cooling(tau, T, *, T0, window_decades=2.0, k=None):
     else:
         kk, lt0, kerr, lterr = k, popt[0], 0.0, perr[0]
     tau0 = math.exp(lt0)
-    return {"k": float(kk), "k_err": float(kerr), "tau0": tau0, "tau0_err": tau0 * float(lterr),
-            "n_points": int(sel.sum()), "T_window": [float(T[sel].min()), float(T[sel].max())]}
+    return {
+        "k": float(kk),
+        "k_err": float(kerr),
+        "tau0": tau0,
+        "tau0_err": tau0 * float(lterr),
+        "n_points": int(sel.sum()),
+        "T_window": [float(T[sel].min()), float(T[sel].max())],
+    }
 
 
 def linear_tau0(tau, T, *, T0, k, window_decades=None, skip_collisions=None, cpp=None):

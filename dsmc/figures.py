@@ -5,8 +5,18 @@ from __future__ import annotations
 import numpy as np
 
 
-def cooling_figure(tau, T, *, T_theory=None, T0=1.0, k_fit=None, tau0_fit=None, label="DSMC",
-                   theory_label="kinetic theory", title=None):
+def cooling_figure(
+    tau,
+    T,
+    *,
+    T_theory=None,
+    T0=1.0,
+    k_fit=None,
+    tau0_fit=None,
+    label="DSMC",
+    theory_label="kinetic theory",
+    title=None,
+):
     """Seed paper Fig. 12: ``T(tau)`` log–log with theory and the asymptotes tau^-2, tau^-5/3.
 
     Parameters
@@ -39,15 +49,23 @@ def cooling_figure(tau, T, *, T_theory=None, T0=1.0, k_fit=None, tau0_fit=None, 
     step = max(1, int(pos.sum() // 60))  # at most ~60 symbols
     ax.loglog(tau[pos][::step], T[pos][::step] / T0, "o", ms=4, mfc="none", label=label)
     if T_theory is not None:
-        ax.loglog(tau[pos], np.asarray(T_theory)[pos] / T0, "-", color="k", lw=1.2,
-                  label=theory_label)
+        ax.loglog(
+            tau[pos], np.asarray(T_theory)[pos] / T0, "-", color="k", lw=1.2, label=theory_label
+        )
     if k_fit is not None and tau0_fit is not None:
-        ax.loglog(tau[pos], (1 + tau[pos] / tau0_fit) ** (-k_fit), ":", color="C3",
-                  label=f"fit $T_0/(1+\\tau/\\tau_f)^{{{k_fit:.3f}}}$")
+        ax.loglog(
+            tau[pos],
+            (1 + tau[pos] / tau0_fit) ** (-k_fit),
+            ":",
+            color="C3",
+            label=f"fit $T_0/(1+\\tau/\\tau_f)^{{{k_fit:.3f}}}$",
+        )
     t_end, T_end = tau[pos][-1], T[pos][-1] / T0
     late = tau[pos] >= tau[pos][-1] * 1e-3
-    for k, style, name in ((2.0, "--", "Haff, $\\tau^{-2}$"),
-                           (5.0 / 3.0, "-.", "viscoelastic, $\\tau^{-5/3}$")):
+    for k, style, name in (
+        (2.0, "--", "Haff, $\\tau^{-2}$"),
+        (5.0 / 3.0, "-.", "viscoelastic, $\\tau^{-5/3}$"),
+    ):
         line = 3.0 * T_end * (tau[pos] / t_end) ** (-k)  # offset x3 above the data
         keep = late & (line <= 1.0)  # reference lines only below T0
         ax.loglog(tau[pos][keep], line[keep], style, color="0.5", lw=1, label=name)

@@ -158,8 +158,24 @@ def _sum_sq(v):
 
 
 @njit(cache=True)
-def _run(v, rs, fstate, icount, tau_out, stop_v2, kind, eps_c, beta, codes, params,
-         n_sigma2, rescale, out_v2, out_acc, max_acc):
+def _run(
+    v,
+    rs,
+    fstate,
+    icount,
+    tau_out,
+    stop_v2,
+    kind,
+    eps_c,
+    beta,
+    codes,
+    params,
+    n_sigma2,
+    rescale,
+    out_v2,
+    out_acc,
+    max_acc,
+):
     """Advance the gas through the output times ``tau_out``; return how many were filled.
 
     ``out_v2[k]`` receives the true ``<v^2>/3`` at ``tau_out[k]`` (``T/m``); the run stops

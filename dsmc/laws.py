@@ -179,7 +179,8 @@ def viscoelastic(beta=BETA_DEFAULT):
         raise ParameterError(f"beta: must be a number, got {beta!r}") from None
     if not (math.isfinite(b) and 0.0 < b < 10.0):
         raise ParameterError(
-            f"beta: must be in (0, 10) s^(1/5) m^(-1/5) (paper: 0.0467), got {beta!r}")
+            f"beta: must be in (0, 10) s^(1/5) m^(-1/5) (paper: 0.0467), got {beta!r}"
+        )
     return CorModel("viscoelastic", beta=b)
 
 

@@ -31,12 +31,14 @@ def _eps(cor, gn_abs, rng):
     if cor.kind == "viscoelastic":
         return eps_pade14(gn_abs, beta=cor.beta)
     p = cal.evaluate_calibration(cor.calibration, gn_abs)
-    return cal.ald_ppf_array(rng.random(gn_abs.size), eps_max=p["eps_max"],
-                             sigma_m=p["sigma_m"], sigma_p=p["sigma_p"])
+    return cal.ald_ppf_array(
+        rng.random(gn_abs.size), eps_max=p["eps_max"], sigma_m=p["sigma_m"], sigma_p=p["sigma_p"]
+    )
 
 
-def numpy_cooling(cor, *, n_particles, tau_out, rng, T0=1.0, m=1.0, n_sigma2=1.0,
-                  gmax_factor=GMAX_FACTOR):
+def numpy_cooling(
+    cor, *, n_particles, tau_out, rng, T0=1.0, m=1.0, n_sigma2=1.0, gmax_factor=GMAX_FACTOR
+):
     """Vectorised DSMC; returns ``(tau, T, accepted, candidates, violations)``.
 
     ``tau`` are the times of the first sweep end at or after each ``tau_out`` (arrays of
@@ -55,7 +57,7 @@ def numpy_cooling(cor, *, n_particles, tau_out, rng, T0=1.0, m=1.0, n_sigma2=1.0
         vT = math.sqrt(2.0 * sum2 / (3.0 * N))
         gmax = gmax_factor * vT
         perm = rng.permutation(N)
-        i, j = perm[:M], perm[M:2 * M]
+        i, j = perm[:M], perm[M : 2 * M]
         e = rng.standard_normal((M, 3))
         e /= np.sqrt(np.sum(e * e, axis=1))[:, None]
         gn = np.sum((v[i] - v[j]) * e, axis=1)

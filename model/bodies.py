@@ -299,5 +299,7 @@ class Dumbbell(RigidBody):
         return self.L_m / self.radius_m
 
     def __repr__(self):
-        return (f"Dumbbell(radius_m={self.radius_m:g}, L_over_R={self.L_over_R:g}, "
-                f"mass_kg={self.mass_kg:g})")
+        return (
+            f"Dumbbell(radius_m={self.radius_m:g}, L_over_R={self.L_over_R:g}, "
+            f"mass_kg={self.mass_kg:g})"
+        )

@@ -102,9 +102,24 @@ STATUS_VMIN, STATUS_MAX_IMPACTS, STATUS_STUCK, STATUS_CHAIN, STATUS_NO_LANDING =
 STATUS_NAMES = ("v_min", "max_impacts", "stuck", "chain", "no_landing")
 
 # columns of the per-impact output array of the kernel
-(C_T, C_X, C_Y, C_ZC, C_V, C_VP, C_W, C_WP, C_P, C_E3,
- C_PART, C_VN, C_VNP, C_EPSN, C_BETA, C_ASP) = (0, 1, 2, 3, 4, 7, 10, 13, 16, 19, 22, 23, 24, 25,
-                                                26, 27)
+(
+    C_T,
+    C_X,
+    C_Y,
+    C_ZC,
+    C_V,
+    C_VP,
+    C_W,
+    C_WP,
+    C_P,
+    C_E3,
+    C_PART,
+    C_VN,
+    C_VNP,
+    C_EPSN,
+    C_BETA,
+    C_ASP,
+) = (0, 1, 2, 3, 4, 7, 10, 13, 16, 19, 22, 23, 24, 25, 26, 27)
 NCOL = 28
 
 _STACK = 256  # depth-first interval stack; depth <= log2(flight/tol) < 80
@@ -289,12 +304,14 @@ def _rk4(x, y, z, vx, vy, vz, dt, k1, k2, g):
     a4x, a4y, a4z = drag_acceleration(vx + dt * a3x, vy + dt * a3y, vz + dt * a3z, k1, k2, g)
     b4x, b4y, b4z = vx + dt * a3x, vy + dt * a3y, vz + dt * a3z
     c = dt / 6.0
-    return (x + c * (vx + 2 * b2x + 2 * b3x + b4x),
-            y + c * (vy + 2 * b2y + 2 * b3y + b4y),
-            z + c * (vz + 2 * b2z + 2 * b3z + b4z),
-            vx + c * (a1x + 2 * a2x + 2 * a3x + a4x),
-            vy + c * (a1y + 2 * a2y + 2 * a3y + a4y),
-            vz + c * (a1z + 2 * a2z + 2 * a3z + a4z))
+    return (
+        x + c * (vx + 2 * b2x + 2 * b3x + b4x),
+        y + c * (vy + 2 * b2y + 2 * b3y + b4y),
+        z + c * (vz + 2 * b2z + 2 * b3z + b4z),
+        vx + c * (a1x + 2 * a2x + 2 * a3x + a4x),
+        vy + c * (a1y + 2 * a2y + 2 * a3y + a4y),
+        vz + c * (a1z + 2 * a2z + 2 * a3z + a4z),
+    )
 
 
 @njit(cache=True)
@@ -356,9 +373,35 @@ def _next_contact_drag(vel, h0, touching, sh, n_parts, Bz, Cz, wp, g, k1, k2, dt
 
 
 @njit(cache=True)
-def _drop_kernel(pos, vel, Rm, Lm, a, half, n_parts, mass, I_perp, I_par,
-                 beta0, beta_rate, n_offset, eps_t, g, drag, k1, k2, dt,
-                 v_min, max_impacts, rough, rho, lam, U, karr, out):
+def _drop_kernel(
+    pos,
+    vel,
+    Rm,
+    Lm,
+    a,
+    half,
+    n_parts,
+    mass,
+    I_perp,
+    I_par,
+    beta0,
+    beta_rate,
+    n_offset,
+    eps_t,
+    g,
+    drag,
+    k1,
+    k2,
+    dt,
+    v_min,
+    max_impacts,
+    rough,
+    rho,
+    lam,
+    U,
+    karr,
+    out,
+):
     """One drop; fills ``out[:n]`` (columns C_*) and returns (n, status).
 
     rough: 0 smooth; 1 statistical (contact point of part k displaced by Eqs. (11)-(15)
@@ -391,8 +434,9 @@ def _drop_kernel(pos, vel, Rm, Lm, a, half, n_parts, mass, I_perp, I_par,
     while n < max_impacts:
         A, B, C, wp = precession_coefficients(e3, Lm, I_perp)
         if drag:
-            t, k, status, st = _next_contact_drag(vel, h0, touching, sh, n_parts, B[2], C[2],
-                                                  wp, g, k1, k2, dt)
+            t, k, status, st = _next_contact_drag(
+                vel, h0, touching, sh, n_parts, B[2], C[2], wp, g, k1, k2, dt
+            )
             if status != 0:
                 return n, status
             pos[0] += st[0]
@@ -564,21 +608,41 @@ def _roughness_args(roughness, body):
     if roughness is None:
         return 0, 0.0, 1.0, _dummy_kernel_arrays()
     if not math.isclose(roughness.radius_m, body.radius_m, rel_tol=1e-12):
-        raise ParameterError(f"roughness: its radius {roughness.radius_m:g} m must equal the "
-                             f"body's sphere radius {body.radius_m:g} m")
+        raise ParameterError(
+            f"roughness: its radius {roughness.radius_m:g} m must equal the "
+            f"body's sphere radius {body.radius_m:g} m"
+        )
     if isinstance(roughness, StatisticalRoughSphere):
         return 1, roughness.asperity_radius_m, roughness.lam_per_m2, _dummy_kernel_arrays()
     if isinstance(roughness, ExplicitRoughSphere):
         return 2, roughness.rho_max_m, 1.0, roughness.kernel_arrays
-    raise ParameterError("roughness: must be None, a StatisticalRoughSphere or an "
-                         f"ExplicitRoughSphere, got {type(roughness).__name__}")
+    raise ParameterError(
+        "roughness: must be None, a StatisticalRoughSphere or an "
+        f"ExplicitRoughSphere, got {type(roughness).__name__}"
+    )
 
 
-def simulate_drops(body: RigidBody, *, positions_m, rotations, omegas_radps, velocities_mps=None,
-                   beta=0.0467, beta_rate_per_impact=0.0, impacts_before=0, eps_t=1.0,
-                   g_mps2=G_MPS2, k1_per_s=0.0, k2_per_m=0.0, v_min_mps=0.1,
-                   max_impacts=10_000, drag_dt_s=DRAG_DT_S, roughness=None, rng=None,
-                   progress=None):
+def simulate_drops(
+    body: RigidBody,
+    *,
+    positions_m,
+    rotations,
+    omegas_radps,
+    velocities_mps=None,
+    beta=0.0467,
+    beta_rate_per_impact=0.0,
+    impacts_before=0,
+    eps_t=1.0,
+    g_mps2=G_MPS2,
+    k1_per_s=0.0,
+    k2_per_m=0.0,
+    v_min_mps=0.1,
+    max_impacts=10_000,
+    drag_dt_s=DRAG_DT_S,
+    roughness=None,
+    rng=None,
+    progress=None,
+):
     """Simulate a run of drops of a sphere or dumbbell, one after the other.
 
     Parameters
@@ -639,16 +703,24 @@ def simulate_drops(body: RigidBody, *, positions_m, rotations, omegas_radps, vel
     """
     pos = np.array(positions_m, dtype=float, ndmin=2)
     n = len(pos)
-    rot = np.array(rotations, dtype=float).reshape(n, 3, 3) if np.size(rotations) == 9 * n \
-        else None
+    rot = np.array(rotations, dtype=float).reshape(n, 3, 3) if np.size(rotations) == 9 * n else None
     om = np.array(omegas_radps, dtype=float, ndmin=2)
-    vel = np.zeros((n, 3)) if velocities_mps is None else np.array(velocities_mps, dtype=float,
-                                                                  ndmin=2)
+    vel = (
+        np.zeros((n, 3))
+        if velocities_mps is None
+        else np.array(velocities_mps, dtype=float, ndmin=2)
+    )
     if pos.shape != (n, 3) or rot is None or om.shape != (n, 3) or vel.shape != (n, 3):
-        raise ParameterError("positions_m, rotations, omegas_radps, velocities_mps: need shapes "
-                             "(n, 3), (n, 3, 3), (n, 3), (n, 3)")
-    for name, arr in (("positions_m", pos), ("rotations", rot), ("omegas_radps", om),
-                      ("velocities_mps", vel)):
+        raise ParameterError(
+            "positions_m, rotations, omegas_radps, velocities_mps: need shapes "
+            "(n, 3), (n, 3, 3), (n, 3), (n, 3)"
+        )
+    for name, arr in (
+        ("positions_m", pos),
+        ("rotations", rot),
+        ("omegas_radps", om),
+        ("velocities_mps", vel),
+    ):
         if not np.all(np.isfinite(arr)):
             raise ParameterError(f"{name}: must be finite")
     err = np.abs(np.einsum("nji,njk->nik", rot, rot) - np.eye(3)).max() if n else 0.0
@@ -671,8 +743,10 @@ def simulate_drops(body: RigidBody, *, positions_m, rotations, omegas_radps, vel
     a = body.radius_m
     low = pos[:, 2] - a - half * np.abs(rot[:, 2, 2])
     if np.any(low < -1e-12 * a):
-        raise ParameterError(f"positions_m: the body penetrates the plate at release "
-                             f"(lowest point at z = {low.min():g} m)")
+        raise ParameterError(
+            f"positions_m: the body penetrates the plate at release "
+            f"(lowest point at z = {low.min():g} m)"
+        )
     I_perp, I_par = body.I_perp_kgm2, body.I_par_kgm2
     drag = k1 > 0.0 or k2 > 0.0
     buf = np.empty((max_impacts, NCOL))
@@ -684,9 +758,35 @@ def simulate_drops(body: RigidBody, *, positions_m, rotations, omegas_radps, vel
         Lm = I_perp * W + (I_par - I_perp) * (W @ e3) * e3
         if mode == 1:
             U = rng.random((max_impacts, 2))
-        m, st = _drop_kernel(pos[d].copy(), vel[d].copy(), rot[d].copy(), Lm, a, half, n_parts,
-                             body.mass_kg, I_perp, I_par, beta, rate, done, eps_t, g, drag,
-                             k1, k2, dt, v_min, max_impacts, mode, rho, lam, U, karr, buf)
+        m, st = _drop_kernel(
+            pos[d].copy(),
+            vel[d].copy(),
+            rot[d].copy(),
+            Lm,
+            a,
+            half,
+            n_parts,
+            body.mass_kg,
+            I_perp,
+            I_par,
+            beta,
+            rate,
+            done,
+            eps_t,
+            g,
+            drag,
+            k1,
+            k2,
+            dt,
+            v_min,
+            max_impacts,
+            mode,
+            rho,
+            lam,
+            U,
+            karr,
+            buf,
+        )
         chunks.append(buf[:m].copy())
         index.append(np.full(m, d, dtype=np.int64))
         status.append(STATUS_NAMES[st])
@@ -698,8 +798,15 @@ def simulate_drops(body: RigidBody, *, positions_m, rotations, omegas_radps, vel
     return rows, idx, status
 
 
-def bounce_drop(body: RigidBody, *, position_m, velocity_mps=(0.0, 0.0, 0.0), rot=None,
-                omega_radps=(0.0, 0.0, 0.0), **kwargs):
+def bounce_drop(
+    body: RigidBody,
+    *,
+    position_m,
+    velocity_mps=(0.0, 0.0, 0.0),
+    rot=None,
+    omega_radps=(0.0, 0.0, 0.0),
+    **kwargs,
+):
     """Simulate one drop; returns ``(rows, status)`` (see :func:`simulate_drops`).
 
     ``position_m``, ``velocity_mps``, ``omega_radps``: shape (3,); ``rot``: (3, 3),
@@ -711,14 +818,29 @@ def bounce_drop(body: RigidBody, *, position_m, velocity_mps=(0.0, 0.0, 0.0), ro
     R = np.eye(3) if rot is None else np.asarray(rot, dtype=float)
     if R.shape != (3, 3):
         raise ParameterError("rot: must be a (3, 3) rotation matrix")
-    rows, _, status = simulate_drops(body, positions_m=pos[None], rotations=R[None],
-                                     omegas_radps=W[None], velocities_mps=vel[None], **kwargs)
+    rows, _, status = simulate_drops(
+        body,
+        positions_m=pos[None],
+        rotations=R[None],
+        omegas_radps=W[None],
+        velocities_mps=vel[None],
+        **kwargs,
+    )
     return rows, status[0]
 
 
-def next_contact_time(body: RigidBody, *, position_m, velocity_mps, rot=None,
-                      omega_radps=(0.0, 0.0, 0.0), g_mps2=G_MPS2, k1_per_s=0.0, k2_per_m=0.0,
-                      drag_dt_s=DRAG_DT_S):
+def next_contact_time(
+    body: RigidBody,
+    *,
+    position_m,
+    velocity_mps,
+    rot=None,
+    omega_radps=(0.0, 0.0, 0.0),
+    g_mps2=G_MPS2,
+    k1_per_s=0.0,
+    k2_per_m=0.0,
+    drag_dt_s=DRAG_DT_S,
+):
     """Time (s) and part of the first contact of a free flight from a non-touching state.
 
     The engine's contact search on its own (for tests against a dense reference).
@@ -738,15 +860,17 @@ def next_contact_time(body: RigidBody, *, position_m, velocity_mps, rot=None,
     touching = np.zeros(n_parts, dtype=np.bool_)
     _, B, C, wp = precession_coefficients(e3, Lm, I_perp)
     if k1_per_s > 0 or k2_per_m > 0:
-        t, k, _, _ = _next_contact_drag(vel, h0, touching, sh, n_parts, B[2], C[2], wp,
-                                        g_mps2, k1_per_s, k2_per_m, drag_dt_s)
+        t, k, _, _ = _next_contact_drag(
+            vel, h0, touching, sh, n_parts, B[2], C[2], wp, g_mps2, k1_per_s, k2_per_m, drag_dt_s
+        )
     else:
         t, k, _ = _next_contact(vel[2], h0, touching, sh, n_parts, B[2], C[2], wp, g_mps2)
     return float(t), int(k)
 
 
-def initial_states(body: RigidBody, *, n_drops, height_m, rng, horizontal_spread_m=0.0,
-                   spin_radps=0.0):
+def initial_states(
+    body: RigidBody, *, n_drops, height_m, rng, horizontal_spread_m=0.0, spin_radps=0.0
+):
     """Random release states of ``n_drops`` drops.
 
     Heights uniform in ``height_m = (lo, hi)`` (the gap between the body's lowest point
@@ -768,7 +892,7 @@ def initial_states(body: RigidBody, *, n_drops, height_m, rng, horizontal_spread
     rot = random_rotation(rng, n)
     omega = spin_radps * random_unit_vectors(rng, n)
     _, half = _body_arrays(body)
-    pos = np.column_stack([rad * np.cos(phi), rad * np.sin(phi),
-                           h + body.radius_m + half * np.abs(rot[:, 2, 2])])
+    pos = np.column_stack(
+        [rad * np.cos(phi), rad * np.sin(phi), h + body.radius_m + half * np.abs(rot[:, 2, 2])]
+    )
     return pos, rot, omega
-

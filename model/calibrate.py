@@ -51,8 +51,16 @@ from model.stats import DV_DEFAULT_MPS, MIN_SAMPLES, fit_bins, sigma_r
 MIN_LAW_BINS = 3  # fewest bins a law is fitted to (the 2-parameter laws keep >= 1 dof)
 BETA_START = 0.0467  # seed paper's beta: start value of the Padé fit
 
-__all__ = ["fit_laws", "calibrate", "calibration_from_bins", "sample_bouncing", "law_value",
-           "law_pade14", "law_power_mean", "law_power"]
+__all__ = [
+    "fit_laws",
+    "calibrate",
+    "calibration_from_bins",
+    "sample_bouncing",
+    "law_value",
+    "law_pade14",
+    "law_power_mean",
+    "law_power",
+]
 
 
 def law_pade14(V, beta):
@@ -98,8 +106,16 @@ def _wls(law, V, y, se, p0, bounds, nodes=None):
     with warnings.catch_warnings():
         warnings.simplefilter("error", OptimizeWarning)
         try:
-            p, cov = curve_fit(model, V, y, p0=p0, sigma=sigma, absolute_sigma=weighted,
-                               bounds=bounds, maxfev=20000)
+            p, cov = curve_fit(
+                model,
+                V,
+                y,
+                p0=p0,
+                sigma=sigma,
+                absolute_sigma=weighted,
+                bounds=bounds,
+                maxfev=20000,
+            )
         except (RuntimeError, ValueError, OptimizeWarning) as exc:
             raise FitError(f"law fit did not converge ({exc})") from None
     r = (y - model(V, *p)) / (se if weighted else 1.0)
@@ -155,8 +171,10 @@ def fit_laws(table, *, V_nodes=None):
     Seed paper Eqs. (9), (47)-(49).
     """
     if len(table) < MIN_LAW_BINS:
-        raise FitError(f"smooth laws need at least {MIN_LAW_BINS} fitted speed bins, got "
-                       f"{len(table)}; use fewer/wider bins (--bins) or more data")
+        raise FitError(
+            f"smooth laws need at least {MIN_LAW_BINS} fitted speed bins, got "
+            f"{len(table)}; use fewer/wider bins (--bins) or more data"
+        )
     V = table["V_mean"].to_numpy(float)
     if np.any(V <= 0):
         raise FitError("smooth laws need speeds V > 0 in every bin (a power law is singular at 0)")
@@ -169,17 +187,34 @@ def fit_laws(table, *, V_nodes=None):
     nodes = V_nodes
     laws, info = {}, {}
     # eps_max: Padé [1/4], beta >= 0
-    p, e, chi2, dof, s = _wls(law_pade14, V, table["eps_max"].to_numpy(float), se("eps_max_se"),
-                              [BETA_START], ([0.0], [1.0]), nodes)
+    p, e, chi2, dof, s = _wls(
+        law_pade14,
+        V,
+        table["eps_max"].to_numpy(float),
+        se("eps_max_se"),
+        [BETA_START],
+        ([0.0], [1.0]),
+        nodes,
+    )
     laws["eps_max"] = {"form": "pade14", "params": {"beta": p[0]}, "errors": {"beta": e[0]}}
     info["eps_max"] = {"chi2": chi2, "dof": dof, "error_scale": s}
     # mean: 1 - delta V^eta
     mean = table["mean"].to_numpy(float)
     d0, eta0 = _loglog_start(V, 1.0 - mean)
-    p, e, chi2, dof, s = _wls(law_power_mean, V, mean, se("mean_se"), [d0, eta0],
-                              ([-np.inf, -10.0], [np.inf, 10.0]), nodes)
-    laws["mean"] = {"form": "power_mean", "params": {"delta": p[0], "eta": p[1]},
-                    "errors": {"delta": e[0], "eta": e[1]}}
+    p, e, chi2, dof, s = _wls(
+        law_power_mean,
+        V,
+        mean,
+        se("mean_se"),
+        [d0, eta0],
+        ([-np.inf, -10.0], [np.inf, 10.0]),
+        nodes,
+    )
+    laws["mean"] = {
+        "form": "power_mean",
+        "params": {"delta": p[0], "eta": p[1]},
+        "errors": {"delta": e[0], "eta": e[1]},
+    }
     info["mean"] = {"chi2": chi2, "dof": dof, "error_scale": s}
     # widths: a V^b, a > 0
     for name in ("sigma_m", "sigma_p"):
@@ -187,19 +222,33 @@ def fit_laws(table, *, V_nodes=None):
         if not np.all(y > 0):
             raise FitError(f"{name}: every bin needs a width > 0 to fit a V^b")
         a0, b0 = _loglog_start(V, y)
-        p, e, chi2, dof, s = _wls(law_power, V, y, se(f"{name}_se"), [a0, b0],
-                                  ([0.0, -10.0], [np.inf, 10.0]), nodes)
+        p, e, chi2, dof, s = _wls(
+            law_power, V, y, se(f"{name}_se"), [a0, b0], ([0.0, -10.0], [np.inf, 10.0]), nodes
+        )
         if not p[0] > 0:
-            raise FitError(f"{name}(V) = a V^b fitted a = {p[0]:.3g} <= 0; the data give no "
-                           "positive width")
-        laws[name] = {"form": "power", "params": {"a": p[0], "b": p[1]},
-                      "errors": {"a": e[0], "b": e[1]}}
+            raise FitError(
+                f"{name}(V) = a V^b fitted a = {p[0]:.3g} <= 0; the data give no positive width"
+            )
+        laws[name] = {
+            "form": "power",
+            "params": {"a": p[0], "b": p[1]},
+            "errors": {"a": e[0], "b": e[1]},
+        }
         info[name] = {"chi2": chi2, "dof": dof, "error_scale": s}
     return laws, info
 
 
-def calibrate(V_mps, eps, *, dV=DV_DEFAULT_MPS, bins=12, n_boot=200, rng=None,
-              min_samples=MIN_SAMPLES, source=None):
+def calibrate(
+    V_mps,
+    eps,
+    *,
+    dV=DV_DEFAULT_MPS,
+    bins=12,
+    n_boot=200,
+    rng=None,
+    min_samples=MIN_SAMPLES,
+    source=None,
+):
     """Calibration of the stochastic COR (calibration-file schema) from (V, eps) data.
 
     Parameters
@@ -240,12 +289,14 @@ def calibrate(V_mps, eps, *, dV=DV_DEFAULT_MPS, bins=12, n_boot=200, rng=None,
     if not isinstance(rng, np.random.Generator):
         raise ParameterError("rng: a numpy.random.Generator is required (bootstrap)")
     res = fit_bins(V_mps, eps, bins=bins, n_boot=n_boot, rng=rng, min_samples=min_samples)
-    return calibration_from_bins(res, V_mps, eps, dV=dV, n_boot=n_boot,
-                                 min_samples=min_samples, source=source)
+    return calibration_from_bins(
+        res, V_mps, eps, dV=dV, n_boot=n_boot, min_samples=min_samples, source=source
+    )
 
 
-def calibration_from_bins(res, V_mps, eps, *, dV=DV_DEFAULT_MPS, n_boot=None,
-                          min_samples=MIN_SAMPLES, source=None):
+def calibration_from_bins(
+    res, V_mps, eps, *, dV=DV_DEFAULT_MPS, n_boot=None, min_samples=MIN_SAMPLES, source=None
+):
     """The calibration of :func:`calibrate` from per-bin fits already made.
 
     Parameters
@@ -273,15 +324,33 @@ def calibration_from_bins(res, V_mps, eps, *, dV=DV_DEFAULT_MPS, n_boot=None,
         raise FitError(
             f"only {len(use)} of {len(res.edges) - 1} speed bins have a fit with >= "
             f"{min_samples} points (points per bin: {sorted(counts)}); the smooth laws need "
-            f"{MIN_LAW_BINS}: use other bins (--bins), a lower --min-samples, or more data")
+            f"{MIN_LAW_BINS}: use other bins (--bins), a lower --min-samples, or more data"
+        )
     laws, info = fit_laws(use, V_nodes=nodes)
     lo, hi = float(use["V_lo"].min()), float(use["V_hi"].max())
     grid = np.linspace(lo, hi, 101)
     vals = {k: law_value(laws[k], grid) for k in laws}
     eq48 = vals["mean"] - (vals["eps_max"] - vals["sigma_m"] + vals["sigma_p"])
-    keep = ["V_lo", "V_hi", "V_mean", "n", "eps_max", "eps_max_se", "sigma_m", "sigma_m_se",
-            "sigma_p", "sigma_p_se", "mean", "mean_se", "std", "sigma_r", "ks_pvalue",
-            "tail_pvalue", "status", "flags"]
+    keep = [
+        "V_lo",
+        "V_hi",
+        "V_mean",
+        "n",
+        "eps_max",
+        "eps_max_se",
+        "sigma_m",
+        "sigma_m_se",
+        "sigma_p",
+        "sigma_p_se",
+        "mean",
+        "mean_se",
+        "std",
+        "sigma_r",
+        "ks_pvalue",
+        "tail_pvalue",
+        "status",
+        "flags",
+    ]
     src = {
         "method": "bouncelab fit: per-bin exact ALD MLE + bootstrap, weighted least-squares laws",
         "n_points": int(V.size),
@@ -290,16 +359,29 @@ def calibration_from_bins(res, V_mps, eps, *, dV=DV_DEFAULT_MPS, n_boot=None,
         "n_boot": None if n_boot is None else int(n_boot),
         "bins": tab[keep].to_dict(orient="records"),
         "excluded_bins": [dict(r) for r in res.skipped]
-        + [{"V_lo": float(r.V_lo), "V_hi": float(r.V_hi), "n": int(r.n),
-            "reason": f"fewer than {min_samples} points (not used for the laws)"}
-           for r in tab[few].itertuples()] if len(tab) else [],
+        + [
+            {
+                "V_lo": float(r.V_lo),
+                "V_hi": float(r.V_hi),
+                "n": int(r.n),
+                "reason": f"fewer than {min_samples} points (not used for the laws)",
+            }
+            for r in tab[few].itertuples()
+        ]
+        if len(tab)
+        else [],
         "laws_fit": info,
         "eq48_max_residual": float(np.max(np.abs(eq48))),
     }
     if source:
         src.update(source)
-    cal = {"schema": SCHEMA, "version": VERSION, "laws": laws, "V_range_mps": [lo, hi],
-           "source": src}
+    cal = {
+        "schema": SCHEMA,
+        "version": VERSION,
+        "laws": laws,
+        "V_range_mps": [lo, hi],
+        "source": src,
+    }
     try:
         return validate_calibration(cal)
     except ParameterError as exc:
@@ -351,8 +433,9 @@ def sample_bouncing(calibration, *, n_sequences, rng, V0_range_mps=(1.33, 1.4), 
             break
         v = V[alive]
         p = evaluate_calibration(calibration, v)
-        e = ald_ppf_array(rng.random(v.size), eps_max=p["eps_max"], sigma_m=p["sigma_m"],
-                          sigma_p=p["sigma_p"])
+        e = ald_ppf_array(
+            rng.random(v.size), eps_max=p["eps_max"], sigma_m=p["sigma_m"], sigma_p=p["sigma_p"]
+        )
         Vs.append(v)
         es.append(e)
         v_next = v * np.abs(e)

@@ -129,7 +129,8 @@ def _valid_speed_and_beta(v_mps, beta):
         v = np.asarray(v_mps, dtype=np.float64)
     except (TypeError, ValueError):
         raise ParameterError(
-            f"v_mps: must be a number or an array of numbers, got {v_mps!r}") from None
+            f"v_mps: must be a number or an array of numbers, got {v_mps!r}"
+        ) from None
     if np.isnan(v).any():
         raise ParameterError("v_mps: contains NaN; give finite impact speeds in m/s")
     try:
@@ -268,10 +269,12 @@ def beta_from_material(
         A = float(dissipative_A_s)
     except (TypeError, ValueError):
         raise ParameterError(
-            f"dissipative_A_s: must be a number, got {dissipative_A_s!r}") from None
+            f"dissipative_A_s: must be a number, got {dissipative_A_s!r}"
+        ) from None
     if not (math.isfinite(A) and A >= 0.0):
         raise ParameterError(
-            f"dissipative_A_s: must be finite and >= 0 (s), got {dissipative_A_s!r}")
+            f"dissipative_A_s: must be finite and >= 0 (s), got {dissipative_A_s!r}"
+        )
     inv_E = (1.0 - nu1**2) / E1 + (1.0 - nu2**2) / E2  # 1/inf = 0: rigid plate
     E_eff = 1.0 / inv_E
     R_eff = 1.0 / (1.0 / R1 + 1.0 / R2)

@@ -67,7 +67,8 @@ class _Geometry:
             self.w = float(Omega_x_radps)
         except (TypeError, ValueError):
             raise ParameterError(
-                f"Omega_x_radps: must be a number, got {Omega_x_radps!r}") from None
+                f"Omega_x_radps: must be a number, got {Omega_x_radps!r}"
+            ) from None
         if not math.isfinite(self.w):
             raise ParameterError(f"Omega_x_radps: must be finite, got {Omega_x_radps!r}")
         self.lam = _pos("lam_per_m2", lam_per_m2)
@@ -124,8 +125,17 @@ def _valid_t(t):
     return a
 
 
-def eps_pdf(t, *, V_mps, lam_per_m2, radius_m, asperity_radius_m, Omega_x_radps=0.0,
-            beta=BETA_DEFAULT, eps_n=None):
+def eps_pdf(
+    t,
+    *,
+    V_mps,
+    lam_per_m2,
+    radius_m,
+    asperity_radius_m,
+    Omega_x_radps=0.0,
+    beta=BETA_DEFAULT,
+    eps_n=None,
+):
     """Probability density p_eps(t) of the COR of a rough sphere, Eqs. (28)–(32).
 
     Parameters
@@ -172,8 +182,17 @@ def eps_pdf(t, *, V_mps, lam_per_m2, radius_m, asperity_radius_m, Omega_x_radps=
     return out if out.ndim else float(out)
 
 
-def eps_cdf(t, *, V_mps, lam_per_m2, radius_m, asperity_radius_m, Omega_x_radps=0.0,
-            beta=BETA_DEFAULT, eps_n=None):
+def eps_cdf(
+    t,
+    *,
+    V_mps,
+    lam_per_m2,
+    radius_m,
+    asperity_radius_m,
+    Omega_x_radps=0.0,
+    beta=BETA_DEFAULT,
+    eps_n=None,
+):
     """Cumulative distribution P(eps <= t) of :func:`eps_pdf`, in closed form.
 
     Same parameters as :func:`eps_pdf`; returns values in [0, 1], non-decreasing in t.
@@ -195,8 +214,16 @@ def eps_cdf(t, *, V_mps, lam_per_m2, radius_m, asperity_radius_m, Omega_x_radps=
     return out if out.ndim else float(out)
 
 
-def eps_support(*, V_mps, lam_per_m2, radius_m, asperity_radius_m, Omega_x_radps=0.0,
-                beta=BETA_DEFAULT, eps_n=None):
+def eps_support(
+    *,
+    V_mps,
+    lam_per_m2,
+    radius_m,
+    asperity_radius_m,
+    Omega_x_radps=0.0,
+    beta=BETA_DEFAULT,
+    eps_n=None,
+):
     """(lower, upper) end of the support: -1 and ``max_x g(x)`` (``eps_n`` if ``Omega_x >= 0``)."""
     G = _geom(V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n)
     if G.w >= 0:
@@ -207,8 +234,18 @@ def eps_support(*, V_mps, lam_per_m2, radius_m, asperity_radius_m, Omega_x_radps
     return -1.0, 0.5 * (-b + math.sqrt(b * b + 4.0 * (G.eps_n + K)))
 
 
-def eps_sample(rng, size, *, V_mps, lam_per_m2, radius_m, asperity_radius_m, Omega_x_radps=0.0,
-               beta=BETA_DEFAULT, eps_n=None):
+def eps_sample(
+    rng,
+    size,
+    *,
+    V_mps,
+    lam_per_m2,
+    radius_m,
+    asperity_radius_m,
+    Omega_x_radps=0.0,
+    beta=BETA_DEFAULT,
+    eps_n=None,
+):
     """Draws from p_eps: ``eps = g(r_xy)`` with ``r_xy`` by inversion of Eq. (14).
 
     This is the inverse-CDF method of p_eps itself when g is monotone (``Omega_x >= 0``:
@@ -238,9 +275,18 @@ def omega_x_spread(*, V_mps, eps, lam_per_m2, radius_m, asperity_radius_m):
     return V * (1.0 + e) / (c * math.sqrt(2.0 * math.pi * lam))
 
 
-def monte_carlo_sec33(*, rng, n_sequences=100_000, V0_mps=1.0, V_stop_mps=0.1, n_asperities=1e6,
-                      radius_m=0.003, asperity_radius_m=5e-7, beta=BETA_DEFAULT,
-                      max_impacts=10_000):
+def monte_carlo_sec33(
+    *,
+    rng,
+    n_sequences=100_000,
+    V0_mps=1.0,
+    V_stop_mps=0.1,
+    n_asperities=1e6,
+    radius_m=0.003,
+    asperity_radius_m=5e-7,
+    beta=BETA_DEFAULT,
+    max_impacts=10_000,
+):
     """Monte Carlo of seed paper Sec. 3.3: bounce sequences with eps drawn from p_eps.
 
     Every sequence starts at impact speed ``V0_mps`` (a number, or one per sequence)
@@ -295,9 +341,13 @@ def monte_carlo_sec33(*, rng, n_sequences=100_000, V0_mps=1.0, V_stop_mps=0.1, n
         W[alive] = w + sig * rng.standard_normal(alive.size)
         V[alive] = e * v
         alive = alive[(V[alive] >= Vs) & (e > 0)]
-    df = pd.DataFrame({
-        "sequence": np.concatenate(out_seq), "i": np.concatenate(out_i),
-        "V_mps": np.concatenate(out_V), "eps": np.concatenate(out_e),
-        "Omega_x_radps": np.concatenate(out_W),
-    })
+    df = pd.DataFrame(
+        {
+            "sequence": np.concatenate(out_seq),
+            "i": np.concatenate(out_i),
+            "V_mps": np.concatenate(out_V),
+            "eps": np.concatenate(out_e),
+            "Omega_x_radps": np.concatenate(out_W),
+        }
+    )
     return df.sort_values(["sequence", "i"], kind="stable").reset_index(drop=True)

@@ -176,8 +176,9 @@ def _params(k1, k2, g):
 
 def _speeds(name, v, *, allow_zero=True):
     arr = np.asarray(v, dtype=float)
-    if arr.size and (not np.all(np.isfinite(arr)) or np.any(arr < 0)
-                     or (not allow_zero and np.any(arr == 0))):
+    if arr.size and (
+        not np.all(np.isfinite(arr)) or np.any(arr < 0) or (not allow_zero and np.any(arr == 0))
+    ):
         need = ">= 0" if allow_zero else "> 0"
         raise ParameterError(f"{name}: all values must be finite and {need}")
     return arr

@@ -64,8 +64,9 @@ def fig5_eps_vs_V(df, *, bins=(120, 120), title=None):
         return fig
     lo, hi = np.quantile(e, [0.0005, 0.9995])
     pad = 0.05 * (hi - lo) + 1e-6
-    H, xe, ye = np.histogram2d(V, e, bins=bins, range=[[V.min(), V.max() + 1e-12],
-                                                       [lo - pad, hi + pad]])
+    H, xe, ye = np.histogram2d(
+        V, e, bins=bins, range=[[V.min(), V.max() + 1e-12], [lo - pad, hi + pad]]
+    )
     col = H.max(axis=1, keepdims=True)
     Hn = np.divide(H, col, out=np.zeros_like(H), where=col > 0)
     Hn = np.ma.masked_where(H == 0, Hn)
@@ -90,13 +91,24 @@ def fig6_sigma_r(df, *, dV_mps=DV_FIG6_MPS, title=None):
         fig.add_subplot().text(0.5, 0.5, "too few impacts", ha="center")
         return fig
     table = sigma_r(V, e, dV_mps=dV_mps)
-    return sigma_r_figure(table, dV_mps=dV_mps,
-                          title=title or "σ_r(V) of the simulated particle (cf. Fig. 6)")
+    return sigma_r_figure(
+        table, dV_mps=dV_mps, title=title or "σ_r(V) of the simulated particle (cf. Fig. 6)"
+    )
 
 
-def fig11_eps_histograms(df, *, V_centres_mps=(0.2, 0.4, 0.6, 0.8, 1.0), dV_mps=0.02,
-                         lam_per_m2, radius_m, asperity_radius_m, beta=BETA_DEFAULT, bins=60,
-                         omega_x_column=None, title=None):
+def fig11_eps_histograms(
+    df,
+    *,
+    V_centres_mps=(0.2, 0.4, 0.6, 0.8, 1.0),
+    dV_mps=0.02,
+    lam_per_m2,
+    radius_m,
+    asperity_radius_m,
+    beta=BETA_DEFAULT,
+    bins=60,
+    omega_x_column=None,
+    title=None,
+):
     """Histograms of eps in speed windows with the analytic p_eps (seed paper Fig. 11).
 
     Parameters
@@ -140,26 +152,49 @@ def fig11_eps_histograms(df, *, V_centres_mps=(0.2, 0.4, 0.6, 0.8, 1.0), dV_mps=
         dens, edges = np.histogram(es, bins=bins, density=True)
         mid = 0.5 * (edges[1:] + edges[:-1])
         dmin = min(dmin, dens[dens > 0].min())
-        ax.semilogy(mid[dens > 0], dens[dens > 0], "o", ms=3, color=c,
-                    label=f"V = {Vc:g} ± {dV_mps:g} m/s (n = {sel.sum()})")
+        ax.semilogy(
+            mid[dens > 0],
+            dens[dens > 0],
+            "o",
+            ms=3,
+            color=c,
+            label=f"V = {Vc:g} ± {dV_mps:g} m/s (n = {sel.sum()})",
+        )
         t = np.linspace(edges[0], edges[-1], 400)
         if W is not None:
             idx = np.flatnonzero(sel)
             idx = idx[:: max(1, math.ceil(idx.size / MAX_CURVE_STATES))]
-            p = np.mean([eps_pdf(t, V_mps=V[i], Omega_x_radps=W[i], lam_per_m2=lam_per_m2,
-                                 radius_m=radius_m, asperity_radius_m=asperity_radius_m,
-                                 beta=beta) for i in idx], axis=0)
+            p = np.mean(
+                [
+                    eps_pdf(
+                        t,
+                        V_mps=V[i],
+                        Omega_x_radps=W[i],
+                        lam_per_m2=lam_per_m2,
+                        radius_m=radius_m,
+                        asperity_radius_m=asperity_radius_m,
+                        beta=beta,
+                    )
+                    for i in idx
+                ],
+                axis=0,
+            )
         else:
-            p = eps_pdf(t, V_mps=Vc, lam_per_m2=lam_per_m2, radius_m=radius_m,
-                        asperity_radius_m=asperity_radius_m, beta=beta)
+            p = eps_pdf(
+                t,
+                V_mps=Vc,
+                lam_per_m2=lam_per_m2,
+                radius_m=radius_m,
+                asperity_radius_m=asperity_radius_m,
+                beta=beta,
+            )
         ok = np.isfinite(p) & (p > 0)
         ax.semilogy(t[ok], p[ok], "-", color=c, lw=1)
         drawn += 1
     if drawn:
         ax.set_ylim(bottom=dmin / 10)
     else:
-        ax.text(0.5, 0.5, "no speed window with >= 20 impacts", ha="center",
-                transform=ax.transAxes)
+        ax.text(0.5, 0.5, "no speed window with >= 20 impacts", ha="center", transform=ax.transAxes)
     ax.set_xlabel("coefficient of restitution ε")
     ax.set_ylabel("probability density")
     ax.legend(fontsize=7)
@@ -185,9 +220,11 @@ def fig8_eps_vs_V(df, *, L_over_R, bins=(120, 120)):
     """
     _, e = _v_eps(df)
     neg = 100.0 * np.mean(e < 0) if e.size else 0.0
-    return fig5_eps_vs_V(df, bins=bins,
-                         title=f"dumbbell L/R̃ = {L_over_R:g}: {e.size} impacts, "
-                               f"{neg:.2f} % with ε < 0 (cf. Fig. 8)")
+    return fig5_eps_vs_V(
+        df,
+        bins=bins,
+        title=f"dumbbell L/R̃ = {L_over_R:g}: {e.size} impacts, {neg:.2f} % with ε < 0 (cf. Fig. 8)",
+    )
 
 
 def fig9_sigma_r(runs, *, dV_mps=DV_FIG6_MPS, n_min=30):

@@ -54,8 +54,15 @@ def eps_vs_speed_figure(V_mps, eps, quantiles, *, title=None):
 
         lo, hi = np.quantile(e, [0.001, 0.999])
         pad = 0.1 * (hi - lo)
-        h = ax.hist2d(V, e, bins=[200, 200], range=[[V.min(), V.max()], [lo - pad, hi + pad]],
-                      norm=LogNorm(), cmap="viridis", cmin=1)
+        h = ax.hist2d(
+            V,
+            e,
+            bins=[200, 200],
+            range=[[V.min(), V.max()], [lo - pad, hi + pad]],
+            norm=LogNorm(),
+            cmap="viridis",
+            cmin=1,
+        )
         fig.colorbar(h[3], ax=ax, label="impacts per cell")
     else:
         ax.plot(V, e, ".", ms=2, alpha=0.4, color="0.4", label=f"{V.size} impacts")
@@ -110,11 +117,22 @@ def bin_histograms_figure(V_mps, eps, binfits, *, max_bins=8, title=None):
         dens = dens * np.mean((x >= lo) & (x <= hi))  # normalise to all points of the bin
         mid = 0.5 * (edges[1:] + edges[:-1])
         ok = dens > 0
-        ax.plot(mid[ok], dens[ok], "o", ms=3, color=c,
-                label=f"{row.V_lo:.2f}–{row.V_hi:.2f} m/s (n={int(row.n)})")
+        ax.plot(
+            mid[ok],
+            dens[ok],
+            "o",
+            ms=3,
+            color=c,
+            label=f"{row.V_lo:.2f}–{row.V_hi:.2f} m/s (n={int(row.n)})",
+        )
         grid = np.linspace(lo, hi, 400)
-        ax.plot(grid, ald_pdf(grid, eps_max=row.eps_max, sigma_m=row.sigma_m,
-                              sigma_p=row.sigma_p), "-", color=c, lw=1)
+        ax.plot(
+            grid,
+            ald_pdf(grid, eps_max=row.eps_max, sigma_m=row.sigma_m, sigma_p=row.sigma_p),
+            "-",
+            color=c,
+            lw=1,
+        )
     ax.set_yscale("log")
     ax.set_xlabel("coefficient of restitution ε")
     ax.set_ylabel("probability density")
@@ -148,8 +166,13 @@ def sigma_r_figure(sigma_r_table, *, binfits=None, dV_mps=None, title=None):
     ax.plot(s["V_mps"], s["sigma_r"], "-", color="tab:blue", lw=1.2, label=lab)
     if binfits is not None and len(binfits.table):
         t = binfits.table
-        ax.plot(t["V_mean"], np.hypot(t["sigma_m"], t["sigma_p"]), "s", color="tab:red",
-                label="ALD fit per bin, √(σ_m² + σ_p²)")
+        ax.plot(
+            t["V_mean"],
+            np.hypot(t["sigma_m"], t["sigma_p"]),
+            "s",
+            color="tab:red",
+            label="ALD fit per bin, √(σ_m² + σ_p²)",
+        )
     ax.set_xlabel("impact speed V (m/s)")
     ax.set_ylabel("standard deviation of ε")
     ax.legend(fontsize=8)
@@ -177,21 +200,34 @@ def laws_figure(binfits, calibration, *, title=None):
     lo, hi = calibration["V_range_mps"]
     grid = np.linspace(max(lo, 1e-6), hi, 300)
     vals = evaluate_calibration(calibration, grid)
-    names = {"eps_max": "mode ε_max", "mean": "mean ⟨ε⟩", "sigma_m": "σ_m (below mode)",
-             "sigma_p": "σ_p (above mode)"}
+    names = {
+        "eps_max": "mode ε_max",
+        "mean": "mean ⟨ε⟩",
+        "sigma_m": "σ_m (below mode)",
+        "sigma_p": "σ_p (above mode)",
+    }
     for ax, k in zip(axes, ("eps_max", "mean", "sigma_m", "sigma_p"), strict=True):
         err = t[f"{k}_se"] if f"{k}_se" in t else None
-        ax.errorbar(t["V_mean"], t[k], yerr=err, fmt="o", ms=3, color="tab:blue",
-                    label="per bin (bootstrap se)")
+        ax.errorbar(
+            t["V_mean"],
+            t[k],
+            yerr=err,
+            fmt="o",
+            ms=3,
+            color="tab:blue",
+            label="per bin (bootstrap se)",
+        )
         law = calibration["laws"][k]
-        par = ", ".join(f"{p}={v:.4g}±{law['errors'].get(p) or math.nan:.2g}"
-                        for p, v in law["params"].items())
+        par = ", ".join(
+            f"{p}={v:.4g}±{law['errors'].get(p) or math.nan:.2g}" for p, v in law["params"].items()
+        )
         ax.plot(grid, vals[k], "-", color="tab:red", label=f"{law['form']}: {par}")
         ax.set_title(names[k], fontsize=9)
         ax.set_xlabel("V (m/s)", fontsize=8)
         ax.legend(fontsize=7)
-    fig.suptitle(title or "asymmetric-Laplace parameters and fitted laws (Eqs. (9), (47)–(49))",
-                 fontsize=10)
+    fig.suptitle(
+        title or "asymmetric-Laplace parameters and fitted laws (Eqs. (9), (47)–(49))", fontsize=10
+    )
     fig.tight_layout()
     return fig
 
@@ -229,10 +265,12 @@ def gof_figure(V_mps, eps, binfits, *, max_bins=12, title=None):
         lim = [min(q[0], x[0]), max(q[-1], x[-1])]
         ax.plot(lim, lim, "-", color="0.5", lw=0.8)
         flags = row["flags"] or "ok"  # (row.flags would be pandas' Series.flags)
-        ax.set_title(f"{row['V_lo']:.2f}–{row['V_hi']:.2f} m/s [{flags}]\n"
-                     f"KS={row['ks_stat']:.3f}, p={row['ks_pvalue']:.2g}", fontsize=7)
+        ax.set_title(
+            f"{row['V_lo']:.2f}–{row['V_hi']:.2f} m/s [{flags}]\n"
+            f"KS={row['ks_stat']:.3f}, p={row['ks_pvalue']:.2g}",
+            fontsize=7,
+        )
         ax.tick_params(labelsize=6)
-    fig.suptitle(title or "Q-Q: data against fitted asymmetric Laplace (KS nominal p)",
-                 fontsize=9)
+    fig.suptitle(title or "Q-Q: data against fitted asymmetric Laplace (KS nominal p)", fontsize=9)
     fig.tight_layout()
     return fig

@@ -208,7 +208,8 @@ def valid_inertia(inertia_kgm2):
         J = np.asarray(inertia_kgm2, dtype=np.float64)
     except (TypeError, ValueError):
         raise ParameterError(
-            f"inertia_kgm2: must be a (3, 3) array, got {inertia_kgm2!r}") from None
+            f"inertia_kgm2: must be a (3, 3) array, got {inertia_kgm2!r}"
+        ) from None
     if J.ndim == 0:
         J = np.eye(3) * J  # isotropic body given by one number
     if J.shape != (3, 3) or not np.all(np.isfinite(J)):

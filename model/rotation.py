@@ -112,8 +112,9 @@ def _moments(I_perp, I_par):
     except (TypeError, ValueError):
         raise ParameterError("I_perp_kgm2, I_par_kgm2: must be numbers") from None
     if not (math.isfinite(a) and math.isfinite(b) and a > 0 and b > 0):
-        raise ParameterError(f"moments of inertia must be finite and > 0, got {I_perp!r}, "
-                             f"{I_par!r}")
+        raise ParameterError(
+            f"moments of inertia must be finite and > 0, got {I_perp!r}, {I_par!r}"
+        )
     if b > 2.0 * a * (1 + 1e-12):
         raise ParameterError(f"I_par = {b:g} > 2 I_perp = {2 * a:g} is impossible for a rigid body")
     return a, b

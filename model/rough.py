@@ -78,8 +78,19 @@ def _build_index(U, rho, n_classes):
     if N == 0:
         z = np.zeros(0)
         zi = np.zeros(0, dtype=np.int64)
-        return (z, z, z, z, np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0),
-                np.zeros(1, dtype=np.int64), zi, np.zeros(1, dtype=np.int64), rho_max)
+        return (
+            z,
+            z,
+            z,
+            z,
+            np.zeros(0),
+            np.zeros(0, dtype=np.int64),
+            np.zeros(0),
+            np.zeros(1, dtype=np.int64),
+            zi,
+            np.zeros(1, dtype=np.int64),
+            rho_max,
+        )
     if n_classes == 1 or rho_max == rho.min():
         cls = np.zeros(N, dtype=np.int64)
         n_classes = 1
@@ -89,7 +100,7 @@ def _build_index(U, rho, n_classes):
     counts = np.bincount(cls, minlength=n_classes)
     h = np.sqrt(1.5 * 4 * np.pi * POINTS_PER_CELL / np.maximum(counts, 1))
     h = np.minimum(h, 0.5)
-    G = (np.floor(2.0 / h).astype(np.int64) + 2)
+    G = np.floor(2.0 / h).astype(np.int64) + 2
     ijk = np.floor((U + 1.0) / h[cls][:, None]).astype(np.int64)
     key = (ijk[:, 0] * G[cls] + ijk[:, 1]) * G[cls] + ijk[:, 2]
     order = np.lexsort((key, cls))
@@ -137,8 +148,25 @@ def _axis_gap(x, lo, h):
 
 
 @njit(cache=True)
-def _support_query(dx, dy, dz, exclude, floor, floor_idx, R, ux, uy, uz, rho, cls_h, cls_G,
-                   cls_rho_hi, cls_kstart, keys, kstart):
+def _support_query(
+    dx,
+    dy,
+    dz,
+    exclude,
+    floor,
+    floor_idx,
+    R,
+    ux,
+    uy,
+    uz,
+    rho,
+    cls_h,
+    cls_G,
+    cls_rho_hi,
+    cls_kstart,
+    keys,
+    kstart,
+):
     """argmax of the support along the unit body-frame direction d over the asperities
     (except ``exclude``) and a floor candidate (``floor``, ``floor_idx``).
 
@@ -220,8 +248,9 @@ def _support_bruteforce(dx, dy, dz, exclude, floor, floor_idx, R, ux, uy, uz, rh
 
 
 @njit(cache=True)
-def contact_kernel(rot, R, ux, uy, uz, rho, cls_h, cls_G, cls_rho_hi, cls_kstart, keys,
-                   kstart, rho_max):
+def contact_kernel(
+    rot, R, ux, uy, uz, rho, cls_h, cls_G, cls_rho_hi, cls_kstart, keys, kstart, rho_max
+):
     """Contact vector (world, from the centre) and asperity index for orientation ``rot``; njit.
 
     ``rot`` is world-from-body; the index is -1 when the bare central sphere touches.
@@ -230,8 +259,25 @@ def contact_kernel(rot, R, ux, uy, uz, rho, cls_h, cls_G, cls_rho_hi, cls_kstart
     dx = -rot[2, 0]
     dy = -rot[2, 1]
     dz = -rot[2, 2]
-    idx, _ = _support_query(dx, dy, dz, -3, R, -1, R, ux, uy, uz, rho, cls_h, cls_G,
-                            cls_rho_hi, cls_kstart, keys, kstart)
+    idx, _ = _support_query(
+        dx,
+        dy,
+        dz,
+        -3,
+        R,
+        -1,
+        R,
+        ux,
+        uy,
+        uz,
+        rho,
+        cls_h,
+        cls_G,
+        cls_rho_hi,
+        cls_kstart,
+        keys,
+        kstart,
+    )
     return _contact_vector(rot, idx, R, ux, uy, uz, rho), idx
 
 
@@ -274,7 +320,8 @@ def _valid_rot(rot):
 def _check_geometry(R, rho):
     if rho >= R:
         raise ParameterError(
-            f"asperity_radius_m: must be smaller than the sphere radius ({R:g} m), got {rho:g}")
+            f"asperity_radius_m: must be smaller than the sphere radius ({R:g} m), got {rho:g}"
+        )
 
 
 # ----------------------------------------------------------------------------- public classes
@@ -307,15 +354,17 @@ class ExplicitRoughSphere:
     Seed paper Sec. 2.2 and 2.3.1; module docstring for the geometry and the index.
     """
 
-    def __init__(self, radius_m, *, n_asperities, asperity_radius_m, radius_distribution="fixed",
-                 rng=None):
+    def __init__(
+        self, radius_m, *, n_asperities, asperity_radius_m, radius_distribution="fixed", rng=None
+    ):
         self.radius_m = _positive_float("radius_m", radius_m)
         self.n_asperities = _count("n_asperities", n_asperities, 5e7)
         self.asperity_radius_m = _positive_float("asperity_radius_m", asperity_radius_m)
         _check_geometry(self.radius_m, self.asperity_radius_m)
         if radius_distribution not in ("fixed", "uniform"):
             raise ParameterError(
-                f"radius_distribution: must be 'fixed' or 'uniform', got {radius_distribution!r}")
+                f"radius_distribution: must be 'fixed' or 'uniform', got {radius_distribution!r}"
+            )
         self.radius_distribution = radius_distribution
         if rng is None or isinstance(rng, int | np.integer):
             rng = np.random.default_rng(rng)
@@ -360,8 +409,20 @@ class ExplicitRoughSphere:
 
     def _set_arrays(self, built):
         (ux, uy, uz, rho, h, G, rho_hi, cls_kstart, keys, kstart, rho_max) = built
-        self.kernel_arrays = (self.radius_m, ux, uy, uz, rho, h, G, rho_hi, cls_kstart, keys,
-                              kstart, rho_max)
+        self.kernel_arrays = (
+            self.radius_m,
+            ux,
+            uy,
+            uz,
+            rho,
+            h,
+            G,
+            rho_hi,
+            cls_kstart,
+            keys,
+            kstart,
+            rho_max,
+        )
         self.rho_max_m = rho_max
 
     @property
@@ -401,8 +462,9 @@ class ExplicitRoughSphere:
         """Same as :meth:`contact` by scanning all asperities (slow reference)."""
         rot = _valid_rot(rot_world_from_body)
         R, ux, uy, uz, rho = self.kernel_arrays[:5]
-        idx, _ = _support_bruteforce(-rot[2, 0], -rot[2, 1], -rot[2, 2], -3, R, -1, R, ux, uy, uz,
-                                     rho)
+        idx, _ = _support_bruteforce(
+            -rot[2, 0], -rot[2, 1], -rot[2, 2], -3, R, -1, R, ux, uy, uz, rho
+        )
         return _contact_vector(rot, idx, R, ux, uy, uz, rho), int(idx)
 
     def support(self, d_body, *, exclude=-3, floor=None, bruteforce=False):
@@ -488,8 +550,19 @@ class StatisticalRoughSphere:
         return r[0] if size is None else r
 
 
-def bounce_rough_sphere(scene, *, rng, body, roughness, beta, beta_rate_per_impact=0.0,
-                        k1_per_s=0.0, k2_per_m=0.0, eps_t=1.0, progress=None):
+def bounce_rough_sphere(
+    scene,
+    *,
+    rng,
+    body,
+    roughness,
+    beta,
+    beta_rate_per_impact=0.0,
+    k1_per_s=0.0,
+    k2_per_m=0.0,
+    eps_t=1.0,
+    progress=None,
+):
     """Scene-level bouncing of an explicit rough sphere (exact contact search).
 
     The entry point ``model.simulate.simulate_scene`` uses for ``[roughness] model =
@@ -498,6 +571,15 @@ def bounce_rough_sphere(scene, *, rng, body, roughness, beta, beta_rate_per_impa
     """
     from model.rough_bounce import simulate_rough_scene
 
-    return simulate_rough_scene(scene, rng=rng, body=body, roughness=roughness, beta=beta,
-                                beta_rate_per_impact=beta_rate_per_impact, k1_per_s=k1_per_s,
-                                k2_per_m=k2_per_m, eps_t=eps_t, progress=progress)
+    return simulate_rough_scene(
+        scene,
+        rng=rng,
+        body=body,
+        roughness=roughness,
+        beta=beta,
+        beta_rate_per_impact=beta_rate_per_impact,
+        k1_per_s=k1_per_s,
+        k2_per_m=k2_per_m,
+        eps_t=eps_t,
+        progress=progress,
+    )

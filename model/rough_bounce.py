@@ -107,15 +107,49 @@ def _rot_at(rot0, what, wn, t):
 def _gap(t, z0, vz, g, rot0, what, wn, exclude, floor, floor_idx, ka):
     """Gap f(t) = z(t) - S(t) and the index of the lowest element at time t."""
     rot = _rot_at(rot0, what, wn, t)
-    idx, s = _support_query(-rot[2, 0], -rot[2, 1], -rot[2, 2], exclude, floor, floor_idx,
-                            ka[0], ka[1], ka[2], ka[3], ka[4], ka[5], ka[6], ka[7], ka[8],
-                            ka[9], ka[10])
+    idx, s = _support_query(
+        -rot[2, 0],
+        -rot[2, 1],
+        -rot[2, 2],
+        exclude,
+        floor,
+        floor_idx,
+        ka[0],
+        ka[1],
+        ka[2],
+        ka[3],
+        ka[4],
+        ka[5],
+        ka[6],
+        ka[7],
+        ka[8],
+        ka[9],
+        ka[10],
+    )
     return z0 + vz * t - 0.5 * g * t * t - s, idx
 
 
 @njit(cache=True)
-def _advance(t, t_stop, t_hi, t_lo, zb, z0, vz, g, rot0, what, wn, LS, tol, exclude, floor,
-             floor_idx, ka, steps):
+def _advance(
+    t,
+    t_stop,
+    t_hi,
+    t_lo,
+    zb,
+    z0,
+    vz,
+    g,
+    rot0,
+    what,
+    wn,
+    LS,
+    tol,
+    exclude,
+    floor,
+    floor_idx,
+    ka,
+    steps,
+):
     """Conservative advancement of the gap from t to t_stop.
 
     Returns (t, idx, found, steps): the first time with gap <= tol and its element, or
@@ -149,9 +183,29 @@ def _band_exit(z0, vz, g, zb):
 
 
 @njit(cache=True)
-def _rough_drop_kernel(mode, pos, vel, W, rot, mass, R, beta0, beta_rate, n_offset, eps_t, g,
-                       v_min, max_impacts, ka, rho_stat, lam_stat, uniforms, out, t_start,
-                       zero_chain):
+def _rough_drop_kernel(
+    mode,
+    pos,
+    vel,
+    W,
+    rot,
+    mass,
+    R,
+    beta0,
+    beta_rate,
+    n_offset,
+    eps_t,
+    g,
+    v_min,
+    max_impacts,
+    ka,
+    rho_stat,
+    lam_stat,
+    uniforms,
+    out,
+    t_start,
+    zero_chain,
+):
     """One drop of a rough sphere; fills ``out[:n]`` (columns C_*).
 
     Returns (n, status, t_total, rot, zero_chain). ``pos``, ``vel``, ``W`` are updated in
@@ -216,8 +270,26 @@ def _rough_drop_kernel(mode, pos, vel, W, rot, mass, R, beta0, beta_rate, n_offs
                         fl, fli = R - rho_max, -2
                     else:
                         fl, fli = R, -1
-                    t, idx, found, steps = _advance(0.0, t1, t_hi, t_lo, zb, z0, vz, g, rot,
-                                                    what, wn, LS, tol, k_last, fl, fli, ka, steps)
+                    t, idx, found, steps = _advance(
+                        0.0,
+                        t1,
+                        t_hi,
+                        t_lo,
+                        zb,
+                        z0,
+                        vz,
+                        g,
+                        rot,
+                        what,
+                        wn,
+                        LS,
+                        tol,
+                        k_last,
+                        fl,
+                        fli,
+                        ka,
+                        steps,
+                    )
                     if steps > MAX_SEARCH_STEPS:
                         return n, STATUS_SEARCH_LIMIT, t_total, rot, zero_chain
                 if not found:
@@ -228,8 +300,26 @@ def _rough_drop_kernel(mode, pos, vel, W, rot, mass, R, beta0, beta_rate, n_offs
                     idx = -1
                     found = True
                 else:
-                    t, idx, found, steps = _advance(t, math.inf, t_hi, t_lo, zb, z0, vz, g, rot,
-                                                    what, wn, LS, tol, -3, R, -1, ka, steps)
+                    t, idx, found, steps = _advance(
+                        t,
+                        math.inf,
+                        t_hi,
+                        t_lo,
+                        zb,
+                        z0,
+                        vz,
+                        g,
+                        rot,
+                        what,
+                        wn,
+                        LS,
+                        tol,
+                        -3,
+                        R,
+                        -1,
+                        ka,
+                        steps,
+                    )
                     if not found:
                         return n, STATUS_SEARCH_LIMIT, t_total, rot, zero_chain
         # ------------------------------------------------------------ move to the contact
@@ -275,15 +365,39 @@ def _rough_drop_kernel(mode, pos, vel, W, rot, mass, R, beta0, beta_rate, n_offs
     return n, STATUS_MAX_IMPACTS, t_total, rot, zero_chain
 
 
-_EMPTY_KA = (1.0, np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0),
-             np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(1, dtype=np.int64),
-             np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64), 0.0)
+_EMPTY_KA = (
+    1.0,
+    np.zeros(0),
+    np.zeros(0),
+    np.zeros(0),
+    np.zeros(0),
+    np.zeros(0),
+    np.zeros(0, dtype=np.int64),
+    np.zeros(0),
+    np.zeros(1, dtype=np.int64),
+    np.zeros(0, dtype=np.int64),
+    np.zeros(1, dtype=np.int64),
+    0.0,
+)
 
 
-def bounce_rough_drop(sphere, *, mass_kg, position_m, velocity_mps=(0.0, 0.0, 0.0), rot=None,
-                        omega_radps=(0.0, 0.0, 0.0), beta=0.0467, beta_rate_per_impact=0.0,
-                        impacts_before=0, eps_t=1.0, g_mps2=G_MPS2, v_min_mps=0.1,
-                        max_impacts=10_000, rng=None):
+def bounce_rough_drop(
+    sphere,
+    *,
+    mass_kg,
+    position_m,
+    velocity_mps=(0.0, 0.0, 0.0),
+    rot=None,
+    omega_radps=(0.0, 0.0, 0.0),
+    beta=0.0467,
+    beta_rate_per_impact=0.0,
+    impacts_before=0,
+    eps_t=1.0,
+    g_mps2=G_MPS2,
+    v_min_mps=0.1,
+    max_impacts=10_000,
+    rng=None,
+):
     """Simulate one drop of a rough (or perfect) sphere until it stops bouncing.
 
     Parameters
@@ -337,8 +451,11 @@ def bounce_rough_drop(sphere, *, mass_kg, position_m, velocity_mps=(0.0, 0.0, 0.
     vel = _finite_vec("velocity_mps", velocity_mps)
     W = _finite_vec("omega_radps", omega_radps)
     Q = np.eye(3) if rot is None else np.array(rot, dtype=np.float64)
-    if Q.shape != (3, 3) or not np.all(np.isfinite(Q)) or not np.allclose(Q.T @ Q, np.eye(3),
-                                                                           atol=1e-9):
+    if (
+        Q.shape != (3, 3)
+        or not np.all(np.isfinite(Q))
+        or not np.allclose(Q.T @ Q, np.eye(3), atol=1e-9)
+    ):
         raise ParameterError("rot: must be a (3, 3) rotation matrix")
     beta = _number("beta", beta, lo=0.0, hi=1.0)
     rate = _number("beta_rate_per_impact", beta_rate_per_impact, lo=0.0, hi=1.0)
@@ -350,16 +467,36 @@ def bounce_rough_drop(sphere, *, mass_kg, position_m, velocity_mps=(0.0, 0.0, 0.
     if pos[2] <= R + clearance:
         raise ParameterError(
             f"position_m: the centre must be above R + rho_max = {R + clearance:g} m "
-            f"(no contact at release), got z = {pos[2]:g}")
+            f"(no contact at release), got z = {pos[2]:g}"
+        )
     out = np.zeros((max_impacts, NCOL))
     n, t, chain = 0, 0.0, 0
     while True:
         # statistical: one draw per flight (+ grazing redraws), in chunks
-        uniforms = (rng.random((UNIFORMS_CHUNK, 2)) if mode == MODE_STATISTICAL
-                    else np.zeros((1, 2)))
+        uniforms = rng.random((UNIFORMS_CHUNK, 2)) if mode == MODE_STATISTICAL else np.zeros((1, 2))
         m, status, t, Q, chain = _rough_drop_kernel(
-            mode, pos, vel, W, Q, mass, R, beta, rate, n_before + n, eps_t, g, v_min,
-            max_impacts - n, ka, rho_stat, lam, uniforms, out[n:], t, chain)
+            mode,
+            pos,
+            vel,
+            W,
+            Q,
+            mass,
+            R,
+            beta,
+            rate,
+            n_before + n,
+            eps_t,
+            g,
+            v_min,
+            max_impacts - n,
+            ka,
+            rho_stat,
+            lam,
+            uniforms,
+            out[n:],
+            t,
+            chain,
+        )
         n += m
         if status != _STATUS_MORE:
             break
@@ -369,8 +506,9 @@ def bounce_rough_drop(sphere, *, mass_kg, position_m, velocity_mps=(0.0, 0.0, 0.
     return out[:n].copy(), ROUGH_STATUS_NAMES[status]
 
 
-def simulate_rough_drops(sphere, *, mass_kg, positions_m, rotations, omegas_radps, rng=None,
-                         progress=None, **kwargs):
+def simulate_rough_drops(
+    sphere, *, mass_kg, positions_m, rotations, omegas_radps, rng=None, progress=None, **kwargs
+):
     """A run of drops of :func:`bounce_rough_drop`, one after the other.
 
     ``positions_m`` (n, 3), ``rotations`` (n, 3, 3), ``omegas_radps`` (n, 3); other
@@ -385,8 +523,16 @@ def simulate_rough_drops(sphere, *, mass_kg, positions_m, rotations, omegas_radp
     done = int(kwargs.pop("impacts_before", 0))
     chunks, index, status = [], [], []
     for d in range(n):
-        rows, st = bounce_rough_drop(sphere, mass_kg=mass_kg, position_m=pos[d], rot=rot[d],
-                                     omega_radps=om[d], impacts_before=done, rng=rng, **kwargs)
+        rows, st = bounce_rough_drop(
+            sphere,
+            mass_kg=mass_kg,
+            position_m=pos[d],
+            rot=rot[d],
+            omega_radps=om[d],
+            impacts_before=done,
+            rng=rng,
+            **kwargs,
+        )
         chunks.append(rows)
         index.append(np.full(len(rows), d, dtype=np.int64))
         status.append(st)
@@ -398,8 +544,19 @@ def simulate_rough_drops(sphere, *, mass_kg, positions_m, rotations, omegas_radp
     return rows, idx, status
 
 
-def simulate_rough_scene(scene, *, rng, body, roughness, beta, beta_rate_per_impact=0.0,
-                         k1_per_s=0.0, k2_per_m=0.0, eps_t=1.0, progress=None):
+def simulate_rough_scene(
+    scene,
+    *,
+    rng,
+    body,
+    roughness,
+    beta,
+    beta_rate_per_impact=0.0,
+    k1_per_s=0.0,
+    k2_per_m=0.0,
+    eps_t=1.0,
+    progress=None,
+):
     """``simulate_scene`` for a sphere with explicit asperities: exact contact timing.
 
     Called by ``model.simulate.simulate_scene`` (via ``model.rough.bounce_rough_sphere``)
@@ -417,17 +574,42 @@ def simulate_rough_scene(scene, *, rng, body, roughness, beta, beta_rate_per_imp
     from model.simulate import _frame
 
     drop = scene["drop"]
-    pos, rot, om = initial_states(body, n_drops=drop["count"], height_m=drop["height_m"], rng=rng,
-                                  horizontal_spread_m=drop["horizontal_spread_m"],
-                                  spin_radps=drop["spin_radps"])
-    common = dict(beta=beta, beta_rate_per_impact=beta_rate_per_impact, eps_t=eps_t,
-                  g_mps2=G_MPS2, v_min_mps=drop["v_min_mps"], max_impacts=drop["max_impacts"],
-                  rng=rng, progress=progress)
+    pos, rot, om = initial_states(
+        body,
+        n_drops=drop["count"],
+        height_m=drop["height_m"],
+        rng=rng,
+        horizontal_spread_m=drop["horizontal_spread_m"],
+        spin_radps=drop["spin_radps"],
+    )
+    common = dict(
+        beta=beta,
+        beta_rate_per_impact=beta_rate_per_impact,
+        eps_t=eps_t,
+        g_mps2=G_MPS2,
+        v_min_mps=drop["v_min_mps"],
+        max_impacts=drop["max_impacts"],
+        rng=rng,
+        progress=progress,
+    )
     if k1_per_s > 0.0 or k2_per_m > 0.0:
-        rows, idx, _ = simulate_drops(body, positions_m=pos, rotations=rot, omegas_radps=om,
-                                      k1_per_s=k1_per_s, k2_per_m=k2_per_m, roughness=roughness,
-                                      **common)
+        rows, idx, _ = simulate_drops(
+            body,
+            positions_m=pos,
+            rotations=rot,
+            omegas_radps=om,
+            k1_per_s=k1_per_s,
+            k2_per_m=k2_per_m,
+            roughness=roughness,
+            **common,
+        )
     else:
-        rows, idx, _ = simulate_rough_drops(roughness, mass_kg=body.mass_kg, positions_m=pos,
-                                            rotations=rot, omegas_radps=om, **common)
+        rows, idx, _ = simulate_rough_drops(
+            roughness,
+            mass_kg=body.mass_kg,
+            positions_m=pos,
+            rotations=rot,
+            omegas_radps=om,
+            **common,
+        )
     return _frame(rows, idx)

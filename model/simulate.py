@@ -70,11 +70,31 @@ from model.bounce import (
 from model.cor import BETA_DEFAULT, beta_from_material
 from model.rough import ExplicitRoughSphere, StatisticalRoughSphere
 
-COLUMNS = ("sequence", "i", "t_s", "x_m", "y_m", "V_mps", "Vpost_mps", "eps", "part",
-           "Vn_mps", "Vpost_n_mps", "eps_n",
-           "Omega_x_radps", "Omega_y_radps", "Omega_z_radps",
-           "Omega_post_x_radps", "Omega_post_y_radps", "Omega_post_z_radps",
-           "impulse_Ns", "zc_m", "beta", "axis_z", "asperity")
+COLUMNS = (
+    "sequence",
+    "i",
+    "t_s",
+    "x_m",
+    "y_m",
+    "V_mps",
+    "Vpost_mps",
+    "eps",
+    "part",
+    "Vn_mps",
+    "Vpost_n_mps",
+    "eps_n",
+    "Omega_x_radps",
+    "Omega_y_radps",
+    "Omega_z_radps",
+    "Omega_post_x_radps",
+    "Omega_post_y_radps",
+    "Omega_post_z_radps",
+    "impulse_Ns",
+    "zc_m",
+    "beta",
+    "axis_z",
+    "asperity",
+)
 
 
 def scene_mass_kg(scene: dict, volume_m3: float) -> float:
@@ -95,20 +115,25 @@ def scene_beta(scene: dict, *, mass_kg: float) -> float:
     if mat is None:
         return BETA_DEFAULT
     if mat.get("dissipative_A_s") is None:
-        raise SceneError("[material] dissipative_A_s: needed to compute beta "
-                         "(or give [ball] beta)")
+        raise SceneError("[material] dissipative_A_s: needed to compute beta (or give [ball] beta)")
     kw = {}
     if mat.get("plate_youngs_modulus_Pa") is not None:
         kw["plate_youngs_modulus_Pa"] = mat["plate_youngs_modulus_Pa"]
     if mat.get("plate_poisson_ratio") is not None:
         kw["plate_poisson_ratio"] = mat["plate_poisson_ratio"]
-    beta = beta_from_material(radius_m=ball["radius_m"], mass_kg=mass_kg,
-                              youngs_modulus_Pa=mat["youngs_modulus_Pa"],
-                              poisson_ratio=mat["poisson_ratio"],
-                              dissipative_A_s=mat["dissipative_A_s"], **kw)
+    beta = beta_from_material(
+        radius_m=ball["radius_m"],
+        mass_kg=mass_kg,
+        youngs_modulus_Pa=mat["youngs_modulus_Pa"],
+        poisson_ratio=mat["poisson_ratio"],
+        dissipative_A_s=mat["dissipative_A_s"],
+        **kw,
+    )
     if not (0.0 <= beta <= 1.0):
-        raise SceneError(f"[material]: gives beta = {beta:.4g}, outside [0, 1] s^(1/5) m^(-1/5); "
-                         "check the units of youngs_modulus_Pa and dissipative_A_s")
+        raise SceneError(
+            f"[material]: gives beta = {beta:.4g}, outside [0, 1] s^(1/5) m^(-1/5); "
+            "check the units of youngs_modulus_Pa and dissipative_A_s"
+        )
     return beta
 
 
@@ -131,10 +156,13 @@ def scene_drag(scene: dict, *, mass_kg: float, radius_m: float):
         return 0.0, 0.0
     from model.drag import drag_constants
 
-    return drag_constants(mass_kg=mass_kg, radius_m=radius_m,
-                          air_density_kgpm3=air["density_kgpm3"],
-                          viscosity_Pas=air["viscosity_Pas"],
-                          drag_coefficient=air["drag_coefficient"])
+    return drag_constants(
+        mass_kg=mass_kg,
+        radius_m=radius_m,
+        air_density_kgpm3=air["density_kgpm3"],
+        viscosity_Pas=air["viscosity_Pas"],
+        drag_coefficient=air["drag_coefficient"],
+    )
 
 
 def _frame(rows, idx):
@@ -147,17 +175,33 @@ def _frame(rows, idx):
         starts = np.r_[0, np.flatnonzero(np.diff(idx)) + 1]
         counts = np.diff(np.r_[starts, len(idx)])
         i = np.arange(len(idx)) - np.repeat(starts, counts) + 1
-    return pd.DataFrame({
-        "sequence": idx, "i": i, "t_s": rows[:, C_T], "x_m": rows[:, C_X], "y_m": rows[:, C_Y],
-        "V_mps": V, "Vpost_mps": Vp, "eps": eps, "part": rows[:, C_PART].astype(np.int64),
-        "Vn_mps": rows[:, C_VN], "Vpost_n_mps": rows[:, C_VNP], "eps_n": rows[:, C_EPSN],
-        "Omega_x_radps": rows[:, C_W], "Omega_y_radps": rows[:, C_W + 1],
-        "Omega_z_radps": rows[:, C_W + 2],
-        "Omega_post_x_radps": rows[:, C_WP], "Omega_post_y_radps": rows[:, C_WP + 1],
-        "Omega_post_z_radps": rows[:, C_WP + 2],
-        "impulse_Ns": rows[:, C_P + 2], "zc_m": rows[:, C_ZC], "beta": rows[:, C_BETA],
-        "axis_z": rows[:, C_E3 + 2], "asperity": rows[:, C_ASP].astype(np.int64),
-    })
+    return pd.DataFrame(
+        {
+            "sequence": idx,
+            "i": i,
+            "t_s": rows[:, C_T],
+            "x_m": rows[:, C_X],
+            "y_m": rows[:, C_Y],
+            "V_mps": V,
+            "Vpost_mps": Vp,
+            "eps": eps,
+            "part": rows[:, C_PART].astype(np.int64),
+            "Vn_mps": rows[:, C_VN],
+            "Vpost_n_mps": rows[:, C_VNP],
+            "eps_n": rows[:, C_EPSN],
+            "Omega_x_radps": rows[:, C_W],
+            "Omega_y_radps": rows[:, C_W + 1],
+            "Omega_z_radps": rows[:, C_W + 2],
+            "Omega_post_x_radps": rows[:, C_WP],
+            "Omega_post_y_radps": rows[:, C_WP + 1],
+            "Omega_post_z_radps": rows[:, C_WP + 2],
+            "impulse_Ns": rows[:, C_P + 2],
+            "zc_m": rows[:, C_ZC],
+            "beta": rows[:, C_BETA],
+            "axis_z": rows[:, C_E3 + 2],
+            "asperity": rows[:, C_ASP].astype(np.int64),
+        }
+    )
 
 
 def simulate_scene(scene: dict, *, rng, progress=None) -> pd.DataFrame:
@@ -205,8 +249,10 @@ def simulate_scene(scene: dict, *, rng, progress=None) -> pd.DataFrame:
     body = scene_body(scene)
     density = body.mass_kg / body.volume_m3
     if not (1.0 <= density <= 1e5):
-        raise SceneError(f"[ball]: mass and radius give a mean density of {density:.3g} kg/m^3, "
-                         "outside [1, 1e5]; check the units of mass_kg / radius_m")
+        raise SceneError(
+            f"[ball]: mass and radius give a mean density of {density:.3g} kg/m^3, "
+            "outside [1, 1e5]; check the units of mass_kg / radius_m"
+        )
     beta = scene_beta(scene, mass_kg=body.mass_kg)
     drop = scene["drop"]
     wear = scene.get("wear") or {}
@@ -217,18 +263,43 @@ def simulate_scene(scene: dict, *, rng, progress=None) -> pd.DataFrame:
     if isinstance(roughness, ExplicitRoughSphere) and isinstance(body, Sphere):
         exact = _b1_rough_bouncer()
         if exact is not None:
-            return exact(scene, rng=rng, body=body, roughness=roughness, beta=beta,
-                         beta_rate_per_impact=rate, k1_per_s=k1, k2_per_m=k2, eps_t=eps_t,
-                         progress=progress)
-    pos, rot, om = initial_states(body, n_drops=drop["count"], height_m=drop["height_m"],
-                                  rng=rng, horizontal_spread_m=drop["horizontal_spread_m"],
-                                  spin_radps=drop["spin_radps"])
-    rows, idx, status = simulate_drops(body, positions_m=pos, rotations=rot, omegas_radps=om,
-                                        beta=beta, beta_rate_per_impact=rate, eps_t=eps_t,
-                                        g_mps2=G_MPS2, k1_per_s=k1, k2_per_m=k2,
-                                        v_min_mps=drop["v_min_mps"],
-                                        max_impacts=drop["max_impacts"], roughness=roughness,
-                                        rng=rng, progress=progress)
+            return exact(
+                scene,
+                rng=rng,
+                body=body,
+                roughness=roughness,
+                beta=beta,
+                beta_rate_per_impact=rate,
+                k1_per_s=k1,
+                k2_per_m=k2,
+                eps_t=eps_t,
+                progress=progress,
+            )
+    pos, rot, om = initial_states(
+        body,
+        n_drops=drop["count"],
+        height_m=drop["height_m"],
+        rng=rng,
+        horizontal_spread_m=drop["horizontal_spread_m"],
+        spin_radps=drop["spin_radps"],
+    )
+    rows, idx, status = simulate_drops(
+        body,
+        positions_m=pos,
+        rotations=rot,
+        omegas_radps=om,
+        beta=beta,
+        beta_rate_per_impact=rate,
+        eps_t=eps_t,
+        g_mps2=G_MPS2,
+        k1_per_s=k1,
+        k2_per_m=k2,
+        v_min_mps=drop["v_min_mps"],
+        max_impacts=drop["max_impacts"],
+        roughness=roughness,
+        rng=rng,
+        progress=progress,
+    )
     df = _frame(rows, idx)
     df.attrs["drop_status"] = status
     return df
@@ -243,13 +314,20 @@ def scene_roughness(scene: dict, *, rng):
     try:
         if rough["model"] == "statistical":
             if rough.get("radius_distribution", "fixed") != "fixed":
-                raise SceneError("[roughness] radius_distribution: the statistical model needs "
-                                 "equal asperity radii ('fixed'); use model = 'explicit'")
-            return StatisticalRoughSphere(R, n_asperities=rough["n_asperities"],
-                                          asperity_radius_m=rough["asperity_radius_m"])
-        return ExplicitRoughSphere(R, n_asperities=rough["n_asperities"],
-                                   asperity_radius_m=rough["asperity_radius_m"],
-                                   radius_distribution=rough["radius_distribution"], rng=rng)
+                raise SceneError(
+                    "[roughness] radius_distribution: the statistical model needs "
+                    "equal asperity radii ('fixed'); use model = 'explicit'"
+                )
+            return StatisticalRoughSphere(
+                R, n_asperities=rough["n_asperities"], asperity_radius_m=rough["asperity_radius_m"]
+            )
+        return ExplicitRoughSphere(
+            R,
+            n_asperities=rough["n_asperities"],
+            asperity_radius_m=rough["asperity_radius_m"],
+            radius_distribution=rough["radius_distribution"],
+            rng=rng,
+        )
     except SceneError:
         raise
     except ParameterError as exc:

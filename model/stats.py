@@ -251,8 +251,7 @@ def _window_quantiles(Vs, es, q, dV, probs):
     return out, cnt
 
 
-def running_quantiles(V_mps, eps, *, dV_mps=DV_DEFAULT_MPS, V_grid=None,
-                      probs=(0.05, 0.5, 0.95)):
+def running_quantiles(V_mps, eps, *, dV_mps=DV_DEFAULT_MPS, V_grid=None, probs=(0.05, 0.5, 0.95)):
     """Running median and quantiles of eps over speed windows ``|V - V_i| < dV``.
 
     Parameters
@@ -423,11 +422,20 @@ class ALDFit:
         return scipy_params(eps_max=self.eps_max, sigma_m=self.sigma_m, sigma_p=self.sigma_p)
 
     def as_dict(self) -> dict:
-        d = {"eps_max": self.eps_max, "sigma_m": self.sigma_m, "sigma_p": self.sigma_p,
-             "n": self.n, "loglik": self.loglik, "status": self.status,
-             "flags": ";".join(self.flags), "n_boot": self.n_boot,
-             "ks_stat": self.ks_stat, "ks_pvalue": self.ks_pvalue, "ad_stat": self.ad_stat,
-             "tail_pvalue": self.tail_pvalue}
+        d = {
+            "eps_max": self.eps_max,
+            "sigma_m": self.sigma_m,
+            "sigma_p": self.sigma_p,
+            "n": self.n,
+            "loglik": self.loglik,
+            "status": self.status,
+            "flags": ";".join(self.flags),
+            "n_boot": self.n_boot,
+            "ks_stat": self.ks_stat,
+            "ks_pvalue": self.ks_pvalue,
+            "ad_stat": self.ad_stat,
+            "tail_pvalue": self.tail_pvalue,
+        }
         for k in ("eps_max", "sigma_m", "sigma_p"):
             d[f"{k}_se"] = self.se.get(k, math.nan)
             lo, hi = self.ci.get(k, (math.nan, math.nan))
@@ -495,11 +503,19 @@ def fit_ald(eps, *, n_boot=0, rng=None, ci_level=0.95, gof=True, min_samples=MIN
         raise FitError(f"ALD fit: all {n} values are equal ({x[0]:.6g}); no spread to fit")
     k, A, B, edge = _ald_mle_sorted(x, np.ones(n))
     if k < 0 or not (A > 0 and B > 0):
-        raise FitError(f"ALD fit: no mode with data on both sides among the {n} values "
-                       "(too many ties); need more distinct values")
+        raise FitError(
+            f"ALD fit: no mode with data on both sides among the {n} values "
+            "(too many ties); need more distinct values"
+        )
     Q = math.sqrt(A) + math.sqrt(B)
-    fit = ALDFit(eps_max=float(x[k]), sigma_m=math.sqrt(A) * Q, sigma_p=math.sqrt(B) * Q,
-                 n=n, loglik=-n * (2.0 * math.log(Q) + 1.0), ci_level=ci_level)
+    fit = ALDFit(
+        eps_max=float(x[k]),
+        sigma_m=math.sqrt(A) * Q,
+        sigma_p=math.sqrt(B) * Q,
+        n=n,
+        loglik=-n * (2.0 * math.log(Q) + 1.0),
+        ci_level=ci_level,
+    )
     if n < min_samples:
         fit.flags.append("few_samples")
     if edge:
@@ -525,7 +541,7 @@ def _bootstrap(fit, x, n_boot, rng, ci_level):
     chunk = max(1, int(1e7 // max(n, 1)))  # bound the (chunk, n) index matrix to ~80 MB
     for s in range(0, n_boot, chunk):
         nb = min(chunk, n_boot - s)
-        res[s:s + nb] = _bootstrap_kernel(x, rng.integers(0, n, size=(nb, n)))
+        res[s : s + nb] = _bootstrap_kernel(x, rng.integers(0, n, size=(nb, n)))
     ok = np.all(np.isfinite(res), axis=1)
     nfail = int(n_boot - ok.sum())
     if nfail:
@@ -599,8 +615,7 @@ class BinFits:
     V_nodes: list[np.ndarray]  # per fitted bin: its speed distribution (<= 256 quantiles)
 
 
-def fit_bins(V_mps, eps, *, bins=12, n_boot=200, rng=None, ci_level=0.95,
-             min_samples=MIN_SAMPLES):
+def fit_bins(V_mps, eps, *, bins=12, n_boot=200, rng=None, ci_level=0.95, min_samples=MIN_SAMPLES):
     """Fit the asymmetric Laplace distribution in each speed bin.
 
     Parameters
@@ -659,11 +674,35 @@ def fit_bins(V_mps, eps, *, bins=12, n_boot=200, rng=None, ci_level=0.95,
         rows.append(row)
         fits.append(fit)
         nodes.append(_speed_nodes(V[sel]))
-    cols = ["V_lo", "V_hi", "V_mean", "n", "eps_max", "sigma_m", "sigma_p",
-            "eps_max_se", "sigma_m_se", "sigma_p_se", "eps_max_lo", "eps_max_hi",
-            "sigma_m_lo", "sigma_m_hi", "sigma_p_lo", "sigma_p_hi", "mean", "mean_se", "std",
-            "loglik", "ks_stat", "ks_pvalue", "ad_stat", "tail_pvalue", "n_boot", "status",
-            "flags"]
+    cols = [
+        "V_lo",
+        "V_hi",
+        "V_mean",
+        "n",
+        "eps_max",
+        "sigma_m",
+        "sigma_p",
+        "eps_max_se",
+        "sigma_m_se",
+        "sigma_p_se",
+        "eps_max_lo",
+        "eps_max_hi",
+        "sigma_m_lo",
+        "sigma_m_hi",
+        "sigma_p_lo",
+        "sigma_p_hi",
+        "mean",
+        "mean_se",
+        "std",
+        "loglik",
+        "ks_stat",
+        "ks_pvalue",
+        "ad_stat",
+        "tail_pvalue",
+        "n_boot",
+        "status",
+        "flags",
+    ]
     table = pd.DataFrame(rows, columns=cols)
     return BinFits(table=table, skipped=skipped, edges=edges, fits=fits, V_nodes=nodes)
 

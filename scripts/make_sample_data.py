@@ -28,22 +28,31 @@ def make(name: str, out_dir: Path) -> dict:
     from bouncelab.scene import load_scene
 
     scene = load_scene(SAMPLE / f"{name}.toml")
-    return synthesise_scene(scene, rng=np.random.default_rng(SEEDS[name]),
-                            out_path=out_dir / f"{name}.wav",
-                            truth_path=out_dir / f"{name}_truth.csv")
+    return synthesise_scene(
+        scene,
+        rng=np.random.default_rng(SEEDS[name]),
+        out_path=out_dir / f"{name}.wav",
+        truth_path=out_dir / f"{name}_truth.csv",
+    )
 
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--out", type=Path, default=SAMPLE, help="output folder (default sample_data/)")
-    p.add_argument("--only", choices=sorted(SEEDS), action="append",
-                   help="regenerate only this scene (repeatable)")
+    p.add_argument(
+        "--only",
+        choices=sorted(SEEDS),
+        action="append",
+        help="regenerate only this scene (repeatable)",
+    )
     args = p.parse_args(argv)
     for name in args.only or list(SEEDS):
         s = make(name, args.out)
         size = Path(s["out"]).stat().st_size
-        print(f"{s['out']}: {s['duration_s']:.2f} s, {s['n_drops']} drops, {s['n_impacts']} "
-              f"impacts, {size / 1e6:.2f} MB")
+        print(
+            f"{s['out']}: {s['duration_s']:.2f} s, {s['n_drops']} drops, {s['n_impacts']} "
+            f"impacts, {size / 1e6:.2f} MB"
+        )
     return 0
 
 

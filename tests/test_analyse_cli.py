@@ -14,8 +14,18 @@ from test_onset import bouncing_signal, burst, match
 from bouncelab.cli import main
 
 FS = 48000
-COLUMNS = ["sequence", "i", "tau_s", "tau_err_s", "dtau_s", "V_mps", "eps", "eps_err", "flag",
-           "amplitude"]
+COLUMNS = [
+    "sequence",
+    "i",
+    "tau_s",
+    "tau_err_s",
+    "dtau_s",
+    "V_mps",
+    "eps",
+    "eps_err",
+    "flag",
+    "amplitude",
+]
 
 
 @pytest.fixture
@@ -40,8 +50,16 @@ def test_good_file_outputs(tmp_path, good_wav, capsys):
     raw = (out / "drop.csv").read_text().splitlines()[1]
     assert ",," in raw
     summ = json.loads((out / "drop.json").read_text())
-    for k in ("n_impacts", "n_sequences", "detector", "fs_Hz", "duration_s", "channel",
-              "elapsed_s", "method"):
+    for k in (
+        "n_impacts",
+        "n_sequences",
+        "detector",
+        "fs_Hz",
+        "duration_s",
+        "channel",
+        "elapsed_s",
+        "method",
+    ):
         assert k in summ
     assert summ["n_impacts"] == times.size and summ["n_sequences"] == 1
     assert (out / "drop.png").stat().st_size > 10_000
@@ -53,11 +71,9 @@ def test_good_file_outputs(tmp_path, good_wav, capsys):
 def test_method_and_g_options(tmp_path, good_wav):
     p, times = good_wav
     out = tmp_path / "r"
-    assert main(["analyse", str(p), "--out", str(out), "--method", "threshold", "--g",
-                 "9.80"]) == 0
+    assert main(["analyse", str(p), "--out", str(out), "--method", "threshold", "--g", "9.80"]) == 0
     tab = pd.read_csv(out / "drop.csv")
-    np.testing.assert_allclose(tab["V_mps"].iloc[1:], 4.90 * tab["dtau_s"].iloc[1:],
-                               rtol=1e-9)
+    np.testing.assert_allclose(tab["V_mps"].iloc[1:], 4.90 * tab["dtau_s"].iloc[1:], rtol=1e-9)
     assert json.loads((out / "drop.json").read_text())["method"] == "threshold"
 
 

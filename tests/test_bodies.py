@@ -120,8 +120,12 @@ def test_support_and_lowest_point_against_surface_sampling(rng):
 )
 def test_bad_dumbbells_are_named(kwargs, message):
     if message is None:
-        assert Dumbbell(**{k: v for k, v in kwargs.items() if k != "radius_m"},
-                        radius_m=kwargs["radius_m"]).mass_kg > 0
+        assert (
+            Dumbbell(
+                **{k: v for k, v in kwargs.items() if k != "radius_m"}, radius_m=kwargs["radius_m"]
+            ).mass_kg
+            > 0
+        )
         return
     with pytest.raises(ParameterError, match=message):
         Dumbbell(**kwargs)

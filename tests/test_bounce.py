@@ -44,8 +44,9 @@ g = G_MPS2
 
 
 # ------------------------------------------------------------------ slow reference
-def _reference_contact(body, pos, vel, R0, W0, *, t_max, exclude_until_separated=(), dt=2e-6,
-                       k1=0.0, k2=0.0):
+def _reference_contact(
+    body, pos, vel, R0, W0, *, t_max, exclude_until_separated=(), dt=2e-6, k1=0.0, k2=0.0
+):
     """Earliest contact time of a ballistic flight by dense sampling + bisection.
 
     The rotation comes from integrating Euler's equations (independent of the engine's
@@ -64,8 +65,7 @@ def _reference_contact(body, pos, vel, R0, W0, *, t_max, exclude_until_separated
         return np.concatenate([(R @ wx).ravel(), np.cross(Ib * w, w) / Ib, v, acc])
 
     y0 = np.concatenate([R0.ravel(), w0, pos, vel])
-    sol = solve_ivp(rhs, (0, t_max), y0, method="DOP853", rtol=1e-12, atol=1e-15,
-                    dense_output=True)
+    sol = solve_ivp(rhs, (0, t_max), y0, method="DOP853", rtol=1e-12, atol=1e-15, dense_output=True)
 
     def heights(t):
         t = np.atleast_1d(t)
@@ -125,8 +125,9 @@ def test_drag_contact_times_match_dense_reference(q, spin, rng):
     k1, k2 = 0.5, 2.0  # strong drag (20x a steel ball's) so that it matters
     for _ in range(2):
         body, pos, vel, R0, W0 = _flight(rng, q, spin)
-        t, k = next_contact_time(body, position_m=pos, velocity_mps=vel, rot=R0, omega_radps=W0,
-                                 k1_per_s=k1, k2_per_m=k2)
+        t, k = next_contact_time(
+            body, position_m=pos, velocity_mps=vel, rot=R0, omega_radps=W0, k1_per_s=k1, k2_per_m=k2
+        )
         ref = _reference_contact(body, pos, vel, R0, W0, t_max=t + 2e-3, k1=k1, k2=k2)
         assert abs(t - ref[0]) < 1e-9, (t, ref)
         assert k == ref[1]
@@ -146,8 +147,9 @@ def test_grazing_dip_is_found_and_near_miss_is_skipped(rng):
     i = np.flatnonzero((v[1:-1] < v[:-2]) & (v[1:-1] <= v[2:]))[0] + 1
     from scipy.optimize import minimize_scalar
 
-    res = minimize_scalar(h_rel, bounds=(t[i - 1], t[i + 1]), method="bounded",
-                          options={"xatol": 1e-14})
+    res = minimize_scalar(
+        h_rel, bounds=(t[i - 1], t[i + 1]), method="bounded", options={"xatol": 1e-14}
+    )
     tmin, hmin = res.x, res.fun
     assert h_rel(t[i + 50]) > hmin + 1e-9  # a real local minimum, the curve rises after it
     K = abs(sh) * math.hypot(Bz, Cz) * wp * wp
@@ -176,17 +178,25 @@ def test_separate_impacts_for_a_nearly_horizontal_dumbbell(rng):
     gap = rows[1, C_T] - rows[0, C_T]
     assert 0 < gap < 1e-4
     # the second contact agrees with the dense reference started at the first impact
-    W1 = rows[0, C_WP:C_WP + 3]
-    V1 = rows[0, C_VP:C_VP + 3]
+    W1 = rows[0, C_WP : C_WP + 3]
+    V1 = rows[0, C_VP : C_VP + 3]
     k0 = int(rows[0, C_PART])
     from model.rotation import torque_free_orientation
 
-    L0 = angular_momentum(R0, np.zeros(3), I_perp_kgm2=body.I_perp_kgm2,
-                          I_par_kgm2=body.I_par_kgm2)
-    R1 = torque_free_orientation(R0, L0, I_perp_kgm2=body.I_perp_kgm2,
-                                 I_par_kgm2=body.I_par_kgm2, t_s=rows[0, C_T])
-    ref = _reference_contact(body, np.array([0, 0, rows[0, C_ZC]]), V1, R1, W1,
-                             t_max=1.5 * gap, exclude_until_separated=(k0,), dt=gap / 20000)
+    L0 = angular_momentum(R0, np.zeros(3), I_perp_kgm2=body.I_perp_kgm2, I_par_kgm2=body.I_par_kgm2)
+    R1 = torque_free_orientation(
+        R0, L0, I_perp_kgm2=body.I_perp_kgm2, I_par_kgm2=body.I_par_kgm2, t_s=rows[0, C_T]
+    )
+    ref = _reference_contact(
+        body,
+        np.array([0, 0, rows[0, C_ZC]]),
+        V1,
+        R1,
+        W1,
+        t_max=1.5 * gap,
+        exclude_until_separated=(k0,),
+        dt=gap / 20000,
+    )
     assert ref is not None and ref[1] == rows[1, C_PART]
     assert abs(gap - ref[0]) < 1e-11
 
@@ -221,9 +231,9 @@ def test_vanishing_eccentricity_reduces_to_a_sphere(L_over_R, rng):
 
 
 def _energy(body, rows, post=False):
-    V = rows[:, (C_VP if post else C_V):(C_VP if post else C_V) + 3]
-    W = rows[:, (C_WP if post else C_W):(C_WP if post else C_W) + 3]
-    e3 = rows[:, C_E3:C_E3 + 3]
+    V = rows[:, (C_VP if post else C_V) : (C_VP if post else C_V) + 3]
+    W = rows[:, (C_WP if post else C_W) : (C_WP if post else C_W) + 3]
+    e3 = rows[:, C_E3 : C_E3 + 3]
     Wpar = np.einsum("ij,ij->i", W, e3)
     dI = body.I_par_kgm2 - body.I_perp_kgm2
     rot = body.I_perp_kgm2 * np.einsum("ij,ij->i", W, W) + dI * Wpar**2
@@ -238,11 +248,23 @@ def test_elastic_drop_conserves_total_energy(q, eps_t, rng):
     R0 = random_rotation(rng)
     W0 = rng.normal(0, 30.0, 3) if eps_t == -1 else np.zeros(3)
     pos = (0.0, 0.0, A + 0.5 * body.L_m * abs(R0[2, 2]) + 0.05)
-    rows, status = bounce_drop(body, position_m=pos, rot=R0, omega_radps=W0, beta=0.0,
-                               eps_t=eps_t, v_min_mps=0.0, max_impacts=300)
+    rows, status = bounce_drop(
+        body,
+        position_m=pos,
+        rot=R0,
+        omega_radps=W0,
+        beta=0.0,
+        eps_t=eps_t,
+        v_min_mps=0.0,
+        max_impacts=300,
+    )
     assert status == "max_impacts" and len(rows) == 300
-    E0 = 0.5 * W0 @ angular_momentum(R0, W0, I_perp_kgm2=body.I_perp_kgm2,
-                                     I_par_kgm2=body.I_par_kgm2) + M * g * pos[2]
+    E0 = (
+        0.5
+        * W0
+        @ angular_momentum(R0, W0, I_perp_kgm2=body.I_perp_kgm2, I_par_kgm2=body.I_par_kgm2)
+        + M * g * pos[2]
+    )
     for post in (False, True):
         E = _energy(body, rows, post=post)
         assert np.max(np.abs(E - E0)) < 1e-12 * E0
@@ -251,9 +273,9 @@ def test_elastic_drop_conserves_total_energy(q, eps_t, rng):
 def _min_height_between(body, rows, i, n=2000):
     """Lowest point over the flight after impact i (analytic rotation, dense samples)."""
     t = np.linspace(0, rows[i + 1, C_T] - rows[i, C_T], n)[1:-1]
-    V = rows[i, C_VP:C_VP + 3]
-    W = rows[i, C_WP:C_WP + 3]
-    e3 = rows[i, C_E3:C_E3 + 3]
+    V = rows[i, C_VP : C_VP + 3]
+    W = rows[i, C_WP : C_WP + 3]
+    e3 = rows[i, C_E3 : C_E3 + 3]
     Lm = body.I_perp_kgm2 * W + (body.I_par_kgm2 - body.I_perp_kgm2) * (W @ e3) * e3
     A_, B, C, wp = precession_coefficients(e3.copy(), Lm, body.I_perp_kgm2)
     e3z = A_[2] + B[2] * np.cos(wp * t) + C[2] * np.sin(wp * t)
@@ -289,8 +311,7 @@ def test_drag_flights_match_closed_form():
     assert np.max(np.abs(flights - ref)) < 5e-13
     assert np.max(np.abs(flights / ref - 1)) < 2e-11
     # halving the RK4 step changes no flight time beyond 3e-13 s
-    rows2, _ = bounce_drop(s, position_m=(0, 0, A + H), k1_per_s=k1, k2_per_m=k2,
-                           drag_dt_s=2.5e-4)
+    rows2, _ = bounce_drop(s, position_m=(0, 0, A + H), k1_per_s=k1, k2_per_m=k2, drag_dt_s=2.5e-4)
     assert np.max(np.abs(np.diff(rows2[:, C_T]) - flights)) < 3e-13
 
 
@@ -300,8 +321,9 @@ def test_drag_dumbbell_contacts_match_ballistic_when_drag_vanishes(rng):
     W0 = rng.normal(0, 20.0, 3)
     pos = (0.0, 0.0, A + 0.5 * body.L_m * abs(R0[2, 2]) + 0.05)
     a, _ = bounce_drop(body, position_m=pos, rot=R0, omega_radps=W0, max_impacts=6)
-    b, _ = bounce_drop(body, position_m=pos, rot=R0, omega_radps=W0, max_impacts=6,
-                       k1_per_s=1e-300, k2_per_m=0.0)  # the RK4 path with no drag
+    b, _ = bounce_drop(
+        body, position_m=pos, rot=R0, omega_radps=W0, max_impacts=6, k1_per_s=1e-300, k2_per_m=0.0
+    )  # the RK4 path with no drag
     # (later impacts drift apart: the dumbbell amplifies rounding differences ~2x per impact)
     assert np.allclose(a[:, C_T], b[:, C_T], rtol=0, atol=1e-13)
     assert np.array_equal(a[:, C_PART], b[:, C_PART])
@@ -310,9 +332,14 @@ def test_drag_dumbbell_contacts_match_ballistic_when_drag_vanishes(rng):
 def test_wear_law_counts_over_the_run(rng):
     s = Sphere(A, mass_kg=M)
     pos = np.array([[0, 0, A + 0.05], [0, 0, A + 0.06]])
-    rows, idx, status = simulate_drops(s, positions_m=pos, rotations=np.stack([np.eye(3)] * 2),
-                                       omegas_radps=np.zeros((2, 3)), beta=0.04,
-                                       beta_rate_per_impact=1e-3)
+    rows, idx, status = simulate_drops(
+        s,
+        positions_m=pos,
+        rotations=np.stack([np.eye(3)] * 2),
+        omegas_radps=np.zeros((2, 3)),
+        beta=0.04,
+        beta_rate_per_impact=1e-3,
+    )
     n = np.arange(len(rows))
     assert np.allclose(rows[:, C_BETA], 0.04 * (1 + 1e-3 * n), rtol=1e-15)
     assert set(idx) == {0, 1}
@@ -358,8 +385,9 @@ def test_resting_and_microscopic_drops_terminate():
     d = Dumbbell(A, L_over_R=0.1, mass_kg=M)
     R0 = random_rotation(np.random.default_rng(5))
     low = A + 0.5 * d.L_m * abs(R0[2, 2])
-    rows, status = bounce_drop(d, position_m=(0, 0, low + 1e-15), rot=R0, v_min_mps=0.0,
-                               max_impacts=5000)
+    rows, status = bounce_drop(
+        d, position_m=(0, 0, low + 1e-15), rot=R0, v_min_mps=0.0, max_impacts=5000
+    )
     assert status in ("max_impacts", "chain", "stuck") and len(rows) >= 1
     assert np.all(np.diff(rows[:, C_T]) >= 0)
 
@@ -367,8 +395,9 @@ def test_resting_and_microscopic_drops_terminate():
 def test_grazing_contact_point_speed_gives_no_spurious_second_hit():
     """Impact with a contact point approaching at 1 µm/s: one tiny impulse, then a flight."""
     s = Sphere(A, mass_kg=M)
-    rows, status = bounce_drop(s, position_m=(0, 0, A + 1e-9), velocity_mps=(0.3, 0, 0.0),
-                               v_min_mps=0.0, max_impacts=3)
+    rows, status = bounce_drop(
+        s, position_m=(0, 0, A + 1e-9), velocity_mps=(0.3, 0, 0.0), v_min_mps=0.0, max_impacts=3
+    )
     v1 = -rows[0, C_V + 2]
     assert v1 == pytest.approx(math.sqrt(2 * g * 1e-9), rel=1e-6)
     assert np.allclose(np.diff(rows[:, C_T]), 2 * rows[:-1, C_VP + 2] / g, rtol=1e-9)
@@ -381,8 +410,9 @@ def test_exactly_horizontal_axis_touches_with_both_spheres(q):
     tangential work, model/impact.py) the energy never grows."""
     body = Dumbbell(A, L_over_R=q, mass_kg=M)
     R0 = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # e3 = -y, horizontal
-    rows, status = bounce_drop(body, position_m=(0, 0, A + 0.02), rot=R0, max_impacts=50,
-                               eps_t=-1.0)
+    rows, status = bounce_drop(
+        body, position_m=(0, 0, A + 0.02), rot=R0, max_impacts=50, eps_t=-1.0
+    )
     assert rows[0, C_E3 + 2] == 0.0
     if q > 1:
         assert rows[1, C_T] == rows[0, C_T] and rows[1, C_PART] != rows[0, C_PART]

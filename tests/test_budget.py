@@ -48,8 +48,14 @@ def test_eq2_missing_time_gives_nan_neighbours():
 
 
 def test_merge_close_contacts_keeps_first_contact():
-    df = pd.DataFrame({"sequence": [0, 0, 0, 0, 1], "i": [1, 2, 3, 4, 1],
-                       "t_s": [0.1, 0.3, 0.3004, 0.5, 0.1], "V_mps": [1.0, 0.9, 0.01, 0.8, 1.0]})
+    df = pd.DataFrame(
+        {
+            "sequence": [0, 0, 0, 0, 1],
+            "i": [1, 2, 3, 4, 1],
+            "t_s": [0.1, 0.3, 0.3004, 0.5, 0.1],
+            "V_mps": [1.0, 0.9, 0.01, 0.8, 1.0],
+        }
+    )
     out = B.merge_close_contacts(df, merge_s=1e-3)
     assert out["t_s"].tolist() == [0.1, 0.3, 0.5, 0.1]
     assert out["V_mps"].tolist() == [1.0, 0.9, 0.8, 1.0]
@@ -68,7 +74,8 @@ def test_bin_errors_definitions():
     assert st["eps_bias"][0] == pytest.approx(err[sel].mean(), rel=1e-12)
     assert st["eps_std"][0] == pytest.approx(err[sel].std(ddof=1), rel=1e-12)
     assert st["rel_err_1m_eps"][0] == pytest.approx(
-        math.hypot(err[sel].mean(), err[sel].std(ddof=1)) / 0.03, rel=1e-12)
+        math.hypot(err[sel].mean(), err[sel].std(ddof=1)) / 0.03, rel=1e-12
+    )
     assert st["eps_ref"][1] == pytest.approx(0.95)
     assert math.isnan(st["eps_std"][2]) and math.isnan(st["rel_err_1m_eps"][2])
     assert st["V_mps"][0] == pytest.approx(math.sqrt(0.05))
@@ -85,24 +92,37 @@ def _scene(**sections):
     return validate_scene(raw)
 
 
-@pytest.mark.parametrize("sections, expected", [
-    ({}, []),
-    ({"air": {}}, ["air_drag"]),
-    ({"eccentricity": {"L_over_R": 0.02}}, ["eccentricity"]),
-    ({"eccentricity": {"L_over_R": 0.02}, "plate": {}}, ["location", "eccentricity"]),
-    ({"plate": {}}, []),  # a perfect sphere dropped straight down never moves sideways
-    ({"recording": {}, "plate": {}}, ["timing"]),
-    ({"roughness": {"n_asperities": 1000, "asperity_radius_m": 1e-6}, "air": {}},
-     ["air_drag", "roughness"]),
-])
+@pytest.mark.parametrize(
+    "sections, expected",
+    [
+        ({}, []),
+        ({"air": {}}, ["air_drag"]),
+        ({"eccentricity": {"L_over_R": 0.02}}, ["eccentricity"]),
+        ({"eccentricity": {"L_over_R": 0.02}, "plate": {}}, ["location", "eccentricity"]),
+        ({"plate": {}}, []),  # a perfect sphere dropped straight down never moves sideways
+        ({"recording": {}, "plate": {}}, ["timing"]),
+        (
+            {"roughness": {"n_asperities": 1000, "asperity_radius_m": 1e-6}, "air": {}},
+            ["air_drag", "roughness"],
+        ),
+    ],
+)
 def test_declared_sources(sections, expected):
     assert B.declared_sources(_scene(**sections)) == expected
 
 
 def test_json_schema_is_exact():
-    part = {"V_mps": [0.5], "n": [10], "eps_bias": [0.0], "eps_bias_err": [0.0],
-            "eps_std": [1e-3], "eps_ref": [0.95], "rel_err_1m_eps": [0.02], "seconds": 0.1,
-            "info": {}}
+    part = {
+        "V_mps": [0.5],
+        "n": [10],
+        "eps_bias": [0.0],
+        "eps_bias_err": [0.0],
+        "eps_std": [1e-3],
+        "eps_ref": [0.95],
+        "rel_err_1m_eps": [0.02],
+        "seconds": 0.1,
+        "info": {},
+    }
     obj = B.budget_json({"sources": {"wear": part, "air_drag": part}, "total": part})
     assert set(obj) == {"sources", "total"}
     assert set(obj["sources"]) == {"wear", "air_drag"}
@@ -114,8 +134,16 @@ def test_json_schema_is_exact():
 def _recording_table(rng, *, n, sigma_t, sigma_p, delta=0.05, eta=0.16):
     V = np.geomspace(0.2, 1.2, n)
     eps = 1 - delta * V**eta + rng.normal(0, sigma_t, n) + rng.normal(0, sigma_p, n)
-    return pd.DataFrame({"sequence": 0, "i": np.arange(n) + 2, "V_mps": V, "eps": eps,
-                         "eps_err": np.full(n, sigma_t), "flag": ""})
+    return pd.DataFrame(
+        {
+            "sequence": 0,
+            "i": np.arange(n) + 2,
+            "V_mps": V,
+            "eps": eps,
+            "eps_err": np.full(n, sigma_t),
+            "flag": "",
+        }
+    )
 
 
 def test_recording_budget_timing_explains_all(rng):
@@ -157,13 +185,16 @@ def test_recording_budget_ignores_flagged_and_missing_rows(rng):
     assert B.recording_budget(tab)["n_used"] == 198
 
 
-@pytest.mark.parametrize("table, err", [
-    ("not a table", ParameterError),
-    (pd.DataFrame({"V_mps": [1.0], "eps": [0.9]}), ParameterError),
-    (pd.DataFrame({"V_mps": [1.0] * 3, "eps": [0.9] * 3, "eps_err": [1e-4] * 3}), FitError),
-    (pd.DataFrame({"V_mps": [np.nan] * 9, "eps": [0.9] * 9, "eps_err": [1e-4] * 9}), FitError),
-    (pd.DataFrame(columns=["V_mps", "eps", "eps_err"]), FitError),
-])
+@pytest.mark.parametrize(
+    "table, err",
+    [
+        ("not a table", ParameterError),
+        (pd.DataFrame({"V_mps": [1.0], "eps": [0.9]}), ParameterError),
+        (pd.DataFrame({"V_mps": [1.0] * 3, "eps": [0.9] * 3, "eps_err": [1e-4] * 3}), FitError),
+        (pd.DataFrame({"V_mps": [np.nan] * 9, "eps": [0.9] * 9, "eps_err": [1e-4] * 9}), FitError),
+        (pd.DataFrame(columns=["V_mps", "eps", "eps_err"]), FitError),
+    ],
+)
 def test_recording_budget_bad_input(table, err):
     with pytest.raises(err):
         B.recording_budget(table)
@@ -179,16 +210,19 @@ def test_recording_budget_good_input_beside_bad(rng):
 
 
 # --------------------------------------------------------------------- bad scenes
-@pytest.mark.parametrize("kwargs, err", [
-    ({"sources": ["eccentricity"]}, ParameterError),  # not declared by this scene
-    ({"sources": ["nonsense"]}, ParameterError),
-    ({"V_bins": 0}, ParameterError),
-    ({"V_bins": [1.0, 0.5]}, ParameterError),
-    ({"V_bins": [0.1, np.nan]}, ParameterError),
-    ({"min_per_bin": 1}, ParameterError),
-    ({"merge_s": -1.0}, ParameterError),
-    ({"rng": 3}, ParameterError),
-])
+@pytest.mark.parametrize(
+    "kwargs, err",
+    [
+        ({"sources": ["eccentricity"]}, ParameterError),  # not declared by this scene
+        ({"sources": ["nonsense"]}, ParameterError),
+        ({"V_bins": 0}, ParameterError),
+        ({"V_bins": [1.0, 0.5]}, ParameterError),
+        ({"V_bins": [0.1, np.nan]}, ParameterError),
+        ({"min_per_bin": 1}, ParameterError),
+        ({"merge_s": -1.0}, ParameterError),
+        ({"rng": 3}, ParameterError),
+    ],
+)
 def test_error_budget_bad_arguments(kwargs, err):
     scene = _scene(air={})
     kw = {"rng": np.random.default_rng(0), **kwargs}
@@ -228,8 +262,9 @@ def test_air_drag_row_is_the_eq2_bias_of_drag_flights():
     """err_i = T(V'_i)/T(V'_{i-1}) − V'_i/V_i with T the drag flight time of model/drag.py."""
     from model.drag import drag_constants, vertical_flight_time
 
-    scene = validate_scene({"ball": PINGPONG, "air": {},
-                            "drop": {"height_m": 0.3, "count": 2, "v_min_mps": 0.4}})
+    scene = validate_scene(
+        {"ball": PINGPONG, "air": {}, "drop": {"height_m": 0.3, "count": 2, "v_min_mps": 0.4}}
+    )
     r = _run(scene, total=False)
     part = r["sources"]["air_drag"]
     imp = part["impacts"]
@@ -237,8 +272,9 @@ def test_air_drag_row_is_the_eq2_bias_of_drag_flights():
     T = vertical_flight_time(imp["Vpost_mps"].to_numpy(), k1=k1, k2=k2)
     same = imp["sequence"].to_numpy()[1:] == imp["sequence"].to_numpy()[:-1]
     expect = np.full(len(imp), np.nan)
-    expect[1:][same] = T[1:][same] / T[:-1][same] - (imp["Vpost_mps"] / imp["V_mps"]).to_numpy()[
-        1:][same]
+    expect[1:][same] = (
+        T[1:][same] / T[:-1][same] - (imp["Vpost_mps"] / imp["V_mps"]).to_numpy()[1:][same]
+    )
     ok = np.isfinite(imp["err"].to_numpy())
     assert ok.sum() > 20
     # RK4 flights of the simulation against the closed-form flights of model/drag.py
@@ -260,20 +296,26 @@ def test_wear_row_is_the_drift_of_beta():
     beta = imp["beta"].to_numpy()
     assert beta[0] >= beta0 and np.all(np.diff(beta) > 0)  # grows over the run
     V = imp["V_mps"].to_numpy()
-    expect = np.array([eps_pade14(v, beta=b) for v, b in zip(V, beta, strict=True)]
-                      ) - eps_pade14(V, beta=beta0)
+    expect = np.array([eps_pade14(v, beta=b) for v, b in zip(V, beta, strict=True)]) - eps_pade14(
+        V, beta=beta0
+    )
     ok = np.isfinite(imp["err"].to_numpy())
     np.testing.assert_allclose(imp["err"].to_numpy()[ok], expect[ok], rtol=0, atol=1e-12)
-    assert np.all(np.array(r["sources"]["wear"]["eps_bias"])[np.isfinite(
-        r["sources"]["wear"]["eps_bias"])] < 0)
+    assert np.all(
+        np.array(r["sources"]["wear"]["eps_bias"])[np.isfinite(r["sources"]["wear"]["eps_bias"])]
+        < 0
+    )
 
 
 def _ecc_plate_scene(wave_speed):
-    return validate_scene({
-        "ball": {"radius_m": 0.003, "density_kgpm3": 2500.0, "beta": 0.0467},
-        "eccentricity": {"L_over_R": 0.02},
-        "drop": {"height_m": [0.09, 0.1], "count": 3, "v_min_mps": 0.15},
-        "plate": {"length_x_m": 0.6, "length_y_m": 0.6, "wave_speed_mps": wave_speed}})
+    return validate_scene(
+        {
+            "ball": {"radius_m": 0.003, "density_kgpm3": 2500.0, "beta": 0.0467},
+            "eccentricity": {"L_over_R": 0.02},
+            "drop": {"height_m": [0.09, 0.1], "count": 3, "v_min_mps": 0.15},
+            "plate": {"length_x_m": 0.6, "length_y_m": 0.6, "wave_speed_mps": wave_speed},
+        }
+    )
 
 
 def test_location_row_scales_with_travel_time():
@@ -291,10 +333,13 @@ def test_location_row_scales_with_travel_time():
 
 
 def _glass_bead(count=30):
-    return validate_scene({
-        "ball": {"radius_m": 0.003, "density_kgpm3": 2500.0, "beta": 0.0467},
-        "eccentricity": {"L_over_R": 0.02},
-        "drop": {"height_m": [0.09, 0.1], "count": count, "v_min_mps": 0.1}})
+    return validate_scene(
+        {
+            "ball": {"radius_m": 0.003, "density_kgpm3": 2500.0, "beta": 0.0467},
+            "eccentricity": {"L_over_R": 0.02},
+            "drop": {"height_m": [0.09, 0.1], "count": count, "v_min_mps": 0.1},
+        }
+    )
 
 
 def test_eccentric_glass_bead_sigma_is_a_few_per_mille():
@@ -314,11 +359,16 @@ def test_eccentric_glass_bead_sigma_is_a_few_per_mille():
     assert abs(part["eps_bias"][0]) < 3 * part["eps_bias_err"][0] + 1e-4
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "seed paper Sec. 2.3.2: 20-50 % of 1 - eps for L/R~ = 0.02. Measured (model/ dumbbell, "
-    "beta = 0.0467, so 1 - eps = 0.035-0.05; 30 drops, seed 11): 6.2, 4.6, 3.4 % at "
-    "V = 0.12, 0.19, 0.30 m/s (sigma 2.2, 1.8, 1.4e-3 via Eq. (2); 4.0, 2.6, 1.6e-3 via Eq. (1)); "
-    "20 % would need sigma >= 7e-3 or 1 - eps <= 0.015"))
+@pytest.mark.xfail(
+    strict=False,
+    reason=(
+        "seed paper Sec. 2.3.2: 20-50 % of 1 - eps for L/R~ = 0.02. Measured (model/ dumbbell, "
+        "beta = 0.0467, so 1 - eps = 0.035-0.05; 30 drops, seed 11): 6.2, 4.6, 3.4 % at "
+        "V = 0.12, 0.19, 0.30 m/s (sigma 2.2, 1.8, 1.4e-3 via Eq. (2); "
+        "4.0, 2.6, 1.6e-3 via Eq. (1)); "
+        "20 % would need sigma >= 7e-3 or 1 - eps <= 0.015"
+    ),
+)
 def test_eccentric_glass_bead_reaches_20_to_50_percent():
     r = B.error_budget(_glass_bead(), rng=np.random.default_rng(11), total=False)
     rel = np.array(r["sources"]["eccentricity"]["rel_err_1m_eps"])
@@ -326,8 +376,14 @@ def test_eccentric_glass_bead_reaches_20_to_50_percent():
 
 
 def test_only_declared_sources_and_reproducible_subsets():
-    scene = validate_scene({"ball": PINGPONG, "air": {}, "wear": {"beta_rate_per_impact": 1e-4},
-                            "drop": {"height_m": 0.3, "count": 2, "v_min_mps": 0.4}})
+    scene = validate_scene(
+        {
+            "ball": PINGPONG,
+            "air": {},
+            "wear": {"beta_rate_per_impact": 1e-4},
+            "drop": {"height_m": 0.3, "count": 2, "v_min_mps": 0.4},
+        }
+    )
     full = B.error_budget(scene, rng=np.random.default_rng(5))
     assert list(full["sources"]) == ["air_drag", "wear"]
     assert full["total"]["info"]["sources"] == ["air_drag", "wear"]
@@ -337,7 +393,8 @@ def test_only_declared_sources_and_reproducible_subsets():
     # drag and wear bias add up (to first order) in the total
     tb = np.array(full["total"]["eps_bias"])
     sb = np.array(full["sources"]["air_drag"]["eps_bias"]) + np.array(
-        full["sources"]["wear"]["eps_bias"])
+        full["sources"]["wear"]["eps_bias"]
+    )
     ok = np.isfinite(tb) & np.isfinite(sb)
     np.testing.assert_allclose(tb[ok], sb[ok], rtol=0.05)
     md = B.budget_markdown(full)
@@ -394,8 +451,9 @@ def test_timing_row_propagates_a_known_onset_jitter(monkeypatch):
 def _clean_96k_glass(count=3):
     from bouncelab.scene import load_scene
 
-    scene = load_scene(Path(__file__).resolve().parents[1] / "sample_data"
-                       / "eccentric_glass_budget.toml")
+    scene = load_scene(
+        Path(__file__).resolve().parents[1] / "sample_data" / "eccentric_glass_budget.toml"
+    )
     assert "noise" not in scene and scene["recording"]["sample_rate_Hz"] == 96000
     scene["drop"]["count"] = count
     return scene
@@ -421,8 +479,9 @@ def test_timing_row_of_a_clean_96k_recording():
 def _timing_row(field, seed):
     scene = _clean_96k_glass()
     scene["plate"]["field"] = field
-    return B.error_budget(scene, rng=np.random.default_rng(seed), sources=["timing"],
-                          total=False)["sources"]["timing"]
+    return B.error_budget(scene, rng=np.random.default_rng(seed), sources=["timing"], total=False)[
+        "sources"
+    ]["timing"]
 
 
 @pytest.mark.parametrize("seed", [2, 3])
@@ -439,26 +498,38 @@ def test_timing_row_on_the_coherent_field(seed):
     assert info["onset_jitter_s"] < 0.25 * modal["onset_jitter_s"]
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "eps_err on the coherent field of the clean 96 kHz glass plate under-covers: measured "
-    "0.18 at seed 2 on the default 1 % detuned plate (ideal plate: 0.20, 0.28 at seeds 2, 3; "
-    "modal: 0.52, 0.58): the aic tau_err (~0.4 us plus a model "
-    "error of 0.02 sample) is below the ~2 us jitter of the pick on this sharper onset"))
+@pytest.mark.xfail(
+    strict=False,
+    reason=(
+        "eps_err on the coherent field of the clean 96 kHz glass plate under-covers: measured "
+        "0.18 at seed 2 on the default 1 % detuned plate (ideal plate: 0.20, 0.28 at seeds 2, 3; "
+        "modal: 0.52, 0.58): the aic tau_err (~0.4 us plus a model "
+        "error of 0.02 sample) is below the ~2 us jitter of the pick on this sharper onset"
+    ),
+)
 def test_eps_err_is_roughly_calibrated_on_the_coherent_field():
     assert 0.4 < _timing_row("coherent", 2)["info"]["eps_err_coverage"] < 0.95
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "issue 5: the timing part of a clean 96 kHz recording should be orders of magnitude "
-    "below the eccentricity part. Measured (acoustics.onset 'aic' on the acoustics.synth glass "
-    "plate, coherent field, default 1 % detuning, 3 drops, seed 2): timing/eccentricity std = "
-    "0.070, 0.043, 0.039, 0.021, 0.022, 0.018 at V = 0.12 ... 1.1 m/s (ideal plate, seed 2: "
-    "0.061, 0.075, 0.035, 0.018, 0.022, 0.018; seed 3: 0.13, 0.13, 0.077, 0.061, 0.044, "
-    "0.024), onset jitter 2.0-2.2 us std: one to two orders, not below 0.01. (Modal field, "
-    "seed 2: 0.66, 0.77, 0.22, 0.025, 0.012, 0.028, jitter 14.6 us.)"))
+@pytest.mark.xfail(
+    strict=False,
+    reason=(
+        "issue 5: the timing part of a clean 96 kHz recording should be orders of magnitude "
+        "below the eccentricity part. Measured (acoustics.onset 'aic' on the acoustics.synth glass "
+        "plate, coherent field, default 1 % detuning, 3 drops, seed 2): timing/eccentricity std = "
+        "0.070, 0.043, 0.039, 0.021, 0.022, 0.018 at V = 0.12 ... 1.1 m/s (ideal plate, seed 2: "
+        "0.061, 0.075, 0.035, 0.018, 0.022, 0.018; seed 3: 0.13, 0.13, 0.077, 0.061, 0.044, "
+        "0.024), onset jitter 2.0-2.2 us std: one to two orders, not below 0.01. (Modal field, "
+        "seed 2: 0.66, 0.77, 0.22, 0.025, 0.012, 0.028, jitter 14.6 us.)"
+    ),
+)
 def test_timing_is_orders_of_magnitude_below_eccentricity():
-    r = B.error_budget(_clean_96k_glass(), rng=np.random.default_rng(2),
-                       sources=["timing", "eccentricity"], total=False)
+    r = B.error_budget(
+        _clean_96k_glass(),
+        rng=np.random.default_rng(2),
+        sources=["timing", "eccentricity"],
+        total=False,
+    )
     t = np.array(r["sources"]["timing"]["eps_std"])
     e = np.array(r["sources"]["eccentricity"]["eps_std"])
     ok = np.isfinite(t) & np.isfinite(e)
@@ -485,8 +556,9 @@ def test_recording_budget_smooth_choices(rng):
     n = 3000
     V = np.geomspace(0.2, 1.0, n)
     trend = 0.98 - 0.05 * (V - 0.6) ** 2  # falls towards both ends: not 1 − δV^η
-    tab = pd.DataFrame({"V_mps": V, "eps": trend + rng.normal(0, 1e-3, n),
-                        "eps_err": np.full(n, 1e-3)})
+    tab = pd.DataFrame(
+        {"V_mps": V, "eps": trend + rng.normal(0, 1e-3, n), "eps_err": np.full(n, 1e-3)}
+    )
     med = B.recording_budget(tab)
     assert med["smooth"] == "median"
     assert med["overall"]["eps_resid_std"] == pytest.approx(1e-3, rel=0.05)
@@ -494,8 +566,9 @@ def test_recording_budget_smooth_choices(rng):
     pw = B.recording_budget(tab, smooth="power")
     assert pw["overall"]["eps_resid_std"] > 2e-3  # the trend leaks into the residual
     pure = _recording_table(rng, n=n, sigma_t=1e-3, sigma_p=0.0)
-    assert B.recording_budget(pure, smooth="power")["overall"]["eps_resid_std"] == \
-        pytest.approx(1e-3, rel=0.05)
+    assert B.recording_budget(pure, smooth="power")["overall"]["eps_resid_std"] == pytest.approx(
+        1e-3, rel=0.05
+    )
     with pytest.raises(ParameterError):
         B.recording_budget(tab, smooth="spline")
 
@@ -523,8 +596,7 @@ def test_figures_return_figures(rng):
 
     from acoustics.figures_budget import budget_figure, recording_budget_figure
 
-    r = B.error_budget(_scene(wear={"beta_rate_per_impact": 1e-4}),
-                       rng=np.random.default_rng(0))
+    r = B.error_budget(_scene(wear={"beta_rate_per_impact": 1e-4}), rng=np.random.default_rng(0))
     fig = budget_figure(r, title="t")
     assert isinstance(fig, Figure) and len(fig.axes) == 2
     assert all(ax.get_yscale() == "log" for ax in fig.axes)

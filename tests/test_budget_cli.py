@@ -35,28 +35,34 @@ def _one_line_error(capsys):
     return err[0]
 
 
-@pytest.mark.parametrize("argv_tail, text, needle", [
-    (["no_such.toml"], None, "no such file"),
-    (["scene.toml"], "[ball\nradius_m = 1", "not valid TOML"),
-    (["scene.toml"], SCENE_AIR.replace("radius_m = 0.02", "radius_m = -1"), "radius_m"),
-    (["scene.toml"], SCENE_AIR.replace("[air]", "[aire]"), "unknown section"),
-    (["scene.toml", "--drops", "0"], SCENE_AIR, "--drops"),
-    (["scene.toml", "--sources", "eccentricity"], SCENE_AIR, "not declared"),
-    (["scene.toml", "--sources", ","], SCENE_AIR, "--sources"),
-    (["scene.toml", "--bins", "0"], SCENE_AIR, "V_bins"),
-    (["scene.toml", "--channel", "1"], SCENE_AIR, "--channel"),
-    (["scene.toml", "--recording", "x.wav"], SCENE_AIR, "not both"),
-    ([], SCENE_AIR, "give a scene file"),
-    (["scene.toml", "--seed", "-1"], SCENE_AIR, "--seed"),
-    (["scene.toml", "--plot", "scene.toml"], SCENE_AIR, "--plot"),
-    (["scene.toml"], SCENE_AIR.split("[drop]")[0], "[drop]"),
-    (["scene.toml"], SCENE_AIR.replace("v_min_mps = 0.5", "v_min_mps = 50"), "v_min_mps"),
-    (["scene.toml"], SCENE_AIR + "[recording]\nsample_rate_Hz = 8000\n[plate]\n"
-     "sensor_x_m = [5.0]\n", "sensor"),
-    (["--recording", "missing.wav"], None, "missing.wav"),
-    (["--recording", "scene.toml"], SCENE_AIR, "scene.toml"),
-    (["--recording", "x.wav", "--drops", "3"], None, "--drops"),
-])
+@pytest.mark.parametrize(
+    "argv_tail, text, needle",
+    [
+        (["no_such.toml"], None, "no such file"),
+        (["scene.toml"], "[ball\nradius_m = 1", "not valid TOML"),
+        (["scene.toml"], SCENE_AIR.replace("radius_m = 0.02", "radius_m = -1"), "radius_m"),
+        (["scene.toml"], SCENE_AIR.replace("[air]", "[aire]"), "unknown section"),
+        (["scene.toml", "--drops", "0"], SCENE_AIR, "--drops"),
+        (["scene.toml", "--sources", "eccentricity"], SCENE_AIR, "not declared"),
+        (["scene.toml", "--sources", ","], SCENE_AIR, "--sources"),
+        (["scene.toml", "--bins", "0"], SCENE_AIR, "V_bins"),
+        (["scene.toml", "--channel", "1"], SCENE_AIR, "--channel"),
+        (["scene.toml", "--recording", "x.wav"], SCENE_AIR, "not both"),
+        ([], SCENE_AIR, "give a scene file"),
+        (["scene.toml", "--seed", "-1"], SCENE_AIR, "--seed"),
+        (["scene.toml", "--plot", "scene.toml"], SCENE_AIR, "--plot"),
+        (["scene.toml"], SCENE_AIR.split("[drop]")[0], "[drop]"),
+        (["scene.toml"], SCENE_AIR.replace("v_min_mps = 0.5", "v_min_mps = 50"), "v_min_mps"),
+        (
+            ["scene.toml"],
+            SCENE_AIR + "[recording]\nsample_rate_Hz = 8000\n[plate]\nsensor_x_m = [5.0]\n",
+            "sensor",
+        ),
+        (["--recording", "missing.wav"], None, "missing.wav"),
+        (["--recording", "scene.toml"], SCENE_AIR, "scene.toml"),
+        (["--recording", "x.wav", "--drops", "3"], None, "--drops"),
+    ],
+)
 def test_bad_input_is_one_line(tmp_path, capsys, monkeypatch, argv_tail, text, needle):
     monkeypatch.chdir(tmp_path)
     if text is not None:
@@ -71,16 +77,36 @@ def test_bad_input_is_one_line(tmp_path, capsys, monkeypatch, argv_tail, text, n
 def test_json_is_one_object_with_the_exact_schema(tmp_path, capsys):
     scene = _write(tmp_path, SCENE_AIR)
     report = tmp_path / "out" / "report.md"
-    assert main(["budget", str(scene), "--json", "--seed", "3", "--drops", "2",
-                 "--report", str(report), "--plot", str(tmp_path / "fig")]) == 0
+    assert (
+        main(
+            [
+                "budget",
+                str(scene),
+                "--json",
+                "--seed",
+                "3",
+                "--drops",
+                "2",
+                "--report",
+                str(report),
+                "--plot",
+                str(tmp_path / "fig"),
+            ]
+        )
+        == 0
+    )
     out = capsys.readouterr().out
     obj = json.loads(out)  # exactly one JSON document on stdout
     assert set(obj) == {"sources", "total"}
     assert list(obj["sources"]) == ["air_drag"]
     for part in [obj["sources"]["air_drag"], obj["total"]]:
         assert set(part) == {"V_mps", "eps_bias", "eps_std", "rel_err_1m_eps", "seconds"}
-        assert len(part["V_mps"]) == len(part["eps_bias"]) == len(part["eps_std"]) == len(
-            part["rel_err_1m_eps"])
+        assert (
+            len(part["V_mps"])
+            == len(part["eps_bias"])
+            == len(part["eps_std"])
+            == len(part["rel_err_1m_eps"])
+        )
         assert isinstance(part["seconds"], float) and part["seconds"] >= 0
     assert any(b is not None and b < 0 for b in obj["sources"]["air_drag"]["eps_bias"])
     text = report.read_text()
@@ -101,8 +127,21 @@ def test_markdown_to_stdout_and_source_subset(tmp_path, capsys):
 
 def test_recording_mode_on_a_real_recording(real_dir, tmp_path, capsys):
     rec = real_dir / "mth337_atomic_trampoline.wav"
-    assert main(["budget", "--recording", str(rec), "--json",
-                 "--report", str(tmp_path / "r.md"), "--plot", str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                "budget",
+                "--recording",
+                str(rec),
+                "--json",
+                "--report",
+                str(tmp_path / "r.md"),
+                "--plot",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     obj = json.loads(capsys.readouterr().out)
     assert set(obj["sources"]) == {"timing"}
     assert obj["overall"]["n"] >= 50

@@ -85,8 +85,7 @@ def test_confidence_interval_coverage(rng):
         V, eps = sample_bouncing(cal0, n_sequences=400, rng=rng)
         cal = calibrate(V, eps, bins=10, n_boot=30, rng=rng)
         m, e = cal["laws"]["mean"], cal["laws"]["eps_max"]
-        z.append([_z(m, "eta", PAPER_ETA), _z(m, "delta", PAPER_DELTA),
-                  _z(e, "beta", PAPER_BETA)])
+        z.append([_z(m, "eta", PAPER_ETA), _z(m, "delta", PAPER_DELTA), _z(e, "beta", PAPER_BETA)])
     z = np.abs(np.array(z))
     coverage = (z < Z95).mean(axis=0)
     assert np.all(coverage >= 0.85), coverage
@@ -114,8 +113,13 @@ def test_law_value_matches_calibration_evaluate():
 
 def _table(V, **cols):
     n = len(V)
-    base = {"V_mean": V, "eps_max": np.full(n, 0.95), "sigma_m": np.full(n, 0.01),
-            "sigma_p": np.full(n, 0.01), "mean": np.full(n, 0.95)}
+    base = {
+        "V_mean": V,
+        "eps_max": np.full(n, 0.95),
+        "sigma_m": np.full(n, 0.01),
+        "sigma_p": np.full(n, 0.01),
+        "mean": np.full(n, 0.95),
+    }
     base.update(cols)
     return pd.DataFrame(base)
 

@@ -10,8 +10,9 @@ from bouncelab.cli import COMMANDS, build_parser, main
 
 def test_all_subcommands_registered():
     build_parser()  # imports every command module
-    out = subprocess.run([sys.executable, "-m", "bouncelab", "--help"], capture_output=True,
-                         text=True)
+    out = subprocess.run(
+        [sys.executable, "-m", "bouncelab", "--help"], capture_output=True, text=True
+    )
     assert out.returncode == 0
     for name in COMMANDS:
         assert name in out.stdout

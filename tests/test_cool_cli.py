@@ -11,8 +11,16 @@ import pytest
 from bouncelab.cli import main
 from model import calibration as cal
 
-JSON_KEYS = {"k", "k_err", "k_theory", "tau0", "tau0_theory", "collisions_per_particle",
-             "accepted_per_s", "bound_violations"}
+JSON_KEYS = {
+    "k",
+    "k_err",
+    "k_theory",
+    "tau0",
+    "tau0_theory",
+    "collisions_per_particle",
+    "accepted_per_s",
+    "bound_violations",
+}
 
 
 def _run_json(argv, capsys):
@@ -27,8 +35,25 @@ def _run_json(argv, capsys):
 def test_constant_json_csv_and_plot(tmp_path, capsys):
     out = tmp_path / "T.csv"
     fig = tmp_path / "fig12.png"
-    s = _run_json(["cool", "--cor", "constant:0.9", "--particles", "5000", "--decades", "3",
-                   "--seed", "3", "--out", str(out), "--plot", str(fig), "--json"], capsys)
+    s = _run_json(
+        [
+            "cool",
+            "--cor",
+            "constant:0.9",
+            "--particles",
+            "5000",
+            "--decades",
+            "3",
+            "--seed",
+            "3",
+            "--out",
+            str(out),
+            "--plot",
+            str(fig),
+            "--json",
+        ],
+        capsys,
+    )
     assert JSON_KEYS <= set(s)
     assert s["k_theory"] == 2.0
     assert s["k"] == pytest.approx(2.0, abs=0.03)
@@ -44,16 +69,39 @@ def test_constant_json_csv_and_plot(tmp_path, capsys):
 def test_stochastic_with_calibration_file_and_text_output(tmp_path, capsys):
     p = tmp_path / "calib.json"
     p.write_text(json.dumps(cal.build_paper_calibration()))
-    code = main(["cool", "--cor", f"stochastic:{p}", "--particles", "3000", "--decades", "2",
-                 "--out", str(tmp_path / "T.csv")])
+    code = main(
+        [
+            "cool",
+            "--cor",
+            f"stochastic:{p}",
+            "--particles",
+            "3000",
+            "--decades",
+            "2",
+            "--out",
+            str(tmp_path / "T.csv"),
+        ]
+    )
     out = capsys.readouterr().out
     assert code == 0
     assert "k = " in out and "bound violations: 0" in out and "collisions/s" in out
 
 
 def test_viscoelastic_default_beta_and_reproducible(tmp_path, capsys):
-    argv = ["cool", "--cor", "viscoelastic", "--particles", "2000", "--decades", "1",
-            "--seed", "8", "--out", str(tmp_path / "a.csv"), "--json"]
+    argv = [
+        "cool",
+        "--cor",
+        "viscoelastic",
+        "--particles",
+        "2000",
+        "--decades",
+        "1",
+        "--seed",
+        "8",
+        "--out",
+        str(tmp_path / "a.csv"),
+        "--json",
+    ]
     a = _run_json(argv, capsys)
     b = _run_json(argv[:-3] + ["--out", str(tmp_path / "b.csv"), "--json"], capsys)
     assert a["k_theory"] == pytest.approx(5 / 3)
@@ -62,8 +110,21 @@ def test_viscoelastic_default_beta_and_reproducible(tmp_path, capsys):
 
 
 def test_elastic_keeps_temperature(tmp_path, capsys):
-    s = _run_json(["cool", "--cor", "constant:1", "--particles", "2000", "--until-tau", "5",
-                   "--out", str(tmp_path / "T.csv"), "--json"], capsys)
+    s = _run_json(
+        [
+            "cool",
+            "--cor",
+            "constant:1",
+            "--particles",
+            "2000",
+            "--until-tau",
+            "5",
+            "--out",
+            str(tmp_path / "T.csv"),
+            "--json",
+        ],
+        capsys,
+    )
     assert abs(s["T_final"] - 1.0) < 1e-12 and s["k"] is None
 
 
@@ -96,8 +157,16 @@ def test_bad_input_one_line(extra, match, tmp_path, capsys):
     schema.write_text(json.dumps({"schema": "other", "version": 1}))
     extra = [x.replace("BAD", str(bad)).replace("SCHEMA", str(schema)) for x in extra]
     out = tmp_path / "T.csv"
-    code = main(["cool", *extra, "--out", str(out), "--particles" if "--particles" not in extra
-                 else "--seed", "100" if "--particles" not in extra else "0"])
+    code = main(
+        [
+            "cool",
+            *extra,
+            "--out",
+            str(out),
+            "--particles" if "--particles" not in extra else "--seed",
+            "100" if "--particles" not in extra else "0",
+        ]
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2
     assert len(err) == 1 and match in err[0], err
@@ -114,8 +183,23 @@ def test_end_to_end_with_a_fitted_calibration(tmp_path, capsys):
     c = calibrate(V, eps, bins=10, n_boot=30, rng=rng)
     p = tmp_path / "fit.json"
     write_json(c, p)
-    s = _run_json(["cool", "--cor", f"stochastic:{p}", "--particles", "20000", "--decades", "4",
-                   "--seed", "2", "--out", str(tmp_path / "T.csv"), "--json"], capsys)
+    s = _run_json(
+        [
+            "cool",
+            "--cor",
+            f"stochastic:{p}",
+            "--particles",
+            "20000",
+            "--decades",
+            "4",
+            "--seed",
+            "2",
+            "--out",
+            str(tmp_path / "T.csv"),
+            "--json",
+        ],
+        capsys,
+    )
     eta = c["laws"]["mean"]["params"]["eta"]
     assert s["k_theory"] == pytest.approx(2 / (1 + eta), abs=1e-12)  # the calibration's eta
     assert s["k"] == pytest.approx(s["k_theory"], abs=0.02)
@@ -127,21 +211,60 @@ def test_end_to_end_with_a_fitted_calibration(tmp_path, capsys):
 
 @pytest.mark.parametrize("cor", ["constant:-0.5", "constant:0"])
 def test_until_and_negative_or_zero_eps(cor, tmp_path, capsys):
-    s = _run_json(["cool", "--cor", cor, "--particles", "3000", "--until", "0.01",
-                   "--out", str(tmp_path / "T.csv"), "--json"], capsys)
+    s = _run_json(
+        [
+            "cool",
+            "--cor",
+            cor,
+            "--particles",
+            "3000",
+            "--until",
+            "0.01",
+            "--out",
+            str(tmp_path / "T.csv"),
+            "--json",
+        ],
+        capsys,
+    )
     assert s["T_final"] <= 0.01 and s["reached_target"]
     assert s["k"] == pytest.approx(2.0, abs=0.1)  # Haff for any constant eps
 
 
 def test_extrapolation_is_reported(tmp_path, capsys):
-    s = _run_json(["cool", "--cor", "stochastic", "--particles", "2000", "--decades", "2",
-                   "--out", str(tmp_path / "T.csv"), "--json"], capsys)
+    s = _run_json(
+        [
+            "cool",
+            "--cor",
+            "stochastic",
+            "--particles",
+            "2000",
+            "--decades",
+            "2",
+            "--out",
+            str(tmp_path / "T.csv"),
+            "--json",
+        ],
+        capsys,
+    )
     assert "extrapolated" not in s["fit_note"]  # the paper's laws: V from 0 to 1.4 m/s
     assert s["typical_gn_range"][1] == pytest.approx(2 / np.sqrt(np.pi))
     d = cal.build_paper_calibration()
     d["V_range_mps"] = [0.1, 1.4]  # like a fit of bouncing data
     p = tmp_path / "c.json"
     p.write_text(json.dumps(d))
-    s = _run_json(["cool", "--cor", f"stochastic:{p}", "--particles", "2000", "--decades", "3",
-                   "--out", str(tmp_path / "T.csv"), "--json"], capsys)
+    s = _run_json(
+        [
+            "cool",
+            "--cor",
+            f"stochastic:{p}",
+            "--particles",
+            "2000",
+            "--decades",
+            "3",
+            "--out",
+            str(tmp_path / "T.csv"),
+            "--json",
+        ],
+        capsys,
+    )
     assert "extrapolated" in s["fit_note"]  # <|g_n|> ~ 0.036 at T = 1e-3

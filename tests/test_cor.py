@@ -115,8 +115,9 @@ def test_empty_array():
     assert eps_pade14(np.array([])).shape == (0,)
 
 
-STEEL = dict(radius_m=0.003, mass_kg=9e-4, youngs_modulus_Pa=2.0e11, poisson_ratio=0.3,
-             dissipative_A_s=2e-7)
+STEEL = dict(
+    radius_m=0.003, mass_kg=9e-4, youngs_modulus_Pa=2.0e11, poisson_ratio=0.3, dissipative_A_s=2e-7
+)
 
 
 def test_beta_from_material_hand_computation():
@@ -134,16 +135,29 @@ def test_beta_rigid_plate_is_limit_of_stiff_plate():
     soft = beta_from_material(**STEEL, plate_youngs_modulus_Pa=2.0e11, plate_poisson_ratio=0.3)
     assert soft == pytest.approx(rigid * 0.5**0.4, rel=1e-14)
     # two identical spheres: R_eff = R/2, m_eff = m/2 -> beta * (1/2)^(1/5) / (1/2)^(2/5)
-    pair = beta_from_material(**STEEL, plate_youngs_modulus_Pa=2.0e11, plate_poisson_ratio=0.3,
-                              plate_radius_m=0.003, plate_mass_kg=9e-4)
+    pair = beta_from_material(
+        **STEEL,
+        plate_youngs_modulus_Pa=2.0e11,
+        plate_poisson_ratio=0.3,
+        plate_radius_m=0.003,
+        plate_mass_kg=9e-4,
+    )
     assert pair == pytest.approx(soft * 0.5**0.2 / 0.5**0.4, rel=1e-14)
 
 
 @pytest.mark.parametrize(
     "key, value",
-    [("radius_m", 0.0), ("mass_kg", -1.0), ("youngs_modulus_Pa", np.inf), ("poisson_ratio", 0.6),
-     ("poisson_ratio", -1.0), ("dissipative_A_s", -1e-7), ("dissipative_A_s", np.nan),
-     ("radius_m", "3mm"), ("plate_youngs_modulus_Pa", 0.0)],
+    [
+        ("radius_m", 0.0),
+        ("mass_kg", -1.0),
+        ("youngs_modulus_Pa", np.inf),
+        ("poisson_ratio", 0.6),
+        ("poisson_ratio", -1.0),
+        ("dissipative_A_s", -1e-7),
+        ("dissipative_A_s", np.nan),
+        ("radius_m", "3mm"),
+        ("plate_youngs_modulus_Pa", 0.0),
+    ],
 )
 def test_beta_from_material_bad(key, value):
     assert beta_from_material(**STEEL) > 0

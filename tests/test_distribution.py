@@ -42,8 +42,9 @@ def test_pdf_normalised_and_matches_cdf(V, w):
     pieces = sorted({lo_t, hi} | ({en} if lo_t < en < hi else set()))
     total = eps_cdf(lo_t, **kw)
     for a, b in zip(pieces[:-1], pieces[1:], strict=False):
-        total += integrate.quad(lambda t: eps_pdf(t, **kw), a, b, limit=800, epsabs=1e-13,
-                                epsrel=1e-11)[0]
+        total += integrate.quad(
+            lambda t: eps_pdf(t, **kw), a, b, limit=800, epsabs=1e-13, epsrel=1e-11
+        )[0]
     assert total == pytest.approx(1.0, abs=1e-6)
     # CDF differences = integrals of the density
     qs = np.quantile(eps_sample(np.random.default_rng(1), 2000, **kw), [0.1, 0.5, 0.9])
@@ -56,8 +57,12 @@ def test_pdf_normalised_and_matches_cdf(V, w):
 def test_no_nan_anywhere_and_support(V, w):
     kw = _kw(V, w)
     lo, hi = eps_support(**kw)
-    t = np.concatenate([[-np.inf, -2.0, -1.0, -1 + 1e-15, hi, np.nextafter(hi, 2), 2.0, np.inf],
-                        np.linspace(-1, 1.2, 20001)])
+    t = np.concatenate(
+        [
+            [-np.inf, -2.0, -1.0, -1 + 1e-15, hi, np.nextafter(hi, 2), 2.0, np.inf],
+            np.linspace(-1, 1.2, 20001),
+        ]
+    )
     p, c = eps_pdf(t, **kw), eps_cdf(t, **kw)
     assert not np.isnan(p).any() and not np.isnan(c).any()
     assert np.all(p >= 0) and np.all((c >= 0) & (c <= 1))
@@ -74,8 +79,9 @@ def test_upper_edge_density_value():
     V = 1.0
     en = eps_pade14(V)
     c = 0.4 * R**2 + (R + RHO) ** 2
-    assert eps_pdf(en - 1e-12, **_kw(V, 0.0)) == pytest.approx(math.pi * LAM * c / (1 + en),
-                                                               rel=1e-5)
+    assert eps_pdf(en - 1e-12, **_kw(V, 0.0)) == pytest.approx(
+        math.pi * LAM * c / (1 + en), rel=1e-5
+    )
     assert eps_pdf(en + 1e-12, **_kw(V, 0.0)) == 0.0
 
 
@@ -101,9 +107,14 @@ def test_analytic_matches_exact_impact_with_statistical_contacts(rng):
     st = StatisticalRoughSphere(R, n_asperities=int(N), asperity_radius_m=RHO)
     en = eps_pade14(V)
     r = st.sample_contact(rng, size=5000)
-    eps = np.array([sphere_impact_closed_form([0, 0, -V], [0, 0, 0], ri,
-                                              inertia_per_mass_m2=0.4 * R**2, eps_n=en)[3]
-                    for ri in r])
+    eps = np.array(
+        [
+            sphere_impact_closed_form(
+                [0, 0, -V], [0, 0, 0], ri, inertia_per_mass_m2=0.4 * R**2, eps_n=en
+            )[3]
+            for ri in r
+        ]
+    )
     assert stats.kstest(eps, lambda t: eps_cdf(t, **_kw(V, 0.0))).pvalue > 0.01
 
 
@@ -112,8 +123,12 @@ def test_omega_spread_against_exact_impact(rng):
     st = StatisticalRoughSphere(R, n_asperities=int(N), asperity_radius_m=RHO)
     en = eps_pade14(V)
     r = st.sample_contact(rng, size=20000)
-    res = [sphere_impact_closed_form([0, 0, -V], [0, 0, 0], ri, inertia_per_mass_m2=0.4 * R**2,
-                                     eps_n=en) for ri in r]
+    res = [
+        sphere_impact_closed_form(
+            [0, 0, -V], [0, 0, 0], ri, inertia_per_mass_m2=0.4 * R**2, eps_n=en
+        )
+        for ri in r
+    ]
     Wx = np.array([x[2][0] for x in res])
     eps = np.array([x[3] for x in res])
     sigma = omega_x_spread(V_mps=V, eps=eps.mean(), **BASE)
@@ -142,8 +157,16 @@ def test_monte_carlo_sec33_sequences():
 
 @pytest.mark.parametrize(
     "change",
-    [{}, {"V_mps": 0.0}, {"V_mps": np.nan}, {"lam_per_m2": -1.0}, {"radius_m": "a"},
-     {"asperity_radius_m": 0.01}, {"Omega_x_radps": np.inf}, {"eps_n": 1.5}],
+    [
+        {},
+        {"V_mps": 0.0},
+        {"V_mps": np.nan},
+        {"lam_per_m2": -1.0},
+        {"radius_m": "a"},
+        {"asperity_radius_m": 0.01},
+        {"Omega_x_radps": np.inf},
+        {"eps_n": 1.5},
+    ],
 )
 def test_bad_input(change):
     kw = dict(_kw(1.0, 0.0), **change)
@@ -179,8 +202,7 @@ def test_explicit_simulation_agrees_with_analytic_at_1mps():
     z0 = R + RHO + 1.0 / (2 * 9.81)  # first impact at V = 1 m/s
     eps, V = [], []
     for Q in random_rotation(rng, 1500):
-        out, _ = bounce_rough_drop(sph, mass_kg=9e-4, position_m=[0, 0, z0], rot=Q,
-                                   max_impacts=1)
+        out, _ = bounce_rough_drop(sph, mass_kg=9e-4, position_m=[0, 0, z0], rot=Q, max_impacts=1)
         V.append(-out[0, C_V + 2])
         eps.append(out[0, C_VP + 2] / V[-1])
     assert np.allclose(V, 1.0, atol=1e-5)
@@ -212,13 +234,22 @@ def test_full_size_explicit_vs_analytic_two_sample_at_1mps():
     Rb, rho, n = 0.003, 3e-6, 3_000_000
     sph = ExplicitRoughSphere(Rb, n_asperities=n, asperity_radius_m=rho, rng=rng)
     h = rng.uniform(0.09, 0.10, 1500)
-    rows = np.concatenate([
-        bounce_rough_drop(sph, mass_kg=9e-4, position_m=[0, 0, Rb + hh], rot=Q)[0]
-        for hh, Q in zip(h, random_rotation(rng, h.size), strict=True)])
+    rows = np.concatenate(
+        [
+            bounce_rough_drop(sph, mass_kg=9e-4, position_m=[0, 0, Rb + hh], rot=Q)[0]
+            for hh, Q in zip(h, random_rotation(rng, h.size), strict=True)
+        ]
+    )
     V = -rows[:, C_V + 2]
     d = rows[:, C_VP + 2] / V - eps_pade14(V)
-    mc = monte_carlo_sec33(rng=rng, n_sequences=h.size, V0_mps=np.sqrt(2 * 9.81 * h),
-                           n_asperities=n, radius_m=Rb, asperity_radius_m=rho)
+    mc = monte_carlo_sec33(
+        rng=rng,
+        n_sequences=h.size,
+        V0_mps=np.sqrt(2 * 9.81 * h),
+        n_asperities=n,
+        radius_m=Rb,
+        asperity_radius_m=rho,
+    )
     dm = mc.eps - eps_pade14(mc.V_mps)
     a, b = d[np.abs(V - 1) < 0.02], dm[np.abs(mc.V_mps - 1) < 0.02]
     assert len(a) > 500 and len(b) > 500

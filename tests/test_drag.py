@@ -49,18 +49,26 @@ def _ivp_flight(v0, k1, k2, g=G):
         return y[0]
 
     hit.terminal, hit.direction = True, -1
-    sol = solve_ivp(rhs, [0, 10 * v0 / g + 1], [0.0, v0], method="DOP853", rtol=1e-13,
-                    atol=1e-18, events=hit)
+    sol = solve_ivp(
+        rhs, [0, 10 * v0 / g + 1], [0.0, v0], method="DOP853", rtol=1e-13, atol=1e-18, events=hit
+    )
     return sol.t_events[0][-1], -sol.y_events[0][-1][1]
 
 
 def test_drag_constants_values():
-    k1, k2 = drag_constants(mass_kg=2.7e-3, radius_m=0.02, air_density_kgpm3=1.2,
-                            viscosity_Pas=1.81e-5, drag_coefficient=0.47)
+    k1, k2 = drag_constants(
+        mass_kg=2.7e-3,
+        radius_m=0.02,
+        air_density_kgpm3=1.2,
+        viscosity_Pas=1.81e-5,
+        drag_coefficient=0.47,
+    )
     assert k1 == pytest.approx(6 * math.pi * 1.81e-5 * 0.02 / 2.7e-3, rel=1e-15)
     assert k2 == pytest.approx(0.5 * 1.2 * 0.47 * math.pi * 0.02**2 / 2.7e-3, rel=1e-15)
-    assert drag_constants(mass_kg=1.0, radius_m=0.01, air_density_kgpm3=0.0,
-                          viscosity_Pas=0.0) == (0.0, 0.0)
+    assert drag_constants(mass_kg=1.0, radius_m=0.01, air_density_kgpm3=0.0, viscosity_Pas=0.0) == (
+        0.0,
+        0.0,
+    )
 
 
 @pytest.mark.parametrize(
@@ -86,7 +94,8 @@ def test_drag_acceleration():
     assert (ax, ay, az) == pytest.approx((-3 * c, 0.0, -G + 4 * c), rel=1e-15)
     assert drag_acceleration(0.0, 0.0, 0.0, k1, k2, G) == (0.0, 0.0, -G)
     assert drag_acceleration.py_func(1.0, 2.0, 3.0, k1, k2, G) == drag_acceleration(
-        1.0, 2.0, 3.0, k1, k2, G)
+        1.0, 2.0, 3.0, k1, k2, G
+    )
 
 
 @pytest.mark.parametrize("name", list(CASES))
@@ -161,9 +170,14 @@ def test_drag_limits_of_physics():
     assert np.ndim(vertical_flight_time(1.0, k1=k1, k2=k2)) == 0
     assert vertical_flight_time(0.0, k1=k1, k2=k2) == 0.0
     assert launch_speed_from_flight_time(0.0, k1=k1, k2=k2) == 0.0
-    for f, x in ((ascent, 1.0), (impact_speed_from_height, 0.3), (fall_time_from_speed, 1.0),
-                 (fall_height_from_speed, 1.0), (launch_speed_from_flight_time, 0.2),
-                 (impact_speed_after_flight, 1.0)):
+    for f, x in (
+        (ascent, 1.0),
+        (impact_speed_from_height, 0.3),
+        (fall_time_from_speed, 1.0),
+        (fall_height_from_speed, 1.0),
+        (launch_speed_from_flight_time, 0.2),
+        (impact_speed_after_flight, 1.0),
+    ):
         out = f(x, k1=k1, k2=k2)
         for o in out if isinstance(out, tuple) else (out,):
             assert np.shape(o) == () and np.isfinite(o) and o > 0
@@ -301,8 +315,21 @@ def test_analyse_cli_drag_correction(tmp_path, capsys):
     wav = tmp_path / "pp.wav"
     _click_train(wav, taus + 0.2, V)
     assert main(["analyse", str(wav), "--out", str(tmp_path / "plain")]) == 0
-    assert main(["analyse", str(wav), "--out", str(tmp_path / "drag"), "--ball-mass", "0.0027",
-                 "--ball-radius", "0.02"]) == 0
+    assert (
+        main(
+            [
+                "analyse",
+                str(wav),
+                "--out",
+                str(tmp_path / "drag"),
+                "--ball-mass",
+                "0.0027",
+                "--ball-radius",
+                "0.02",
+            ]
+        )
+        == 0
+    )
     plain = pd.read_csv(tmp_path / "plain" / "pp.csv")
     drag = pd.read_csv(tmp_path / "drag" / "pp.csv")
     assert len(plain) == len(drag) == 15
@@ -325,8 +352,10 @@ def test_analyse_cli_drag_correction(tmp_path, capsys):
         (["--ball-radius", "0.02"], "both --ball-mass"),
         (["--air-density", "1.1"], "need --ball-mass"),
         (["--ball-mass", "-1", "--ball-radius", "0.02"], "mass_kg"),
-        (["--ball-mass", "0.0027", "--ball-radius", "0.02", "--drag-coefficient", "nan"],
-         "drag_coefficient"),
+        (
+            ["--ball-mass", "0.0027", "--ball-radius", "0.02", "--drag-coefficient", "nan"],
+            "drag_coefficient",
+        ),
     ],
 )
 def test_analyse_cli_drag_bad_options(tmp_path, capsys, extra, message):
@@ -349,9 +378,13 @@ def test_drag_correction_against_simulate_scene():
     from bouncelab.scene import validate_scene
     from model.simulate import simulate_scene
 
-    scene = validate_scene({"ball": {"radius_m": 0.02, "mass_kg": 0.0027, "beta": 0.1},
-                            "air": {}, "drop": {"height_m": 0.3, "count": 1,
-                                                "v_min_mps": 0.2}})
+    scene = validate_scene(
+        {
+            "ball": {"radius_m": 0.02, "mass_kg": 0.0027, "beta": 0.1},
+            "air": {},
+            "drop": {"height_m": 0.3, "count": 1, "v_min_mps": 0.2},
+        }
+    )
     df = simulate_scene(scene, rng=np.random.default_rng(0))
     k1, k2 = PINGPONG
     d = np.diff(df["t_s"].to_numpy())

@@ -60,8 +60,24 @@ def test_energy_bookkeeping_with_eps_above_one_and_negative(rng):
         icount = np.zeros(3, dtype=np.int64)
         out_v2 = np.zeros(1)
         out_acc = np.zeros(1, dtype=np.int64)
-        kernel._run(w, rs, fstate, icount, np.array([0.05]), -1.0, 0, eps, 0.0,
-                    np.zeros(4, np.int64), np.zeros((4, 2)), 1.0, False, out_v2, out_acc, 2**62)
+        kernel._run(
+            w,
+            rs,
+            fstate,
+            icount,
+            np.array([0.05]),
+            -1.0,
+            0,
+            eps,
+            0.0,
+            np.zeros(4, np.int64),
+            np.zeros((4, 2)),
+            1.0,
+            False,
+            out_v2,
+            out_acc,
+            2**62,
+        )
         assert icount[1] > 50
         np.testing.assert_allclose(w.sum(axis=0), v.sum(axis=0), atol=1e-12)
         # replay: same stream, same collisions; the energy change of each is exact, so the
@@ -116,24 +132,31 @@ def test_runs_are_reproducible():
 def test_rescaling_does_not_change_the_physics():
     cor = laws.viscoelastic()
     a = cooling.run_cooling(cor, n_particles=3000, decades=1, rng=np.random.default_rng(9))
-    b = cooling.run_cooling(cor, n_particles=3000, decades=1, rng=np.random.default_rng(9),
-                            rescale=False)
+    b = cooling.run_cooling(
+        cor, n_particles=3000, decades=1, rng=np.random.default_rng(9), rescale=False
+    )
     n = min(len(a.T), len(b.T))
     np.testing.assert_allclose(a.T[:n], b.T[:n], rtol=1e-6)
 
 
 def test_bound_violations_are_counted_and_the_bound_raised():
     # g_max = 1 v_T is far too low: violations must be counted and the factor raised
-    res = cooling.run_cooling(laws.constant(0.9), n_particles=N_TEST, decades=3, gmax_factor=1.0,
-                              rng=np.random.default_rng(3))
+    res = cooling.run_cooling(
+        laws.constant(0.9),
+        n_particles=N_TEST,
+        decades=3,
+        gmax_factor=1.0,
+        rng=np.random.default_rng(3),
+    )
     assert res.bound_violations > 0 and res.gmax_factor_final > 3.0
     assert res.max_gn_over_vT > 3.0
     # once raised, the run is exact again: the late-time Haff slope is unaffected
     lt = cooling.linear_tau0(res.tau, res.T, T0=1.0, k=2, window_decades=2)
     assert lt == pytest.approx(theory.haff_tau0(0.9), rel=0.01)
     # with the paper's 7 v_T a Maxwellian gas has none (P = 2.6e-12 per candidate)
-    ok = cooling.run_cooling(laws.constant(0.9), n_particles=N_TEST, decades=2,
-                             rng=np.random.default_rng(3))
+    ok = cooling.run_cooling(
+        laws.constant(0.9), n_particles=N_TEST, decades=2, rng=np.random.default_rng(3)
+    )
     assert ok.bound_violations == 0 and ok.gmax_factor_final == 7.0
 
 
@@ -141,13 +164,15 @@ def test_bound_violations_are_counted_and_the_bound_raised():
 
 
 def _haff_tau0_measured(eps, seed, n=N_TEST, decades=4):
-    res = cooling.run_cooling(laws.constant(eps), n_particles=n, decades=decades,
-                              rng=np.random.default_rng(seed))
+    res = cooling.run_cooling(
+        laws.constant(eps), n_particles=n, decades=decades, rng=np.random.default_rng(seed)
+    )
     assert res.reached_target and res.bound_violations == 0
     # slope of sqrt(T0/T) against tau after 5 collisions per particle (the Maxwellian start
     # has relaxed to the cooling state's a2 by then)
-    return cooling.linear_tau0(res.tau, res.T, T0=1.0, k=2, skip_collisions=5,
-                               cpp=res.collisions_per_particle)
+    return cooling.linear_tau0(
+        res.tau, res.T, T0=1.0, k=2, skip_collisions=5, cpp=res.collisions_per_particle
+    )
 
 
 def test_haff_prefactor_eps09_within_one_percent():
@@ -198,14 +223,21 @@ def test_stochastic_paper_defaults_exponent_50_29():
 def test_calibration_from_fit_like_file_gives_its_exponent(tmp_path):
     # what `bouncelab fit` writes: a steeper velocity dependence, eta = 0.3
     d = {
-        "schema": "bouncelab.calibration", "version": 1,
+        "schema": "bouncelab.calibration",
+        "version": 1,
         "laws": {
-            "eps_max": {"form": "power_mean", "params": {"delta": 0.05, "eta": 0.3},
-                        "errors": {"delta": 0.002, "eta": 0.01}},
+            "eps_max": {
+                "form": "power_mean",
+                "params": {"delta": 0.05, "eta": 0.3},
+                "errors": {"delta": 0.002, "eta": 0.01},
+            },
             "sigma_m": {"form": "eq48", "params": {}, "errors": {}},
             "sigma_p": {"form": "power", "params": {"a": 0.01, "b": 0.3}, "errors": {}},
-            "mean": {"form": "power_mean", "params": {"delta": 0.08, "eta": 0.3},
-                     "errors": {"delta": 0.003, "eta": 0.01}},
+            "mean": {
+                "form": "power_mean",
+                "params": {"delta": 0.08, "eta": 0.3},
+                "errors": {"delta": 0.003, "eta": 0.01},
+            },
         },
         "V_range_mps": [0.1, 1.4],
         "source": {"tool": "bouncelab fit", "file": "synthetic"},
@@ -226,30 +258,47 @@ def test_calibration_from_fit_like_file_gives_its_exponent(tmp_path):
 def test_kernel_agrees_with_naive_python_dsmc():
     """Mean T at three times over seeds: kernel vs the plain-Python loop (different streams)."""
     tau_out = np.array([0.5, 2.0, 5.0])
-    naive = np.array([naive_cooling(0.7, n_particles=300, tau_out=tau_out,
-                                    rng=np.random.default_rng(100 + s)) for s in range(8)])
+    naive = np.array(
+        [
+            naive_cooling(0.7, n_particles=300, tau_out=tau_out, rng=np.random.default_rng(100 + s))
+            for s in range(8)
+        ]
+    )
     fast = []
     for s in range(40):
-        r = cooling.run_cooling(laws.constant(0.7), n_particles=300, decades=3,
-                                tau_max=5.0, rng=np.random.default_rng(200 + s))
+        r = cooling.run_cooling(
+            laws.constant(0.7),
+            n_particles=300,
+            decades=3,
+            tau_max=5.0,
+            rng=np.random.default_rng(200 + s),
+        )
         fast.append(np.interp(np.log(tau_out), np.log(r.tau[1:]), np.log(r.T[1:])))
     fast = np.exp(np.array(fast))
     for k in range(3):
         diff = naive[:, k].mean() - fast[:, k].mean()
-        err = math.hypot(naive[:, k].std(ddof=1) / math.sqrt(8),
-                         fast[:, k].std(ddof=1) / math.sqrt(40))
+        err = math.hypot(
+            naive[:, k].std(ddof=1) / math.sqrt(8), fast[:, k].std(ddof=1) / math.sqrt(40)
+        )
         assert abs(diff) < 4 * err, (k, diff, err)
     # both are close to Haff at N = 300 (finite-N effects and noise: a few per cent)
-    np.testing.assert_allclose(fast.mean(axis=0), theory.haff_temperature(tau_out, eps=0.7),
-                               rtol=0.05)
+    np.testing.assert_allclose(
+        fast.mean(axis=0), theory.haff_temperature(tau_out, eps=0.7), rtol=0.05
+    )
 
 
 def test_kernel_agrees_with_numpy_reference():
     tau_out = np.geomspace(0.5, 40.0, 25)
-    ta, T, acc, cand, viol = reference.numpy_cooling(laws.constant(0.8), n_particles=N_TEST,
-                                                     tau_out=tau_out, rng=np.random.default_rng(7))
-    res = cooling.run_cooling(laws.constant(0.8), n_particles=N_TEST, decades=3, tau_max=40.0,
-                              rng=np.random.default_rng(8))
+    ta, T, acc, cand, viol = reference.numpy_cooling(
+        laws.constant(0.8), n_particles=N_TEST, tau_out=tau_out, rng=np.random.default_rng(7)
+    )
+    res = cooling.run_cooling(
+        laws.constant(0.8),
+        n_particles=N_TEST,
+        decades=3,
+        tau_max=40.0,
+        rng=np.random.default_rng(8),
+    )
     Tk = np.exp(np.interp(np.log(ta), np.log(res.tau[1:]), np.log(res.T[1:])))
     # two independent runs at N = 2e4: late-time T scatters by ~0.5 % each (measured), and the
     # sweep organisation of the reference is a time discretisation (~0.5 % on tau0)
@@ -290,8 +339,9 @@ def test_good_small_runs(rng):
 
 
 def test_collision_cap_ends_a_run_that_does_not_cool(rng):
-    res = cooling.run_cooling(laws.constant(1.0), n_particles=1000, tau_max=1e12, rng=rng,
-                              max_collisions_per_particle=50)
+    res = cooling.run_cooling(
+        laws.constant(1.0), n_particles=1000, tau_max=1e12, rng=rng, max_collisions_per_particle=50
+    )
     assert res.extra["capped"] and not res.reached_target
     assert 25_000 <= res.accepted <= 25_000 + 1000  # checked after every <= N candidates
 
@@ -339,10 +389,12 @@ def test_full_size_haff():
 def test_kernel_agrees_with_numpy_reference_stochastic():
     cor = laws.stochastic()
     tau_out = np.geomspace(1.0, 60.0, 12)
-    ta, T, acc, cand, viol = reference.numpy_cooling(cor, n_particles=N_TEST, tau_out=tau_out,
-                                                     rng=np.random.default_rng(17))
-    res = cooling.run_cooling(cor, n_particles=N_TEST, decades=3, tau_max=float(ta[-1]),
-                              rng=np.random.default_rng(18))
+    ta, T, acc, cand, viol = reference.numpy_cooling(
+        cor, n_particles=N_TEST, tau_out=tau_out, rng=np.random.default_rng(17)
+    )
+    res = cooling.run_cooling(
+        cor, n_particles=N_TEST, decades=3, tau_max=float(ta[-1]), rng=np.random.default_rng(18)
+    )
     Tk = np.exp(np.interp(np.log(ta), np.log(res.tau[1:]), np.log(res.T[1:])))
     np.testing.assert_allclose(T, Tk, rtol=0.02)  # as for constant eps: 2 runs, ~0.5 % each
     assert viol == 0 and res.bound_violations == 0

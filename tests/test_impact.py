@@ -143,7 +143,8 @@ def test_eps_t_one_with_slip_exchanges_energy_as_predicted():
     V = np.array([0.3, 0.0, -1.0])
     P, Vp, Op = resolve_impact(V, np.zeros(3), r, mass_kg=M, inertia_kgm2=M * I, eps_n=1.0)
     dT = kinetic_energy(Vp, Op, mass_kg=M, inertia_kgm2=M * I) - kinetic_energy(
-        V, np.zeros(3), mass_kg=M, inertia_kgm2=M * I)
+        V, np.zeros(3), mass_kg=M, inertia_kgm2=M * I
+    )
     vt = np.array([0.3, 0.0, 0.0])
     assert dT == pytest.approx(P @ vt, rel=1e-10)
     assert abs(dT) > 1e-3 * 0.5 * M * V @ V
@@ -193,15 +194,23 @@ def test_closed_form_matches_general_solver(rng):
 @pytest.mark.parametrize("vz", [0.0, 1e-3, 2.0])
 def test_grazing_or_separating_contact_gives_no_impulse(vz):
     V, Om, r = np.array([0.4, 0.0, vz]), np.zeros(3), np.array([0.0, 0.0, -0.003])
-    P, Vp, Op, hit = resolve_impact(V, Om, r, mass_kg=1e-3, inertia_kgm2=1e-9, eps_n=0.9,
-                                    full_output=True)
+    P, Vp, Op, hit = resolve_impact(
+        V, Om, r, mass_kg=1e-3, inertia_kgm2=1e-9, eps_n=0.9, full_output=True
+    )
     assert not hit and np.all(P == 0) and np.array_equal(Vp, V) and np.array_equal(Op, Om)
 
 
 def test_nearly_grazing_contact_is_finite_and_small():
     V = np.array([1.0, 0.0, -1e-14])
-    P, Vp, Op, hit = resolve_impact(V, np.zeros(3), [1e-3, 0, -3e-3], mass_kg=1e-3,
-                                    inertia_kgm2=1e-9, eps_n=0.9, full_output=True)
+    P, Vp, Op, hit = resolve_impact(
+        V,
+        np.zeros(3),
+        [1e-3, 0, -3e-3],
+        mass_kg=1e-3,
+        inertia_kgm2=1e-9,
+        eps_n=0.9,
+        full_output=True,
+    )
     assert hit and np.all(np.isfinite(P)) and np.abs(P).max() < 1e-15
 
 
@@ -211,8 +220,16 @@ def test_general_normal_equals_rotated_problem(rng):
     V, Omega, r = random_state(rng, 0.01)
     Q = Rotation.random(random_state=rng).as_matrix()
     P, Vp, Op = resolve_impact(V, Omega, r, mass_kg=M, inertia_kgm2=J, eps_n=0.7, eps_t=0.2)
-    P2, Vp2, Op2 = resolve_impact(Q @ V, Q @ Omega, Q @ r, mass_kg=M, inertia_kgm2=Q @ J @ Q.T,
-                                  eps_n=0.7, eps_t=0.2, n=Q @ EZ * 3.0)
+    P2, Vp2, Op2 = resolve_impact(
+        Q @ V,
+        Q @ Omega,
+        Q @ r,
+        mass_kg=M,
+        inertia_kgm2=Q @ J @ Q.T,
+        eps_n=0.7,
+        eps_t=0.2,
+        n=Q @ EZ * 3.0,
+    )
     np.testing.assert_allclose(P2, Q @ P, rtol=1e-9, atol=1e-12 * np.abs(P).max())
     np.testing.assert_allclose(Op2, Q @ Op, rtol=1e-9, atol=1e-9 * np.abs(Op).max())
 
@@ -252,8 +269,9 @@ def test_property_random_bodies(V, Om, rdir, size, moments, quat, en, et):
     r = np.asarray(rdir) / np.linalg.norm(rdir) * size
     V = np.asarray(V)
     Omega = 100 * np.asarray(Om)
-    P, Vp, Op, hit = resolve_impact(V, Omega, r, mass_kg=M, inertia_kgm2=J, eps_n=en, eps_t=et,
-                                    full_output=True)
+    P, Vp, Op, hit = resolve_impact(
+        V, Omega, r, mass_kg=M, inertia_kgm2=J, eps_n=en, eps_t=et, full_output=True
+    )
     Pr, Vr, Or = reference_impact(V, Omega, r, M, J, en, et, EZ)
     assert hit == bool((V + np.cross(Omega, r))[2] < 0)
     np.testing.assert_allclose(Vp, Vr, rtol=1e-8, atol=1e-10)
@@ -263,8 +281,9 @@ def test_property_random_bodies(V, Om, rdir, size, moments, quat, en, et):
     np.testing.assert_allclose(L1, L0, rtol=0, atol=1e-11 * scale)
 
 
-GOOD = dict(V=[0, 0, -1.0], Omega=[0, 0, 0], r=[0, 0, -0.003], mass_kg=9e-4,
-            inertia_kgm2=3.24e-9, eps_n=0.9)
+GOOD = dict(
+    V=[0, 0, -1.0], Omega=[0, 0, 0], r=[0, 0, -0.003], mass_kg=9e-4, inertia_kgm2=3.24e-9, eps_n=0.9
+)
 
 
 @pytest.mark.parametrize(

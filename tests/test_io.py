@@ -87,8 +87,9 @@ def test_multichannel_default_is_most_impulsive(tmp_path, rng):
     assert match(tab["tau_s"].to_numpy(), times)[:2] == (1.0, 1.0)
 
 
-@pytest.mark.parametrize("channel, err", [(0, None), (1, None), (2, AudioError),
-                                          (-1, AudioError), ("1", ParameterError)])
+@pytest.mark.parametrize(
+    "channel, err", [(0, None), (1, None), (2, AudioError), (-1, AudioError), ("1", ParameterError)]
+)
 def test_channel_index(tmp_path, channel, err):
     p = _write(tmp_path / "s.wav", np.zeros((1000, 2)))
     if err is None:
@@ -126,8 +127,9 @@ def _bad_file(tmp_path, kind):
     return p
 
 
-@pytest.mark.parametrize("kind", ["missing", "empty", "text", "header_only", "garbage_header",
-                                  "nan", "inf", "directory"])
+@pytest.mark.parametrize(
+    "kind", ["missing", "empty", "text", "header_only", "garbage_header", "nan", "inf", "directory"]
+)
 def test_bad_files_one_line_audio_error(tmp_path, kind):
     p = _bad_file(tmp_path, kind)
     with pytest.raises(AudioError) as ei:
@@ -161,8 +163,10 @@ def test_iter_blocks_cover_the_file(tmp_path, rng):
     for block, overlap in ((1000, 300), (1000, 2500), (10_007, 0), (333, 0)):
         parts = list(io.iter_blocks(p, block_frames=block, overlap_frames=overlap))
         assert [last for *_, last in parts] == [False] * (len(parts) - 1) + [True]
-        cores = [blk[k * block - s:][: (None if last else block)]
-                 for k, (s, blk, last) in enumerate(parts)]
+        cores = [
+            blk[k * block - s :][: (None if last else block)]
+            for k, (s, blk, last) in enumerate(parts)
+        ]
         np.testing.assert_array_equal(np.concatenate(cores), x)
         assert all(blk.size <= block + 2 * overlap for _, blk, _ in parts)
 

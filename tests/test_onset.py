@@ -20,8 +20,16 @@ from acoustics.pipeline import analyse_signal
 from bouncelab.errors import AudioError, ParameterError
 
 
-def burst(t: np.ndarray, t0: float, amp: float, *, f_Hz: float = 3000.0, T_s: float = 4e-3,
-          rise_s: float = 0.0, phase: float = 0.0) -> np.ndarray:
+def burst(
+    t: np.ndarray,
+    t0: float,
+    amp: float,
+    *,
+    f_Hz: float = 3000.0,
+    T_s: float = 4e-3,
+    rise_s: float = 0.0,
+    phase: float = 0.0,
+) -> np.ndarray:
     """Damped sinusoid starting at t0 (exactly zero before)."""
     u = np.clip(t - t0, 0.0, None)
     env = np.exp(-u / T_s)
@@ -30,8 +38,9 @@ def burst(t: np.ndarray, t0: float, amp: float, *, f_Hz: float = 3000.0, T_s: fl
     return np.where(t > t0, amp * env * np.sin(2 * np.pi * f_Hz * u + phase), 0.0)
 
 
-def bouncing_times(*, t_first: float = 0.1, dtau0: float = 0.25, eps: float = 0.9,
-                   dtau_min: float = 0.015) -> np.ndarray:
+def bouncing_times(
+    *, t_first: float = 0.1, dtau0: float = 0.25, eps: float = 0.9, dtau_min: float = 0.015
+) -> np.ndarray:
     """Impact times of a ball bouncing with constant eps (Eq. (2))."""
     t, d, out = t_first, dtau0, []
     while d > dtau_min:
@@ -54,13 +63,17 @@ def render(times, amps, *, fs_Hz, n=None, rng=None, noise=0.0, hum=0.0, dc=0.0, 
     if noise:
         x += rng.normal(0.0, noise, n)
     if hum:
-        x += hum * (np.sin(2 * np.pi * 50 * t) + 0.5 * np.sin(2 * np.pi * 150 * t + 1.0)
-                    + 0.3 * np.sin(2 * np.pi * 250 * t + 2.0))
+        x += hum * (
+            np.sin(2 * np.pi * 50 * t)
+            + 0.5 * np.sin(2 * np.pi * 150 * t + 1.0)
+            + 0.3 * np.sin(2 * np.pi * 250 * t + 2.0)
+        )
     return x + dc
 
 
-def bouncing_signal(rng, *, fs_Hz=48000.0, snr_dB=40.0, dyn_dB=35.0, eps=0.9, hum=0.0,
-                    dc=0.0, **kw):
+def bouncing_signal(
+    rng, *, fs_Hz=48000.0, snr_dB=40.0, dyn_dB=35.0, eps=0.9, hum=0.0, dc=0.0, **kw
+):
     """A bouncing-ball recording: geometric impact times, amplitudes falling by dyn_dB."""
     times = bouncing_times(eps=eps) + rng.uniform(0, 1 / fs_Hz)
     amps = 0.5 * np.geomspace(1.0, 10 ** (-dyn_dB / 20), times.size)
@@ -125,9 +138,12 @@ def test_no_amplitude_dependent_bias(rng):
     fs = 48000.0
     t = np.arange(12000) / fs
     t0 = (3000 + 0.37) / fs
-    clean = [onset.detect_impacts(burst(t, t0, a) + 1e-9 * rng.normal(size=t.size),
-                                  fs_Hz=fs)["tau_s"].iloc[0]
-             for a in np.geomspace(0.9, 0.009, 5)]
+    clean = [
+        onset.detect_impacts(burst(t, t0, a) + 1e-9 * rng.normal(size=t.size), fs_Hz=fs)[
+            "tau_s"
+        ].iloc[0]
+        for a in np.geomspace(0.9, 0.009, 5)
+    ]
     assert np.ptp(clean) < 2e-8
     loud, weak = [], []
     for _ in range(30):
@@ -204,8 +220,11 @@ def test_impact_in_ring_down_of_previous(rng):
     for phase in np.linspace(0, 2 * np.pi, 6, endpoint=False):
         times = np.array([0.1, 0.106]) + 0.41 / fs
         t = np.arange(int(0.3 * fs)) / fs
-        x = (burst(t, times[0], 0.5, T_s=1e-2) + burst(t, times[1], 0.5, T_s=1e-2, phase=phase)
-             + rng.normal(0, 0.5e-3, t.size))
+        x = (
+            burst(t, times[0], 0.5, T_s=1e-2)
+            + burst(t, times[1], 0.5, T_s=1e-2, phase=phase)
+            + rng.normal(0, 0.5e-3, t.size)
+        )
         det = onset.detect_impacts(x, fs_Hz=fs)
         rec, prec, err = match(det["tau_s"].to_numpy(), times)
         assert (rec, prec) == (1.0, 1.0), phase
@@ -261,8 +280,10 @@ def _speech(n, fs, rng):
     for ts in (0.3, 0.9, 1.5):
         env = np.clip((t - ts) / 0.04, 0, 1) * np.exp(-np.clip(t - ts - 0.04, 0, None) / 0.1)
         ph = rng.uniform(0, 2 * np.pi, 21)
-        x += env * sum(np.sin(2 * np.pi * 150 * k * t + ph[k]) / (1 + abs(k * 150 - 700) / 300)
-                       for k in range(1, 21))
+        x += env * sum(
+            np.sin(2 * np.pi * 150 * k * t + ph[k]) / (1 + abs(k * 150 - 700) / 300)
+            for k in range(1, 21)
+        )
     return x
 
 
@@ -282,8 +303,7 @@ def test_non_impact_sounds(kind, rng):
     fs = 48000.0
     x, times, amps = bouncing_signal(rng, snr_dB=60.0)
     n = x.size
-    other = {"fan": _fan(rng, n, fs), "speech": _speech(n, fs, rng),
-             "robot": _robot(n, fs)}[kind]
+    other = {"fan": _fan(rng, n, fs), "speech": _speech(n, fs, rng), "robot": _robot(n, fs)}[kind]
     other *= amps[-1] / 10 / np.max(np.abs(other))  # peak 20 dB below the weakest impact
     background = rng.normal(0, amps[-1] / 1000, n)  # the 60 dB noise of the recording
     alone = onset.detect_impacts(other * 10 + background, fs_Hz=fs)
@@ -342,7 +362,7 @@ def _aic_naive(y, lo, hi):
     n = hi - lo
     best, arg = np.inf, None
     for k in range(2, n - 2):
-        a, b = y[lo:lo + k], y[lo + k:hi]
+        a, b = y[lo : lo + k], y[lo + k : hi]
         v = k * np.log(max(np.var(a), 1e-300)) + (n - k - 1) * np.log(max(np.var(b), 1e-300))
         if v < best:
             best, arg = v, lo + k

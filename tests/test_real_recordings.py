@@ -49,16 +49,19 @@ def test_eepsmedia_against_annotation(results, real_dir):
     # onset - annotation in [-4.5 ms, +1 ms], median within 1.5 ms
     j = np.searchsorted(t, t_ann[0] - 0.003)
     assert t.size >= j + t_ann.size
-    d = t[j:j + t_ann.size] - t_ann
+    d = t[j : j + t_ann.size] - t_ann
     assert np.all((d > -4.5e-3) & (d < 1e-3)), d
     assert abs(np.median(d)) < 1.5e-3
     # no spurious impact among them: the sequence starts at the first annotated bounce
     assert j == 0
-    eps = main["eps"].to_numpy()[1:t_ann.size - 1]
+    eps = main["eps"].to_numpy()[1 : t_ann.size - 1]
     assert np.all((eps > 0.9) & (eps < 0.97))
     assert summ["n_impacts"] - len(main) <= 6  # a few isolated late clicks, flagged
     assert set(tab.loc[tab["sequence"] != main["sequence"].iloc[0], "flag"]) <= {
-        "isolated", "short", "short;end"}
+        "isolated",
+        "short",
+        "short;end",
+    }
 
 
 def test_mth337_pingpong(results):

@@ -53,8 +53,15 @@ def _euler_reference(R0, W0_world, t_end):
         wx = np.array([[0, -w[2], w[1]], [w[2], 0, -w[0]], [-w[1], w[0], 0]])
         return np.concatenate([(R @ wx).ravel(), dw])
 
-    sol = solve_ivp(rhs, (0, t_end), np.concatenate([R0.ravel(), w0]), method="DOP853",
-                    rtol=1e-12, atol=1e-14, dense_output=True)
+    sol = solve_ivp(
+        rhs,
+        (0, t_end),
+        np.concatenate([R0.ravel(), w0]),
+        method="DOP853",
+        rtol=1e-12,
+        atol=1e-14,
+        dense_output=True,
+    )
     return sol
 
 

@@ -40,11 +40,13 @@ def spheres():
     rng = np.random.default_rng(7)
     return {
         "fixed": ExplicitRoughSphere(R, n_asperities=200_000, asperity_radius_m=3e-6, rng=rng),
-        "uniform": ExplicitRoughSphere(R, n_asperities=200_000, asperity_radius_m=3e-6,
-                                       radius_distribution="uniform", rng=rng),
+        "uniform": ExplicitRoughSphere(
+            R, n_asperities=200_000, asperity_radius_m=3e-6, radius_distribution="uniform", rng=rng
+        ),
         "sparse": ExplicitRoughSphere(R, n_asperities=300, asperity_radius_m=1e-7, rng=rng),
-        "large": ExplicitRoughSphere(R, n_asperities=2000, asperity_radius_m=2e-4,
-                                     radius_distribution="uniform", rng=rng),
+        "large": ExplicitRoughSphere(
+            R, n_asperities=2000, asperity_radius_m=2e-4, radius_distribution="uniform", rng=rng
+        ),
     }
 
 
@@ -83,14 +85,18 @@ def test_equal_radius_ties_go_to_lowest_index():
     U[4000] = U[17] = U[2500] = [0.001, -0.002, -1.0]  # three identical asperities at the pole
     sph = ExplicitRoughSphere.from_asperities(R, U, 3e-6)
     # stored order = index order: the three duplicates keep their relative order
-    dup = np.flatnonzero(np.all(sph.unit_vectors_body == sph.unit_vectors_body[
-        np.argmax(-sph.unit_vectors_body[:, 2])], axis=1))
+    dup = np.flatnonzero(
+        np.all(
+            sph.unit_vectors_body == sph.unit_vectors_body[np.argmax(-sph.unit_vectors_body[:, 2])],
+            axis=1,
+        )
+    )
     assert dup.size == 3
     r, k = sph.contact(np.eye(3))
     assert k == dup.min() == sph.contact_bruteforce(np.eye(3))[1]
     # a tie between an asperity and the bare sphere goes to the sphere (index -1)
     one = ExplicitRoughSphere.from_asperities(R, [[1.0, 0, 0]], 1e-6)
-    assert one.contact(np.eye(3)) [1] == -1
+    assert one.contact(np.eye(3))[1] == -1
 
 
 def test_contact_geometry_fixed_radius(spheres, rng):
@@ -125,8 +131,9 @@ def test_statistical_contact(rng):
     np.testing.assert_allclose(r[:, 2], -np.sqrt(R**2 - rxy**2) - 5e-7, rtol=1e-14)
     # Eq. (19): r_x is normal with variance 1/(2 pi lambda)
     assert stats.kstest(r[:, 0], stats.norm(0, 1 / math.sqrt(2 * math.pi * lam)).cdf).pvalue > 0.01
-    assert np.array_equal(statistical_contact_from_uniforms(0.0, 0.3, R, 5e-7, lam),
-                          [0.0, 0.0, -R - 5e-7])
+    assert np.array_equal(
+        statistical_contact_from_uniforms(0.0, 0.3, R, 5e-7, lam), [0.0, 0.0, -R - 5e-7]
+    )
     # the flat-disc tail beyond R is clamped, never NaN
     far = statistical_contact_from_uniforms(1 - 1e-16, 0.0, R, 5e-7, 1.0)
     assert np.all(np.isfinite(far)) and far[0] == R
@@ -169,8 +176,9 @@ def test_bad_parameters(kw, ok):
             ExplicitRoughSphere(R, **args)
 
 
-@pytest.mark.parametrize("rot", [np.eye(3) * 2, np.diag([1.0, 1.0, -1.0]), np.full((3, 3), np.nan),
-                                 np.eye(2), "x"])
+@pytest.mark.parametrize(
+    "rot", [np.eye(3) * 2, np.diag([1.0, 1.0, -1.0]), np.full((3, 3), np.nan), np.eye(2), "x"]
+)
 def test_bad_orientation(spheres, rot):
     assert spheres["sparse"].contact(np.eye(3))[0].shape == (3,)
     with pytest.raises(ParameterError):
@@ -195,7 +203,7 @@ def test_perfect_sphere_bounces_exactly():
     assert out[0, C_T] == pytest.approx(math.sqrt(2 * h / 9.81), rel=1e-13)
     flights = np.diff(out[:, C_T])
     np.testing.assert_allclose(flights, 2 * out[:-1, C_VP + 2] / 9.81, rtol=1e-10)
-    assert np.all(out[:, C_W:C_W + 3] == 0) and np.all(out[:, C_ASP] == -1)
+    assert np.all(out[:, C_W : C_W + 3] == 0) and np.all(out[:, C_ASP] == -1)
     np.testing.assert_allclose(out[:, C_ZC], R, rtol=1e-12)
 
 
@@ -213,12 +221,20 @@ def _replay_min_gap(sph, rot0, z0, vz, W, t_end, n=1500):
 
 def test_fast_spinning_rough_sphere_never_misses_a_contact():
     rng = np.random.default_rng(11)
-    sph = ExplicitRoughSphere(R, n_asperities=20_000, asperity_radius_m=3e-5,
-                              radius_distribution="uniform", rng=rng)
+    sph = ExplicitRoughSphere(
+        R, n_asperities=20_000, asperity_radius_m=3e-5, radius_distribution="uniform", rng=rng
+    )
     rot0 = random_rotation(rng)
     W0 = np.array([800.0, -300.0, 150.0])  # rad/s: many asperities pass under per flight
-    out, status = bounce_rough_drop(sph, mass_kg=M, position_m=[0, 0, R + 0.01], rot=rot0,
-                                    omega_radps=W0, v_min_mps=1e-3, max_impacts=60)
+    out, status = bounce_rough_drop(
+        sph,
+        mass_kg=M,
+        position_m=[0, 0, R + 0.01],
+        rot=rot0,
+        omega_radps=W0,
+        v_min_mps=1e-3,
+        max_impacts=60,
+    )
     assert len(out) >= 10
     # reconstruct the orientation at each impact by replaying the exact flights
     rot, t_prev = rot0, 0.0
@@ -232,7 +248,7 @@ def test_fast_spinning_rough_sphere_never_misses_a_contact():
         s, k = sph.support(-rot[2], bruteforce=True)
         assert k == row[C_ASP]
         assert abs(row[C_ZC] - s) <= tol  # in contact at the recorded time
-        z0, vz, W, t_prev = row[C_ZC], row[C_VP + 2], row[C_WP:C_WP + 3], row[C_T]
+        z0, vz, W, t_prev = row[C_ZC], row[C_VP + 2], row[C_WP : C_WP + 3], row[C_T]
 
 
 @pytest.mark.parametrize("kind", ["explicit", "statistical"])
@@ -242,13 +258,18 @@ def test_contact_law_and_termination(kind):
         sph = ExplicitRoughSphere(R, n_asperities=100_000, asperity_radius_m=3e-6, rng=rng)
     else:
         sph = StatisticalRoughSphere(R, n_asperities=100_000, asperity_radius_m=3e-6)
-    out, status = bounce_rough_drop(sph, mass_kg=M, position_m=[0, 0, 0.1],
-                                    rot=random_rotation(rng), v_min_mps=1e-4, max_impacts=5000,
-                                    rng=rng)
+    out, status = bounce_rough_drop(
+        sph,
+        mass_kg=M,
+        position_m=[0, 0, 0.1],
+        rot=random_rotation(rng),
+        v_min_mps=1e-4,
+        max_impacts=5000,
+        rng=rng,
+    )
     assert status in ("v_min", "chain")  # must end; tiny flights at the end are resolved
     assert len(out) > 100
-    np.testing.assert_allclose(out[:, C_VNP], out[:, C_EPSN] * out[:, C_VN], rtol=1e-9,
-                               atol=1e-15)
+    np.testing.assert_allclose(out[:, C_VNP], out[:, C_EPSN] * out[:, C_VN], rtol=1e-9, atol=1e-15)
     assert np.all(np.diff(out[:, C_T]) >= 0)
     assert np.all(out[:, C_VN] > 0)
 
@@ -268,10 +289,11 @@ def test_release_state_checked():
 @pytest.mark.slow
 def test_full_size_index_3e6():
     rng = np.random.default_rng(1)
-    sph = ExplicitRoughSphere(R, n_asperities=3_000_000, asperity_radius_m=3e-6,
-                              radius_distribution="uniform", rng=rng)
+    sph = ExplicitRoughSphere(
+        R, n_asperities=3_000_000, asperity_radius_m=3e-6, radius_distribution="uniform", rng=rng
+    )
     for Q in random_rotation(rng, 200):
-        assert sph.contact(Q) [1] == sph.contact_bruteforce(Q)[1]
+        assert sph.contact(Q)[1] == sph.contact_bruteforce(Q)[1]
 
 
 def test_sigma_r_rises_towards_small_V():
@@ -279,12 +301,14 @@ def test_sigma_r_rises_towards_small_V():
     from model.stats import sigma_r
 
     rng = np.random.default_rng(8)
-    sph = ExplicitRoughSphere(R, n_asperities=300_000, asperity_radius_m=3e-6,
-                              radius_distribution="uniform", rng=rng)
+    sph = ExplicitRoughSphere(
+        R, n_asperities=300_000, asperity_radius_m=3e-6, radius_distribution="uniform", rng=rng
+    )
     rows = []
     for Q in random_rotation(rng, 60):
-        out, _ = bounce_rough_drop(sph, mass_kg=M, position_m=[0, 0, R + rng.uniform(0.09, 0.1)],
-                                   rot=Q, v_min_mps=0.1)
+        out, _ = bounce_rough_drop(
+            sph, mass_kg=M, position_m=[0, 0, R + rng.uniform(0.09, 0.1)], rot=Q, v_min_mps=0.1
+        )
         rows.append(out)
     out = np.concatenate(rows)
     V = -out[:, C_V + 2]
@@ -299,8 +323,9 @@ def test_sigma_r_rises_towards_small_V():
 
 def test_elastic_limit_eps_n_one_never_loses_energy():
     """beta = 0 (eps_n = 1): a perfect sphere bounces with eps = 1 until max_impacts."""
-    out, status = bounce_rough_drop(R, mass_kg=M, position_m=[0, 0, 0.05], beta=0.0,
-                                    max_impacts=200)
+    out, status = bounce_rough_drop(
+        R, mass_kg=M, position_m=[0, 0, 0.05], beta=0.0, max_impacts=200
+    )
     assert status == "max_impacts" and len(out) == 200
     V = -out[:, C_V + 2]
     np.testing.assert_allclose(out[:, C_VP + 2] / V, 1.0, rtol=1e-13)
@@ -312,11 +337,13 @@ def test_scene_entry_point_used_by_simulate(tmp_path):
     from bouncelab.scene import validate_scene
     from model.simulate import simulate_scene
 
-    scene = validate_scene({
-        "ball": {"radius_m": R, "mass_kg": M, "beta": 0.0467},
-        "roughness": {"n_asperities": 5000, "asperity_radius_m": 3e-6, "model": "explicit"},
-        "drop": {"height_m": [0.05, 0.06], "count": 3, "v_min_mps": 0.3},
-    })
+    scene = validate_scene(
+        {
+            "ball": {"radius_m": R, "mass_kg": M, "beta": 0.0467},
+            "roughness": {"n_asperities": 5000, "asperity_radius_m": 3e-6, "model": "explicit"},
+            "drop": {"height_m": [0.05, 0.06], "count": 3, "v_min_mps": 0.3},
+        }
+    )
     df = simulate_scene(scene, rng=np.random.default_rng(3))
     assert set(df.sequence) == {0, 1, 2}
     assert np.all(df.asperity >= -1) and np.all(df.V_mps > 0)
@@ -334,8 +361,12 @@ def test_figures_5_6_return_figures(tmp_path):
     rng = np.random.default_rng(0)
     V = rng.uniform(0.1, 1.4, 3000)
     df = pd.DataFrame({"V_mps": V, "eps": eps_pade14(V) - rng.exponential(1e-3, V.size)})
-    for fig in (fig5_eps_vs_V(df), fig6_sigma_r(df), fig5_eps_vs_V(df.iloc[:0]),
-                fig6_sigma_r(df.iloc[:1])):
+    for fig in (
+        fig5_eps_vs_V(df),
+        fig6_sigma_r(df),
+        fig5_eps_vs_V(df.iloc[:0]),
+        fig6_sigma_r(df.iloc[:1]),
+    ):
         assert isinstance(fig, Figure)
 
 
@@ -343,13 +374,20 @@ def test_tiny_flights_at_the_end_never_miss_a_contact():
     """End of a sequence (V down to 1 mm/s, flights of ~0.2 ms): replay every flight exactly and
     check the last ones densely with the brute-force support."""
     rng = np.random.default_rng(12)
-    sph = ExplicitRoughSphere(R, n_asperities=20_000, asperity_radius_m=2e-5,
-                              radius_distribution="uniform", rng=rng)
+    sph = ExplicitRoughSphere(
+        R, n_asperities=20_000, asperity_radius_m=2e-5, radius_distribution="uniform", rng=rng
+    )
     rot0 = random_rotation(rng)
     z_start = R + 0.005
-    out, status = bounce_rough_drop(sph, mass_kg=M, position_m=[0, 0, z_start], rot=rot0,
-                                    omega_radps=[30.0, 0.0, 5.0], v_min_mps=1e-3,
-                                    max_impacts=3000)
+    out, status = bounce_rough_drop(
+        sph,
+        mass_kg=M,
+        position_m=[0, 0, z_start],
+        rot=rot0,
+        omega_radps=[30.0, 0.0, 5.0],
+        v_min_mps=1e-3,
+        max_impacts=3000,
+    )
     assert status == "v_min" and len(out) > 50
     assert -out[-1, C_V + 2] < 0.02  # really small flights at the end
     tol = TOL_REL * R
@@ -362,7 +400,7 @@ def test_tiny_flights_at_the_end_never_miss_a_contact():
         rot = axis_rotation(W / wn, wn * dt) @ rot
         s, _ = sph.support(-rot[2], bruteforce=True)
         assert abs(row[C_ZC] - s) <= 10 * tol
-        z0, vz, W, t_prev = row[C_ZC], row[C_VP + 2], row[C_WP:C_WP + 3], row[C_T]
+        z0, vz, W, t_prev = row[C_ZC], row[C_VP + 2], row[C_WP : C_WP + 3], row[C_T]
 
 
 @pytest.mark.parametrize("kind", ["explicit", "statistical"])
@@ -371,18 +409,31 @@ def test_elastic_rough_sphere_conserves_total_energy(kind):
     M V^2/2 + J Omega^2/2 + M g z is conserved over a whole spinning drop (1e-12 relative)."""
     rng = np.random.default_rng(9)
     if kind == "explicit":
-        sph = ExplicitRoughSphere(R, n_asperities=50_000, asperity_radius_m=1e-5,
-                                  radius_distribution="uniform", rng=rng)
+        sph = ExplicitRoughSphere(
+            R, n_asperities=50_000, asperity_radius_m=1e-5, radius_distribution="uniform", rng=rng
+        )
     else:
         sph = StatisticalRoughSphere(R, n_asperities=50_000, asperity_radius_m=1e-5)
     W0 = np.array([40.0, -25.0, 10.0])
     z0 = R + 0.02
-    out, _ = bounce_rough_drop(sph, mass_kg=M, position_m=[0, 0, z0], rot=random_rotation(rng),
-                               omega_radps=W0, beta=0.0, eps_t=-1.0, max_impacts=300, rng=rng)
+    out, _ = bounce_rough_drop(
+        sph,
+        mass_kg=M,
+        position_m=[0, 0, z0],
+        rot=random_rotation(rng),
+        omega_radps=W0,
+        beta=0.0,
+        eps_t=-1.0,
+        max_impacts=300,
+        rng=rng,
+    )
     assert len(out) == 300
     J = 0.4 * M * R**2
     E0 = M * 9.81 * z0 + 0.5 * J * W0 @ W0
-    Vp, Wp = out[:, C_VP:C_VP + 3], out[:, C_WP:C_WP + 3]
-    E = (0.5 * M * np.einsum("ij,ij->i", Vp, Vp) + 0.5 * J * np.einsum("ij,ij->i", Wp, Wp)
-         + M * 9.81 * out[:, C_ZC])
+    Vp, Wp = out[:, C_VP : C_VP + 3], out[:, C_WP : C_WP + 3]
+    E = (
+        0.5 * M * np.einsum("ij,ij->i", Vp, Vp)
+        + 0.5 * J * np.einsum("ij,ij->i", Wp, Wp)
+        + M * 9.81 * out[:, C_ZC]
+    )
     np.testing.assert_allclose(E, E0, rtol=1e-12)

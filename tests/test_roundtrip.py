@@ -24,8 +24,7 @@ from bouncelab.scene import validate_scene
 SCENE = {
     "ball": {"radius_m": 0.003, "mass_kg": 0.0009, "beta": 0.0467},
     "material": {"youngs_modulus_Pa": 200e9, "poisson_ratio": 0.29},
-    "drop": {"height_m": [0.09, 0.10], "count": 6, "v_min_mps": 0.3,
-             "horizontal_spread_m": 0.01},
+    "drop": {"height_m": [0.09, 0.10], "count": 6, "v_min_mps": 0.3, "horizontal_spread_m": 0.01},
     "plate": {"sensor_x_m": [0.0354], "sensor_y_m": [0.0354], "field": "modal"},
     "recording": {"sample_rate_Hz": 48000, "subtype": "PCM_16"},
     "noise": {"white_rms": 1e-3, "pink_rms": 1e-3, "hum_amplitude": 1e-3},
@@ -38,8 +37,9 @@ def _synth_and_analyse(tmp, scene, seed):
     from acoustics.pipeline import analyse_recording
 
     wav, csv = tmp / "rec.wav", tmp / "truth.csv"
-    synthesise_scene(validate_scene(scene), rng=np.random.default_rng(seed), out_path=wav,
-                     truth_path=csv)
+    synthesise_scene(
+        validate_scene(scene), rng=np.random.default_rng(seed), out_path=wav, truth_path=csv
+    )
     table, _ = analyse_recording(wav)
     return table, pd.read_csv(csv)
 
@@ -98,7 +98,8 @@ def test_eps_err_is_calibrated(roundtrip):
     assert ok.sum() > 100
     assert 0.55 <= cover <= 0.80, (
         f"eps_err coverage {cover:.3f} over {ok.sum()} eps (calibrated: 0.68); median "
-        f"|error|/eps_err = {np.median(np.abs(eps_m[ok] - eps_t[ok]) / err[ok]):.3f}")
+        f"|error|/eps_err = {np.median(np.abs(eps_m[ok] - eps_t[ok]) / err[ok]):.3f}"
+    )
 
 
 def test_coherent_field_onsets_are_timed_at_the_true_arrival(roundtrip_coherent):
@@ -118,12 +119,16 @@ def test_coherent_field_onsets_are_timed_at_the_true_arrival(roundtrip_coherent)
     assert np.sqrt(np.mean((eps_m[ok] - eps_t[ok]) ** 2)) < 1e-4
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "eps_err on the coherent field is not calibrated: coverage 0.812 at seed 11 on the default "
-    "1 % detuned plate (ideal plate: 0.841, 0.777, 0.865 at seeds 11, 12, 13 with "
-    "RESIDUAL_WEIGHT 0.1; 0.847, 0.783, 0.865 with 1.0): tau_err is bimodal, 0.4 us "
-    "(below the measured 3 us scatter) or capped at the 5-7 sample fit window (flag 4) when "
-    "the first half-wave of the sharp onset is not quadratic; acoustics/onset.py"))
+@pytest.mark.xfail(
+    strict=False,
+    reason=(
+        "eps_err on the coherent field is not calibrated: coverage 0.812 at seed 11 on the default "
+        "1 % detuned plate (ideal plate: 0.841, 0.777, 0.865 at seeds 11, 12, 13 with "
+        "RESIDUAL_WEIGHT 0.1; 0.847, 0.783, 0.865 with 1.0): tau_err is bimodal, 0.4 us "
+        "(below the measured 3 us scatter) or capped at the 5-7 sample fit window (flag 4) when "
+        "the first half-wave of the sharp onset is not quadratic; acoustics/onset.py"
+    ),
+)
 def test_eps_err_is_calibrated_on_the_coherent_field(roundtrip_coherent):
     cover, ok, *_ = _coverage(*roundtrip_coherent)
     assert 0.55 <= cover <= 0.80, f"eps_err coverage {cover:.3f} over {ok.sum()} eps"

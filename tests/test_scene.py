@@ -5,8 +5,10 @@ import pytest
 from bouncelab.errors import SceneError
 from bouncelab.scene import load_scene, validate_scene
 
-GOOD = {"ball": {"radius_m": 0.003, "mass_kg": 0.0009, "beta": 0.0467},
-        "drop": {"height_m": [0.09, 0.10], "count": 3}}
+GOOD = {
+    "ball": {"radius_m": 0.003, "mass_kg": 0.0009, "beta": 0.0467},
+    "drop": {"height_m": [0.09, 0.10], "count": 3},
+}
 
 
 def test_good_scene_fills_defaults():
@@ -25,8 +27,10 @@ def test_good_scene_fills_defaults():
         ({"planet": {}}, "unknown section [planet]"),
         ({"drop": {"height_m": [0.2, 0.1]}}, "[drop] height_m: [lo, hi] needs lo <= hi"),
         ({"drop": {"height_m": 0.1, "count": 1.5}}, "[drop] count: must be an integer"),
-        ({"roughness": {"n_asperities": 10, "asperity_radius_m": 1e-6, "model": "magic"}},
-         "[roughness] model: must be one of"),
+        (
+            {"roughness": {"n_asperities": 10, "asperity_radius_m": 1e-6, "model": "magic"}},
+            "[roughness] model: must be one of",
+        ),
         ({"drop": {}}, "[drop] height_m: required key is missing"),
         ({"plate": {"field": "Modal"}}, "[plate] field: must be one of coherent, modal"),
     ],

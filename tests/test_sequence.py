@@ -61,10 +61,10 @@ def test_translation_and_permutation_invariance(t0, dtau0, eps, n, shift, seed):
     cols = ["tau_s", "dtau_s", "eps", "eps_err", "V_mps"]
     np.testing.assert_array_equal(p[cols].to_numpy(), ref[cols].to_numpy())
     sh = impact_table(t + shift, s, resolve_s=0.0)
-    np.testing.assert_allclose(sh["eps"].to_numpy()[1:-1], ref["eps"].to_numpy()[1:-1],
-                               rtol=1e-9)
-    np.testing.assert_allclose(sh["eps_err"].to_numpy()[1:-1], ref["eps_err"].to_numpy()[1:-1],
-                               rtol=1e-6)
+    np.testing.assert_allclose(sh["eps"].to_numpy()[1:-1], ref["eps"].to_numpy()[1:-1], rtol=1e-9)
+    np.testing.assert_allclose(
+        sh["eps_err"].to_numpy()[1:-1], ref["eps_err"].to_numpy()[1:-1], rtol=1e-6
+    )
 
 
 def test_eps_err_formula_against_monte_carlo(rng):
@@ -90,8 +90,9 @@ def test_speed_hook_default_equivalent_and_propagated():
         np.testing.assert_allclose(a, b, rtol=1e-8, equal_nan=True)
     # a nonlinear map: V = c d^2, launch L = c2 d -> eps = c2 d2 / (c d1^2)
     c, c2 = 3.0, 4.0
-    out = eps_and_error(t, s, speed_from_dtau=lambda d: c * d**2,
-                        launch_speed_from_dtau=lambda d: c2 * d)
+    out = eps_and_error(
+        t, s, speed_from_dtau=lambda d: c * d**2, launch_speed_from_dtau=lambda d: c2 * d
+    )
     d = np.diff(t)
     np.testing.assert_allclose(out[3][1:-1], c2 * d[1:] / (c * d[:-1] ** 2), rtol=1e-12)
     # analytic error: de/dd1 = -2 e/d1, de/dd2 = e/d2
@@ -149,7 +150,7 @@ def test_echoes_rejected_by_tracking():
     echo = t + 0.0104
     tab = impact_table(np.concatenate([t, echo]), amplitude=np.r_[np.ones(30), 0.5 * np.ones(30)])
     main = tab[tab["sequence"] == 0]
-    np.testing.assert_allclose(main["tau_s"].to_numpy()[: 25], t[:25])
+    np.testing.assert_allclose(main["tau_s"].to_numpy()[:25], t[:25])
     np.testing.assert_allclose(main["eps"].to_numpy()[1:24], 0.94, rtol=1e-9)
 
 

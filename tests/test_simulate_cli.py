@@ -48,8 +48,10 @@ horizontal_spread_m = 0.01
 
 
 def _scene(**sections):
-    raw = {"ball": {"radius_m": 0.003, "mass_kg": 0.0009},
-           "drop": {"height_m": [0.09, 0.10], "count": 20}}
+    raw = {
+        "ball": {"radius_m": 0.003, "mass_kg": 0.0009},
+        "drop": {"height_m": [0.09, 0.10], "count": 20},
+    }
     for k, v in sections.items():
         raw[k] = {**raw.get(k, {}), **v}
     return validate_scene(raw)
@@ -92,15 +94,16 @@ def test_sphere_scene_csv_and_reproducible_seed(tmp_path):
 @pytest.mark.parametrize(
     "text, message",
     [
-        (SPHERE.replace("mass_kg = 0.0009", "mass_kg = 0.0009\ndensity_kgpm3 = 7800.0"),
-         "exactly one of mass_kg or density_kgpm3"),
+        (
+            SPHERE.replace("mass_kg = 0.0009", "mass_kg = 0.0009\ndensity_kgpm3 = 7800.0"),
+            "exactly one of mass_kg or density_kgpm3",
+        ),
         (SPHERE.replace("mass_kg = 0.0009", ""), "exactly one of mass_kg or density_kgpm3"),
         (SPHERE.replace("radius_m = 0.003", "radius_m = -0.003"), "[ball] radius_m: must be > 0"),
         (SPHERE + "[eccentricity]\nL_over_R = 1.5\n", "[eccentricity] L_over_R: must be < 1"),
         (SPHERE + "[wear]\nbeta_rate_per_impact = -1.0\n", "beta_rate_per_impact"),
         (SPHERE.split("[drop]")[0], "[drop] section is missing"),
-        (SPHERE + "[material]\nyoungs_modulus_Pa = 2e11\npoisson_ratio = 0.3\n",
-         "dissipative_A_s"),
+        (SPHERE + "[material]\nyoungs_modulus_Pa = 2e11\npoisson_ratio = 0.3\n", "dissipative_A_s"),
         ("[ball\n", "not valid TOML"),
     ],
 )
@@ -121,10 +124,16 @@ def test_missing_scene_file(tmp_path, capsys):
 
 def test_beta_from_material_and_wear():
     mat = {"youngs_modulus_Pa": 2e11, "poisson_ratio": 0.3, "dissipative_A_s": 1e-7}
-    df = simulate_scene(_scene(material=mat, wear={"beta_rate_per_impact": 1e-3},
-                               drop={"count": 2}), rng=1)
-    b0 = beta_from_material(radius_m=0.003, mass_kg=0.0009, youngs_modulus_Pa=2e11,
-                            poisson_ratio=0.3, dissipative_A_s=1e-7)
+    df = simulate_scene(
+        _scene(material=mat, wear={"beta_rate_per_impact": 1e-3}, drop={"count": 2}), rng=1
+    )
+    b0 = beta_from_material(
+        radius_m=0.003,
+        mass_kg=0.0009,
+        youngs_modulus_Pa=2e11,
+        poisson_ratio=0.3,
+        dissipative_A_s=1e-7,
+    )
     n = np.arange(len(df))
     assert np.allclose(df["beta"], b0 * (1 + 1e-3 * n), rtol=1e-14)
     ref = [pade14_scalar(v, b) for v, b in zip(df["Vn_mps"], df["beta"], strict=True)]
@@ -134,14 +143,20 @@ def test_beta_from_material_and_wear():
 def test_density_sets_the_dumbbell_mass_from_the_union_volume():
     from model.bodies import Dumbbell
 
-    sc = validate_scene({"ball": {"radius_m": 0.003, "density_kgpm3": 7800.0},
-                         "eccentricity": {"L_over_R": 0.5}, "drop": {"height_m": 0.1}})
+    sc = validate_scene(
+        {
+            "ball": {"radius_m": 0.003, "density_kgpm3": 7800.0},
+            "eccentricity": {"L_over_R": 0.5},
+            "drop": {"height_m": 0.1},
+        }
+    )
     df = simulate_scene(sc, rng=1)
     d = Dumbbell(0.003, L_over_R=0.5, density_kgpm3=7800.0)
     # impulse of the first impact: P_z = M (V + V')
     row = df.iloc[0]
-    assert row["impulse_Ns"] == pytest.approx(d.mass_kg * (row["V_mps"] + row["Vpost_mps"]),
-                                              rel=1e-12)
+    assert row["impulse_Ns"] == pytest.approx(
+        d.mass_kg * (row["V_mps"] + row["Vpost_mps"]), rel=1e-12
+    )
 
 
 def test_air_drag_slows_the_first_impact():
@@ -174,8 +189,17 @@ def test_dumbbell_scatter_matches_fig9_at_reduced_size():
 
 
 def test_statistical_rough_sphere_runs_and_scatters():
-    df = simulate_scene(_scene(roughness={"n_asperities": 3_000_000, "asperity_radius_m": 3e-6,
-                                          "model": "statistical"}, drop={"count": 10}), rng=6)
+    df = simulate_scene(
+        _scene(
+            roughness={
+                "n_asperities": 3_000_000,
+                "asperity_radius_m": 3e-6,
+                "model": "statistical",
+            },
+            drop={"count": 10},
+        ),
+        rng=6,
+    )
     assert (df["part"] == 0).all()
     assert df["eps"].std() > 1e-4
     assert np.all(np.isfinite(df["eps"]))
@@ -188,18 +212,35 @@ def test_bad_scene_values_are_scene_errors():
         simulate_scene(sc, rng=1)
 
 
-@pytest.mark.parametrize("extra, names", [
-    ("", ("fig5_eps_vs_V.png", "fig6_sigma_r.png")),
-    ("[eccentricity]\nL_over_R = 0.1\n", ("fig8_eps_vs_V.png", "fig9_sigma_r.png")),
-    ("[roughness]\nn_asperities = 100000\nasperity_radius_m = 3e-6\n",
-     ("fig5_eps_vs_V.png", "fig6_sigma_r.png", "fig11_eps_histograms.png")),
-])
+@pytest.mark.parametrize(
+    "extra, names",
+    [
+        ("", ("fig5_eps_vs_V.png", "fig6_sigma_r.png")),
+        ("[eccentricity]\nL_over_R = 0.1\n", ("fig8_eps_vs_V.png", "fig9_sigma_r.png")),
+        (
+            "[roughness]\nn_asperities = 100000\nasperity_radius_m = 3e-6\n",
+            ("fig5_eps_vs_V.png", "fig6_sigma_r.png", "fig11_eps_histograms.png"),
+        ),
+    ],
+)
 def test_plot_writes_the_figures_of_the_particle_type(tmp_path, extra, names):
     path = tmp_path / "s.toml"
     path.write_text(SPHERE + extra)
     figs = tmp_path / "figs"
-    assert main(["simulate", str(path), "--out", str(tmp_path / "o.csv"), "--plot", str(figs),
-                 "--quiet"]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                str(path),
+                "--out",
+                str(tmp_path / "o.csv"),
+                "--plot",
+                str(figs),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     for name in names:
         assert (figs / name).stat().st_size > 1000
 
@@ -215,8 +256,13 @@ def test_very_light_ball_in_air_terminates_below_terminal_speed():
     """Strong drag: the RK4 step shrinks (stability); the fall approaches v_terminal."""
     from model.drag import drag_constants
 
-    sc = validate_scene({"ball": {"radius_m": 0.003, "density_kgpm3": 2.0}, "air": {},
-                         "drop": {"count": 2, "height_m": 1.0}})
+    sc = validate_scene(
+        {
+            "ball": {"radius_m": 0.003, "density_kgpm3": 2.0},
+            "air": {},
+            "drop": {"count": 2, "height_m": 1.0},
+        }
+    )
     df = simulate_scene(sc, rng=2)
     m = 2.0 * 4 / 3 * np.pi * 0.003**3
     k1, k2 = drag_constants(mass_kg=m, radius_m=0.003)

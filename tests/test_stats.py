@@ -264,7 +264,9 @@ def test_fit_bins_table(rng):
     params = t[["eps_max", "sigma_m", "sigma_p", "eps_max_se", "mean", "mean_se"]].to_numpy()
     assert np.all(np.isfinite(params))
     assert np.all(t["eps_max_lo"] <= t["eps_max_hi"])
-    assert list(t["n"]) == [np.sum((V >= a) & (V < b)) for a, b in [(0.1, .5), (.5, .9), (.9, 1.4)]]
+    assert list(t["n"]) == [
+        np.sum((V >= a) & (V < b)) for a, b in [(0.1, 0.5), (0.5, 0.9), (0.9, 1.4)]
+    ]
     # eps_max tracks 0.95 - 0.03 V (Laplace scale 0.01)
     np.testing.assert_allclose(t["eps_max"], 0.95 - 0.03 * t["V_mean"], atol=3e-3)
     assert len(res.V_nodes) == 3 and all(a.size <= 256 for a in res.V_nodes)

@@ -39,8 +39,17 @@ def sphere_table(n_drops=1, *, h=0.095, eps=0.9, v_min=0.3, dx=0.0):
         V = math.sqrt(2 * G * h)
         t, i = V / G, 1
         while V > v_min:
-            rows.append({"sequence": s, "i": i, "t_s": t, "x_m": dx * i, "y_m": 0.0,
-                         "V_mps": V, "Vpost_mps": eps * V})
+            rows.append(
+                {
+                    "sequence": s,
+                    "i": i,
+                    "t_s": t,
+                    "x_m": dx * i,
+                    "y_m": 0.0,
+                    "V_mps": V,
+                    "Vpost_mps": eps * V,
+                }
+            )
             t += 2 * eps * V / G
             V *= eps
             i += 1
@@ -48,8 +57,19 @@ def sphere_table(n_drops=1, *, h=0.095, eps=0.9, v_min=0.3, dx=0.0):
 
 
 def one_impact(t_s, V=1.0, eps=0.9, x=0.0, y=0.0, seq=0, i=1):
-    return pd.DataFrame([{"sequence": seq, "i": i, "t_s": t_s, "x_m": x, "y_m": y,
-                          "V_mps": V, "Vpost_mps": eps * V}])
+    return pd.DataFrame(
+        [
+            {
+                "sequence": seq,
+                "i": i,
+                "t_s": t_s,
+                "x_m": x,
+                "y_m": y,
+                "V_mps": V,
+                "Vpost_mps": eps * V,
+            }
+        ]
+    )
 
 
 def scene_with(**sections):
@@ -59,13 +79,19 @@ def scene_with(**sections):
 
 
 def render(impacts, scene, seed=1, block_samples=1 << 16):
-    blocks, fs, truth = render_recording(impacts, scene, rng=np.random.default_rng(seed),
-                                         block_samples=block_samples)
+    blocks, fs, truth = render_recording(
+        impacts, scene, rng=np.random.default_rng(seed), block_samples=block_samples
+    )
     return np.concatenate(list(blocks)), fs, truth
 
 
-EXPLICIT = {"frequencies_Hz": [1000.0, 5000.0, 15000.0], "decay_times_s": [0.05, 0.02, 0.01],
-            "mode_amplitudes": [1.0, -0.5, 0.3], "sensor_x_m": [0.15], "sensor_y_m": [0.15]}
+EXPLICIT = {
+    "frequencies_Hz": [1000.0, 5000.0, 15000.0],
+    "decay_times_s": [0.05, 0.02, 0.01],
+    "mode_amplitudes": [1.0, -0.5, 0.3],
+    "sensor_x_m": [0.15],
+    "sensor_y_m": [0.15],
+}
 
 
 # ------------------------------------------------------------------ plate physics
@@ -79,46 +105,67 @@ def test_hertz_contact_time_matches_the_hertz_ode():
 
     def leave(t, y):
         return y[0]
+
     leave.terminal, leave.direction = True, -1
-    sol = integrate.solve_ivp(rhs, (0, 1e-3), [0.0, v], events=leave, rtol=1e-11, atol=1e-16,
-                              max_step=1e-7)
+    sol = integrate.solve_ivp(
+        rhs, (0, 1e-3), [0.0, v], events=leave, rtol=1e-11, atol=1e-16, max_step=1e-7
+    )
     tc_ode = sol.t_events[0][0]
     tc = plate.hertz_contact_time(v, mass_kg=m, radius_m=R, E_eff_Pa=Es)
     assert tc == pytest.approx(tc_ode, rel=1e-3)
     assert 10e-6 < tc < 30e-6  # ~20 us for the steel ball of Sec. 2.1
     # scaling t_c ~ v^(-1/5) exactly
-    assert plate.hertz_contact_time(32 * v, mass_kg=m, radius_m=R, E_eff_Pa=Es) == \
-        pytest.approx(tc / 2, rel=1e-12)
+    assert plate.hertz_contact_time(32 * v, mass_kg=m, radius_m=R, E_eff_Pa=Es) == pytest.approx(
+        tc / 2, rel=1e-12
+    )
 
 
 def test_pulse_integral_is_exact():
     P, tc = 2.4e-3, 2e-5
     # lambda = 0: the whole integral is the impulse (normalised quadrature), ~1e-14
-    assert plate.pulse_integral(np.array([0j]), impulse_Ns=P, contact_time_s=tc)[0, 0] == \
-        pytest.approx(P, rel=1e-13)
+    assert plate.pulse_integral(np.array([0j]), impulse_Ns=P, contact_time_s=tc)[
+        0, 0
+    ] == pytest.approx(P, rel=1e-13)
     # the force integrates to P (independent quad) and peaks at pi P/(t_c I)
-    val, _ = integrate.quad(lambda t: plate.pulse_force(t, impulse_Ns=P, contact_time_s=tc),
-                            0, tc, epsabs=0, epsrel=1e-12)
+    val, _ = integrate.quad(
+        lambda t: plate.pulse_force(t, impulse_Ns=P, contact_time_s=tc),
+        0,
+        tc,
+        epsabs=0,
+        epsrel=1e-12,
+    )
     assert val == pytest.approx(P, rel=1e-10)
     lam = np.array([-20 + 2j * np.pi * 1000, -100 + 2j * np.pi * 21000, -5 + 2j * np.pi * 50])
     for u in (0.13 * tc, 0.5 * tc, 0.97 * tc, tc):
         G_ = plate.pulse_integral(lam, impulse_Ns=P, contact_time_s=tc, upto_s=u)[0]
         for k, lk in enumerate(lam):
+
             def f(s, part, lk=lk):
                 z = plate.pulse_force(s, impulse_Ns=P, contact_time_s=tc) * np.exp(-lk * s)
                 return z.real if part == 0 else z.imag
-            ref = (integrate.quad(f, 0, u, args=(0,), epsabs=0, epsrel=1e-12)[0]
-                   + 1j * integrate.quad(f, 0, u, args=(1,), epsabs=0, epsrel=1e-12)[0])
+
+            ref = (
+                integrate.quad(f, 0, u, args=(0,), epsabs=0, epsrel=1e-12)[0]
+                + 1j * integrate.quad(f, 0, u, args=(1,), epsabs=0, epsrel=1e-12)[0]
+            )
             assert abs(G_[k] - ref) <= 1e-10 * P
 
 
 def test_kirchhoff_modes_and_wave_speed():
     kw = {"thickness_m": 0.005, "youngs_modulus_Pa": 200e9, "poisson_ratio": 0.29}
     D = plate.bending_stiffness(**kw)
-    modes = plate.kirchhoff_modes(length_x_m=0.3, length_y_m=0.2, density_kgpm3=7850,
-                                  loss_factor=0.01, f_max_Hz=20000, max_modes=1000, **kw)
-    f_ref = 0.5 * np.pi * np.sqrt(D / (7850 * 0.005)) * ((modes.m / 0.3) ** 2
-                                                         + (modes.n / 0.2) ** 2)
+    modes = plate.kirchhoff_modes(
+        length_x_m=0.3,
+        length_y_m=0.2,
+        density_kgpm3=7850,
+        loss_factor=0.01,
+        f_max_Hz=20000,
+        max_modes=1000,
+        **kw,
+    )
+    f_ref = (
+        0.5 * np.pi * np.sqrt(D / (7850 * 0.005)) * ((modes.m / 0.3) ** 2 + (modes.n / 0.2) ** 2)
+    )
     np.testing.assert_allclose(modes.freq_Hz, f_ref, rtol=1e-13)
     assert np.all(np.diff(modes.freq_Hz) >= 0) and modes.freq_Hz[-1] < 20000
     assert (modes.m[0], modes.n[0]) == (1, 1)
@@ -129,8 +176,15 @@ def test_kirchhoff_modes_and_wave_speed():
     k = 2 * np.pi * f / c
     np.testing.assert_allclose(D * k**4, 7850 * 0.005 * (2 * np.pi * f) ** 2, rtol=1e-12)
     # max_modes keeps the lowest
-    few = plate.kirchhoff_modes(length_x_m=0.3, length_y_m=0.2, density_kgpm3=7850,
-                                loss_factor=0.01, f_max_Hz=20000, max_modes=5, **kw)
+    few = plate.kirchhoff_modes(
+        length_x_m=0.3,
+        length_y_m=0.2,
+        density_kgpm3=7850,
+        loss_factor=0.01,
+        f_max_Hz=20000,
+        max_modes=5,
+        **kw,
+    )
     np.testing.assert_array_equal(few.freq_Hz, modes.freq_Hz[:5])
     assert few.n_dropped == modes.freq_Hz.size - 5
 
@@ -144,11 +198,15 @@ def analytic_sample(t, tau, tc, P, b, lam):
     up = min(u, tc)
     out = 0.0
     for bk, lk in zip(b, lam, strict=True):
+
         def f(s, part, lk=lk):
             z = plate.pulse_force(s, impulse_Ns=P, contact_time_s=tc) * np.exp(lk * (u - s))
             return z.real if part == 0 else z.imag
-        g = (integrate.quad(f, 0, up, args=(0,), epsabs=0, epsrel=1e-12)[0]
-             + 1j * integrate.quad(f, 0, up, args=(1,), epsabs=0, epsrel=1e-12)[0])
+
+        g = (
+            integrate.quad(f, 0, up, args=(0,), epsabs=0, epsrel=1e-12)[0]
+            + 1j * integrate.quad(f, 0, up, args=(1,), epsabs=0, epsrel=1e-12)[0]
+        )
         out += (bk * g).imag
     return out
 
@@ -162,9 +220,11 @@ def test_onset_at_fractional_sample_time_matches_analytic(frac, fs, field):
     n0 = 4800
     t_imp = (n0 + frac) / fs
     lead = 0.01
-    scene = scene_with(plate={**EXPLICIT, "field": field},
-                       recording={"sample_rate_Hz": fs, "subtype": "FLOAT"},
-                       drops={"lead_in_s": lead, "tail_s": 0.02})
+    scene = scene_with(
+        plate={**EXPLICIT, "field": field},
+        recording={"sample_rate_Hz": fs, "subtype": "FLOAT"},
+        drops={"lead_in_s": lead, "tail_s": 0.02},
+    )
     x, fs_, truth = render(one_impact(t_imp - lead), scene)
     assert fs_ == fs
     setup = check_measurement_scene(scene)
@@ -188,10 +248,11 @@ def test_onset_at_fractional_sample_time_matches_analytic(frac, fs, field):
 def _kirchhoff_scene(field, fs=48000, **plate_kw):
     """The ideal Kirchhoff plate (frequency_jitter = 0), on which the figures were measured."""
     plate_kw.setdefault("frequency_jitter", 0.0)
-    return scene_with(plate={"sensor_x_m": [0.0354], "sensor_y_m": [0.0354], "field": field,
-                             **plate_kw},
-                      recording={"sample_rate_Hz": fs, "subtype": "FLOAT"},
-                      drops={"lead_in_s": 0.0, "tail_s": 0.01})
+    return scene_with(
+        plate={"sensor_x_m": [0.0354], "sensor_y_m": [0.0354], "field": field, **plate_kw},
+        recording={"sample_rate_Hz": fs, "subtype": "FLOAT"},
+        drops={"lead_in_s": 0.0, "tail_s": 0.01},
+    )
 
 
 @pytest.mark.filterwarnings("ignore::scipy.integrate.IntegrationWarning")  # quad at u ~ 0
@@ -219,20 +280,21 @@ def test_coherent_field_onset_at_the_exact_arrival_time(frac):
     first = n0 + 1
     assert np.all(x[:first, 0] == 0.0)
     idx = list(range(first - 2, first + 6)) + [first + 100]
-    ref = np.array([analytic_sample(n / fs, tau, tc, P, np.abs(b), setup.modes.lam)
-                    for n in idx])
+    ref = np.array([analytic_sample(n / fs, tau, tc, P, np.abs(b), setup.modes.lam) for n in idx])
     got = x[idx, 0] / setup.gain
     np.testing.assert_allclose(got, ref, rtol=0, atol=1e-9 * np.max(np.abs(ref)))
     # sharp: the global peak of the first 2 ms is within 3 samples after tau
-    seg = np.abs(x[first:first + int(0.002 * fs), 0])
+    seg = np.abs(x[first : first + int(0.002 * fs), 0])
     assert np.argmax(seg) <= 2
     # the signed modal sum at the same place: weak at tau (its lobes come later)
     xm, _, _ = render(imp, _kirchhoff_scene("modal", fs, max_modes=40))
-    seg_m = np.abs(xm[first:first + int(0.002 * fs), 0])
+    seg_m = np.abs(xm[first : first + int(0.002 * fs), 0])
     assert np.max(seg_m[:3]) < 0.25 * np.max(seg_m)
     # both fields carry the same RMS-over-modes amplitude in the truth table
-    assert render(imp, _kirchhoff_scene("modal", fs, max_modes=40))[2]["amplitude"].iat[0] == \
-        truth["amplitude"].iat[0]
+    assert (
+        render(imp, _kirchhoff_scene("modal", fs, max_modes=40))[2]["amplitude"].iat[0]
+        == truth["amplitude"].iat[0]
+    )
 
 
 def test_coherent_field_amplitude_scales_with_the_impulse():
@@ -244,8 +306,8 @@ def test_coherent_field_amplitude_scales_with_the_impulse():
     for V in (0.5, 2.0):
         x, fs, truth = render(one_impact(0.002, V=V, eps=0.8, x=0.02), scene)
         n = math.ceil(truth["tau_s"].iat[0] * fs)
-        peaks.append(np.max(np.abs(x[n:n + 10, 0])))
-        ring.append(np.sum(x[n + 48:, 0] ** 2))
+        peaks.append(np.max(np.abs(x[n : n + 10, 0])))
+        ring.append(np.sum(x[n + 48 :, 0] ** 2))
     k_peak = math.log(peaks[1] / peaks[0]) / math.log(4.0)
     k_ring = math.log(ring[1] / ring[0]) / math.log(4.0) / 2.0
     assert 1.0 < k_peak < 1.3
@@ -280,13 +342,20 @@ def fit_mode(x, fs, tau, lam, start=None):
 
 
 def _single_mode_scene(f_Hz, T_s=0.01, fs=96000, sensors=((0.15, 0.15),), speed=None):
-    pl = {"frequencies_Hz": [f_Hz], "decay_times_s": [T_s], "mode_amplitudes": [1.0],
-          "sensor_x_m": [s[0] for s in sensors], "sensor_y_m": [s[1] for s in sensors]}
+    pl = {
+        "frequencies_Hz": [f_Hz],
+        "decay_times_s": [T_s],
+        "mode_amplitudes": [1.0],
+        "sensor_x_m": [s[0] for s in sensors],
+        "sensor_y_m": [s[1] for s in sensors],
+    }
     if speed is not None:
         pl["wave_speed_mps"] = speed
-    return scene_with(plate=pl, recording={"sample_rate_Hz": fs, "subtype": "FLOAT",
-                                           "channels": len(sensors)},
-                      drops={"lead_in_s": 0.001, "tail_s": 0.05})
+    return scene_with(
+        plate=pl,
+        recording={"sample_rate_Hz": fs, "subtype": "FLOAT", "channels": len(sensors)},
+        drops={"lead_in_s": 0.001, "tail_s": 0.05},
+    )
 
 
 @pytest.mark.parametrize("f_Hz", [300.0, 40000.0])
@@ -309,10 +378,22 @@ def test_amplitude_scaling_with_impact_speed(f_Hz):
     np.testing.assert_allclose(Ps, 0.0009 * np.array(Vs) * 1.8, rtol=1e-12)  # P = M V (1+eps)
 
     def S(tc):  # normalised pulse spectrum by quad (independent of the renderer)
-        re = integrate.quad(lambda x: np.sin(np.pi * x) ** 1.5 * np.exp(-lam.real * tc * x)
-                            * np.cos(lam.imag * tc * x), 0, 1, epsrel=1e-12)[0]
-        im = integrate.quad(lambda x: np.sin(np.pi * x) ** 1.5 * np.exp(-lam.real * tc * x)
-                            * np.sin(lam.imag * tc * x), 0, 1, epsrel=1e-12)[0]
+        re = integrate.quad(
+            lambda x: (
+                np.sin(np.pi * x) ** 1.5 * np.exp(-lam.real * tc * x) * np.cos(lam.imag * tc * x)
+            ),
+            0,
+            1,
+            epsrel=1e-12,
+        )[0]
+        im = integrate.quad(
+            lambda x: (
+                np.sin(np.pi * x) ** 1.5 * np.exp(-lam.real * tc * x) * np.sin(lam.imag * tc * x)
+            ),
+            0,
+            1,
+            epsrel=1e-12,
+        )[0]
         return abs(re - 1j * im) / (plate.SIN32_INTEGRAL / np.pi)
 
     pred = [P * S(tc) for P, tc in zip(Ps, tcs, strict=True)]
@@ -349,25 +430,33 @@ def test_travel_delay_is_distance_over_wave_speed():
     default = scene_with(plate={"sensor_x_m": [0.02], "sensor_y_m": [0.02]})
     s = check_measurement_scene(default)
     sched, _ = schedule_impacts(one_impact(0.1), s)
-    c_ref = plate.flexural_wave_speed(5000.0, thickness_m=0.005, youngs_modulus_Pa=200e9,
-                                      density_kgpm3=7850.0, poisson_ratio=0.29)
-    assert sched["travel_time_s"].iat[0] == pytest.approx(np.hypot(0.13, 0.13) / c_ref,
-                                                          rel=1e-12)
+    c_ref = plate.flexural_wave_speed(
+        5000.0, thickness_m=0.005, youngs_modulus_Pa=200e9, density_kgpm3=7850.0, poisson_ratio=0.29
+    )
+    assert sched["travel_time_s"].iat[0] == pytest.approx(np.hypot(0.13, 0.13) / c_ref, rel=1e-12)
 
 
 def noisy_scene(plate=None, **rec):
     return scene_with(
         plate=plate or {},
         recording={"subtype": "PCM_24", **rec},
-        noise={"white_rms": 1e-3, "pink_rms": 2e-3, "brown_rms": 1e-3, "hum_amplitude": 2e-3,
-               "dc_offset": 0.01},
-        drops={"pause_s": 0.5, "pickup_noise_rms": 0.02, "pickup_duration_s": 0.3})
+        noise={
+            "white_rms": 1e-3,
+            "pink_rms": 2e-3,
+            "brown_rms": 1e-3,
+            "hum_amplitude": 2e-3,
+            "dc_offset": 0.01,
+        },
+        drops={"pause_s": 0.5, "pickup_noise_rms": 0.02, "pickup_duration_s": 0.3},
+    )
 
 
 def test_deterministic_and_independent_of_block_size():
     imp = sphere_table(3, v_min=0.6, dx=0.002)
-    scene = noisy_scene(channels=3,  # two sensors and a noise-only channel
-                        plate={"sensor_x_m": [0.05, 0.2], "sensor_y_m": [0.05, 0.1]})
+    scene = noisy_scene(
+        channels=3,  # two sensors and a noise-only channel
+        plate={"sensor_x_m": [0.05, 0.2], "sensor_y_m": [0.05, 0.1]},
+    )
     x1, _, t1 = render(imp, scene, seed=7)
     x2, _, t2 = render(imp, scene, seed=7, block_samples=777)
     x3, _, _ = render(imp, scene, seed=7, block_samples=1 << 12)
@@ -413,17 +502,22 @@ def test_noise_levels_and_spectra():
     fs = 48000
     empty = sphere_table(0)
     for kind, slope in (("white", 0.0), ("pink", -1.0), ("brown", -2.0)):
-        scene = scene_with(noise={f"{kind}_rms": 0.01}, recording={"subtype": "FLOAT"},
-                           drops={"lead_in_s": 0.0, "tail_s": 20.0})
+        scene = scene_with(
+            noise={f"{kind}_rms": 0.01},
+            recording={"subtype": "FLOAT"},
+            drops={"lead_in_s": 0.0, "tail_s": 20.0},
+        )
         x = render(empty, scene)[0][:, 0]
         assert np.sqrt(np.mean(x**2)) == pytest.approx(0.01, rel=0.05 if kind != "brown" else 0.2)
         f, p = signal.welch(x, fs=fs, nperseg=1 << 14)
         m = (f > 100) & (f < 5000)
         fit = np.polyfit(np.log(f[m]), np.log(p[m]), 1)[0]
         assert fit == pytest.approx(slope, abs=0.1), kind
-    scene = scene_with(noise={"hum_amplitude": 0.01, "hum_Hz": 60.0, "hum_harmonics": 3,
-                              "dc_offset": -0.02},
-                       recording={"subtype": "FLOAT"}, drops={"lead_in_s": 0.0, "tail_s": 1.0})
+    scene = scene_with(
+        noise={"hum_amplitude": 0.01, "hum_Hz": 60.0, "hum_harmonics": 3, "dc_offset": -0.02},
+        recording={"subtype": "FLOAT"},
+        drops={"lead_in_s": 0.0, "tail_s": 1.0},
+    )
     x = render(empty, scene)[0][:, 0]
     assert np.mean(x) == pytest.approx(-0.02, abs=1e-6)
     spec = np.abs(np.fft.rfft(x - x.mean())) * 2 / x.size
@@ -437,13 +531,12 @@ def test_noise_levels_and_spectra():
 
 def test_pickup_noise_only_in_the_pauses():
     imp = sphere_table(3, v_min=0.8)
-    scene = scene_with(drops={"pause_s": 1.0, "pickup_noise_rms": 0.05,
-                              "pickup_duration_s": 0.4})
+    scene = scene_with(drops={"pause_s": 1.0, "pickup_noise_rms": 0.05, "pickup_duration_s": 0.4})
     x, fs, truth = render(imp, scene)
     t = np.arange(x.shape[0]) / fs
     for seq in (0, 1):
         last = truth.loc[truth.sequence == seq, "t_impact_s"].max()
-        mid = (t > last + 0.4) & (t < last + 0.6)   # burst is centred at last + 0.5 s
+        mid = (t > last + 0.4) & (t < last + 0.6)  # burst is centred at last + 0.5 s
         rest = (t > last + 0.05) & (t < last + 0.29)  # before the burst: ring-down only
         burst_rms = np.sqrt(np.mean(x[mid, 0] ** 2))
         assert 0.03 < burst_rms < 0.09  # 0.05 RMS over the Hann-shaped burst
@@ -453,8 +546,11 @@ def test_pickup_noise_only_in_the_pauses():
 
 def test_multichannel_noise_only_channel_and_schedule():
     imp = sphere_table(2, v_min=0.8)
-    scene = scene_with(plate={"sensor_x_m": [0.05, 0.25], "sensor_y_m": [0.05, 0.25]},
-                       recording={"channels": 3}, drops={"pause_s": 0.7, "lead_in_s": 0.2})
+    scene = scene_with(
+        plate={"sensor_x_m": [0.05, 0.25], "sensor_y_m": [0.05, 0.25]},
+        recording={"channels": 3},
+        drops={"pause_s": 0.7, "lead_in_s": 0.2},
+    )
     x, fs, truth = render(imp, scene)
     assert x.shape[1] == 3 and np.all(x[:, 2] == 0.0) and np.abs(x[:, 1]).max() > 0
     assert "tau_ch1_s" in truth
@@ -463,15 +559,16 @@ def test_multichannel_noise_only_channel_and_schedule():
     second = truth[truth.sequence == 1]
     t_s = imp.loc[imp.sequence == 0, "t_s"].to_numpy()
     np.testing.assert_allclose(first["t_impact_s"], 0.2 + t_s, rtol=0, atol=1e-13)
-    np.testing.assert_allclose(second["t_impact_s"].iat[0],
-                               first["t_impact_s"].iat[-1] + 0.7 + t_s[0], rtol=0, atol=1e-13)
+    np.testing.assert_allclose(
+        second["t_impact_s"].iat[0], first["t_impact_s"].iat[-1] + 0.7 + t_s[0], rtol=0, atol=1e-13
+    )
     # truth columns of `bouncelab analyse` from the true arrival times (Eq. (2))
     tau = first["tau_s"].to_numpy()
     np.testing.assert_allclose(first["dtau_s"].to_numpy()[1:], np.diff(tau), rtol=1e-13)
-    np.testing.assert_allclose(first["V_mps"].to_numpy()[1:], 0.5 * G * np.diff(tau),
-                               rtol=1e-13)
-    np.testing.assert_allclose(first["eps"].to_numpy()[1:-1], np.diff(tau)[1:] / np.diff(tau)[:-1],
-                               rtol=1e-13)
+    np.testing.assert_allclose(first["V_mps"].to_numpy()[1:], 0.5 * G * np.diff(tau), rtol=1e-13)
+    np.testing.assert_allclose(
+        first["eps"].to_numpy()[1:-1], np.diff(tau)[1:] / np.diff(tau)[:-1], rtol=1e-13
+    )
     assert np.isnan(first["eps"].iat[0]) and np.isnan(first["eps"].iat[-1])
     np.testing.assert_allclose(truth["eps_true"], 0.9, rtol=1e-13)
 
@@ -506,10 +603,14 @@ GOOD = {"ball": BALL, "material": STEEL_BALL, "drop": {"height_m": 0.1, "count":
         ({"plate": {"density_kgpm3": float("nan")}}, "[plate] density_kgpm3: must be finite"),
         ({"plate": {"frequencies_Hz": []}}, "[plate] frequencies_Hz: must be a non-empty list"),
         ({"plate": {"frequencies_Hz": [-5.0]}}, "[plate] frequencies_Hz: must be > 0"),
-        ({"plate": {"frequencies_Hz": [1e3, 2e3], "decay_times_s": [1, 2, 3]}},
-         "[plate] decay_times_s: needs 1 or 2 entries"),
-        ({"plate": {"frequencies_Hz": [1e3, 2e3], "mode_amplitudes": [1, 2, 3]}},
-         "[plate] mode_amplitudes: needs 1 or 2 entries"),
+        (
+            {"plate": {"frequencies_Hz": [1e3, 2e3], "decay_times_s": [1, 2, 3]}},
+            "[plate] decay_times_s: needs 1 or 2 entries",
+        ),
+        (
+            {"plate": {"frequencies_Hz": [1e3, 2e3], "mode_amplitudes": [1, 2, 3]}},
+            "[plate] mode_amplitudes: needs 1 or 2 entries",
+        ),
         ({"plate": {"decay_times_s": [0.1]}}, "[plate] decay_times_s: only with explicit"),
         ({"plate": {"mode_amplitudes": [0.1]}}, "[plate] mode_amplitudes: only with explicit"),
         ({"plate": {"frequencies_Hz": [30000.0]}}, "[plate] frequencies_Hz: no mode below"),
@@ -520,31 +621,49 @@ GOOD = {"ball": BALL, "material": STEEL_BALL, "drop": {"height_m": 0.1, "count":
         ({"plate": {"wave_speed_mps": 0.0}}, "[plate] wave_speed_mps: must be > 0"),
         ({"plate": {"field": "image"}}, "[plate] field: must be one of coherent, modal"),
         ({"plate": {"field": 1}}, "[plate] field: must be a string"),
-        ({"plate": {"reference_frequency_Hz": -1.0}},
-         "[plate] reference_frequency_Hz: must be > 0"),
-        ({"plate": {"youngs_modulus_Pa": 70e9},
-          "material": {**STEEL_BALL, "plate_youngs_modulus_Pa": 200e9}},
-         "[plate] youngs_modulus_Pa = 7e+10 disagrees with [material] plate_youngs_modulus_Pa"),
+        (
+            {"plate": {"reference_frequency_Hz": -1.0}},
+            "[plate] reference_frequency_Hz: must be > 0",
+        ),
+        (
+            {
+                "plate": {"youngs_modulus_Pa": 70e9},
+                "material": {**STEEL_BALL, "plate_youngs_modulus_Pa": 200e9},
+            },
+            "[plate] youngs_modulus_Pa = 7e+10 disagrees with [material] plate_youngs_modulus_Pa",
+        ),
         ({"plate": {"colour": "grey"}}, "[plate] colour: unknown key"),
         ({"plate": {"length_y_m": 200.0}}, "[plate] length_y_m: must be <= 100"),
         ({"plate": {"sensor_y_m": [-0.1]}}, "[plate] sensor_y_m: must be >= 0"),
         ({"plate": {"sensor_y_m": [0.31]}}, "[plate] sensor_x_m: sensor 0 at (0.0354, 0.31)"),
         ({"plate": {"drop_y_m": 0.5}}, "[plate] drop_x_m: release point (0.15, 0.5)"),
-        ({"plate": {"frequencies_Hz": [1e3], "mode_amplitudes": ["a"]}},
-         "[plate] mode_amplitudes: must be a number"),
-        ({"plate": {"poisson_ratio": 0.3},
-          "material": {**STEEL_BALL, "plate_poisson_ratio": 0.22}},
-         "[plate] poisson_ratio = 0.3 disagrees with [material] plate_poisson_ratio"),
+        (
+            {"plate": {"frequencies_Hz": [1e3], "mode_amplitudes": ["a"]}},
+            "[plate] mode_amplitudes: must be a number",
+        ),
+        (
+            {
+                "plate": {"poisson_ratio": 0.3},
+                "material": {**STEEL_BALL, "plate_poisson_ratio": 0.22},
+            },
+            "[plate] poisson_ratio = 0.3 disagrees with [material] plate_poisson_ratio",
+        ),
         ({"recording": {"sample_rate_Hz": 100}}, "[recording] sample_rate_Hz: must be >= 8000"),
-        ({"recording": {"sample_rate_Hz": 44100.5}},
-         "[recording] sample_rate_Hz: must be an integer"),
+        (
+            {"recording": {"sample_rate_Hz": 44100.5}},
+            "[recording] sample_rate_Hz: must be an integer",
+        ),
         ({"recording": {"subtype": "PCM_8"}}, "[recording] subtype: must be one of"),
         ({"recording": {"format": "MP3"}}, "[recording] format: must be one of"),
         ({"recording": {"format": "FLAC", "subtype": "FLOAT"}}, "[recording] subtype: FLAC stores"),
         ({"recording": {"channels": 0}}, "[recording] channels: must be >= 1"),
-        ({"recording": {"channels": 1}, "plate": {"sensor_x_m": [0.05, 0.1],
-                                                  "sensor_y_m": [0.05, 0.1]}},
-         "[recording] channels: 1 is fewer than the 2 sensors"),
+        (
+            {
+                "recording": {"channels": 1},
+                "plate": {"sensor_x_m": [0.05, 0.1], "sensor_y_m": [0.05, 0.1]},
+            },
+            "[recording] channels: 1 is fewer than the 2 sensors",
+        ),
         ({"recording": {"gain": 0.0}}, "[recording] gain: must be > 0"),
         ({"recording": {"clip_level": 1.5}}, "[recording] clip_level: must be <= 1"),
         ({"noise": {"white_rms": -1.0}}, "[noise] white_rms: must be >= 0"),
@@ -607,8 +726,7 @@ def test_impacts_off_the_plate_and_count_mismatch():
     _, _, truth = render(walk, scene_with())
     kept = truth[truth.sequence == 0]
     assert kept["i"].max() == 7 and len(truth[truth.sequence == 1]) == (walk.sequence == 1).sum()
-    assert any("drop 0 leaves the 0.3 x 0.3 m plate at impact 8" in n
-               for n in truth.attrs["notes"])
+    assert any("drop 0 leaves the 0.3 x 0.3 m plate at impact 8" in n for n in truth.attrs["notes"])
     with pytest.raises(SceneError, match=r"\[drops\] count = 2 but the impact table has 3"):
         render(sphere_table(3, v_min=1.0), scene_with(drops={"count": 2}))
     # good beside bad: the same table with the right count renders
@@ -622,8 +740,9 @@ def test_rising_centre_with_hitting_contact_renders():
     x, fs, truth = render(imp, scene_with())
     assert np.isnan(truth["eps_true"].iat[0]) and np.abs(x).max() > 0
     assert truth["impulse_Ns"].iat[0] == 1e-4  # the simulation's own impulse is used
-    tc = plate.hertz_contact_time(0.5, mass_kg=0.0009, radius_m=0.003,
-                                  E_eff_Pa=check_measurement_scene(scene_with()).E_eff_Pa)
+    tc = plate.hertz_contact_time(
+        0.5, mass_kg=0.0009, radius_m=0.003, E_eff_Pa=check_measurement_scene(scene_with()).E_eff_Pa
+    )
     assert truth["contact_time_s"].iat[0] == pytest.approx(tc, rel=1e-14)
 
 
@@ -635,20 +754,30 @@ def test_band_limiting_against_oversampled_reference(field, tol_onset):
     it at the onset) and 4.5e-7 after 2 ms; asserted below 2e-3 and 1e-5. The coherent
     field's onset is broadband (all modes in phase): measured 3.1e-2 over the first 30 ms
     (9 % of the peak in the first samples), 4.7e-7 after 2 ms; asserted below 4e-2, 1e-5."""
+
     def sc(fs):  # the ideal plate, on which the figures above were measured
-        return scene_with(plate={"sensor_x_m": [0.0354], "sensor_y_m": [0.0354],
-                                 "field": field, "frequency_jitter": 0.0},
-                          recording={"sample_rate_Hz": fs, "subtype": "FLOAT"},
-                          drops={"lead_in_s": 0.0, "tail_s": 0.04})
+        return scene_with(
+            plate={
+                "sensor_x_m": [0.0354],
+                "sensor_y_m": [0.0354],
+                "field": field,
+                "frequency_jitter": 0.0,
+            },
+            recording={"sample_rate_Hz": fs, "subtype": "FLOAT"},
+            drops={"lead_in_s": 0.0, "tail_s": 0.04},
+        )
 
     imp = one_impact(0.0101234, V=1.37, x=0.01)
     R, fs = 16, 48000
     x1, _, truth = render(imp, sc(fs))
     x2, _, _ = render(imp, sc(fs * R))
-    assert check_measurement_scene(sc(fs)).modes.freq_Hz.size == \
-        check_measurement_scene(sc(fs * R)).modes.freq_Hz.size == 100  # the same modes
+    assert (
+        check_measurement_scene(sc(fs)).modes.freq_Hz.size
+        == check_measurement_scene(sc(fs * R)).modes.freq_Hz.size
+        == 100
+    )  # the same modes
     h = signal.firwin(R * 128 + 1, 0.48 * fs, fs=fs * R, window=("kaiser", 10.0))
-    y = np.convolve(x2[:, 0], h)[R * 64:][: x2.shape[0]][::R]
+    y = np.convolve(x2[:, 0], h)[R * 64 :][: x2.shape[0]][::R]
     n = min(x1.shape[0], y.size)
     t = np.arange(n) / fs
     tau = truth["tau_s"].iat[0]
@@ -658,8 +787,9 @@ def test_band_limiting_against_oversampled_reference(field, tol_onset):
         assert rel < tol, (lo, rel)
 
 
-@pytest.mark.parametrize("fs, block", [(8000, 1), (8000, 2), (8000, 3), (8000, 64),
-                                       (8000, 65), (192000, 3)])
+@pytest.mark.parametrize(
+    "fs, block", [(8000, 1), (8000, 2), (8000, 3), (8000, 64), (8000, 65), (192000, 3)]
+)
 def test_tiny_blocks_give_the_same_samples(fs, block):
     """Block edges inside contacts (at 192 kHz a contact spans ~4 samples), at injections
     and at noise-chunk edges change nothing."""
@@ -667,10 +797,22 @@ def test_tiny_blocks_give_the_same_samples(fs, block):
         plate={"sensor_x_m": [0.15, 0.2], "sensor_y_m": [0.15, 0.1], "max_modes": 20},
         recording={"sample_rate_Hz": fs, "channels": 2, "subtype": "FLOAT"},
         noise={"white_rms": 1e-3, "pink_rms": 1e-3, "hum_amplitude": 1e-3},
-        drops={"lead_in_s": 0.0, "pause_s": 0.01, "tail_s": 0.01, "pickup_noise_rms": 0.01,
-               "pickup_duration_s": 0.005})
-    imp = pd.concat([one_impact(0.00311, V=1.0, i=1), one_impact(0.00622, V=0.9, i=2),
-                     one_impact(0.001, V=1.0, seq=1)], ignore_index=True)
+        drops={
+            "lead_in_s": 0.0,
+            "pause_s": 0.01,
+            "tail_s": 0.01,
+            "pickup_noise_rms": 0.01,
+            "pickup_duration_s": 0.005,
+        },
+    )
+    imp = pd.concat(
+        [
+            one_impact(0.00311, V=1.0, i=1),
+            one_impact(0.00622, V=0.9, i=2),
+            one_impact(0.001, V=1.0, seq=1),
+        ],
+        ignore_index=True,
+    )
     ref, _, _ = render(imp, scene, block_samples=1 << 16)
     got, _, _ = render(imp, scene, block_samples=block)
     np.testing.assert_array_equal(got, ref)
@@ -681,16 +823,20 @@ def test_frequency_jitter_detunes_each_mode_by_a_fixed_amount():
     a fixed standard-normal z_mn: the same for every sample rate and mode count, spread
     as N(0, jitter), and 0 gives the ideal plate."""
     ideal = check_measurement_scene(_kirchhoff_scene("coherent", 48000)).modes
-    real = check_measurement_scene(_kirchhoff_scene("coherent", 48000,
-                                                    frequency_jitter=0.01)).modes
+    real = check_measurement_scene(_kirchhoff_scene("coherent", 48000, frequency_jitter=0.01)).modes
     f0 = {(m, n): f for m, n, f in zip(ideal.m, ideal.n, ideal.freq_Hz, strict=True)}
-    rel = np.array([f / f0[(m, n)] - 1.0
-                    for m, n, f in zip(real.m, real.n, real.freq_Hz, strict=True)
-                    if (m, n) in f0])
+    rel = np.array(
+        [
+            f / f0[(m, n)] - 1.0
+            for m, n, f in zip(real.m, real.n, real.freq_Hz, strict=True)
+            if (m, n) in f0
+        ]
+    )
     assert rel.size > 80
     assert 0.006 < np.std(rel) < 0.014 and abs(np.mean(rel)) < 0.004
-    hi = check_measurement_scene(_kirchhoff_scene("coherent", 96000, max_modes=400,
-                                                  frequency_jitter=0.01)).modes
+    hi = check_measurement_scene(
+        _kirchhoff_scene("coherent", 96000, max_modes=400, frequency_jitter=0.01)
+    ).modes
     f_hi = {(m, n): f for m, n, f in zip(hi.m, hi.n, hi.freq_Hz, strict=True)}
     for m, n, f in zip(real.m, real.n, real.freq_Hz, strict=True):
         assert f_hi[(m, n)] == f

@@ -49,20 +49,33 @@ def write_scene(tmp_path, fmt="WAV", subtype="PCM_16", extra=""):
     return p
 
 
-@pytest.mark.parametrize("fmt, subtype, suffix", [("WAV", "PCM_16", ".wav"),
-                                                  ("FLAC", "PCM_24", ".flac"),
-                                                  ("WAV", "FLOAT", ".wav")])
+@pytest.mark.parametrize(
+    "fmt, subtype, suffix",
+    [("WAV", "PCM_16", ".wav"), ("FLAC", "PCM_24", ".flac"), ("WAV", "FLOAT", ".wav")],
+)
 def test_synth_writes_recording_and_truth(tmp_path, capsys, fmt, subtype, suffix):
     scene = write_scene(tmp_path, fmt, subtype)
     out, truth = tmp_path / f"rec{suffix}", tmp_path / "truth.csv"
-    assert main(["synth", str(scene), "--out", str(out), "--truth", str(truth),
-                 "--seed", "5"]) == 0
+    assert main(["synth", str(scene), "--out", str(out), "--truth", str(truth), "--seed", "5"]) == 0
     assert "2 drop(s)" in capsys.readouterr().out
     info = sf.info(str(out))
     assert (info.samplerate, info.channels, info.subtype, info.format) == (32000, 2, subtype, fmt)
     t = pd.read_csv(truth)
-    for col in ("sequence", "i", "tau_s", "dtau_s", "V_mps", "eps", "t_impact_s", "x_m", "y_m",
-                "eps_true", "V_true_mps", "tau_ch1_s", "amplitude"):
+    for col in (
+        "sequence",
+        "i",
+        "tau_s",
+        "dtau_s",
+        "V_mps",
+        "eps",
+        "t_impact_s",
+        "x_m",
+        "y_m",
+        "eps_true",
+        "V_true_mps",
+        "tau_ch1_s",
+        "amplitude",
+    ):
         assert col in t.columns
     assert sorted(t["sequence"].unique()) == [0, 1]
     assert info.duration == pytest.approx(t["tau_s"].max() + 0.3, abs=2e-4)
@@ -114,8 +127,11 @@ def test_bad_input_is_one_line_exit_2(tmp_path, capsys, argv_tail, extra, messag
 
 def test_too_loud_without_clip_level_leaves_no_file(tmp_path, capsys):
     scene = tmp_path / "loud.toml"
-    scene.write_text(SCENE.format(fmt="WAV", subtype="PCM_16").replace(
-        "channels = 2", "channels = 2\ngain = 3e7"))
+    scene.write_text(
+        SCENE.format(fmt="WAV", subtype="PCM_16").replace(
+            "channels = 2", "channels = 2\ngain = 3e7"
+        )
+    )
     out = tmp_path / "rec.wav"
     assert main(["synth", str(scene), "--out", str(out)]) == 2
     assert "[recording] gain" in capsys.readouterr().err
@@ -132,14 +148,15 @@ def test_truth_marks_clipped_impacts(tmp_path):
     scene["drop"]["v_min_mps"] = 0.4  # quiet late impacts
     scene["noise"]["white_rms"] = 0.0
     out = tmp_path / "clip.wav"
-    synthesise_scene(scene, rng=np.random.default_rng(0), out_path=out,
-                     truth_path=tmp_path / "t.csv")
+    synthesise_scene(
+        scene, rng=np.random.default_rng(0), out_path=out, truth_path=tmp_path / "t.csv"
+    )
     x, fs = sf.read(str(out))
     t = pd.read_csv(tmp_path / "t.csv")
     assert np.abs(x).max() == pytest.approx(0.8, abs=1e-7)
     for _, r in t.iterrows():
         n = int(np.ceil(r["tau_s"] * fs))
-        seg = np.abs(x[n:n + int(0.02 * fs), 0])
+        seg = np.abs(x[n : n + int(0.02 * fs), 0])
         nxt = t["tau_s"][t["tau_s"] > r["tau_s"]].min()
         if np.isfinite(nxt):
             seg = seg[: max(0, int(np.ceil(nxt * fs)) - n)]
@@ -148,8 +165,9 @@ def test_truth_marks_clipped_impacts(tmp_path):
 
 
 def _make_sample_module():
-    spec = importlib.util.spec_from_file_location("make_sample_data",
-                                                  REPO / "scripts" / "make_sample_data.py")
+    spec = importlib.util.spec_from_file_location(
+        "make_sample_data", REPO / "scripts" / "make_sample_data.py"
+    )
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
@@ -169,8 +187,9 @@ def test_sample_data_regenerates_bit_for_bit(tmp_path):
     name = min(mod.SEEDS, key=lambda n: (SAMPLE / f"{n}.wav").stat().st_size)
     mod.make(name, tmp_path)
     assert (tmp_path / f"{name}.wav").read_bytes() == (SAMPLE / f"{name}.wav").read_bytes()
-    assert (tmp_path / f"{name}_truth.csv").read_bytes() == \
-        (SAMPLE / f"{name}_truth.csv").read_bytes()
+    assert (tmp_path / f"{name}_truth.csv").read_bytes() == (
+        SAMPLE / f"{name}_truth.csv"
+    ).read_bytes()
 
 
 def test_modal_field_gives_the_recording_shipped_before_the_option(tmp_path):
@@ -186,17 +205,28 @@ def test_modal_field_gives_the_recording_shipped_before_the_option(tmp_path):
     assert "field" not in (SAMPLE / "eccentric_glass.toml").read_text()  # the default
     scene["plate"]["field"] = "modal"
     scene["plate"]["frequency_jitter"] = 0.0  # the ideal plate of then
-    synthesise_scene(scene, rng=np.random.default_rng(2), out_path=tmp_path / "m.wav",
-                     truth_path=tmp_path / "m.csv")
+    synthesise_scene(
+        scene,
+        rng=np.random.default_rng(2),
+        out_path=tmp_path / "m.wav",
+        truth_path=tmp_path / "m.csv",
+    )
 
     def sha(p):
         return hashlib.sha256(p.read_bytes()).hexdigest()
-    assert sha(tmp_path / "m.wav") == \
-        "de720cf78d66447c8938d9a996efeb572f96e71c45b320905f9fa0d02a2daa89"
-    assert sha(tmp_path / "m.csv") == \
-        "9a5ae6efa21fb101e66d68a2ce2f823e438cb0966e011fb2525a5453854a37ea"
+
+    assert (
+        sha(tmp_path / "m.wav")
+        == "de720cf78d66447c8938d9a996efeb572f96e71c45b320905f9fa0d02a2daa89"
+    )
+    assert (
+        sha(tmp_path / "m.csv")
+        == "9a5ae6efa21fb101e66d68a2ce2f823e438cb0966e011fb2525a5453854a37ea"
+    )
     # the impact times do not depend on the field nor on the plate's modes; the samples do
     cols = ["sequence", "i", "tau_s", "dtau_s", "V_mps", "eps", "t_impact_s", "x_m", "y_m"]
-    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "m.csv")[cols],
-                                  pd.read_csv(SAMPLE / "eccentric_glass_truth.csv")[cols])
+    pd.testing.assert_frame_equal(
+        pd.read_csv(tmp_path / "m.csv")[cols],
+        pd.read_csv(SAMPLE / "eccentric_glass_truth.csv")[cols],
+    )
     assert sha(tmp_path / "m.wav") != sha(SAMPLE / "eccentric_glass.wav")

@@ -45,7 +45,8 @@ def test_haff_formula():
     assert 1 / t0 == pytest.approx(2 / 3 * (1 - eps**2) * math.sqrt(math.pi), rel=1e-15)
     # units: 1/tau0 scales as n sigma^2 sqrt(T0/m)
     assert theory.haff_tau0(eps, T0=4.0, n_sigma2=3.0, m=9.0) == pytest.approx(
-        theory.haff_tau0(eps) / (3.0 * math.sqrt(4.0 / 9.0)), rel=1e-14)
+        theory.haff_tau0(eps) / (3.0 * math.sqrt(4.0 / 9.0)), rel=1e-14
+    )
     assert theory.haff_tau0(0.9) / t0 == pytest.approx(1 / (1 + 3 * theory.sonine_a2(0.9) / 16))
     assert theory.haff_tau0(1.0) == math.inf
     T = theory.haff_temperature([0.0, t0], eps=eps, sonine=False)
@@ -75,8 +76,9 @@ def test_power_law_closed_form_against_quadrature(eta):
     # the ODE solution equals T0 (1 + tau/tau1)^(-2/(1+eta))
     tau1 = theory.power_law_tau1(0.04, eta)
     tau = np.geomspace(1e-3, 1e6, 40) * tau1
-    np.testing.assert_allclose(theory.theory_temperature(tau, law),
-                               (1 + tau / tau1) ** (-2 / (1 + eta)), rtol=1e-6)
+    np.testing.assert_allclose(
+        theory.theory_temperature(tau, law), (1 + tau / tau1) ** (-2 / (1 + eta)), rtol=1e-6
+    )
 
 
 def test_viscoelastic_prefactor_3932():
@@ -86,15 +88,23 @@ def test_viscoelastic_prefactor_3932():
     assert tau1 == pytest.approx(1 / (3.93218 * beta), rel=1e-5)
     # units: (T0/m)^(3/5) n sigma^2
     assert theory.tau0_theory(laws.viscoelastic(beta), T0=2.0, n_sigma2=5.0) == pytest.approx(
-        1 / (3.93218 * beta * 5.0 * 2.0**0.6), rel=1e-5)
+        1 / (3.93218 * beta * 5.0 * 2.0**0.6), rel=1e-5
+    )
 
 
 def test_stochastic_prefactor_and_exponent():
     # 1/tau1 = (29/50)(sqrt(pi)/3) 4^(79/50) Gamma(52/25) delta*  (re-derived Eq. (51))
     c = (29 / 50) * (math.sqrt(math.pi) / 3) * 4 ** (79 / 50) * special.gamma(52 / 25)
     assert c == pytest.approx(3.1747, abs=1e-4)
-    assert c == pytest.approx((29 / 50) * (27 / 25) * (8 / 3) * 2 ** (4 / 25)
-                              * special.gamma(27 / 25) * math.sqrt(math.pi), rel=1e-13)
+    assert c == pytest.approx(
+        (29 / 50)
+        * (27 / 25)
+        * (8 / 3)
+        * 2 ** (4 / 25)
+        * special.gamma(27 / 25)
+        * math.sqrt(math.pi),
+        rel=1e-13,
+    )
     cor = laws.stochastic()
     assert theory.tau0_theory(cor) == pytest.approx(1 / (c * 0.05317), rel=1e-12)
     assert theory.exponent_theory(cor) == pytest.approx(50 / 29, abs=1e-12)

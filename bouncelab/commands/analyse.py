@@ -30,17 +30,43 @@ from bouncelab.errors import BounceLabError, ParameterError
 def add_speed_options(p) -> None:
     """Options of the speed model: air drag on the ball (model/drag.py)."""
     g = p.add_argument_group(
-        "air drag (flight model with drag instead of Eq. (2); give mass and radius)")
-    g.add_argument("--ball-mass", type=float, dest="ball_mass", metavar="KG",
-                   help="ball mass in kg (e.g. 0.0027 for a ping-pong ball)")
-    g.add_argument("--ball-radius", type=float, dest="ball_radius", metavar="M",
-                   help="ball radius in m (e.g. 0.02)")
-    g.add_argument("--air-density", type=float, dest="air_density", metavar="KGPM3",
-                   help="air density in kg/m^3 (default 1.2)")
-    g.add_argument("--air-viscosity", type=float, dest="air_viscosity", metavar="PAS",
-                   help="dynamic viscosity of air in Pa s (default 1.81e-5)")
-    g.add_argument("--drag-coefficient", type=float, dest="drag_coefficient", metavar="CD",
-                   help="quadratic drag coefficient C_d (default 0.47)")
+        "air drag (flight model with drag instead of Eq. (2); give mass and radius)"
+    )
+    g.add_argument(
+        "--ball-mass",
+        type=float,
+        dest="ball_mass",
+        metavar="KG",
+        help="ball mass in kg (e.g. 0.0027 for a ping-pong ball)",
+    )
+    g.add_argument(
+        "--ball-radius",
+        type=float,
+        dest="ball_radius",
+        metavar="M",
+        help="ball radius in m (e.g. 0.02)",
+    )
+    g.add_argument(
+        "--air-density",
+        type=float,
+        dest="air_density",
+        metavar="KGPM3",
+        help="air density in kg/m^3 (default 1.2)",
+    )
+    g.add_argument(
+        "--air-viscosity",
+        type=float,
+        dest="air_viscosity",
+        metavar="PAS",
+        help="dynamic viscosity of air in Pa s (default 1.81e-5)",
+    )
+    g.add_argument(
+        "--drag-coefficient",
+        type=float,
+        dest="drag_coefficient",
+        metavar="CD",
+        help="quadratic drag coefficient C_d (default 0.47)",
+    )
 
 
 def speed_hooks(args) -> tuple:
@@ -52,8 +78,7 @@ def speed_hooks(args) -> tuple:
     """
     mass = getattr(args, "ball_mass", None)
     radius = getattr(args, "ball_radius", None)
-    air = {k: getattr(args, k, None) for k in ("air_density", "air_viscosity",
-                                                "drag_coefficient")}
+    air = {k: getattr(args, k, None) for k in ("air_density", "air_viscosity", "drag_coefficient")}
     if mass is None and radius is None:
         given = [f"--{k.replace('_', '-')}" for k, v in air.items() if v is not None]
         if given:
@@ -63,48 +88,95 @@ def speed_hooks(args) -> tuple:
         raise ParameterError("the drag correction needs both --ball-mass KG and --ball-radius M")
     from model.drag import drag_constants, flight_speed_maps
 
-    kw = {"air_density_kgpm3": air["air_density"], "viscosity_Pas": air["air_viscosity"],
-          "drag_coefficient": air["drag_coefficient"]}
+    kw = {
+        "air_density_kgpm3": air["air_density"],
+        "viscosity_Pas": air["air_viscosity"],
+        "drag_coefficient": air["drag_coefficient"],
+    }
     kw = {k: v for k, v in kw.items() if v is not None}
     k1, k2 = drag_constants(mass_kg=mass, radius_m=radius, **kw)
     speed, launch = flight_speed_maps(k1=k1, k2=k2, g=args.g)
-    desc = (f"flight with air drag (model/drag.py): mass {mass:g} kg, radius {radius:g} m, "
-            f"k1 = {k1:.6g} 1/s, k2 = {k2:.6g} 1/m")
+    desc = (
+        f"flight with air drag (model/drag.py): mass {mass:g} kg, radius {radius:g} m, "
+        f"k1 = {k1:.6g} 1/s, k2 = {k2:.6g} 1/m"
+    )
     return speed, launch, desc
 
 
 def register(sub):
     p = sub.add_parser(
-        "analyse", help="impact times, speeds and COR of every bounce in recordings",
+        "analyse",
+        help="impact times, speeds and COR of every bounce in recordings",
         description="Detect the impacts in each recording (WAV/FLAC/OGG), split them into "
-                    "drop sequences and compute V_i = (g/2) dtau_i and "
-                    "eps_i = dtau_{i+1}/dtau_i with their uncertainties (seed paper Eq. (2)).")
+        "drop sequences and compute V_i = (g/2) dtau_i and "
+        "eps_i = dtau_{i+1}/dtau_i with their uncertainties (seed paper Eq. (2)).",
+    )
     p.add_argument("recordings", nargs="+", metavar="REC", help="recording file(s)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--plot", action="store_true", help="also write <stem>.png")
-    p.add_argument("--channel", type=int, default=None, metavar="N",
-                   help="channel index from 0 (default: the most impulsive channel)")
-    p.add_argument("--method", choices=("aic", "threshold", "xcorr"), default="aic",
-                   help="onset timing: 'aic' precise (default), 'threshold' fast, "
-                        "'xcorr' relative to a template impact")
-    p.add_argument("--g", type=float, default=9.81, metavar="MPS2",
-                   help="gravitational acceleration in m/s^2 (default 9.81)")
-    p.add_argument("--split", choices=("track", "gap"), default="track",
-                   help="sequence building: 'track' bouncing chains, rejecting echoes and "
-                        "clicks (default); 'gap' every detection is an impact")
+    p.add_argument(
+        "--channel",
+        type=int,
+        default=None,
+        metavar="N",
+        help="channel index from 0 (default: the most impulsive channel)",
+    )
+    p.add_argument(
+        "--method",
+        choices=("aic", "threshold", "xcorr"),
+        default="aic",
+        help="onset timing: 'aic' precise (default), 'threshold' fast, "
+        "'xcorr' relative to a template impact",
+    )
+    p.add_argument(
+        "--g",
+        type=float,
+        default=9.81,
+        metavar="MPS2",
+        help="gravitational acceleration in m/s^2 (default 9.81)",
+    )
+    p.add_argument(
+        "--split",
+        choices=("track", "gap"),
+        default="track",
+        help="sequence building: 'track' bouncing chains, rejecting echoes and "
+        "clicks (default); 'gap' every detection is an impact",
+    )
     d = p.add_argument_group("detector options")
-    d.add_argument("--highpass-Hz", type=float, dest="highpass_Hz", metavar="HZ",
-                   help="high-pass cut-off (default 1000)")
-    d.add_argument("--ratio-min", type=float, dest="ratio_min", metavar="R",
-                   help="power jump that triggers an onset (default 10)")
-    d.add_argument("--snr-min", type=float, dest="snr_min", metavar="R",
-                   help="power over the noise floor needed (default 10)")
-    d.add_argument("--min-interval-s", type=float, dest="min_interval_s", metavar="S",
-                   help="shortest flight resolved (default 0.0025)")
-    p.add_argument("--json", action="store_true",
-                   help="print the summaries as JSON on stdout")
-    p.add_argument("--allow-truncated", action="store_true",
-                   help="analyse the part present of a WAV cut short (default: an error)")
+    d.add_argument(
+        "--highpass-Hz",
+        type=float,
+        dest="highpass_Hz",
+        metavar="HZ",
+        help="high-pass cut-off (default 1000)",
+    )
+    d.add_argument(
+        "--ratio-min",
+        type=float,
+        dest="ratio_min",
+        metavar="R",
+        help="power jump that triggers an onset (default 10)",
+    )
+    d.add_argument(
+        "--snr-min",
+        type=float,
+        dest="snr_min",
+        metavar="R",
+        help="power over the noise floor needed (default 10)",
+    )
+    d.add_argument(
+        "--min-interval-s",
+        type=float,
+        dest="min_interval_s",
+        metavar="S",
+        help="shortest flight resolved (default 0.0025)",
+    )
+    p.add_argument("--json", action="store_true", help="print the summaries as JSON on stdout")
+    p.add_argument(
+        "--allow-truncated",
+        action="store_true",
+        help="analyse the part present of a WAV cut short (default: an error)",
+    )
     add_speed_options(p)
     p.set_defaults(func=run)
 
@@ -124,11 +196,17 @@ def _analyse_one(path: Path, out: Path, args, hooks) -> dict:
     from bouncelab.outputs import save_figure, write_csv, write_json
 
     speed, launch, speed_desc = hooks
-    table, summary = analyse_recording(path, channel=args.channel, method=args.method,
-                                       g_mps2=args.g, split=args.split,
-                                       speed_from_dtau=speed, launch_speed_from_dtau=launch,
-                                       allow_truncated=args.allow_truncated,
-                                       **_detector_options(args))
+    table, summary = analyse_recording(
+        path,
+        channel=args.channel,
+        method=args.method,
+        g_mps2=args.g,
+        split=args.split,
+        speed_from_dtau=speed,
+        launch_speed_from_dtau=launch,
+        allow_truncated=args.allow_truncated,
+        **_detector_options(args),
+    )
     summary["speed_model"] = speed_desc
     stem = path.stem
     write_csv(table, out / f"{stem}.csv", na_rep="", float_format="%.10g")
@@ -149,8 +227,10 @@ def run(args) -> int:
     stems = [p.stem for p in paths]
     dup = sorted({s for s in stems if stems.count(s) > 1})
     if dup:
-        raise ParameterError(f"several recordings would write the same output name {dup}; "
-                             "analyse them into different --out folders")
+        raise ParameterError(
+            f"several recordings would write the same output name {dup}; "
+            "analyse them into different --out folders"
+        )
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ParameterError(f"--out {out} exists and is not a folder")
@@ -176,7 +256,8 @@ def run(args) -> int:
 
         print(to_json(summaries if len(paths) > 1 else summaries[0]))
     if failed:
-        print(f"bouncelab analyse: {len(failed)} of {len(paths)} recordings failed",
-              file=sys.stderr)
+        print(
+            f"bouncelab analyse: {len(failed)} of {len(paths)} recordings failed", file=sys.stderr
+        )
         return 1
     return 0

@@ -25,22 +25,30 @@ def register(sub):
         "budget",
         help="error budget of a COR measurement: per error source, or of a real recording",
         description="Simulate SCENE.toml with one error source at a time (timing, location, "
-                    "air_drag, wear, roughness, eccentricity) and all together, and report "
-                    "bias, std and relative error of 1-eps per impact-speed bin; or, with "
-                    "--recording, estimate the timing part of a real recording's scatter.",
+        "air_drag, wear, roughness, eccentricity) and all together, and report "
+        "bias, std and relative error of 1-eps per impact-speed bin; or, with "
+        "--recording, estimate the timing part of a real recording's scatter.",
     )
     p.add_argument("scene", nargs="?", metavar="SCENE.toml", help="scene file")
     p.add_argument("--recording", metavar="REC", help="budget of a real recording instead")
-    p.add_argument("--channel", type=int, default=None,
-                   help="channel of --recording (default: the most impulsive one)")
+    p.add_argument(
+        "--channel",
+        type=int,
+        default=None,
+        help="channel of --recording (default: the most impulsive one)",
+    )
     p.add_argument("--report", metavar="FILE.md", help="also write the Markdown report here")
     p.add_argument("--plot", metavar="DIR", help="write the figure (PNG) into DIR")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of Markdown")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--drops", type=int, default=None,
-                   help="number of drops to simulate (overrides the scene)")
-    p.add_argument("--sources", default=None,
-                   help="comma-separated subset of the declared sources (default: all)")
+    p.add_argument(
+        "--drops", type=int, default=None, help="number of drops to simulate (overrides the scene)"
+    )
+    p.add_argument(
+        "--sources",
+        default=None,
+        help="comma-separated subset of the declared sources (default: all)",
+    )
     p.add_argument("--bins", type=int, default=None, help="number of V bins")
     p.add_argument("--no-total", action="store_true", help="skip the all-sources-together run")
     p.set_defaults(func=run)
@@ -76,8 +84,9 @@ def _emit(args, markdown: str, obj: dict) -> None:
             with atomic_path(args.report) as tmp:
                 tmp.write_text(markdown, encoding="utf-8")
         except OSError as exc:
-            raise ParameterError(f"--report: cannot write {args.report} "
-                                 f"({exc.strerror or exc})") from None
+            raise ParameterError(
+                f"--report: cannot write {args.report} ({exc.strerror or exc})"
+            ) from None
     if args.json:
         print(to_json(obj))
     else:
@@ -108,8 +117,10 @@ def _run_recording(args) -> int:
     if args.plot:
         from acoustics.figures_budget import recording_budget_figure
 
-        _save_plot(recording_budget_figure(table, rb, title=path.name),
-                   Path(args.plot) / f"{path.stem}_budget.png")
+        _save_plot(
+            recording_budget_figure(table, rb, title=path.name),
+            Path(args.plot) / f"{path.stem}_budget.png",
+        )
     _emit(args, md, obj)
     return 0
 
@@ -139,19 +150,27 @@ def run(args) -> int:
             raise ParameterError("--sources: give at least one source name")
     n_parts = len(sources if sources is not None else declared_sources(scene))
     n_parts += 0 if args.no_total else 1
-    with tqdm(total=n_parts, desc="budget", unit="part", file=sys.stderr,
-              disable=None) as bar:
+    with tqdm(total=n_parts, desc="budget", unit="part", file=sys.stderr, disable=None) as bar:
+
         def progress(name):
             bar.set_postfix_str(name)
             bar.update(1)
 
-        result = error_budget(scene, rng=np.random.default_rng(args.seed), sources=sources,
-                              V_bins=args.bins, total=not args.no_total, progress=progress)
+        result = error_budget(
+            scene,
+            rng=np.random.default_rng(args.seed),
+            sources=sources,
+            V_bins=args.bins,
+            total=not args.no_total,
+            progress=progress,
+        )
     md = budget_markdown(result, title=f"Error budget of {scene_path.name} (seed {args.seed})")
     if args.plot:
         from acoustics.figures_budget import budget_figure
 
-        _save_plot(budget_figure(result, title=scene_path.name),
-                   Path(args.plot) / f"{scene_path.stem}_budget.png")
+        _save_plot(
+            budget_figure(result, title=scene_path.name),
+            Path(args.plot) / f"{scene_path.stem}_budget.png",
+        )
     _emit(args, md, budget_json(result))
     return 0

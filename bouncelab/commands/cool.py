@@ -31,22 +31,43 @@ from bouncelab.outputs import save_figure, to_json, write_csv
 
 def register(sub):
     p = sub.add_parser(
-        "cool", help="DSMC of the homogeneous cooling state (T(tau), exponent, Fig. 12)",
+        "cool",
+        help="DSMC of the homogeneous cooling state (T(tau), exponent, Fig. 12)",
         description="Direct simulation Monte Carlo of a granular gas cooling freely, with a "
-                    "constant, viscoelastic (Eq. (9)) or stochastic (Eq. (47)) COR.")
-    p.add_argument("--cor", required=True, metavar="LAW",
-                   help="constant:EPS (-1 < EPS <= 1) | viscoelastic[:BETA] (default 0.0467) | "
-                        "stochastic[:CALIBRATION.json] (default: the seed paper's)")
-    p.add_argument("--particles", type=int, default=100_000, metavar="N",
-                   help="number of quasi-particles (default 100000)")
+        "constant, viscoelastic (Eq. (9)) or stochastic (Eq. (47)) COR.",
+    )
+    p.add_argument(
+        "--cor",
+        required=True,
+        metavar="LAW",
+        help="constant:EPS (-1 < EPS <= 1) | viscoelastic[:BETA] (default 0.0467) | "
+        "stochastic[:CALIBRATION.json] (default: the seed paper's)",
+    )
+    p.add_argument(
+        "--particles",
+        type=int,
+        default=100_000,
+        metavar="N",
+        help="number of quasi-particles (default 100000)",
+    )
     stop = p.add_mutually_exclusive_group()
-    stop.add_argument("--decades", type=float, metavar="D",
-                      help="run until T has fallen by D decades (default 4)")
+    stop.add_argument(
+        "--decades", type=float, metavar="D", help="run until T has fallen by D decades (default 4)"
+    )
     stop.add_argument("--until", type=float, metavar="T", help="run until T <= this (T0 = 1)")
-    p.add_argument("--until-tau", type=float, metavar="TAU",
-                   help="also stop at this time (required for constant:1, which does not cool)")
-    p.add_argument("--window", type=float, default=2.0, metavar="DECADES",
-                   help="fit the exponent over the last DECADES decades of T (default 2)")
+    p.add_argument(
+        "--until-tau",
+        type=float,
+        metavar="TAU",
+        help="also stop at this time (required for constant:1, which does not cool)",
+    )
+    p.add_argument(
+        "--window",
+        type=float,
+        default=2.0,
+        metavar="DECADES",
+        help="fit the exponent over the last DECADES decades of T (default 2)",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--out", required=True, metavar="T.csv", help="CSV of T(tau) to write")
     p.add_argument("--plot", metavar="FIG.png", help="also write Fig. 12 (PNG, PDF, SVG)")
@@ -88,7 +109,8 @@ def parse_cor(spec):
         calib["source"].setdefault("file", arg)
         return laws.stochastic(calib)
     raise ParameterError(
-        f"--cor: unknown law {kind!r}; use constant:EPS, viscoelastic[:BETA] or stochastic[:FILE]")
+        f"--cor: unknown law {kind!r}; use constant:EPS, viscoelastic[:BETA] or stochastic[:FILE]"
+    )
 
 
 def summarise(run_, cor, *, window=2.0):
@@ -127,31 +149,56 @@ def summarise(run_, cor, *, window=2.0):
             out["k_theory_err"] = 2.0 * e_eta / (1.0 + mean["params"]["eta"]) ** 2
     out["k_theory_ald"] = k_ald  # asymptotic limit of the sampled ALD (may differ, see laws)
     out["tau0_theory"] = tau0_th
-    keys = ("k", "k_err", "tau0", "tau0_err", "tau0_fixed_k", "tau0_fixed_k_err",
-            "k_theory_window", "tau0_theory_window", "tau0_fixed_k_theory_window")
+    keys = (
+        "k",
+        "k_err",
+        "tau0",
+        "tau0_err",
+        "tau0_fixed_k",
+        "tau0_fixed_k_err",
+        "k_theory_window",
+        "tau0_theory_window",
+        "tau0_fixed_k_theory_window",
+    )
     out.update(dict.fromkeys(keys, math.nan))
     out["fit_window_T"] = None
     out["fit_note"] = ""
     if cools:
         try:
             f = cooling.fit_cooling(run_.tau, run_.T, T0=T0, window_decades=window)
-            out.update(k=f["k"], k_err=f["k_err"], tau0=f["tau0"], tau0_err=f["tau0_err"],
-                       fit_window_T=f["T_window"])
-            out["fit_note"] = (f"T0/(1+tau/tau0)^k fitted over the last {window:g} decades of T "
-                               f"({f['n_points']} points), T0 fixed")
+            out.update(
+                k=f["k"],
+                k_err=f["k_err"],
+                tau0=f["tau0"],
+                tau0_err=f["tau0_err"],
+                fit_window_T=f["T_window"],
+            )
+            out["fit_note"] = (
+                f"T0/(1+tau/tau0)^k fitted over the last {window:g} decades of T "
+                f"({f['n_points']} points), T0 fixed"
+            )
             if not math.isfinite(k_th) or not np.all(np.isfinite(T_th)):
                 raise FitError("; ".join(notes))
             fk = cooling.fit_cooling(run_.tau, run_.T, T0=T0, window_decades=window, k=k_th)
             ft = cooling.fit_cooling(run_.tau, T_th, T0=T0, window_decades=window)
             ftk = cooling.fit_cooling(run_.tau, T_th, T0=T0, window_decades=window, k=k_th)
-            out.update(k=f["k"], k_err=f["k_err"], tau0=f["tau0"], tau0_err=f["tau0_err"],
-                       tau0_fixed_k=fk["tau0"], tau0_fixed_k_err=fk["tau0_err"],
-                       k_theory_window=ft["k"], tau0_theory_window=ft["tau0"],
-                       tau0_fixed_k_theory_window=ftk["tau0"],
-                       fit_window_T=f["T_window"])
+            out.update(
+                k=f["k"],
+                k_err=f["k_err"],
+                tau0=f["tau0"],
+                tau0_err=f["tau0_err"],
+                tau0_fixed_k=fk["tau0"],
+                tau0_fixed_k_err=fk["tau0_err"],
+                k_theory_window=ft["k"],
+                tau0_theory_window=ft["tau0"],
+                tau0_fixed_k_theory_window=ftk["tau0"],
+                fit_window_T=f["T_window"],
+            )
             if abs(ft["k"] - k_th) > 0.02:
-                notes.append(f"the theory curve's exponent over this window ({ft['k']:.4f}) is "
-                             f"not yet the asymptotic {k_th:.4f}: compare k with k_theory_window")
+                notes.append(
+                    f"the theory curve's exponent over this window ({ft['k']:.4f}) is "
+                    f"not yet the asymptotic {k_th:.4f}: compare k with k_theory_window"
+                )
         except FitError as exc:
             notes.append(str(exc))
     if cor.kind == "stochastic":
@@ -161,21 +208,29 @@ def summarise(run_, cor, *, window=2.0):
         lo, hi = cor.calibration["V_range_mps"]
         out["typical_gn_range"] = [g_lo, g_hi]
         if g_lo < lo or g_hi > hi:
-            notes.append(f"typical normal speeds {g_lo:.3g}..{g_hi:.3g} leave the calibrated range "
-                         f"V = {lo:g}..{hi:g} m/s: the laws are extrapolated")
+            notes.append(
+                f"typical normal speeds {g_lo:.3g}..{g_hi:.3g} leave the calibrated range "
+                f"V = {lo:g}..{hi:g} m/s: the laws are extrapolated"
+            )
     if notes:
         out["fit_note"] = "; ".join([out["fit_note"], *notes]).strip("; ")
     out.update(
-        T_final=float(run_.T[-1]), tau_final=float(run_.tau[-1]),
+        T_final=float(run_.T[-1]),
+        tau_final=float(run_.tau[-1]),
         decades_reached=float(math.log10(T0 / run_.T[-1])) if run_.T[-1] > 0 else math.inf,
-        reached_target=bool(run_.reached_target), capped=bool(run_.extra.get("capped")),
+        reached_target=bool(run_.reached_target),
+        capped=bool(run_.extra.get("capped")),
         collisions_per_particle=float(run_.collisions_per_particle[-1]),
-        accepted=run_.accepted, candidates=run_.candidates,
-        accepted_per_s=run_.accepted_per_s, candidates_per_s=run_.candidates_per_s,
-        accepted_per_cpu_s=run_.accepted_per_cpu_s, cpu_time_s=run_.cpu_time_s,
+        accepted=run_.accepted,
+        candidates=run_.candidates,
+        accepted_per_s=run_.accepted_per_s,
+        candidates_per_s=run_.candidates_per_s,
+        accepted_per_cpu_s=run_.accepted_per_cpu_s,
+        cpu_time_s=run_.cpu_time_s,
         bound_violations=run_.bound_violations,
         bound_violation_fraction=run_.violation_fraction,
-        gmax_factor_final=run_.gmax_factor_final, run_time_s=run_.run_time_s,
+        gmax_factor_final=run_.gmax_factor_final,
+        run_time_s=run_.run_time_s,
         max_rel_dev_from_theory=float(np.max(np.abs(run_.T / T_th - 1.0))),
     )
     return out, T_th
@@ -189,33 +244,53 @@ def run(args):
         raise ParameterError(f"--particles: need at least 2, got {args.particles}")
     if args.decades is not None and not (0 < args.decades <= cooling.MAX_DECADES):
         raise ParameterError(
-            f"--decades: must be in (0, {cooling.MAX_DECADES}], got {args.decades:g}")
+            f"--decades: must be in (0, {cooling.MAX_DECADES}], got {args.decades:g}"
+        )
     if args.until is not None and not (0 < args.until < 1):
         raise ParameterError(
-            f"--until: must be a temperature in (0, 1) (T0 = 1), got {args.until:g}")
+            f"--until: must be a temperature in (0, 1) (T0 = 1), got {args.until:g}"
+        )
     if not (args.window > 0):
         raise ParameterError(f"--window: must be > 0 decades, got {args.window:g}")
     rng = np.random.default_rng(args.seed)
-    res = cooling.run_cooling(cor, n_particles=args.particles, decades=args.decades,
-                              until=args.until, tau_max=args.until_tau, rng=rng)
+    res = cooling.run_cooling(
+        cor,
+        n_particles=args.particles,
+        decades=args.decades,
+        until=args.until,
+        tau_max=args.until_tau,
+        rng=rng,
+    )
     summary, T_th = summarise(res, cor, window=args.window)
     summary["seed"] = args.seed
     summary["out"] = args.out
-    df = pd.DataFrame({"tau": res.tau, "T": res.T,
-                       "collisions_per_particle": res.collisions_per_particle,
-                       "T_theory": T_th})
+    df = pd.DataFrame(
+        {
+            "tau": res.tau,
+            "T": res.T,
+            "collisions_per_particle": res.collisions_per_particle,
+            "T_theory": T_th,
+        }
+    )
     write_csv(df, args.out, float_format="%.10g")
     if args.plot:
         fig = figures.cooling_figure(
-            res.tau, res.T, T_theory=T_th, T0=res.T0,
+            res.tau,
+            res.T,
+            T_theory=T_th,
+            T0=res.T0,
             k_fit=None if math.isnan(summary["k"]) else summary["k"],
             tau0_fit=None if math.isnan(summary["tau0"]) else summary["tau0"],
-            label=f"DSMC, N = {res.n_particles}", title=cor.label)
+            label=f"DSMC, N = {res.n_particles}",
+            title=cor.label,
+        )
         save_figure(fig, args.plot)
         summary["plot"] = args.plot
     if args.json:
-        clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v)
-                 for k, v in summary.items()}  # strict JSON: no NaN/Infinity
+        clean = {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+            for k, v in summary.items()
+        }  # strict JSON: no NaN/Infinity
         print(to_json(clean, indent=None))
     else:
         s = summary
@@ -241,8 +316,10 @@ def run(args):
             f"  wrote {args.out}" + (f" and {args.plot}" if args.plot else ""),
         ]
         if s["capped"]:
-            lines.append("  warning: stopped at the safety limit of "
-                         f"{cooling.MAX_COLLISIONS_PER_PARTICLE:g} collisions per particle")
+            lines.append(
+                "  warning: stopped at the safety limit of "
+                f"{cooling.MAX_COLLISIONS_PER_PARTICLE:g} collisions per particle"
+            )
         elif not res.reached_target and args.until_tau is None:
             lines.append("  warning: the target temperature was not reached")
         print("\n".join(lines), file=sys.stdout)

@@ -29,26 +29,44 @@ def register(sub):
         "fit",
         help="fit the stochastic COR (asymmetric Laplace per V bin, smooth laws) -> calibration",
         description="Fit the asymmetric Laplace distribution of eps in speed bins and smooth "
-                    "laws eps_max(V) (Pade Eq. (9)), <eps>(V) = 1 - delta V^eta, "
-                    "sigma_m,p(V) = a V^b; write a calibration JSON for `bouncelab cool`.",
+        "laws eps_max(V) (Pade Eq. (9)), <eps>(V) = 1 - delta V^eta, "
+        "sigma_m,p(V) = a V^b; write a calibration JSON for `bouncelab cool`.",
     )
-    p.add_argument("data", nargs="+", metavar="DATA.csv",
-                   help="tables with columns V_mps, eps (analyse or simulate output)")
+    p.add_argument(
+        "data",
+        nargs="+",
+        metavar="DATA.csv",
+        help="tables with columns V_mps, eps (analyse or simulate output)",
+    )
     p.add_argument("--out", required=True, metavar="CALIB.json", help="calibration file to write")
     p.add_argument("--plot", metavar="DIR", help="write the figures (PNG) into DIR")
     p.add_argument("--table", metavar="BINS.csv", help="also write the per-bin fit table")
-    p.add_argument("--dV", type=float, default=0.01,
-                   help="half-width of the Eq. (10) / running-quantile window, m/s (default 0.01)")
-    p.add_argument("--bins", default="12",
-                   help="number of equal-width V bins, or comma-separated edges in m/s "
-                        "(default 12)")
-    p.add_argument("--n-boot", type=int, default=200,
-                   help="bootstrap resamples per bin (default 200)")
-    p.add_argument("--min-samples", type=int, default=20,
-                   help="bins with fewer points are reported but not used for the laws")
+    p.add_argument(
+        "--dV",
+        type=float,
+        default=0.01,
+        help="half-width of the Eq. (10) / running-quantile window, m/s (default 0.01)",
+    )
+    p.add_argument(
+        "--bins",
+        default="12",
+        help="number of equal-width V bins, or comma-separated edges in m/s (default 12)",
+    )
+    p.add_argument(
+        "--n-boot", type=int, default=200, help="bootstrap resamples per bin (default 200)"
+    )
+    p.add_argument(
+        "--min-samples",
+        type=int,
+        default=20,
+        help="bins with fewer points are reported but not used for the laws",
+    )
     p.add_argument("--seed", type=int, default=0, help="random seed of the bootstrap")
-    p.add_argument("--keep-flagged", action="store_true",
-                   help="keep rows whose flag names a measurement problem")
+    p.add_argument(
+        "--keep-flagged",
+        action="store_true",
+        help="keep rows whose flag names a measurement problem",
+    )
     p.set_defaults(func=run)
 
 
@@ -58,8 +76,9 @@ def _parse_bins(text):
         try:
             n = int(text)
         except ValueError:
-            raise ParameterError(f"--bins: need a count or comma-separated edges, got {text!r}") \
-                from None
+            raise ParameterError(
+                f"--bins: need a count or comma-separated edges, got {text!r}"
+            ) from None
         if n < 1:
             raise ParameterError(f"--bins: the number of bins must be >= 1, got {n}")
         return n
@@ -92,22 +111,33 @@ def read_tables(paths, *, keep_flagged=False):
             raise ParameterError(f"{p}: not a readable CSV table ({exc})") from None
         missing = [c for c in ("V_mps", "eps") if c not in df.columns]
         if missing:
-            raise ParameterError(f"{p}: missing column(s) {missing}; found {list(df.columns)} "
-                                 "(need V_mps and eps, as written by analyse or simulate)")
+            raise ParameterError(
+                f"{p}: missing column(s) {missing}; found {list(df.columns)} "
+                "(need V_mps and eps, as written by analyse or simulate)"
+            )
         rows = len(df)
         flagged = np.zeros(rows, dtype=bool)
         if "flag" in df.columns and not keep_flagged:
             flags = df["flag"].fillna("").astype(str)
-            flagged = np.array([bool({f for f in s.split(";") if f.strip()} - BENIGN_FLAGS)
-                                for s in flags], dtype=bool)
+            flagged = np.array(
+                [bool({f for f in s.split(";") if f.strip()} - BENIGN_FLAGS) for s in flags],
+                dtype=bool,
+            )
         V = pd.to_numeric(df["V_mps"], errors="coerce").to_numpy(float)
         e = pd.to_numeric(df["eps"], errors="coerce").to_numpy(float)
         nan = ~(np.isfinite(V) & np.isfinite(e)) & ~flagged
         nonpos = ~flagged & ~nan & ~(V > 0)
         use = ~(flagged | nan | nonpos)
-        report.append({"path": str(p), "rows": rows, "flagged": int(flagged.sum()),
-                       "nan": int(nan.sum()), "nonpositive_V": int(nonpos.sum()),
-                       "used": int(use.sum())})
+        report.append(
+            {
+                "path": str(p),
+                "rows": rows,
+                "flagged": int(flagged.sum()),
+                "nan": int(nan.sum()),
+                "nonpositive_V": int(nonpos.sum()),
+                "used": int(use.sum()),
+            }
+        )
         Vs.append(V[use])
         es.append(e[use])
     V = np.concatenate(Vs) if Vs else np.empty(0)
@@ -115,8 +145,10 @@ def read_tables(paths, *, keep_flagged=False):
     if V.size == 0:
         tot = {k: sum(r[k] for r in report) for k in ("rows", "flagged", "nan")}
         hint = " (use --keep-flagged to keep flagged rows)" if tot["flagged"] else ""
-        raise FitError(f"no usable (V, eps) rows: {tot['rows']} rows, {tot['flagged']} flagged, "
-                       f"{tot['nan']} NaN{hint}")
+        raise FitError(
+            f"no usable (V, eps) rows: {tot['rows']} rows, {tot['flagged']} flagged, "
+            f"{tot['nan']} NaN{hint}"
+        )
     return V, e, report
 
 
@@ -134,16 +166,22 @@ def run(args):
     bins = _parse_bins(args.bins)
     V, e, report = read_tables(args.data, keep_flagged=args.keep_flagged)
     for r in report:
-        print(f"{r['path']}: {r['rows']} rows, {r['flagged']} flagged rows skipped, "
-              f"{r['nan']} NaN dropped, {r['nonpositive_V']} with V <= 0 dropped, "
-              f"{r['used']} used")
+        print(
+            f"{r['path']}: {r['rows']} rows, {r['flagged']} flagged rows skipped, "
+            f"{r['nan']} NaN dropped, {r['nonpositive_V']} with V <= 0 dropped, "
+            f"{r['used']} used"
+        )
     rng = np.random.default_rng(args.seed)
-    source = {"files": report, "seed": args.seed, "keep_flagged": bool(args.keep_flagged),
-              "command": "bouncelab fit"}
-    binfits = fit_bins(V, e, bins=bins, n_boot=args.n_boot, rng=rng,
-                       min_samples=args.min_samples)
-    cal = calibration_from_bins(binfits, V, e, dV=args.dV, n_boot=args.n_boot,
-                                min_samples=args.min_samples, source=source)
+    source = {
+        "files": report,
+        "seed": args.seed,
+        "keep_flagged": bool(args.keep_flagged),
+        "command": "bouncelab fit",
+    }
+    binfits = fit_bins(V, e, bins=bins, n_boot=args.n_boot, rng=rng, min_samples=args.min_samples)
+    cal = calibration_from_bins(
+        binfits, V, e, dV=args.dV, n_boot=args.n_boot, min_samples=args.min_samples, source=source
+    )
     write_json(cal, args.out)
     _print_summary(cal)
     print(f"calibration written to {args.out}")
@@ -173,14 +211,20 @@ def _print_summary(cal):
     src = cal["source"]
     bins = src["bins"]
     flagged = [b for b in bins if b["status"] != "ok"]
-    print(f"{src['n_points']} impacts, {len(bins)} bins fitted "
-          f"({len(flagged)} flagged), {len(src['excluded_bins'])} excluded from the laws; "
-          f"V range {cal['V_range_mps'][0]:.4g}..{cal['V_range_mps'][1]:.4g} m/s")
+    print(
+        f"{src['n_points']} impacts, {len(bins)} bins fitted "
+        f"({len(flagged)} flagged), {len(src['excluded_bins'])} excluded from the laws; "
+        f"V range {cal['V_range_mps'][0]:.4g}..{cal['V_range_mps'][1]:.4g} m/s"
+    )
     if src.get("n_outside_bins"):
         print(f"  {src['n_outside_bins']} impacts lie outside the --bins edges (not fitted)")
     for name, law in cal["laws"].items():
-        par = ", ".join(f"{k} = {v:.6g} ± {law['errors'].get(k, float('nan')):.2g}"
-                        for k, v in law["params"].items())
+        par = ", ".join(
+            f"{k} = {v:.6g} ± {law['errors'].get(k, float('nan')):.2g}"
+            for k, v in law["params"].items()
+        )
         fitinfo = src["laws_fit"][name]
-        print(f"  {name:8s} {law['form']:10s} {par}   "
-              f"(chi2/dof = {fitinfo['chi2']:.1f}/{fitinfo['dof']})")
+        print(
+            f"  {name:8s} {law['form']:10s} {par}   "
+            f"(chi2/dof = {fitinfo['chi2']:.1f}/{fitinfo['dof']})"
+        )

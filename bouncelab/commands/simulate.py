@@ -21,9 +21,11 @@ from bouncelab.errors import ParameterError
 
 def register(sub):
     p = sub.add_parser(
-        "simulate", help="simulate drops of a sphere, rough sphere or dumbbell (CSV of impacts)",
+        "simulate",
+        help="simulate drops of a sphere, rough sphere or dumbbell (CSV of impacts)",
         description="Simulate the drops of SCENE.toml ([ball], [drop]; optional [material], "
-                    "[roughness], [eccentricity], [air], [wear]) and write one row per impact.")
+        "[roughness], [eccentricity], [air], [wear]) and write one row per impact.",
+    )
     p.add_argument("scene", metavar="SCENE.toml", help="scene file")
     p.add_argument("--out", required=True, metavar="IMPACTS.csv", help="CSV file to write")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -41,8 +43,12 @@ def _progress(total, quiet):
         if quiet or (now - last[0] < 0.5 and done < total):
             return
         last[0] = now
-        print(f"\rsimulate: {done}/{total} drops, {impacts} impacts, {now - start:.1f} s",
-              end="" if done < total else "\n", file=sys.stderr, flush=True)
+        print(
+            f"\rsimulate: {done}/{total} drops, {impacts} impacts, {now - start:.1f} s",
+            end="" if done < total else "\n",
+            file=sys.stderr,
+            flush=True,
+        )
 
     return report
 
@@ -58,24 +64,35 @@ def run(args) -> int:
     if "drop" not in scene:
         raise ParameterError(f"{args.scene}: [drop] section is missing (height_m, count)")
     t0 = time.monotonic()
-    df = simulate_scene(scene, rng=np.random.default_rng(args.seed),
-                        progress=_progress(scene["drop"]["count"], args.quiet))
+    df = simulate_scene(
+        scene,
+        rng=np.random.default_rng(args.seed),
+        progress=_progress(scene["drop"]["count"], args.quiet),
+    )
     elapsed = time.monotonic() - t0
     write_csv(df, args.out)
-    kind = ("dumbbell" if "eccentricity" in scene else
-            "rough sphere" if "roughness" in scene else "sphere")
+    kind = (
+        "dumbbell"
+        if "eccentricity" in scene
+        else "rough sphere"
+        if "roughness" in scene
+        else "sphere"
+    )
     eps = df["eps"].to_numpy()
     fin = np.isfinite(eps)
-    print(f"wrote {args.out}: {len(df)} impacts of {df['sequence'].nunique()} drops of a {kind} "
-          f"in {elapsed:.2f} s ({len(df) / max(elapsed, 1e-9):.3g} impacts/s); eps mean "
-          f"{np.mean(eps[fin]) if fin.any() else float('nan'):.5f}, "
-          f"{np.mean(eps[fin] < 0) * 100 if fin.any() else 0:.2f} % negative",
-          file=sys.stderr)
+    print(
+        f"wrote {args.out}: {len(df)} impacts of {df['sequence'].nunique()} drops of a {kind} "
+        f"in {elapsed:.2f} s ({len(df) / max(elapsed, 1e-9):.3g} impacts/s); eps mean "
+        f"{np.mean(eps[fin]) if fin.any() else float('nan'):.5f}, "
+        f"{np.mean(eps[fin] < 0) * 100 if fin.any() else 0:.2f} % negative",
+        file=sys.stderr,
+    )
     status = df.attrs.get("drop_status")
     if status:
         counts = {k: status.count(k) for k in sorted(set(status))}
-        print("drops ended by: " + ", ".join(f"{k} {v}" for k, v in counts.items()),
-              file=sys.stderr)
+        print(
+            "drops ended by: " + ", ".join(f"{k} {v}" for k, v in counts.items()), file=sys.stderr
+        )
     if args.plot:
         for path in write_plots(df, scene, Path(args.plot)):
             print(f"wrote {path}", file=sys.stderr)
@@ -91,8 +108,9 @@ def _fig11(df, scene, figures):
     """
     rough, ball = scene["roughness"], scene["ball"]
     radius_m = ball["radius_m"]
-    df = df.assign(Omega_x_eq27_radps=np.hypot(df["Omega_x_radps"], df["Omega_y_radps"])
-                   / np.sqrt(2.0))
+    df = df.assign(
+        Omega_x_eq27_radps=np.hypot(df["Omega_x_radps"], df["Omega_y_radps"]) / np.sqrt(2.0)
+    )
     return figures.fig11_eps_histograms(
         df,
         lam_per_m2=rough["n_asperities"] / (4.0 * np.pi * radius_m**2),
@@ -111,12 +129,16 @@ def write_plots(df, scene, outdir: Path):
     outdir.mkdir(parents=True, exist_ok=True)
     if "eccentricity" in scene:
         q = scene["eccentricity"]["L_over_R"]
-        figs = {"fig8_eps_vs_V.png": figures.fig8_eps_vs_V(df, L_over_R=q),
-                "fig9_sigma_r.png": figures.fig9_sigma_r({q: df})}
+        figs = {
+            "fig8_eps_vs_V.png": figures.fig8_eps_vs_V(df, L_over_R=q),
+            "fig9_sigma_r.png": figures.fig9_sigma_r({q: df}),
+        }
     else:
         what = "rough sphere" if "roughness" in scene else "sphere"
-        figs = {"fig5_eps_vs_V.png": figures.fig5_eps_vs_V(df, title=f"ε against V, {what}"),
-                "fig6_sigma_r.png": figures.fig6_sigma_r(df, title=f"σ_r(V), {what}")}
+        figs = {
+            "fig5_eps_vs_V.png": figures.fig5_eps_vs_V(df, title=f"ε against V, {what}"),
+            "fig6_sigma_r.png": figures.fig6_sigma_r(df, title=f"σ_r(V), {what}"),
+        }
         if "roughness" in scene:
             figs["fig11_eps_histograms.png"] = _fig11(df, scene, figures)
     paths = []
