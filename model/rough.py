@@ -548,38 +548,3 @@ class StatisticalRoughSphere:
         u = rng.random((2, n))
         r = _statistical_batch(u[0], u[1], self.radius_m, self.asperity_radius_m, self.lam_per_m2)
         return r[0] if size is None else r
-
-
-def bounce_rough_sphere(
-    scene,
-    *,
-    rng,
-    body,
-    roughness,
-    beta,
-    beta_rate_per_impact=0.0,
-    k1_per_s=0.0,
-    k2_per_m=0.0,
-    eps_t=1.0,
-    progress=None,
-):
-    """Scene-level bouncing of an explicit rough sphere (exact contact search).
-
-    The entry point ``model.simulate.simulate_scene`` uses for ``[roughness] model =
-    "explicit"``; see :func:`model.rough_bounce.simulate_rough_scene` (imported lazily:
-    model/rough_bounce.py depends on model/bounce.py, which depends on this module).
-    """
-    from model.rough_bounce import simulate_rough_scene
-
-    return simulate_rough_scene(
-        scene,
-        rng=rng,
-        body=body,
-        roughness=roughness,
-        beta=beta,
-        beta_rate_per_impact=beta_rate_per_impact,
-        k1_per_s=k1_per_s,
-        k2_per_m=k2_per_m,
-        eps_t=eps_t,
-        progress=progress,
-    )

@@ -559,7 +559,7 @@ def simulate_rough_scene(
 ):
     """``simulate_scene`` for a sphere with explicit asperities: exact contact timing.
 
-    Called by ``model.simulate.simulate_scene`` (via ``model.rough.bounce_rough_sphere``)
+    Called by ``model.simulate.simulate_scene``
     with the scene's body, roughness, beta and drag. Flights with air drag are not
     handled by this engine: with ``k1_per_s`` or ``k2_per_m`` > 0 the run goes to the
     general engine (``model.bounce.simulate_drops``, which puts the rough contact on

@@ -261,20 +261,22 @@ def simulate_scene(scene: dict, *, rng, progress=None) -> pd.DataFrame:
     eps_t = scene["ball"].get("eps_t", 1.0)
     roughness = scene_roughness(scene, rng=rng)
     if isinstance(roughness, ExplicitRoughSphere) and isinstance(body, Sphere):
-        exact = _b1_rough_bouncer()
-        if exact is not None:
-            return exact(
-                scene,
-                rng=rng,
-                body=body,
-                roughness=roughness,
-                beta=beta,
-                beta_rate_per_impact=rate,
-                k1_per_s=k1,
-                k2_per_m=k2,
-                eps_t=eps_t,
-                progress=progress,
-            )
+        # the exact explicit-asperity engine (imported here: model/rough_bounce.py imports
+        # model/bounce.py, as this module does)
+        from model.rough_bounce import simulate_rough_scene
+
+        return simulate_rough_scene(
+            scene,
+            rng=rng,
+            body=body,
+            roughness=roughness,
+            beta=beta,
+            beta_rate_per_impact=rate,
+            k1_per_s=k1,
+            k2_per_m=k2,
+            eps_t=eps_t,
+            progress=progress,
+        )
     pos, rot, om = initial_states(
         body,
         n_drops=drop["count"],
@@ -332,12 +334,3 @@ def scene_roughness(scene: dict, *, rng):
         raise
     except ParameterError as exc:
         raise SceneError(f"[roughness]: {exc}") from None
-
-
-def _b1_rough_bouncer():
-    """model.rough's exact explicit-asperity bouncing engine, if this build has it."""
-    try:
-        from model.rough import bounce_rough_sphere
-    except ImportError:
-        return None
-    return bounce_rough_sphere
