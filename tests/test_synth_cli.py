@@ -181,9 +181,24 @@ def test_sample_data_is_small_and_complete():
         assert (SAMPLE / f"{name}.wav").stat().st_size <= 1.5e6
 
 
+def _same_libraries_or_skip(mod):
+    """Bit-for-bit is a claim for the library versions the sample data was made with."""
+    import json
+
+    made = json.loads((SAMPLE / "VERSIONS.json").read_text())
+    now = mod.library_versions()
+    if made != now:
+        diff = {k: (made.get(k), now.get(k)) for k in now if made.get(k) != now.get(k)}
+        pytest.skip(
+            f"sample_data was made with other library versions {diff}; "
+            "rerun scripts/make_sample_data.py to refresh it"
+        )
+
+
 def test_sample_data_regenerates_bit_for_bit(tmp_path):
     """The smallest example, regenerated, has the same bytes as the shipped one."""
     mod = _make_sample_module()
+    _same_libraries_or_skip(mod)
     name = min(mod.SEEDS, key=lambda n: (SAMPLE / f"{n}.wav").stat().st_size)
     mod.make(name, tmp_path)
     assert (tmp_path / f"{name}.wav").read_bytes() == (SAMPLE / f"{name}.wav").read_bytes()
@@ -201,6 +216,7 @@ def test_modal_field_gives_the_recording_shipped_before_the_option(tmp_path):
     from acoustics.synth import synthesise_scene
     from bouncelab.scene import load_scene
 
+    _same_libraries_or_skip(_make_sample_module())
     scene = load_scene(SAMPLE / "eccentric_glass.toml")
     assert "field" not in (SAMPLE / "eccentric_glass.toml").read_text()  # the default
     scene["plate"]["field"] = "modal"
