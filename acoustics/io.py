@@ -189,12 +189,28 @@ def _check_finite(x: np.ndarray, path, start_frame: int, fs_Hz: float) -> None:
         )
 
 
-def _read_frames(f: sf.SoundFile, frames: int, path) -> np.ndarray:
+# WAV integer PCM subtypes read as integers and scaled once: libsndfile's float64 output
+# for them is the integer times a power of two (2**-15; 24-bit is read into the top bits of
+# an int32, then 2**-31), so the values are bit-identical and decoding is ~2x faster.
+_INT_PCM = {
+    "PCM_16": ("int16", 2.0**-15),
+    "PCM_24": ("int32", 2.0**-31),
+    "PCM_32": ("int32", 2.0**-31),
+}
+
+
+def _read_frames(f: sf.SoundFile, frames: int, path, channel: int | None = None) -> np.ndarray:
+    """``frames`` frames as float64, shape (n, channels); or one channel, shape (n,)."""
+    fast = _INT_PCM.get(f.subtype) if f.format in ("WAV", "WAVEX") else None
     try:
-        data = f.read(frames, dtype="float64", always_2d=True)
+        data = f.read(frames, dtype=fast[0] if fast else "float64", always_2d=True)
     except Exception as exc:
         raise _audio_error(path, exc) from None
-    return data
+    if channel is not None:
+        data = data[:, channel]
+    if fast:
+        return np.multiply(data, fast[1], dtype=np.float64)
+    return np.ascontiguousarray(data) if channel is not None else data
 
 
 def impulsiveness(x: np.ndarray, *, fs_Hz: float) -> float:
@@ -282,14 +298,13 @@ def read_recording(
         )
     try:
         with sf.SoundFile(str(info.path)) as f:
-            data = _read_frames(f, -1, info.path)
+            x = _read_frames(f, -1, info.path, ch)
     except AudioError:
         raise
     except Exception as exc:
         raise _audio_error(info.path, exc) from None
-    if data.shape[0] == 0:
+    if x.shape[0] == 0:
         raise AudioError(f"{info.path}: no samples could be decoded (truncated or corrupt file)")
-    x = np.ascontiguousarray(data[:, ch])
     _check_finite(x, info.path, 0, info.fs_Hz)
     return Recording(
         samples=x,
@@ -308,6 +323,7 @@ def iter_blocks(
     channel: int | None = None,
     block_frames: int = 2**21,
     overlap_frames: int = 0,
+    info: AudioInfo | None = None,
 ) -> Iterator[tuple[int, np.ndarray, bool]]:
     """Yield ``(start_frame, samples, is_last)`` blocks of one channel, in order.
 
@@ -316,14 +332,15 @@ def iter_blocks(
     can work on the nominal range with full context; ``samples`` covers
     ``[start_frame, start_frame + len(samples))``. The last block (``is_last``) runs to the
     end of the decodable data. Memory use is about
-    ``(block_frames + 2*overlap_frames) * n_channels`` float64 values.
+    ``(block_frames + 2*overlap_frames) * n_channels`` float64 values. ``info``: the
+    file's :func:`probe` result if the caller has it already (saves reading the header).
 
     Raises
     ------
     AudioError
         As :func:`read_recording` (checked block by block).
     """
-    info = probe(path)
+    info = probe(path) if info is None else info
     ch = (
         select_channel(path)
         if channel is None
@@ -343,14 +360,13 @@ def iter_blocks(
                 if got_any:
                     break
                 raise _audio_error(info.path, exc) from None
-            data = _read_frames(f, want, info.path)
-            if data.shape[0] == 0 or (got_any and data.shape[0] <= nominal - start):
+            x = _read_frames(f, want, info.path, ch)
+            if x.shape[0] == 0 or (got_any and x.shape[0] <= nominal - start):
                 break
-            x = np.ascontiguousarray(data[:, ch])
             if not info.subtype.startswith(("PCM", "ULAW", "ALAW")):  # integers cannot be NaN
                 _check_finite(x, info.path, start, info.fs_Hz)
             got_any = True
-            last = data.shape[0] < want or start + data.shape[0] >= info.n_frames
+            last = x.shape[0] < want or start + x.shape[0] >= info.n_frames
             yield start, x, last
             if last:
                 break

@@ -72,7 +72,8 @@ J. Makhoul, "Linear prediction: a tutorial review", Proc. IEEE 63 (1975) 561-580
 from __future__ import annotations
 
 import bisect
-from dataclasses import asdict, dataclass
+import functools
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -163,13 +164,26 @@ class DetectorSettings:
         return self
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        # the fields are numbers, bools or None: no deep copy needed (asdict's is slow)
+        return {f: getattr(self, f) for f in self.__dataclass_fields__}
 
 
 def highpass(x: np.ndarray, *, fs_Hz: float, cutoff_Hz: float = 1000.0) -> np.ndarray:
     """Causal 4th-order Butterworth high-pass (the detector's first stage)."""
     sos = signal.butter(4, cutoff_Hz, btype="highpass", fs=fs_Hz, output="sos")
     return signal.sosfilt(sos, x)
+
+
+@functools.lru_cache(maxsize=32)
+def _butter_sos(cutoff_Hz: float, fs_Hz: float) -> np.ndarray:
+    sos = signal.butter(4, cutoff_Hz, btype="highpass", fs=fs_Hz, output="sos")
+    sos.setflags(write=False)
+    return sos
+
+
+def _highpass_sos(cutoff_Hz: float, fs_Hz: float) -> np.ndarray:
+    """Sections of the detector's high-pass (designed once per cutoff and rate)."""
+    return _butter_sos(float(cutoff_Hz), float(fs_Hz)).copy()
 
 
 # --------------------------------------------------------------------------- kernels
@@ -319,40 +333,23 @@ def _residual_trigger_kernel(
             s0 = s1 - win
             if s0 < p:
                 continue
-            for lag in range(p + 1):
-                acc = 0.0
-                for i in range(s0 + lag, s1):
-                    acc += y[i] * y[i - lag]
-                ac[lag] = acc
+            if p == 4:
+                _autocorr4(y, s0, s1, ac)
+            else:
+                for lag in range(p + 1):
+                    acc = 0.0
+                    for i in range(s0 + lag, s1):
+                        acc += y[i] * y[i - lag]
+                    ac[lag] = acc
             a_prev = a if last_upd == k0 - upd else np.zeros(p + 1)
             a, _ = _levinson(ac, p)
             last_upd = k0
         # the error of the better of the current and the previous predictor: a fit window
         # that contains an onset spoils one predictor for a while, not both
-        acc = 0.0
-        acc_p = 0.0
-        sv = 0.0
-        sn = k * hop
-        sv_p = 0.0
-        sn_p = k * hop
-        for n in range(k * hop, (k + 1) * hop):
-            pred = 0.0
-            pred_p = 0.0
-            for q in range(1, p + 1):
-                pred += a[q] * y[n - q]
-                pred_p += a_prev[q] * y[n - q]
-            e = y[n] - pred
-            e = e * e
-            acc += e
-            if e > sv:
-                sv = e
-                sn = n
-            ep = y[n] - pred_p
-            ep = ep * ep
-            acc_p += ep
-            if ep > sv_p:
-                sv_p = ep
-                sn_p = n
+        if p == 4:  # the default order, unrolled (same operations in the same order)
+            acc, sv, sn, acc_p, sv_p, sn_p = _hop_error4(y, k * hop, (k + 1) * hop, a, a_prev)
+        else:
+            acc, sv, sn, acc_p, sv_p, sn_p = _hop_error(y, k * hop, (k + 1) * hop, a, a_prev, p)
         if acc_p < acc:
             res[k] = acc_p
             spike_v[k] = sv_p
@@ -397,6 +394,110 @@ def _residual_trigger_kernel(
         where[m] = _spike_at(spike, spike_v, best_k, nfr)
         m += 1
     return out[:m], ratio[:m], where[:m]
+
+
+@numba.njit(cache=True)
+def _autocorr4(y, s0, s1, ac):
+    """``ac[lag] = sum(y[i] * y[i - lag] for i in s0 + lag .. s1 - 1)``, lag 0..4.
+
+    The five sums run interleaved in one pass (independent chains, each summed in the
+    same order as one sum after the other: the same values).
+    """
+    c0 = 0.0
+    c1 = 0.0
+    c2 = 0.0
+    c3 = 0.0
+    c4 = 0.0
+    for i in range(s0, s1):
+        yi = y[i]
+        c0 += yi * yi
+        if i >= s0 + 1:
+            c1 += yi * y[i - 1]
+        if i >= s0 + 2:
+            c2 += yi * y[i - 2]
+        if i >= s0 + 3:
+            c3 += yi * y[i - 3]
+        if i >= s0 + 4:
+            c4 += yi * y[i - 4]
+    ac[0] = c0
+    ac[1] = c1
+    ac[2] = c2
+    ac[3] = c3
+    ac[4] = c4
+
+
+@numba.njit(cache=True)
+def _hop_error(y, n0, n1, a, a_prev, p):
+    """Squared AR(p) prediction errors of y[n0:n1] with predictors ``a`` and ``a_prev``.
+
+    Returns (sum, max, argmax) for ``a``, then the same for ``a_prev``.
+    """
+    acc = 0.0
+    acc_p = 0.0
+    sv = 0.0
+    sn = n0
+    sv_p = 0.0
+    sn_p = n0
+    for n in range(n0, n1):
+        pred = 0.0
+        pred_p = 0.0
+        for q in range(1, p + 1):
+            pred += a[q] * y[n - q]
+            pred_p += a_prev[q] * y[n - q]
+        e = y[n] - pred
+        e = e * e
+        acc += e
+        if e > sv:
+            sv = e
+            sn = n
+        ep = y[n] - pred_p
+        ep = ep * ep
+        acc_p += ep
+        if ep > sv_p:
+            sv_p = ep
+            sn_p = n
+    return acc, sv, sn, acc_p, sv_p, sn_p
+
+
+@numba.njit(cache=True)
+def _hop_error4(y, n0, n1, a, a_prev):
+    """:func:`_hop_error` for p = 4 with the coefficients and past samples in registers."""
+    a1, a2, a3, a4 = a[1], a[2], a[3], a[4]
+    b1, b2, b3, b4 = a_prev[1], a_prev[2], a_prev[3], a_prev[4]
+    y1, y2, y3, y4 = y[n0 - 1], y[n0 - 2], y[n0 - 3], y[n0 - 4]
+    acc = 0.0
+    acc_p = 0.0
+    sv = 0.0
+    sn = n0
+    sv_p = 0.0
+    sn_p = n0
+    for n in range(n0, n1):
+        y0 = y[n]
+        pred = 0.0 + a1 * y1  # not folded: 0.0 + x differs from x for x = -0.0
+        pred = pred + a2 * y2
+        pred = pred + a3 * y3
+        pred = pred + a4 * y4
+        pred_p = 0.0 + b1 * y1
+        pred_p = pred_p + b2 * y2
+        pred_p = pred_p + b3 * y3
+        pred_p = pred_p + b4 * y4
+        e = y0 - pred
+        e = e * e
+        acc += e
+        gt = e > sv  # running maximum without branches (selects)
+        sn = n if gt else sn
+        sv = e if gt else sv
+        ep = y0 - pred_p
+        ep = ep * ep
+        acc_p += ep
+        gt = ep > sv_p
+        sn_p = n if gt else sn_p
+        sv_p = ep if gt else sv_p
+        y4 = y3
+        y3 = y2
+        y2 = y1
+        y1 = y0
+    return acc, sv, sn, acc_p, sv_p, sn_p
 
 
 @numba.njit(cache=True)
@@ -913,9 +1014,7 @@ class BlockDetector:
         self.method = method
         self.st = (settings or DetectorSettings()).validate(self.fs_Hz)
         self.geo = _geometry(self.fs_Hz, self.st)
-        self.sos = signal.butter(
-            4, self.st.highpass_Hz, btype="highpass", fs=self.fs_Hz, output="sos"
-        )
+        self.sos = _highpass_sos(self.st.highpass_Hz, self.fs_Hz)
         assert self.sos.shape == (2, 6)  # _hp_energy_kernel is written for two sections
         self._last_onset = -(10**15)  # absolute sample index of the last accepted onset
         self._template = None  # method "xcorr": (waveform, tau_s, window start in s)

@@ -9,6 +9,7 @@ Both return ``(table, summary)``.
 
 from __future__ import annotations
 
+import inspect
 import os
 import time
 from pathlib import Path
@@ -67,27 +68,47 @@ def finish_table(
     the flag ``clipped`` added. ``impacts`` must be sorted by ``tau_s``.
     """
     amp = impacts["amplitude"].to_numpy() if "amplitude" in impacts else None
-    tab = sequence.impact_table(
+    # numpy columns, one DataFrame at the end
+    cols, rejected = sequence._impact_columns(
         impacts["tau_s"].to_numpy(),
         impacts["tau_err_s"].to_numpy(),
-        amplitude=amp,
-        g_mps2=g_mps2,
-        resolve_s=resolve_s,
-        speed_from_dtau=speed_from_dtau,
-        launch_speed_from_dtau=launch_speed_from_dtau,
-        **sequence_opts,
+        **_impact_options(
+            amplitude=amp,
+            g_mps2=g_mps2,
+            resolve_s=resolve_s,
+            speed_from_dtau=speed_from_dtau,
+            launch_speed_from_dtau=launch_speed_from_dtau,
+            **sequence_opts,
+        ),
     )
-    rows = tab["row"].to_numpy()  # impact_table sorts its input; impacts are sorted already
+    rows = cols["row"]  # impact_table sorts its input; impacts are sorted already
     for col in ("amplitude", "snr_dB"):
-        tab[col] = impacts[col].to_numpy()[rows] if col in impacts else np.nan
-    if "clipped" in impacts and len(tab):
-        clipped = impacts["clipped"].to_numpy()[rows]
-        tab.loc[clipped, "flag"] = [
-            f"{f};clipped" if f else "clipped" for f in tab.loc[clipped, "flag"]
-        ]
-    out = tab[TABLE_COLUMNS].copy()
-    out.attrs["rejected_tau_s"] = tab.attrs.get("rejected_tau_s", [])
+        cols[col] = impacts[col].to_numpy()[rows] if col in impacts else np.full(rows.size, np.nan)
+    if "clipped" in impacts and rows.size:
+        clipped = np.flatnonzero(impacts["clipped"].to_numpy()[rows])
+        if clipped.size:
+            flag = cols["flag"].astype(object)
+            for j in clipped:
+                flag[j] = f"{flag[j]};clipped" if flag[j] else "clipped"
+            cols["flag"] = flag
+    out = pd.DataFrame({c: cols[c] for c in TABLE_COLUMNS})
+    out.attrs["rejected_tau_s"] = rejected
     return out
+
+
+def _impact_options(**opts) -> dict:
+    """The keyword options of :func:`acoustics.sequence.impact_table` with its defaults."""
+    bad = sorted(set(opts) - set(_IMPACT_DEFAULTS))
+    if bad:
+        raise TypeError(f"impact_table() got unexpected keyword argument(s) {bad}")
+    return {**_IMPACT_DEFAULTS, **opts}
+
+
+_IMPACT_DEFAULTS = {
+    k: p.default
+    for k, p in inspect.signature(sequence.impact_table).parameters.items()
+    if p.kind is inspect.Parameter.KEYWORD_ONLY
+}
 
 
 def _summary(
@@ -101,6 +122,9 @@ def _summary(
     g_mps2: float,
     elapsed_s: float,
 ) -> dict:
+    rejected = list(tab.attrs.get("rejected_tau_s", []))
+    tab = tab.copy(deep=False)  # a view without attrs (pandas deep-copies attrs per access)
+    tab.attrs = {}
     notes = []
     if len(tab) == 0:
         notes.append("no impacts found (silence or only non-impact sounds)")
@@ -123,8 +147,8 @@ def _summary(
         "elapsed_s": elapsed_s,
         "x_real_time": (n_samples / fs_Hz) / elapsed_s if elapsed_s > 0 else None,
         "n_clutter_removed": int(imp.attrs.get("n_clutter_removed", 0)),
-        "n_rejected": len(tab.attrs.get("rejected_tau_s", [])),
-        "rejected_tau_s": list(tab.attrs.get("rejected_tau_s", [])),
+        "n_rejected": len(rejected),
+        "rejected_tau_s": rejected,
         "notes": notes,
     }
 
@@ -247,14 +271,17 @@ def analyse_recording(
     det = onset.BlockDetector(fs_Hz=info.fs_Hz, method=method, settings=settings)
     if not (np.isfinite(block_s) and block_s > 0):
         raise ParameterError(f"block_s must be > 0, got {block_s!r}")
-    ch = io.select_channel(path) if channel is None else channel
+    if channel is not None:
+        ch = channel
+    else:  # select_channel reads the file; a mono file has one choice
+        ch = 0 if info.n_channels == 1 else io.select_channel(path)
     frame = det.geo["frame"]
     # soundfile decodes all channels of a block: keep the block's memory independent of them
     block = max(frame, int(block_s * info.fs_Hz / info.n_channels) // frame * frame)
     ctx = det.context
     parts = []
     n_total = 0
-    blocks = io.iter_blocks(path, channel=ch, block_frames=block, overlap_frames=ctx)
+    blocks = io.iter_blocks(path, channel=ch, block_frames=block, overlap_frames=ctx, info=info)
     for k, (start, x, last) in enumerate(blocks):
         core_lo = k * block  # the nominal range of block k; the last one runs to the end
         core_hi = start + x.size if last else core_lo + block

@@ -544,6 +544,43 @@ def impact_table(
     ----------
     Seed paper Eq. (2).
     """
+    cols, rejected = _impact_columns(
+        tau_s,
+        tau_err_s,
+        amplitude=amplitude,
+        g_mps2=g_mps2,
+        split=split,
+        eps_range=eps_range,
+        split_factor=split_factor,
+        max_flight_s=max_flight_s,
+        resolve_s=resolve_s,
+        missed_factor=missed_factor,
+        double_factor=double_factor,
+        speed_from_dtau=speed_from_dtau,
+        launch_speed_from_dtau=launch_speed_from_dtau,
+    )
+    tab = pd.DataFrame(cols)
+    tab.attrs["rejected_tau_s"] = rejected
+    return tab
+
+
+def _impact_columns(
+    tau_s,
+    tau_err_s,
+    *,
+    amplitude,
+    g_mps2,
+    split,
+    eps_range,
+    split_factor,
+    max_flight_s,
+    resolve_s,
+    missed_factor,
+    double_factor,
+    speed_from_dtau,
+    launch_speed_from_dtau,
+) -> tuple[dict, list]:
+    """:func:`impact_table` as a dict of numpy columns and the rejected times (no pandas)."""
     t = np.asarray(tau_s, dtype=float).ravel()
     s = np.zeros_like(t) if tau_err_s is None else np.asarray(tau_err_s, dtype=float).ravel()
     if s.shape != t.shape:
@@ -592,16 +629,13 @@ def impact_table(
             flag[j] = ";".join(f)
     # renumber sequences 0, 1, ... in time order
     _, seq = np.unique(seq, return_inverse=True)
-    tab = pd.DataFrame(
-        {
-            "sequence": seq.astype(np.int64),
-            "i": idx,
-            "tau_s": t,
-            "tau_err_s": s,
-            **cols,
-            "flag": flag.astype(str) if t.size else np.zeros(0, dtype=str),
-            "row": order[rows],
-        }
-    )
-    tab.attrs["rejected_tau_s"] = rejected.tolist()
-    return tab
+    out = {
+        "sequence": seq.astype(np.int64),
+        "i": idx,
+        "tau_s": t,
+        "tau_err_s": s,
+        **cols,
+        "flag": flag.astype(str) if t.size else np.zeros(0, dtype=str),
+        "row": order[rows],
+    }
+    return out, rejected.tolist()
