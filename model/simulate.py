@@ -260,23 +260,6 @@ def simulate_scene(scene: dict, *, rng, progress=None) -> pd.DataFrame:
     k1, k2 = scene_drag(scene, mass_kg=body.mass_kg, radius_m=body.radius_m)
     eps_t = scene["ball"].get("eps_t", 1.0)
     roughness = scene_roughness(scene, rng=rng)
-    if isinstance(roughness, ExplicitRoughSphere) and isinstance(body, Sphere):
-        # the exact explicit-asperity engine (imported here: model/rough_bounce.py imports
-        # model/bounce.py, as this module does)
-        from model.rough_bounce import simulate_rough_scene
-
-        return simulate_rough_scene(
-            scene,
-            rng=rng,
-            body=body,
-            roughness=roughness,
-            beta=beta,
-            beta_rate_per_impact=rate,
-            k1_per_s=k1,
-            k2_per_m=k2,
-            eps_t=eps_t,
-            progress=progress,
-        )
     pos, rot, om = initial_states(
         body,
         n_drops=drop["count"],
@@ -285,8 +268,7 @@ def simulate_scene(scene: dict, *, rng, progress=None) -> pd.DataFrame:
         horizontal_spread_m=drop["horizontal_spread_m"],
         spin_radps=drop["spin_radps"],
     )
-    rows, idx, status = simulate_drops(
-        body,
+    common = dict(
         positions_m=pos,
         rotations=rot,
         omegas_radps=om,
@@ -294,14 +276,22 @@ def simulate_scene(scene: dict, *, rng, progress=None) -> pd.DataFrame:
         beta_rate_per_impact=rate,
         eps_t=eps_t,
         g_mps2=G_MPS2,
-        k1_per_s=k1,
-        k2_per_m=k2,
         v_min_mps=drop["v_min_mps"],
         max_impacts=drop["max_impacts"],
-        roughness=roughness,
         rng=rng,
         progress=progress,
     )
+    if isinstance(roughness, ExplicitRoughSphere) and isinstance(body, Sphere) and not (k1 or k2):
+        # the exact explicit-asperity engine (it has no drag: with drag the general engine
+        # puts the rough contact on the smooth contact time). Imported here because
+        # model/rough_bounce.py imports model/bounce.py, as this module does.
+        from model.rough_bounce import simulate_rough_drops
+
+        rows, idx, status = simulate_rough_drops(roughness, mass_kg=body.mass_kg, **common)
+    else:
+        rows, idx, status = simulate_drops(
+            body, k1_per_s=k1, k2_per_m=k2, roughness=roughness, **common
+        )
     df = _frame(rows, idx)
     df.attrs["drop_status"] = status
     return df

@@ -333,7 +333,7 @@ def test_elastic_limit_eps_n_one_never_loses_energy():
 
 
 def test_scene_entry_point_used_by_simulate(tmp_path):
-    """simulate_scene runs explicit roughness through model.rough_bounce.simulate_rough_scene."""
+    """simulate_scene runs explicit roughness through model.rough_bounce.simulate_rough_drops."""
     from bouncelab.scene import validate_scene
     from model.simulate import simulate_scene
 
