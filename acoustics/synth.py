@@ -120,6 +120,7 @@ from numba import njit
 from scipy import signal
 
 from acoustics import plate as _plate
+from acoustics.sequence import eps_and_error
 from bouncelab.errors import ParameterError, SceneError
 
 __all__ = [
@@ -534,9 +535,8 @@ def truth_table(scheduled: pd.DataFrame, setup: SynthSetup, *, g_mps2: float = G
     for _, grp in df.groupby("sequence", sort=True):
         grp = grp.sort_values("t_impact_s", kind="stable")
         tau = grp["tau_s"].to_numpy()
-        dtau = np.concatenate([[np.nan], np.diff(tau)])
-        eps = np.concatenate([dtau[1:] / dtau[:-1], [np.nan]]) if tau.size else dtau
-        g = grp.assign(dtau_s=dtau, V_mps_eq2=0.5 * g_mps2 * dtau, eps_eq2=eps)
+        dtau, V, _, eps, _ = eps_and_error(tau, np.zeros_like(tau), g_mps2=g_mps2)
+        g = grp.assign(dtau_s=dtau, V_mps_eq2=V, eps_eq2=eps)
         rows.append(g)
     if not rows:
         cols = [
