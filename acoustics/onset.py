@@ -1289,9 +1289,14 @@ def weak_mask(
     return weak
 
 
-def remove_clutter(impacts: pd.DataFrame, settings: DetectorSettings):
-    """Drop weak clutter (:func:`weak_mask`) from a detector table; ``(table, n_removed)``."""
+def remove_clutter(impacts: pd.DataFrame, settings: DetectorSettings, *, return_removed=False):
+    """Drop weak clutter (:func:`weak_mask`) from a detector table; ``(table, n_removed)``.
+
+    With ``return_removed=True`` the second item is the table of the removed detections
+    instead of their number (``bouncelab analyse --report`` shows them).
+    """
     n0 = len(impacts)
+    removed = impacts.iloc[:0]
     if n0 and np.isfinite(settings.weak_dB):
         w = weak_mask(
             impacts["tau_s"].to_numpy(),
@@ -1300,8 +1305,9 @@ def remove_clutter(impacts: pd.DataFrame, settings: DetectorSettings):
             before_s=settings.weak_before_s,
             after_s=settings.weak_after_s,
         )
+        removed = impacts[w].reset_index(drop=True)
         impacts = impacts[~w].reset_index(drop=True)
-    return impacts, n0 - len(impacts)
+    return impacts, (removed if return_removed else n0 - len(impacts))
 
 
 def settings_from_options(**detector_opts) -> DetectorSettings:
@@ -1343,7 +1349,8 @@ def detect_impacts(
         high-passed signal in the 0.5 ms after the onset, file full scale), ``snr_dB``
         (amplitude^2 over the local noise power), ``trigger_ratio``, ``clipped``,
         ``tail_removed``, ``pick_failed``. ``attrs["n_clutter_removed"]`` counts the detections
-        dropped as weak clutter (:func:`weak_mask`).
+        dropped as weak clutter (:func:`weak_mask`), ``attrs["clutter_tau_s"]`` lists their
+        times.
 
     Raises
     ------
@@ -1367,6 +1374,6 @@ def detect_impacts(
         raise ParameterError("give either settings or detector options, not both")
     det = BlockDetector(fs_Hz=fs_Hz, method=method, settings=settings)
     imp = det.finalize(det.process(x, 0, 0, x.size)) if x.size else _empty_table()
-    imp, n_weak = remove_clutter(imp, det.st)
-    imp.attrs.update(n_clutter_removed=n_weak)
+    imp, clutter = remove_clutter(imp, det.st, return_removed=True)
+    imp.attrs.update(n_clutter_removed=len(clutter), clutter_tau_s=clutter["tau_s"].tolist())
     return imp

@@ -149,6 +149,7 @@ def _summary(
         "n_clutter_removed": int(imp.attrs.get("n_clutter_removed", 0)),
         "n_rejected": len(rejected),
         "rejected_tau_s": rejected,
+        "clutter_tau_s": list(imp.attrs.get("clutter_tau_s", [])),
         "notes": notes,
     }
 
@@ -290,8 +291,8 @@ def analyse_recording(
     imp = pd.concat(parts, ignore_index=True) if parts else onset._empty_table()
     imp = det.finalize(imp)
     imp = imp[imp["tau_s"].notna()].sort_values("tau_s", kind="stable").reset_index(drop=True)
-    imp, n_weak = onset.remove_clutter(imp, settings)
-    imp.attrs.update(n_clutter_removed=n_weak)
+    imp, clutter = onset.remove_clutter(imp, settings, return_removed=True)
+    imp.attrs.update(n_clutter_removed=len(clutter), clutter_tau_s=clutter["tau_s"].tolist())
     tab = finish_table(
         imp,
         g_mps2=g_mps2,
