@@ -42,6 +42,7 @@ import pandas as pd
 
 from acoustics import onset
 from acoustics.figures import SUSPECT_FLAGS, _speed_window
+from bouncelab.errors import ParameterError
 from model.stats import running_quantiles
 
 __all__ = ["report_html", "write_report", "index_html", "write_index", "impact_flags"]
@@ -51,6 +52,7 @@ HP_CONTEXT_S = 0.03  # 30 ms before a panel to let the high-pass settle (1 kHz: 
 N_ENVELOPE = 100_000  # overview buckets: 6 ms each for 10 min, ~full rate for 10 s
 _INFO_FLAGS = {"end"}  # flags that do not move an impact to the front of the gallery
 _ASSET = Path(__file__).with_name("report_assets")
+_BLOCK_FRAMES = 2**21  # frames per block when scanning a file (bounded memory)
 
 
 def impact_flags(table: pd.DataFrame) -> list[list[str]]:
@@ -151,7 +153,7 @@ def _scan(source, *, fs_Hz, channel, times_s, cutoff_Hz) -> _Scanner:
 
     info = io.probe(source)
     sc = _Scanner(n_frames=info.n_frames, fs_Hz=info.fs_Hz, times_s=times_s, cutoff_Hz=cutoff_Hz)
-    block = sc.bucket * max(1, 2**21 // sc.bucket)
+    block = sc.bucket * max(1, _BLOCK_FRAMES // sc.bucket)
     it = io.iter_blocks(
         source, channel=channel, block_frames=block, overlap_frames=sc.overlap, info=info
     )
@@ -162,10 +164,10 @@ def _scan(source, *, fs_Hz, channel, times_s, cutoff_Hz) -> _Scanner:
 
 
 def _column(values) -> list:
-    """A JSON-ready list: floats rounded to 9 significant digits, NaN as null."""
+    """A JSON-ready list: floats to 12 significant digits (10 ns at 1000 s), NaN as null."""
     arr = np.asarray(values)
     if arr.dtype.kind == "f":
-        return [None if not math.isfinite(v) else float(f"{v:.9g}") for v in arr.tolist()]
+        return [None if not math.isfinite(v) else float(f"{v:.12g}") for v in arr.tolist()]
     if arr.dtype.kind in "iub":
         return arr.tolist()
     return ["" if v is None or (isinstance(v, float) and math.isnan(v)) else str(v)
@@ -301,13 +303,13 @@ def report_html(
     """
     if signal is not None:
         if fs_Hz is None or not fs_Hz > 0:
-            raise ValueError("report_html: a signal needs its sample rate fs_Hz > 0")
+            raise ParameterError("report: a signal needs its sample rate fs_Hz > 0")
         source = np.asarray(signal, dtype=float).ravel()
         name = title or "signal"
     else:
         recording = recording if recording is not None else summary.get("path")
         if recording is None:
-            raise ValueError("report_html: give recording= (a file) or signal= and fs_Hz=")
+            raise ParameterError("report: give recording= (a file) or signal= and fs_Hz=")
         source = Path(recording)
         fs_Hz = summary.get("fs_Hz")
         name = title or source.name

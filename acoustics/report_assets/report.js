@@ -272,8 +272,7 @@
     if (j < N) {
       var err = col("tau_err_s", j);
       return "#" + (j + 1) + " · drop " + col("sequence", j) + " · i " + col("i", j) + " · τ = " +
-        (fin(col("tau_s", j)) ? col("tau_s", j).toFixed(6) : "–") + " s ± " + (fin(err) ? fmt(err * 1e6, 3) : "–") +
-        " µs · SNR " + fmt(col("snr_dB", j), 3) + " dB · ε " + fmt(col("eps", j), 4);
+        (fin(col("tau_s", j)) ? col("tau_s", j).toFixed(6) : "–") + " s ± " + (fin(err) ? fmt(err * 1e6, 3) : "–") + " µs";
     }
     var kind = j < N + D.rejected.length ? "rejected" : "clutter";
     return kind + " · τ = " + W[j].t.toFixed(6) + " s";
@@ -287,6 +286,8 @@
     h.addEventListener("click", function () { var t = W[j].t, w = Math.min(dur, 0.05); view = [Math.max(0, t - w / 2), Math.max(0, t - w / 2) + w]; drawOverview(); $("overview").scrollIntoView(); });
     p.appendChild(h); p.appendChild(c);
     var f = el("div", "pf");
+    if (j < N) f.appendChild(el("span", "", "SNR " + fmt(col("snr_dB", j), 3) + " dB · V " + fmt(col("V_mps", j), 3) +
+      " m/s · ε " + fmt(col("eps", j), 4) + " "));
     (j < N ? D.flags[j] : [kind]).forEach(function (x) { var s = el("span", "flag", x); f.appendChild(s); });
     p.appendChild(f); box.appendChild(p); panels[j] = { el: p, canvas: c, drawn: false };
     return p;

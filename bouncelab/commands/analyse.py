@@ -1,13 +1,15 @@
 """`bouncelab analyse`: impact times, impact speeds and the COR of every bounce.
 
-    bouncelab analyse REC [REC ...] --out DIR [--plot] [--channel N] [--method aic|threshold|xcorr]
+    bouncelab analyse REC [REC ...] --out DIR [--plot] [--report] [--channel N]
+                      [--method aic|threshold|xcorr]
                       [--g 9.81] [detector options] [--json]
 
 Per recording ``<stem>.csv`` (one row per impact, columns of
 :data:`acoustics.pipeline.TABLE_COLUMNS`, empty cells where undefined), ``<stem>.json``
 (summary) and with ``--plot`` ``<stem>.png`` (waveform with the impacts, eps against V
-with running median and 5 %/95 % quantiles). All files are written atomically; inputs are
-only read.
+with running median and 5 %/95 % quantiles); with ``--report`` ``<stem>.html`` (every pick,
+:mod:`acoustics.report`) and for several recordings ``index.html``. All files are written
+atomically; inputs are only read.
 
 Hook for drag-corrected speeds: :func:`add_speed_options` adds
 ``--ball-mass KG --ball-radius M [--air-density] [--air-viscosity] [--drag-coefficient]``
@@ -115,6 +117,11 @@ def register(sub):
     p.add_argument("--out", required=True, metavar="DIR", help="output folder")
     p.add_argument("--plot", action="store_true", help="also write <stem>.png")
     p.add_argument(
+        "--report",
+        action="store_true",
+        help="also write <stem>.html showing every pick (and index.html for several files)",
+    )
+    p.add_argument(
         "--channel",
         type=int,
         default=None,
@@ -216,8 +223,32 @@ def _analyse_one(path: Path, out: Path, args, hooks) -> dict:
         wave = io.read_envelope(path, channel=summary["channel"])
         fig = analysis_figure(table, waveform=wave, title=f"{path.name}: {len(table)} impacts")
         save_figure(fig, out / f"{stem}.png")
+    if args.report:
+        from acoustics.report import write_report
+
+        write_report(out / f"{stem}.html", table, summary, recording=path)
     write_json(summary, out / f"{stem}.json")
     return summary
+
+
+def _write_index(out: Path, paths: list, summaries: list, errors: dict) -> None:
+    """``out/index.html``: one line per recording, linking its report (flags from its CSV)."""
+    import pandas as pd
+
+    from acoustics.report import write_index
+
+    by_path = {s["path"]: s for s in summaries}
+    rows = []
+    for path in paths:
+        row = {"name": path.name}
+        summ = by_path.get(str(path))
+        if summ is None:
+            row["error"] = errors.get(str(path), "failed")
+        else:
+            row.update(href=f"{path.stem}.html", summary=summ)
+            row["table"] = pd.read_csv(out / f"{path.stem}.csv", dtype={"flag": str})
+        rows.append(row)
+    write_index(out / "index.html", rows)
 
 
 def run(args) -> int:
@@ -238,7 +269,7 @@ def run(args) -> int:
     from tqdm import tqdm
 
     show = len(paths) > 1 and sys.stderr.isatty()
-    summaries, failed = [], []
+    summaries, failed, errors = [], [], {}
     for path in tqdm(paths, desc="analyse", unit="file", disable=not show, file=sys.stderr):
         try:
             summ = _analyse_one(path, out, args, hooks)
@@ -246,11 +277,14 @@ def run(args) -> int:
             if len(paths) == 1:
                 raise
             failed.append(str(path))
+            errors[str(path)] = str(exc)
             print(f"bouncelab analyse: error: {exc}", file=sys.stderr)
             continue
         for note in summ["notes"]:
             print(f"bouncelab analyse: note: {path}: {note}", file=sys.stderr)
         summaries.append(summ)
+    if args.report and len(paths) > 1:
+        _write_index(out, paths, summaries, errors)
     if args.json:
         from bouncelab.outputs import to_json
 
