@@ -170,8 +170,7 @@ class DetectorSettings:
 
 def highpass(x: np.ndarray, *, fs_Hz: float, cutoff_Hz: float = 1000.0) -> np.ndarray:
     """Causal 4th-order Butterworth high-pass (the detector's first stage)."""
-    sos = signal.butter(4, cutoff_Hz, btype="highpass", fs=fs_Hz, output="sos")
-    return signal.sosfilt(sos, x)
+    return signal.sosfilt(_highpass_sos(cutoff_Hz, fs_Hz), x)  # design cached per rate
 
 
 @functools.lru_cache(maxsize=32)

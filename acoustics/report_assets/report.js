@@ -2,6 +2,9 @@
 (function () {
   var T0 = performance.now();
   var D = JSON.parse(document.getElementById("report-data").textContent);
+  var PH = [], TP = T0;
+  function phase(name) { var t = performance.now(); PH.push(name + " " + (t - TP).toFixed(0)); TP = t; }
+  phase("parse");
   var C = D.columns, N = (C.tau_s || []).length, FS = D.fs;
   var DPR = window.devicePixelRatio || 1;
   var COL = { suspect: "#ff7f0e", faint: "#9467bd", clipped: "#d62728", other: "#17becf",
@@ -60,6 +63,7 @@
     var x = function (v) { return L + (v - xr[0]) / (xr[1] - xr[0]) * (R - L); };
     var y = function (v) { return B - (v - yr[0]) / (yr[1] - yr[0]) * (B - Tp); };
     ctx.strokeStyle = "#999"; ctx.lineWidth = 1; ctx.strokeRect(L, Tp, R - L, B - Tp);
+    if (m.bare) return { x: x, y: y, L: L, R: R, T: Tp, B: B };
     ctx.fillStyle = "#444"; ctx.font = "11px sans-serif"; ctx.textAlign = "center";
     ticks(xr[0], xr[1], Math.max(2, (R - L) / 90)).forEach(function (t) {
       ctx.fillRect(x(t), B, 1, 4); ctx.fillText(Number(t.toPrecision(6)).toString(), x(t), B + 15);
@@ -148,6 +152,7 @@
     }
     levels.push({ mn: mn, mx: mx, b: p.b * 2 });
   }
+  phase("envelope");
   var view = [0, dur], ovAx = null, peak = E.scale * 32767;
   var marks = [];
   for (var j = 0; j < N; j++) marks.push({ t: col("tau_s", j), c: COL[CLS[j]], j: j, kind: "impact" });
@@ -278,7 +283,7 @@
     return kind + " · τ = " + W[j].t.toFixed(6) + " s";
   }
   function makePanel(j, box) {
-    var p = el("div", "panel"), c = el("canvas");
+    var p = el("div", "panel"), c = el("div", "pc");  // the canvas is made when first drawn
     var kind = j < N ? CLS[j] : (j < N + D.rejected.length ? "rejected" : "clutter");
     p.id = "panel-" + j; p.dataset.i = j; p.style.borderLeftColor = COL[kind];
     p.classList.add(j < N ? "impact" : "other");
@@ -292,16 +297,22 @@
     p.appendChild(f); box.appendChild(p); panels[j] = { el: p, canvas: c, drawn: false };
     return p;
   }
+  var PW = 0;  // all panels have the width of the grid column: measured once (one layout)
+  function panelWidth() {
+    if (!PW) { var q = document.querySelector(".panel:not(.hidden) .pc, .panel:not(.hidden) canvas"); PW = (q && q.clientWidth) || 280; }
+    return PW;
+  }
   function drawPanel(j) {
-    var P = panels[j]; P.drawn = true;
-    var w = W[j], g = setup(P.canvas, P.canvas.clientWidth || 280, 120), ctx = g.ctx;
+    var P = panels[j];
+    if (!P.drawn) { var cv = el("canvas"); P.canvas.replaceWith(cv); P.canvas = cv; P.drawn = true; }
+    var w = W[j], g = setup(P.canvas, panelWidth(), 120), ctx = g.ctx;
     var raw = decode(w.raw, w.sr), hp = decode(w.hp, w.sh), n = raw.length, m = 0, i;
     for (i = 0; i < n; i++) m += raw[i]; m /= n;
     var gain = +$("g-gain").value, amp = 0;
     for (i = 0; i < n; i++) amp = Math.max(amp, Math.abs(hp[i]), Math.abs(raw[i] - m));
     amp = (amp || 1) / gain;
     var ms = function (k) { return ((w.s + k) / FS - w.t) * 1e3; };
-    var ax = axes(g, [-D.half / FS * 1e3, D.half / FS * 1e3], [-amp, amp], "", "", { l: 4, r: 4, t: 4, b: 14 });
+    var ax = axes(g, [-D.half / FS * 1e3, D.half / FS * 1e3], [-amp, amp], "", "", { l: 4, r: 4, t: 4, b: 14, bare: true });
     ctx.fillStyle = "#666"; ctx.font = "10px sans-serif"; ctx.textAlign = "left";
     ctx.fillText("±" + fmt(amp, 2) + " FS", ax.L + 3, ax.T + 11);
     clip(ctx, ax);
@@ -343,6 +354,7 @@
     P.el.classList.add("sel"); if (scroll) P.el.scrollIntoView({ block: "center" });
   }
 
+  phase("panels");
   // ---------------------------------------------------------------- table
   var names = Object.keys(C), tab = $("table");
   function cell(name, v) {
@@ -375,6 +387,7 @@
   });
   tab.tBodies[0].addEventListener("click", function (ev) { var r = ev.target.closest("tr"); if (r) select(+r.dataset.i, true); });
 
+  phase("table");
   // ---------------------------------------------------------------- summary
   function kv(obj) {
     var dl = el("dl", "kv");
@@ -396,12 +409,13 @@
     $("g-count").textContent = n + " of " + N + " impacts shown";
     drawOverview(); drawPlots();
   }
-  window.addEventListener("resize", function () { drawOverview(); });
+  window.addEventListener("resize", function () { PW = 0; drawOverview(); redrawPanels(); });
   applyFilter();
+  phase("draw");
   var ms = performance.now() - T0, done = el("div", "", "");
   done.id = "report-done"; done.hidden = true;
-  done.dataset.ms = ms.toFixed(1); done.dataset.panels = document.querySelectorAll(".panel.impact").length;
-  done.dataset.errors = window.__errors.length;
+  done.dataset.ms = ms.toFixed(1); done.dataset.nav = performance.now().toFixed(1); done.dataset.panels = document.querySelectorAll(".panel.impact").length;
+  done.dataset.errors = window.__errors.length; done.dataset.phases = PH.join(", ");
   document.body.appendChild(done);
   $("status").textContent = "page drawn in " + ms.toFixed(0) + " ms (" + (drawAll ? "all panels" : "visible panels; the others as you scroll") + ")";
 })();
