@@ -259,7 +259,7 @@ def test_browser_check_sees_a_script_error(drop, tmp_path):
     """The check above can fail: a page whose script throws is caught."""
     x, table, summary = drop
     page = report.report_html(table, summary, signal=x, fs_Hz=FS)
-    broken = page.replace("applyFilter();\n  var ms", "notAFunction();\n  var ms")
+    broken = page.replace('"use strict";', '"use strict";\nnotAFunction();', 1)
     assert broken != page
     (tmp_path / "bad.html").write_text(broken)
     got = run_browser(tmp_path / "bad.html")
