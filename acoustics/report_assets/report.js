@@ -342,6 +342,8 @@
     es.forEach(function (e) { if (e.isIntersecting) { var j = +e.target.dataset.i; if (!panels[j].drawn) drawPanel(j); } });
   }, { rootMargin: "300px" }) : null;
   var drawAll = location.hash === "#drawall" || !io;
+  var hv = /^#t=([0-9.eE+-]+),([0-9.eE+-]+)$/.exec(location.hash);  // #t=A,B: overview from A to B s
+  if (hv && +hv[2] > +hv[1]) view = [Math.max(0, +hv[1]), Math.min(dur, +hv[2])];
   D.order.forEach(function (j) { makePanel(j, $("panels")); });
   for (var k = N; k < W.length; k++) makePanel(k, $("other-panels"));
   if (W.length === N) $("other-panels").appendChild(el("p", "muted", "none"));
@@ -362,7 +364,8 @@
     if (typeof v !== "number") return String(v).replace(/&/g, "&amp;").replace(/</g, "&lt;");
     if (name === "tau_s") return v.toFixed(6);
     if (/_err_s$/.test(name)) return v.toExponential(2);
-    return Number.isInteger(v) ? String(v) : Number(v.toPrecision(6)).toString();
+    if (Number.isInteger(v)) return String(v);
+    return v !== 0 && Math.abs(v) < 1e-3 ? v.toExponential(3) : Number(v.toPrecision(6)).toString();
   }
   var html = ["<thead><tr><th data-c=\"#\">#</th>"];
   names.forEach(function (n) { html.push("<th data-c=\"" + n + "\">" + n + "</th>"); });
