@@ -136,8 +136,9 @@ class _Scanner:
             k0 = max(s, a)
             if b > k0:
                 # remove the offset before filtering: no step response in the window
-                y = onset.highpass(seg - seg[: max(1, k0 - a)].mean(), fs_Hz=self.fs,
-                                   cutoff_Hz=self.cutoff)
+                y = onset.highpass(
+                    seg - seg[: max(1, k0 - a)].mean(), fs_Hz=self.fs, cutoff_Hz=self.cutoff
+                )
                 win[k0 - s : b - s] = seg[k0 - a :]
                 hwin[k0 - s : b - s] = y[k0 - a :]
             self.raw[j], self.hp[j] = win, hwin
@@ -170,8 +171,10 @@ def _column(values) -> list:
         return [None if not math.isfinite(v) else float(f"{v:.12g}") for v in arr.tolist()]
     if arr.dtype.kind in "iub":
         return arr.tolist()
-    return ["" if v is None or (isinstance(v, float) and math.isnan(v)) else str(v)
-            for v in arr.tolist()]
+    return [
+        "" if v is None or (isinstance(v, float) and math.isnan(v)) else str(v)
+        for v in arr.tolist()
+    ]
 
 
 def _jsonable(obj):
@@ -216,8 +219,9 @@ def _payload(table, summary, *, source, fs_Hz, channel, title) -> dict:
     for j in range(times.size):
         raw, sr = _b64_int16(np.nan_to_num(sc.raw[j]))
         hp, sh = _b64_int16(np.nan_to_num(sc.hp[j]))
-        wins.append({"s": int(sc.starts[j]), "t": float(times[j]), "raw": raw, "sr": sr,
-                     "hp": hp, "sh": sh})
+        wins.append(
+            {"s": int(sc.starts[j]), "t": float(times[j]), "raw": raw, "sr": sr, "hp": hp, "sh": sh}
+        )
     return {
         "title": title,
         "fs": sc.fs,
@@ -364,8 +368,10 @@ def index_html(rows: list[dict], *, title: str = "bouncelab analyse") -> str:
         name = html.escape(str(r.get("name", "")))
         link = f'<a href="{html.escape(r["href"])}">{name}</a>' if r.get("href") else name
         if r.get("error"):
-            body.append(f'<tr class="failed"><td>{name}</td><td colspan="5">failed</td>'
-                        f"<td>{html.escape(str(r['error']))}</td></tr>")
+            body.append(
+                f'<tr class="failed"><td>{name}</td><td colspan="5">failed</td>'
+                f"<td>{html.escape(str(r['error']))}</td></tr>"
+            )
             continue
         s = r.get("summary") or {}
         counts: dict[str, int] = {}
@@ -389,8 +395,11 @@ def index_html(rows: list[dict], *, title: str = "bouncelab analyse") -> str:
         '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
         f"<title>{html.escape(title)}</title><style>{_asset('report.css')}</style></head>"
         f"<body><h1>{html.escape(title)}: {len(rows)} recordings</h1><table class='tab'>"
-        "<thead><tr>" + "".join(f"<th>{h}</th>" for h in head) + "</tr></thead><tbody>"
-        + "\n".join(body) + "</tbody></table></body></html>\n"
+        "<thead><tr>"
+        + "".join(f"<th>{h}</th>" for h in head)
+        + "</tr></thead><tbody>"
+        + "\n".join(body)
+        + "</tbody></table></body></html>\n"
     )
 
 

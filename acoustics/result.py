@@ -52,7 +52,7 @@ class AnalysisResult:
         return {"recording": self.recording}
 
     def report(self, path: str | os.PathLike, *, title: str | None = None) -> Path:
-        """Write the HTML report of every pick to ``path`` (:func:`acoustics.report.write_report`)."""
+        """Write the HTML report of every pick to ``path`` (``report.write_report``)."""
         from acoustics.report import write_report
 
         return write_report(path, self.table, self.summary, title=title, **self._source())

@@ -83,7 +83,9 @@ def main() -> None:
             f"{len(table)} impacts in {summary['n_sequences']} drops"
         )
         print(f"analyse_recording {t_an:.2f} s; write_report {t_rep:.2f} s")
-        print(f"page size {size / 1e6:.2f} MB ({size / max(1, len(table)) / 1e3:.2f} kB per impact)")
+        print(
+            f"page size {size / 1e6:.2f} MB ({size / max(1, len(table)) / 1e3:.2f} kB per impact)"
+        )
         x, fs = sf.read(rec, start=0, stop=int(2 * 48000), dtype="float64")
         from acoustics.onset import highpass
 
@@ -100,7 +102,10 @@ def main() -> None:
             return
         empty = tmp / "empty.html"
         empty.write_text("<!DOCTYPE html><html><body>empty</body></html>")
-        for label, frag in (("visible panels drawn", ""), ("all panels drawn (#drawall)", "#drawall")):
+        for label, frag in (
+            ("visible panels drawn", ""),
+            ("all panels drawn (#drawall)", "#drawall"),
+        ):
             best = None
             for _ in range(3):
                 t0 = time.perf_counter()
@@ -109,10 +114,11 @@ def main() -> None:
                 assert got["done"] is not None and got["done"]["errors"] == "0", got["console"]
                 assert int(got["done"]["panels"]) == len(table)
                 nav = float(got["done"]["nav"]) / 1e3
-                best = (nav, wall) if best is None or nav < best[0] else best
+                load = float(got["done"].get("load", "nan")) / 1e3
+                best = (nav, load, wall) if best is None or nav < best[0] else best
             print(
-                f"Chromium, {label}: done {best[0]:.2f} s after navigation start "
-                f"(browser process {best[1]:.2f} s), best of 3"
+                f"Chromium, {label}: done {best[0]:.2f} s, load event {best[1]:.2f} s after "
+                f"navigation start (browser process {best[2]:.2f} s), best of 3"
             )
         t0 = time.perf_counter()
         run_browser(empty)

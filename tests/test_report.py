@@ -172,7 +172,11 @@ def test_silence_gives_an_empty_gallery():
 
 @pytest.mark.parametrize(
     "kwargs, ok",
-    [({"signal": np.zeros(100), "fs_Hz": FS}, True), ({"signal": np.zeros(100)}, False), ({}, False)],
+    [
+        ({"signal": np.zeros(100), "fs_Hz": FS}, True),
+        ({"signal": np.zeros(100)}, False),
+        ({}, False),
+    ],
 )
 def test_bad_input_is_a_parameter_error_and_writes_nothing(tmp_path, kwargs, ok):
     table, summary = analyse_signal(np.zeros(100), fs_Hz=FS)

@@ -420,5 +420,6 @@
   done.dataset.ms = ms.toFixed(1); done.dataset.nav = performance.now().toFixed(1); done.dataset.panels = document.querySelectorAll(".panel.impact").length;
   done.dataset.errors = window.__errors.length; done.dataset.phases = PH.join(", ");
   document.body.appendChild(done);
+  window.addEventListener("load", function () { done.dataset.load = performance.now().toFixed(1); });
   $("status").textContent = "page drawn in " + ms.toFixed(0) + " ms (" + (drawAll ? "all panels" : "visible panels; the others as you scroll") + ")";
 })();
