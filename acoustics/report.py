@@ -19,9 +19,10 @@ no network, no server, no plotting library. It holds
 
 Why no plotting library: the data are embedded as compact JSON with base64 int16 samples
 (about 2.7 bytes per sample) and drawn on ``<canvas>`` by ~300 lines of inline
-JavaScript. A 1000-impact page is then about 2 MB and opens in well under a second
-(benchmarks/bench_report.py); one matplotlib PNG per panel is ~15 kB each (15 MB for
-1000), and an inlined plotly.js alone is ~3.5 MB before any data.
+JavaScript. A 1008-impact page is 1.99 MB and is drawn 0.6 s after navigation starts
+(benchmarks/bench_report.py); one matplotlib PNG per panel is ~10 kB each (10 MB for
+1000), and an inlined plotly.js alone is ~3.7 MB minified (basic bundle ~1 MB, as
+reported by projects that trimmed it; not measured here) before any data.
 
 Every boolean column of the table (e.g. a future ``faint``) counts as a flag when true,
 as does each ``;``-separated entry of ``flag``; other extra columns are shown in the
