@@ -246,6 +246,8 @@ def test_report_renders_in_headless_chromium(drop, tmp_path):
     x, table, summary = drop
     tab = table.copy()
     tab.loc[4, "flag"] = "missed?"
+    tab["faint"] = tab.index == 20  # a boolean column (a flag) and an extra number column
+    tab["significance"] = 3.0
     page = report.write_report(tmp_path / "r.html", tab, summary, signal=x, fs_Hz=FS)
     shot = tmp_path / "r.png"
     got = run_browser(page, screenshot=shot, size=(1200, 1600))
@@ -255,7 +257,11 @@ def test_report_renders_in_headless_chromium(drop, tmp_path):
     assert got["dom"].count('class="panel impact') == len(table)
     assert len(re.findall(r"<tr data-i=\"[0-9]+\"", got["dom"])) == len(table)
     assert '<pre id="js-errors" hidden="">' in got["dom"]
+    assert 'data-flag="faint"' in got["dom"] and 'data-flag="missed?"' in got["dom"]
     assert shot.read_bytes()[:4] == b"\x89PNG" and shot.stat().st_size > 20_000
+    zoomed = run_browser(page, fragment="#t=0.5,1.25")  # the overview opened on 0.5-1.25 s
+    assert zoomed["done"]["errors"] == "0" and zoomed["console"] == []
+    assert '<span id="ov-range" class="muted">0.5 – 1.25 s</span>' in zoomed["dom"]
 
 
 @needs_browser
