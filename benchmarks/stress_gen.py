@@ -31,8 +31,9 @@ Double contacts
     (``double`` is True in the truth table).
 Nuisances
     White or pink noise; ``noise_dB`` (15-50) is the peak SNR against the noise alone of an
-    impact halfway (in dB) between the drop's loudest and quietest, so the loudest impacts
-    lie ``fall_dB/2`` above it and the last ones as far below. Mains hum (60 % of the
+    impact halfway (in dB) between the file's loudest and quietest (peaks of the rendered
+    first millisecond), so the loudest impacts lie about ``fall_dB/2`` above it and the
+    last ones as far below. Mains hum (60 % of the
     files) at 50 or 60 Hz with 1-6 harmonics, -10 to +20 dB relative to the noise RMS.
     Distractors (0-10 per file, never within 3 ms of an impact onset): clicks (0.05-0.2 ms
     pulse), short broadband bursts (2-20 ms) and a speech-like chirp (harmonic tone,
@@ -46,8 +47,9 @@ Format
     WAV or FLAC, or 32-bit float WAV). Float files carry an arbitrary level: the largest
     sample is ``level`` (1e-6-1, log-uniform; a float WAV in volts is not normalised);
     integer files peak at -30..-1 dBFS (8-bit: -6..-1 dBFS; a clipped file clips at full
-    scale). 15 % of the files are stereo: channel 1 holds the same sounds 0.1-0.5 times as
-    strong with its own noise; the truth refers to channel 0.
+    scale) and are quantised with +-1 LSB triangular dither (an ADC's own noise). 15 % of
+    the files are stereo: channel 1 holds the same sounds 0.1-0.5 times as strong with its
+    own noise; the truth refers to channel 0.
 
 The sound of every impact is evaluated analytically at the sample times ``n / fs - tau``
 (no rounding of ``tau``): samples before ``tau`` hold no part of the impact, and ``x`` holds
@@ -265,14 +267,16 @@ def _chirp(rng, u, dur, fs):
     return y * env / max(np.abs(y * env).max(), 1e-300)
 
 
-def _quantise(x: np.ndarray, subtype: str) -> np.ndarray:
+def _quantise(x: np.ndarray, subtype: str, rng: np.random.Generator) -> np.ndarray:
     """Values a reader of the file gets back (libsndfile reads integer PCM as q / 2^(bits-1))."""
     if subtype == "FLOAT":
         return x.astype(np.float32).astype(np.float64)  # a float WAV stores float32
     if subtype not in SUBTYPE_BITS:
         return x
     full = 2.0 ** (SUBTYPE_BITS[subtype] - 1)
-    return np.clip(np.round(x * full), -full, full - 1) / full
+    # TPDF dither of +-1 LSB, as an ADC's own noise: no digital silence below one LSB
+    d = rng.random(x.shape) - rng.random(x.shape)
+    return np.clip(np.round(x * full + d), -full, full - 1) / full
 
 
 def make_stress_recording(seed: int, **overrides) -> StressRecording:
@@ -412,28 +416,34 @@ def make_stress_recording(seed: int, **overrides) -> StressRecording:
     damp = rng.uniform(0.1, 0.5, m)
     Tc = Tc0 * (Vt / V1) ** (-0.2) if shape == "hertz" else np.full(m, np.nan)
 
-    # ---- render the dry impact sound, unit scale (first impact's modes sum ~ 1)
-    noise_unit = 10 ** (-(noise_dB + fall_dB / 2) / 20)  # noise RMS, relative to amp 1
-    src = np.zeros(n)
-    peak_own = np.zeros(m)
+    # ---- render the dry impact sound (unit scale: mode amplitudes ~ 1 at the first impact)
     n_pk = max(1, int(round(PEAK_WINDOW_S * fs)))
+
+    def contact(j, c, n_keep):
+        """Samples i0.. of contact c (0 first, 1 double) of impact j, modes cut at n_keep."""
+        t0, g = (tau[j], 1.0) if c == 0 else (tau[j] + ddt[j], damp[j])
+        i0 = int(np.ceil(t0 * fs))
+        i1 = min(n, i0 + int(n_keep.max()))
+        u = (np.arange(i0, i1) - t0 * fs) / fs
+        u = np.maximum(u, 0.0)  # rounding may give -1e-17 at u = 0
+        tc = None if shape == "step" else float(Tc[j])
+        A = amp_i[j] * amp_modes * mix[j]
+        return i0, _mode_response(u, f_modes, T_modes, g * A, ph_modes, tc, n_keep)
+
+    # pass 1: each impact's peak in its first 1 ms sets the noise level (noise_dB is the
+    # peak SNR of an impact halfway in dB between the loudest and the quietest)
+    first_ms = np.full(n_modes, n_pk)
+    peak_own = np.array([np.abs(contact(j, 0, first_ms)[1]).max() for j in range(m)])
+    noise_unit = 10 ** (-noise_dB / 20) * np.sqrt(peak_own.max() * max(peak_own.min(), 1e-300))
+    # pass 2: the whole sound, each mode until it is below RENDER_FLOOR * noise
+    src = np.zeros(n)
     for j in range(m):
         A = amp_i[j] * amp_modes * mix[j]
-        # render each mode until it is below RENDER_FLOOR * noise
         L_k = T_modes * np.log(np.maximum(A, 1e-300) / (RENDER_FLOOR * max(noise_unit, 1e-9)))
         n_keep = np.maximum(np.ceil(np.maximum(L_k, 0) * fs).astype(int), 2 * n_pk)
-        for c, (t0, g) in enumerate([(tau[j], 1.0), (tau[j] + ddt[j], damp[j])]):
-            if c == 1 and not is_double[j]:
-                break
-            i0 = int(np.ceil(t0 * fs))
-            i1 = min(n, i0 + int(n_keep.max()))
-            u = (np.arange(i0, i1) - t0 * fs) / fs
-            u = np.maximum(u, 0.0)  # rounding may give -1e-17 at u = 0
-            tc = None if shape == "step" else float(Tc[j])
-            y = _mode_response(u, f_modes, T_modes, g * A, ph_modes, tc, n_keep)
-            src[i0:i1] += y
-            if c == 0:
-                peak_own[j] = np.abs(y[:n_pk]).max()
+        for c in (0, 1) if is_double[j] else (0,):
+            i0, y = contact(j, c, n_keep)
+            src[i0 : i0 + y.size] += y
 
     # ---- distractors (dry), never within 3 ms of an impact onset
     top = peak_own.max()
@@ -507,7 +517,7 @@ def make_stress_recording(seed: int, **overrides) -> StressRecording:
     else:
         scale = 10 ** (peak_dBFS / 20) / np.abs(out).max()
     out *= scale
-    out = _quantise(out, subtype)
+    out = _quantise(out, subtype, rng)
 
     # ---- truth
     x0 = out[:, 0]
@@ -694,7 +704,7 @@ def describe(source, *, file=None) -> pd.DataFrame:
             "clip": p["clip"],
             "doubles": p["double_prob"] > 0,
             "distractors": p["n_distractors"],
-            "level": p["scale"] * 0 + (p["level"] if p["subtype"] == "FLOAT" else np.nan),
+            "level": p["level"] if p["subtype"] == "FLOAT" else np.nan,
             "duration_s": p["duration_s"],
         }
         if truth is not None:
