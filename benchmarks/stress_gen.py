@@ -752,22 +752,12 @@ def describe(source, *, file=None) -> pd.DataFrame:
             lines.append(f"  {col}: min {v.min():.4g}, median {v.median():.4g}, max {v.max():.4g}")
     if "snr_p50" in df:
         allsnr = np.concatenate([t["local_snr_dB"].to_numpy() for _, t, _ in recs if t is not None])
-        edges = [-np.inf, 0, 5, 10, 15, 20, 30, np.inf]
-        cnt = np.histogram(allsnr, bins=edges)[0]
+        from benchmarks.peers import recall_vs_snr  # the benchmark's SNR bins
+
+        h = recall_vs_snr(np.zeros(allsnr.size, bool), allsnr)
         lines.append(
-            "  local SNR of impacts: "
-            + ", ".join(
-                f"{_bin_label(a, b)}: {c}"
-                for a, b, c in zip(edges[:-1], edges[1:], cnt, strict=True)
-            )
+            "  local SNR of impacts (dB): "
+            + ", ".join(f"{b}: {c}" for b, c in zip(h["bin"], h["n"], strict=True))
         )
     print("\n".join(lines), file=file)
     return df
-
-
-def _bin_label(a, b) -> str:
-    if not np.isfinite(a):
-        return f"<{b:g} dB"
-    if not np.isfinite(b):
-        return f"{a:g}+ dB"
-    return f"{a:g}-{b:g} dB"

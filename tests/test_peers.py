@@ -49,7 +49,11 @@ def test_phyphox_threshold_and_dead_time():
     assert detect_phyphox(1e-3 * x, fs, relative=False).size == 0  # absolute threshold 0.1
 
 
-@pytest.mark.parametrize("fn", [detect_obspy, detect_librosa])
+@pytest.mark.parametrize(
+    # librosa's import and numba compilation take ~15 s: run it with -m slow
+    "fn",
+    [detect_obspy, pytest.param(detect_librosa, marks=pytest.mark.slow)],
+)
 def test_library_peers_find_clicks_or_say_skipped(fn):
     fs = 48000.0
     rng = np.random.default_rng(1)
