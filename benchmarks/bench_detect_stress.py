@@ -276,7 +276,7 @@ def summary_table(df: pd.DataFrame, *, real: bool = False) -> pd.DataFrame:
             "min file recall": _fmt(ok["recall"].min()),
             "precision": _fmt(n_m / n_found if n_found else np.nan),
             "min file precision": _fmt(ok["precision"].min()),
-            "bias us": _fmt(np.nanmedian(ok["bias_us"]), ".1f"),
+            "median file bias us": _fmt(np.nanmedian(ok["bias_us"]), ".1f"),
             "RMS us": _fmt(rms, ".1f"),
         }
         if not real:
