@@ -55,7 +55,20 @@ SECTIONS: dict[str, dict[str, Key]] = {
         "mass_kg": _positive(None, "ball mass (or give density_kgpm3)"),
         "density_kgpm3": _positive(None, "ball density (or give mass_kg)"),
         "beta": Key("float", None, lo=0.0, hi=1.0, doc="viscoelastic constant of Eq. (9), s^(1/5)"),
-        "eps_t": Key("float", 1.0, lo=-1.0, hi=1.0, doc="microscopic tangential COR"),
+        "eps_t": Key(
+            "float",
+            1.0,
+            lo=-1.0,
+            hi=1.0,
+            doc="microscopic tangential COR: paper v't = eps_t vt, rough v't = -eps_t vt",
+        ),
+        "contact": Key(
+            "str",
+            "paper",
+            choices=("paper", "frictionless", "rough"),
+            doc="contact law (model/impact.py): the seed's Eqs. (6)-(8), a purely normal "
+            "impulse, or a rough contact reversing the tangential contact velocity",
+        ),
     },
     "material": {
         "youngs_modulus_Pa": _positive(doc="ball Young's modulus"),

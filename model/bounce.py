@@ -63,9 +63,14 @@ is ~ asperity height / speed (microseconds). If the rough contact point does not
 approach the plate the smooth one is used. (An explicit rough *sphere* without drag is
 simulated by model/rough_bounce.py with exact asperity timing.)
 
-At each impact the impulse is Eq. (8) (``model.impact._impact_kernel``) with
-``eps_n`` = Eq. (9) (``model.cor.pade14_scalar``) at the normal speed of the contact
-point, and ``eps = V'_z / (-V_z)``, Eq. (1), on the centre-of-mass normal velocity.
+At each impact the impulse is Eq. (8) (``model.impact._impact_kernel``) under the
+contact law ``contact`` ("paper": Eqs. (6)–(8) as the seed writes them, the default;
+"frictionless": a purely normal impulse; "rough": tangential contact velocity reversed,
+scaled by ``eps_t``; model/impact.py) with ``eps_n`` = Eq. (9)
+(``model.cor.pade14_scalar``) at the normal speed of the contact point, and
+``eps = V'_z / (-V_z)``, Eq. (1), on the centre-of-mass normal velocity. Column ``C_DT``
+records the kinetic energy change of each impact, ``P.(v + v')/2`` (J): for the
+"paper" law it is non-zero even with ``eps_n = 1`` (an off-centre contact).
 
 References
 ----------
@@ -83,7 +88,7 @@ from bouncelab.errors import ParameterError
 from model.bodies import Dumbbell, RigidBody, Sphere
 from model.cor import pade14_scalar
 from model.drag import drag_acceleration
-from model.impact import _impact_kernel
+from model.impact import _impact_kernel, contact_law_code, impact_energy_change_kernel
 from model.rotation import (
     axis_rotation,
     precession_coefficients,
@@ -119,8 +124,9 @@ STATUS_NAMES = ("v_min", "max_impacts", "stuck", "chain", "no_landing")
     C_EPSN,
     C_BETA,
     C_ASP,
-) = (0, 1, 2, 3, 4, 7, 10, 13, 16, 19, 22, 23, 24, 25, 26, 27)
-NCOL = 28
+    C_DT,
+) = (0, 1, 2, 3, 4, 7, 10, 13, 16, 19, 22, 23, 24, 25, 26, 27, 28)
+NCOL = 29
 
 _STACK = 256  # depth-first interval stack; depth <= log2(flight/tol) < 80
 
@@ -388,6 +394,7 @@ def _drop_kernel(
     beta_rate,
     n_offset,
     eps_t,
+    law,
     g,
     drag,
     k1,
@@ -403,6 +410,8 @@ def _drop_kernel(
     out,
 ):
     """One drop; fills ``out[:n]`` (columns C_*) and returns (n, status).
+
+    law: contact law code (``model.impact.LAW_*``).
 
     rough: 0 smooth; 1 statistical (contact point of part k displaced by Eqs. (11)-(15)
     drawn from the uniforms ``U[n]``); 2 explicit (lowest asperity of part k's sphere at
@@ -502,7 +511,7 @@ def _drop_kernel(
             vn = -(vel[2] + W[0] * r[1] - W[1] * r[0])
         beta = beta0 * (1.0 + beta_rate * (n_offset + n))
         eps_n = pade14_scalar(vn, beta)
-        P, Vp, Wp, _hit = _impact_kernel(vel, W, r, mass, Jinv, eps_n, eps_t, nrm)
+        P, Vp, Wp, _hit = _impact_kernel(vel, W, r, mass, Jinv, eps_n, eps_t, nrm, law)
         record_impact(out[n], t_total, pos, r, vel, Vp, W, Wp, P, e3, k, asp, vn, eps_n, beta)
         n += 1
         for i in range(3):
@@ -526,7 +535,10 @@ def _drop_kernel(
 
 @njit(cache=True)
 def record_impact(row, t, pos, r, V, Vp, W, Wp, P, e3, part, asperity, vn, eps_n, beta):
-    """Fill one output row (columns ``C_*``) for an impact; njit (shared by the engines)."""
+    """Fill one output row (columns ``C_*``) for an impact; njit (shared by the engines).
+
+    ``C_DT`` is the kinetic energy change of the impact, ``P.(v + v')/2`` in J.
+    """
     row[C_T] = t
     row[C_X] = pos[0] + r[0]
     row[C_Y] = pos[1] + r[1]
@@ -544,6 +556,7 @@ def record_impact(row, t, pos, r, V, Vp, W, Wp, P, e3, part, asperity, vn, eps_n
     row[C_VNP] = Vp[2] + Wp[0] * r[1] - Wp[1] * r[0]  # normal speed of the contact point after
     row[C_EPSN] = eps_n
     row[C_BETA] = beta
+    row[C_DT] = impact_energy_change_kernel(V, W, r, P, Vp, Wp)
 
 
 @njit(cache=True)
@@ -633,6 +646,7 @@ def simulate_drops(
     beta_rate_per_impact=0.0,
     impacts_before=0,
     eps_t=1.0,
+    contact="paper",
     g_mps2=G_MPS2,
     k1_per_s=0.0,
     k2_per_m=0.0,
@@ -665,7 +679,10 @@ def simulate_drops(
     impacts_before : int
         Impacts of the run before these drops.
     eps_t : float
-        Microscopic tangential COR, Eq. (7) convention (model/impact.py).
+        Microscopic tangential COR in the convention of ``contact`` (model/impact.py):
+        "paper" keeps ``eps_t v_t``, "rough" sets ``v'_t = -eps_t v_t``.
+    contact : {"paper", "frictionless", "rough"}
+        Contact law of every impact (model/impact.py); "paper" is Eqs. (6)–(8).
     g_mps2 : float
         Gravity, m/s^2.
     k1_per_s, k2_per_m : float
@@ -692,7 +709,8 @@ def simulate_drops(
     rows : ndarray, shape (m, NCOL)
         All impacts, drop after drop; columns ``C_*`` of this module (time since
         release, contact point x/y, centre-of-mass z, V, V', Omega, Omega', impulse P,
-        axis e3, part, contact normal speed before/after, eps_n, beta, asperity).
+        axis e3, part, contact normal speed before/after, eps_n, beta, asperity,
+        kinetic energy change ``C_DT`` in J).
     drop_index : ndarray of int, shape (m,)
     status : list of str
         Why each drop ended (``STATUS_NAMES``).
@@ -730,6 +748,7 @@ def simulate_drops(
     rate = _number("beta_rate_per_impact", beta_rate_per_impact, lo=0.0, hi=1.0)
     done = int(_number("impacts_before", impacts_before, lo=0))
     eps_t = _number("eps_t", eps_t, lo=-1.0, hi=1.0)
+    law = contact_law_code(contact)
     g = _number("g_mps2", g_mps2, lo=0.0, lo_open=True, hi=1e3)
     k1 = _number("k1_per_s", k1_per_s, lo=0.0, hi=1e3)
     k2 = _number("k2_per_m", k2_per_m, lo=0.0, hi=1e3)
@@ -773,6 +792,7 @@ def simulate_drops(
             rate,
             done,
             eps_t,
+            law,
             g,
             drag,
             k1,

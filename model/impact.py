@@ -28,6 +28,36 @@ tangential contact velocity (the third direction is untouched). When ``v_t = 0``
 tangential part vanishes and no direction ``t`` is needed. Solving ``K P = dv`` is
 Eq. (8); it holds for any inertia tensor.
 
+Contact laws (``law``; the scene's ``[ball] contact``)
+------------------------------------------------------
+One solver serves three laws. Each prescribes (part of) the post-impact contact
+velocity ``v'``; the impulse follows from ``K`` and the target velocity change
+``dv = v' - v``, restricted to the directions the law constrains:
+
+* ``"paper"`` (code 0, the default): Eqs. (6)–(7) as the seed writes them,
+  ``v'.n = -eps_n v.n`` and ``v'_t = eps_t v_t`` (``eps_t = 1``, the seed's choice,
+  keeps the whole tangential contact velocity), so ``dv = -(1 + eps_n)(v.n) n +
+  (eps_t - 1) v_t`` and ``P = K^-1 dv`` (all three directions constrained). For an
+  off-centre contact (``r`` not parallel to ``n``) a tangential, friction-like impulse
+  is needed to keep ``v_t``; the kinetic energy changes by ``dT = P.(v + v')/2``,
+  which is not zero even for ``eps_n = 1`` (it is ``P.v_t`` for ``eps_t = 1``).
+* ``"frictionless"`` (code 1): a smooth body on a smooth plate: the impulse is purely
+  normal, ``P = J n``, and only the normal row of the condition is imposed,
+  ``n.(K J n) = -(1 + eps_n)(v.n)``, i.e. the projection of ``K P = dv`` on ``n``:
+
+      J = -(1 + eps_n)(v.n) / (n.K.n),   n.K.n = 1/M + (r x n).J^-1 (r x n)
+
+  (``1/(n.K.n)`` is the effective mass of the contact). The tangential contact
+  velocity changes by whatever the normal impulse gives it. ``dT = J (v.n + v'.n)/2 =
+  J (1 - eps_n)(v.n)/2 <= 0``: exactly conserving for ``eps_n = 1``.
+* ``"rough"`` (code 2): the perfectly rough contact with elastic tangential
+  restitution: ``v'.n = -eps_n v.n`` and ``v'_t = -eps_t v_t`` (``eps_t`` in [-1, 1];
+  ``eps_t = 1``, the default, reverses the tangential contact velocity), so ``dv =
+  -(1 + eps_n)(v.n) n - (1 + eps_t) v_t`` and ``P = K^-1 dv``. For ``eps_n = eps_t = 1``,
+  ``v' = -v`` and ``dT = P.(v + v')/2 = 0`` exactly. The "rough" law with ``eps_t`` is
+  the "paper" law with ``-eps_t``; the two conventions are kept apart so that each law's
+  default (``eps_t = 1``) is its natural limit.
+
 Sign convention of ``eps_t`` (important)
 ----------------------------------------
 We follow the paper's Eq. (7): ``eps_t = 1`` (the paper's choice and our default)
@@ -72,9 +102,13 @@ from numba import njit
 from bouncelab.errors import ParameterError
 
 
+LAW_PAPER, LAW_FRICTIONLESS, LAW_ROUGH = 0, 1, 2  # codes of the contact laws (module docstring)
+CONTACT_LAWS = ("paper", "frictionless", "rough")  # names, index = code
+
+
 @njit(cache=True)
-def _impact_kernel(V, Omega, r, mass, Jinv, eps_n, eps_t, n):
-    """Solve Eq. (8) for one contact; njit, trusts its input.
+def _impact_kernel(V, Omega, r, mass, Jinv, eps_n, eps_t, n, law):
+    """Solve Eq. (8) for one contact under a contact law; njit, trusts its input.
 
     Parameters
     ----------
@@ -86,7 +120,9 @@ def _impact_kernel(V, Omega, r, mass, Jinv, eps_n, eps_t, n):
     Jinv : ndarray, shape (3, 3)
         Inverse of the world-frame inertia tensor about the centre of mass, 1/(kg m^2).
     eps_n, eps_t : float
-        Microscopic normal and tangential COR (Eq. (7) convention).
+        Microscopic normal and tangential COR (``eps_t`` in the convention of ``law``).
+    law : int
+        ``LAW_PAPER``, ``LAW_FRICTIONLESS`` or ``LAW_ROUGH`` (module docstring).
 
     Returns
     -------
@@ -110,7 +146,8 @@ def _impact_kernel(V, Omega, r, mass, Jinv, eps_n, eps_t, n):
     ty = vy - vn * n[1]
     tz = vz - vn * n[2]
     a = -(1.0 + eps_n) * vn
-    b = eps_t - 1.0
+    # tangential target v'_t = (1 + b) v_t: paper keeps eps_t v_t, rough reverses it
+    b = eps_t - 1.0 if law == LAW_PAPER else -eps_t - 1.0
     d0 = a * n[0] + b * tx
     d1 = a * n[1] + b * ty
     d2 = a * n[2] + b * tz
@@ -141,6 +178,18 @@ def _impact_kernel(V, Omega, r, mass, Jinv, eps_n, eps_t, n):
     c11 = k00 * k22 - k02 * k02
     c12 = k01 * k02 - k00 * k12
     c22 = k00 * k11 - k01 * k01
+    if law == LAW_FRICTIONLESS:
+        # P = J n with n.K.J n = a: the normal row of K P = dv (module docstring)
+        nKn = (
+            k00 * n[0] * n[0]
+            + k11 * n[1] * n[1]
+            + k22 * n[2] * n[2]
+            + 2.0 * (k01 * n[0] * n[1] + k02 * n[0] * n[2] + k12 * n[1] * n[2])
+        )
+        J = a / nKn
+        for i in range(3):
+            P[i] = J * n[i]
+        return _apply_impulse(V, Omega, r, P, inv_m, Jinv)
     det = k00 * c00 + k01 * c01 + k02 * c02
     P[0] = (c00 * d0 + c01 * d1 + c02 * d2) / det
     P[1] = (c01 * d0 + c11 * d1 + c12 * d2) / det
@@ -152,6 +201,14 @@ def _impact_kernel(V, Omega, r, mass, Jinv, eps_n, eps_t, n):
     P[0] += (c00 * e0 + c01 * e1 + c02 * e2) / det
     P[1] += (c01 * e0 + c11 * e1 + c12 * e2) / det
     P[2] += (c02 * e0 + c12 * e1 + c22 * e2) / det
+    return _apply_impulse(V, Omega, r, P, inv_m, Jinv)
+
+
+@njit(cache=True)
+def _apply_impulse(V, Omega, r, P, inv_m, Jinv):
+    """Eq. (4): (P, V + P/M, Omega + J^-1 (r x P), True)."""
+    Vp = np.empty(3)
+    Op = np.empty(3)
     for i in range(3):
         Vp[i] = V[i] + P[i] * inv_m
     Lx = r[1] * P[2] - r[2] * P[1]
@@ -160,6 +217,23 @@ def _impact_kernel(V, Omega, r, mass, Jinv, eps_n, eps_t, n):
     for i in range(3):
         Op[i] = Omega[i] + Jinv[i, 0] * Lx + Jinv[i, 1] * Ly + Jinv[i, 2] * Lz
     return P, Vp, Op, True
+
+
+@njit(cache=True)
+def impact_energy_change_kernel(V, Omega, r, P, Vp, Op):
+    """Kinetic energy change ``dT = P.(v + v')/2`` (J) of an impulse ``P`` at ``r``.
+
+    ``v = V + Omega x r``, ``v' = V' + Omega' x r``. This is an identity of Eq. (4) for
+    any impulse through the contact point: ``dT = P.(V + V')/2 + (r x P).(Omega +
+    Omega')/2``. njit (the engines record it per impact).
+    """
+    s = 0.0
+    for i in range(3):
+        j = (i + 1) % 3
+        k = (i + 2) % 3
+        wr = (Omega[j] + Op[j]) * r[k] - (Omega[k] + Op[k]) * r[j]
+        s += P[i] * (V[i] + Vp[i] + wr)
+    return 0.5 * s
 
 
 @njit(cache=True)
@@ -229,8 +303,27 @@ def valid_inertia(inertia_kgm2):
     return J, np.linalg.inv(J)
 
 
+def contact_law_code(contact):
+    """Code (``LAW_*``) of a contact law name in :data:`CONTACT_LAWS`; ParameterError if unknown."""
+    if contact not in CONTACT_LAWS:
+        raise ParameterError(
+            f"contact: must be one of {', '.join(CONTACT_LAWS)}, got {contact!r}"
+        )
+    return CONTACT_LAWS.index(contact)
+
+
 def resolve_impact(
-    V, Omega, r, *, mass_kg, inertia_kgm2, eps_n, eps_t=1.0, n=(0.0, 0.0, 1.0), full_output=False
+    V,
+    Omega,
+    r,
+    *,
+    mass_kg,
+    inertia_kgm2,
+    eps_n,
+    eps_t=1.0,
+    n=(0.0, 0.0, 1.0),
+    contact="paper",
+    full_output=False,
 ):
     """Impulse and post-impact velocities of a rigid body hitting a plane, Eqs. (4)–(8).
 
@@ -251,10 +344,14 @@ def resolve_impact(
         Microscopic normal COR in [0, 1], already evaluated (e.g. Eq. (9) at the
         normal contact speed).
     eps_t : float, optional
-        Microscopic tangential COR in [-1, 1], Eq. (7) convention: 1 (default, the
-        paper's choice) keeps the tangential contact velocity, -1 reverses it.
+        Microscopic tangential COR in [-1, 1]. ``contact="paper"``: Eq. (7) convention,
+        1 (default, the paper's choice) keeps the tangential contact velocity, -1
+        reverses it; ``"rough"``: ``v'_t = -eps_t v_t``, 1 (default) reverses it;
+        ``"frictionless"``: not used.
     n : array_like, shape (3,), optional
         Plane normal pointing into the body's side (normalised here).
+    contact : {"paper", "frictionless", "rough"}, optional
+        Contact law (module docstring); "paper" is Eqs. (6)–(8) as the seed writes them.
     full_output : bool, optional
         Also return ``impacted`` (False when the contact point does not approach the
         plane, ``v.n >= 0``: grazing or separating contact, then ``P = 0`` and the
@@ -269,10 +366,27 @@ def resolve_impact(
     impacted : bool
         Only with ``full_output=True``.
 
+    Examples
+    --------
+    An off-centre contact of a spinning body (``r x n != 0``), elastic (``eps_n = 1``):
+    the paper's law changes the kinetic energy, the other two conserve it.
+
+    >>> W0, J = [0.0, 50.0, 0.0], 3.6e-9  # rad/s; kg m^2 (1 g sphere, R = 3 mm)
+    >>> T0 = kinetic_energy([0, 0, -1.0], W0, mass_kg=1e-3, inertia_kgm2=J)
+    >>> for law in ("paper", "frictionless", "rough"):
+    ...     P, V1, W1 = resolve_impact([0, 0, -1.0], W0, [3e-4, 0, -3e-3], mass_kg=1e-3,
+    ...                                inertia_kgm2=J, eps_n=1.0, contact=law)
+    ...     dT = kinetic_energy(V1, W1, mass_kg=1e-3, inertia_kgm2=J) - T0
+    ...     print(law, round(dT / T0, 4) + 0.0, round(V1[2], 4))
+    paper 0.0428 1.0156
+    frictionless 0.0 0.9805
+    rough 0.0 0.9943
+
     References
     ----------
     Seed paper Eqs. (4)–(8); derivation in the module docstring.
     """
+    law = contact_law_code(contact)
     V = _vec3("V", V)
     Omega = _vec3("Omega", Omega)
     r = _vec3("r", r)
@@ -285,7 +399,7 @@ def resolve_impact(
     eps_n = _scalar("eps_n", eps_n, 0.0, 1.0)
     eps_t = _scalar("eps_t", eps_t, -1.0, 1.0)
     _, Jinv = valid_inertia(inertia_kgm2)
-    P, Vp, Op, hit = _impact_kernel(V, Omega, r, mass, Jinv, eps_n, eps_t, n)
+    P, Vp, Op, hit = _impact_kernel(V, Omega, r, mass, Jinv, eps_n, eps_t, n, law)
     if full_output:
         return P, Vp, Op, bool(hit)
     return P, Vp, Op

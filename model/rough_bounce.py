@@ -81,7 +81,7 @@ from model.bounce import (
     record_impact,
 )
 from model.cor import pade14_scalar
-from model.impact import _impact_kernel
+from model.impact import _impact_kernel, contact_law_code
 from model.rotation import axis_rotation
 from model.rough import ExplicitRoughSphere, StatisticalRoughSphere, _support_query
 from model.rough import _contact_vector as _asperity_vector
@@ -195,6 +195,7 @@ def _rough_drop_kernel(
     beta_rate,
     n_offset,
     eps_t,
+    law,
     g,
     v_min,
     max_impacts,
@@ -343,7 +344,7 @@ def _rough_drop_kernel(
         vn = -vcz
         beta = beta0 * (1.0 + beta_rate * (n_offset + n))
         eps_n = pade14_scalar(vn, beta)
-        P, Vp, Wp, hit = _impact_kernel(vel, W, r, mass, Jinv, eps_n, eps_t, nrm)
+        P, Vp, Wp, hit = _impact_kernel(vel, W, r, mass, Jinv, eps_n, eps_t, nrm, law)
         if not hit:  # grazing: no impulse, continue the search from here
             k_last = idx
             w_last = vcz
@@ -393,6 +394,7 @@ def bounce_rough_drop(
     beta_rate_per_impact=0.0,
     impacts_before=0,
     eps_t=1.0,
+    contact="paper",
     g_mps2=G_MPS2,
     v_min_mps=0.1,
     max_impacts=10_000,
@@ -413,8 +415,9 @@ def bounce_rough_drop(
         Initial velocity (m/s) and angular velocity (rad/s), world frame.
     rot : array_like, shape (3, 3), optional
         Initial orientation (world-from-body), default identity.
-    beta, beta_rate_per_impact, impacts_before, eps_t, g_mps2, v_min_mps, max_impacts
-        As in :func:`model.bounce.bounce_drop` (wear law ``beta (1 + rate n)``).
+    beta, beta_rate_per_impact, impacts_before, eps_t, contact, g_mps2, v_min_mps, max_impacts
+        As in :func:`model.bounce.bounce_drop` (wear law ``beta (1 + rate n)``; contact
+        law ``contact``, model/impact.py).
     rng : numpy.random.Generator
         Needed for the statistical sphere (contact draws).
 
@@ -460,6 +463,7 @@ def bounce_rough_drop(
     beta = _number("beta", beta, lo=0.0, hi=1.0)
     rate = _number("beta_rate_per_impact", beta_rate_per_impact, lo=0.0, hi=1.0)
     eps_t = _number("eps_t", eps_t, lo=-1.0, hi=1.0)
+    law = contact_law_code(contact)
     g = _number("g_mps2", g_mps2, lo=0.0, hi=1e3, lo_open=True)
     v_min = _number("v_min_mps", v_min_mps, lo=0.0, hi=1e3)
     max_impacts = int(_number("max_impacts", max_impacts, lo=1, hi=1e8))
@@ -486,6 +490,7 @@ def bounce_rough_drop(
             rate,
             n_before + n,
             eps_t,
+            law,
             g,
             v_min,
             max_impacts - n,

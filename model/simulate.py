@@ -27,6 +27,13 @@ the exact volume of the union). ``beta``: ``[ball] beta`` if given, else from
 ``[material]`` (``model.cor.beta_from_material``, needs ``dissipative_A_s``), else the
 paper's 0.0467.
 
+Contact law: ``[ball] contact`` (model/impact.py): "paper" (default; the seed's
+Eqs. (6)–(8), tangential contact velocity kept, ``eps_t = 1``), "frictionless" (purely
+normal impulse) or "rough" (tangential contact velocity reversed and scaled by
+``[ball] eps_t``). The kinetic energy change of each impact, ``P.(v + v')/2`` in J,
+is returned in ``attrs["energy_change_J"]`` (not a CSV column, so the "paper" output
+is unchanged): non-zero for "paper" even with ``eps_n = 1``.
+
 Drops: release heights (gap between the body's lowest point and the plate) uniform in
 ``[drop] height_m``; release points uniform in a disc of radius
 ``horizontal_spread_m`` about the origin; orientation uniform on SO(3); spin of
@@ -49,6 +56,7 @@ from model.bodies import Dumbbell, Sphere
 from model.bounce import (
     C_ASP,
     C_BETA,
+    C_DT,
     C_E3,
     C_EPSN,
     C_P,
@@ -231,8 +239,9 @@ def simulate_scene(scene: dict, *, rng, progress=None) -> pd.DataFrame:
         ``zc_m`` (centre-of-mass height at the impact), ``beta``, ``axis_z`` (z
         component of the symmetry axis), ``asperity`` (index of the asperity touched;
         -1 none or the bare central sphere, -2 a statistical contact). The list of
-        drop end reasons (``model.bounce.STATUS_NAMES``) is in ``attrs["drop_status"]``
-        when this engine ran.
+        drop end reasons (``model.bounce.STATUS_NAMES``) is in ``attrs["drop_status"]``,
+        the contact law in ``attrs["contact"]`` and the kinetic energy change of each
+        impact (J, ndarray) in ``attrs["energy_change_J"]``.
 
     Raises
     ------
@@ -258,7 +267,8 @@ def simulate_scene(scene: dict, *, rng, progress=None) -> pd.DataFrame:
     wear = scene.get("wear") or {}
     rate = float(wear.get("beta_rate_per_impact", 0.0) or 0.0)
     k1, k2 = scene_drag(scene, mass_kg=body.mass_kg, radius_m=body.radius_m)
-    eps_t = scene["ball"].get("eps_t", 1.0)
+    contact = scene["ball"].get("contact", "paper")
+    eps_t = scene["ball"].get("eps_t", 1.0)  # 1: each law's natural limit (model/impact.py)
     roughness = scene_roughness(scene, rng=rng)
     pos, rot, om = initial_states(
         body,
@@ -275,6 +285,7 @@ def simulate_scene(scene: dict, *, rng, progress=None) -> pd.DataFrame:
         beta=beta,
         beta_rate_per_impact=rate,
         eps_t=eps_t,
+        contact=contact,
         g_mps2=G_MPS2,
         v_min_mps=drop["v_min_mps"],
         max_impacts=drop["max_impacts"],
@@ -294,6 +305,8 @@ def simulate_scene(scene: dict, *, rng, progress=None) -> pd.DataFrame:
         )
     df = _frame(rows, idx)
     df.attrs["drop_status"] = status
+    df.attrs["contact"] = contact
+    df.attrs["energy_change_J"] = rows[:, C_DT].copy()
     return df
 
 
