@@ -41,6 +41,34 @@ latter has the units of the other term (m^4 s^-2), so we take the extraction to 
 (The extracted Eq. (34) reads ``(1 + r_z^2/(r_z^2 + I))/I`` instead of ``1/(I + r_z^2)``;
 its own Eq. (33) simplifies to ours.)
 
+Contact law (``contact``; model/impact.py)
+------------------------------------------
+Everything above is the seed's law, ``contact="paper"`` (Eqs. (6)–(8), ``eps_t = 1``: the
+closed form (21)–(26) keeps the tangential contact velocity). The contact normal is the
+plate normal ``e_z``; what is tilted is the contact vector ``r`` (angle ~ ``r_xy/R`` from
+``-e_z``). Under the other laws (re-derived here):
+
+* ``"frictionless"``: ``P = J e_z`` with ``J = -(1 + eps_n) v_n / (1/M + |r x e_z|^2/(M I))``
+  and ``|r x e_z|^2 = r_xy^2``, so ``eps = -1 + a I (v - w x) / (v (x^2 + I))``: the
+  same closed form with ``c = I`` instead of ``c = I + r_z^2`` (``r_z`` drops out), and
+  ``Omega'_x = Omega_x + r_y P_z / (M I)``: Eq. (34) with ``I`` for ``I + r_z^2``. Every
+  function of this module takes ``contact="frictionless"``. Since ``I = 2R^2/5`` against
+  ``I + r_z^2 ~ 7R^2/5``, the spread of eps is ~3.5x wider (``1 - eps`` grows as ``x^2/c``).
+* ``"rough"`` (``v'_t = -eps_t v_t``): ``P = K^-1 dv`` with ``dv = -(1 + eps_n) v_n e_z
+  - (1 + eps_t) v_t`` gives ``P_z/M = [-(1 + eps_n) v_n (I + r_z^2) - (1 + eps_t) r_z
+  (r_xy . v_t)] / (I + r^2)``: eps then depends on the tangential contact velocity and
+  on its angle to ``r_xy`` (a second random variable), so Eq. (28) is no longer a
+  one-variable transformation. Only without sliding (``v_t = 0``: ``Omega = 0``, no
+  horizontal velocity) is it the paper's closed form, which is what these functions
+  return for ``contact="rough"`` with ``Omega_x = 0``; with ``Omega_x != 0`` (and in
+  :func:`monte_carlo_sec33`, whose spin grows after the first impact) they raise
+  ParameterError: the rough law is Monte Carlo only (``model.bounce`` /
+  ``model.rough_bounce`` with ``contact="rough"``, ``bouncelab simulate``).
+
+The statistical rough sphere (``model.rough.StatisticalRoughSphere``, Eqs. (11)–(15))
+only draws the contact vector; the law is applied by the engine's impact solver, so
+a simulation follows the scene's ``[ball] contact`` under every law.
+
 References
 ----------
 Seed paper Eqs. (12), (15), (19), (21)–(34), Sec. 3.3.
@@ -56,12 +84,30 @@ import pandas as pd
 from bouncelab.errors import ParameterError
 from model.cor import BETA_DEFAULT, eps_pade14
 from model.cor import _positive as _pos
+from model.impact import LAW_FRICTIONLESS, LAW_ROUGH, contact_law_code
+
+
+def _c_m2(R, rho, contact, *, sliding):
+    """``c`` of the closed form (m^2): ``I + r_z^2`` (paper), ``I`` (frictionless).
+
+    ``contact="rough"`` has this closed form only without sliding (``Omega_x = 0``).
+    """
+    law = contact_law_code(contact)
+    if law == LAW_ROUGH and sliding:
+        raise ParameterError(
+            "contact='rough': p_eps has no closed form for a sliding contact "
+            "(Omega_x != 0); it is Monte Carlo only (model.bounce / bouncelab simulate)"
+        )
+    I = 0.4 * R * R
+    return I if law == LAW_FRICTIONLESS else I + (R + rho) ** 2
 
 
 class _Geometry:
     """Validated parameters of the analytic model."""
 
-    def __init__(self, V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n):
+    def __init__(
+        self, V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n, contact
+    ):
         self.v = _pos("V_mps", V_mps)
         try:
             self.w = float(Omega_x_radps)
@@ -83,7 +129,7 @@ class _Geometry:
             raise ParameterError(f"eps_n: must be in [0, 1], got {eps_n!r}")
         self.eps_n = eps_n
         self.a = 1.0 + eps_n
-        self.c = 0.4 * R * R + (R + rho) ** 2
+        self.c = _c_m2(R, rho, contact, sliding=self.w != 0.0)
         self.Q = self.a * self.c
         self.R, self.rho = R, rho
 
@@ -111,8 +157,10 @@ class _Geometry:
         return -1.0 + self.Q * (self.v - self.w * x) / (self.v * (x * x + self.c))
 
 
-def _geom(V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n):
-    return _Geometry(V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n)
+def _geom(V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n, contact):
+    return _Geometry(
+        V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n, contact
+    )
 
 
 def _valid_t(t):
@@ -135,6 +183,7 @@ def eps_pdf(
     Omega_x_radps=0.0,
     beta=BETA_DEFAULT,
     eps_n=None,
+    contact="paper",
 ):
     """Probability density p_eps(t) of the COR of a rough sphere, Eqs. (28)–(32).
 
@@ -154,6 +203,9 @@ def eps_pdf(
         Constant of Eq. (9) for ``eps_n(V)``; ignored if ``eps_n`` is given.
     eps_n : float, optional
         Microscopic normal COR to use instead of Eq. (9).
+    contact : {"paper", "frictionless", "rough"}, optional
+        Contact law (module docstring): "paper" (the seed's), "frictionless" (``c = I``),
+        "rough" only with ``Omega_x = 0`` (then equal to "paper").
 
     Returns
     -------
@@ -166,7 +218,9 @@ def eps_pdf(
     Seed paper Eqs. (15), (23), (27)–(32); derivation in the module docstring.
     """
     t = _valid_t(t)
-    G = _geom(V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n)
+    G = _geom(
+        V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n, contact
+    )
     D, xm, xp = G.roots(t)
     pl = math.pi * G.lam
     out = np.zeros(t.shape)
@@ -192,13 +246,17 @@ def eps_cdf(
     Omega_x_radps=0.0,
     beta=BETA_DEFAULT,
     eps_n=None,
+    contact="paper",
 ):
     """Cumulative distribution P(eps <= t) of :func:`eps_pdf`, in closed form.
 
-    Same parameters as :func:`eps_pdf`; returns values in [0, 1], non-decreasing in t.
+    Same parameters as :func:`eps_pdf` (including ``contact``); returns values in [0, 1],
+    non-decreasing in t.
     """
     t = _valid_t(t)
-    G = _geom(V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n)
+    G = _geom(
+        V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n, contact
+    )
     D, xm, xp = G.roots(t)
     pl = math.pi * G.lam
 
@@ -223,9 +281,12 @@ def eps_support(
     Omega_x_radps=0.0,
     beta=BETA_DEFAULT,
     eps_n=None,
+    contact="paper",
 ):
     """(lower, upper) end of the support: -1 and ``max_x g(x)`` (``eps_n`` if ``Omega_x >= 0``)."""
-    G = _geom(V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n)
+    G = _geom(
+        V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n, contact
+    )
     if G.w >= 0:
         return -1.0, G.eps_n
     # D(t) = 0: 4 c v^2 (1+t)(eps_n - t) = -Q^2 w^2  ->  t^2 + (1 - eps_n) t - eps_n - K = 0
@@ -245,6 +306,7 @@ def eps_sample(
     Omega_x_radps=0.0,
     beta=BETA_DEFAULT,
     eps_n=None,
+    contact="paper",
 ):
     """Draws from p_eps: ``eps = g(r_xy)`` with ``r_xy`` by inversion of Eq. (14).
 
@@ -252,17 +314,21 @@ def eps_sample(
     ``eps = g(x(1 - u))`` is the quantile function), and the exact push-forward of the
     Rayleigh law in every case.
     """
-    G = _geom(V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n)
+    G = _geom(
+        V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n, contact
+    )
     u = rng.random(int(size))
     x = np.sqrt(-np.log1p(-u) / (math.pi * G.lam))
     return G.g(x)
 
 
-def omega_x_spread(*, V_mps, eps, lam_per_m2, radius_m, asperity_radius_m):
+def omega_x_spread(*, V_mps, eps, lam_per_m2, radius_m, asperity_radius_m, contact="paper"):
     """Standard deviation (rad/s) of the change of Omega_x in one impact, Eqs. (33)–(34).
 
-    ``sigma = v (1 + eps) / ((I + r_z^2) sqrt(2 pi lambda))``, ``I = 2R^2/5``,
-    ``|r_z| = R + rho`` (re-derived; see module docstring). Vectorised over V and eps.
+    ``sigma = v (1 + eps) / (c sqrt(2 pi lambda))``, ``I = 2R^2/5``, ``c = I + r_z^2``
+    with ``|r_z| = R + rho`` for ``contact="paper"``, ``c = I`` for "frictionless"
+    (re-derived; see module docstring; "rough" has no closed form). Vectorised over V
+    and eps.
     """
     V = np.asarray(V_mps, dtype=float)
     e = np.asarray(eps, dtype=float)
@@ -271,7 +337,7 @@ def omega_x_spread(*, V_mps, eps, lam_per_m2, radius_m, asperity_radius_m):
     lam = _pos("lam_per_m2", lam_per_m2)
     R = _pos("radius_m", radius_m)
     rho = _pos("asperity_radius_m", asperity_radius_m)
-    c = 0.4 * R * R + (R + rho) ** 2
+    c = _c_m2(R, rho, contact, sliding=True)
     return V * (1.0 + e) / (c * math.sqrt(2.0 * math.pi * lam))
 
 
@@ -286,6 +352,7 @@ def monte_carlo_sec33(
     asperity_radius_m=5e-7,
     beta=BETA_DEFAULT,
     max_impacts=10_000,
+    contact="paper",
 ):
     """Monte Carlo of seed paper Sec. 3.3: bounce sequences with eps drawn from p_eps.
 
@@ -296,6 +363,8 @@ def monte_carlo_sec33(
     without drag, so the next impact is at the launch speed), and ``Omega_x`` receives
     a normal increment of standard deviation :func:`omega_x_spread` (Eqs. (33)–(34)).
     A sequence ends when the speed falls below ``V_stop`` (or ``eps <= 0``).
+    ``contact``: "paper" (the seed's) or "frictionless" (module docstring); "rough" is
+    not a closed form once the spin is non-zero (ParameterError).
 
     Returns
     -------
@@ -319,7 +388,7 @@ def monte_carlo_sec33(
     rho = _pos("asperity_radius_m", asperity_radius_m)
     N = _pos("n_asperities", n_asperities)
     lam = N / (4.0 * math.pi * R * R)
-    c = 0.4 * R * R + (R + rho) ** 2
+    c = _c_m2(R, rho, contact, sliding=True)
     pl = math.pi * lam
     V = V0.copy()
     W = np.zeros(n)

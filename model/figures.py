@@ -11,6 +11,10 @@ an impact table with at least the columns ``V_mps`` and ``eps`` (``simulate_scen
 * :func:`fig11_eps_histograms`: histograms of eps in speed windows with the analytic
   p_eps of Eqs. (28)–(32) (log y), Fig. 11.
 
+The figures show whatever impact table they are given; the contact law is the one of
+the simulation (``[ball] contact``, default "paper" = the seed's Eqs. (6)–(8)); the
+analytic curves of Fig. 11 use ``contact`` (default "paper", as the seed).
+
 References
 ----------
 Seed paper Figs. 5, 6, 11; Eqs. (10), (28)–(32).
@@ -108,6 +112,7 @@ def fig11_eps_histograms(
     bins=60,
     omega_x_column=None,
     title=None,
+    contact="paper",
 ):
     """Histograms of eps in speed windows with the analytic p_eps (seed paper Fig. 11).
 
@@ -122,6 +127,10 @@ def fig11_eps_histograms(
         Parameters of p_eps (Eqs. (28)–(32)).
     omega_x_column : str, optional
         Name of that Omega_x column; None: curves for Omega_x = 0.
+    contact : {"paper", "frictionless", "rough"}, optional
+        Contact law of the analytic curves (``model.distribution``): "paper" is the
+        seed's Fig. 11; "rough" has a curve only for ``Omega_x = 0`` (no
+        ``omega_x_column``); with spins its histograms are drawn without curves.
 
     Returns
     -------
@@ -161,6 +170,9 @@ def fig11_eps_histograms(
             label=f"V = {Vc:g} ± {dV_mps:g} m/s (n = {sel.sum()})",
         )
         t = np.linspace(edges[0], edges[-1], 400)
+        if W is not None and contact == "rough":
+            drawn += 1  # no closed form for a sliding rough contact: histogram only
+            continue
         if W is not None:
             idx = np.flatnonzero(sel)
             idx = idx[:: max(1, math.ceil(idx.size / MAX_CURVE_STATES))]
@@ -174,6 +186,7 @@ def fig11_eps_histograms(
                         radius_m=radius_m,
                         asperity_radius_m=asperity_radius_m,
                         beta=beta,
+                        contact=contact,
                     )
                     for i in idx
                 ],
@@ -187,6 +200,7 @@ def fig11_eps_histograms(
                 radius_m=radius_m,
                 asperity_radius_m=asperity_radius_m,
                 beta=beta,
+                contact=contact,
             )
         ok = np.isfinite(p) & (p > 0)
         ax.semilogy(t[ok], p[ok], "-", color=c, lw=1)

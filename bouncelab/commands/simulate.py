@@ -87,6 +87,13 @@ def run(args) -> int:
         f"{np.mean(eps[fin] < 0) * 100 if fin.any() else 0:.2f} % negative",
         file=sys.stderr,
     )
+    dT = df.attrs.get("energy_change_J")
+    if dT is not None and len(dT):
+        print(
+            f"contact law {df.attrs['contact']}: kinetic energy change per impact (J) "
+            f"min {dT.min():.3g}, max {dT.max():.3g}; {int(np.sum(dT > 0))} impacts gained energy",
+            file=sys.stderr,
+        )
     status = df.attrs.get("drop_status")
     if status:
         counts = {k: status.count(k) for k in sorted(set(status))}
@@ -118,6 +125,7 @@ def _fig11(df, scene, figures):
         asperity_radius_m=rough["asperity_radius_m"],
         beta=df["beta"].iloc[0] if "beta" in df and len(df) else figures.BETA_DEFAULT,
         omega_x_column="Omega_x_eq27_radps",
+        contact=ball.get("contact", "paper"),
     )
 
 
