@@ -19,6 +19,7 @@ from bouncelab.errors import ParameterError
 from model.bodies import Dumbbell, Sphere
 from model.bounce import (
     C_BETA,
+    C_DT,
     C_E3,
     C_EPSN,
     C_PART,
@@ -422,3 +423,99 @@ def test_exactly_horizontal_axis_touches_with_both_spheres(q):
     Epost = _energy(body, rows, post=True)
     assert np.all(Epost <= E * (1 + 1e-12))
     assert np.all(E[1:] <= Epost[:-1] * (1 + 1e-12))
+
+
+# ------------------------------------------------------------------ contact laws
+def _elastic_drop(q, contact, rng, *, roughness=None, n=300):
+    body = Dumbbell(A, L_over_R=q, mass_kg=M)
+    R0 = random_rotation(rng)
+    W0 = rng.normal(0, 30.0, 3)
+    pos = (0.0, 0.0, A + 0.5 * body.L_m * abs(R0[2, 2]) + 0.05)
+    rows, status = bounce_drop(
+        body,
+        position_m=pos,
+        rot=R0,
+        omega_radps=W0,
+        beta=0.0,
+        eps_t=1.0,
+        contact=contact,
+        v_min_mps=0.0,
+        max_impacts=n,
+        roughness=roughness,
+        rng=rng,
+    )
+    E0 = (
+        0.5
+        * W0
+        @ angular_momentum(R0, W0, I_perp_kgm2=body.I_perp_kgm2, I_par_kgm2=body.I_par_kgm2)
+        + M * g * pos[2]
+    )
+    return body, rows, status, E0
+
+
+@pytest.mark.parametrize("contact", ["frictionless", "rough"])
+@pytest.mark.parametrize("q, rough", [(0.1, False), (0.02, False), (0.1, True), (0.0, True)])
+def test_elastic_frictionless_and_rough_conserve_total_energy(q, rough, contact, rng):
+    """eps_n = 1 (beta = 0), eps_t = 1: 300 impacts of a spinning dumbbell (L/R = 0.1, 0.02)
+    or of a statistical rough dumbbell / sphere conserve the total energy to 1e-12."""
+    from model.rough import StatisticalRoughSphere
+
+    rs = StatisticalRoughSphere(A, n_asperities=50_000, asperity_radius_m=1e-5) if rough else None
+    body, rows, status, E0 = _elastic_drop(q, contact, rng, roughness=rs)
+    assert status == "max_impacts" and len(rows) == 300
+    for post in (False, True):
+        assert np.max(np.abs(_energy(body, rows, post=post) - E0)) < 1e-12 * E0
+    assert np.max(np.abs(rows[:, C_DT])) < 1e-12 * E0
+
+
+def test_paper_law_reports_its_energy_change(rng):
+    """The paper's law (eps_n = eps_t = 1) changes the energy at an off-centre contact; the
+    recorded C_DT is exactly each impact's change of the total energy."""
+    body, rows, status, E0 = _elastic_drop(0.1, "paper", rng, n=100)
+    E_pre, E_post = _energy(body, rows), _energy(body, rows, post=True)
+    np.testing.assert_allclose(rows[:, C_DT], E_post - E_pre, rtol=0, atol=1e-12 * E0)
+    assert np.max(np.abs(E_post - E0)) > 1e-4 * E0  # the law is not energy conserving
+    # and the energy is carried from impact to impact: E0 + cumulative sum of C_DT
+    np.testing.assert_allclose(E_post, E0 + np.cumsum(rows[:, C_DT]), rtol=0, atol=1e-12 * E0)
+
+
+def _drops(q, contact, n, *, v_min=0.1, seed=7):
+    from model.bounce import initial_states
+
+    body = Dumbbell(A, L_over_R=q, mass_kg=M)
+    gen = np.random.default_rng(seed)
+    pos, rot, om = initial_states(body, n_drops=n, height_m=(0.09, 0.10), rng=gen)
+    rows, _, _ = simulate_drops(
+        body, positions_m=pos, rotations=rot, omegas_radps=om, contact=contact, v_min_mps=v_min
+    )
+    V = -rows[:, C_V + 2]
+    up = V > 0  # Eq. (1) needs a falling centre of mass (simulate_scene: NaN otherwise)
+    return V[up], rows[up, C_VP + 2] / V[up]
+
+
+def test_frictionless_scatter_reproduces_independent_simulation():
+    """Issue 14: frictionless, L/R = 0.02, V = 0.3 m/s: std(eps - eps_n(V)) within 10 % of
+    6.9e-3 (independent simulation); the paper's law gives ~1.9e-3 there. 3000 drops,
+    ~4600 impacts in the window: standard error of the std ~2 %."""
+    from model.cor import eps_pade14
+
+    out = {}
+    for contact in ("frictionless", "paper"):
+        V, eps = _drops(0.02, contact, 3000)
+        m = np.abs(V - 0.3) < 0.01
+        out[contact] = np.std(eps[m] - eps_pade14(V[m], beta=0.0467))
+        assert m.sum() > 3000
+    assert out["frictionless"] == pytest.approx(6.9e-3, rel=0.10)
+    assert out["paper"] == pytest.approx(1.9e-3, rel=0.15)
+
+
+def test_frictionless_gives_negative_eps_at_low_speed():
+    """Issue 14: L/R = 0.1, drops down to 0.005 m/s: a non-zero share of eps < 0 below
+    0.1 m/s with the frictionless law (independent simulation: 3-6e-4)."""
+    V, eps = _drops(0.1, "frictionless", 500, v_min=0.005, seed=9)
+    low = V < 0.1
+    assert low.sum() > 50_000
+    assert np.sum(eps[low] < 0) >= 10  # ~6e-4 of ~58 000: ~35 expected, Poisson
+    assert np.mean(eps[low] < 0) < 3e-3
+    V, eps = _drops(0.1, "paper", 500, v_min=0.005, seed=9)
+    assert np.sum(eps[V < 0.1] < 0) <= 5  # the paper's law: ~1e-5 (benchmarks/REPORT.md)

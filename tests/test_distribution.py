@@ -19,7 +19,7 @@ from model.distribution import (
     monte_carlo_sec33,
     omega_x_spread,
 )
-from model.impact import sphere_impact_closed_form
+from model.impact import resolve_impact, sphere_impact_closed_form
 from model.rough import StatisticalRoughSphere
 
 R, RHO, N = 0.003, 5e-7, 1e6  # seed paper Sec. 3.3
@@ -254,3 +254,68 @@ def test_full_size_explicit_vs_analytic_two_sample_at_1mps():
     a, b = d[np.abs(V - 1) < 0.02], dm[np.abs(mc.V_mps - 1) < 0.02]
     assert len(a) > 500 and len(b) > 500
     assert stats.ks_2samp(a, b).pvalue > 0.01
+
+
+# ------------------------------------------------------------------ contact laws
+def test_frictionless_analytic_matches_exact_impact_with_statistical_contacts(rng):
+    """contact='frictionless' (c = I): Eq. (28) vs the exact frictionless impact
+    (model.impact, general solver) on contacts drawn from Eqs. (11)-(15)."""
+    V = 0.5
+    st = StatisticalRoughSphere(R, n_asperities=int(N), asperity_radius_m=RHO)
+    en = eps_pade14(V)
+    r = st.sample_contact(rng, size=4000)
+    M = 9e-4
+    eps = np.array(
+        [
+            resolve_impact(
+                [0, 0, -V], [0, 0, 0], ri, mass_kg=M, inertia_kgm2=0.4 * M * R**2, eps_n=en,
+                contact="frictionless",
+            )[1][2]
+            / V
+            for ri in r
+        ]
+    )
+    kw = {**_kw(V, 0.0), "contact": "frictionless"}
+    assert stats.kstest(eps, lambda t: eps_cdf(t, **kw)).pvalue > 0.01
+    # and the paper's curve is clearly another distribution (3.5x narrower in 1 - eps)
+    assert stats.kstest(eps, lambda t: eps_cdf(t, **_kw(V, 0.0))).pvalue < 1e-6
+
+
+def test_frictionless_omega_spread_against_exact_impact(rng):
+    V, M = 0.8, 9e-4
+    st = StatisticalRoughSphere(R, n_asperities=int(N), asperity_radius_m=RHO)
+    en = eps_pade14(V)
+    res = [
+        resolve_impact(
+            [0, 0, -V], [0, 0, 0], ri, mass_kg=M, inertia_kgm2=0.4 * M * R**2, eps_n=en,
+            contact="frictionless",
+        )
+        for ri in st.sample_contact(rng, size=20000)
+    ]
+    Wx = np.array([x[2][0] for x in res])
+    eps = np.array([x[1][2] / V for x in res])
+    sigma = omega_x_spread(V_mps=V, eps=eps.mean(), contact="frictionless", **BASE)
+    assert Wx.std() == pytest.approx(sigma, rel=0.03)
+
+
+def test_rough_law_closed_form_only_without_sliding():
+    t = np.linspace(0.5, 1.0, 50)
+    kw = _kw(0.7, 0.0)
+    np.testing.assert_array_equal(eps_pdf(t, contact="rough", **kw), eps_pdf(t, **kw))
+    with pytest.raises(ParameterError, match="Monte Carlo only"):
+        eps_pdf(t, contact="rough", **_kw(0.7, 20.0))
+    with pytest.raises(ParameterError, match="Monte Carlo only"):
+        monte_carlo_sec33(rng=np.random.default_rng(1), n_sequences=10, contact="rough")
+    with pytest.raises(ParameterError, match="contact"):
+        eps_cdf(t, contact="sticky", **kw)
+
+
+def test_monte_carlo_sec33_frictionless_is_wider():
+    a = monte_carlo_sec33(rng=np.random.default_rng(2), n_sequences=3000)
+    b = monte_carlo_sec33(rng=np.random.default_rng(2), n_sequences=3000, contact="frictionless")
+    da, db = (
+        d.eps[m] - eps_pade14(d.V_mps[m]) for d in (a, b) for m in [np.abs(d.V_mps - 0.5) < 0.05]
+    )
+    # eps_n - eps ~ x^2/c and the spin kicks ~ 1/c, c = I against I + r_z^2: ~3.5x
+    assert 2.5 < db.std() / da.std() < 4.5
+    assert 2.5 < db.mean() / da.mean() < 4.5

@@ -10,7 +10,11 @@ from scipy.spatial.transform import Rotation
 
 from bouncelab.errors import ParameterError
 from model.impact import (
+    CONTACT_LAWS,
+    LAW_PAPER,
     _impact_kernel,
+    contact_law_code,
+    impact_energy_change_kernel,
     kinetic_energy,
     resolve_impact,
     sphere_impact_closed_form,
@@ -238,7 +242,7 @@ def test_kernel_is_the_public_maths(rng):
     M, J = random_body(rng)
     V, Omega, r = random_state(rng, 0.01)
     a = resolve_impact(V, Omega, r, mass_kg=M, inertia_kgm2=J, eps_n=0.6, eps_t=0.9)
-    b = _impact_kernel(V, Omega, r, M, np.linalg.inv(J), 0.6, 0.9, EZ)
+    b = _impact_kernel(V, Omega, r, M, np.linalg.inv(J), 0.6, 0.9, EZ, LAW_PAPER)
     for x, y in zip(a, b[:3], strict=True):
         np.testing.assert_allclose(x, y, rtol=1e-12)
     assert b[3]
@@ -314,3 +318,156 @@ def test_bad_input(change, ok):
     else:
         with pytest.raises(ParameterError):
             resolve_impact(V, Om, r, **args)
+
+
+# ------------------------------------------------------------------ contact laws
+def reference_frictionless(V, Omega, r, M, J, eps_n, n):
+    """Slow reference of the frictionless law: the 7x7 system in (V', Omega', J_n).
+
+    M (V' - V) = J_n n ; J (Omega' - Omega) = J_n r x n ; n.(V' + Omega' x r) = -eps_n v.n.
+    """
+    vn = (V + np.cross(Omega, r)) @ n
+    A = np.zeros((7, 7))
+    b = np.zeros(7)
+    cross_r = np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]])
+    A[0:3, 0:3] = M * np.eye(3)
+    A[0:3, 6] = -n
+    b[0:3] = M * V
+    A[3:6, 3:6] = J
+    A[3:6, 6] = -np.cross(r, n)
+    b[3:6] = J @ Omega
+    A[6, 0:3] = n
+    A[6, 3:6] = -(n @ cross_r)
+    b[6] = -eps_n * vn
+    x = np.linalg.solve(A, b)
+    return x[6] * n, x[0:3], x[3:6]
+
+
+def _tilted_normal(rng):
+    n = rng.normal(0, 1, 3)
+    n[2] = abs(n[2]) + 1.0
+    return n / np.linalg.norm(n)
+
+
+def test_frictionless_law_matches_reference_and_is_normal(rng):
+    for _ in range(200):
+        size = rng.uniform(1e-3, 0.05)
+        M, J = random_body(rng, size)
+        V, Omega, r = random_state(rng, size)
+        n = EZ if _ % 2 else _tilted_normal(rng)
+        if (V + np.cross(Omega, r)) @ n >= 0:
+            continue
+        en = rng.uniform(0, 1)
+        kw = dict(mass_kg=M, inertia_kgm2=J, eps_n=en, n=n, contact="frictionless")
+        P, Vp, Op = resolve_impact(V, Omega, r, **kw)
+        Pr, Vr, Or = reference_frictionless(V, Omega, r, M, J, en, n)
+        np.testing.assert_allclose(P, Pr, rtol=1e-9, atol=1e-12 * np.abs(Pr).max())
+        np.testing.assert_allclose(Vp, Vr, rtol=1e-9, atol=1e-10 * np.abs(Vr).max())
+        np.testing.assert_allclose(Op, Or, rtol=1e-9, atol=1e-10 * np.abs(Or).max())
+        assert np.linalg.norm(np.cross(P, n)) <= 1e-14 * np.linalg.norm(P)
+        # J from the effective mass 1/(1/M + (r x n).J^-1 (r x n))
+        rn = np.cross(r, n)
+        vn = (V + np.cross(Omega, r)) @ n
+        J_eff = -(1 + en) * vn / (1 / M + rn @ np.linalg.solve(J, rn))
+        assert P @ n == pytest.approx(J_eff, rel=1e-12)
+
+
+def test_rough_law_is_paper_law_with_opposite_eps_t_bit_for_bit(rng):
+    for _ in range(100):
+        M, J = random_body(rng)
+        V, Omega, r = random_state(rng, 0.01)
+        et = rng.uniform(-1, 1)
+        kw = dict(mass_kg=M, inertia_kgm2=J, eps_n=rng.uniform(0, 1))
+        a = resolve_impact(V, Omega, r, eps_t=et, contact="rough", **kw)
+        b = resolve_impact(V, Omega, r, eps_t=-et, contact="paper", **kw)
+        for x, y in zip(a, b, strict=True):
+            assert np.array_equal(x, y)
+
+
+@pytest.mark.parametrize("contact", CONTACT_LAWS)
+def test_each_law_obeys_its_contact_condition(rng, contact):
+    """paper: v'_t = eps_t v_t; rough: v'_t = -eps_t v_t; all: v'.n = -eps_n v.n."""
+    for i in range(100):
+        M, J = random_body(rng)
+        V, Omega, r = random_state(rng, 0.01)
+        n = EZ if i % 2 else _tilted_normal(rng)
+        v = V + np.cross(Omega, r)
+        if v @ n >= 0:
+            continue
+        en, et = rng.uniform(0, 1), rng.uniform(-1, 1)
+        kw = dict(mass_kg=M, inertia_kgm2=J, eps_n=en, eps_t=et, n=n, contact=contact)
+        P, Vp, Op = resolve_impact(V, Omega, r, **kw)
+        vp = Vp + np.cross(Op, r)
+        scale = np.abs(v).max()
+        assert vp @ n == pytest.approx(-en * (v @ n), abs=1e-12 * scale)
+        vt, vpt = v - (v @ n) * n, vp - (vp @ n) * n
+        if contact == "paper":
+            np.testing.assert_allclose(vpt, et * vt, atol=1e-12 * scale)
+        elif contact == "rough":
+            np.testing.assert_allclose(vpt, -et * vt, atol=1e-12 * scale)
+        # impulse through the contact point: angular momentum about it is conserved
+        L0, L1 = contact_L(V, Omega, r, M, J), contact_L(Vp, Op, r, M, J)
+        sc = np.abs(J @ Omega).max() + M * np.linalg.norm(r) * np.linalg.norm(V)
+        np.testing.assert_allclose(L1, L0, rtol=0, atol=1e-12 * sc)
+
+
+@pytest.mark.parametrize("contact", CONTACT_LAWS)
+def test_energy_change_kernel_is_the_kinetic_energy_change(rng, contact):
+    for _ in range(100):
+        size = rng.uniform(1e-3, 0.05)
+        M, J = random_body(rng, size)
+        V, Omega, r = random_state(rng, size)
+        kw = dict(mass_kg=M, inertia_kgm2=J, eps_n=rng.uniform(0, 1), eps_t=rng.uniform(-1, 1))
+        P, Vp, Op = resolve_impact(V, Omega, r, contact=contact, **kw)
+        T0 = kinetic_energy(V, Omega, mass_kg=M, inertia_kgm2=J)
+        dT = kinetic_energy(Vp, Op, mass_kg=M, inertia_kgm2=J) - T0
+        assert impact_energy_change_kernel(V, Omega, r, P, Vp, Op) == pytest.approx(
+            dT, rel=1e-9, abs=1e-12 * T0
+        )
+        if contact == "frictionless":
+            assert dT <= 1e-12 * T0  # J (1 - eps_n)(v.n)/2 <= 0
+
+
+@pytest.mark.parametrize("contact", ["frictionless", "rough"])
+def test_elastic_frictionless_and_rough_conserve_energy(rng, contact):
+    """eps_n = 1 (and eps_t = 1 for rough): T conserved to 1e-12 for any body and contact;
+    the paper's law with eps_n = eps_t = 1 does not (dT = P.v_t)."""
+    worst_paper = 0.0
+    for i in range(300):
+        size = rng.uniform(1e-3, 0.05)
+        M, J = random_body(rng, size)
+        V, Omega, r = random_state(rng, size)
+        n = EZ if i % 2 else _tilted_normal(rng)
+        if (V + np.cross(Omega, r)) @ n >= 0:
+            continue
+        T0 = kinetic_energy(V, Omega, mass_kg=M, inertia_kgm2=J)
+        kw = dict(mass_kg=M, inertia_kgm2=J, eps_n=1.0, eps_t=1.0, n=n)
+        _, Vp, Op = resolve_impact(V, Omega, r, contact=contact, **kw)
+        assert abs(kinetic_energy(Vp, Op, mass_kg=M, inertia_kgm2=J) - T0) <= 1e-12 * T0
+        _, Vp, Op = resolve_impact(V, Omega, r, contact="paper", **kw)
+        dT = kinetic_energy(Vp, Op, mass_kg=M, inertia_kgm2=J) - T0
+        worst_paper = max(worst_paper, abs(dT) / T0)
+    assert worst_paper > 1e-3
+
+
+def test_frictionless_sphere_closed_form():
+    """Sphere, Omega = 0: eps = -1 + (1 + eps_n) I / (I + r_xy^2) (model/distribution.py)."""
+    R, M, en = 0.003, 9e-4, 0.9
+    I = 0.4 * R**2
+    for x in (0.0, 1e-5, 3e-4, 1e-3):
+        r = [x, 0.0, -np.sqrt(R**2 - x**2)]
+        _, Vp, _ = resolve_impact(
+            [0, 0, -1.0], [0, 0, 0], r, mass_kg=M, inertia_kgm2=M * I, eps_n=en,
+            contact="frictionless",
+        )
+        assert Vp[2] == pytest.approx(-1 + (1 + en) * I / (I + x * x), rel=1e-13)
+
+
+@pytest.mark.parametrize("bad", ["smooth", "", None, 1])
+def test_bad_contact_law(bad):
+    with pytest.raises(ParameterError, match="contact"):
+        contact_law_code(bad)
+    args = dict(GOOD)
+    V, Om, r = args.pop("V"), args.pop("Omega"), args.pop("r")
+    with pytest.raises(ParameterError, match="contact"):
+        resolve_impact(V, Om, r, contact=bad, **args)

@@ -403,10 +403,15 @@ def test_tiny_flights_at_the_end_never_miss_a_contact():
         z0, vz, W, t_prev = row[C_ZC], row[C_VP + 2], row[C_WP : C_WP + 3], row[C_T]
 
 
+@pytest.mark.parametrize(
+    "contact, eps_t", [("paper", -1.0), ("rough", 1.0), ("frictionless", 1.0)]
+)
 @pytest.mark.parametrize("kind", ["explicit", "statistical"])
-def test_elastic_rough_sphere_conserves_total_energy(kind):
-    """eps_n = 1 (beta = 0), eps_t = -1: every impact reverses the contact velocity, so
-    M V^2/2 + J Omega^2/2 + M g z is conserved over a whole spinning drop (1e-12 relative)."""
+def test_elastic_rough_sphere_conserves_total_energy(kind, contact, eps_t):
+    """eps_n = 1 (beta = 0) and an energy-conserving contact law (paper with eps_t = -1 =
+    rough with eps_t = 1: the contact velocity is reversed; frictionless: a normal
+    impulse): M V^2/2 + J Omega^2/2 + M g z is conserved over a whole spinning drop
+    (1e-12 relative)."""
     rng = np.random.default_rng(9)
     if kind == "explicit":
         sph = ExplicitRoughSphere(
@@ -423,7 +428,8 @@ def test_elastic_rough_sphere_conserves_total_energy(kind):
         rot=random_rotation(rng),
         omega_radps=W0,
         beta=0.0,
-        eps_t=-1.0,
+        eps_t=eps_t,
+        contact=contact,
         max_impacts=300,
         rng=rng,
     )

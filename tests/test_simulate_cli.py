@@ -270,3 +270,32 @@ def test_very_light_ball_in_air_terminates_below_terminal_speed():
     V1 = df.groupby("sequence")["V_mps"].first().to_numpy()
     assert np.all(V1 < v_t) and np.all(V1 > 0.99 * v_t)
     assert np.all(np.isfinite(df["eps"]))
+
+
+@pytest.mark.parametrize("contact", ["paper", "frictionless", "rough"])
+def test_contact_law_from_the_scene(tmp_path, capsys, contact):
+    """[ball] contact chooses the law; the default is "paper" bit for bit; the CLI reports
+    the energy change of the law on stderr."""
+    ecc = {"eccentricity": {"L_over_R": 0.1}}
+    df = simulate_scene(_scene(ball={"contact": contact}, **ecc), rng=4)
+    assert df.attrs["contact"] == contact
+    dT = df.attrs["energy_change_J"]
+    assert dT.shape == (len(df),) and np.all(np.isfinite(dT))
+    if contact == "paper":
+        default = simulate_scene(_scene(**ecc), rng=4)
+        pd.testing.assert_frame_equal(df, default, check_exact=True)
+    else:
+        assert not np.array_equal(df["eps"], simulate_scene(_scene(**ecc), rng=4)["eps"])
+    path = tmp_path / "s.toml"
+    path.write_text(SPHERE.replace("[drop]", f'contact = "{contact}"\n[drop]'))
+    assert main(["simulate", str(path), "--out", str(tmp_path / "o.csv"), "--quiet"]) == 0
+    assert f"contact law {contact}: kinetic energy change" in capsys.readouterr().err
+
+
+def test_bad_contact_law_is_a_one_line_error(tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    path.write_text(SPHERE.replace("[drop]", 'contact = "sticky"\n[drop]'))
+    assert main(["simulate", str(path), "--out", str(tmp_path / "o.csv")]) != 0
+    err = capsys.readouterr().err.strip()
+    assert "[ball] contact: must be one of paper, frictionless, rough" in err
+    assert len(err.splitlines()) == 1
