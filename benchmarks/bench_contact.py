@@ -10,6 +10,8 @@ M = 0.9 g, beta = 0.0467, released at rest with a random orientation from 9-10 c
 errors (bootstrap over impacts, 200 resamples, for standard deviations; Poisson for
 counts):
 
+0. Energy bookkeeping: the kinetic energy change each impact records
+   (``attrs["energy_change_J"]``), summed over a drop, with eps_n = eps_t = 1.
 1. "paper" unchanged: md5 of the CSV that ``bouncelab simulate`` writes for each
    sample scene (sample_data/*.toml, seed 0); compare with the values before issue 14
    in benchmarks/REPORT.md.
@@ -105,6 +107,29 @@ def md5_of_samples():
                 cwd=ROOT,
             )
             print(f"   {toml.name:<30s} {hashlib.md5(out.read_bytes()).hexdigest()}")
+
+
+def energy_bookkeeping(n):
+    print(
+        f"\n0. energy: eps_n = 1 (beta = 0), eps_t = 1, {n} drops of 9-10 cm, 300 impacts each; "
+        "|sum of the recorded impact energy changes| / energy at release, median and max "
+        "over drops, after 10 and 300 impacts"
+    )
+    for q in (0.1, 0.02):
+        for law in LAWS:
+            sc = scene(n, law, q=q, v_min=1e-9)
+            sc["ball"]["beta"] = 0.0
+            sc["drop"]["max_impacts"] = 300
+            df = simulate_scene(sc, rng=3)
+            dT = df.attrs["energy_change_J"]
+            cells = []
+            for k in (10, 300):
+                rel = []
+                for _, g in df.groupby("sequence"):
+                    E0 = 0.5 * 0.0009 * g["V_mps"].iloc[0] ** 2  # at rest at release
+                    rel.append(abs(dT[g.index[:k]].sum()) / E0)
+                cells.append(f"after {k:>3}: median {np.median(rel):.1e}, max {np.max(rel):.1e}")
+            print(f"   L/R = {q:<5g}{law:<14}" + "   ".join(cells))
 
 
 def issue_table(n, rng):
@@ -237,6 +262,7 @@ def main():
     t0 = time.perf_counter()
     print(f"bench_contact.py{' --quick' if args.quick else ''}: contact laws {', '.join(LAWS)}")
     md5_of_samples()
+    energy_bookkeeping(200 // k)
     runs = issue_table(3000 // k, rng)
     fig9(runs, rng)
     fig8(1000 // k)
