@@ -218,9 +218,7 @@ def eps_pdf(
     Seed paper Eqs. (15), (23), (27)–(32); derivation in the module docstring.
     """
     t = _valid_t(t)
-    G = _geom(
-        V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n, contact
-    )
+    G = _geom(V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n, contact)
     D, xm, xp = G.roots(t)
     pl = math.pi * G.lam
     out = np.zeros(t.shape)
@@ -254,9 +252,7 @@ def eps_cdf(
     non-decreasing in t.
     """
     t = _valid_t(t)
-    G = _geom(
-        V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n, contact
-    )
+    G = _geom(V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n, contact)
     D, xm, xp = G.roots(t)
     pl = math.pi * G.lam
 
@@ -284,9 +280,7 @@ def eps_support(
     contact="paper",
 ):
     """(lower, upper) end of the support: -1 and ``max_x g(x)`` (``eps_n`` if ``Omega_x >= 0``)."""
-    G = _geom(
-        V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n, contact
-    )
+    G = _geom(V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n, contact)
     if G.w >= 0:
         return -1.0, G.eps_n
     # D(t) = 0: 4 c v^2 (1+t)(eps_n - t) = -Q^2 w^2  ->  t^2 + (1 - eps_n) t - eps_n - K = 0
@@ -314,9 +308,7 @@ def eps_sample(
     ``eps = g(x(1 - u))`` is the quantile function), and the exact push-forward of the
     Rayleigh law in every case.
     """
-    G = _geom(
-        V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n, contact
-    )
+    G = _geom(V_mps, Omega_x_radps, lam_per_m2, radius_m, asperity_radius_m, beta, eps_n, contact)
     u = rng.random(int(size))
     x = np.sqrt(-np.log1p(-u) / (math.pi * G.lam))
     return G.g(x)

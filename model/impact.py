@@ -101,7 +101,6 @@ from numba import njit
 
 from bouncelab.errors import ParameterError
 
-
 LAW_PAPER, LAW_FRICTIONLESS, LAW_ROUGH = 0, 1, 2  # codes of the contact laws (module docstring)
 CONTACT_LAWS = ("paper", "frictionless", "rough")  # names, index = code
 
@@ -306,9 +305,7 @@ def valid_inertia(inertia_kgm2):
 def contact_law_code(contact):
     """Code (``LAW_*``) of a contact law name in :data:`CONTACT_LAWS`; ParameterError if unknown."""
     if contact not in CONTACT_LAWS:
-        raise ParameterError(
-            f"contact: must be one of {', '.join(CONTACT_LAWS)}, got {contact!r}"
-        )
+        raise ParameterError(f"contact: must be one of {', '.join(CONTACT_LAWS)}, got {contact!r}")
     return CONTACT_LAWS.index(contact)
 
 

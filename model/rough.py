@@ -529,6 +529,14 @@ class StatisticalRoughSphere:
     asperity_radius_m : float
         Asperity radius ``rho``, m (``< R``).
 
+    Notes
+    -----
+    Only the contact geometry is modelled here; it assumes no contact law. The impulse
+    is the engine's (``model.impact``, the scene's ``[ball] contact``: "paper",
+    "frictionless" or "rough"), so a simulation with this sphere follows the scene's law.
+    The analytic p_eps built on the same geometry (``model.distribution``) is the seed's
+    "paper" law, with a closed form for "frictionless" too; "rough" is Monte Carlo only.
+
     References
     ----------
     Seed paper Eqs. (11)–(15).

@@ -42,7 +42,9 @@ when the centre is at height ``-r_z`` on the way down (if the flight is too low 
 reach that height, the contact is taken at the launch height after ``2 v_z / g``).
 
 At each impact ``eps_n`` = Eq. (9) at the normal contact speed (``pade14_scalar``),
-the impulse is Eq. (8) (``_impact_kernel``) and ``eps = -V'_z / V_z`` (Eq. (1)).
+the impulse is Eq. (8) (``_impact_kernel``) under the contact law ``contact`` ("paper",
+the default: Eqs. (6)–(8); "frictionless"; "rough"; model/impact.py) and
+``eps = -V'_z / V_z`` (Eq. (1)).
 
 Termination (guaranteed): after an impact with ``|V'_z| < v_min``, at ``max_impacts``,
 after ``MAX_ZERO_FLIGHTS`` consecutive zero-time contacts (``chain``), when the contact

@@ -242,12 +242,11 @@ def _energy(body, rows, post=False):
     return trans + 0.5 * rot + body.mass_kg * g * rows[:, C_ZC]
 
 
-@pytest.mark.parametrize("q, eps_t", [(0.1, -1.0), (0.5, -1.0), (0.0, 1.0)])
-def test_elastic_drop_conserves_total_energy(q, eps_t, rng):
-    """eps_n = 1 (beta = 0) and the energy-conserving tangential law (see model/impact.py)."""
+def _elastic_drop(q, contact, rng, *, eps_t=1.0, spin=True, roughness=None, n=300):
+    """One drop with eps_n = 1 (beta = 0) from 5 cm: (body, rows, status, energy at release)."""
     body = Dumbbell(A, L_over_R=q, mass_kg=M)
     R0 = random_rotation(rng)
-    W0 = rng.normal(0, 30.0, 3) if eps_t == -1 else np.zeros(3)
+    W0 = rng.normal(0, 30.0, 3) if spin else np.zeros(3)
     pos = (0.0, 0.0, A + 0.5 * body.L_m * abs(R0[2, 2]) + 0.05)
     rows, status = bounce_drop(
         body,
@@ -256,16 +255,26 @@ def test_elastic_drop_conserves_total_energy(q, eps_t, rng):
         omega_radps=W0,
         beta=0.0,
         eps_t=eps_t,
+        contact=contact,
         v_min_mps=0.0,
-        max_impacts=300,
+        max_impacts=n,
+        roughness=roughness,
+        rng=rng,
     )
-    assert status == "max_impacts" and len(rows) == 300
     E0 = (
         0.5
         * W0
         @ angular_momentum(R0, W0, I_perp_kgm2=body.I_perp_kgm2, I_par_kgm2=body.I_par_kgm2)
         + M * g * pos[2]
     )
+    return body, rows, status, E0
+
+
+@pytest.mark.parametrize("q, eps_t", [(0.1, -1.0), (0.5, -1.0), (0.0, 1.0)])
+def test_elastic_drop_conserves_total_energy(q, eps_t, rng):
+    """eps_n = 1 (beta = 0) and the energy-conserving tangential law (see model/impact.py)."""
+    body, rows, status, E0 = _elastic_drop(q, "paper", rng, eps_t=eps_t, spin=eps_t == -1)
+    assert status == "max_impacts" and len(rows) == 300
     for post in (False, True):
         E = _energy(body, rows, post=post)
         assert np.max(np.abs(E - E0)) < 1e-12 * E0
@@ -426,33 +435,6 @@ def test_exactly_horizontal_axis_touches_with_both_spheres(q):
 
 
 # ------------------------------------------------------------------ contact laws
-def _elastic_drop(q, contact, rng, *, roughness=None, n=300):
-    body = Dumbbell(A, L_over_R=q, mass_kg=M)
-    R0 = random_rotation(rng)
-    W0 = rng.normal(0, 30.0, 3)
-    pos = (0.0, 0.0, A + 0.5 * body.L_m * abs(R0[2, 2]) + 0.05)
-    rows, status = bounce_drop(
-        body,
-        position_m=pos,
-        rot=R0,
-        omega_radps=W0,
-        beta=0.0,
-        eps_t=1.0,
-        contact=contact,
-        v_min_mps=0.0,
-        max_impacts=n,
-        roughness=roughness,
-        rng=rng,
-    )
-    E0 = (
-        0.5
-        * W0
-        @ angular_momentum(R0, W0, I_perp_kgm2=body.I_perp_kgm2, I_par_kgm2=body.I_par_kgm2)
-        + M * g * pos[2]
-    )
-    return body, rows, status, E0
-
-
 @pytest.mark.parametrize("contact", ["frictionless", "rough"])
 @pytest.mark.parametrize("q, rough", [(0.1, False), (0.02, False), (0.1, True), (0.0, True)])
 def test_elastic_frictionless_and_rough_conserve_total_energy(q, rough, contact, rng):

@@ -257,24 +257,21 @@ def test_full_size_explicit_vs_analytic_two_sample_at_1mps():
 
 
 # ------------------------------------------------------------------ contact laws
+def _frictionless_impacts(rng, V, size):
+    """Exact frictionless impacts (general solver) of a sphere falling at V, Omega = 0, on
+    ``size`` contacts drawn from Eqs. (11)-(15); returns (eps, Omega'_x)."""
+    M = 9e-4
+    st = StatisticalRoughSphere(R, n_asperities=int(N), asperity_radius_m=RHO)
+    kw = dict(mass_kg=M, inertia_kgm2=0.4 * M * R**2, eps_n=eps_pade14(V), contact="frictionless")
+    res = [resolve_impact([0, 0, -V], [0, 0, 0], ri, **kw) for ri in st.sample_contact(rng, size)]
+    return np.array([x[1][2] / V for x in res]), np.array([x[2][0] for x in res])
+
+
 def test_frictionless_analytic_matches_exact_impact_with_statistical_contacts(rng):
     """contact='frictionless' (c = I): Eq. (28) vs the exact frictionless impact
     (model.impact, general solver) on contacts drawn from Eqs. (11)-(15)."""
     V = 0.5
-    st = StatisticalRoughSphere(R, n_asperities=int(N), asperity_radius_m=RHO)
-    en = eps_pade14(V)
-    r = st.sample_contact(rng, size=4000)
-    M = 9e-4
-    eps = np.array(
-        [
-            resolve_impact(
-                [0, 0, -V], [0, 0, 0], ri, mass_kg=M, inertia_kgm2=0.4 * M * R**2, eps_n=en,
-                contact="frictionless",
-            )[1][2]
-            / V
-            for ri in r
-        ]
-    )
+    eps, _ = _frictionless_impacts(rng, V, 4000)
     kw = {**_kw(V, 0.0), "contact": "frictionless"}
     assert stats.kstest(eps, lambda t: eps_cdf(t, **kw)).pvalue > 0.01
     # and the paper's curve is clearly another distribution (3.5x narrower in 1 - eps)
@@ -282,18 +279,8 @@ def test_frictionless_analytic_matches_exact_impact_with_statistical_contacts(rn
 
 
 def test_frictionless_omega_spread_against_exact_impact(rng):
-    V, M = 0.8, 9e-4
-    st = StatisticalRoughSphere(R, n_asperities=int(N), asperity_radius_m=RHO)
-    en = eps_pade14(V)
-    res = [
-        resolve_impact(
-            [0, 0, -V], [0, 0, 0], ri, mass_kg=M, inertia_kgm2=0.4 * M * R**2, eps_n=en,
-            contact="frictionless",
-        )
-        for ri in st.sample_contact(rng, size=20000)
-    ]
-    Wx = np.array([x[2][0] for x in res])
-    eps = np.array([x[1][2] / V for x in res])
+    V = 0.8
+    eps, Wx = _frictionless_impacts(rng, V, 20000)
     sigma = omega_x_spread(V_mps=V, eps=eps.mean(), contact="frictionless", **BASE)
     assert Wx.std() == pytest.approx(sigma, rel=0.03)
 

@@ -349,14 +349,20 @@ def _tilted_normal(rng):
     return n / np.linalg.norm(n)
 
 
-def test_frictionless_law_matches_reference_and_is_normal(rng):
-    for _ in range(200):
+def approaching_cases(rng, count):
+    """(M, J, V, Omega, r, n) of random bodies whose contact point approaches the plane,
+    every other one with a tilted plane normal."""
+    for i in range(count):
         size = rng.uniform(1e-3, 0.05)
         M, J = random_body(rng, size)
         V, Omega, r = random_state(rng, size)
-        n = EZ if _ % 2 else _tilted_normal(rng)
-        if (V + np.cross(Omega, r)) @ n >= 0:
-            continue
+        n = EZ if i % 2 else _tilted_normal(rng)
+        if (V + np.cross(Omega, r)) @ n < 0:
+            yield M, J, V, Omega, r, n
+
+
+def test_frictionless_law_matches_reference_and_is_normal(rng):
+    for M, J, V, Omega, r, n in approaching_cases(rng, 200):
         en = rng.uniform(0, 1)
         kw = dict(mass_kg=M, inertia_kgm2=J, eps_n=en, n=n, contact="frictionless")
         P, Vp, Op = resolve_impact(V, Omega, r, **kw)
@@ -387,13 +393,8 @@ def test_rough_law_is_paper_law_with_opposite_eps_t_bit_for_bit(rng):
 @pytest.mark.parametrize("contact", CONTACT_LAWS)
 def test_each_law_obeys_its_contact_condition(rng, contact):
     """paper: v'_t = eps_t v_t; rough: v'_t = -eps_t v_t; all: v'.n = -eps_n v.n."""
-    for i in range(100):
-        M, J = random_body(rng)
-        V, Omega, r = random_state(rng, 0.01)
-        n = EZ if i % 2 else _tilted_normal(rng)
+    for M, J, V, Omega, r, n in approaching_cases(rng, 100):
         v = V + np.cross(Omega, r)
-        if v @ n >= 0:
-            continue
         en, et = rng.uniform(0, 1), rng.uniform(-1, 1)
         kw = dict(mass_kg=M, inertia_kgm2=J, eps_n=en, eps_t=et, n=n, contact=contact)
         P, Vp, Op = resolve_impact(V, Omega, r, **kw)
@@ -433,13 +434,7 @@ def test_elastic_frictionless_and_rough_conserve_energy(rng, contact):
     """eps_n = 1 (and eps_t = 1 for rough): T conserved to 1e-12 for any body and contact;
     the paper's law with eps_n = eps_t = 1 does not (dT = P.v_t)."""
     worst_paper = 0.0
-    for i in range(300):
-        size = rng.uniform(1e-3, 0.05)
-        M, J = random_body(rng, size)
-        V, Omega, r = random_state(rng, size)
-        n = EZ if i % 2 else _tilted_normal(rng)
-        if (V + np.cross(Omega, r)) @ n >= 0:
-            continue
+    for M, J, V, Omega, r, n in approaching_cases(rng, 300):
         T0 = kinetic_energy(V, Omega, mass_kg=M, inertia_kgm2=J)
         kw = dict(mass_kg=M, inertia_kgm2=J, eps_n=1.0, eps_t=1.0, n=n)
         _, Vp, Op = resolve_impact(V, Omega, r, contact=contact, **kw)
@@ -457,7 +452,12 @@ def test_frictionless_sphere_closed_form():
     for x in (0.0, 1e-5, 3e-4, 1e-3):
         r = [x, 0.0, -np.sqrt(R**2 - x**2)]
         _, Vp, _ = resolve_impact(
-            [0, 0, -1.0], [0, 0, 0], r, mass_kg=M, inertia_kgm2=M * I, eps_n=en,
+            [0, 0, -1.0],
+            [0, 0, 0],
+            r,
+            mass_kg=M,
+            inertia_kgm2=M * I,
+            eps_n=en,
             contact="frictionless",
         )
         assert Vp[2] == pytest.approx(-1 + (1 + en) * I / (I + x * x), rel=1e-13)

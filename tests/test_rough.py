@@ -403,9 +403,7 @@ def test_tiny_flights_at_the_end_never_miss_a_contact():
         z0, vz, W, t_prev = row[C_ZC], row[C_VP + 2], row[C_WP : C_WP + 3], row[C_T]
 
 
-@pytest.mark.parametrize(
-    "contact, eps_t", [("paper", -1.0), ("rough", 1.0), ("frictionless", 1.0)]
-)
+@pytest.mark.parametrize("contact, eps_t", [("paper", -1.0), ("rough", 1.0), ("frictionless", 1.0)])
 @pytest.mark.parametrize("kind", ["explicit", "statistical"])
 def test_elastic_rough_sphere_conserves_total_energy(kind, contact, eps_t):
     """eps_n = 1 (beta = 0) and an energy-conserving contact law (paper with eps_t = -1 =
