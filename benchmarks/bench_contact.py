@@ -11,7 +11,7 @@ errors (bootstrap over impacts, 200 resamples, for standard deviations; Poisson 
 counts):
 
 0. Energy bookkeeping: the kinetic energy change each impact records
-   (``attrs["energy_change_J"]``), summed over a drop, with eps_n = eps_t = 1.
+   (column ``dT_J``), summed over a drop, with eps_n = eps_t = 1.
 1. "paper" unchanged: md5 of the CSV that ``bouncelab simulate`` writes for each
    sample scene (sample_data/*.toml, seed 0); compare with the values before issue 14
    in benchmarks/REPORT.md.
@@ -95,7 +95,7 @@ def window(V, e, V0, dV=0.01):
 
 
 def md5_of_samples():
-    print("1. sample scenes through `bouncelab simulate` (seed 0), md5 of the CSV:")
+    print("\n1. sample scenes through `bouncelab simulate` (seed 0), md5 of the CSV:")
     with tempfile.TemporaryDirectory() as tmp:
         for toml in sorted((ROOT / "sample_data").glob("*.toml")):
             out = Path(tmp) / (toml.stem + ".csv")
@@ -111,7 +111,7 @@ def md5_of_samples():
 
 def energy_bookkeeping(n):
     print(
-        f"\n0. energy: eps_n = 1 (beta = 0), eps_t = 1, {n} drops of 9-10 cm, 300 impacts each; "
+        f"0. energy: eps_n = 1 (beta = 0), eps_t = 1, {n} drops of 9-10 cm, 300 impacts each; "
         "|sum of the recorded impact energy changes| / energy at release, median and max "
         "over drops, after 10 and 300 impacts"
     )
@@ -121,7 +121,7 @@ def energy_bookkeeping(n):
             sc["ball"]["beta"] = 0.0
             sc["drop"]["max_impacts"] = 300
             df = simulate_scene(sc, rng=3)
-            dT = df.attrs["energy_change_J"]
+            dT = df["dT_J"].to_numpy()
             cells = []
             for k in (10, 300):
                 rel = []
@@ -261,8 +261,8 @@ def main():
     rng = np.random.default_rng(1)
     t0 = time.perf_counter()
     print(f"bench_contact.py{' --quick' if args.quick else ''}: contact laws {', '.join(LAWS)}")
-    md5_of_samples()
     energy_bookkeeping(200 // k)
+    md5_of_samples()
     runs = issue_table(3000 // k, rng)
     fig9(runs, rng)
     fig8(1000 // k)

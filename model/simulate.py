@@ -31,8 +31,8 @@ Contact law: ``[ball] contact`` (model/impact.py): "paper" (default; the seed's
 Eqs. (6)–(8), tangential contact velocity kept, ``eps_t = 1``), "frictionless" (purely
 normal impulse) or "rough" (tangential contact velocity reversed and scaled by
 ``[ball] eps_t``). The kinetic energy change of each impact, ``P.(v + v')/2`` in J,
-is returned in ``attrs["energy_change_J"]`` (not a CSV column, so the "paper" output
-is unchanged): non-zero for "paper" even with ``eps_n = 1``.
+is the column ``dT_J`` of the returned table (not in :data:`COLUMNS`, what the CLI
+writes, so the "paper" output is unchanged): non-zero for "paper" even with ``eps_n = 1``.
 
 Drops: release heights (gap between the body's lowest point and the plate) uniform in
 ``[drop] height_m``; release points uniform in a disc of radius
@@ -208,6 +208,7 @@ def _frame(rows, idx):
             "beta": rows[:, C_BETA],
             "axis_z": rows[:, C_E3 + 2],
             "asperity": rows[:, C_ASP].astype(np.int64),
+            "dT_J": rows[:, C_DT],
         }
     )
 
@@ -240,8 +241,9 @@ def simulate_scene(scene: dict, *, rng, progress=None) -> pd.DataFrame:
         component of the symmetry axis), ``asperity`` (index of the asperity touched;
         -1 none or the bare central sphere, -2 a statistical contact). The list of
         drop end reasons (``model.bounce.STATUS_NAMES``) is in ``attrs["drop_status"]``,
-        the contact law in ``attrs["contact"]`` and the kinetic energy change of each
-        impact (J, ndarray) in ``attrs["energy_change_J"]``.
+        the contact law in ``attrs["contact"]``. ``dT_J``: the kinetic energy change of
+        the impact, ``P.(v + v')/2`` in J (not in :data:`COLUMNS`, the columns
+        ``bouncelab simulate`` writes, so that the "paper" output is unchanged).
 
     Raises
     ------
@@ -306,7 +308,6 @@ def simulate_scene(scene: dict, *, rng, progress=None) -> pd.DataFrame:
     df = _frame(rows, idx)
     df.attrs["drop_status"] = status
     df.attrs["contact"] = contact
-    df.attrs["energy_change_J"] = rows[:, C_DT].copy()
     return df
 
 

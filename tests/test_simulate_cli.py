@@ -279,7 +279,7 @@ def test_contact_law_from_the_scene(tmp_path, capsys, contact):
     ecc = {"eccentricity": {"L_over_R": 0.1}}
     df = simulate_scene(_scene(ball={"contact": contact}, **ecc), rng=4)
     assert df.attrs["contact"] == contact
-    dT = df.attrs["energy_change_J"]
+    dT = df["dT_J"].to_numpy()
     assert dT.shape == (len(df),) and np.all(np.isfinite(dT))
     if contact == "paper":
         default = simulate_scene(_scene(**ecc), rng=4)

@@ -56,7 +56,7 @@ def _progress(total, quiet):
 def run(args) -> int:
     from bouncelab.outputs import write_csv
     from bouncelab.scene import load_scene
-    from model.simulate import simulate_scene
+    from model.simulate import COLUMNS, simulate_scene
 
     if args.seed < 0:
         raise ParameterError(f"--seed must be >= 0, got {args.seed}")
@@ -70,7 +70,7 @@ def run(args) -> int:
         progress=_progress(scene["drop"]["count"], args.quiet),
     )
     elapsed = time.monotonic() - t0
-    write_csv(df, args.out)
+    write_csv(df[list(COLUMNS)], args.out)
     kind = (
         "dumbbell"
         if "eccentricity" in scene
@@ -87,8 +87,8 @@ def run(args) -> int:
         f"{np.mean(eps[fin] < 0) * 100 if fin.any() else 0:.2f} % negative",
         file=sys.stderr,
     )
-    dT = df.attrs.get("energy_change_J")
-    if dT is not None and len(dT):
+    dT = df["dT_J"].to_numpy()
+    if len(dT):
         print(
             f"contact law {df.attrs['contact']}: kinetic energy change per impact (J) "
             f"min {dT.min():.3g}, max {dT.max():.3g}; {int(np.sum(dT > 0))} impacts gained energy",
