@@ -56,7 +56,7 @@ def _progress(total, quiet):
 def run(args) -> int:
     from bouncelab.outputs import write_csv
     from bouncelab.scene import load_scene
-    from model.simulate import simulate_scene
+    from model.simulate import COLUMNS, simulate_scene
 
     if args.seed < 0:
         raise ParameterError(f"--seed must be >= 0, got {args.seed}")
@@ -70,7 +70,7 @@ def run(args) -> int:
         progress=_progress(scene["drop"]["count"], args.quiet),
     )
     elapsed = time.monotonic() - t0
-    write_csv(df, args.out)
+    write_csv(df[list(COLUMNS)], args.out)
     kind = (
         "dumbbell"
         if "eccentricity" in scene
@@ -87,6 +87,13 @@ def run(args) -> int:
         f"{np.mean(eps[fin] < 0) * 100 if fin.any() else 0:.2f} % negative",
         file=sys.stderr,
     )
+    dT = df["dT_J"].to_numpy()
+    if len(dT):
+        print(
+            f"contact law {df.attrs['contact']}: kinetic energy change per impact (J) "
+            f"min {dT.min():.3g}, max {dT.max():.3g}; {int(np.sum(dT > 0))} impacts gained energy",
+            file=sys.stderr,
+        )
     status = df.attrs.get("drop_status")
     if status:
         counts = {k: status.count(k) for k in sorted(set(status))}
@@ -118,6 +125,7 @@ def _fig11(df, scene, figures):
         asperity_radius_m=rough["asperity_radius_m"],
         beta=df["beta"].iloc[0] if "beta" in df and len(df) else figures.BETA_DEFAULT,
         omega_x_column="Omega_x_eq27_radps",
+        contact=ball.get("contact", "paper"),
     )
 
 
