@@ -95,8 +95,6 @@ __all__ = [
 
 METHODS = ("aic", "threshold", "xcorr")
 TAIL_TRIGGER_ORDER = 4  # AR order of the in-tail trigger (2 modes; the fit uses lpc_order)
-RESIDUAL_WEIGHT = 0.1  # share of the fit residual counted as timing noise (calibrated on synth)
-MODEL_ERR_SAMPLES = 0.02  # onset-model error of "aic" in samples (hand-built bursts, 2-4 kHz)
 
 
 @dataclass(frozen=True)
@@ -604,7 +602,7 @@ def _xcorr_kernel(y, tmpl, t_in, starts, half, sig2, out_t, out_err):
             r = y[s0 + bl - half + m] - a * tmpl[m]
             res += r * r
         noise2 = sig2[j] + res / M  # noise plus mismatch per sample
-        out_err[j] = np.sqrt(noise2 / (a * a * dd) + MODEL_ERR_SAMPLES**2)
+        out_err[j] = np.sqrt(noise2 / (a * a * dd))
 
 
 @numba.njit(cache=True)
@@ -938,15 +936,10 @@ def _refine_kernel(
             if den > 0.0:
                 bt = bt + 0.5 * step * (rs[gi - 1] - rs[gi + 1]) / den
         rss, c1, c2, vt = _fit_rss(r, s0, s1, bt, True)
-        npts = s1 - s0 + 1
-        if npts > 3:  # a poorly fitting onset shape: part of its residual is timing noise
-            res2 = RESIDUAL_WEIGHT * rss / (npts - 3)
-            if res2 > sig2:
-                sig2 = res2
         out_t[j] = g0 + bt
-        # statistical error (+) the model error of the onset shape: 0.02 sample RMS over
-        # sub-sample positions, measured on hand-built bursts (tests/test_onset.py)
-        e = np.sqrt(sig2 * vt + MODEL_ERR_SAMPLES**2) if vt < 1e299 else 1e300
+        # least-squares (noise) error of t0 only; the onset-shape error is measured by
+        # re-picking shifted copies (acoustics.uncertainty)
+        e = np.sqrt(sig2 * vt) if vt < 1e299 else 1e300
         cap = float(s1 - s0 + 1)  # never more uncertain than the fitted window
         if e > cap:
             e = cap

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from acoustics import io, onset, sequence
+from acoustics import io, onset, sequence, uncertainty
 from bouncelab.errors import AudioError, ParameterError
 
 __all__ = ["analyse_recording", "analyse_signal", "TABLE_COLUMNS", "finish_table"]
@@ -38,6 +38,7 @@ TABLE_COLUMNS = [
     "flag",
 ]
 
+_ERROR_OPTS = ("error_method", "n_shift", "n_boot", "seed")
 _SEQUENCE_OPTS = (
     "split",
     "eps_range",
@@ -48,9 +49,38 @@ _SEQUENCE_OPTS = (
 )
 
 
-def _split_opts(opts: dict) -> tuple[dict, dict]:
+def _split_opts(opts: dict) -> tuple[dict, dict, dict]:
     seq = {k: opts.pop(k) for k in list(opts) if k in _SEQUENCE_OPTS}
-    return opts, seq
+    err = {k: opts.pop(k) for k in list(opts) if k in _ERROR_OPTS}
+    return opts, seq, err
+
+
+def detect_with_errors(
+    x: np.ndarray,
+    *,
+    fs_Hz: float,
+    method: str = "aic",
+    settings: onset.DetectorSettings | None = None,
+    **error_opts,
+) -> pd.DataFrame:
+    """:func:`acoustics.onset.detect_impacts` with ``tau_err_s`` from
+    :func:`acoustics.uncertainty.pick_uncertainty` (before the clutter is removed, as
+    :func:`analyse_recording` does block by block)."""
+    settings = settings or onset.DetectorSettings()
+    det = onset.BlockDetector(fs_Hz=fs_Hz, method=method, settings=settings)
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 1:
+        raise ParameterError(f"x must be one channel (1-D), got shape {x.shape}")
+    if not np.isfinite(x).all():
+        raise AudioError(f"signal contains {np.count_nonzero(~np.isfinite(x))} NaN/inf samples")
+    imp = det.process(x, 0, 0, x.size) if x.size else onset._empty_table()
+    imp = uncertainty.with_pick_uncertainty(
+        imp, x, fs_Hz=fs_Hz, method=method, settings=det.st, **error_opts
+    )
+    imp = det.finalize(imp)
+    imp, n_weak = onset.remove_clutter(imp, det.st)
+    imp.attrs.update(n_clutter_removed=n_weak)
+    return imp
 
 
 def finish_table(
@@ -189,9 +219,9 @@ def analyse_signal(
         ``n_impacts``, ``n_sequences``, ``fs_Hz``, ``duration_s``, detector settings, ...
     """
     t0 = time.perf_counter()
-    det_opts, seq_opts = _split_opts(dict(detector_opts))
+    det_opts, seq_opts, err_opts = _split_opts(dict(detector_opts))
     settings = onset.settings_from_options(**det_opts)
-    imp = onset.detect_impacts(x, fs_Hz=fs_Hz, method=method, settings=settings)
+    imp = detect_with_errors(x, fs_Hz=fs_Hz, method=method, settings=settings, **err_opts)
     tab = finish_table(
         imp,
         g_mps2=g_mps2,
@@ -266,7 +296,7 @@ def analyse_recording(
             f"file holds {cut[1]} ({100 * cut[1] / cut[0]:.1f} %); analyse the part present "
             "with --allow-truncated"
         )
-    det_opts, seq_opts = _split_opts(dict(detector_opts))
+    det_opts, seq_opts, err_opts = _split_opts(dict(detector_opts))
     settings = onset.settings_from_options(**det_opts)
     det = onset.BlockDetector(fs_Hz=info.fs_Hz, method=method, settings=settings)
     if not (np.isfinite(block_s) and block_s > 0):
@@ -281,12 +311,20 @@ def analyse_recording(
     ctx = det.context
     parts = []
     n_total = 0
+    last_tau = None  # the previous pick (limits the next one's predictor window)
     blocks = io.iter_blocks(path, channel=ch, block_frames=block, overlap_frames=ctx, info=info)
     for k, (start, x, last) in enumerate(blocks):
         core_lo = k * block  # the nominal range of block k; the last one runs to the end
         core_hi = start + x.size if last else core_lo + block
         n_total = max(n_total, start + x.size)
-        parts.append(det.process(x, start, core_lo, core_hi))
+        part = det.process(x, start, core_lo, core_hi)
+        part = uncertainty.with_pick_uncertainty(
+            part, x, fs_Hz=info.fs_Hz, method=method, settings=det.st, start=start,
+            before_s=last_tau, **err_opts,
+        )
+        if len(part):
+            last_tau = float(part["tau_s"].iloc[-1])
+        parts.append(part)
     imp = pd.concat(parts, ignore_index=True) if parts else onset._empty_table()
     imp = det.finalize(imp)
     imp = imp[imp["tau_s"].notna()].sort_values("tau_s", kind="stable").reset_index(drop=True)

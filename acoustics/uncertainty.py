@@ -1,0 +1,447 @@
+"""Timing uncertainty of every onset pick, measured on the recording around it.
+
+What is estimated. ``tau_err_s`` is the 1-sigma error of one pick ``tau_s`` about the
+picker's *mean* reference point for an onset of that shape: the scatter of the picks one
+would get for the same impact arriving at a different sub-sample instant, under another
+realisation of the background around it. A constant offset between the picker's onset
+definition and the true arrival (the same for every impact of one waveform) is a bias,
+not part of this error: it cancels in the flight times and in Eq. (2) (``eps``, ``V``),
+which is what the errors are for, and the calibration (``benchmarks/bench_calibration.py``)
+is measured on ``eps``, on flight times and on ``tau`` after removing each recording's
+median offset.
+
+How (one stage after detection, applied to any pick, purely local):
+
+1. A window of the signal around the pick (the picker's 3 ms predictor window before it,
+   its 0.5 ms fit window after) is high-passed as the detector does.
+2. **Onset shape (model) error**, noise free: the window is delayed by ``n_shift``
+   fractional delays ``delta`` evenly spread over one sample (windowed-sinc
+   interpolation, 33 taps) and re-picked by the *same* sub-sample picker
+   (``acoustics.onset._refine_kernel``); the standard deviation of
+   ``pick(delta) - delta`` over the shifts is how much the pick depends on where the
+   onset falls between two samples: for an onset that rises within ~1 sample this
+   dominates (µs at 48 kHz), and it is invisible in the least-squares error of one fit.
+3. **Noise error**, either the least-squares standard error of the onset fit (the
+   Jacobian of the onset model with the locally measured noise level: the prediction
+   error where a ring-down was removed, else the power of the 3 ms before the onset),
+   averaged over the shifts (default, ``n_boot = 0``), or a parametric bootstrap
+   (``n_boot > 0``): each of ``n_boot`` replicates is the window at a random sub-sample
+   delay plus a block-bootstrap resample (0.25 ms blocks) of the local background (the
+   3 ms before the onset, after removing the previous ring-down with the picker's own
+   linear predictor, so its spectrum and level are those around this pick), re-picked by
+   the same picker; the spread of ``pick - delta`` is then the total error (noise and
+   shape in one). The bootstrap also sees non-linear failures (cycle slips at low SNR)
+   that the least-squares error misses.
+
+Both parts use only the samples within a few ms of the pick: a faint impact (low local
+SNR, in a loud ring-down) gets a larger error without anything being tuned for it.
+
+Why it should be calibrated: the two parts are the two ways the pick of a given onset
+can differ from the picker's mean reference point, measured with the picker itself on
+the waveform itself; no constant is fitted to any recording. Whether it *is* calibrated
+is measured, not assumed (coverage of +-1 and +-2 sigma on synthetic recordings with
+known arrival times: ``benchmarks/bench_calibration.py``, ``tests/test_uncertainty.py``).
+What it cannot see: a change of the onset waveform from one impact to the next that
+moves the picker's reference point (e.g. the ``modal`` wave field of ``acoustics.synth``,
+whose first lobes come 150-250 µs after the arrival at a lag that moves with the impact
+location); that is a bias per impact, not a pick error.
+
+References
+----------
+Seed paper Sec. 2.1 (errors of a few µs on tau are visible on 1 - eps).
+B. Efron and R. J. Tibshirani, *An Introduction to the Bootstrap* (Chapman & Hall, 1993),
+Ch. 6 (parametric bootstrap) and Sec. 8.6 (moving-block bootstrap).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import pandas as pd
+from scipy import signal
+
+from acoustics import onset
+from bouncelab.errors import ParameterError
+
+__all__ = ["pick_uncertainty", "with_pick_uncertainty", "ERROR_METHODS"]
+
+ERROR_METHODS = ("shift", "bootstrap")
+SHIFT_HALF = 16  # fractional delay: 33-tap windowed sinc (flat to ~0.4 fs)
+WARM_S = 0.01  # high-pass warm-up before a window (the 1 kHz filter settles in ~2 ms)
+BLOCK_S = 2.5e-4  # bootstrap block: a quarter period of a 1 kHz component (the high-pass)
+_PICKERS = {"aic": 0, "threshold": 1}
+
+
+@numba.njit(cache=True)
+def _frac_delay(y, delta, half, out):
+    """``out[n] = y(n - delta)`` by a Blackman-windowed sinc of ``2 half + 1`` taps."""
+    n = y.shape[0]
+    h = np.empty(2 * half + 1)
+    s = 0.0
+    for k in range(-half, half + 1):
+        u = k - delta
+        w = 0.42 + 0.5 * np.cos(np.pi * u / (half + 1)) + 0.08 * np.cos(2 * np.pi * u / (half + 1))
+        v = np.sinc(u) * w
+        h[k + half] = v
+        s += v
+    for k in range(2 * half + 1):
+        h[k] /= s
+    for i in range(n):
+        if i < half or i >= n - half:
+            out[i] = y[i]
+            continue
+        acc = 0.0
+        for k in range(-half, half + 1):
+            acc += h[k + half] * y[i - k]
+        out[i] = acc
+
+
+@numba.njit(cache=True)
+def _background(y, na, prev, floor, k_pre, p, lpc_len):
+    """Local background of the pick at ``na``: the 3 ms before the onset window, with the
+    previous ring-down removed by the picker's predictor when the picker would remove it."""
+    g0 = na - k_pre - 2
+    lo = g0 - lpc_len
+    if lo < prev + 4:
+        lo = prev + 4
+    if lo < 0:
+        lo = 0
+    npre = g0 - lo
+    if npre <= 0:
+        return np.zeros(0)
+    ss = 0.0
+    for i in range(lo, g0):
+        ss += y[i] * y[i]
+    pre_pow = ss / npre
+    if npre >= 4 * p and pre_pow > 4.0 * floor:
+        ac = np.zeros(p + 1)
+        for lag in range(p + 1):
+            acc = 0.0
+            for i in range(lo + lag, g0):
+                acc += y[i] * y[i - lag]
+            ac[lag] = acc
+        a, _ = onset._levinson(ac, p)
+        out = np.empty(npre - p)
+        for i in range(lo + p, g0):
+            pred = 0.0
+            for q in range(1, p + 1):
+                pred += a[q] * y[i - q]
+            out[i - lo - p] = y[i] - pred
+        return out
+    m = 0.0
+    for i in range(lo, g0):
+        m += y[i]
+    m /= npre
+    out = np.empty(npre)
+    for i in range(lo, g0):
+        out[i - lo] = y[i] - m
+    return out
+
+
+@numba.njit(cache=True)
+def _uncertainty_kernel(
+    Y, X, na, prev, floor, clip, meth, w_post, k_pre, p, lpc_len, shifts, boot_delta, boot_u,
+    block, out_shape, out_stat, out_boot, out_mean,
+):
+    """Per window j (onset at ``na``): shape spread, mean LS error, bootstrap spread."""
+    m, L = Y.shape
+    ons = np.empty(1, dtype=np.int64)
+    pv = np.empty(1, dtype=np.int64)
+    fl = np.empty(1)
+    t = np.empty(1)
+    e = np.empty(1)
+    a = np.empty(1)
+    f = np.empty(1, dtype=np.int64)
+    yb = np.empty(L)
+    xb = np.empty(L)
+    ns = shifts.shape[0]
+    nb = boot_delta.shape[1]
+    ons[0] = na
+    for j in range(m):
+        pv[0] = prev[j]
+        fl[0] = floor[j]
+        y = Y[j]
+        x = X[j]
+        bg = _background(y, na, prev[j], floor[j], k_pre, p, lpc_len)
+        nbg = bg.shape[0]
+        sig2 = floor[j]
+        if nbg >= 8:
+            acc = 0.0
+            for i in range(nbg):
+                acc += bg[i] * bg[i]
+            if acc / nbg > sig2:
+                sig2 = acc / nbg
+        # noise error of a one-sample crossing of the steepest rise near the pick: the
+        # bound where the fit has fewer samples on the rise than parameters
+        slope = 0.0
+        for i in range(na - k_pre, na + 2 * k_pre + 1):
+            d = abs(y[i] - y[i - 1])
+            if d > slope:
+                slope = d
+        e_cross = np.sqrt(sig2) / slope if slope > 0.0 else 1e300
+        s1 = 0.0
+        s2 = 0.0
+        se = 0.0
+        for s in range(ns):
+            _frac_delay(y, shifts[s], SHIFT_HALF, yb)
+            if clip[j] > 0.0:
+                _frac_delay(x, shifts[s], SHIFT_HALF, xb)
+            onset._refine_kernel(
+                yb, xb, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
+            )
+            d = t[0] - shifts[s]
+            s1 += d
+            s2 += d * d
+            es = e[0] if e[0] < e_cross else e_cross
+            se += es * es
+        mu = s1 / ns
+        v = s2 / ns - mu * mu
+        out_mean[j] = mu
+        out_shape[j] = np.sqrt(v * ns / (ns - 1)) if v > 0.0 and ns > 1 else 0.0
+        out_stat[j] = np.sqrt(se / ns)
+        if nb == 0:
+            continue
+        sig = np.sqrt(floor[j])
+        s1 = 0.0
+        s2 = 0.0
+        for b in range(nb):
+            _frac_delay(y, boot_delta[j, b], SHIFT_HALF, yb)
+            if clip[j] > 0.0:
+                _frac_delay(x, boot_delta[j, b], SHIFT_HALF, xb)
+            u = boot_u[j, b]
+            k = 0
+            for i in range(L):
+                if nbg >= 2 * block:
+                    if i % block == 0:
+                        k = int(u[(i // block) % u.shape[0]] * (nbg - block + 1))
+                        if k > nbg - block:
+                            k = nbg - block
+                    yb[i] += bg[k + i % block]
+                else:  # no background window (onsets too close): white at the floor
+                    # Box-Muller from two uniforms of the replicate's stream
+                    u1 = u[(2 * i) % u.shape[0]]
+                    u2 = u[(2 * i + 1) % u.shape[0]]
+                    yb[i] += sig * np.sqrt(-2.0 * np.log(1.0 - u1)) * np.cos(2 * np.pi * u2)
+            onset._refine_kernel(
+                yb, xb, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
+            )
+            d = t[0] - boot_delta[j, b]
+            s1 += d
+            s2 += d * d
+        mu = s1 / nb
+        v = s2 / nb - mu * mu
+        out_boot[j] = np.sqrt(v * nb / (nb - 1)) if v > 0.0 and nb > 1 else 0.0
+
+
+def pick_uncertainty(
+    x: np.ndarray,
+    *,
+    fs_Hz: float,
+    tau_s: np.ndarray,
+    method: str = "aic",
+    settings: onset.DetectorSettings | None = None,
+    noise_power: np.ndarray | None = None,
+    clipped: np.ndarray | None = None,
+    before_s: float | None = None,
+    error_method: str = "shift",
+    n_shift: int = 4,
+    n_boot: int = 40,
+    seed: int = 0,
+    origin: int = 0,
+) -> pd.DataFrame:
+    """1-sigma timing error of each pick, measured on the signal around it.
+
+    See the module docstring for what is estimated and why it should be calibrated.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+        The signal the picks were made on (raw, before the detector's high-pass).
+    fs_Hz : float
+        Sample rate, Hz.
+    tau_s : ndarray, shape (m,)
+        Sorted onset times (s from ``x[0]``) from :func:`acoustics.onset.detect_impacts`
+        with the same ``method`` and ``settings``.
+    method : {"aic", "threshold"}
+        The sub-sample picker that made the picks (re-run on every replicate).
+    settings : DetectorSettings, optional
+        The detector's settings (high-pass, predictor order and window, fit window).
+    noise_power : ndarray, shape (m,), optional
+        The detector's noise floor at each pick (power per sample of the high-passed
+        signal); default: the lowest power of the 1 ms frames in the 16 ms before.
+    clipped : ndarray of bool, shape (m,), optional
+        Picks whose onset clips (clipped samples are excluded from the re-fits as from
+        the fit).
+    before_s : float, optional
+        Time of the pick before ``tau_s[0]`` (limits its predictor window as in the
+        detector).
+    error_method : {"shift", "bootstrap"}
+        ``"shift"`` (default, deterministic): shape error from ``n_shift`` sub-sample
+        delays (+) the least-squares noise error; ``"bootstrap"``: ``n_boot`` replicates
+        with random delays and resampled local background.
+    n_shift, n_boot : int
+        Number of fractional delays (>= 2) and of bootstrap replicates (>= 2); ``n_boot``
+        = 40 gives sigma to ~11 %.
+    seed : int
+        Seed of the bootstrap (unused by ``"shift"``). Each pick draws from its own
+        stream, seeded by ``(seed, origin + its sample index)``, so results do not depend
+        on how the recording is cut into blocks.
+    origin : int
+        Index of ``x[0]`` in the recording (a block's start).
+
+    Returns
+    -------
+    DataFrame
+        ``tau_err_s`` (the error to report), ``tau_err_shape_s`` (sub-sample-position
+        part), ``tau_err_noise_s`` (least-squares noise part), ``tau_err_boot_s``
+        (bootstrap spread, NaN for ``"shift"``), ``tau_shift_mean_s`` (mean of the
+        shifted re-picks, a check that the re-pick reproduces the pick).
+
+    Raises
+    ------
+    ParameterError
+        Unknown method or error method, bad sizes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from acoustics.onset import detect_impacts
+    >>> fs = 48000.0
+    >>> n = np.arange(int(0.2 * fs))
+    >>> x = 1e-4 * np.random.default_rng(1).standard_normal(n.size)
+    >>> t0 = 0.1 * fs + 0.3
+    >>> u = np.clip(n - t0, 0, None) / fs
+    >>> x += np.exp(-u / 0.01) * np.sin(2 * np.pi * 3000 * u) * (n > t0)
+    >>> imp = detect_impacts(x, fs_Hz=fs)
+    >>> err = pick_uncertainty(x, fs_Hz=fs, tau_s=imp["tau_s"].to_numpy())
+    >>> bool(0 < err["tau_err_s"].iloc[0] < 1e-5)
+    True
+    """
+    if method not in _PICKERS:
+        raise ParameterError(f"pick_uncertainty re-runs the pickers {tuple(_PICKERS)}, not {method!r}")
+    if error_method not in ERROR_METHODS:
+        raise ParameterError(f"unknown error method {error_method!r}; choose one of {ERROR_METHODS}")
+    if n_shift < 2 or (error_method == "bootstrap" and n_boot < 2):
+        raise ParameterError("n_shift and n_boot must be >= 2")
+    st = (settings or onset.DetectorSettings()).validate(float(fs_Hz))
+    x = np.asarray(x, dtype=np.float64)
+    tau = np.asarray(tau_s, dtype=np.float64).ravel()
+    m = tau.size
+    cols = ("tau_err_s", "tau_err_shape_s", "tau_err_noise_s", "tau_err_boot_s", "tau_shift_mean_s")
+    if m == 0:
+        return pd.DataFrame({c: np.zeros(0) for c in cols})
+    fs = float(fs_Hz)
+    # the picker's geometry (as BlockDetector.process)
+    w_post = max(4, int(round(st.fwd_s * fs)))
+    k_pre = max(3, int(round(2e-5 * fs)))
+    p = st.lpc_order
+    lpc_len = max(4 * p, int(round(st.lpc_window_s * fs)))
+    lead = lpc_len + k_pre + 2 + p + SHIFT_HALF + 4
+    after = w_post + SHIFT_HALF + 4
+    warm = int(round(WARM_S * fs))
+    L = lead + after
+    na_abs = np.floor(tau * fs).astype(np.int64)
+    # windows of the raw signal, zero outside it (the detector's filter starts from rest)
+    idx = (na_abs - lead - warm)[:, None] + np.arange(warm + L)[None, :]
+    inside = (idx >= 0) & (idx < x.size)
+    Xw = np.where(inside, x[np.clip(idx, 0, max(x.size - 1, 0))], 0.0)
+    sos = onset._highpass_sos(st.highpass_Hz, fs)
+    Y = np.ascontiguousarray(signal.sosfilt(sos, Xw, axis=1)[:, warm:])
+    Xr = np.ascontiguousarray(Xw[:, warm:])
+    prev_abs = np.empty(m, dtype=np.int64)
+    prev_abs[1:] = np.floor(tau[:-1] * fs).astype(np.int64)
+    prev_abs[0] = -(10**15) if before_s is None else int(np.floor(before_s * fs))
+    prev = np.maximum(prev_abs - (na_abs - lead), -(10**9))
+    if noise_power is None:
+        fr = (Y[:, : lead - k_pre] ** 2)
+        nfr = max(1, int(round(1e-3 * fs)))
+        k = fr.shape[1] // nfr
+        floor = fr[:, fr.shape[1] - k * nfr :].reshape(m, k, nfr).mean(axis=2).min(axis=1)
+    else:
+        floor = np.asarray(noise_power, dtype=np.float64).ravel()
+        if floor.size != m:
+            raise ParameterError(f"noise_power has {floor.size} values for {m} picks")
+    floor = np.maximum(floor, st.floor_min)
+    clip = np.zeros(m)
+    if clipped is not None:
+        c = np.asarray(clipped, dtype=bool).ravel()
+        clip[c] = 0.999 * np.abs(Xr[c, lead - k_pre : lead + w_post]).max(axis=1)
+    shifts = (np.arange(n_shift) + 0.5) / n_shift - 0.5
+    if error_method == "bootstrap":
+        nb = n_boot
+        block = max(2, int(round(BLOCK_S * fs)))
+        nu = max(2 * L, L // block + 1)
+        boot_delta = np.empty((m, nb))
+        boot_u = np.empty((m, nb, nu))
+        for j in range(m):
+            g = np.random.default_rng((int(seed), int(origin + na_abs[j])))
+            boot_delta[j] = (np.arange(nb) + g.random(nb)) / nb - 0.5
+            boot_u[j] = g.random((nb, nu))
+    else:
+        nb = 0
+        boot_delta = np.zeros((m, 0))
+        block = 2
+        boot_u = np.zeros((m, 0, 2))
+    shape = np.empty(m)
+    stat = np.empty(m)
+    boot = np.full(m, np.nan)
+    mean = np.empty(m)
+    _uncertainty_kernel(
+        Y, Xr, lead, prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len,
+        shifts, boot_delta, boot_u, block, shape, stat, boot, mean,
+    )
+    err = boot if nb else np.hypot(shape, stat)
+    return pd.DataFrame(
+        {
+            "tau_err_s": err / fs,
+            "tau_err_shape_s": shape / fs,
+            "tau_err_noise_s": stat / fs,
+            "tau_err_boot_s": boot / fs,
+            "tau_shift_mean_s": (na_abs - lead + mean) / fs,
+        }
+    )
+
+
+def with_pick_uncertainty(
+    impacts: pd.DataFrame,
+    x: np.ndarray,
+    *,
+    fs_Hz: float,
+    method: str = "aic",
+    settings: onset.DetectorSettings | None = None,
+    start: int = 0,
+    before_s: float | None = None,
+    **error_opts,
+) -> pd.DataFrame:
+    """The detector table ``impacts`` with ``tau_err_s`` replaced by :func:`pick_uncertainty`.
+
+    ``x`` holds samples ``[start, start + len(x))`` of the recording (a block), the
+    table's ``tau_s`` are on the recording's axis. The detector's noise floor at each
+    pick is recovered from its ``amplitude`` and ``snr_dB`` columns. Method ``"xcorr"``
+    keeps the detector's error (its template is not re-run here).
+    """
+    if method == "xcorr" or len(impacts) == 0:
+        return impacts
+    fs = float(fs_Hz)
+    tau = impacts["tau_s"].to_numpy(float) - start / fs
+    noise = None
+    if "amplitude" in impacts and "snr_dB" in impacts:
+        noise = impacts["amplitude"].to_numpy(float) ** 2 / 10 ** (
+            impacts["snr_dB"].to_numpy(float) / 10
+        )
+    clipped = impacts["clipped"].to_numpy(bool) if "clipped" in impacts else None
+    res = pick_uncertainty(
+        x,
+        fs_Hz=fs,
+        tau_s=tau,
+        method=method,
+        settings=settings,
+        noise_power=noise,
+        clipped=clipped,
+        before_s=None if before_s is None else before_s - start / fs,
+        origin=start,
+        **error_opts,
+    )
+    out = impacts.copy()
+    out["tau_err_s"] = res["tau_err_s"].to_numpy()
+    return out

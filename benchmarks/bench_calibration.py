@@ -1,0 +1,183 @@
+"""Calibration of ``tau_err_s`` and ``eps_err`` (issue 10).
+
+Synthetic part: bouncelab's sample scenes (``sample_data/*.toml``) rendered by
+``acoustics.synth`` at 44.1, 48 and 96 kHz with both wave fields and white noise at an
+SNR of 20-50 dB (median impact amplitude over the noise RMS), then
+``acoustics.pipeline.analyse_recording``; each detection within 1 ms of a true arrival is
+that impact. For ``eps`` the normalised error is ``(eps - eps_truth) / eps_err``; for
+``tau`` it is ``(tau - tau_truth - median offset) / tau_err_s``: the picker's constant
+offset from the true arrival (its onset definition) is subtracted per recording, as it
+cancels in Eq. (2) (the error bars cover the scatter, not that bias). Reported: the
+share of |z| <= 1 (target 0.60-0.76), <= 2 (0.92-0.98) and the RMS of z (0.8-1.25).
+
+Real recordings (``/work/shared/real/*.wav``): no truth, so a self-consistency check, the
+normalised residuals of eps about a smooth law of V (leave-one-out running median of the
+10 impacts nearest in V, acoustics.budget) divided by eps_err: where timing dominates the
+scatter their RMS is ~1 (> 1 where the ball itself scatters).
+
+Run: ``PYTHONPATH=. python benchmarks/bench_calibration.py [--quick] [--error-method ...]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import sys
+import tempfile
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from acoustics.pipeline import analyse_recording  # noqa: E402
+from acoustics.synth import render_recording, simulation_scene, synthesise_scene  # noqa: E402
+from bouncelab.scene import validate_scene  # noqa: E402
+from model.simulate import simulate_scene  # noqa: E402
+
+SCENES = ("rough_steel", "eccentric_glass", "robot_multidrop")
+MATCH_S = 1e-3
+
+
+def scene_variant(name: str, fs_Hz: int, field: str, snr_dB: float, drops: int | None, seed: int):
+    """The sample scene ``name`` at ``fs_Hz`` with ``field`` and white noise at ``snr_dB``."""
+    with open(ROOT / "sample_data" / f"{name}.toml", "rb") as f:
+        raw = tomllib.load(f)
+    raw["recording"]["sample_rate_Hz"] = fs_Hz
+    raw.setdefault("plate", {})["field"] = field
+    if drops is not None:
+        raw["drop"]["count"] = drops
+    scene = validate_scene(copy.deepcopy(raw))
+    impacts = simulate_scene(simulation_scene(scene), rng=np.random.default_rng(seed))
+    _, _, truth = render_recording(impacts, scene, rng=np.random.default_rng(seed))
+    rms = float(np.median(truth["amplitude"])) * 10 ** (-snr_dB / 20)
+    noise = raw.setdefault("noise", {})
+    noise["white_rms"] = rms
+    if "pink_rms" in noise:
+        noise["pink_rms"] = rms
+    scene = validate_scene(copy.deepcopy(raw))
+    return scene, impacts
+
+
+def z_scores(table: pd.DataFrame, truth: pd.DataFrame) -> dict:
+    t_det = table["tau_s"].to_numpy()
+    t_tru = truth["tau_s"].to_numpy()
+    d = np.abs(t_det[:, None] - t_tru[None, :])
+    j = d.argmin(axis=0)
+    ok = d[j, np.arange(t_tru.size)] <= MATCH_S
+    off = t_det[j] - t_tru
+    med = np.median(off[ok])
+    z_tau = ((off - med) / table["tau_err_s"].to_numpy()[j])[ok]
+    eps_m = table["eps"].to_numpy()[j]
+    err = table["eps_err"].to_numpy()[j]
+    z_eps = (eps_m - truth["eps"].to_numpy()) / err
+    z_eps = z_eps[ok & np.isfinite(z_eps)]
+    return {
+        "recall": float(ok.mean()),
+        "offset_us": 1e6 * med,
+        "z_tau": z_tau,
+        "z_eps": z_eps,
+        "tau_err_med_us": 1e6 * float(np.median(table["tau_err_s"].to_numpy()[j][ok])),
+    }
+
+
+def stats(z: np.ndarray) -> tuple[float, float, float, int]:
+    z = np.asarray(z)
+    if z.size == 0:
+        return (np.nan, np.nan, np.nan, 0)
+    a = np.abs(z)
+    return float(np.mean(a <= 1)), float(np.mean(a <= 2)), float(np.sqrt(np.mean(z**2))), z.size
+
+
+def in_target(c1, c2, rms) -> bool:
+    return 0.60 <= c1 <= 0.76 and 0.92 <= c2 <= 0.98 and 0.8 <= rms <= 1.25
+
+
+def run_synthetic(args, tmp: Path) -> list[dict]:
+    rows = []
+    for name in args.scenes:
+        for fs in args.rates:
+            for field in args.fields:
+                for snr in args.snr:
+                    scene, impacts = scene_variant(name, fs, field, snr, args.drops, args.seed)
+                    wav, csv = tmp / "rec.wav", tmp / "truth.csv"
+                    synthesise_scene(
+                        scene,
+                        rng=np.random.default_rng(args.seed),
+                        out_path=wav,
+                        truth_path=csv,
+                        impacts=impacts,
+                    )
+                    t0 = time.perf_counter()
+                    table, summ = analyse_recording(wav, **args.error_opts)
+                    el = time.perf_counter() - t0
+                    r = z_scores(table, pd.read_csv(csv))
+                    st_t, st_e = stats(r["z_tau"]), stats(r["z_eps"])
+                    row = {
+                        "scene": name,
+                        "fs_kHz": fs / 1000,
+                        "field": field,
+                        "snr_dB": snr,
+                        "recall": r["recall"],
+                        "offset_us": r["offset_us"],
+                        "tau_err_med_us": r["tau_err_med_us"],
+                        "tau_c1": st_t[0],
+                        "tau_c2": st_t[1],
+                        "tau_rms": st_t[2],
+                        "n_tau": st_t[3],
+                        "eps_c1": st_e[0],
+                        "eps_c2": st_e[1],
+                        "eps_rms": st_e[2],
+                        "n_eps": st_e[3],
+                        "tau_ok": in_target(*st_t[:3]),
+                        "eps_ok": in_target(*st_e[:3]),
+                        "x_real_time": summ["duration_s"] / el,
+                    }
+                    rows.append(row)
+                    print(_line(row), flush=True)
+    return rows
+
+
+def _line(r: dict) -> str:
+    return (
+        f"| {r['scene']} | {r['fs_kHz']:g} | {r['field']} | {r['snr_dB']:g} | "
+        f"{r['recall']:.3f} | {r['offset_us']:.1f} | {r['tau_err_med_us']:.2f} | "
+        f"{r['tau_c1']:.2f} | {r['tau_c2']:.2f} | {r['tau_rms']:.2f} | "
+        f"{r['eps_c1']:.2f} | {r['eps_c2']:.2f} | {r['eps_rms']:.2f} | {r['n_eps']} | "
+        f"{'yes' if r['tau_ok'] else 'no'} | {'yes' if r['eps_ok'] else 'no'} |"
+    )
+
+
+HEADER = (
+    "| scene | fs kHz | field | SNR dB | recall | offset µs | median tau_err µs | "
+    "tau ±1σ | tau ±2σ | tau RMS z | eps ±1σ | eps ±2σ | eps RMS z | n eps | tau ok | eps ok |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", nargs="+", default=list(SCENES))
+    ap.add_argument("--rates", nargs="+", type=int, default=[44100, 48000, 96000])
+    ap.add_argument("--fields", nargs="+", default=["coherent", "modal"])
+    ap.add_argument("--snr", nargs="+", type=float, default=[20.0, 35.0, 50.0])
+    ap.add_argument("--drops", type=int, default=None, help="drops per scene (default the file's)")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--error-method", default="shift")
+    ap.add_argument("--n-boot", type=int, default=40)
+    args = ap.parse_args(argv)
+    args.error_opts = {"error_method": args.error_method, "n_boot": args.n_boot}
+    print(HEADER)
+    with tempfile.TemporaryDirectory() as d:
+        rows = run_synthetic(args, Path(d))
+    df = pd.DataFrame(rows)
+    print(f"\ntau within target: {int(df.tau_ok.sum())}/{len(df)}; eps: {int(df.eps_ok.sum())}/{len(df)}")
+    return df
+
+
+if __name__ == "__main__":
+    main()
