@@ -63,7 +63,7 @@ import time
 import numpy as np
 import pandas as pd
 
-from acoustics.onset import DetectorSettings
+from acoustics.onset import DetectorSettings, settings_from_options
 from bouncelab.errors import FitError, ParameterError, SceneError
 
 #: Names of the error sources, in the order the seed paper lists them (Sec. 2.1).
@@ -367,15 +367,15 @@ def _render_and_detect(
 ) -> tuple[np.ndarray, dict]:
     """Synthesise the recording of ``impacts``, detect its onsets, match them to the truth.
 
-    The onsets come from :func:`acoustics.onset.detect_impacts` (what ``bouncelab
-    analyse`` times); Eq. (2) is then taken on the true sequences, so that the row holds
+    The onsets and their errors come from :func:`acoustics.pipeline.detect_with_errors`
+    (what ``bouncelab analyse`` times); Eq. (2) is then taken on the true sequences, so that the row holds
     the onset-timing error and not the sequence bookkeeping of ``impact_table``.
 
     Returns the detected onset time of every row of ``impacts`` (NaN if missed) on the
     recording's time axis, and a dict with the true arrival times (same axis), counts of
     missed and spurious detections and the sub-step run times.
     """
-    from acoustics.onset import detect_impacts
+    from acoustics.pipeline import detect_with_errors
     from acoustics.synth import render_recording
 
     t0 = time.perf_counter()
@@ -387,7 +387,15 @@ def _render_and_detect(
         samples = samples[:, 0]
     t1 = time.perf_counter()
     opts = dict(detector)
-    table = detect_impacts(samples, fs_Hz=fs_Hz, method=opts.pop("method", "aic"), **opts)
+    method = opts.pop("method", "aic")
+    err_opts = {k: opts.pop(k) for k in ("error_method", "n_shift", "n_boot", "seed") if k in opts}
+    table = detect_with_errors(
+        samples,
+        fs_Hz=fs_Hz,
+        method=method,
+        settings=settings_from_options(**opts),
+        **err_opts,
+    )
     t2 = time.perf_counter()
 
     truth = truth.reset_index(drop=True)

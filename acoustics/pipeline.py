@@ -240,7 +240,19 @@ def analyse_signal(
         g_mps2=g_mps2,
         elapsed_s=time.perf_counter() - t0,
     )
+    summ["tau_err"] = _error_summary(err_opts)
     return tab, summ
+
+
+def _error_summary(err_opts: dict) -> dict:
+    """How ``tau_err_s`` was estimated (acoustics.uncertainty), for the JSON summary."""
+    em = err_opts.get("error_method", "shift")
+    out = {"error_method": em}
+    if em == "bootstrap":
+        out.update(n_boot=err_opts.get("n_boot", 40), seed=err_opts.get("seed", 0))
+    else:
+        out.update(n_shift=err_opts.get("n_shift", 4))
+    return out
 
 
 def analyse_recording(
@@ -361,4 +373,5 @@ def analyse_recording(
     summ.update(
         path=str(Path(path)), channel=int(ch), n_channels=info.n_channels, subtype=info.subtype
     )
+    summ["tau_err"] = _error_summary(err_opts)
     return tab, summ

@@ -410,7 +410,7 @@ def test_timing_row_propagates_a_known_onset_jitter(monkeypatch):
     """With a stand-in detector (true arrivals + Gaussian jitter σ_t; the samples are not
     rendered) the timing std is the
     Eq. (2) propagation of σ_t (acoustics.sequence.eps_and_error)."""
-    import acoustics.onset
+    import acoustics.pipeline
     import acoustics.synth
     from acoustics.sequence import eps_and_error
 
@@ -423,13 +423,13 @@ def test_timing_row_propagates_a_known_onset_jitter(monkeypatch):
         seen["truth"] = truth
         return np.zeros(10), fs, truth
 
-    def analyse(x, *, fs_Hz, method, **kw):
+    def analyse(x, *, fs_Hz, method, settings=None, **kw):
         tau = np.sort(seen["truth"]["tau_s"].to_numpy())
         jit = np.random.default_rng(3).normal(0.0, sigma_t, tau.size)
         return pd.DataFrame({"tau_s": tau + jit, "tau_err_s": np.full(tau.size, sigma_t)})
 
     monkeypatch.setattr(acoustics.synth, "render_recording", render)
-    monkeypatch.setattr(acoustics.onset, "detect_impacts", analyse)
+    monkeypatch.setattr(acoustics.pipeline, "detect_with_errors", analyse)
     scene = _scene(plate={}, recording={"sample_rate_Hz": 96000})
     scene["drop"]["count"] = 6
     r = _run(scene, sources=["timing"], total=False)
@@ -498,15 +498,6 @@ def test_timing_row_on_the_coherent_field(seed):
     assert info["onset_jitter_s"] < 0.25 * modal["onset_jitter_s"]
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason=(
-        "eps_err on the coherent field of the clean 96 kHz glass plate under-covers: measured "
-        "0.18 at seed 2 on the default 1 % detuned plate (ideal plate: 0.20, 0.28 at seeds 2, 3; "
-        "modal: 0.52, 0.58): the aic tau_err (~0.4 us plus a model "
-        "error of 0.02 sample) is below the ~2 us jitter of the pick on this sharper onset"
-    ),
-)
 def test_eps_err_is_roughly_calibrated_on_the_coherent_field():
     assert 0.4 < _timing_row("coherent", 2)["info"]["eps_err_coverage"] < 0.95
 

@@ -126,16 +126,6 @@ def test_coherent_field_onsets_are_timed_at_the_true_arrival(roundtrip_coherent)
     assert np.sqrt(np.mean((eps_m[ok] - eps_t[ok]) ** 2)) < 1e-4
 
 
-@pytest.mark.xfail(
-    strict=False,
-    reason=(
-        "eps_err on the coherent field is not calibrated: coverage 0.812 at seed 11 on the default "
-        "1 % detuned plate (ideal plate: 0.841, 0.777, 0.865 at seeds 11, 12, 13 with "
-        "RESIDUAL_WEIGHT 0.1; 0.847, 0.783, 0.865 with 1.0): tau_err is bimodal, 0.4 us "
-        "(below the measured 3 us scatter) or capped at the 5-7 sample fit window (flag 4) when "
-        "the first half-wave of the sharp onset is not quadratic; acoustics/onset.py"
-    ),
-)
 def test_eps_err_is_calibrated_on_the_coherent_field(roundtrip_coherent):
     cover, ok, *_ = _coverage(*roundtrip_coherent)
     assert 0.55 <= cover <= 0.80, f"eps_err coverage {cover:.3f} over {ok.sum()} eps"

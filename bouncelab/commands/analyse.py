@@ -171,6 +171,20 @@ def register(sub):
         metavar="S",
         help="shortest flight resolved (default 0.0025)",
     )
+    d.add_argument(
+        "--error-method",
+        choices=("shift", "bootstrap"),
+        default="shift",
+        help="tau_err_s: 'shift' sub-sample shifts + least-squares noise (default, fast); "
+        "'bootstrap' re-picks with resampled local background (acoustics/uncertainty.py)",
+    )
+    d.add_argument(
+        "--n-boot",
+        type=int,
+        default=40,
+        metavar="N",
+        help="bootstrap replicates per impact (default 40: sigma to ~11 %%)",
+    )
     p.add_argument("--json", action="store_true", help="print the summaries as JSON on stdout")
     p.add_argument(
         "--allow-truncated",
@@ -187,6 +201,8 @@ def _detector_options(args) -> dict:
         v = getattr(args, name, None)
         if v is not None:
             opts[name] = v
+    opts["error_method"] = getattr(args, "error_method", "shift")
+    opts["n_boot"] = getattr(args, "n_boot", 40)
     return opts
 
 
