@@ -937,8 +937,12 @@ def _refine_kernel(
                 bt = bt + 0.5 * step * (rs[gi - 1] - rs[gi + 1]) / den
         rss, c1, c2, vt = _fit_rss(r, s0, s1, bt, True)
         out_t[j] = g0 + bt
-        # least-squares (noise) error of t0 only; the onset-shape error is measured by
-        # re-picking shifted copies (acoustics.uncertainty)
+        # least-squares standard error of t0 with the residual variance s^2 = RSS/(N-3)
+        # when it exceeds the noise (an onset the model does not fit is less well timed);
+        # the sub-sample-position error is measured by acoustics.uncertainty
+        npts = s1 - s0 + 1
+        if npts > 3 and rss / (npts - 3) > sig2:
+            sig2 = rss / (npts - 3)
         e = np.sqrt(sig2 * vt) if vt < 1e299 else 1e300
         cap = float(s1 - s0 + 1)  # never more uncertain than the fitted window
         if e > cap:

@@ -97,6 +97,60 @@ def _frac_delay(y, delta, half, out):
 
 
 @numba.njit(cache=True)
+def _extrapolate(y, k, u):
+    """Quadratic through samples k-2, k-1, k evaluated at ``u`` (the background continued)."""
+    v = u - k
+    return y[k] * (v + 1.0) * (v + 2.0) / 2.0 - y[k - 1] * v * (v + 2.0) + y[k - 2] * v * (v + 1.0) / 2.0
+
+
+@numba.njit(cache=True)
+def _causal_delay(y, t0, delta, out):
+    """The causal onset at ``t0`` arriving ``delta`` (0 <= delta < 1) samples later.
+
+    The picker's own onset model: nothing of the impact before ``t0``, then a smooth
+    signal that may start with a kink or a jump (an unfiltered onset has no band limit,
+    so a sinc interpolation across it would smooth the very edge whose sampling phase
+    matters). The samples before ``t0`` are kept; after it the signal is read ``delta``
+    earlier by cubic Lagrange interpolation on the samples after ``t0`` only (the first
+    four extrapolated back to the onset), never across it; the background continued
+    past ``t0`` (quadratic through the last three samples before it) fills the gap
+    ``[t0, t0 + delta)``.
+    """
+    n = y.shape[0]
+    k0 = int(np.floor(t0)) + 1  # first sample after the onset
+    for i in range(n):
+        out[i] = y[i]
+    if k0 >= n - 4 or k0 < 3:
+        return
+    for i in range(k0, n):
+        u = i - delta  # where the delayed signal is read
+        if u < t0:
+            out[i] = _extrapolate(y, k0 - 1, float(i))
+            continue
+        first = int(np.floor(u)) - 1
+        if first < k0:
+            first = k0
+        if first + 3 > n - 1:
+            first = n - 4
+        acc = 0.0
+        for a in range(first, first + 4):
+            w = 1.0
+            for c in range(first, first + 4):
+                if c != a:
+                    w *= (u - c) / (a - c)
+            acc += w * y[a]
+        out[i] = acc
+
+
+@numba.njit(cache=True)
+def _delay(y, t0, delta, causal, out):
+    if causal:
+        _causal_delay(y, t0, delta, out)
+    else:
+        _frac_delay(y, delta, SHIFT_HALF, out)
+
+
+@numba.njit(cache=True)
 def _background(y, na, prev, floor, k_pre, p, lpc_len):
     """Local background of the pick at ``na``: the 3 ms before the onset window, with the
     previous ring-down removed by the picker's predictor when the picker would remove it."""
@@ -140,8 +194,8 @@ def _background(y, na, prev, floor, k_pre, p, lpc_len):
 
 @numba.njit(cache=True)
 def _uncertainty_kernel(
-    Y, X, na, prev, floor, clip, meth, w_post, k_pre, p, lpc_len, shifts, boot_delta, boot_u,
-    block, out_shape, out_stat, out_boot, out_mean,
+    Y, X, na, t0w, causal, prev, floor, clip, meth, w_post, k_pre, p, lpc_len, shifts,
+    boot_delta, boot_u, block, out_shape, out_stat, out_boot, out_mean,
 ):
     """Per window j (onset at ``na``): shape spread, mean LS error, bootstrap spread."""
     m, L = Y.shape
@@ -183,9 +237,9 @@ def _uncertainty_kernel(
         s2 = 0.0
         se = 0.0
         for s in range(ns):
-            _frac_delay(y, shifts[s], SHIFT_HALF, yb)
+            _delay(y, t0w[j], shifts[s], causal, yb)
             if clip[j] > 0.0:
-                _frac_delay(x, shifts[s], SHIFT_HALF, xb)
+                _delay(x, t0w[j], shifts[s], causal, xb)
             onset._refine_kernel(
                 yb, xb, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
             )
@@ -205,9 +259,9 @@ def _uncertainty_kernel(
         s1 = 0.0
         s2 = 0.0
         for b in range(nb):
-            _frac_delay(y, boot_delta[j, b], SHIFT_HALF, yb)
+            _delay(y, t0w[j], boot_delta[j, b], causal, yb)
             if clip[j] > 0.0:
-                _frac_delay(x, boot_delta[j, b], SHIFT_HALF, xb)
+                _delay(x, t0w[j], boot_delta[j, b], causal, xb)
             u = boot_u[j, b]
             k = 0
             for i in range(L):
@@ -246,6 +300,7 @@ def pick_uncertainty(
     error_method: str = "shift",
     n_shift: int = 4,
     n_boot: int = 40,
+    interp: str = "both",
     seed: int = 0,
     origin: int = 0,
 ) -> pd.DataFrame:
@@ -366,16 +421,17 @@ def pick_uncertainty(
     if clipped is not None:
         c = np.asarray(clipped, dtype=bool).ravel()
         clip[c] = 0.999 * np.abs(Xr[c, lead - k_pre : lead + w_post]).max(axis=1)
-    shifts = (np.arange(n_shift) + 0.5) / n_shift - 0.5
+    shifts = (np.arange(n_shift) + 0.5) / n_shift - (0.0 if interp == "causal" else 0.5)
     if error_method == "bootstrap":
         nb = n_boot
         block = max(2, int(round(BLOCK_S * fs)))
         nu = max(2 * L, L // block + 1)
         boot_delta = np.empty((m, nb))
+        lo = 0.0 if interp == "causal" else 0.5
         boot_u = np.empty((m, nb, nu))
         for j in range(m):
             g = np.random.default_rng((int(seed), int(origin + na_abs[j])))
-            boot_delta[j] = (np.arange(nb) + g.random(nb)) / nb - 0.5
+            boot_delta[j] = (np.arange(nb) + g.random(nb)) / nb - lo
             boot_u[j] = g.random((nb, nu))
     else:
         nb = 0
@@ -386,10 +442,18 @@ def pick_uncertainty(
     stat = np.empty(m)
     boot = np.full(m, np.nan)
     mean = np.empty(m)
+    t0w = tau * fs - (na_abs - lead)
     _uncertainty_kernel(
-        Y, Xr, lead, prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len,
+        Y, Xr, lead, t0w, interp == "causal", prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len,
         shifts, boot_delta, boot_u, block, shape, stat, boot, mean,
     )
+    if interp == "both":
+        shape2 = np.empty(m)
+        _uncertainty_kernel(
+            Y, Xr, lead, t0w, True, prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len,
+            shifts + 0.5, boot_delta, boot_u, block, shape2, stat, boot, mean,
+        )
+        shape = np.maximum(shape, shape2)
     err = boot if nb else np.hypot(shape, stat)
     return pd.DataFrame(
         {

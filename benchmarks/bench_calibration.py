@@ -33,6 +33,7 @@ import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
 
 from acoustics.pipeline import analyse_recording  # noqa: E402
 from acoustics.synth import render_recording, simulation_scene, synthesise_scene  # noqa: E402
@@ -64,22 +65,45 @@ def scene_variant(name: str, fs_Hz: int, field: str, snr_dB: float, drops: int |
 
 
 def z_scores(table: pd.DataFrame, truth: pd.DataFrame) -> dict:
-    t_det = table["tau_s"].to_numpy()
+    """Normalised errors of the detections matched to the true impacts.
+
+    A detection within 1 ms of a true arrival is that impact. ``eps`` is compared only
+    where its three times are three consecutive true impacts of one drop matched to
+    three consecutive detections of one detected sequence (else it is another ratio).
+    """
     t_tru = truth["tau_s"].to_numpy()
+    empty = {"recall": 0.0, "offset_us": np.nan, "z_tau": np.zeros(0), "z_eps": np.zeros(0),
+             "snr_tau": np.zeros(0), "tau_err_med_us": np.nan}
+    if len(table) == 0 or t_tru.size == 0:
+        return empty
+    t_det = table["tau_s"].to_numpy()
     d = np.abs(t_det[:, None] - t_tru[None, :])
     j = d.argmin(axis=0)
     ok = d[j, np.arange(t_tru.size)] <= MATCH_S
+    if not ok.any():
+        return empty
     off = t_det[j] - t_tru
     med = np.median(off[ok])
     z_tau = ((off - med) / table["tau_err_s"].to_numpy()[j])[ok]
+    snr_tau = truth["local_snr_dB"].to_numpy()[ok] if "local_snr_dB" in truth else None
+    seq_t = truth["sequence"].to_numpy()
+    seq_d = table["sequence"].to_numpy()
+    eps_ok = np.zeros(t_tru.size, dtype=bool)
+    for k in range(1, t_tru.size - 1):
+        if ok[k - 1] and ok[k] and ok[k + 1] and seq_t[k - 1] == seq_t[k] == seq_t[k + 1]:
+            jj = j[k - 1 : k + 2]
+            eps_ok[k] = jj[1] == jj[0] + 1 and jj[2] == jj[1] + 1 and (
+                seq_d[jj[0]] == seq_d[jj[1]] == seq_d[jj[2]]
+            )
     eps_m = table["eps"].to_numpy()[j]
     err = table["eps_err"].to_numpy()[j]
     z_eps = (eps_m - truth["eps"].to_numpy()) / err
-    z_eps = z_eps[ok & np.isfinite(z_eps)]
+    z_eps = z_eps[eps_ok & np.isfinite(z_eps)]
     return {
         "recall": float(ok.mean()),
         "offset_us": 1e6 * med,
         "z_tau": z_tau,
+        "snr_tau": snr_tau,
         "z_eps": z_eps,
         "tau_err_med_us": 1e6 * float(np.median(table["tau_err_s"].to_numpy()[j][ok])),
     }
@@ -142,6 +166,67 @@ def run_synthetic(args, tmp: Path) -> list[dict]:
     return rows
 
 
+def run_stress(args) -> list[dict]:
+    """The independent stress generator's recordings (benchmarks/stress_gen.py)."""
+    from acoustics.pipeline import analyse_signal
+    from stress_gen import make_stress_recording
+
+    rows = []
+    for seed in range(args.stress_seed, args.stress_seed + args.stress_files):
+        rec = make_stress_recording(seed)
+        x = rec.x if rec.x.ndim == 1 else rec.x[:, 0]
+        t0 = time.perf_counter()
+        table, summ = analyse_signal(x, fs_Hz=rec.fs_Hz, **args.error_opts)
+        el = time.perf_counter() - t0
+        truth = rec.truth.rename(columns={"drop": "sequence"})
+        r = z_scores(table, truth)
+        snr = truth["local_snr_dB"].to_numpy()
+        rows.append(
+            {
+                "seed": seed,
+                "fs_kHz": rec.fs_Hz / 1000,
+                "recall": r["recall"],
+                "z_tau": r["z_tau"],
+                "z_eps": r["z_eps"],
+                "snr_tau": r["snr_tau"],
+                "x_real_time": len(x) / rec.fs_Hz / el,
+                "median_snr": float(np.median(snr)),
+            }
+        )
+        st_t, st_e = stats(r["z_tau"]), stats(r["z_eps"])
+        print(
+            f"| stress {seed} | {rec.fs_Hz / 1000:g} | {rec.params.get('onset_shape')} | "
+            f"{rec.params.get('noise_dB', np.nan):.0f} | {r['recall']:.3f} | {r['offset_us']:.1f} | "
+            f"{r['tau_err_med_us']:.2f} | {st_t[0]:.2f} | {st_t[1]:.2f} | {st_t[2]:.2f} | "
+            f"{st_e[0]:.2f} | {st_e[1]:.2f} | {st_e[2]:.2f} | {st_e[3]} | "
+            f"{'yes' if in_target(*st_t[:3]) else 'no'} | {'yes' if in_target(*st_e[:3]) else 'no'} |",
+            flush=True,
+        )
+    return rows
+
+
+def run_real(args) -> None:
+    """Self-consistency on the real recordings: eps residuals about a smooth eps(V) / eps_err."""
+    from acoustics.budget import _trusted_rows, loo_running_median
+
+    files = sorted(Path(args.real_dir).glob("*.wav"))
+    print("\n| recording | eps used | median eps_err | RMS z (residual / eps_err) | robust std z | "
+          "share abs(z) <= 1 | share abs(z) <= 2 |\n|---|---|---|---|---|---|---|")
+    for f in files:
+        table, _ = analyse_recording(f, **args.error_opts)
+        ok = _trusted_rows(table) & np.isfinite(table["eps"].to_numpy(float))
+        tab = table[ok]
+        V, eps, err = (tab[c].to_numpy(float) for c in ("V_mps", "eps", "eps_err"))
+        res = (eps - loo_running_median(V, eps)) / np.sqrt(1 + np.pi / 20)
+        z = res / err
+        mad = 1.4826 * np.median(np.abs(z - np.median(z)))
+        print(
+            f"| {f.name} | {z.size} | {np.median(err):.2e} | {np.sqrt(np.mean(z**2)):.2f} | "
+            f"{mad:.2f} | {np.mean(np.abs(z) <= 1):.2f} | {np.mean(np.abs(z) <= 2):.2f} |",
+            flush=True,
+        )
+
+
 def _line(r: dict) -> str:
     return (
         f"| {r['scene']} | {r['fs_kHz']:g} | {r['field']} | {r['snr_dB']:g} | "
@@ -167,15 +252,39 @@ def main(argv=None):
     ap.add_argument("--snr", nargs="+", type=float, default=[20.0, 35.0, 50.0])
     ap.add_argument("--drops", type=int, default=None, help="drops per scene (default the file's)")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--stress-files", type=int, default=20, help="stress recordings (0: none)")
+    ap.add_argument("--stress-seed", type=int, default=1)
+    ap.add_argument("--real-dir", default="/work/shared/real")
+    ap.add_argument("--no-synth", action="store_true")
     ap.add_argument("--error-method", default="shift")
     ap.add_argument("--n-boot", type=int, default=40)
     args = ap.parse_args(argv)
     args.error_opts = {"error_method": args.error_method, "n_boot": args.n_boot}
     print(HEADER)
-    with tempfile.TemporaryDirectory() as d:
-        rows = run_synthetic(args, Path(d))
-    df = pd.DataFrame(rows)
-    print(f"\ntau within target: {int(df.tau_ok.sum())}/{len(df)}; eps: {int(df.eps_ok.sum())}/{len(df)}")
+    df = pd.DataFrame()
+    if not args.no_synth:
+        with tempfile.TemporaryDirectory() as d:
+            df = pd.DataFrame(run_synthetic(args, Path(d)))
+        n_t, n_e = int(df.tau_ok.sum()), int(df.eps_ok.sum())
+        print(f"\nsample scenes within all three targets: tau {n_t}/{len(df)}, eps {n_e}/{len(df)}")
+        print(f"analyse x real time (with errors, decoding included): median "
+              f"{df.x_real_time.median():.0f}, at 48 kHz {df[df.fs_kHz == 48].x_real_time.median():.0f}")
+    if args.stress_files:
+        print("\n" + HEADER)
+        st = run_stress(args)
+        zt = np.concatenate([r["z_tau"] for r in st])
+        ze = np.concatenate([r["z_eps"] for r in st])
+        snr = np.concatenate([r["snr_tau"] for r in st])
+        a, b = stats(zt), stats(ze)
+        print(f"\nstress pooled: tau ±1σ {a[0]:.2f} ±2σ {a[1]:.2f} RMS z {a[2]:.2f} (n {a[3]}); "
+              f"eps ±1σ {b[0]:.2f} ±2σ {b[1]:.2f} RMS z {b[2]:.2f} (n {b[3]})")
+        print("\n| local SNR (dB, truth) | n tau | tau ±1σ | tau ±2σ | tau RMS z |\n|---|---|---|---|---|")
+        for lo, hi in ((-np.inf, 10), (10, 20), (20, 30), (30, 40), (40, np.inf)):
+            sel = (snr >= lo) & (snr < hi)
+            c = stats(zt[sel])
+            print(f"| {lo:g}-{hi:g} | {c[3]} | {c[0]:.2f} | {c[1]:.2f} | {c[2]:.2f} |")
+    if Path(args.real_dir).is_dir():
+        run_real(args)
     return df
 
 
