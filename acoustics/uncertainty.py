@@ -67,7 +67,7 @@ __all__ = ["pick_uncertainty", "with_pick_uncertainty", "ERROR_METHODS"]
 
 ERROR_METHODS = ("shift", "bootstrap")
 SHIFT_HALF = 16  # fractional delay: 33-tap windowed sinc (flat to ~0.4 fs)
-WARM_S = 0.01  # high-pass warm-up before a window (the 1 kHz filter settles in ~2 ms)
+WARM_S = 5e-3  # high-pass warm-up before a window (1 kHz order 4: transient e^-12 after 5 ms)
 BLOCK_S = 2.5e-4  # bootstrap block: a quarter period of a 1 kHz component (the high-pass)
 _PICKERS = {"aic": 0, "threshold": 1}
 
@@ -108,38 +108,54 @@ def _causal_delay(y, t0, delta, out):
     """The causal onset at ``t0`` arriving ``delta`` (0 <= delta < 1) samples later.
 
     The picker's own onset model: nothing of the impact before ``t0``, then a smooth
-    signal that may start with a kink or a jump (an unfiltered onset has no band limit,
-    so a sinc interpolation across it would smooth the very edge whose sampling phase
-    matters). The samples before ``t0`` are kept; after it the signal is read ``delta``
-    earlier by cubic Lagrange interpolation on the samples after ``t0`` only (the first
-    four extrapolated back to the onset), never across it; the background continued
-    past ``t0`` (quadratic through the last three samples before it) fills the gap
-    ``[t0, t0 + delta)``.
+    signal that starts with a kink (the fit's model) or a jump (an unfiltered onset has
+    no band limit, so a sinc interpolation across it would smooth the very edge whose
+    sampling phase matters). The samples before ``t0`` are kept; after it the signal is
+    read ``delta`` earlier by cubic Lagrange interpolation on the samples after ``t0``
+    only, never across it, plus for a kink the knot ``(t0, b(t0))``; ``b``, the
+    background continued past ``t0`` (quadratic through the last three samples before
+    it), fills the gap ``[t0, t0 + delta)``. Kink or jump: whether the samples after the
+    onset, extrapolated back to ``t0``, land nearer ``b(t0)`` or the first sample's value.
     """
     n = y.shape[0]
     k0 = int(np.floor(t0)) + 1  # first sample after the onset
     for i in range(n):
         out[i] = y[i]
-    if k0 >= n - 4 or k0 < 3:
+    if k0 >= n - 5 or k0 < 3:
         return
+    b0 = _extrapolate(y, k0 - 1, t0)
+    # a jump or a kink: the samples after the onset extrapolated back to it land nearer
+    # the first sample's value (a jump) or the background's (a kink, the fit's model)
+    v = _lagrange(y, k0, t0, False, 0.0, 0.0)
+    kink = abs(v - b0) < 0.5 * abs(y[k0] - b0)
     for i in range(k0, n):
         u = i - delta  # where the delayed signal is read
         if u < t0:
             out[i] = _extrapolate(y, k0 - 1, float(i))
             continue
         first = int(np.floor(u)) - 1
-        if first < k0:
-            first = k0
+        if first < k0 - (1 if kink else 0):
+            first = k0 - (1 if kink else 0)
         if first + 3 > n - 1:
             first = n - 4
-        acc = 0.0
-        for a in range(first, first + 4):
-            w = 1.0
-            for c in range(first, first + 4):
-                if c != a:
-                    w *= (u - c) / (a - c)
-            acc += w * y[a]
-        out[i] = acc
+        out[i] = _lagrange(y, first, u, kink and first < k0, t0, b0)
+
+
+@numba.njit(cache=True)
+def _lagrange(y, first, u, knot, t0, b0):
+    """Cubic Lagrange value at ``u`` on samples ``first .. first + 3``; with ``knot`` the
+    sample ``first`` is replaced by the point ``(t0, b0)`` (the onset of a kink)."""
+    acc = 0.0
+    for a in range(first, first + 4):
+        xa = t0 if (knot and a == first) else float(a)
+        ya = b0 if (knot and a == first) else y[a]
+        w = 1.0
+        for c in range(first, first + 4):
+            if c != a:
+                xc = t0 if (knot and c == first) else float(c)
+                w *= (u - xc) / (xa - xc)
+        acc += w * ya
+    return acc
 
 
 @numba.njit(cache=True)
@@ -287,6 +303,17 @@ def _uncertainty_kernel(
         out_boot[j] = np.sqrt(v * nb / (nb - 1)) if v > 0.0 and nb > 1 else 0.0
 
 
+def _check(method, error_method, n_shift, n_boot, interp) -> None:
+    if method not in _PICKERS:
+        raise ParameterError(f"pick_uncertainty re-runs the pickers {tuple(_PICKERS)}, not {method!r}")
+    if error_method not in ERROR_METHODS:
+        raise ParameterError(f"unknown error method {error_method!r}; choose one of {ERROR_METHODS}")
+    if interp not in ("both", "sinc", "causal"):
+        raise ParameterError(f"interp must be 'both', 'sinc' or 'causal', got {interp!r}")
+    if int(n_shift) < 2 or (error_method == "bootstrap" and int(n_boot) < 2):
+        raise ParameterError("n_shift and n_boot must be >= 2")
+
+
 def pick_uncertainty(
     x: np.ndarray,
     *,
@@ -372,20 +399,26 @@ def pick_uncertainty(
     >>> bool(0 < err["tau_err_s"].iloc[0] < 1e-5)
     True
     """
-    if method not in _PICKERS:
-        raise ParameterError(f"pick_uncertainty re-runs the pickers {tuple(_PICKERS)}, not {method!r}")
-    if error_method not in ERROR_METHODS:
-        raise ParameterError(f"unknown error method {error_method!r}; choose one of {ERROR_METHODS}")
-    if n_shift < 2 or (error_method == "bootstrap" and n_boot < 2):
-        raise ParameterError("n_shift and n_boot must be >= 2")
+    _check(method, error_method, n_shift, n_boot, interp)
     st = (settings or onset.DetectorSettings()).validate(float(fs_Hz))
     x = np.asarray(x, dtype=np.float64)
     tau = np.asarray(tau_s, dtype=np.float64).ravel()
     m = tau.size
-    cols = ("tau_err_s", "tau_err_shape_s", "tau_err_noise_s", "tau_err_boot_s", "tau_shift_mean_s")
     if m == 0:
-        return pd.DataFrame({c: np.zeros(0) for c in cols})
-    fs = float(fs_Hz)
+        return pd.DataFrame({c: np.zeros(0) for c in _COLUMNS})
+    return pd.DataFrame(
+        _pick_errors(x, float(fs_Hz), tau, method, st, noise_power, clipped, before_s,
+                     error_method, n_shift, n_boot, interp, seed, origin)
+    )
+
+
+_COLUMNS = ("tau_err_s", "tau_err_shape_s", "tau_err_noise_s", "tau_err_boot_s", "tau_shift_mean_s")
+
+
+def _pick_errors(x, fs, tau, method, st, noise_power, clipped, before_s, error_method,
+                 n_shift, n_boot, interp, seed, origin) -> dict:
+    """:func:`pick_uncertainty` on checked input, as a dict of columns (no pandas)."""
+    m = tau.size
     # the picker's geometry (as BlockDetector.process)
     w_post = max(4, int(round(st.fwd_s * fs)))
     k_pre = max(3, int(round(2e-5 * fs)))
@@ -455,15 +488,13 @@ def pick_uncertainty(
         )
         shape = np.maximum(shape, shape2)
     err = boot if nb else np.hypot(shape, stat)
-    return pd.DataFrame(
-        {
-            "tau_err_s": err / fs,
-            "tau_err_shape_s": shape / fs,
-            "tau_err_noise_s": stat / fs,
-            "tau_err_boot_s": boot / fs,
-            "tau_shift_mean_s": (na_abs - lead + mean) / fs,
-        }
-    )
+    return {
+        "tau_err_s": err / fs,
+        "tau_err_shape_s": shape / fs,
+        "tau_err_noise_s": stat / fs,
+        "tau_err_boot_s": boot / fs,
+        "tau_shift_mean_s": (na_abs - lead + mean) / fs,
+    }
 
 
 def with_pick_uncertainty(
@@ -494,18 +525,18 @@ def with_pick_uncertainty(
             impacts["snr_dB"].to_numpy(float) / 10
         )
     clipped = impacts["clipped"].to_numpy(bool) if "clipped" in impacts else None
-    res = pick_uncertainty(
-        x,
-        fs_Hz=fs,
-        tau_s=tau,
-        method=method,
-        settings=settings,
-        noise_power=noise,
-        clipped=clipped,
-        before_s=None if before_s is None else before_s - start / fs,
-        origin=start,
-        **error_opts,
+    opts = {"error_method": "shift", "n_shift": 4, "n_boot": 40, "interp": "both", "seed": 0}
+    bad = sorted(set(error_opts) - set(opts))
+    if bad:
+        raise ParameterError(f"unknown error option(s) {bad}; known: {sorted(opts)}")
+    opts.update(error_opts)
+    _check(method, opts["error_method"], opts["n_shift"], opts["n_boot"], opts["interp"])
+    st = (settings or onset.DetectorSettings()).validate(fs)
+    res = _pick_errors(
+        np.asarray(x, dtype=np.float64), fs, tau, method, st, noise, clipped,
+        None if before_s is None else before_s - start / fs, opts["error_method"],
+        opts["n_shift"], opts["n_boot"], opts["interp"], opts["seed"], start,
     )
-    out = impacts.copy()
-    out["tau_err_s"] = res["tau_err_s"].to_numpy()
+    out = impacts.copy(deep=False)
+    out["tau_err_s"] = res["tau_err_s"]
     return out
