@@ -211,7 +211,7 @@ def _background(y, na, prev, floor, k_pre, p, lpc_len):
 @numba.njit(cache=True)
 def _uncertainty_kernel(
     Y, X, na, t0w, causal, prev, floor, clip, meth, w_post, k_pre, p, lpc_len, shifts,
-    boot_delta, boot_u, block, out_shape, out_stat, out_boot, out_mean,
+    boot_delta, boot_u, block, out_shape, out_stat, out_boot, out_mean, out_bmean,
 ):
     """Per window j (onset at ``na``): shape spread, mean LS error, bootstrap spread."""
     m, L = Y.shape
@@ -300,7 +300,17 @@ def _uncertainty_kernel(
             s2 += d * d
         mu = s1 / nb
         v = s2 / nb - mu * mu
+        out_bmean[j] = mu
         out_boot[j] = np.sqrt(v * nb / (nb - 1)) if v > 0.0 and nb > 1 else 0.0
+
+
+def _pool(sd1, sd2):
+    """Spread of two equally weighted sets of replicates about their own means.
+
+    The shift between the two models' mean picks is left out: it is the same for
+    every impact of one onset shape (a bias that cancels in Eq. (2)), not a scatter.
+    """
+    return np.sqrt(0.5 * (sd1**2 + sd2**2))
 
 
 def _check(method, error_method, n_shift, n_boot, interp) -> None:
@@ -462,9 +472,13 @@ def _pick_errors(x, fs, tau, method, st, noise_power, clipped, before_s, error_m
         boot_delta = np.empty((m, nb))
         lo = 0.0 if interp == "causal" else 0.5
         boot_u = np.empty((m, nb, nu))
+        # sub-sample delays stratified over one sample (for "both": within each half)
+        h = nb // 2 if interp == "both" else nb
+        strata = np.r_[np.arange(h), np.arange(nb - h)].astype(float)
+        size = np.r_[np.full(h, h), np.full(nb - h, max(nb - h, 1))].astype(float)
         for j in range(m):
             g = np.random.default_rng((int(seed), int(origin + na_abs[j])))
-            boot_delta[j] = (np.arange(nb) + g.random(nb)) / nb - lo
+            boot_delta[j] = (strata + g.random(nb)) / size - lo
             boot_u[j] = g.random((nb, nu))
     else:
         nb = 0
@@ -476,17 +490,27 @@ def _pick_errors(x, fs, tau, method, st, noise_power, clipped, before_s, error_m
     boot = np.full(m, np.nan)
     mean = np.empty(m)
     t0w = tau * fs - (na_abs - lead)
+    bmean = np.empty(m)
+    half = nb // 2 if interp == "both" else nb
     _uncertainty_kernel(
         Y, Xr, lead, t0w, interp == "causal", prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len,
-        shifts, boot_delta, boot_u, block, shape, stat, boot, mean,
+        shifts, boot_delta[:, :half], boot_u[:, :half], block, shape, stat, boot, mean, bmean,
     )
     if interp == "both":
-        shape2 = np.empty(m)
+        # the two onset models bracket the truth (a sinc smooths a kink or a jump, the
+        # causal model sharpens a band-limited rise): their replicates are pooled with
+        # equal weight
+        shape2, mean2, boot2, bmean2 = np.empty(m), np.empty(m), np.full(m, np.nan), np.empty(m)
+        half = nb // 2
         _uncertainty_kernel(
             Y, Xr, lead, t0w, True, prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len,
-            shifts + 0.5, boot_delta, boot_u, block, shape2, stat, boot, mean,
+            shifts + 0.5, boot_delta[:, half:] + 0.5, boot_u[:, half:], block, shape2, stat, boot2,
+            mean2, bmean2,
         )
-        shape = np.maximum(shape, shape2)
+        shape = _pool(shape, shape2)
+        mean = 0.5 * (mean + mean2)
+        if nb:
+            boot = _pool(boot, boot2)
     err = boot if nb else np.hypot(shape, stat)
     return {
         "tau_err_s": err / fs,

@@ -155,15 +155,16 @@ def test_no_amplitude_dependent_bias(rng):
 
 
 def test_tau_err_is_calibrated(rng):
-    """tau_err_s is an honest 1-sigma at SNR >= 30 dB: normalised errors' RMS in [0.5, 2].
-
-    (At 20 dB a few weak impacts are picked a fraction of a cycle off and the RMS of the
-    normalised errors is ~3: there tau_err underestimates the outliers; README says so.)
+    """tau_err_s (from acoustics.uncertainty, as analyse reports it) is an honest 1-sigma
+    at SNR >= 30 dB: normalised errors' RMS in [0.5, 2]. The detector's own tau_err_s is
+    only the least-squares noise part (tests/test_uncertainty.py).
     """
+    from acoustics.pipeline import detect_with_errors
+
     z = []
     for snr in (30.0, 35.0, 40.0):
         x, times, _ = bouncing_signal(rng, fs_Hz=48000.0, snr_dB=snr)
-        det = onset.detect_impacts(x, fs_Hz=48000.0)
+        det = detect_with_errors(x, fs_Hz=48000.0)
         _, _, err = match(det["tau_s"].to_numpy(), times)
         assert err.size == times.size
         z.append((err - np.mean(err)) / det["tau_err_s"].to_numpy())

@@ -1,0 +1,125 @@
+"""acoustics.uncertainty: the timing error of each pick, measured around it.
+
+Hand-built impacts (damped sinusoids starting with a jump, as the stress generator's
+"step" onsets, evaluated at the exact sample times: no band limit) at known sub-sample
+arrival times: the normalised errors of the picks about their mean offset have unit RMS
+within a stated tolerance; a faint impact gets a larger error; the bootstrap is
+reproducible and independent of where the recording is cut into blocks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from acoustics import onset, uncertainty
+from acoustics.pipeline import analyse_signal, detect_with_errors
+from bouncelab.errors import ParameterError
+
+FS = 48000.0
+
+
+def click_train(rng, *, n=40, amp=0.5, noise=1e-3, f_Hz=3000.0, T_s=0.004, gap_s=0.05):
+    """``n`` damped sinusoids at random sub-sample times; returns (x, true times)."""
+    t = np.arange(int((n + 1) * gap_s * FS)) / FS
+    tau = (np.arange(1, n + 1) * gap_s + rng.uniform(0, 1 / FS, n)).astype(float)
+    x = noise * rng.standard_normal(t.size)
+    for t0 in tau:
+        u = t - t0
+        on = u >= 0
+        x[on] += amp * np.exp(-u[on] / T_s) * np.sin(2 * np.pi * f_Hz * u[on] + np.pi / 3)
+    return x, tau
+
+
+def _z(x, tau, **kw):
+    det = onset.detect_impacts(x, fs_Hz=FS)
+    t = det["tau_s"].to_numpy()
+    j = np.abs(t[:, None] - tau[None, :]).argmin(axis=0)
+    off = t[j] - tau
+    err = uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=t, **kw)["tau_err_s"].to_numpy()[j]
+    return (off - off.mean()) / err, err
+
+
+def test_errors_are_calibrated_on_jump_onsets(rng):
+    """40 jump onsets at random sub-sample times, SNR 54 dB: RMS of normalised errors
+    within 0.75-1.35 (40 values: the RMS of 40 unit normals lies in 0.78-1.22 at 99 %)."""
+    x, tau = click_train(rng)
+    z, err = _z(x, tau)
+    assert z.size == 40
+    rms = float(np.sqrt(np.mean(z**2)))
+    assert 0.75 < rms < 1.35, f"RMS normalised error {rms:.2f}"
+    # the pick error of a jump is nearly uniform over the sample (+-1 sigma of a uniform
+    # law covers 58 %, +-2 sigma all of it), not Gaussian
+    assert 0.4 < np.mean(np.abs(z) <= 1) < 0.9
+    assert np.mean(np.abs(z) <= 2) >= 0.9
+
+
+def test_faint_impact_gets_a_larger_error(rng):
+    """The same impacts 30 dB weaker in the same noise: a ~30x larger noise part (the
+    sub-sample shape part, ~6 µs for these jumps at 48 kHz, does not depend on the level)."""
+    loud, tau = click_train(np.random.default_rng(0), n=10, noise=0.0)
+    noise = 1e-3 * rng.standard_normal(loud.size)
+    err = []
+    for x in (loud + noise, 10**-1.5 * loud + noise):
+        det = onset.detect_impacts(x, fs_Hz=FS)
+        assert len(det) == 10
+        err.append(uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=det["tau_s"].to_numpy()))
+    ratio = np.median(err[1]["tau_err_noise_s"]) / np.median(err[0]["tau_err_noise_s"])
+    assert 15 < ratio < 60, ratio
+    for e in err:  # the total holds the noise part
+        assert np.all(e["tau_err_s"] >= e["tau_err_noise_s"])
+
+
+def test_repick_reproduces_the_pick_and_bootstrap_is_reproducible(rng):
+    x, tau = click_train(rng, n=8)
+    det = onset.detect_impacts(x, fs_Hz=FS)
+    t = det["tau_s"].to_numpy()
+    u = uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=t)
+    # the mean of the shifted re-picks is the pick, within its shape error
+    assert np.all(np.abs(u["tau_shift_mean_s"] - t) < 2 * u["tau_err_shape_s"] + 1e-7)
+    a = uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=t, error_method="bootstrap", n_boot=30)
+    b = uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=t, error_method="bootstrap", n_boot=30)
+    np.testing.assert_array_equal(a["tau_err_s"], b["tau_err_s"])
+    # the same picks seen from a block that starts later: identical errors
+    k0 = 1200  # 25 ms: the first pick (50 ms) and its 9 ms window lie in the block
+    c = uncertainty.pick_uncertainty(
+        x[k0:], fs_Hz=FS, tau_s=t - k0 / FS, error_method="bootstrap", n_boot=30, origin=k0
+    )
+    np.testing.assert_allclose(c["tau_err_s"], a["tau_err_s"], rtol=1e-9, atol=1e-15)
+    # the bootstrap and the deterministic estimate agree to a factor of two
+    ratio = a["tau_err_s"].to_numpy() / u["tau_err_s"].to_numpy()
+    assert np.all((ratio > 0.5) & (ratio < 2.0))
+
+
+def test_pipeline_uses_the_stage_and_reports_it(rng):
+    x, _ = click_train(rng, n=12, gap_s=0.06)
+    tab, summ = analyse_signal(x, fs_Hz=FS)
+    imp = detect_with_errors(x, fs_Hz=FS)
+    assert summ["tau_err"]["error_method"] == "shift"
+    np.testing.assert_allclose(np.sort(tab["tau_err_s"]), np.sort(imp["tau_err_s"]))
+    assert np.all(tab["tau_err_s"] > 0)
+
+
+@pytest.mark.parametrize(
+    "kw, msg",
+    [
+        ({}, None),
+        ({"method": "xcorr"}, "pickers"),
+        ({"error_method": "jackknife"}, "error method"),
+        ({"n_shift": 1}, ">= 2"),
+        ({"error_method": "bootstrap", "n_boot": 1}, ">= 2"),
+        ({"interp": "linear"}, "interp"),
+    ],
+)
+def test_bad_options_are_named(rng, kw, msg):
+    x, tau = click_train(rng, n=2)
+    if msg is None:
+        assert len(uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=tau, **kw)) == 2
+    else:
+        with pytest.raises(ParameterError, match=msg):
+            uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=tau, **kw)
+
+
+def test_no_picks_is_an_empty_table():
+    out = uncertainty.pick_uncertainty(np.zeros(1000), fs_Hz=FS, tau_s=np.zeros(0))
+    assert len(out) == 0 and "tau_err_s" in out
