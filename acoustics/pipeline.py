@@ -90,12 +90,17 @@ def finish_table(
     resolve_s: float = 2.5e-3,
     speed_from_dtau=None,
     launch_speed_from_dtau=None,
+    speed_variants=(),
     **sequence_opts,
 ) -> pd.DataFrame:
     """Impact table (Eq. (2), flags) from detected impacts (``tau_s``, ``tau_err_s``, ...).
 
     Detector columns ``amplitude``, ``snr_dB`` are carried over; a ``clipped`` impact gets
     the flag ``clipped`` added. ``impacts`` must be sorted by ``tau_s``.
+    ``speed_variants``: ``(speed_from_dtau, launch_speed_from_dtau)`` pairs of the drag
+    model with one parameter moved by its 1-sigma error; the change of ``V`` and ``eps``
+    under each is added in quadrature to ``V_err_mps`` and ``eps_err`` (first order; these
+    errors are common to all impacts of a recording, not independent like the timing).
     """
     amp = impacts["amplitude"].to_numpy() if "amplitude" in impacts else None
     # numpy columns, one DataFrame at the end
@@ -121,9 +126,29 @@ def finish_table(
             for j in clipped:
                 flag[j] = f"{flag[j]};clipped" if flag[j] else "clipped"
             cols["flag"] = flag
+    if speed_variants and rows.size:
+        _add_model_errors(cols, speed_variants, g_mps2)
     out = pd.DataFrame({c: cols[c] for c in TABLE_COLUMNS})
     out.attrs["rejected_tau_s"] = rejected
     return out
+
+
+def _add_model_errors(cols: dict, variants, g_mps2: float) -> None:
+    """Add the drag parameters' errors (one model per varied parameter) in quadrature."""
+    t, seq = cols["tau_s"], cols["sequence"]
+    dV2 = np.zeros(t.size)
+    de2 = np.zeros(t.size)
+    for speed, launch in variants:
+        for k in np.unique(seq):
+            m = np.flatnonzero(seq == k)
+            _, V, _, eps, _ = sequence.eps_and_error(
+                t[m], np.zeros(m.size), speed_from_dtau=speed, launch_speed_from_dtau=launch,
+                g_mps2=g_mps2,
+            )
+            dV2[m] += np.nan_to_num((V - cols["V_mps"][m]) ** 2)
+            de2[m] += np.nan_to_num((eps - cols["eps"][m]) ** 2)
+    cols["V_err_mps"] = np.sqrt(cols["V_err_mps"] ** 2 + dV2)
+    cols["eps_err"] = np.sqrt(cols["eps_err"] ** 2 + de2)
 
 
 def _impact_options(**opts) -> dict:
@@ -191,6 +216,7 @@ def analyse_signal(
     g_mps2: float = 9.81,
     speed_from_dtau=None,
     launch_speed_from_dtau=None,
+    speed_variants=(),
     **detector_opts,
 ) -> tuple[pd.DataFrame, dict]:
     """Impact table and summary of a signal in memory (whole-signal processing).
@@ -207,9 +233,13 @@ def analyse_signal(
         Gravitational acceleration for Eq. (2).
     speed_from_dtau, launch_speed_from_dtau : callable, optional
         Drag hook of :func:`acoustics.sequence.impact_table`.
+    speed_variants : sequence of (callable, callable)
+        The drag hook with one parameter at +1 sigma each (:func:`finish_table`).
     **detector_opts
-        :class:`acoustics.onset.DetectorSettings` fields, and the sequence options
-        ``split_factor``, ``max_flight_s``, ``missed_factor``, ``double_factor``.
+        :class:`acoustics.onset.DetectorSettings` fields, the sequence options
+        ``split_factor``, ``max_flight_s``, ``missed_factor``, ``double_factor``, and the
+        error options ``error_method``, ``n_shift``, ``n_boot``, ``seed`` of
+        :func:`acoustics.uncertainty.pick_uncertainty`.
 
     Returns
     -------
@@ -228,6 +258,7 @@ def analyse_signal(
         resolve_s=settings.min_interval_s,
         speed_from_dtau=speed_from_dtau,
         launch_speed_from_dtau=launch_speed_from_dtau,
+        speed_variants=speed_variants,
         **seq_opts,
     )
     summ = _summary(
@@ -264,6 +295,7 @@ def analyse_recording(
     block_s: float = 60.0,
     speed_from_dtau=None,
     launch_speed_from_dtau=None,
+    speed_variants=(),
     allow_truncated: bool = False,
     **detector_opts,
 ) -> tuple[pd.DataFrame, dict]:
@@ -348,6 +380,7 @@ def analyse_recording(
         resolve_s=settings.min_interval_s,
         speed_from_dtau=speed_from_dtau,
         launch_speed_from_dtau=launch_speed_from_dtau,
+        speed_variants=speed_variants,
         **seq_opts,
     )
     summ = _summary(

@@ -52,6 +52,8 @@ def scene_variant(name: str, fs_Hz: int, field: str, snr_dB: float, drops: int |
     raw.setdefault("plate", {})["field"] = field
     if drops is not None:
         raw["drop"]["count"] = drops
+        if "count" in raw.get("drops", {}):
+            raw["drops"]["count"] = drops
     scene = validate_scene(copy.deepcopy(raw))
     impacts = simulate_scene(simulation_scene(scene), rng=np.random.default_rng(seed))
     _, _, truth = render_recording(impacts, scene, rng=np.random.default_rng(seed))

@@ -21,6 +21,8 @@ records ``speed_model``.
 
 from __future__ import annotations
 
+import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -61,12 +63,46 @@ def add_speed_options(p) -> None:
         help="dynamic viscosity of air in Pa s (default 1.81e-5)",
     )
     g.add_argument(
+        "--ball-mass-err",
+        type=float,
+        dest="ball_mass_err",
+        metavar="KG",
+        help="1-sigma error of --ball-mass, propagated to V_err_mps and eps_err",
+    )
+    g.add_argument(
+        "--ball-radius-err",
+        type=float,
+        dest="ball_radius_err",
+        metavar="M",
+        help="1-sigma error of --ball-radius, propagated to V_err_mps and eps_err",
+    )
+    g.add_argument(
         "--drag-coefficient",
         type=float,
         dest="drag_coefficient",
         metavar="CD",
         help="quadratic drag coefficient C_d (default 0.47)",
     )
+
+
+def speed_variants(args) -> list:
+    """The drag maps with the mass or the radius at +1 sigma (``--ball-*-err``)."""
+    errs = {k: getattr(args, f"ball_{k}_err", None) for k in ("mass", "radius")}
+    if all(v is None for v in errs.values()):
+        return []
+    if getattr(args, "ball_mass", None) is None or getattr(args, "ball_radius", None) is None:
+        raise ParameterError("--ball-mass-err/--ball-radius-err need --ball-mass and --ball-radius")
+    out = []
+    for k, e in errs.items():
+        if e is None:
+            continue
+        if not (math.isfinite(e) and e >= 0):
+            raise ParameterError(f"--ball-{k}-err must be >= 0, got {e!r}")
+        moved = argparse.Namespace(**vars(args))
+        setattr(moved, f"ball_{k}", getattr(args, f"ball_{k}") + e)
+        speed, launch, _ = speed_hooks(moved)
+        out.append((speed, launch))
+    return out
 
 
 def speed_hooks(args) -> tuple:
@@ -220,10 +256,17 @@ def _analyse_one(path: Path, out: Path, args, hooks) -> dict:
         split=args.split,
         speed_from_dtau=speed,
         launch_speed_from_dtau=launch,
+        speed_variants=speed_variants(args),
         allow_truncated=args.allow_truncated,
         **_detector_options(args),
     )
     summary["speed_model"] = speed_desc
+    if getattr(args, "ball_mass_err", None) is not None or getattr(args, "ball_radius_err", None):
+        summary["speed_model"] += (
+            f"; V_err_mps and eps_err include the drag parameters' errors (mass "
+            f"+-{args.ball_mass_err or 0:g} kg, radius +-{args.ball_radius_err or 0:g} m, "
+            "first order; common to all impacts)"
+        )
     stem = path.stem
     write_csv(table, out / f"{stem}.csv", na_rep="", float_format="%.10g")
     if args.plot:
