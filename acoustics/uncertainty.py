@@ -337,7 +337,7 @@ def pick_uncertainty(
     error_method: str = "shift",
     n_shift: int = 4,
     n_boot: int = 40,
-    interp: str = "both",
+    interp: str = "sinc",
     seed: int = 0,
     origin: int = 0,
 ) -> pd.DataFrame:
@@ -549,7 +549,7 @@ def with_pick_uncertainty(
             impacts["snr_dB"].to_numpy(float) / 10
         )
     clipped = impacts["clipped"].to_numpy(bool) if "clipped" in impacts else None
-    opts = {"error_method": "shift", "n_shift": 4, "n_boot": 40, "interp": "both", "seed": 0}
+    opts = {"error_method": "shift", "n_shift": 4, "n_boot": 40, "interp": "sinc", "seed": 0}
     bad = sorted(set(error_opts) - set(opts))
     if bad:
         raise ParameterError(f"unknown error option(s) {bad}; known: {sorted(opts)}")

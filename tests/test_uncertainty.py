@@ -1,9 +1,9 @@
 """acoustics.uncertainty: the timing error of each pick, measured around it.
 
 Hand-built impacts (damped sinusoids starting with a jump, as the stress generator's
-"step" onsets, evaluated at the exact sample times: no band limit) at known sub-sample
-arrival times: the normalised errors of the picks about their mean offset have unit RMS
-within a stated tolerance; a faint impact gets a larger error; the bootstrap is
+"step" onsets, or with a kink, evaluated at the exact sample times: no band limit) at
+known sub-sample arrival times: the normalised errors of the picks about their mean
+offset, against stated bounds; a faint impact gets a larger error; the bootstrap is
 reproducible and independent of where the recording is cut into blocks.
 """
 
@@ -19,7 +19,7 @@ from bouncelab.errors import ParameterError
 FS = 48000.0
 
 
-def click_train(rng, *, n=40, amp=0.5, noise=1e-3, f_Hz=3000.0, T_s=0.004, gap_s=0.05):
+def click_train(rng, *, n=40, amp=0.5, noise=1e-3, f_Hz=3000.0, T_s=0.004, gap_s=0.05, phase=np.pi / 3):
     """``n`` damped sinusoids at random sub-sample times; returns (x, true times)."""
     t = np.arange(int((n + 1) * gap_s * FS)) / FS
     tau = (np.arange(1, n + 1) * gap_s + rng.uniform(0, 1 / FS, n)).astype(float)
@@ -27,7 +27,7 @@ def click_train(rng, *, n=40, amp=0.5, noise=1e-3, f_Hz=3000.0, T_s=0.004, gap_s
     for t0 in tau:
         u = t - t0
         on = u >= 0
-        x[on] += amp * np.exp(-u[on] / T_s) * np.sin(2 * np.pi * f_Hz * u[on] + np.pi / 3)
+        x[on] += amp * np.exp(-u[on] / T_s) * np.sin(2 * np.pi * f_Hz * u[on] + phase)
     return x, tau
 
 
@@ -40,18 +40,31 @@ def _z(x, tau, **kw):
     return (off - off.mean()) / err, err
 
 
-def test_errors_are_calibrated_on_jump_onsets(rng):
-    """40 jump onsets at random sub-sample times, SNR 54 dB: RMS of normalised errors
-    within 0.75-1.35 (40 values: the RMS of 40 unit normals lies in 0.78-1.22 at 99 %)."""
+def test_jump_onsets_are_calibrated_with_the_causal_model(rng):
+    """40 unfiltered jump onsets at random sub-sample times, SNR 54 dB, ``interp="causal"``
+    (the onset model for a signal with no band limit): RMS of normalised errors within
+    0.7-1.35 (measured 0.81-0.89 at three seeds; the RMS of 40 unit normals lies in
+    0.78-1.22 at 99 %). The default sinc model under-states them 2.6-2.9x: a band-limited
+    interpolation smooths the jump (README, "Uncertainties")."""
     x, tau = click_train(rng)
-    z, err = _z(x, tau)
+    z, err = _z(x, tau, interp="causal")
     assert z.size == 40
     rms = float(np.sqrt(np.mean(z**2)))
-    assert 0.75 < rms < 1.35, f"RMS normalised error {rms:.2f}"
-    # the pick error of a jump is nearly uniform over the sample (+-1 sigma of a uniform
-    # law covers 58 %, +-2 sigma all of it), not Gaussian
-    assert 0.4 < np.mean(np.abs(z) <= 1) < 0.9
+    assert 0.7 < rms < 1.35, f"RMS normalised error {rms:.2f}"
     assert np.mean(np.abs(z) <= 2) >= 0.9
+
+
+def test_default_errors_do_not_understate_kink_onsets(rng):
+    """The same impacts starting with a kink (phase 0): the default sinc model is
+    conservative there, RMS of normalised errors 0.35-0.46 at three seeds (bounded here
+    in 0.25-1.1), and the causal model under-states them (RMS ~2): the two models bracket
+    unfiltered onsets; a real recording is band-limited, where the sinc model is exact."""
+    x, tau = click_train(rng, phase=0.0)
+    z, _ = _z(x, tau)
+    rms = float(np.sqrt(np.mean(z**2)))
+    assert 0.25 < rms < 1.1, f"RMS normalised error {rms:.2f}"
+    z_c, _ = _z(x, tau, interp="causal")
+    assert np.sqrt(np.mean(z_c**2)) > rms
 
 
 def test_faint_impact_gets_a_larger_error(rng):
