@@ -388,7 +388,7 @@ def _render_and_detect(
     t1 = time.perf_counter()
     opts = dict(detector)
     method = opts.pop("method", "aic")
-    err_opts = {k: opts.pop(k) for k in ("error_method", "n_shift", "n_boot", "seed") if k in opts}
+    err_opts = {k: opts.pop(k) for k in ("error_method", "n_shift", "n_boot", "interp", "seed") if k in opts}
     table = detect_with_errors(
         samples,
         fs_Hz=fs_Hz,

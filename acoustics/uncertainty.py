@@ -15,23 +15,33 @@ How (one stage after detection, applied to any pick, purely local):
 1. A window of the signal around the pick (the picker's 3 ms predictor window before it,
    its 0.5 ms fit window after) is high-passed as the detector does.
 2. **Onset shape (model) error**, noise free: the window is delayed by ``n_shift``
-   fractional delays ``delta`` evenly spread over one sample (windowed-sinc
-   interpolation, 33 taps) and re-picked by the *same* sub-sample picker
-   (``acoustics.onset._refine_kernel``); the standard deviation of
+   fractional delays ``delta`` evenly spread over one sample and re-picked by the *same*
+   sub-sample picker (``acoustics.onset._refine_kernel``); the standard deviation of
    ``pick(delta) - delta`` over the shifts is how much the pick depends on where the
    onset falls between two samples: for an onset that rises within ~1 sample this
    dominates (µs at 48 kHz), and it is invisible in the least-squares error of one fit.
+   How the window is delayed is a model of the analogue onset (``interp``):
+   ``"sinc"`` (default; 33-tap Blackman-windowed sinc) is exact for a band-limited
+   recording, i.e. anything recorded through an ADC's anti-alias filter; ``"causal"``
+   delays only the part after the pick (cubic Lagrange on those samples, never across
+   the onset; a kink or a jump as the samples say), the model of an onset rendered
+   without a band limit (the synthetic generators); ``"both"`` pools the two with equal
+   weight. Measured (tests/test_uncertainty.py, benchmarks/REPORT.md): on unfiltered
+   jumps "sinc" under-states the error 2.6-2.9x and "causal" is calibrated; on
+   unfiltered kinks "sinc" over-states it 2-3x and "causal" under-states it ~2x.
 3. **Noise error**, either the least-squares standard error of the onset fit (the
    Jacobian of the onset model with the locally measured noise level: the prediction
-   error where a ring-down was removed, else the power of the 3 ms before the onset),
-   averaged over the shifts (default, ``n_boot = 0``), or a parametric bootstrap
-   (``n_boot > 0``): each of ``n_boot`` replicates is the window at a random sub-sample
-   delay plus a block-bootstrap resample (0.25 ms blocks) of the local background (the
-   3 ms before the onset, after removing the previous ring-down with the picker's own
-   linear predictor, so its spectrum and level are those around this pick), re-picked by
-   the same picker; the spread of ``pick - delta`` is then the total error (noise and
-   shape in one). The bootstrap also sees non-linear failures (cycle slips at low SNR)
-   that the least-squares error misses.
+   error where a ring-down was removed, else the power of the 3 ms before the onset, or
+   the fit's residual variance if larger; bounded by the error of a one-sample crossing
+   of the steepest rise, ``sigma / slope``, where the fit has fewer samples on the rise
+   than parameters), averaged over the shifts (``error_method="shift"``, default), or a
+   parametric bootstrap (``"bootstrap"``): each of ``n_boot`` replicates is the window at
+   a random sub-sample delay plus a block-bootstrap resample (0.25 ms blocks) of the
+   local background (the 3 ms before the onset, after removing the previous ring-down
+   with the picker's own linear predictor, so its spectrum and level are those around
+   this pick), re-picked by the same picker; the spread of ``pick - delta`` is then the
+   total error (noise and shape in one). The bootstrap also sees non-linear failures
+   (cycle slips at low SNR) that the least-squares error misses.
 
 Both parts use only the samples within a few ms of the pick: a faint impact (low local
 SNR, in a loud ring-down) gets a larger error without anything being tuned for it.

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import soundfile as sf
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -229,6 +230,38 @@ def run_real(args) -> None:
         )
 
 
+def run_speed(repeats: int = 5) -> None:
+    """analyse's speed on the 48 kHz sample recordings with and without the error stage
+    (best of ``repeats``, decoding included, the same process: a ratio, not a timing)."""
+    from acoustics import uncertainty
+
+    real_stage = uncertainty.with_pick_uncertainty
+
+    def best(path, **kw):
+        analyse_recording(path, **kw)
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            analyse_recording(path, **kw)
+            ts.append(time.perf_counter() - t0)
+        return min(ts)
+
+    print("\n| recording | without the error stage | shift (default) | bootstrap, 40 |"
+          "\n|---|---|---|---|")
+    for name in ("rough_steel", "robot_multidrop"):
+        path = ROOT / "sample_data" / f"{name}.wav"
+        dur = sf.info(str(path)).duration
+        try:
+            uncertainty.with_pick_uncertainty = lambda imp, *a, **k: imp
+            t_off = best(path)
+        finally:
+            uncertainty.with_pick_uncertainty = real_stage
+        t_on = best(path)
+        t_boot = best(path, error_method="bootstrap", n_boot=40)
+        print(f"| {name}.wav (48 kHz, {dur:.1f} s) | {dur / t_off:.0f}x | {dur / t_on:.0f}x "
+              f"(time x{t_on / t_off:.2f}) | {dur / t_boot:.0f}x (time x{t_boot / t_off:.2f}) |")
+
+
 def _line(r: dict) -> str:
     return (
         f"| {r['scene']} | {r['fs_kHz']:g} | {r['field']} | {r['snr_dB']:g} | "
@@ -258,10 +291,15 @@ def main(argv=None):
     ap.add_argument("--stress-seed", type=int, default=1)
     ap.add_argument("--real-dir", default="/work/shared/real")
     ap.add_argument("--no-synth", action="store_true")
+    ap.add_argument("--speed", action="store_true", help="only the speed ratios")
     ap.add_argument("--error-method", default="shift")
     ap.add_argument("--n-boot", type=int, default=40)
+    ap.add_argument("--interp", default="sinc", help="onset model of the shifts: sinc|causal|both")
     args = ap.parse_args(argv)
-    args.error_opts = {"error_method": args.error_method, "n_boot": args.n_boot}
+    args.error_opts = {"error_method": args.error_method, "n_boot": args.n_boot, "interp": args.interp}
+    if args.speed:
+        run_speed()
+        return None
     print(HEADER)
     df = pd.DataFrame()
     if not args.no_synth:
