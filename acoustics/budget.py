@@ -368,8 +368,8 @@ def _render_and_detect(
     """Synthesise the recording of ``impacts``, detect its onsets, match them to the truth.
 
     The onsets and their errors come from :func:`acoustics.pipeline.detect_with_errors`
-    (what ``bouncelab analyse`` times); Eq. (2) is then taken on the true sequences, so that the row holds
-    the onset-timing error and not the sequence bookkeeping of ``impact_table``.
+    (what ``bouncelab analyse`` times); Eq. (2) is then taken on the true sequences, so
+    that the row holds the onset-timing error and not the sequence bookkeeping of ``impact_table``.
 
     Returns the detected onset time of every row of ``impacts`` (NaN if missed) on the
     recording's time axis, and a dict with the true arrival times (same axis), counts of
@@ -388,7 +388,9 @@ def _render_and_detect(
     t1 = time.perf_counter()
     opts = dict(detector)
     method = opts.pop("method", "aic")
-    err_opts = {k: opts.pop(k) for k in ("error_method", "n_shift", "n_boot", "interp", "seed") if k in opts}
+    err_opts = {
+        k: opts.pop(k) for k in ("error_method", "n_shift", "n_boot", "interp", "seed") if k in opts
+    }
     table = detect_with_errors(
         samples,
         fs_Hz=fs_Hz,

@@ -142,7 +142,10 @@ def _add_model_errors(cols: dict, variants, g_mps2: float) -> None:
         for k in np.unique(seq):
             m = np.flatnonzero(seq == k)
             _, V, _, eps, _ = sequence.eps_and_error(
-                t[m], np.zeros(m.size), speed_from_dtau=speed, launch_speed_from_dtau=launch,
+                t[m],
+                np.zeros(m.size),
+                speed_from_dtau=speed,
+                launch_speed_from_dtau=launch,
                 g_mps2=g_mps2,
             )
             dV2[m] += np.nan_to_num((V - cols["V_mps"][m]) ** 2)
@@ -363,8 +366,14 @@ def analyse_recording(
         n_total = max(n_total, start + x.size)
         part = det.process(x, start, core_lo, core_hi)
         part = uncertainty.with_pick_uncertainty(
-            part, x, fs_Hz=info.fs_Hz, method=method, settings=det.st, start=start,
-            before_s=last_tau, **err_opts,
+            part,
+            x,
+            fs_Hz=info.fs_Hz,
+            method=method,
+            settings=det.st,
+            start=start,
+            before_s=last_tau,
+            **err_opts,
         )
         if len(part):
             last_tau = float(part["tau_s"].iloc[-1])

@@ -110,7 +110,11 @@ def _frac_delay(y, delta, half, out):
 def _extrapolate(y, k, u):
     """Quadratic through samples k-2, k-1, k evaluated at ``u`` (the background continued)."""
     v = u - k
-    return y[k] * (v + 1.0) * (v + 2.0) / 2.0 - y[k - 1] * v * (v + 2.0) + y[k - 2] * v * (v + 1.0) / 2.0
+    return (
+        y[k] * (v + 1.0) * (v + 2.0) / 2.0
+        - y[k - 1] * v * (v + 2.0)
+        + y[k - 2] * v * (v + 1.0) / 2.0
+    )
 
 
 @numba.njit(cache=True)
@@ -220,8 +224,28 @@ def _background(y, na, prev, floor, k_pre, p, lpc_len):
 
 @numba.njit(cache=True)
 def _uncertainty_kernel(
-    Y, X, na, t0w, causal, prev, floor, clip, meth, w_post, k_pre, p, lpc_len, shifts,
-    boot_delta, boot_u, block, out_shape, out_stat, out_boot, out_mean, out_bmean,
+    Y,
+    X,
+    na,
+    t0w,
+    causal,
+    prev,
+    floor,
+    clip,
+    meth,
+    w_post,
+    k_pre,
+    p,
+    lpc_len,
+    shifts,
+    boot_delta,
+    boot_u,
+    block,
+    out_shape,
+    out_stat,
+    out_boot,
+    out_mean,
+    out_bmean,
 ):
     """Per window j (onset at ``na``): shape spread, mean LS error, bootstrap spread."""
     m, L = Y.shape
@@ -325,9 +349,13 @@ def _pool(sd1, sd2):
 
 def _check(method, error_method, n_shift, n_boot, interp) -> None:
     if method not in _PICKERS:
-        raise ParameterError(f"pick_uncertainty re-runs the pickers {tuple(_PICKERS)}, not {method!r}")
+        raise ParameterError(
+            f"pick_uncertainty re-runs the pickers {tuple(_PICKERS)}, not {method!r}"
+        )
     if error_method not in ERROR_METHODS:
-        raise ParameterError(f"unknown error method {error_method!r}; choose one of {ERROR_METHODS}")
+        raise ParameterError(
+            f"unknown error method {error_method!r}; choose one of {ERROR_METHODS}"
+        )
     if interp not in ("both", "sinc", "causal"):
         raise ParameterError(f"interp must be 'both', 'sinc' or 'causal', got {interp!r}")
     if int(n_shift) < 2 or (error_method == "bootstrap" and int(n_boot) < 2):
@@ -427,16 +455,44 @@ def pick_uncertainty(
     if m == 0:
         return pd.DataFrame({c: np.zeros(0) for c in _COLUMNS})
     return pd.DataFrame(
-        _pick_errors(x, float(fs_Hz), tau, method, st, noise_power, clipped, before_s,
-                     error_method, n_shift, n_boot, interp, seed, origin)
+        _pick_errors(
+            x,
+            float(fs_Hz),
+            tau,
+            method,
+            st,
+            noise_power,
+            clipped,
+            before_s,
+            error_method,
+            n_shift,
+            n_boot,
+            interp,
+            seed,
+            origin,
+        )
     )
 
 
 _COLUMNS = ("tau_err_s", "tau_err_shape_s", "tau_err_noise_s", "tau_err_boot_s", "tau_shift_mean_s")
 
 
-def _pick_errors(x, fs, tau, method, st, noise_power, clipped, before_s, error_method,
-                 n_shift, n_boot, interp, seed, origin) -> dict:
+def _pick_errors(
+    x,
+    fs,
+    tau,
+    method,
+    st,
+    noise_power,
+    clipped,
+    before_s,
+    error_method,
+    n_shift,
+    n_boot,
+    interp,
+    seed,
+    origin,
+) -> dict:
     """:func:`pick_uncertainty` on checked input, as a dict of columns (no pandas)."""
     m = tau.size
     # the picker's geometry (as BlockDetector.process)
@@ -461,7 +517,7 @@ def _pick_errors(x, fs, tau, method, st, noise_power, clipped, before_s, error_m
     prev_abs[0] = -(10**15) if before_s is None else int(np.floor(before_s * fs))
     prev = np.maximum(prev_abs - (na_abs - lead), -(10**9))
     if noise_power is None:
-        fr = (Y[:, : lead - k_pre] ** 2)
+        fr = Y[:, : lead - k_pre] ** 2
         nfr = max(1, int(round(1e-3 * fs)))
         k = fr.shape[1] // nfr
         floor = fr[:, fr.shape[1] - k * nfr :].reshape(m, k, nfr).mean(axis=2).min(axis=1)
@@ -503,8 +559,28 @@ def _pick_errors(x, fs, tau, method, st, noise_power, clipped, before_s, error_m
     bmean = np.empty(m)
     half = nb // 2 if interp == "both" else nb
     _uncertainty_kernel(
-        Y, Xr, lead, t0w, interp == "causal", prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len,
-        shifts, boot_delta[:, :half], boot_u[:, :half], block, shape, stat, boot, mean, bmean,
+        Y,
+        Xr,
+        lead,
+        t0w,
+        interp == "causal",
+        prev,
+        floor,
+        clip,
+        _PICKERS[method],
+        w_post,
+        k_pre,
+        p,
+        lpc_len,
+        shifts,
+        boot_delta[:, :half],
+        boot_u[:, :half],
+        block,
+        shape,
+        stat,
+        boot,
+        mean,
+        bmean,
     )
     if interp == "both":
         # the two onset models bracket the truth (a sinc smooths a kink or a jump, the
@@ -513,9 +589,28 @@ def _pick_errors(x, fs, tau, method, st, noise_power, clipped, before_s, error_m
         shape2, mean2, boot2, bmean2 = np.empty(m), np.empty(m), np.full(m, np.nan), np.empty(m)
         half = nb // 2
         _uncertainty_kernel(
-            Y, Xr, lead, t0w, True, prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len,
-            shifts + 0.5, boot_delta[:, half:] + 0.5, boot_u[:, half:], block, shape2, stat, boot2,
-            mean2, bmean2,
+            Y,
+            Xr,
+            lead,
+            t0w,
+            True,
+            prev,
+            floor,
+            clip,
+            _PICKERS[method],
+            w_post,
+            k_pre,
+            p,
+            lpc_len,
+            shifts + 0.5,
+            boot_delta[:, half:] + 0.5,
+            boot_u[:, half:],
+            block,
+            shape2,
+            stat,
+            boot2,
+            mean2,
+            bmean2,
         )
         shape = _pool(shape, shape2)
         mean = 0.5 * (mean + mean2)
@@ -567,9 +662,20 @@ def with_pick_uncertainty(
     _check(method, opts["error_method"], opts["n_shift"], opts["n_boot"], opts["interp"])
     st = (settings or onset.DetectorSettings()).validate(fs)
     res = _pick_errors(
-        np.asarray(x, dtype=np.float64), fs, tau, method, st, noise, clipped,
-        None if before_s is None else before_s - start / fs, opts["error_method"],
-        opts["n_shift"], opts["n_boot"], opts["interp"], opts["seed"], start,
+        np.asarray(x, dtype=np.float64),
+        fs,
+        tau,
+        method,
+        st,
+        noise,
+        clipped,
+        None if before_s is None else before_s - start / fs,
+        opts["error_method"],
+        opts["n_shift"],
+        opts["n_boot"],
+        opts["interp"],
+        opts["seed"],
+        start,
     )
     out = impacts.copy(deep=False)
     out["tau_err_s"] = res["tau_err_s"]

@@ -75,8 +75,14 @@ def z_scores(table: pd.DataFrame, truth: pd.DataFrame) -> dict:
     three consecutive detections of one detected sequence (else it is another ratio).
     """
     t_tru = truth["tau_s"].to_numpy()
-    empty = {"recall": 0.0, "offset_us": np.nan, "z_tau": np.zeros(0), "z_eps": np.zeros(0),
-             "snr_tau": np.zeros(0), "tau_err_med_us": np.nan}
+    empty = {
+        "recall": 0.0,
+        "offset_us": np.nan,
+        "z_tau": np.zeros(0),
+        "z_eps": np.zeros(0),
+        "snr_tau": np.zeros(0),
+        "tau_err_med_us": np.nan,
+    }
     if len(table) == 0 or t_tru.size == 0:
         return empty
     t_det = table["tau_s"].to_numpy()
@@ -95,8 +101,10 @@ def z_scores(table: pd.DataFrame, truth: pd.DataFrame) -> dict:
     for k in range(1, t_tru.size - 1):
         if ok[k - 1] and ok[k] and ok[k + 1] and seq_t[k - 1] == seq_t[k] == seq_t[k + 1]:
             jj = j[k - 1 : k + 2]
-            eps_ok[k] = jj[1] == jj[0] + 1 and jj[2] == jj[1] + 1 and (
-                seq_d[jj[0]] == seq_d[jj[1]] == seq_d[jj[2]]
+            eps_ok[k] = (
+                jj[1] == jj[0] + 1
+                and jj[2] == jj[1] + 1
+                and (seq_d[jj[0]] == seq_d[jj[1]] == seq_d[jj[2]])
             )
     eps_m = table["eps"].to_numpy()[j]
     err = table["eps_err"].to_numpy()[j]
@@ -143,27 +151,8 @@ def run_synthetic(args, tmp: Path) -> list[dict]:
                     table, summ = analyse_recording(wav, **args.error_opts)
                     el = time.perf_counter() - t0
                     r = z_scores(table, pd.read_csv(csv))
-                    st_t, st_e = stats(r["z_tau"]), stats(r["z_eps"])
-                    row = {
-                        "scene": name,
-                        "fs_kHz": fs / 1000,
-                        "field": field,
-                        "snr_dB": snr,
-                        "recall": r["recall"],
-                        "offset_us": r["offset_us"],
-                        "tau_err_med_us": r["tau_err_med_us"],
-                        "tau_c1": st_t[0],
-                        "tau_c2": st_t[1],
-                        "tau_rms": st_t[2],
-                        "n_tau": st_t[3],
-                        "eps_c1": st_e[0],
-                        "eps_c2": st_e[1],
-                        "eps_rms": st_e[2],
-                        "n_eps": st_e[3],
-                        "tau_ok": in_target(*st_t[:3]),
-                        "eps_ok": in_target(*st_e[:3]),
-                        "x_real_time": summ["duration_s"] / el,
-                    }
+                    row = _row(r, name, fs, field, snr)
+                    row["x_real_time"] = summ["duration_s"] / el
                     rows.append(row)
                     print(_line(row), flush=True)
     return rows
@@ -171,8 +160,9 @@ def run_synthetic(args, tmp: Path) -> list[dict]:
 
 def run_stress(args) -> list[dict]:
     """The independent stress generator's recordings (benchmarks/stress_gen.py)."""
-    from acoustics.pipeline import analyse_signal
     from stress_gen import make_stress_recording
+
+    from acoustics.pipeline import analyse_signal
 
     rows = []
     for seed in range(args.stress_seed, args.stress_seed + args.stress_files):
@@ -196,15 +186,14 @@ def run_stress(args) -> list[dict]:
                 "median_snr": float(np.median(snr)),
             }
         )
-        st_t, st_e = stats(r["z_tau"]), stats(r["z_eps"])
-        print(
-            f"| stress {seed} | {rec.fs_Hz / 1000:g} | {rec.params.get('onset_shape')} | "
-            f"{rec.params.get('noise_dB', np.nan):.0f} | {r['recall']:.3f} | {r['offset_us']:.1f} | "
-            f"{r['tau_err_med_us']:.2f} | {st_t[0]:.2f} | {st_t[1]:.2f} | {st_t[2]:.2f} | "
-            f"{st_e[0]:.2f} | {st_e[1]:.2f} | {st_e[2]:.2f} | {st_e[3]} | "
-            f"{'yes' if in_target(*st_t[:3]) else 'no'} | {'yes' if in_target(*st_e[:3]) else 'no'} |",
-            flush=True,
+        row = _row(
+            r,
+            f"stress {seed}",
+            rec.fs_Hz,
+            rec.params.get("onset_shape"),
+            rec.params.get("noise_dB", np.nan),
         )
+        print(_line(row), flush=True)
     return rows
 
 
@@ -213,8 +202,10 @@ def run_real(args) -> None:
     from acoustics.budget import _trusted_rows, loo_running_median
 
     files = sorted(Path(args.real_dir).glob("*.wav"))
-    print("\n| recording | eps used | median eps_err | RMS z (residual / eps_err) | robust std z | "
-          "share abs(z) <= 1 | share abs(z) <= 2 |\n|---|---|---|---|---|---|---|")
+    print(
+        "\n| recording | eps used | median eps_err | RMS z (residual / eps_err) | robust std z | "
+        "share abs(z) <= 1 | share abs(z) <= 2 |\n|---|---|---|---|---|---|---|"
+    )
     for f in files:
         table, _ = analyse_recording(f, **args.error_opts)
         ok = _trusted_rows(table) & np.isfinite(table["eps"].to_numpy(float))
@@ -246,8 +237,10 @@ def run_speed(repeats: int = 5) -> None:
             ts.append(time.perf_counter() - t0)
         return min(ts)
 
-    print("\n| recording | without the error stage | shift (default) | bootstrap, 40 |"
-          "\n|---|---|---|---|")
+    print(
+        "\n| recording | without the error stage | shift (default) | bootstrap, 40 |"
+        "\n|---|---|---|---|"
+    )
     for name in ("rough_steel", "robot_multidrop"):
         path = ROOT / "sample_data" / f"{name}.wav"
         dur = sf.info(str(path)).duration
@@ -258,13 +251,38 @@ def run_speed(repeats: int = 5) -> None:
             uncertainty.with_pick_uncertainty = real_stage
         t_on = best(path)
         t_boot = best(path, error_method="bootstrap", n_boot=40)
-        print(f"| {name}.wav (48 kHz, {dur:.1f} s) | {dur / t_off:.0f}x | {dur / t_on:.0f}x "
-              f"(time x{t_on / t_off:.2f}) | {dur / t_boot:.0f}x (time x{t_boot / t_off:.2f}) |")
+        print(
+            f"| {name}.wav (48 kHz, {dur:.1f} s) | {dur / t_off:.0f}x | {dur / t_on:.0f}x "
+            f"(time x{t_on / t_off:.2f}) | {dur / t_boot:.0f}x (time x{t_boot / t_off:.2f}) |"
+        )
+
+
+def _row(r: dict, scene: str, fs_Hz: float, field, snr_dB: float) -> dict:
+    st_t, st_e = stats(r["z_tau"]), stats(r["z_eps"])
+    return {
+        "scene": scene,
+        "fs_kHz": fs_Hz / 1000,
+        "field": field,
+        "snr_dB": snr_dB,
+        "recall": r["recall"],
+        "offset_us": r["offset_us"],
+        "tau_err_med_us": r["tau_err_med_us"],
+        "tau_c1": st_t[0],
+        "tau_c2": st_t[1],
+        "tau_rms": st_t[2],
+        "n_tau": st_t[3],
+        "eps_c1": st_e[0],
+        "eps_c2": st_e[1],
+        "eps_rms": st_e[2],
+        "n_eps": st_e[3],
+        "tau_ok": in_target(*st_t[:3]),
+        "eps_ok": in_target(*st_e[:3]),
+    }
 
 
 def _line(r: dict) -> str:
     return (
-        f"| {r['scene']} | {r['fs_kHz']:g} | {r['field']} | {r['snr_dB']:g} | "
+        f"| {r['scene']} | {r['fs_kHz']:g} | {r['field']} | {r['snr_dB']:.0f} | "
         f"{r['recall']:.3f} | {r['offset_us']:.1f} | {r['tau_err_med_us']:.2f} | "
         f"{r['tau_c1']:.2f} | {r['tau_c2']:.2f} | {r['tau_rms']:.2f} | "
         f"{r['eps_c1']:.2f} | {r['eps_c2']:.2f} | {r['eps_rms']:.2f} | {r['n_eps']} | "
@@ -296,7 +314,11 @@ def main(argv=None):
     ap.add_argument("--n-boot", type=int, default=40)
     ap.add_argument("--interp", default="sinc", help="onset model of the shifts: sinc|causal|both")
     args = ap.parse_args(argv)
-    args.error_opts = {"error_method": args.error_method, "n_boot": args.n_boot, "interp": args.interp}
+    args.error_opts = {
+        "error_method": args.error_method,
+        "n_boot": args.n_boot,
+        "interp": args.interp,
+    }
     if args.speed:
         run_speed()
         return None
@@ -306,9 +328,9 @@ def main(argv=None):
         with tempfile.TemporaryDirectory() as d:
             df = pd.DataFrame(run_synthetic(args, Path(d)))
         n_t, n_e = int(df.tau_ok.sum()), int(df.eps_ok.sum())
-        print(f"\nsample scenes within all three targets: tau {n_t}/{len(df)}, eps {n_e}/{len(df)}")
-        print(f"analyse x real time (with errors, decoding included): median "
-              f"{df.x_real_time.median():.0f}, at 48 kHz {df[df.fs_kHz == 48].x_real_time.median():.0f}")
+        print(f"\nsample scenes in all three targets: tau {n_t}/{len(df)}, eps {n_e}/{len(df)}")
+        fast = df[df.fs_kHz == 48].x_real_time.median()
+        print(f"analyse x real time (errors on, decoding included): at 48 kHz {fast:.0f}")
     if args.stress_files:
         print("\n" + HEADER)
         st = run_stress(args)
@@ -316,9 +338,12 @@ def main(argv=None):
         ze = np.concatenate([r["z_eps"] for r in st])
         snr = np.concatenate([r["snr_tau"] for r in st])
         a, b = stats(zt), stats(ze)
-        print(f"\nstress pooled: tau ±1σ {a[0]:.2f} ±2σ {a[1]:.2f} RMS z {a[2]:.2f} (n {a[3]}); "
-              f"eps ±1σ {b[0]:.2f} ±2σ {b[1]:.2f} RMS z {b[2]:.2f} (n {b[3]})")
-        print("\n| local SNR (dB, truth) | n tau | tau ±1σ | tau ±2σ | tau RMS z |\n|---|---|---|---|---|")
+        print(
+            f"\nstress pooled: tau ±1σ {a[0]:.2f} ±2σ {a[1]:.2f} RMS z {a[2]:.2f} (n {a[3]}); "
+            f"eps ±1σ {b[0]:.2f} ±2σ {b[1]:.2f} RMS z {b[2]:.2f} (n {b[3]})"
+        )
+        print("\n| local SNR (dB, truth) | n tau | tau ±1σ | tau ±2σ | tau RMS z |")
+        print("|---|---|---|---|---|")
         for lo, hi in ((-np.inf, 10), (10, 20), (20, 30), (30, 40), (40, np.inf)):
             sel = (snr >= lo) & (snr < hi)
             c = stats(zt[sel])

@@ -19,7 +19,9 @@ from bouncelab.errors import ParameterError
 FS = 48000.0
 
 
-def click_train(rng, *, n=40, amp=0.5, noise=1e-3, f_Hz=3000.0, T_s=0.004, gap_s=0.05, phase=np.pi / 3):
+def click_train(
+    rng, *, n=40, amp=0.5, noise=1e-3, f_Hz=3000.0, T_s=0.004, gap_s=0.05, phase=np.pi / 3
+):
     """``n`` damped sinusoids at random sub-sample times; returns (x, true times)."""
     t = np.arange(int((n + 1) * gap_s * FS)) / FS
     tau = (np.arange(1, n + 1) * gap_s + rng.uniform(0, 1 / FS, n)).astype(float)
