@@ -198,12 +198,9 @@ def _background(y, na, prev, floor, k_pre, p, lpc_len):
         ss += y[i] * y[i]
     pre_pow = ss / npre
     if npre >= 4 * p and pre_pow > 4.0 * floor:
-        ac = np.zeros(p + 1)
+        ac = np.zeros(p + 1)  # the picker's autocorrelation of the same window
         for lag in range(p + 1):
-            acc = 0.0
-            for i in range(lo + lag, g0):
-                acc += y[i] * y[i - lag]
-            ac[lag] = acc
+            ac[lag] = np.dot(y[lo + lag : g0], y[lo : g0 - lag])
         a, _ = onset._levinson(ac, p)
         out = np.empty(npre - p)
         for i in range(lo + p, g0):
@@ -454,46 +451,28 @@ def pick_uncertainty(
     m = tau.size
     if m == 0:
         return pd.DataFrame({c: np.zeros(0) for c in _COLUMNS})
+    opts = dict(
+        method=method,
+        error_method=error_method,
+        n_shift=n_shift,
+        n_boot=n_boot,
+        interp=interp,
+        seed=seed,
+    )
     return pd.DataFrame(
-        _pick_errors(
-            x,
-            float(fs_Hz),
-            tau,
-            method,
-            st,
-            noise_power,
-            clipped,
-            before_s,
-            error_method,
-            n_shift,
-            n_boot,
-            interp,
-            seed,
-            origin,
-        )
+        _pick_errors(x, float(fs_Hz), tau, st, noise_power, clipped, before_s, origin, opts)
     )
 
 
 _COLUMNS = ("tau_err_s", "tau_err_shape_s", "tau_err_noise_s", "tau_err_boot_s", "tau_shift_mean_s")
 
 
-def _pick_errors(
-    x,
-    fs,
-    tau,
-    method,
-    st,
-    noise_power,
-    clipped,
-    before_s,
-    error_method,
-    n_shift,
-    n_boot,
-    interp,
-    seed,
-    origin,
-) -> dict:
+def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -> dict:
     """:func:`pick_uncertainty` on checked input, as a dict of columns (no pandas)."""
+    method, error_method, interp, seed = (
+        opts[k] for k in ("method", "error_method", "interp", "seed")
+    )
+    n_shift, n_boot = int(opts["n_shift"]), int(opts["n_boot"])
     m = tau.size
     # the picker's geometry (as BlockDetector.process)
     w_post = max(4, int(round(st.fwd_s * fs)))
@@ -558,29 +537,17 @@ def _pick_errors(
     t0w = tau * fs - (na_abs - lead)
     bmean = np.empty(m)
     half = nb // 2 if interp == "both" else nb
-    _uncertainty_kernel(
-        Y,
-        Xr,
-        lead,
-        t0w,
+    geo = (prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len)
+
+    def run(causal, sh, bd, bu, outs):
+        _uncertainty_kernel(Y, Xr, lead, t0w, causal, *geo, sh, bd, bu, block, *outs)
+
+    run(
         interp == "causal",
-        prev,
-        floor,
-        clip,
-        _PICKERS[method],
-        w_post,
-        k_pre,
-        p,
-        lpc_len,
         shifts,
         boot_delta[:, :half],
         boot_u[:, :half],
-        block,
-        shape,
-        stat,
-        boot,
-        mean,
-        bmean,
+        (shape, stat, boot, mean, bmean),
     )
     if interp == "both":
         # the two onset models bracket the truth (a sinc smooths a kink or a jump, the
@@ -588,29 +555,12 @@ def _pick_errors(
         # equal weight
         shape2, mean2, boot2, bmean2 = np.empty(m), np.empty(m), np.full(m, np.nan), np.empty(m)
         half = nb // 2
-        _uncertainty_kernel(
-            Y,
-            Xr,
-            lead,
-            t0w,
+        run(
             True,
-            prev,
-            floor,
-            clip,
-            _PICKERS[method],
-            w_post,
-            k_pre,
-            p,
-            lpc_len,
             shifts + 0.5,
             boot_delta[:, half:] + 0.5,
             boot_u[:, half:],
-            block,
-            shape2,
-            stat,
-            boot2,
-            mean2,
-            bmean2,
+            (shape2, stat, boot2, mean2, bmean2),
         )
         shape = _pool(shape, shape2)
         mean = 0.5 * (mean + mean2)
@@ -665,17 +615,12 @@ def with_pick_uncertainty(
         np.asarray(x, dtype=np.float64),
         fs,
         tau,
-        method,
         st,
         noise,
         clipped,
         None if before_s is None else before_s - start / fs,
-        opts["error_method"],
-        opts["n_shift"],
-        opts["n_boot"],
-        opts["interp"],
-        opts["seed"],
         start,
+        {"method": method, **opts},
     )
     out = impacts.copy(deep=False)
     out["tau_err_s"] = res["tau_err_s"]
