@@ -461,8 +461,8 @@ def _clean_96k_glass(count=3):
 
 def test_timing_row_of_a_clean_96k_recording():
     """Real synthesiser + real detector: nearly every onset found, the row is finite.
-    On the ``modal`` field ([plate] field), on which acoustics.onset.RESIDUAL_WEIGHT was
-    calibrated (the coherent default: test_timing_row_on_the_coherent_field)."""
+    On the ``modal`` field ([plate] field; the coherent default:
+    test_timing_row_on_the_coherent_field)."""
     scene = _clean_96k_glass()
     scene["plate"]["field"] = "modal"
     r = B.error_budget(scene, rng=np.random.default_rng(2), sources=["timing"], total=False)

@@ -6,10 +6,9 @@ every drop, keep the drops apart, and report eps with a calibrated uncertainty: 
 ~170 eps values whose errors are correlated between neighbours (they share impact
 times) the coverage fraction is tested in [0.55, 0.80] (68 % +- ~3.5 binomial sigma).
 
-Two renderings ([plate] field, acoustics.synth): the calibration tests of eps_err use
-``"modal"`` (the field acoustics.onset.RESIDUAL_WEIGHT was calibrated on, named
-explicitly since ``"coherent"`` became the default); the ``"coherent"`` field (sharp onset
-at the true arrival) is where the per-impact timing is checked against the truth.
+Two renderings ([plate] field, acoustics.synth): eps_err (from acoustics.uncertainty) is
+tested on both; the ``"coherent"`` field (sharp onset at the true arrival) is where the
+per-impact timing is checked against the truth.
 """
 
 from __future__ import annotations
@@ -25,8 +24,7 @@ SCENE = {
     "ball": {"radius_m": 0.003, "mass_kg": 0.0009, "beta": 0.0467},
     "material": {"youngs_modulus_Pa": 200e9, "poisson_ratio": 0.29},
     "drop": {"height_m": [0.09, 0.10], "count": 6, "v_min_mps": 0.3, "horizontal_spread_m": 0.01},
-    # the modal field of the ideal plate: the configuration tau_err's RESIDUAL_WEIGHT was
-    # calibrated on (the default 1 % detuned plate covers 0.787 in the 30-drop run)
+    # the modal field of the ideal plate
     "plate": {
         "sensor_x_m": [0.0354],
         "sensor_y_m": [0.0354],
@@ -100,9 +98,18 @@ def _coverage(table, truth):
     return cover, ok, eps_m, eps_t, err
 
 
+def _z_checks(eps_m, eps_t, err):
+    """Issue 10's targets for +-2 sigma and the RMS of normalised errors (measured at seed
+    11: modal 0.955 and 1.00, coherent 0.932 and 1.14)."""
+    z = (eps_m - eps_t) / err
+    assert 0.92 <= np.mean(np.abs(z) <= 2) <= 0.98
+    assert 0.8 <= np.sqrt(np.mean(z**2)) <= 1.25
+
+
 def test_eps_err_is_calibrated(roundtrip):
     cover, ok, eps_m, eps_t, err = _coverage(*roundtrip)
     assert ok.sum() > 100
+    _z_checks(eps_m[ok], eps_t[ok], err[ok])
     assert 0.55 <= cover <= 0.80, (
         f"eps_err coverage {cover:.3f} over {ok.sum()} eps (calibrated: 0.68); median "
         f"|error|/eps_err = {np.median(np.abs(eps_m[ok] - eps_t[ok]) / err[ok]):.3f}"
@@ -127,7 +134,8 @@ def test_coherent_field_onsets_are_timed_at_the_true_arrival(roundtrip_coherent)
 
 
 def test_eps_err_is_calibrated_on_the_coherent_field(roundtrip_coherent):
-    cover, ok, *_ = _coverage(*roundtrip_coherent)
+    cover, ok, eps_m, eps_t, err = _coverage(*roundtrip_coherent)
+    _z_checks(eps_m[ok], eps_t[ok], err[ok])
     assert 0.55 <= cover <= 0.80, f"eps_err coverage {cover:.3f} over {ok.sum()} eps"
 
 
