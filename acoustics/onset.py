@@ -47,17 +47,15 @@ are 30-40 dB weaker. The detector works in three stages:
        cross-correlation of its first millisecond (:meth:`BlockDetector._xcorr`). Best
        at low SNR when all impacts have the same waveform.
 
-Timing uncertainty ``tau_err_s`` of "aic": the least-squares standard error of ``t0``
-from the Jacobian of the onset model, with the noise level of the 3 ms before the onset
-(the prediction-error RMS where a tail was removed), or 10 % of the fit's residual power
-if that is larger (a mismatch of the onset shape is mostly a bias common to impacts of
-the same shape, which cancels in Eq. (2), but partly a real timing error when the shape
-changes from impact to impact; the 10 % is calibrated so that eps_err covers the truth
-on the synthesised piezo recordings of ``acoustics.synth``, tests/test_roundtrip.py and
-tests/test_budget.py), combined with a model error of 0.02 sample (the RMS dependence of
-``t0`` on the sub-sample position of the onset for 2-4 kHz bursts at 44.1 kHz,
-noise-free); for "threshold": noise RMS / slope at the crossing; for "xcorr": the
+Timing uncertainty ``tau_err_s`` of the detector table: the *noise* part only. For "aic"
+the least-squares standard error of ``t0`` from the Jacobian of the onset model, with the
+noise level of the 3 ms before the onset (the prediction-error RMS where a tail was
+removed) or the fit's residual variance RSS/(N - 3) if that is larger (capped at the fit
+window, flag ``pick_failed``, where the fit has fewer samples on the rise than
+parameters); for "threshold": noise RMS / slope at the crossing; for "xcorr": the
 Cramer-Rao bound of a delay with the noise plus the waveform mismatch to the template.
+The error ``bouncelab analyse`` reports adds the onset-shape part, measured per pick by
+re-picking sub-sample-shifted copies (:mod:`acoustics.uncertainty`, not for "xcorr").
 All are checked against hand-built signals in ``tests/test_onset.py``.
 
 References
@@ -1336,7 +1334,8 @@ def detect_impacts(
     -------
     DataFrame
         One row per impact, in time order: ``tau_s`` (onset time, s, from the first
-        sample), ``tau_err_s`` (1-sigma timing uncertainty, s), ``amplitude`` (peak of the
+        sample), ``tau_err_s`` (noise part of the 1-sigma timing error, s; the
+        reported error adds the onset-shape part: :mod:`acoustics.uncertainty`), ``amplitude`` (peak of the
         high-passed signal in the 0.5 ms after the onset, file full scale), ``snr_dB``
         (amplitude^2 over the local noise power), ``trigger_ratio``, ``clipped``,
         ``tail_removed``, ``pick_failed``. ``attrs["n_clutter_removed"]`` counts the detections
