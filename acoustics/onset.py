@@ -1335,10 +1335,11 @@ def detect_impacts(
     DataFrame
         One row per impact, in time order: ``tau_s`` (onset time, s, from the first
         sample), ``tau_err_s`` (noise part of the 1-sigma timing error, s; the
-        reported error adds the onset-shape part: :mod:`acoustics.uncertainty`), ``amplitude`` (peak of the
-        high-passed signal in the 0.5 ms after the onset, file full scale), ``snr_dB``
-        (amplitude^2 over the local noise power), ``trigger_ratio``, ``clipped``,
-        ``tail_removed``, ``pick_failed``. ``attrs["n_clutter_removed"]`` counts the detections
+        reported error adds the onset-shape part: :mod:`acoustics.uncertainty`),
+        ``amplitude`` (peak of the high-passed signal in the 0.5 ms after the onset, file
+        full scale), ``snr_dB`` (amplitude^2 over the local noise power),
+        ``trigger_ratio``, ``clipped``, ``tail_removed``, ``pick_failed``.
+        ``attrs["n_clutter_removed"]`` counts the detections
         dropped as weak clutter (:func:`weak_mask`).
 
     Raises
