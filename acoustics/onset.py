@@ -47,17 +47,15 @@ are 30-40 dB weaker. The detector works in three stages:
        cross-correlation of its first millisecond (:meth:`BlockDetector._xcorr`). Best
        at low SNR when all impacts have the same waveform.
 
-Timing uncertainty ``tau_err_s`` of "aic": the least-squares standard error of ``t0``
-from the Jacobian of the onset model, with the noise level of the 3 ms before the onset
-(the prediction-error RMS where a tail was removed), or 10 % of the fit's residual power
-if that is larger (a mismatch of the onset shape is mostly a bias common to impacts of
-the same shape, which cancels in Eq. (2), but partly a real timing error when the shape
-changes from impact to impact; the 10 % is calibrated so that eps_err covers the truth
-on the synthesised piezo recordings of ``acoustics.synth``, tests/test_roundtrip.py and
-tests/test_budget.py), combined with a model error of 0.02 sample (the RMS dependence of
-``t0`` on the sub-sample position of the onset for 2-4 kHz bursts at 44.1 kHz,
-noise-free); for "threshold": noise RMS / slope at the crossing; for "xcorr": the
+Timing uncertainty ``tau_err_s`` of the detector table: the *noise* part only. For "aic"
+the least-squares standard error of ``t0`` from the Jacobian of the onset model, with the
+noise level of the 3 ms before the onset (the prediction-error RMS where a tail was
+removed) or the fit's residual variance RSS/(N - 3) if that is larger (capped at the fit
+window, flag ``pick_failed``, where the fit has fewer samples on the rise than
+parameters); for "threshold": noise RMS / slope at the crossing; for "xcorr": the
 Cramer-Rao bound of a delay with the noise plus the waveform mismatch to the template.
+The error ``bouncelab analyse`` reports adds the onset-shape part, measured per pick by
+re-picking sub-sample-shifted copies (:mod:`acoustics.uncertainty`, not for "xcorr").
 All are checked against hand-built signals in ``tests/test_onset.py``.
 
 References
@@ -95,8 +93,6 @@ __all__ = [
 
 METHODS = ("aic", "threshold", "xcorr")
 TAIL_TRIGGER_ORDER = 4  # AR order of the in-tail trigger (2 modes; the fit uses lpc_order)
-RESIDUAL_WEIGHT = 0.1  # share of the fit residual counted as timing noise (calibrated on synth)
-MODEL_ERR_SAMPLES = 0.02  # onset-model error of "aic" in samples (hand-built bursts, 2-4 kHz)
 
 
 @dataclass(frozen=True)
@@ -603,7 +599,7 @@ def _xcorr_kernel(y, tmpl, t_in, starts, half, sig2, out_t, out_err):
             r = y[s0 + bl - half + m] - a * tmpl[m]
             res += r * r
         noise2 = sig2[j] + res / M  # noise plus mismatch per sample
-        out_err[j] = np.sqrt(noise2 / (a * a * dd) + MODEL_ERR_SAMPLES**2)
+        out_err[j] = np.sqrt(noise2 / (a * a * dd))
 
 
 @numba.njit(cache=True)
@@ -937,15 +933,14 @@ def _refine_kernel(
             if den > 0.0:
                 bt = bt + 0.5 * step * (rs[gi - 1] - rs[gi + 1]) / den
         rss, c1, c2, vt = _fit_rss(r, s0, s1, bt, True)
-        npts = s1 - s0 + 1
-        if npts > 3:  # a poorly fitting onset shape: part of its residual is timing noise
-            res2 = RESIDUAL_WEIGHT * rss / (npts - 3)
-            if res2 > sig2:
-                sig2 = res2
         out_t[j] = g0 + bt
-        # statistical error (+) the model error of the onset shape: 0.02 sample RMS over
-        # sub-sample positions, measured on hand-built bursts (tests/test_onset.py)
-        e = np.sqrt(sig2 * vt + MODEL_ERR_SAMPLES**2) if vt < 1e299 else 1e300
+        # least-squares standard error of t0 with the residual variance s^2 = RSS/(N-3)
+        # when it exceeds the noise (an onset the model does not fit is less well timed);
+        # the sub-sample-position error is measured by acoustics.uncertainty
+        npts = s1 - s0 + 1
+        if npts > 3 and rss / (npts - 3) > sig2:
+            sig2 = rss / (npts - 3)
+        e = np.sqrt(sig2 * vt) if vt < 1e299 else 1e300
         cap = float(s1 - s0 + 1)  # never more uncertain than the fitted window
         if e > cap:
             e = cap
@@ -1344,12 +1339,13 @@ def detect_impacts(
     -------
     DataFrame
         One row per impact, in time order: ``tau_s`` (onset time, s, from the first
-        sample), ``tau_err_s`` (1-sigma timing uncertainty, s), ``amplitude`` (peak of the
-        high-passed signal in the 0.5 ms after the onset, file full scale), ``snr_dB``
-        (amplitude^2 over the local noise power), ``trigger_ratio``, ``clipped``,
-        ``tail_removed``, ``pick_failed``. ``attrs["n_clutter_removed"]`` counts the detections
-        dropped as weak clutter (:func:`weak_mask`), ``attrs["clutter_tau_s"]`` lists their
-        times.
+        sample), ``tau_err_s`` (noise part of the 1-sigma timing error, s; the
+        reported error adds the onset-shape part: :mod:`acoustics.uncertainty`),
+        ``amplitude`` (peak of the high-passed signal in the 0.5 ms after the onset, file
+        full scale), ``snr_dB`` (amplitude^2 over the local noise power),
+        ``trigger_ratio``, ``clipped``, ``tail_removed``, ``pick_failed``.
+        ``attrs["n_clutter_removed"]`` counts the detections dropped as weak clutter
+        (:func:`weak_mask`), ``attrs["clutter_tau_s"]`` lists their times.
 
     Raises
     ------

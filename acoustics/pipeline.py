@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from acoustics import io, onset, sequence
+from acoustics import io, onset, sequence, uncertainty
 from bouncelab.errors import AudioError, ParameterError
 
 __all__ = ["analyse_recording", "analyse_signal", "TABLE_COLUMNS", "finish_table"]
@@ -38,6 +38,7 @@ TABLE_COLUMNS = [
     "flag",
 ]
 
+_ERROR_OPTS = ("error_method", "n_shift", "n_boot", "interp", "seed")
 _SEQUENCE_OPTS = (
     "split",
     "eps_range",
@@ -48,9 +49,38 @@ _SEQUENCE_OPTS = (
 )
 
 
-def _split_opts(opts: dict) -> tuple[dict, dict]:
+def _split_opts(opts: dict) -> tuple[dict, dict, dict]:
     seq = {k: opts.pop(k) for k in list(opts) if k in _SEQUENCE_OPTS}
-    return opts, seq
+    err = {k: opts.pop(k) for k in list(opts) if k in _ERROR_OPTS}
+    return opts, seq, err
+
+
+def detect_with_errors(
+    x: np.ndarray,
+    *,
+    fs_Hz: float,
+    method: str = "aic",
+    settings: onset.DetectorSettings | None = None,
+    **error_opts,
+) -> pd.DataFrame:
+    """:func:`acoustics.onset.detect_impacts` with ``tau_err_s`` from
+    :func:`acoustics.uncertainty.pick_uncertainty` (before the clutter is removed, as
+    :func:`analyse_recording` does block by block)."""
+    settings = settings or onset.DetectorSettings()
+    det = onset.BlockDetector(fs_Hz=fs_Hz, method=method, settings=settings)
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim != 1:
+        raise ParameterError(f"x must be one channel (1-D), got shape {x.shape}")
+    if not np.isfinite(x).all():
+        raise AudioError(f"signal contains {np.count_nonzero(~np.isfinite(x))} NaN/inf samples")
+    imp = det.process(x, 0, 0, x.size) if x.size else onset._empty_table()
+    imp = uncertainty.with_pick_uncertainty(
+        imp, x, fs_Hz=fs_Hz, method=method, settings=det.st, **error_opts
+    )
+    imp = det.finalize(imp)
+    imp, clutter = onset.remove_clutter(imp, det.st, return_removed=True)
+    imp.attrs.update(n_clutter_removed=len(clutter), clutter_tau_s=clutter["tau_s"].tolist())
+    return imp
 
 
 def finish_table(
@@ -60,12 +90,17 @@ def finish_table(
     resolve_s: float = 2.5e-3,
     speed_from_dtau=None,
     launch_speed_from_dtau=None,
+    speed_variants=(),
     **sequence_opts,
 ) -> pd.DataFrame:
     """Impact table (Eq. (2), flags) from detected impacts (``tau_s``, ``tau_err_s``, ...).
 
     Detector columns ``amplitude``, ``snr_dB`` are carried over; a ``clipped`` impact gets
     the flag ``clipped`` added. ``impacts`` must be sorted by ``tau_s``.
+    ``speed_variants``: ``(speed_from_dtau, launch_speed_from_dtau)`` pairs of the drag
+    model with one parameter moved by its 1-sigma error; the change of ``V`` and ``eps``
+    under each is added in quadrature to ``V_err_mps`` and ``eps_err`` (first order; these
+    errors are common to all impacts of a recording, not independent like the timing).
     """
     amp = impacts["amplitude"].to_numpy() if "amplitude" in impacts else None
     # numpy columns, one DataFrame at the end
@@ -91,9 +126,32 @@ def finish_table(
             for j in clipped:
                 flag[j] = f"{flag[j]};clipped" if flag[j] else "clipped"
             cols["flag"] = flag
+    if speed_variants and rows.size:
+        _add_model_errors(cols, speed_variants, g_mps2)
     out = pd.DataFrame({c: cols[c] for c in TABLE_COLUMNS})
     out.attrs["rejected_tau_s"] = rejected
     return out
+
+
+def _add_model_errors(cols: dict, variants, g_mps2: float) -> None:
+    """Add the drag parameters' errors (one model per varied parameter) in quadrature."""
+    t, seq = cols["tau_s"], cols["sequence"]
+    dV2 = np.zeros(t.size)
+    de2 = np.zeros(t.size)
+    for speed, launch in variants:
+        for k in np.unique(seq):
+            m = np.flatnonzero(seq == k)
+            _, V, _, eps, _ = sequence.eps_and_error(
+                t[m],
+                np.zeros(m.size),
+                speed_from_dtau=speed,
+                launch_speed_from_dtau=launch,
+                g_mps2=g_mps2,
+            )
+            dV2[m] += np.nan_to_num((V - cols["V_mps"][m]) ** 2)
+            de2[m] += np.nan_to_num((eps - cols["eps"][m]) ** 2)
+    cols["V_err_mps"] = np.sqrt(cols["V_err_mps"] ** 2 + dV2)
+    cols["eps_err"] = np.sqrt(cols["eps_err"] ** 2 + de2)
 
 
 def _impact_options(**opts) -> dict:
@@ -162,6 +220,7 @@ def analyse_signal(
     g_mps2: float = 9.81,
     speed_from_dtau=None,
     launch_speed_from_dtau=None,
+    speed_variants=(),
     **detector_opts,
 ) -> tuple[pd.DataFrame, dict]:
     """Impact table and summary of a signal in memory (whole-signal processing).
@@ -178,9 +237,13 @@ def analyse_signal(
         Gravitational acceleration for Eq. (2).
     speed_from_dtau, launch_speed_from_dtau : callable, optional
         Drag hook of :func:`acoustics.sequence.impact_table`.
+    speed_variants : sequence of (callable, callable)
+        The drag hook with one parameter at +1 sigma each (:func:`finish_table`).
     **detector_opts
-        :class:`acoustics.onset.DetectorSettings` fields, and the sequence options
-        ``split_factor``, ``max_flight_s``, ``missed_factor``, ``double_factor``.
+        :class:`acoustics.onset.DetectorSettings` fields, the sequence options
+        ``split_factor``, ``max_flight_s``, ``missed_factor``, ``double_factor``, and the
+        error options ``error_method``, ``n_shift``, ``n_boot``, ``seed`` of
+        :func:`acoustics.uncertainty.pick_uncertainty`.
 
     Returns
     -------
@@ -190,15 +253,16 @@ def analyse_signal(
         ``n_impacts``, ``n_sequences``, ``fs_Hz``, ``duration_s``, detector settings, ...
     """
     t0 = time.perf_counter()
-    det_opts, seq_opts = _split_opts(dict(detector_opts))
+    det_opts, seq_opts, err_opts = _split_opts(dict(detector_opts))
     settings = onset.settings_from_options(**det_opts)
-    imp = onset.detect_impacts(x, fs_Hz=fs_Hz, method=method, settings=settings)
+    imp = detect_with_errors(x, fs_Hz=fs_Hz, method=method, settings=settings, **err_opts)
     tab = finish_table(
         imp,
         g_mps2=g_mps2,
         resolve_s=settings.min_interval_s,
         speed_from_dtau=speed_from_dtau,
         launch_speed_from_dtau=launch_speed_from_dtau,
+        speed_variants=speed_variants,
         **seq_opts,
     )
     summ = _summary(
@@ -211,7 +275,19 @@ def analyse_signal(
         g_mps2=g_mps2,
         elapsed_s=time.perf_counter() - t0,
     )
+    summ["tau_err"] = _error_summary(err_opts)
     return tab, summ
+
+
+def _error_summary(err_opts: dict) -> dict:
+    """How ``tau_err_s`` was estimated (acoustics.uncertainty), for the JSON summary."""
+    em = err_opts.get("error_method", "shift")
+    out = {"error_method": em, "interp": err_opts.get("interp", "sinc")}
+    if em == "bootstrap":
+        out.update(n_boot=err_opts.get("n_boot", 40), seed=err_opts.get("seed", 0))
+    else:
+        out.update(n_shift=err_opts.get("n_shift", 4))
+    return out
 
 
 def analyse_recording(
@@ -223,6 +299,7 @@ def analyse_recording(
     block_s: float = 60.0,
     speed_from_dtau=None,
     launch_speed_from_dtau=None,
+    speed_variants=(),
     allow_truncated: bool = False,
     **detector_opts,
 ) -> tuple[pd.DataFrame, dict]:
@@ -267,7 +344,7 @@ def analyse_recording(
             f"file holds {cut[1]} ({100 * cut[1] / cut[0]:.1f} %); analyse the part present "
             "with --allow-truncated"
         )
-    det_opts, seq_opts = _split_opts(dict(detector_opts))
+    det_opts, seq_opts, err_opts = _split_opts(dict(detector_opts))
     settings = onset.settings_from_options(**det_opts)
     det = onset.BlockDetector(fs_Hz=info.fs_Hz, method=method, settings=settings)
     if not (np.isfinite(block_s) and block_s > 0):
@@ -282,12 +359,26 @@ def analyse_recording(
     ctx = det.context
     parts = []
     n_total = 0
+    last_tau = None  # the previous pick (limits the next one's predictor window)
     blocks = io.iter_blocks(path, channel=ch, block_frames=block, overlap_frames=ctx, info=info)
     for k, (start, x, last) in enumerate(blocks):
         core_lo = k * block  # the nominal range of block k; the last one runs to the end
         core_hi = start + x.size if last else core_lo + block
         n_total = max(n_total, start + x.size)
-        parts.append(det.process(x, start, core_lo, core_hi))
+        part = det.process(x, start, core_lo, core_hi)
+        part = uncertainty.with_pick_uncertainty(
+            part,
+            x,
+            fs_Hz=info.fs_Hz,
+            method=method,
+            settings=det.st,
+            start=start,
+            before_s=last_tau,
+            **err_opts,
+        )
+        if len(part):
+            last_tau = float(part["tau_s"].iloc[-1])
+        parts.append(part)
     imp = pd.concat(parts, ignore_index=True) if parts else onset._empty_table()
     imp = det.finalize(imp)
     imp = imp[imp["tau_s"].notna()].sort_values("tau_s", kind="stable").reset_index(drop=True)
@@ -299,6 +390,7 @@ def analyse_recording(
         resolve_s=settings.min_interval_s,
         speed_from_dtau=speed_from_dtau,
         launch_speed_from_dtau=launch_speed_from_dtau,
+        speed_variants=speed_variants,
         **seq_opts,
     )
     summ = _summary(
@@ -324,4 +416,5 @@ def analyse_recording(
     summ.update(
         path=str(Path(path)), channel=int(ch), n_channels=info.n_channels, subtype=info.subtype
     )
+    summ["tau_err"] = _error_summary(err_opts)
     return tab, summ

@@ -1,0 +1,627 @@
+"""Timing uncertainty of every onset pick, measured on the recording around it.
+
+What is estimated. ``tau_err_s`` is the 1-sigma error of one pick ``tau_s`` about the
+picker's *mean* reference point for an onset of that shape: the scatter of the picks one
+would get for the same impact arriving at a different sub-sample instant, under another
+realisation of the background around it. A constant offset between the picker's onset
+definition and the true arrival (the same for every impact of one waveform) is a bias,
+not part of this error: it cancels in the flight times and in Eq. (2) (``eps``, ``V``),
+which is what the errors are for, and the calibration (``benchmarks/bench_calibration.py``)
+is measured on ``eps``, on flight times and on ``tau`` after removing each recording's
+median offset.
+
+How (one stage after detection, applied to any pick, purely local):
+
+1. A window of the signal around the pick (the picker's 3 ms predictor window before it,
+   its 0.5 ms fit window after) is high-passed as the detector does.
+2. **Onset shape (model) error**, noise free: the window is delayed by ``n_shift``
+   fractional delays ``delta`` evenly spread over one sample and re-picked by the *same*
+   sub-sample picker (``acoustics.onset._refine_kernel``); the standard deviation of
+   ``pick(delta) - delta`` over the shifts is how much the pick depends on where the
+   onset falls between two samples: for an onset that rises within ~1 sample this
+   dominates (µs at 48 kHz), and it is invisible in the least-squares error of one fit.
+   How the window is delayed is a model of the analogue onset (``interp``):
+   ``"sinc"`` (default; 33-tap Blackman-windowed sinc) is exact for a band-limited
+   recording, i.e. anything recorded through an ADC's anti-alias filter; ``"causal"``
+   delays only the part after the pick (cubic Lagrange on those samples, never across
+   the onset; a kink or a jump as the samples say), the model of an onset rendered
+   without a band limit (the synthetic generators); ``"both"`` pools the two with equal
+   weight. Measured (tests/test_uncertainty.py, benchmarks/REPORT.md): on unfiltered
+   jumps "sinc" under-states the error 2.6-2.9x and "causal" is calibrated; on
+   unfiltered kinks "sinc" over-states it 2-3x and "causal" under-states it ~2x.
+3. **Noise error**, either the least-squares standard error of the onset fit (the
+   Jacobian of the onset model with the locally measured noise level: the prediction
+   error where a ring-down was removed, else the power of the 3 ms before the onset, or
+   the fit's residual variance if larger; bounded by the error of a one-sample crossing
+   of the steepest rise, ``sigma / slope``, where the fit has fewer samples on the rise
+   than parameters), averaged over the shifts (``error_method="shift"``, default), or a
+   parametric bootstrap (``"bootstrap"``): each of ``n_boot`` replicates is the window at
+   a random sub-sample delay plus a block-bootstrap resample (0.25 ms blocks) of the
+   local background (the 3 ms before the onset, after removing the previous ring-down
+   with the picker's own linear predictor, so its spectrum and level are those around
+   this pick), re-picked by the same picker; the spread of ``pick - delta`` is then the
+   total error (noise and shape in one). The bootstrap also sees non-linear failures
+   (cycle slips at low SNR) that the least-squares error misses.
+
+Both parts use only the samples within a few ms of the pick: a faint impact (low local
+SNR, in a loud ring-down) gets a larger error without anything being tuned for it.
+
+Why it should be calibrated: the two parts are the two ways the pick of a given onset
+can differ from the picker's mean reference point, measured with the picker itself on
+the waveform itself; no constant is fitted to any recording. Whether it *is* calibrated
+is measured, not assumed (coverage of +-1 and +-2 sigma on synthetic recordings with
+known arrival times: ``benchmarks/bench_calibration.py``, ``tests/test_uncertainty.py``).
+What it cannot see: a change of the onset waveform from one impact to the next that
+moves the picker's reference point (e.g. the ``modal`` wave field of ``acoustics.synth``,
+whose first lobes come 150-250 µs after the arrival at a lag that moves with the impact
+location); that is a bias per impact, not a pick error.
+
+References
+----------
+Seed paper Sec. 2.1 (errors of a few µs on tau are visible on 1 - eps).
+B. Efron and R. J. Tibshirani, *An Introduction to the Bootstrap* (Chapman & Hall, 1993),
+Ch. 6 (parametric bootstrap) and Sec. 8.6 (moving-block bootstrap).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import pandas as pd
+from scipy import signal
+
+from acoustics import onset
+from bouncelab.errors import ParameterError
+
+__all__ = ["pick_uncertainty", "with_pick_uncertainty", "ERROR_METHODS"]
+
+ERROR_METHODS = ("shift", "bootstrap")
+SHIFT_HALF = 16  # fractional delay: 33-tap windowed sinc (flat to ~0.4 fs)
+WARM_S = 5e-3  # high-pass warm-up before a window (1 kHz order 4: transient e^-12 after 5 ms)
+BLOCK_S = 2.5e-4  # bootstrap block: a quarter period of a 1 kHz component (the high-pass)
+_PICKERS = {"aic": 0, "threshold": 1}
+
+
+@numba.njit(cache=True)
+def _frac_delay(y, delta, half, out):
+    """``out[n] = y(n - delta)`` by a Blackman-windowed sinc of ``2 half + 1`` taps."""
+    n = y.shape[0]
+    h = np.empty(2 * half + 1)
+    s = 0.0
+    for k in range(-half, half + 1):
+        u = k - delta
+        w = 0.42 + 0.5 * np.cos(np.pi * u / (half + 1)) + 0.08 * np.cos(2 * np.pi * u / (half + 1))
+        v = np.sinc(u) * w
+        h[k + half] = v
+        s += v
+    for k in range(2 * half + 1):
+        h[k] /= s
+    for i in range(n):
+        if i < half or i >= n - half:
+            out[i] = y[i]
+            continue
+        acc = 0.0
+        for k in range(-half, half + 1):
+            acc += h[k + half] * y[i - k]
+        out[i] = acc
+
+
+@numba.njit(cache=True)
+def _extrapolate(y, k, u):
+    """Quadratic through samples k-2, k-1, k evaluated at ``u`` (the background continued)."""
+    v = u - k
+    return (
+        y[k] * (v + 1.0) * (v + 2.0) / 2.0
+        - y[k - 1] * v * (v + 2.0)
+        + y[k - 2] * v * (v + 1.0) / 2.0
+    )
+
+
+@numba.njit(cache=True)
+def _causal_delay(y, t0, delta, out):
+    """The causal onset at ``t0`` arriving ``delta`` (0 <= delta < 1) samples later.
+
+    The picker's own onset model: nothing of the impact before ``t0``, then a smooth
+    signal that starts with a kink (the fit's model) or a jump (an unfiltered onset has
+    no band limit, so a sinc interpolation across it would smooth the very edge whose
+    sampling phase matters). The samples before ``t0`` are kept; after it the signal is
+    read ``delta`` earlier by cubic Lagrange interpolation on the samples after ``t0``
+    only, never across it, plus for a kink the knot ``(t0, b(t0))``; ``b``, the
+    background continued past ``t0`` (quadratic through the last three samples before
+    it), fills the gap ``[t0, t0 + delta)``. Kink or jump: whether the samples after the
+    onset, extrapolated back to ``t0``, land nearer ``b(t0)`` or the first sample's value.
+    """
+    n = y.shape[0]
+    k0 = int(np.floor(t0)) + 1  # first sample after the onset
+    for i in range(n):
+        out[i] = y[i]
+    if k0 >= n - 5 or k0 < 3:
+        return
+    b0 = _extrapolate(y, k0 - 1, t0)
+    # a jump or a kink: the samples after the onset extrapolated back to it land nearer
+    # the first sample's value (a jump) or the background's (a kink, the fit's model)
+    v = _lagrange(y, k0, t0, False, 0.0, 0.0)
+    kink = abs(v - b0) < 0.5 * abs(y[k0] - b0)
+    for i in range(k0, n):
+        u = i - delta  # where the delayed signal is read
+        if u < t0:
+            out[i] = _extrapolate(y, k0 - 1, float(i))
+            continue
+        first = int(np.floor(u)) - 1
+        if first < k0 - (1 if kink else 0):
+            first = k0 - (1 if kink else 0)
+        if first + 3 > n - 1:
+            first = n - 4
+        out[i] = _lagrange(y, first, u, kink and first < k0, t0, b0)
+
+
+@numba.njit(cache=True)
+def _lagrange(y, first, u, knot, t0, b0):
+    """Cubic Lagrange value at ``u`` on samples ``first .. first + 3``; with ``knot`` the
+    sample ``first`` is replaced by the point ``(t0, b0)`` (the onset of a kink)."""
+    acc = 0.0
+    for a in range(first, first + 4):
+        xa = t0 if (knot and a == first) else float(a)
+        ya = b0 if (knot and a == first) else y[a]
+        w = 1.0
+        for c in range(first, first + 4):
+            if c != a:
+                xc = t0 if (knot and c == first) else float(c)
+                w *= (u - xc) / (xa - xc)
+        acc += w * ya
+    return acc
+
+
+@numba.njit(cache=True)
+def _delay(y, t0, delta, causal, out):
+    if causal:
+        _causal_delay(y, t0, delta, out)
+    else:
+        _frac_delay(y, delta, SHIFT_HALF, out)
+
+
+@numba.njit(cache=True)
+def _background(y, na, prev, floor, k_pre, p, lpc_len):
+    """Local background of the pick at ``na``: the 3 ms before the onset window, with the
+    previous ring-down removed by the picker's predictor when the picker would remove it."""
+    g0 = na - k_pre - 2
+    lo = g0 - lpc_len
+    if lo < prev + 4:
+        lo = prev + 4
+    if lo < 0:
+        lo = 0
+    npre = g0 - lo
+    if npre <= 0:
+        return np.zeros(0)
+    ss = 0.0
+    for i in range(lo, g0):
+        ss += y[i] * y[i]
+    pre_pow = ss / npre
+    if npre >= 4 * p and pre_pow > 4.0 * floor:
+        ac = np.zeros(p + 1)  # the picker's autocorrelation of the same window
+        for lag in range(p + 1):
+            ac[lag] = np.dot(y[lo + lag : g0], y[lo : g0 - lag])
+        a, _ = onset._levinson(ac, p)
+        out = np.empty(npre - p)
+        for i in range(lo + p, g0):
+            pred = 0.0
+            for q in range(1, p + 1):
+                pred += a[q] * y[i - q]
+            out[i - lo - p] = y[i] - pred
+        return out
+    m = 0.0
+    for i in range(lo, g0):
+        m += y[i]
+    m /= npre
+    out = np.empty(npre)
+    for i in range(lo, g0):
+        out[i - lo] = y[i] - m
+    return out
+
+
+@numba.njit(cache=True)
+def _uncertainty_kernel(
+    Y,
+    X,
+    na,
+    t0w,
+    causal,
+    prev,
+    floor,
+    clip,
+    meth,
+    w_post,
+    k_pre,
+    p,
+    lpc_len,
+    shifts,
+    boot_delta,
+    boot_u,
+    block,
+    out_shape,
+    out_stat,
+    out_boot,
+    out_mean,
+    out_bmean,
+):
+    """Per window j (onset at ``na``): shape spread, mean LS error, bootstrap spread."""
+    m, L = Y.shape
+    ons = np.empty(1, dtype=np.int64)
+    pv = np.empty(1, dtype=np.int64)
+    fl = np.empty(1)
+    t = np.empty(1)
+    e = np.empty(1)
+    a = np.empty(1)
+    f = np.empty(1, dtype=np.int64)
+    yb = np.empty(L)
+    xb = np.empty(L)
+    ns = shifts.shape[0]
+    nb = boot_delta.shape[1]
+    ons[0] = na
+    for j in range(m):
+        pv[0] = prev[j]
+        fl[0] = floor[j]
+        y = Y[j]
+        x = X[j]
+        bg = _background(y, na, prev[j], floor[j], k_pre, p, lpc_len)
+        nbg = bg.shape[0]
+        sig2 = floor[j]
+        if nbg >= 8:
+            acc = 0.0
+            for i in range(nbg):
+                acc += bg[i] * bg[i]
+            if acc / nbg > sig2:
+                sig2 = acc / nbg
+        # noise error of a one-sample crossing of the steepest rise near the pick: the
+        # bound where the fit has fewer samples on the rise than parameters
+        slope = 0.0
+        for i in range(na - k_pre, na + 2 * k_pre + 1):
+            d = abs(y[i] - y[i - 1])
+            if d > slope:
+                slope = d
+        e_cross = np.sqrt(sig2) / slope if slope > 0.0 else 1e300
+        s1 = 0.0
+        s2 = 0.0
+        se = 0.0
+        for s in range(ns):
+            _delay(y, t0w[j], shifts[s], causal, yb)
+            if clip[j] > 0.0:
+                _delay(x, t0w[j], shifts[s], causal, xb)
+            onset._refine_kernel(
+                yb, xb, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
+            )
+            d = t[0] - shifts[s]
+            s1 += d
+            s2 += d * d
+            es = e[0] if e[0] < e_cross else e_cross
+            se += es * es
+        mu = s1 / ns
+        v = s2 / ns - mu * mu
+        out_mean[j] = mu
+        out_shape[j] = np.sqrt(v * ns / (ns - 1)) if v > 0.0 and ns > 1 else 0.0
+        out_stat[j] = np.sqrt(se / ns)
+        if nb == 0:
+            continue
+        sig = np.sqrt(floor[j])
+        s1 = 0.0
+        s2 = 0.0
+        for b in range(nb):
+            _delay(y, t0w[j], boot_delta[j, b], causal, yb)
+            if clip[j] > 0.0:
+                _delay(x, t0w[j], boot_delta[j, b], causal, xb)
+            u = boot_u[j, b]
+            k = 0
+            for i in range(L):
+                if nbg >= 2 * block:
+                    if i % block == 0:
+                        k = int(u[(i // block) % u.shape[0]] * (nbg - block + 1))
+                        if k > nbg - block:
+                            k = nbg - block
+                    yb[i] += bg[k + i % block]
+                else:  # no background window (onsets too close): white at the floor
+                    # Box-Muller from two uniforms of the replicate's stream
+                    u1 = u[(2 * i) % u.shape[0]]
+                    u2 = u[(2 * i + 1) % u.shape[0]]
+                    yb[i] += sig * np.sqrt(-2.0 * np.log(1.0 - u1)) * np.cos(2 * np.pi * u2)
+            onset._refine_kernel(
+                yb, xb, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
+            )
+            d = t[0] - boot_delta[j, b]
+            s1 += d
+            s2 += d * d
+        mu = s1 / nb
+        v = s2 / nb - mu * mu
+        out_bmean[j] = mu
+        out_boot[j] = np.sqrt(v * nb / (nb - 1)) if v > 0.0 and nb > 1 else 0.0
+
+
+def _pool(sd1, sd2):
+    """Spread of two equally weighted sets of replicates about their own means.
+
+    The shift between the two models' mean picks is left out: it is the same for
+    every impact of one onset shape (a bias that cancels in Eq. (2)), not a scatter.
+    """
+    return np.sqrt(0.5 * (sd1**2 + sd2**2))
+
+
+def _check(method, error_method, n_shift, n_boot, interp) -> None:
+    if method not in _PICKERS:
+        raise ParameterError(
+            f"pick_uncertainty re-runs the pickers {tuple(_PICKERS)}, not {method!r}"
+        )
+    if error_method not in ERROR_METHODS:
+        raise ParameterError(
+            f"unknown error method {error_method!r}; choose one of {ERROR_METHODS}"
+        )
+    if interp not in ("both", "sinc", "causal"):
+        raise ParameterError(f"interp must be 'both', 'sinc' or 'causal', got {interp!r}")
+    if int(n_shift) < 2 or (error_method == "bootstrap" and int(n_boot) < 2):
+        raise ParameterError("n_shift and n_boot must be >= 2")
+
+
+def pick_uncertainty(
+    x: np.ndarray,
+    *,
+    fs_Hz: float,
+    tau_s: np.ndarray,
+    method: str = "aic",
+    settings: onset.DetectorSettings | None = None,
+    noise_power: np.ndarray | None = None,
+    clipped: np.ndarray | None = None,
+    before_s: float | None = None,
+    error_method: str = "shift",
+    n_shift: int = 4,
+    n_boot: int = 40,
+    interp: str = "sinc",
+    seed: int = 0,
+    origin: int = 0,
+) -> pd.DataFrame:
+    """1-sigma timing error of each pick, measured on the signal around it.
+
+    See the module docstring for what is estimated and why it should be calibrated.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+        The signal the picks were made on (raw, before the detector's high-pass).
+    fs_Hz : float
+        Sample rate, Hz.
+    tau_s : ndarray, shape (m,)
+        Sorted onset times (s from ``x[0]``) from :func:`acoustics.onset.detect_impacts`
+        with the same ``method`` and ``settings``.
+    method : {"aic", "threshold"}
+        The sub-sample picker that made the picks (re-run on every replicate).
+    settings : DetectorSettings, optional
+        The detector's settings (high-pass, predictor order and window, fit window).
+    noise_power : ndarray, shape (m,), optional
+        The detector's noise floor at each pick (power per sample of the high-passed
+        signal); default: the lowest power of the 1 ms frames in the 16 ms before.
+    clipped : ndarray of bool, shape (m,), optional
+        Picks whose onset clips (clipped samples are excluded from the re-fits as from
+        the fit).
+    before_s : float, optional
+        Time of the pick before ``tau_s[0]`` (limits its predictor window as in the
+        detector).
+    error_method : {"shift", "bootstrap"}
+        ``"shift"`` (default, deterministic): shape error from ``n_shift`` sub-sample
+        delays (+) the least-squares noise error; ``"bootstrap"``: ``n_boot`` replicates
+        with random delays and resampled local background.
+    n_shift, n_boot : int
+        Number of fractional delays (>= 2) and of bootstrap replicates (>= 2); ``n_boot``
+        = 40 gives sigma to ~11 %.
+    seed : int
+        Seed of the bootstrap (unused by ``"shift"``). Each pick draws from its own
+        stream, seeded by ``(seed, origin + its sample index)``, so results do not depend
+        on how the recording is cut into blocks.
+    origin : int
+        Index of ``x[0]`` in the recording (a block's start).
+
+    Returns
+    -------
+    DataFrame
+        ``tau_err_s`` (the error to report), ``tau_err_shape_s`` (sub-sample-position
+        part), ``tau_err_noise_s`` (least-squares noise part), ``tau_err_boot_s``
+        (bootstrap spread, NaN for ``"shift"``), ``tau_shift_mean_s`` (mean of the
+        shifted re-picks, a check that the re-pick reproduces the pick).
+
+    Raises
+    ------
+    ParameterError
+        Unknown method or error method, bad sizes.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from acoustics.onset import detect_impacts
+    >>> fs = 48000.0
+    >>> n = np.arange(int(0.2 * fs))
+    >>> x = 1e-4 * np.random.default_rng(1).standard_normal(n.size)
+    >>> t0 = 0.1 * fs + 0.3
+    >>> u = np.clip(n - t0, 0, None) / fs
+    >>> x += np.exp(-u / 0.01) * np.sin(2 * np.pi * 3000 * u) * (n > t0)
+    >>> imp = detect_impacts(x, fs_Hz=fs)
+    >>> err = pick_uncertainty(x, fs_Hz=fs, tau_s=imp["tau_s"].to_numpy())
+    >>> bool(0 < err["tau_err_s"].iloc[0] < 1e-5)
+    True
+    """
+    _check(method, error_method, n_shift, n_boot, interp)
+    st = (settings or onset.DetectorSettings()).validate(float(fs_Hz))
+    x = np.asarray(x, dtype=np.float64)
+    tau = np.asarray(tau_s, dtype=np.float64).ravel()
+    m = tau.size
+    if m == 0:
+        return pd.DataFrame({c: np.zeros(0) for c in _COLUMNS})
+    opts = dict(
+        method=method,
+        error_method=error_method,
+        n_shift=n_shift,
+        n_boot=n_boot,
+        interp=interp,
+        seed=seed,
+    )
+    return pd.DataFrame(
+        _pick_errors(x, float(fs_Hz), tau, st, noise_power, clipped, before_s, origin, opts)
+    )
+
+
+_COLUMNS = ("tau_err_s", "tau_err_shape_s", "tau_err_noise_s", "tau_err_boot_s", "tau_shift_mean_s")
+
+
+def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -> dict:
+    """:func:`pick_uncertainty` on checked input, as a dict of columns (no pandas)."""
+    method, error_method, interp, seed = (
+        opts[k] for k in ("method", "error_method", "interp", "seed")
+    )
+    n_shift, n_boot = int(opts["n_shift"]), int(opts["n_boot"])
+    m = tau.size
+    # the picker's geometry (as BlockDetector.process)
+    w_post = max(4, int(round(st.fwd_s * fs)))
+    k_pre = max(3, int(round(2e-5 * fs)))
+    p = st.lpc_order
+    lpc_len = max(4 * p, int(round(st.lpc_window_s * fs)))
+    lead = lpc_len + k_pre + 2 + p + SHIFT_HALF + 4
+    after = w_post + SHIFT_HALF + 4
+    warm = int(round(WARM_S * fs))
+    L = lead + after
+    na_abs = np.floor(tau * fs).astype(np.int64)
+    # windows of the raw signal, zero outside it (the detector's filter starts from rest)
+    idx = (na_abs - lead - warm)[:, None] + np.arange(warm + L)[None, :]
+    inside = (idx >= 0) & (idx < x.size)
+    Xw = np.where(inside, x[np.clip(idx, 0, max(x.size - 1, 0))], 0.0)
+    sos = onset._highpass_sos(st.highpass_Hz, fs)
+    Y = np.ascontiguousarray(signal.sosfilt(sos, Xw, axis=1)[:, warm:])
+    Xr = np.ascontiguousarray(Xw[:, warm:])
+    prev_abs = np.empty(m, dtype=np.int64)
+    prev_abs[1:] = np.floor(tau[:-1] * fs).astype(np.int64)
+    prev_abs[0] = -(10**15) if before_s is None else int(np.floor(before_s * fs))
+    prev = np.maximum(prev_abs - (na_abs - lead), -(10**9))
+    if noise_power is None:
+        fr = Y[:, : lead - k_pre] ** 2
+        nfr = max(1, int(round(1e-3 * fs)))
+        k = fr.shape[1] // nfr
+        floor = fr[:, fr.shape[1] - k * nfr :].reshape(m, k, nfr).mean(axis=2).min(axis=1)
+    else:
+        floor = np.asarray(noise_power, dtype=np.float64).ravel()
+        if floor.size != m:
+            raise ParameterError(f"noise_power has {floor.size} values for {m} picks")
+    floor = np.maximum(floor, st.floor_min)
+    clip = np.zeros(m)
+    if clipped is not None:
+        c = np.asarray(clipped, dtype=bool).ravel()
+        clip[c] = 0.999 * np.abs(Xr[c, lead - k_pre : lead + w_post]).max(axis=1)
+    shifts = (np.arange(n_shift) + 0.5) / n_shift - (0.0 if interp == "causal" else 0.5)
+    if error_method == "bootstrap":
+        nb = n_boot
+        block = max(2, int(round(BLOCK_S * fs)))
+        nu = max(2 * L, L // block + 1)
+        boot_delta = np.empty((m, nb))
+        lo = 0.0 if interp == "causal" else 0.5
+        boot_u = np.empty((m, nb, nu))
+        # sub-sample delays stratified over one sample (for "both": within each half)
+        h = nb // 2 if interp == "both" else nb
+        strata = np.r_[np.arange(h), np.arange(nb - h)].astype(float)
+        size = np.r_[np.full(h, h), np.full(nb - h, max(nb - h, 1))].astype(float)
+        for j in range(m):
+            g = np.random.default_rng((int(seed), int(origin + na_abs[j])))
+            boot_delta[j] = (strata + g.random(nb)) / size - lo
+            boot_u[j] = g.random((nb, nu))
+    else:
+        nb = 0
+        boot_delta = np.zeros((m, 0))
+        block = 2
+        boot_u = np.zeros((m, 0, 2))
+    shape = np.empty(m)
+    stat = np.empty(m)
+    boot = np.full(m, np.nan)
+    mean = np.empty(m)
+    t0w = tau * fs - (na_abs - lead)
+    bmean = np.empty(m)
+    half = nb // 2 if interp == "both" else nb
+    geo = (prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len)
+
+    def run(causal, sh, bd, bu, outs):
+        _uncertainty_kernel(Y, Xr, lead, t0w, causal, *geo, sh, bd, bu, block, *outs)
+
+    run(
+        interp == "causal",
+        shifts,
+        boot_delta[:, :half],
+        boot_u[:, :half],
+        (shape, stat, boot, mean, bmean),
+    )
+    if interp == "both":
+        # the two onset models bracket the truth (a sinc smooths a kink or a jump, the
+        # causal model sharpens a band-limited rise): their replicates are pooled with
+        # equal weight
+        shape2, mean2, boot2, bmean2 = np.empty(m), np.empty(m), np.full(m, np.nan), np.empty(m)
+        half = nb // 2
+        run(
+            True,
+            shifts + 0.5,
+            boot_delta[:, half:] + 0.5,
+            boot_u[:, half:],
+            (shape2, stat, boot2, mean2, bmean2),
+        )
+        shape = _pool(shape, shape2)
+        mean = 0.5 * (mean + mean2)
+        if nb:
+            boot = _pool(boot, boot2)
+    err = boot if nb else np.hypot(shape, stat)
+    return {
+        "tau_err_s": err / fs,
+        "tau_err_shape_s": shape / fs,
+        "tau_err_noise_s": stat / fs,
+        "tau_err_boot_s": boot / fs,
+        "tau_shift_mean_s": (na_abs - lead + mean) / fs,
+    }
+
+
+def with_pick_uncertainty(
+    impacts: pd.DataFrame,
+    x: np.ndarray,
+    *,
+    fs_Hz: float,
+    method: str = "aic",
+    settings: onset.DetectorSettings | None = None,
+    start: int = 0,
+    before_s: float | None = None,
+    **error_opts,
+) -> pd.DataFrame:
+    """The detector table ``impacts`` with ``tau_err_s`` replaced by :func:`pick_uncertainty`.
+
+    ``x`` holds samples ``[start, start + len(x))`` of the recording (a block), the
+    table's ``tau_s`` are on the recording's axis. The detector's noise floor at each
+    pick is recovered from its ``amplitude`` and ``snr_dB`` columns. Method ``"xcorr"``
+    keeps the detector's error (its template is not re-run here).
+    """
+    if method == "xcorr" or len(impacts) == 0:
+        return impacts
+    fs = float(fs_Hz)
+    tau = impacts["tau_s"].to_numpy(float) - start / fs
+    noise = None
+    if "amplitude" in impacts and "snr_dB" in impacts:
+        noise = impacts["amplitude"].to_numpy(float) ** 2 / 10 ** (
+            impacts["snr_dB"].to_numpy(float) / 10
+        )
+    clipped = impacts["clipped"].to_numpy(bool) if "clipped" in impacts else None
+    opts = {"error_method": "shift", "n_shift": 4, "n_boot": 40, "interp": "sinc", "seed": 0}
+    bad = sorted(set(error_opts) - set(opts))
+    if bad:
+        raise ParameterError(f"unknown error option(s) {bad}; known: {sorted(opts)}")
+    opts.update(error_opts)
+    _check(method, opts["error_method"], opts["n_shift"], opts["n_boot"], opts["interp"])
+    st = (settings or onset.DetectorSettings()).validate(fs)
+    res = _pick_errors(
+        np.asarray(x, dtype=np.float64),
+        fs,
+        tau,
+        st,
+        noise,
+        clipped,
+        None if before_s is None else before_s - start / fs,
+        start,
+        {"method": method, **opts},
+    )
+    out = impacts.copy(deep=False)
+    out["tau_err_s"] = res["tau_err_s"]
+    return out

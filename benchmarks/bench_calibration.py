@@ -1,0 +1,357 @@
+"""Calibration of ``tau_err_s`` and ``eps_err`` (issue 10).
+
+Synthetic part: bouncelab's sample scenes (``sample_data/*.toml``) rendered by
+``acoustics.synth`` at 44.1, 48 and 96 kHz with both wave fields and white noise at an
+SNR of 20-50 dB (median impact amplitude over the noise RMS), then
+``acoustics.pipeline.analyse_recording``; each detection within 1 ms of a true arrival is
+that impact. For ``eps`` the normalised error is ``(eps - eps_truth) / eps_err``; for
+``tau`` it is ``(tau - tau_truth - median offset) / tau_err_s``: the picker's constant
+offset from the true arrival (its onset definition) is subtracted per recording, as it
+cancels in Eq. (2) (the error bars cover the scatter, not that bias). Reported: the
+share of |z| <= 1 (target 0.60-0.76), <= 2 (0.92-0.98) and the RMS of z (0.8-1.25).
+
+Real recordings (``/work/shared/real/*.wav``): no truth, so a self-consistency check, the
+normalised residuals of eps about a smooth law of V (leave-one-out running median of the
+10 impacts nearest in V, acoustics.budget) divided by eps_err: where timing dominates the
+scatter their RMS is ~1 (> 1 where the ball itself scatters).
+
+Run: ``PYTHONPATH=. python benchmarks/bench_calibration.py [--quick] [--error-method ...]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import sys
+import tempfile
+import time
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import soundfile as sf
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from acoustics.pipeline import analyse_recording  # noqa: E402
+from acoustics.synth import render_recording, simulation_scene, synthesise_scene  # noqa: E402
+from bouncelab.scene import validate_scene  # noqa: E402
+from model.simulate import simulate_scene  # noqa: E402
+
+SCENES = ("rough_steel", "eccentric_glass", "robot_multidrop")
+MATCH_S = 1e-3
+
+
+def scene_variant(name: str, fs_Hz: int, field: str, snr_dB: float, drops: int | None, seed: int):
+    """The sample scene ``name`` at ``fs_Hz`` with ``field`` and white noise at ``snr_dB``."""
+    with open(ROOT / "sample_data" / f"{name}.toml", "rb") as f:
+        raw = tomllib.load(f)
+    raw["recording"]["sample_rate_Hz"] = fs_Hz
+    raw.setdefault("plate", {})["field"] = field
+    if drops is not None:
+        raw["drop"]["count"] = drops
+        if "count" in raw.get("drops", {}):
+            raw["drops"]["count"] = drops
+    scene = validate_scene(copy.deepcopy(raw))
+    impacts = simulate_scene(simulation_scene(scene), rng=np.random.default_rng(seed))
+    _, _, truth = render_recording(impacts, scene, rng=np.random.default_rng(seed))
+    rms = float(np.median(truth["amplitude"])) * 10 ** (-snr_dB / 20)
+    noise = raw.setdefault("noise", {})
+    noise["white_rms"] = rms
+    if "pink_rms" in noise:
+        noise["pink_rms"] = rms
+    scene = validate_scene(copy.deepcopy(raw))
+    return scene, impacts
+
+
+def z_scores(table: pd.DataFrame, truth: pd.DataFrame) -> dict:
+    """Normalised errors of the detections matched to the true impacts.
+
+    A detection within 1 ms of a true arrival is that impact. ``eps`` is compared only
+    where its three times are three consecutive true impacts of one drop matched to
+    three consecutive detections of one detected sequence (else it is another ratio).
+    """
+    t_tru = truth["tau_s"].to_numpy()
+    empty = {
+        "recall": 0.0,
+        "offset_us": np.nan,
+        "z_tau": np.zeros(0),
+        "z_eps": np.zeros(0),
+        "snr_tau": np.zeros(0),
+        "tau_err_med_us": np.nan,
+    }
+    if len(table) == 0 or t_tru.size == 0:
+        return empty
+    t_det = table["tau_s"].to_numpy()
+    d = np.abs(t_det[:, None] - t_tru[None, :])
+    j = d.argmin(axis=0)
+    ok = d[j, np.arange(t_tru.size)] <= MATCH_S
+    if not ok.any():
+        return empty
+    off = t_det[j] - t_tru
+    med = np.median(off[ok])
+    z_tau = ((off - med) / table["tau_err_s"].to_numpy()[j])[ok]
+    snr_tau = truth["local_snr_dB"].to_numpy()[ok] if "local_snr_dB" in truth else None
+    seq_t = truth["sequence"].to_numpy()
+    seq_d = table["sequence"].to_numpy()
+    eps_ok = np.zeros(t_tru.size, dtype=bool)
+    for k in range(1, t_tru.size - 1):
+        if ok[k - 1] and ok[k] and ok[k + 1] and seq_t[k - 1] == seq_t[k] == seq_t[k + 1]:
+            jj = j[k - 1 : k + 2]
+            eps_ok[k] = (
+                jj[1] == jj[0] + 1
+                and jj[2] == jj[1] + 1
+                and (seq_d[jj[0]] == seq_d[jj[1]] == seq_d[jj[2]])
+            )
+    eps_m = table["eps"].to_numpy()[j]
+    err = table["eps_err"].to_numpy()[j]
+    z_eps = (eps_m - truth["eps"].to_numpy()) / err
+    z_eps = z_eps[eps_ok & np.isfinite(z_eps)]
+    return {
+        "recall": float(ok.mean()),
+        "offset_us": 1e6 * med,
+        "z_tau": z_tau,
+        "snr_tau": snr_tau,
+        "z_eps": z_eps,
+        "tau_err_med_us": 1e6 * float(np.median(table["tau_err_s"].to_numpy()[j][ok])),
+    }
+
+
+def stats(z: np.ndarray) -> tuple[float, float, float, int]:
+    z = np.asarray(z)
+    if z.size == 0:
+        return (np.nan, np.nan, np.nan, 0)
+    a = np.abs(z)
+    return float(np.mean(a <= 1)), float(np.mean(a <= 2)), float(np.sqrt(np.mean(z**2))), z.size
+
+
+def in_target(c1, c2, rms) -> bool:
+    return 0.60 <= c1 <= 0.76 and 0.92 <= c2 <= 0.98 and 0.8 <= rms <= 1.25
+
+
+def run_synthetic(args, tmp: Path) -> list[dict]:
+    rows = []
+    for name in args.scenes:
+        for fs in args.rates:
+            for field in args.fields:
+                for snr in args.snr:
+                    scene, impacts = scene_variant(name, fs, field, snr, args.drops, args.seed)
+                    wav, csv = tmp / "rec.wav", tmp / "truth.csv"
+                    synthesise_scene(
+                        scene,
+                        rng=np.random.default_rng(args.seed),
+                        out_path=wav,
+                        truth_path=csv,
+                        impacts=impacts,
+                    )
+                    t0 = time.perf_counter()
+                    table, summ = analyse_recording(wav, **args.error_opts)
+                    el = time.perf_counter() - t0
+                    r = z_scores(table, pd.read_csv(csv))
+                    row = _row(r, name, fs, field, snr)
+                    row["x_real_time"] = summ["duration_s"] / el
+                    rows.append(row)
+                    print(_line(row), flush=True)
+    return rows
+
+
+def run_stress(args) -> list[dict]:
+    """The independent stress generator's recordings (benchmarks/stress_gen.py)."""
+    from stress_gen import make_stress_recording
+
+    from acoustics.pipeline import analyse_signal
+
+    rows = []
+    for seed in range(args.stress_seed, args.stress_seed + args.stress_files):
+        rec = make_stress_recording(seed)
+        x = rec.x if rec.x.ndim == 1 else rec.x[:, 0]
+        t0 = time.perf_counter()
+        table, summ = analyse_signal(x, fs_Hz=rec.fs_Hz, **args.error_opts)
+        el = time.perf_counter() - t0
+        truth = rec.truth.rename(columns={"drop": "sequence"})
+        r = z_scores(table, truth)
+        snr = truth["local_snr_dB"].to_numpy()
+        rows.append(
+            {
+                "seed": seed,
+                "fs_kHz": rec.fs_Hz / 1000,
+                "recall": r["recall"],
+                "z_tau": r["z_tau"],
+                "z_eps": r["z_eps"],
+                "snr_tau": r["snr_tau"],
+                "x_real_time": len(x) / rec.fs_Hz / el,
+                "median_snr": float(np.median(snr)),
+            }
+        )
+        row = _row(
+            r,
+            f"stress {seed}",
+            rec.fs_Hz,
+            rec.params.get("onset_shape"),
+            rec.params.get("noise_dB", np.nan),
+        )
+        print(_line(row), flush=True)
+    return rows
+
+
+def run_real(args) -> None:
+    """Self-consistency on the real recordings: eps residuals about a smooth eps(V) / eps_err."""
+    from acoustics.budget import _trusted_rows, loo_running_median
+
+    files = sorted(Path(args.real_dir).glob("*.wav"))
+    print(
+        "\n| recording | eps used | median eps_err | RMS z (residual / eps_err) | robust std z | "
+        "share abs(z) <= 1 | share abs(z) <= 2 |\n|---|---|---|---|---|---|---|"
+    )
+    for f in files:
+        table, _ = analyse_recording(f, **args.error_opts)
+        ok = _trusted_rows(table) & np.isfinite(table["eps"].to_numpy(float))
+        tab = table[ok]
+        V, eps, err = (tab[c].to_numpy(float) for c in ("V_mps", "eps", "eps_err"))
+        res = (eps - loo_running_median(V, eps)) / np.sqrt(1 + np.pi / 20)
+        z = res / err
+        mad = 1.4826 * np.median(np.abs(z - np.median(z)))
+        print(
+            f"| {f.name} | {z.size} | {np.median(err):.2e} | {np.sqrt(np.mean(z**2)):.2f} | "
+            f"{mad:.2f} | {np.mean(np.abs(z) <= 1):.2f} | {np.mean(np.abs(z) <= 2):.2f} |",
+            flush=True,
+        )
+
+
+def run_speed(repeats: int = 5) -> None:
+    """analyse's speed on the 48 kHz sample recordings with and without the error stage
+    (best of ``repeats``, decoding included, the same process: a ratio, not a timing)."""
+    from acoustics import uncertainty
+
+    real_stage = uncertainty.with_pick_uncertainty
+
+    def best(path, **kw):
+        analyse_recording(path, **kw)
+        ts = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            analyse_recording(path, **kw)
+            ts.append(time.perf_counter() - t0)
+        return min(ts)
+
+    print(
+        "\n| recording | without the error stage | shift (default) | bootstrap, 40 |"
+        "\n|---|---|---|---|"
+    )
+    for name in ("rough_steel", "robot_multidrop"):
+        path = ROOT / "sample_data" / f"{name}.wav"
+        dur = sf.info(str(path)).duration
+        try:
+            uncertainty.with_pick_uncertainty = lambda imp, *a, **k: imp
+            t_off = best(path)
+        finally:
+            uncertainty.with_pick_uncertainty = real_stage
+        t_on = best(path)
+        t_boot = best(path, error_method="bootstrap", n_boot=40)
+        print(
+            f"| {name}.wav (48 kHz, {dur:.1f} s) | {dur / t_off:.0f}x | {dur / t_on:.0f}x "
+            f"(time x{t_on / t_off:.2f}) | {dur / t_boot:.0f}x (time x{t_boot / t_off:.2f}) |"
+        )
+
+
+def _row(r: dict, scene: str, fs_Hz: float, field, snr_dB: float) -> dict:
+    st_t, st_e = stats(r["z_tau"]), stats(r["z_eps"])
+    return {
+        "scene": scene,
+        "fs_kHz": fs_Hz / 1000,
+        "field": field,
+        "snr_dB": snr_dB,
+        "recall": r["recall"],
+        "offset_us": r["offset_us"],
+        "tau_err_med_us": r["tau_err_med_us"],
+        "tau_c1": st_t[0],
+        "tau_c2": st_t[1],
+        "tau_rms": st_t[2],
+        "n_tau": st_t[3],
+        "eps_c1": st_e[0],
+        "eps_c2": st_e[1],
+        "eps_rms": st_e[2],
+        "n_eps": st_e[3],
+        "tau_ok": in_target(*st_t[:3]),
+        "eps_ok": in_target(*st_e[:3]),
+    }
+
+
+def _line(r: dict) -> str:
+    return (
+        f"| {r['scene']} | {r['fs_kHz']:g} | {r['field']} | {r['snr_dB']:.0f} | "
+        f"{r['recall']:.3f} | {r['offset_us']:.1f} | {r['tau_err_med_us']:.2f} | "
+        f"{r['tau_c1']:.2f} | {r['tau_c2']:.2f} | {r['tau_rms']:.2f} | "
+        f"{r['eps_c1']:.2f} | {r['eps_c2']:.2f} | {r['eps_rms']:.2f} | {r['n_eps']} | "
+        f"{'yes' if r['tau_ok'] else 'no'} | {'yes' if r['eps_ok'] else 'no'} |"
+    )
+
+
+HEADER = (
+    "| scene | fs kHz | field | SNR dB | recall | offset µs | median tau_err µs | "
+    "tau ±1σ | tau ±2σ | tau RMS z | eps ±1σ | eps ±2σ | eps RMS z | n eps | tau ok | eps ok |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", nargs="+", default=list(SCENES))
+    ap.add_argument("--rates", nargs="+", type=int, default=[44100, 48000, 96000])
+    ap.add_argument("--fields", nargs="+", default=["coherent", "modal"])
+    ap.add_argument("--snr", nargs="+", type=float, default=[20.0, 35.0, 50.0])
+    ap.add_argument("--drops", type=int, default=None, help="drops per scene (default the file's)")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--stress-files", type=int, default=20, help="stress recordings (0: none)")
+    ap.add_argument("--stress-seed", type=int, default=1)
+    ap.add_argument("--real-dir", default="/work/shared/real")
+    ap.add_argument("--no-synth", action="store_true")
+    ap.add_argument("--speed", action="store_true", help="only the speed ratios")
+    ap.add_argument("--error-method", default="shift")
+    ap.add_argument("--n-boot", type=int, default=40)
+    ap.add_argument("--interp", default="sinc", help="onset model of the shifts: sinc|causal|both")
+    args = ap.parse_args(argv)
+    args.error_opts = {
+        "error_method": args.error_method,
+        "n_boot": args.n_boot,
+        "interp": args.interp,
+    }
+    if args.speed:
+        run_speed()
+        return None
+    print(HEADER)
+    df = pd.DataFrame()
+    if not args.no_synth:
+        with tempfile.TemporaryDirectory() as d:
+            df = pd.DataFrame(run_synthetic(args, Path(d)))
+        n_t, n_e = int(df.tau_ok.sum()), int(df.eps_ok.sum())
+        print(f"\nsample scenes in all three targets: tau {n_t}/{len(df)}, eps {n_e}/{len(df)}")
+        fast = df[df.fs_kHz == 48].x_real_time.median()
+        print(f"analyse x real time (errors on, decoding included): at 48 kHz {fast:.0f}")
+    if args.stress_files:
+        print("\n" + HEADER)
+        st = run_stress(args)
+        zt = np.concatenate([r["z_tau"] for r in st])
+        ze = np.concatenate([r["z_eps"] for r in st])
+        snr = np.concatenate([r["snr_tau"] for r in st])
+        a, b = stats(zt), stats(ze)
+        print(
+            f"\nstress pooled: tau ±1σ {a[0]:.2f} ±2σ {a[1]:.2f} RMS z {a[2]:.2f} (n {a[3]}); "
+            f"eps ±1σ {b[0]:.2f} ±2σ {b[1]:.2f} RMS z {b[2]:.2f} (n {b[3]})"
+        )
+        print("\n| local SNR (dB, truth) | n tau | tau ±1σ | tau ±2σ | tau RMS z |")
+        print("|---|---|---|---|---|")
+        for lo, hi in ((-np.inf, 10), (10, 20), (20, 30), (30, 40), (40, np.inf)):
+            sel = (snr >= lo) & (snr < hi)
+            c = stats(zt[sel])
+            print(f"| {lo:g}-{hi:g} | {c[3]} | {c[0]:.2f} | {c[1]:.2f} | {c[2]:.2f} |")
+    if Path(args.real_dir).is_dir():
+        run_real(args)
+    return df
+
+
+if __name__ == "__main__":
+    main()
