@@ -440,7 +440,10 @@ def _run_part(part: str, scene: dict, rng, *, merge_s: float, detector: dict) ->
     t_sim = time.perf_counter() - t0
     imp = merge_close_contacts(raw, merge_s=merge_s) if part != "timing" else raw
     n_merged = len(raw) - len(imp)
-    if "plate" in scene and part in ("timing", "location", "total"):
+    # the synthesiser always has a plate (default 0.3 m x 0.3 m when [plate] is absent)
+    # and drops every impact from the first one off it: cut here the same way
+    on_plate = "plate" in scene or "recording" in scene
+    if on_plate and part in ("timing", "location", "total"):
         imp, info_cut = _keep_on_plate(imp, sub)
     else:
         info_cut = 0

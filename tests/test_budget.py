@@ -603,3 +603,52 @@ def test_figures_return_figures(rng):
     tab = _recording_table(rng, n=60, sigma_t=1e-3, sigma_p=1e-3)
     fig2 = recording_budget_figure(tab, B.recording_budget(tab))
     assert isinstance(fig2, Figure) and fig2.axes[1].get_yscale() == "log"
+
+
+# ------------------------------------------------------------------ issue 11 regression
+# The scene of issue 11: no [plate] section, so the synthesiser's default 0.3 m plate is
+# used; a dumbbell that wanders off it used to crash the budget with "the synthesiser's
+# table lost impacts (sequence, i)" (budget only cut off-plate impacts when [plate] was
+# given, the synthesiser always does).
+ISSUE11_SCENE = """
+[ball]
+radius_m = 0.001
+density_kgpm3 = 2500
+beta = 0.02
+[eccentricity]
+L_over_R = 0.02
+[drop]
+height_m = [0.09, 0.10]
+count = 40
+v_min_mps = 0.1
+[recording]
+sample_rate_Hz = 96000
+"""
+
+
+def test_budget_cuts_drops_that_leave_the_default_plate(monkeypatch):
+    import tomllib
+
+    scene = validate_scene(tomllib.loads(ISSUE11_SCENE))
+    scene["drop"]["count"] = 2
+    real = B._simulate
+
+    def wandering(sc, rng):
+        df = real(sc, rng)
+        # the second drop's ball rolls off the plate after its third impact
+        last = (df["sequence"] == df["sequence"].max()) & (df["i"] >= 3)
+        df.loc[last, "x_m"] = 1.0
+        return df
+
+    monkeypatch.setattr(B, "_simulate", wandering)
+    res = B.error_budget(scene, rng=np.random.default_rng(0), sources=["timing"], total=False)
+    assert res["sources"]["timing"]["info"]["n_drops_off_plate"] == 1
+
+
+@pytest.mark.slow
+def test_budget_of_the_issue11_scene_runs():
+    import tomllib
+
+    scene = validate_scene(tomllib.loads(ISSUE11_SCENE))
+    res = B.error_budget(scene, rng=np.random.default_rng(0))
+    assert "timing" in res["sources"]
