@@ -7,9 +7,11 @@ errors into one line on stderr:
 
 * exit 0: success;
 * exit 1: a batch in which some inputs failed (the others were processed);
-* exit 2: bad input or parameters (:class:`bouncelab.errors.BounceLabError`, usage errors);
+* exit 2: bad input or parameters (:class:`bouncelab.errors.BounceLabError`, usage errors),
+  and what the environment refuses (permission denied, disk full, out of memory: one
+  line naming the file and the reason);
 * exit 3: an unexpected internal error (set ``BOUNCELAB_DEBUG=1`` for the traceback);
-* exit 130: interrupted.
+* exit 130: interrupted (Ctrl-C or SIGTERM: temporaries are removed, outputs untouched).
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import os
+import signal
 import sys
 
 from bouncelab import __version__
@@ -46,14 +49,49 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _sigterm(signum, frame):
+    """SIGTERM as Ctrl-C: unwinds through the ``finally`` blocks that remove temporaries."""
+    raise KeyboardInterrupt
+
+
+def one_line(exc) -> str:
+    """The message of ``exc`` on one line (a multi-line message joined with "; ")."""
+    return "; ".join(part.strip() for part in str(exc).splitlines() if part.strip())
+
+
+def environment_error(exc: BaseException) -> str | None:
+    """One line for an error of the environment (OSError, libsndfile, memory), else None."""
+    if isinstance(exc, MemoryError):
+        return "out of memory; make the run smaller"
+    if isinstance(exc, OSError):
+        where = exc.filename if exc.filename is not None else ""
+        why = exc.strerror or str(exc) or type(exc).__name__
+        return f"{where}: {why}" if where else why
+    if type(exc).__name__ in ("LibsndfileError", "SoundFileRuntimeError", "SoundFileError"):
+        return f"audio file system error ({exc}); check free disk space and permissions"
+    return None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(argv)  # a usage error: one line and SystemExit(2)
+    try:
+        previous = signal.signal(signal.SIGTERM, _sigterm)
+    except ValueError:  # not the main thread: leave SIGTERM alone
+        previous = None
+    try:
+        return _dispatch(args)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _dispatch(args) -> int:
     try:
         return int(args.func(args) or 0)
     except BounceLabError as exc:
-        print(f"bouncelab {args.command}: error: {exc}", file=sys.stderr)
+        print(f"bouncelab {args.command}: error: {one_line(exc)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"bouncelab {args.command}: interrupted", file=sys.stderr)
@@ -66,6 +104,10 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as exc:  # never a traceback for the user
         if os.environ.get("BOUNCELAB_DEBUG"):
             raise
+        env = environment_error(exc)
+        if env is not None:
+            print(f"bouncelab {args.command}: error: {env}", file=sys.stderr)
+            return 2
         print(
             f"bouncelab {args.command}: internal error: {type(exc).__name__}: {exc} "
             "(set BOUNCELAB_DEBUG=1 for the traceback and please report it)",

@@ -23,3 +23,12 @@ class SceneError(ParameterError):
 
 class FitError(BounceLabError):
     """A statistical fit cannot be carried out on the data given."""
+
+
+class OutputError(BounceLabError):
+    """An output cannot be written where asked (collides with an input or another output,
+    parent not a writable folder, name too long, unknown format, disk full...)."""
+
+
+class ResourceError(BounceLabError):
+    """A run would need more memory, disk or time than is available or allowed."""

@@ -25,7 +25,9 @@ from model import calibration as cal
 
 GMAX_FACTOR = 7.0  # g_max = 7 v_T, seed paper Eq. (55)
 POINTS_PER_DECADE = 20  # output times per decade of tau: 20 resolve the log-log slope
-MAX_DECADES = 100  # of T; beyond ~300 decades T underflows double precision
+# of T. Measured (issue 11): with constant:0.9 and N = 2000 the kernel's T stops falling
+# near 6e-33 while collisions go on, so 33 decades never end; 30 keeps a margin.
+MAX_DECADES = 30
 MAX_COLLISIONS_PER_PARTICLE = 1e5  # safety stop: a gas that does not cool never ends
 
 
@@ -92,13 +94,55 @@ def maxwellian(n_particles, *, T0=1.0, m=1.0, rng):
     return v
 
 
-def _check_speed_range(cor, T0, T_stop, m):
-    """Refuse a calibration whose widths are not > 0 at the speeds the run will visit."""
+def visited_speeds(T0, T_stop, m):
+    """``(g_min, g_max)``: the normal relative speeds a run from ``T0`` to ``T_stop`` visits.
+
+    ``15 v_T(T0)`` above (a larger ``|g_n|`` has probability < 1e-50) and ``1e-6 v_T`` at
+    the final temperature below (slower collisions carry a negligible share of the energy
+    loss), ``v_T = sqrt(2 T / m)``.
+    """
+    return 1e-6 * math.sqrt(2.0 * T_stop / m), 15.0 * math.sqrt(2.0 * T0 / m)
+
+
+def collisions_needed(cor, *, T0=1.0, T_stop, m=1.0):
+    """Collisions per particle to cool from ``T0`` to ``T_stop`` (Maxwellian estimate).
+
+    A collision of normal relative speed ``g_n`` removes ``(m/4)(1 - eps^2) g_n^2``; over
+    a Maxwellian (``s^2 = 2T/m``) collisions are weighted by ``|g_n|``, so ``g_n^2`` has
+    mean ``2 s^2`` and the energy loss per collision is ``H(T) T`` with
+    ``H = <(1 - eps^2) g^3>_M / <g^3>_M``. With ``E = (3/2) N T`` and ``c = 2 C/N`` this
+    gives ``dc = -3 dlnT / H(T)`` (for constant eps: ``c = 3 ln(T0/T) / (1 - eps^2)``).
+
+    Returns ``inf`` if the gas does not cool (``H <= 0``) somewhere on the way.
+
+    Examples
+    --------
+    >>> from dsmc import laws
+    >>> round(collisions_needed(laws.constant(0.9), T_stop=1e-4), 1)
+    145.4
+    """
+    lnT = np.linspace(math.log(T_stop), math.log(T0), max(int(20 * math.log10(T0 / T_stop)), 2) + 1)
+    x = np.linspace(0.0, 8.0, 161)[1:]  # g/s; the weight x^3 exp(-x^2/2) is 1e-12 at 8
+    w = x**3 * np.exp(-0.5 * x * x)
+    if cor.kind == "constant":
+        H = np.full(lnT.shape, 1.0 - cor.eps**2)
+    else:
+        s = np.sqrt(2.0 * np.exp(lnT) / m)
+        h = cor.mean_one_minus_eps2((s[:, None] * x[None, :]).ravel()).reshape(s.size, x.size)
+        H = (h * w).sum(axis=1) / w.sum()
+    if not np.all(H > 0):
+        return math.inf
+    f = 3.0 / H
+    return float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(lnT)))
+
+
+def check_speed_range(cor, T0, T_stop, m):
+    """Refuse a calibration that is not physical at the speeds the run will visit
+    (:func:`model.calibration.check_physical`)."""
     if cor.kind != "stochastic":
         return
-    vmax = 15.0 * math.sqrt(2.0 * T0 / m)  # |g_n| beyond 15 v_T has probability < 1e-50
-    vmin = 1e-6 * math.sqrt(2.0 * T_stop / m)  # 1e-6 v_T: below it collisions are negligible
-    cal.check_positive_widths(
+    vmin, vmax = visited_speeds(T0, T_stop, m)
+    cal.check_physical(
         cor.calibration,
         np.geomspace(vmin, vmax, 400),
         where=f"the speeds this run visits, [{vmin:.3g}, {vmax:.3g}]",
@@ -121,6 +165,7 @@ def run_cooling(
     rescale=True,
     velocities=None,
     max_collisions_per_particle=MAX_COLLISIONS_PER_PARTICLE,
+    progress=None,
 ):
     """DSMC of the homogeneous cooling state with COR law ``cor``.
 
@@ -149,6 +194,11 @@ def run_cooling(
         Safety stop (default 1e5; the paper's 8 decades take ~1e3): the run ends there with
         ``reached_target = False`` and ``extra["capped"] = True`` (a gas that heats or does
         not cool would otherwise never end).
+    progress : callable, optional
+        Called as ``progress(tau, T, collisions_per_particle)`` after every output time.
+        A KeyboardInterrupt (Ctrl-C, or SIGTERM turned into one by the CLI) between two
+        output times ends the run there: the curve so far is returned with
+        ``extra["interrupted"] = True``.
 
     Returns
     -------
@@ -187,7 +237,7 @@ def run_cooling(
     no_cooling = cor.kind == "constant" and abs(cor.eps) == 1.0
     if no_cooling and tau_max is None:
         raise ParameterError("eps = 1 does not cool: give tau_max (CLI: --until-tau)")
-    _check_speed_range(cor, T0, T_stop, m)
+    check_speed_range(cor, T0, T_stop, m)
 
     if velocities is None:
         v = maxwellian(N, T0=T0, m=m, rng=rng)
@@ -219,45 +269,24 @@ def run_cooling(
     cpu_start = time.process_time()
     lo = math.log10(tau_first)
     reached = False
-    while True:
-        chunk = 10.0 ** (lo + np.arange(ppd) / ppd)  # one decade of tau per kernel call
-        if tau_max is not None:
-            chunk = chunk[chunk < tau_max]
-            chunk = np.append(chunk, tau_max) if (len(chunk) < ppd) else chunk
-        out_v2 = np.zeros(len(chunk))
-        out_acc = np.zeros(len(chunk), dtype=np.int64)
-        stop_v2 = -1.0 if no_cooling else T_stop / m
-        nf = kernel._run(
-            v,
-            rs,
-            fstate,
-            icount,
-            chunk,
-            stop_v2,
-            kind,
-            eps_c,
-            beta,
-            codes,
-            params,
-            n_sigma2,
-            rescale,
-            out_v2,
-            out_acc,
-            max_acc,
-        )
-        taus.extend(chunk[:nf])
-        Ts.extend(m * out_v2[:nf])
-        accs.extend(out_acc[:nf])
-        if fstate[kernel.F_CAPPED]:
-            break
-        if nf < len(chunk) or (Ts[-1] <= T_stop):
-            reached = Ts[-1] <= T_stop
-            break
-        if tau_max is not None and taus[-1] >= tau_max:
-            break
-        lo += 1.0
-        if lo > 300:  # pragma: no cover - guarded by MAX_DECADES
-            break
+    interrupted = False
+    stop_v2 = -1.0 if no_cooling else T_stop / m
+    try:
+        while True:
+            done = _advance_decade(
+                lo, ppd, tau_max, v, rs, fstate, icount, stop_v2, kind, eps_c, beta, codes,
+                params, n_sigma2, rescale, max_acc, m, taus, Ts, accs, N, progress,
+            )
+            if done:
+                reached = Ts[-1] <= T_stop and not fstate[kernel.F_CAPPED]
+                break
+            if tau_max is not None and taus[-1] >= tau_max:
+                break
+            lo += 1.0
+            if lo > 300:  # pragma: no cover - guarded by MAX_DECADES
+                break
+    except KeyboardInterrupt:
+        interrupted = True
     run_time = time.perf_counter() - start
     cpu_time = time.process_time() - cpu_start
     acc = np.asarray(accs, dtype=float)
@@ -278,8 +307,37 @@ def run_cooling(
         reached_target=reached,
         cor_label=cor.label,
         cpu_time_s=cpu_time,
-        extra={"capped": bool(fstate[kernel.F_CAPPED])},
+        extra={"capped": bool(fstate[kernel.F_CAPPED]), "interrupted": interrupted},
     )
+
+
+def _advance_decade(
+    lo, ppd, tau_max, v, rs, fstate, icount, stop_v2, kind, eps_c, beta, codes, params,
+    n_sigma2, rescale, max_acc, m, taus, Ts, accs, N, progress,
+):
+    """One decade of output times, one kernel call per time (so that Ctrl-C and the
+    progress bar act between them); appends to ``taus, Ts, accs``; True when the run ends."""
+    chunk = 10.0 ** (lo + np.arange(ppd) / ppd)
+    if tau_max is not None:
+        chunk = chunk[chunk < tau_max]
+        chunk = np.append(chunk, tau_max) if (len(chunk) < ppd) else chunk
+    out_v2 = np.zeros(1)
+    out_acc = np.zeros(1, dtype=np.int64)
+    for t_out in chunk:
+        nf = kernel._run(
+            v, rs, fstate, icount, np.array([t_out]), stop_v2, kind, eps_c, beta, codes,
+            params, n_sigma2, rescale, out_v2, out_acc, max_acc,
+        )
+        if fstate[kernel.F_CAPPED] or nf == 0:
+            return True
+        taus.append(float(t_out))
+        Ts.append(m * float(out_v2[0]))
+        accs.append(int(out_acc[0]))
+        if progress is not None:
+            progress(taus[-1], Ts[-1], 2.0 * accs[-1] / N)
+        if out_v2[0] <= stop_v2:
+            return True
+    return False
 
 
 def _window(tau, T, window_decades):

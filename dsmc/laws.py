@@ -91,6 +91,16 @@ class CorModel:
             return C1_SERIES * self.beta, 0.2
         mean = self.calibration["laws"]["mean"]
         mp = mean["params"]
+        clamped = self.calibration.get("extrapolation", {}).get("mode") == "clamp"
+        if clamped:
+            # below the calibrated range the ALD of its lowest speed: a constant COR
+            h = float(self.mean_one_minus_eps2(np.array([0.0]))[0])
+            if not h > 0:
+                raise ParameterError(
+                    "calibration: <1 - eps^2> at the lowest calibrated speed is not > 0; "
+                    "the clamped gas does not cool"
+                )
+            return h / 2.0, 0.0
         if not from_ald and mean["form"] in ("power_mean", "power") and "delta" in mp:
             return float(mp["delta"]), float(mp["eta"])
         # the kernel draws eps from the ALD (eps_max, sigma_m, sigma_p); its mean is Eq. (48)
@@ -141,6 +151,8 @@ def _ald_inelasticity(calibration, g):
     ``1 - <eps> = (1 - eps_max) + sigma_m - sigma_p``; a width given by Eq. (48) (``eq48``) is
     formed from ``1 - mean`` and ``1 - eps_max`` so that nothing cancels at tiny speeds.
     """
+    if calibration.get("extrapolation", {}).get("mode") == "clamp":
+        g = np.clip(g, *calibration["V_range_mps"])
     laws = calibration["laws"]
     om_e = _one_minus(laws["eps_max"], g)
     if laws["sigma_m"]["form"] == "eq48":

@@ -383,9 +383,38 @@ def calibration_from_bins(
         "source": src,
     }
     try:
-        return validate_calibration(cal)
+        cal = validate_calibration(cal)
     except ParameterError as exc:
         raise FitError(f"fitted calibration is not usable: {exc}") from None
+    cal["extrapolation"] = extrapolation_report(cal)
+    return cal
+
+
+def extrapolation_report(calibration):
+    """Can the fitted laws be extrapolated to ``V -> 0``? The ``extrapolation`` entry of a
+    calibration file: ``mode`` ("as_fitted"), the fitted ``V_fit_range_mps``,
+    ``to_zero_ok`` and ``warnings`` (one sentence per law that becomes unphysical —
+    sigma <= 0, eps_max > 1 or <eps> > 1 — below the fitted range, with the speed).
+
+    Checked on 200 speeds from ``1e-9 V_lo`` up to ``V_lo`` (nine decades below the
+    slowest fitted impact: a gas cooled by ~18 decades of T).
+    """
+    from model.calibration import extrapolation_problems
+
+    lo, hi = calibration["V_range_mps"]
+    V = np.geomspace(max(lo, 1e-12) * 1e-9, max(lo, 1e-12), 200)
+    probs = extrapolation_problems(calibration, V)
+    warnings = [
+        f"laws.{law}: {what} at V = {v:.3g} m/s, below the fitted range {lo:.3g}..{hi:.3g} "
+        "m/s; `bouncelab cool` refuses such speeds unless --extrapolate clamp"
+        for law, what, v in probs
+    ]
+    return {
+        "mode": "as_fitted",
+        "V_fit_range_mps": [lo, hi],
+        "to_zero_ok": not warnings,
+        "warnings": warnings,
+    }
 
 
 def sample_bouncing(calibration, *, n_sequences, rng, V0_range_mps=(1.33, 1.4), V_min_mps=0.1):

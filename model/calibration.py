@@ -86,6 +86,11 @@ from model.cor import eps_pade14, eps_pade36, pade14_scalar, pade36_scalar
 SCHEMA = "bouncelab.calibration"
 VERSION = 1
 LAW_NAMES = ("eps_max", "sigma_m", "sigma_p", "mean")
+# Outside V_range_mps a law is either used as fitted ("as_fitted") or held at its value at
+# the nearer end of the range ("clamp": the COR distribution measured at the slowest/fastest
+# impacts is assumed for slower/faster ones, which keeps every law physical wherever it
+# was physical on the measured range).
+EXTRAPOLATION_MODES = ("as_fitted", "clamp")
 
 _U_LO = float(np.nextafter(0.0, 1.0))  # smallest positive double: ppf(0) stays finite
 _U_HI = float(np.nextafter(1.0, 0.0))  # 1 - 2^-53: ppf(1) stays finite
@@ -223,7 +228,7 @@ def validate_calibration(d):
         raise ParameterError(
             f"version: only version {VERSION} is supported, got {d.get('version')!r}"
         )
-    unknown = set(d) - {"schema", "version", "laws", "V_range_mps", "source"}
+    unknown = set(d) - {"schema", "version", "laws", "V_range_mps", "source", "extrapolation"}
     if unknown:
         raise ParameterError(f"calibration: unknown key(s) {sorted(unknown)}")
     laws = d.get("laws")
@@ -253,12 +258,21 @@ def validate_calibration(d):
     source = d.get("source", {})
     if not isinstance(source, dict):
         raise ParameterError(f"source: must be an object, got {source!r}")
+    ext = d.get("extrapolation", {"mode": "as_fitted"})
+    if not isinstance(ext, dict):
+        raise ParameterError(f"extrapolation: must be an object, got {ext!r}")
+    if ext.get("mode", "as_fitted") not in EXTRAPOLATION_MODES:
+        raise ParameterError(
+            f"extrapolation.mode: must be one of {list(EXTRAPOLATION_MODES)}, "
+            f"got {ext.get('mode')!r}"
+        )
     out = {
         "schema": SCHEMA,
         "version": VERSION,
         "laws": out_laws,
         "V_range_mps": [lo, hi],
         "source": copy.deepcopy(source),
+        "extrapolation": {**copy.deepcopy(ext), "mode": ext.get("mode", "as_fitted")},
     }
     V = np.geomspace(max(lo, 1e-9 * hi), hi, 200)  # 200 points: resolves every registered form
     check_positive_widths(out, V, where="V_range_mps")
@@ -288,6 +302,61 @@ def check_positive_widths(calibration, V_mps, *, where="V"):
                 f"but {k}({v0:.4g} m/s) = {x0:.4g}; "
                 "fix the law's parameters or narrow the speed range"
             )
+
+
+def extrapolation_problems(calibration, V_mps):
+    """Laws that are not physical at some of the speeds ``V_mps`` (m/s).
+
+    Returns a list of ``(law, what, V)``: the first speed at which ``sigma_m`` or
+    ``sigma_p`` is not > 0 (or a law not finite), ``eps_max > 1``, the ``mean`` law > 1 or
+    the ALD's own mean ``eps_max + sigma_p - sigma_m`` (Eq. (48)) > 1.
+    """
+    V = np.atleast_1d(np.asarray(V_mps, dtype=float))
+    with np.errstate(all="ignore"):
+        vals = evaluate_calibration(calibration, V)
+        ald_mean = vals["eps_max"] + vals["sigma_p"] - vals["sigma_m"]
+    tests = [
+        ("sigma_m", "sigma_m <= 0", ~(vals["sigma_m"] > 0)),
+        ("sigma_p", "sigma_p <= 0", ~(vals["sigma_p"] > 0)),
+        ("eps_max", "eps_max > 1", ~(vals["eps_max"] <= 1.0)),
+        ("mean", "<eps> > 1", ~(vals["mean"] <= 1.0)),
+        ("sigma_m", "the ALD's mean eps_max + sigma_p - sigma_m > 1", ~(ald_mean <= 1.0)),
+    ]
+    out = []
+    for law, what, bad in tests:
+        if bad.any() and law not in [p[0] for p in out]:
+            k = int(np.argmax(bad))
+            x = {"sigma_m": vals["sigma_m"], "sigma_p": vals["sigma_p"]}.get(law)
+            detail = f" ({law} = {x[k]:.3g})" if x is not None and "ALD" not in what else ""
+            out.append((law, what + detail, float(V[k])))
+    return out
+
+
+def check_physical(calibration, V_mps, *, where="V"):
+    """Refuse laws that are not physical at speeds ``V_mps`` (m/s) outside the measured range.
+
+    Inside ``V_range_mps`` the laws are used as fitted (only :func:`check_positive_widths`
+    applies); outside it (as fitted, or clamped when ``extrapolation.mode = "clamp"``)
+    ``sigma_m, sigma_p > 0``, ``eps_max <= 1`` and ``<eps> <= 1`` (the mean law, and the
+    ALD's Eq. (48) mean): an impact returns no more energy than it had on average. The
+    error names the law, the speed and the ways out.
+    """
+    V = np.atleast_1d(np.asarray(V_mps, dtype=float))
+    lo, hi = calibration["V_range_mps"]
+    inside = (V >= lo) & (V <= hi)
+    if inside.any():
+        check_positive_widths(calibration, V[inside], where=where)
+    if inside.all():
+        return
+    probs = extrapolation_problems(calibration, V[~inside])
+    if probs:
+        law, what, v = probs[0]
+        raise ParameterError(
+            f"laws.{law}: {what} at V = {v:.4g} m/s, outside the calibrated range "
+            f"{lo:g}..{hi:g} m/s but on {where}; the fitted law cannot be extrapolated "
+            "there (clamp the laws to the range's end values, stop the run at a higher "
+            "temperature, or calibrate down to lower speeds)"
+        )
 
 
 def load_calibration(path):
@@ -459,6 +528,8 @@ def evaluate_calibration(calibration, V_mps):
         each of the shape of ``V_mps`` (at least 1-D).
     """
     V = np.atleast_1d(_valid_speeds(V_mps))
+    if calibration.get("extrapolation", {}).get("mode") == "clamp":
+        V = np.clip(V, *calibration["V_range_mps"])
     laws = calibration["laws"]
     vals = {k: _law_numpy(laws[k], V) for k in LAW_NAMES if laws[k]["form"] != "eq48"}
     if "sigma_m" not in vals:
@@ -471,13 +542,17 @@ def evaluate_calibration(calibration, V_mps):
 
 
 def kernel_arrays(calibration):
-    """The calibration as arrays for njit code: ``(codes int64 (4,), params float64 (4, 2))``.
+    """The calibration as arrays for njit code: ``(codes int64 (4,), params float64 (5, 2))``.
 
     Row order ``eps_max, sigma_m, sigma_p, mean``; ``params[i]`` holds the law's parameters
-    in the order of its :class:`LawForm` (padded with 0). Evaluate with :func:`ald_params`.
+    in the order of its :class:`LawForm` (padded with 0); ``params[4]`` is the speed range
+    ``(lo, hi)`` the speed is clamped to (``extrapolation.mode = "clamp"``), else ``(0, 0)``.
+    Evaluate with :func:`ald_params`.
     """
     codes = np.zeros(4, dtype=np.int64)
-    params = np.zeros((4, 2), dtype=np.float64)
+    params = np.zeros((5, 2), dtype=np.float64)
+    if calibration.get("extrapolation", {}).get("mode") == "clamp":
+        params[4] = calibration["V_range_mps"]
     for i, k in enumerate(LAW_NAMES):
         law = calibration["laws"][k]
         lf = _form_for(k, law)
@@ -509,6 +584,8 @@ def _law_scalar(code, p0, p1, v, lnv):
 @njit(cache=True)
 def ald_params(codes, params, v):
     """``(eps_max, sigma_m, sigma_p)`` of the calibration arrays at speed ``v`` (m/s); njit."""
+    if params.shape[0] > 4 and params[4, 1] > 0.0:
+        v = min(max(v, params[4, 0]), params[4, 1])
     lnv = math.log(v) if v > 0.0 else -math.inf
     e = _law_scalar(codes[0], params[0, 0], params[0, 1], v, lnv)
     if codes[1] == 4:

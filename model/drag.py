@@ -95,6 +95,32 @@ __all__ = [
 
 
 # ---------------------------------------------------------------------------- constants
+# mean density of a ball that falls through air: above air (1.2 kg/m^3; a beach ball has
+# ~1.5) and below the densest element (osmium, 22.6e3 kg/m^3)
+BALL_DENSITY_RANGE_KGPM3 = (1.2, 2.3e4)
+
+
+def check_ball_density(*, mass_kg: float, radius_m: float) -> float:
+    """Mean density ``m / (4/3 pi R^3)`` of a ball, refused outside
+    :data:`BALL_DENSITY_RANGE_KGPM3` (the usual cause is a unit mistake: mm for m, g for kg).
+
+    Examples
+    --------
+    >>> round(check_ball_density(mass_kg=0.0027, radius_m=0.02))
+    81
+    """
+    density = mass_kg / (4.0 / 3.0 * math.pi * radius_m**3) if radius_m < 1e100 else 0.0
+    lo, hi = BALL_DENSITY_RANGE_KGPM3
+    if not (lo <= density <= hi):
+        hint = "radius in mm instead of m, or mass in g instead of kg?"
+        raise ParameterError(
+            f"mass_kg = {mass_kg:g} and radius_m = {radius_m:g} give a mean density of "
+            f"{density:.3g} kg/m^3, outside [{lo:g}, {hi:g}] (lighter than air, or denser "
+            f"than osmium): looks like a unit mistake ({hint})"
+        )
+    return density
+
+
 def drag_constants(
     *,
     mass_kg: float,
@@ -130,6 +156,7 @@ def drag_constants(
     """
     mass_kg = _finite("mass_kg", mass_kg, positive=True)
     radius_m = _finite("radius_m", radius_m, positive=True)
+    check_ball_density(mass_kg=mass_kg, radius_m=radius_m)
     rho = _finite("air_density_kgpm3", air_density_kgpm3)
     mu = _finite("viscosity_Pas", viscosity_Pas)
     cd = _finite("drag_coefficient", drag_coefficient)

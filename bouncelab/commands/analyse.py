@@ -24,6 +24,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from bouncelab import validate as V
 from bouncelab.errors import BounceLabError, ParameterError
 
 
@@ -34,35 +35,35 @@ def add_speed_options(p) -> None:
     )
     g.add_argument(
         "--ball-mass",
-        type=float,
+        type=V.finite(0, lo_open=True),
         dest="ball_mass",
         metavar="KG",
         help="ball mass in kg (e.g. 0.0027 for a ping-pong ball)",
     )
     g.add_argument(
         "--ball-radius",
-        type=float,
+        type=V.finite(0, lo_open=True),
         dest="ball_radius",
         metavar="M",
         help="ball radius in m (e.g. 0.02)",
     )
     g.add_argument(
         "--air-density",
-        type=float,
+        type=V.finite(0, 100, why="kg/m^3; air at sea level is 1.2"),
         dest="air_density",
         metavar="KGPM3",
         help="air density in kg/m^3 (default 1.2)",
     )
     g.add_argument(
         "--air-viscosity",
-        type=float,
+        type=V.finite(0, 1, why="Pa s; air is 1.81e-5"),
         dest="air_viscosity",
         metavar="PAS",
         help="dynamic viscosity of air in Pa s (default 1.81e-5)",
     )
     g.add_argument(
         "--drag-coefficient",
-        type=float,
+        type=V.finite(0, 10, why="a sphere has 0.47"),
         dest="drag_coefficient",
         metavar="CD",
         help="quadratic drag coefficient C_d (default 0.47)",
@@ -94,7 +95,10 @@ def speed_hooks(args) -> tuple:
         "drag_coefficient": air["drag_coefficient"],
     }
     kw = {k: v for k, v in kw.items() if v is not None}
-    k1, k2 = drag_constants(mass_kg=mass, radius_m=radius, **kw)
+    try:
+        k1, k2 = drag_constants(mass_kg=mass, radius_m=radius, **kw)
+    except ParameterError as exc:
+        raise ParameterError(f"--ball-mass {mass:g} --ball-radius {radius:g}: {exc}") from None
     speed, launch = flight_speed_maps(k1=k1, k2=k2, g=args.g)
     desc = (
         f"flight with air drag (model/drag.py): mass {mass:g} kg, radius {radius:g} m, "
@@ -116,7 +120,7 @@ def register(sub):
     p.add_argument("--plot", action="store_true", help="also write <stem>.png")
     p.add_argument(
         "--channel",
-        type=int,
+        type=V.count(0, 1023),
         default=None,
         metavar="N",
         help="channel index from 0 (default: the most impulsive channel)",
@@ -130,7 +134,7 @@ def register(sub):
     )
     p.add_argument(
         "--g",
-        type=float,
+        type=V.finite(0, 1e3, lo_open=True, why="m/s^2; Earth has 9.81"),
         default=9.81,
         metavar="MPS2",
         help="gravitational acceleration in m/s^2 (default 9.81)",
@@ -145,28 +149,28 @@ def register(sub):
     d = p.add_argument_group("detector options")
     d.add_argument(
         "--highpass-Hz",
-        type=float,
+        type=V.finite(0),
         dest="highpass_Hz",
         metavar="HZ",
         help="high-pass cut-off (default 1000)",
     )
     d.add_argument(
         "--ratio-min",
-        type=float,
+        type=V.finite(0, lo_open=True),
         dest="ratio_min",
         metavar="R",
         help="power jump that triggers an onset (default 10)",
     )
     d.add_argument(
         "--snr-min",
-        type=float,
+        type=V.finite(0, lo_open=True),
         dest="snr_min",
         metavar="R",
         help="power over the noise floor needed (default 10)",
     )
     d.add_argument(
         "--min-interval-s",
-        type=float,
+        type=V.finite(0, lo_open=True),
         dest="min_interval_s",
         metavar="S",
         help="shortest flight resolved (default 0.0025)",
@@ -190,7 +194,20 @@ def _detector_options(args) -> dict:
     return opts
 
 
-def _analyse_one(path: Path, out: Path, args, hooks) -> dict:
+def plan_outputs(path: Path, out: Path, args, inputs):
+    """The :class:`bouncelab.outputs.OutputPlan` of one recording (CSV, JSON, PNG)."""
+    from bouncelab.outputs import OutputPlan
+
+    plan = OutputPlan(inputs=inputs)
+    stem = path.stem
+    plan.add(out / f"{stem}.csv", option="--out")
+    plan.add(out / f"{stem}.json", option="--out")
+    if args.plot:
+        plan.add(out / f"{stem}.png", option="--plot", formats="plot")
+    return plan
+
+
+def _analyse_one(path: Path, out: Path, args, hooks, plan) -> dict:
     from acoustics import io
     from acoustics.pipeline import analyse_recording
     from bouncelab.outputs import save_figure, write_csv, write_json
@@ -209,20 +226,20 @@ def _analyse_one(path: Path, out: Path, args, hooks) -> dict:
     )
     summary["speed_model"] = speed_desc
     stem = path.stem
-    write_csv(table, out / f"{stem}.csv", na_rep="", float_format="%.10g")
-    if args.plot:
-        from acoustics.figures import analysis_figure
+    V.check_finite_table(table, what=f"{path}: the impact table")
+    with plan:
+        write_csv(table, out / f"{stem}.csv", plan=plan, na_rep="", float_format="%.10g")
+        if args.plot:
+            from acoustics.figures import analysis_figure
 
-        wave = io.read_envelope(path, channel=summary["channel"])
-        fig = analysis_figure(table, waveform=wave, title=f"{path.name}: {len(table)} impacts")
-        save_figure(fig, out / f"{stem}.png")
-    write_json(summary, out / f"{stem}.json")
+            wave = io.read_envelope(path, channel=summary["channel"])
+            fig = analysis_figure(table, waveform=wave, title=f"{path.name}: {len(table)} impacts")
+            save_figure(fig, out / f"{stem}.png", plan=plan)
+        write_json(summary, out / f"{stem}.json", plan=plan)
     return summary
 
 
 def run(args) -> int:
-    if not (args.g > 0 and args.g < 1e3):
-        raise ParameterError(f"--g must be a positive acceleration in m/s^2, got {args.g}")
     paths = [Path(r) for r in args.recordings]
     stems = [p.stem for p in paths]
     dup = sorted({s for s in stems if stems.count(s) > 1})
@@ -235,18 +252,30 @@ def run(args) -> int:
     if out.exists() and not out.is_dir():
         raise ParameterError(f"--out {out} exists and is not a folder")
     hooks = speed_hooks(args)
+    # every output of the batch checked before the first recording is read
+    plans = [plan_outputs(p, out, args, paths) for p in paths]
+    for plan in plans:
+        plan.check()
     from tqdm import tqdm
+
+    from bouncelab.cli import environment_error, one_line
 
     show = len(paths) > 1 and sys.stderr.isatty()
     summaries, failed = [], []
-    for path in tqdm(paths, desc="analyse", unit="file", disable=not show, file=sys.stderr):
+    bar = tqdm(paths, desc="analyse", unit="file", disable=not show, file=sys.stderr)
+    for path, plan in zip(bar, plans, strict=True):
         try:
-            summ = _analyse_one(path, out, args, hooks)
-        except BounceLabError as exc:
+            summ = _analyse_one(path, out, args, hooks, plan)
+        except Exception as exc:
+            # bad input or the environment (permission, disk full) fails this file only
+            env = environment_error(exc)
+            if not isinstance(exc, BounceLabError) and env is None:
+                raise
             if len(paths) == 1:
                 raise
             failed.append(str(path))
-            print(f"bouncelab analyse: error: {exc}", file=sys.stderr)
+            msg = one_line(exc) if isinstance(exc, BounceLabError) else f"{path}: {env}"
+            print(f"bouncelab analyse: error: {msg}", file=sys.stderr)
             continue
         for note in summ["notes"]:
             print(f"bouncelab analyse: note: {path}: {note}", file=sys.stderr)

@@ -25,8 +25,14 @@ import sys
 import numpy as np
 import pandas as pd
 
-from bouncelab.errors import FitError, ParameterError
-from bouncelab.outputs import save_figure, to_json, write_csv
+from bouncelab import validate as V
+from bouncelab.errors import FitError, ParameterError, ResourceError
+from bouncelab.outputs import OutputPlan, save_figure, to_json, write_csv
+
+# collisions per second of the kernel assumed for the time estimate (measured on the
+# 2-core development machine under load, N = 2e4; a quiet machine is faster)
+RATE_COLLISIONS_PER_S = 2e6
+MAX_COLLISIONS = 1e8  # ~1 min at that rate: a larger run needs --force
 
 
 def register(sub):
@@ -52,33 +58,46 @@ def register(sub):
     )
     stop = p.add_mutually_exclusive_group()
     stop.add_argument(
-        "--decades", type=float, metavar="D", help="run until T has fallen by D decades (default 4)"
+        "--decades", type=V.finite(0, lo_open=True), metavar="D", help="run until T has fallen by D decades (default 4)"
     )
-    stop.add_argument("--until", type=float, metavar="T", help="run until T <= this (T0 = 1)")
+    stop.add_argument("--until", type=V.finite(0, lo_open=True), metavar="T", help="run until T <= this (T0 = 1)")
     p.add_argument(
         "--until-tau",
-        type=float,
+        type=V.finite(0, lo_open=True),
         metavar="TAU",
         help="also stop at this time (required for constant:1, which does not cool)",
     )
     p.add_argument(
         "--window",
-        type=float,
+        type=V.finite(0, 30, lo_open=True),
         default=2.0,
         metavar="DECADES",
         help="fit the exponent over the last DECADES decades of T (default 2)",
     )
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=V.seed, default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--extrapolate",
+        choices=("none", "clamp"),
+        default="none",
+        help="stochastic COR outside the calibrated speed range: 'none' uses the laws as "
+        "fitted and refuses the run where they become unphysical (default); 'clamp' holds "
+        "every law at its value at the nearer end of the range",
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help=f"run even if the estimate exceeds {MAX_COLLISIONS:g} collisions",
+    )
     p.add_argument("--out", required=True, metavar="T.csv", help="CSV of T(tau) to write")
     p.add_argument("--plot", metavar="FIG.png", help="also write Fig. 12 (PNG, PDF, SVG)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     p.set_defaults(func=run)
 
 
-def parse_cor(spec):
+def parse_cor(spec, *, extrapolate="none"):
     """``constant:EPS``, ``viscoelastic[:BETA]`` or ``stochastic[:FILE]`` -> CorModel."""
     from dsmc import laws
-    from model.calibration import load_calibration
+    from model.calibration import load_calibration, paper_calibration
 
     if not isinstance(spec, str) or not spec.strip():
         raise ParameterError("--cor: give constant:EPS, viscoelastic[:BETA] or stochastic[:FILE]")
@@ -101,12 +120,18 @@ def parse_cor(spec):
             beta = float(arg)
         except ValueError:
             raise ParameterError(f"--cor viscoelastic:{arg}: {arg!r} is not a number") from None
+        if not (math.isfinite(beta) and 0 <= beta <= 1):
+            raise ParameterError(
+                f"--cor viscoelastic:{arg}: beta must be in [0, 1] s^(1/5) m^(-1/5) "
+                "(a steel ball has 0.0467)"
+            )
         return laws.viscoelastic(beta)
     if kind == "stochastic":
-        if not arg:
-            return laws.stochastic()
-        calib = load_calibration(arg)
-        calib["source"].setdefault("file", arg)
+        calib = paper_calibration() if not arg else load_calibration(arg)
+        if arg:
+            calib["source"].setdefault("file", arg)
+        if extrapolate == "clamp":
+            calib["extrapolation"]["mode"] = "clamp"
         return laws.stochastic(calib)
     raise ParameterError(
         f"--cor: unknown law {kind!r}; use constant:EPS, viscoelastic[:BETA] or stochastic[:FILE]"
@@ -236,31 +261,107 @@ def summarise(run_, cor, *, window=2.0):
     return out, T_th
 
 
-def run(args):
-    from dsmc import cooling, figures
+def _estimate(cor, args):
+    """``(collisions per particle, total collisions)`` the run needs (Maxwellian estimate)."""
+    from dsmc import cooling
 
-    cor = parse_cor(args.cor)
-    if args.particles is None or args.particles < 2:
-        raise ParameterError(f"--particles: need at least 2, got {args.particles}")
-    if args.decades is not None and not (0 < args.decades <= cooling.MAX_DECADES):
-        raise ParameterError(
-            f"--decades: must be in (0, {cooling.MAX_DECADES}], got {args.decades:g}"
-        )
-    if args.until is not None and not (0 < args.until < 1):
-        raise ParameterError(
-            f"--until: must be a temperature in (0, 1) (T0 = 1), got {args.until:g}"
-        )
-    if not (args.window > 0):
-        raise ParameterError(f"--window: must be > 0 decades, got {args.window:g}")
-    rng = np.random.default_rng(args.seed)
-    res = cooling.run_cooling(
-        cor,
-        n_particles=args.particles,
-        decades=args.decades,
-        until=args.until,
-        tau_max=args.until_tau,
-        rng=rng,
+    if args.until is not None:
+        T_stop = args.until
+    else:
+        T_stop = 10.0 ** (-(4.0 if args.decades is None else args.decades))
+    cpp = cooling.collisions_needed(cor, T0=1.0, T_stop=T_stop)
+    if args.until_tau is not None and not math.isfinite(cpp):
+        # bounded by time: collision rate of the initial gas 4 sqrt(pi) n sigma^2 sqrt(T0/m)
+        cpp = 4.0 * math.sqrt(math.pi) * args.until_tau
+    return cpp, 0.5 * cpp * args.particles
+
+
+def _progress_bar(total_cpp):
+    from tqdm import tqdm
+
+    if not sys.stderr.isatty():
+        return None, None
+    bar = tqdm(
+        total=round(total_cpp, 1) if math.isfinite(total_cpp) else None,
+        desc="cool",
+        unit="coll/particle",
+        file=sys.stderr,
     )
+
+    def progress(tau, T, cpp):
+        bar.n = round(min(cpp, bar.total or cpp), 1)
+        bar.set_postfix_str(f"T = {T:.3g}, tau = {tau:.3g}", refresh=False)
+        bar.refresh()
+
+    return bar, progress
+
+
+def run(args):
+    from dsmc import cooling
+
+    if args.decades is not None and args.decades > cooling.MAX_DECADES:
+        raise ParameterError(
+            f"--decades: at most {cooling.MAX_DECADES} (the DSMC's T stops falling near "
+            f"1e-32 in double precision), got {args.decades:g}"
+        )
+    if args.until is not None and not (10.0 ** -cooling.MAX_DECADES <= args.until < 1):
+        raise ParameterError(
+            f"--until: must be a temperature in [1e-{cooling.MAX_DECADES}, 1) (T0 = 1), "
+            f"got {args.until:g}"
+        )
+    if not 2 <= args.particles <= 50_000_000:
+        raise ParameterError(f"--particles: need 2..5e7 (memory), got {args.particles}")
+    calib_file = args.cor.partition(":")[2] if args.cor.lower().startswith("stochastic") else ""
+    plan = OutputPlan(inputs=[calib_file] if calib_file else [])
+    plan.add(args.out, option="--out")
+    plan.add(args.plot, option="--plot", formats="plot")
+    plan.check()
+    cor = parse_cor(args.cor, extrapolate=args.extrapolate)
+    V.check_memory(
+        6.0 * 8.0 * args.particles, f"{args.particles} particles x 3 velocities", smaller="lower --particles"
+    )
+    T_stop = args.until if args.until is not None else 10.0 ** -(args.decades or 4.0)
+    try:
+        cooling.check_speed_range(cor, 1.0, T_stop, 1.0)
+    except ParameterError as exc:
+        raise ParameterError(
+            f"--cor {args.cor}: {exc} [options: --extrapolate clamp, or --decades/--until]"
+        ) from None
+    cpp, total = _estimate(cor, args)
+    if not math.isfinite(total):
+        raise ResourceError(
+            f"{cor.label}: the gas does not cool down to the target temperature (<1 - eps^2> "
+            "<= 0 on the way); give --until-tau to bound the run"
+        )
+    eta_s = total / RATE_COLLISIONS_PER_S
+    print(
+        f"bouncelab cool: estimate {cpp:.3g} collisions per particle, {total:.3g} collisions "
+        f"(~{eta_s:.3g} s at ~{RATE_COLLISIONS_PER_S:.0e} collisions/s)",
+        file=sys.stderr,
+    )
+    if total > MAX_COLLISIONS and not args.force:
+        raise ResourceError(
+            f"the run needs ~{total:.3g} collisions (~{eta_s:.3g} s), more than the budget of "
+            f"{MAX_COLLISIONS:g}; lower --particles or --decades, or give --force"
+        )
+    rng = np.random.default_rng(args.seed)
+    bar, progress = _progress_bar(cpp)
+    try:
+        res = cooling.run_cooling(
+            cor,
+            n_particles=args.particles,
+            decades=args.decades,
+            until=args.until,
+            tau_max=args.until_tau,
+            rng=rng,
+            progress=progress,
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    interrupted = res.extra.get("interrupted", False)
+    if interrupted and len(res.T) < 2:
+        raise KeyboardInterrupt
     summary, T_th = summarise(res, cor, window=args.window)
     summary["seed"] = args.seed
     summary["out"] = args.out
@@ -272,20 +373,43 @@ def run(args):
             "T_theory": T_th,
         }
     )
-    write_csv(df, args.out, float_format="%.10g")
+    V.check_finite_table(df[["tau", "T", "collisions_per_particle"]], what="the cooling curve")
+    with plan:
+        write_csv(df, args.out, plan=plan, float_format="%.10g")
+        if args.plot:
+            _plot(res, summary, T_th, cor, args, plan)
     if args.plot:
-        fig = figures.cooling_figure(
-            res.tau,
-            res.T,
-            T_theory=T_th,
-            T0=res.T0,
-            k_fit=None if math.isnan(summary["k"]) else summary["k"],
-            tau0_fit=None if math.isnan(summary["tau0"]) else summary["tau0"],
-            label=f"DSMC, N = {res.n_particles}",
-            title=cor.label,
-        )
-        save_figure(fig, args.plot)
         summary["plot"] = args.plot
+    _print_summary(summary, res, args)
+    if interrupted:
+        print(
+            f"bouncelab cool: interrupted at T = {res.T[-1]:.4g}: wrote the curve so far to "
+            f"{args.out}",
+            file=sys.stderr,
+        )
+        return 130
+    return 0
+
+
+def _plot(res, summary, T_th, cor, args, plan):
+    from dsmc import figures
+
+    fig = figures.cooling_figure(
+        res.tau,
+        res.T,
+        T_theory=T_th,
+        T0=res.T0,
+        k_fit=None if math.isnan(summary["k"]) else summary["k"],
+        tau0_fit=None if math.isnan(summary["tau0"]) else summary["tau0"],
+        label=f"DSMC, N = {res.n_particles}",
+        title=cor.label,
+    )
+    save_figure(fig, args.plot, plan=plan)
+
+
+def _print_summary(summary, res, args):
+    from dsmc import cooling
+
     if args.json:
         clean = {
             k: (None if isinstance(v, float) and not math.isfinite(v) else v)
@@ -323,4 +447,3 @@ def run(args):
         elif not res.reached_target and args.until_tau is None:
             lines.append("  warning: the target temperature was not reached")
         print("\n".join(lines), file=sys.stdout)
-    return 0

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bouncelab import validate as Val
 from bouncelab.errors import FitError, ParameterError
 
 BENIGN_FLAGS = frozenset({"eps>1"})  # analyse's informational flags: the row is a good measurement
@@ -43,7 +44,7 @@ def register(sub):
     p.add_argument("--table", metavar="BINS.csv", help="also write the per-bin fit table")
     p.add_argument(
         "--dV",
-        type=float,
+        type=Val.finite(0, 10, lo_open=True, why="m/s"),
         default=0.01,
         help="half-width of the Eq. (10) / running-quantile window, m/s (default 0.01)",
     )
@@ -53,15 +54,15 @@ def register(sub):
         help="number of equal-width V bins, or comma-separated edges in m/s (default 12)",
     )
     p.add_argument(
-        "--n-boot", type=int, default=200, help="bootstrap resamples per bin (default 200)"
+        "--n-boot", type=Val.count(1, 1_000_000, why="more resamples do not sharpen an error"), default=200, help="bootstrap resamples per bin (default 200)"
     )
     p.add_argument(
         "--min-samples",
-        type=int,
+        type=Val.count(1),
         default=20,
         help="bins with fewer points are reported but not used for the laws",
     )
-    p.add_argument("--seed", type=int, default=0, help="random seed of the bootstrap")
+    p.add_argument("--seed", type=Val.seed, default=0, help="random seed of the bootstrap")
     p.add_argument(
         "--keep-flagged",
         action="store_true",
@@ -79,14 +80,19 @@ def _parse_bins(text):
             raise ParameterError(
                 f"--bins: need a count or comma-separated edges, got {text!r}"
             ) from None
-        if n < 1:
-            raise ParameterError(f"--bins: the number of bins must be >= 1, got {n}")
+        if not 1 <= n <= 10_000:
+            raise ParameterError(f"--bins: the number of bins must be in 1..10000, got {n}")
         return n
     try:
         edges = [float(x) for x in text.split(",") if x.strip()]
     except ValueError:
         raise ParameterError(f"--bins: edges must be numbers (m/s), got {text!r}") from None
-    return np.asarray(edges)
+    edges = np.asarray(edges)
+    if edges.size < 2 or not np.all(np.isfinite(edges)) or np.any(np.diff(edges) <= 0):
+        raise ParameterError(
+            f"--bins: edges must be at least two finite, increasing speeds in m/s, got {text!r}"
+        )
+    return edges
 
 
 def read_tables(paths, *, keep_flagged=False):
@@ -152,8 +158,11 @@ def read_tables(paths, *, keep_flagged=False):
     return V, e, report
 
 
+PLOT_NAMES = ("eps_vs_V.png", "histograms.png", "sigma_r.png", "laws.png", "gof.png")
+
+
 def run(args):
-    from bouncelab.outputs import save_figure, write_csv, write_json
+    from bouncelab.outputs import OutputPlan, save_figure, write_csv, write_json
     from model.calibrate import calibration_from_bins
     from model.stats import fit_bins, running_quantiles, sigma_r
 
@@ -164,7 +173,19 @@ def run(args):
     if args.min_samples < 5:
         raise ParameterError(f"--min-samples: must be >= 5, got {args.min_samples}")
     bins = _parse_bins(args.bins)
+    plan = OutputPlan(inputs=args.data)
+    plan.add(args.out, option="--out")
+    plan.add(args.table, option="--table")
+    for name in PLOT_NAMES if args.plot else ():
+        plan.add(Path(args.plot) / name, option="--plot", formats="plot")
+    plan.check()
     V, e, report = read_tables(args.data, keep_flagged=args.keep_flagged)
+    # the bootstrap of a bin holds n_boot resamples of its points at once (x ~3 copies)
+    Val.check_memory(
+        3.0 * 8.0 * args.n_boot * V.size,
+        f"{args.n_boot} bootstrap resamples x {V.size} points x 8 B",
+        smaller="lower --n-boot",
+    )
     for r in report:
         print(
             f"{r['path']}: {r['rows']} rows, {r['flagged']} flagged rows skipped, "
@@ -182,27 +203,32 @@ def run(args):
     cal = calibration_from_bins(
         binfits, V, e, dV=args.dV, n_boot=args.n_boot, min_samples=args.min_samples, source=source
     )
-    write_json(cal, args.out)
+    with plan:
+        write_json(cal, args.out, plan=plan)
+        if args.table:
+            write_csv(binfits.table, args.table, plan=plan)
+        if args.plot:
+            from model import figures_stats as fs
+
+            d = Path(args.plot)
+            q = running_quantiles(V, e, dV_mps=args.dV)
+            s = sigma_r(V, e, dV_mps=args.dV)
+            figs = {
+                "eps_vs_V.png": fs.eps_vs_speed_figure(V, e, q),
+                "histograms.png": fs.bin_histograms_figure(V, e, binfits),
+                "sigma_r.png": fs.sigma_r_figure(s, binfits=binfits, dV_mps=args.dV),
+                "laws.png": fs.laws_figure(binfits, cal),
+                "gof.png": fs.gof_figure(V, e, binfits),
+            }
+            for name, fig in figs.items():
+                save_figure(fig, d / name, plan=plan)
     _print_summary(cal)
+    for warning in cal.get("extrapolation", {}).get("warnings", []):
+        print(f"warning: {warning}")
     print(f"calibration written to {args.out}")
     if args.table:
-        write_csv(binfits.table, args.table)
         print(f"per-bin table written to {args.table}")
     if args.plot:
-        from model import figures_stats as fs
-
-        d = Path(args.plot)
-        q = running_quantiles(V, e, dV_mps=args.dV)
-        s = sigma_r(V, e, dV_mps=args.dV)
-        figs = {
-            "eps_vs_V.png": fs.eps_vs_speed_figure(V, e, q),
-            "histograms.png": fs.bin_histograms_figure(V, e, binfits),
-            "sigma_r.png": fs.sigma_r_figure(s, binfits=binfits, dV_mps=args.dV),
-            "laws.png": fs.laws_figure(binfits, cal),
-            "gof.png": fs.gof_figure(V, e, binfits),
-        }
-        for name, fig in figs.items():
-            save_figure(fig, d / name)
         print(f"figures written to {d}/ ({', '.join(figs)})")
     return 0
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from bouncelab import validate as V
 from bouncelab.errors import ParameterError
 
 
@@ -28,7 +29,7 @@ def register(sub):
     )
     p.add_argument("scene", metavar="SCENE.toml", help="scene file")
     p.add_argument("--out", required=True, metavar="IMPACTS.csv", help="CSV file to write")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=V.seed, default=0, help="random seed (default 0)")
     p.add_argument("--plot", metavar="DIR", help="also write the figures (PNG) into DIR")
     p.add_argument("--quiet", action="store_true", help="no progress line on stderr")
     p.set_defaults(func=run)
@@ -54,15 +55,20 @@ def _progress(total, quiet):
 
 
 def run(args) -> int:
-    from bouncelab.outputs import write_csv
+    from bouncelab.outputs import OutputPlan, write_csv
     from bouncelab.scene import load_scene
     from model.simulate import simulate_scene
 
-    if args.seed < 0:
-        raise ParameterError(f"--seed must be >= 0, got {args.seed}")
     scene = load_scene(args.scene)
     if "drop" not in scene:
         raise ParameterError(f"{args.scene}: [drop] section is missing (height_m, count)")
+    plan = OutputPlan(inputs=[args.scene])
+    out = plan.add(args.out, option="--out")
+    plot_names = _plot_names(scene) if args.plot else []
+    for name in plot_names:
+        plan.add(Path(args.plot) / name, option="--plot", formats="plot")
+    plan.check()
+    V.check_simulation_size(scene)
     t0 = time.monotonic()
     df = simulate_scene(
         scene,
@@ -70,7 +76,11 @@ def run(args) -> int:
         progress=_progress(scene["drop"]["count"], args.quiet),
     )
     elapsed = time.monotonic() - t0
-    write_csv(df, args.out)
+    V.check_finite_table(df, what="the simulated impact table")
+    with plan:
+        write_csv(df, out, plan=plan)
+        if args.plot:
+            paths = write_plots(df, scene, Path(args.plot), plan=plan)
     kind = (
         "dumbbell"
         if "eccentricity" in scene
@@ -94,9 +104,16 @@ def run(args) -> int:
             "drops ended by: " + ", ".join(f"{k} {v}" for k, v in counts.items()), file=sys.stderr
         )
     if args.plot:
-        for path in write_plots(df, scene, Path(args.plot)):
+        for path in paths:
             print(f"wrote {path}", file=sys.stderr)
     return 0
+
+
+def _plot_names(scene) -> list[str]:
+    if "eccentricity" in scene:
+        return ["fig8_eps_vs_V.png", "fig9_sigma_r.png"]
+    names = ["fig5_eps_vs_V.png", "fig6_sigma_r.png"]
+    return names + (["fig11_eps_histograms.png"] if "roughness" in scene else [])
 
 
 def _fig11(df, scene, figures):
@@ -121,12 +138,17 @@ def _fig11(df, scene, figures):
     )
 
 
-def write_plots(df, scene, outdir: Path):
-    """Write the figures of the particle type into ``outdir``; returns the paths."""
+def write_plots(df, scene, outdir: Path, *, plan=None):
+    """Write the figures of the particle type into ``outdir``; returns the paths.
+
+    With ``plan`` (a :class:`bouncelab.outputs.OutputPlan` holding them) the figures go
+    to its temporaries and appear with the plan's other outputs.
+    """
     from bouncelab.outputs import save_figure
     from model import figures
 
-    outdir.mkdir(parents=True, exist_ok=True)
+    if plan is None:
+        outdir.mkdir(parents=True, exist_ok=True)
     if "eccentricity" in scene:
         q = scene["eccentricity"]["L_over_R"]
         figs = {
@@ -144,6 +166,6 @@ def write_plots(df, scene, outdir: Path):
     paths = []
     for name, fig in figs.items():
         path = outdir / name
-        save_figure(fig, path)
+        save_figure(fig, path, plan=plan)
         paths.append(path)
     return paths

@@ -16,9 +16,13 @@ from pathlib import Path
 
 import numpy as np
 
-from bouncelab.errors import ParameterError
+from bouncelab import validate as V
+from bouncelab.errors import ParameterError, ResourceError
 
 _SUFFIX = {".wav": "WAV", ".flac": "FLAC"}
+_BYTES = {"PCM_16": 2, "PCM_24": 3, "PCM_32": 4, "FLOAT": 4}  # per sample and channel
+WAV_MAX_BYTES = 2**32 - 1  # RIFF sizes are 32-bit: a WAV holds at most 4 GiB
+MAX_DURATION_S = 24 * 3600.0  # a day of recording: longer is a mistake in [drops] or pause_s
 
 
 def register(sub):
@@ -42,9 +46,23 @@ def register(sub):
     p.set_defaults(func=run)
 
 
+def _recording_size(impacts, scene) -> tuple[float, float]:
+    """``(duration_s, bytes)`` of the recording of ``impacts``, before it is rendered."""
+    from acoustics.synth import check_measurement_scene
+
+    setup = check_measurement_scene(scene)
+    dr = setup.drops
+    span = impacts.groupby("sequence")["t_s"].max().to_numpy() if len(impacts) else np.zeros(0)
+    pauses = dr["pause_s"] * max(len(span) - 1, 0)
+    duration = dr["lead_in_s"] + float(np.sum(span)) + pauses + dr["tail_s"] + 0.01
+    return duration, duration * setup.fs_Hz * setup.n_channels * _BYTES[setup.subtype]
+
+
 def run(args) -> int:
-    from acoustics.synth import synthesise_scene
+    from acoustics.synth import simulation_scene, synthesise_scene
+    from bouncelab.outputs import OutputPlan, _human
     from bouncelab.scene import load_scene
+    from model.simulate import simulate_scene
 
     scene = load_scene(args.scene)
     out = Path(args.out)
@@ -57,9 +75,36 @@ def run(args) -> int:
         )
     if args.seed < 0:
         raise ParameterError(f"--seed must be >= 0, got {args.seed}")
-    s = synthesise_scene(
-        scene, rng=np.random.default_rng(args.seed), out_path=out, truth_path=args.truth
-    )
+    plan = OutputPlan(inputs=[args.scene])
+    plan.add(out, option="--out", formats=("wav", "flac"))
+    truth = plan.add(args.truth, option="--truth")
+    plan.check()
+    sim = simulation_scene(scene)
+    V.check_simulation_size(sim)
+    rng = np.random.default_rng(args.seed)
+    impacts = simulate_scene(sim, rng=rng)  # the stream synthesise_scene would draw
+    duration, nbytes = _recording_size(impacts, scene)
+    if duration > MAX_DURATION_S:
+        raise ResourceError(
+            f"the recording would last {duration / 3600:.3g} h (limit {MAX_DURATION_S / 3600:g} h, "
+            "a mistake in [drops] count, pause_s or [drop] count?)"
+        )
+    if fmt == "WAV" and nbytes > WAV_MAX_BYTES:
+        raise ResourceError(
+            f"the recording would be ~{_human(nbytes)}, more than a WAV file can hold "
+            "(4 GiB); use [recording] format = \"FLAC\" or fewer drops"
+        )
+    plan.outputs[out]["size"] = int(nbytes)
+    plan.check()  # free disk for the estimated size
+    with plan:
+        s = synthesise_scene(
+            scene,
+            rng=rng,
+            out_path=plan.tmp(out),
+            truth_path=None if truth is None else plan.tmp(truth),
+            impacts=impacts,
+        )
+    s["out"], s["truth"] = str(out), None if truth is None else str(truth)
     print(
         f"wrote {s['out']}: {s['duration_s']:.2f} s, {s['fs_Hz']} Hz, {s['channels']} "
         f"channel(s), {s['n_drops']} drop(s), {s['n_impacts']} impacts, peak "
