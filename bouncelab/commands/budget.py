@@ -17,6 +17,7 @@ import sys
 import time
 from pathlib import Path
 
+from bouncelab import validate as V
 from bouncelab.errors import ParameterError, SceneError
 
 
@@ -67,26 +68,25 @@ def _scene_with_drops(scene: dict, drops: int | None) -> dict:
     return scene
 
 
-def _save_plot(fig, path: Path) -> None:
-    from bouncelab.outputs import save_figure
+def _plan(args, inputs, plot_name):
+    """The run's outputs (``--report``, ``--plot DIR/<stem>_budget.png``), checked now."""
+    from bouncelab.outputs import OutputPlan
 
-    try:
-        save_figure(fig, path)
-    except OSError as exc:
-        raise ParameterError(f"--plot: cannot write {path} ({exc.strerror or exc})") from None
+    plan = OutputPlan(inputs=inputs)
+    plan.add(args.report, option="--report")
+    if args.plot:
+        plan.add(Path(args.plot) / plot_name, option="--plot", formats="plot")
+    return plan.check()
 
 
-def _emit(args, markdown: str, obj: dict) -> None:
-    from bouncelab.outputs import atomic_path, to_json
+def _emit(args, markdown: str, obj: dict, plan, fig=None, plot_path=None) -> None:
+    from bouncelab.outputs import save_figure, to_json, write_text
 
-    if args.report:
-        try:
-            with atomic_path(args.report) as tmp:
-                tmp.write_text(markdown, encoding="utf-8")
-        except OSError as exc:
-            raise ParameterError(
-                f"--report: cannot write {args.report} ({exc.strerror or exc})"
-            ) from None
+    with plan:
+        if fig is not None:
+            save_figure(fig, plot_path, plan=plan)
+        if args.report:
+            write_text(markdown, args.report, plan=plan)
     if args.json:
         print(to_json(obj))
     else:
@@ -104,6 +104,8 @@ def _run_recording(args) -> int:
     from acoustics.budget import recording_budget, recording_json, recording_markdown
     from acoustics.pipeline import analyse_recording
 
+    plot_path = Path(args.plot) / f"{path.stem}_budget.png" if args.plot else None
+    plan = _plan(args, [path], f"{path.stem}_budget.png")
     t0 = time.perf_counter()
     table, _summary = analyse_recording(path, channel=args.channel)
     t1 = time.perf_counter()
@@ -114,14 +116,12 @@ def _run_recording(args) -> int:
     obj = recording_json(rb)
     obj["recording"] = str(path)
     obj["seconds"] = {"analyse": t1 - t0, "budget": t2 - t1}
+    fig = None
     if args.plot:
         from acoustics.figures_budget import recording_budget_figure
 
-        _save_plot(
-            recording_budget_figure(table, rb, title=path.name),
-            Path(args.plot) / f"{path.stem}_budget.png",
-        )
-    _emit(args, md, obj)
+        fig = recording_budget_figure(table, rb, title=path.name)
+    _emit(args, md, obj, plan, fig, plot_path)
     return 0
 
 
@@ -142,7 +142,10 @@ def run(args) -> int:
     from bouncelab.scene import load_scene
 
     scene_path = Path(args.scene)
+    plot_path = Path(args.plot) / f"{scene_path.stem}_budget.png" if args.plot else None
+    plan = _plan(args, [scene_path], f"{scene_path.stem}_budget.png")
     scene = _scene_with_drops(load_scene(scene_path), args.drops)
+    V.check_simulation_size(scene, drops_option="--drops")
     sources = None
     if args.sources is not None:
         sources = [s.strip() for s in args.sources.split(",") if s.strip()]
@@ -165,12 +168,10 @@ def run(args) -> int:
             progress=progress,
         )
     md = budget_markdown(result, title=f"Error budget of {scene_path.name} (seed {args.seed})")
+    fig = None
     if args.plot:
         from acoustics.figures_budget import budget_figure
 
-        _save_plot(
-            budget_figure(result, title=scene_path.name),
-            Path(args.plot) / f"{scene_path.stem}_budget.png",
-        )
-    _emit(args, md, budget_json(result))
+        fig = budget_figure(result, title=scene_path.name)
+    _emit(args, md, budget_json(result), plan, fig, plot_path)
     return 0

@@ -58,7 +58,7 @@ def register(sub):
     )
     stop = p.add_mutually_exclusive_group()
     stop.add_argument(
-        "--decades", type=V.finite(0, lo_open=True), metavar="D", help="run until T has fallen by D decades (default 4)"
+        "--decades", type=float, metavar="D", help="run until T has fallen by D decades (default 4)"
     )
     stop.add_argument("--until", type=V.finite(0, lo_open=True), metavar="T", help="run until T <= this (T0 = 1)")
     p.add_argument(
@@ -69,7 +69,7 @@ def register(sub):
     )
     p.add_argument(
         "--window",
-        type=V.finite(0, 30, lo_open=True),
+        type=float,
         default=2.0,
         metavar="DECADES",
         help="fit the exponent over the last DECADES decades of T (default 2)",
@@ -299,9 +299,9 @@ def _progress_bar(total_cpp):
 def run(args):
     from dsmc import cooling
 
-    if args.decades is not None and args.decades > cooling.MAX_DECADES:
+    if args.decades is not None and not (0 < args.decades <= cooling.MAX_DECADES):
         raise ParameterError(
-            f"--decades: at most {cooling.MAX_DECADES} (the DSMC's T stops falling near "
+            f"--decades: must be in (0, {cooling.MAX_DECADES}] (the DSMC's T stops falling near "
             f"1e-32 in double precision), got {args.decades:g}"
         )
     if args.until is not None and not (10.0 ** -cooling.MAX_DECADES <= args.until < 1):
@@ -309,6 +309,8 @@ def run(args):
             f"--until: must be a temperature in [1e-{cooling.MAX_DECADES}, 1) (T0 = 1), "
             f"got {args.until:g}"
         )
+    if not (math.isfinite(args.window) and 0 < args.window <= 30):
+        raise ParameterError(f"--window: must be > 0 decades (at most 30), got {args.window:g}")
     if not 2 <= args.particles <= 50_000_000:
         raise ParameterError(f"--particles: need 2..5e7 (memory), got {args.particles}")
     calib_file = args.cor.partition(":")[2] if args.cor.lower().startswith("stochastic") else ""
