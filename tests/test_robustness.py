@@ -1,0 +1,440 @@
+"""Robustness battery (issue 11): bad or unusual input to all six commands.
+
+Every case runs the CLI in-process (``bouncelab.cli.main``) on tiny generated inputs and
+asserts: the exit status; stderr without "internal error" or "Traceback" and, for a
+refused run, exactly one line; no temporary (``*.part*``) file left; every input
+unchanged (hash before/after); a refused run creates or changes no file at all.
+Interruptions (SIGINT, SIGTERM) run in a subprocess.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import soundfile as sf
+
+from bouncelab.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SPHERE = """[ball]
+radius_m = 0.003
+mass_kg = 0.0009
+beta = 0.0467
+[drop]
+height_m = 0.02
+count = 1
+v_min_mps = 0.3
+"""
+SYNTH = SPHERE + "[recording]\nsample_rate_Hz = 8000\n"
+
+
+def _calibration():
+    from model.calibration import paper_calibration
+
+    return paper_calibration()
+
+
+@pytest.fixture(scope="module")
+def base(tmp_path_factory):
+    """Tiny inputs, made once: a click-train WAV, scenes, a (V, eps) table, a calibration."""
+    d = tmp_path_factory.mktemp("base")
+    fs = 8000
+    x = np.zeros(fs // 2)
+    for t in (0.1, 0.2, 0.28, 0.34):
+        x[int(t * fs)] = 0.5
+    sf.write(d / "rec.wav", x, fs, subtype="PCM_16")
+    (d / "s.toml").write_text(SPHERE)
+    (d / "synth.toml").write_text(SYNTH)
+    rng = np.random.default_rng(0)
+    V = rng.uniform(0.1, 1.0, 300)
+    e = 0.9 - 0.05 * V + 0.01 * rng.standard_normal(300)
+    pd.DataFrame({"V_mps": V, "eps": e}).to_csv(d / "d.csv", index=False)
+    (d / "c.json").write_text(json.dumps(_calibration()))
+    return d
+
+
+def _hashes(d: Path) -> dict:
+    return {
+        str(p.relative_to(d)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(d.rglob("*"))
+        if p.is_file()
+    }
+
+
+def _run(argv, capsys):
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse usage errors
+        code = exc.code
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+# ------------------------------------------------------------------ the table of cases
+# (id, argv with {d} = the case's folder, expected exit status, text stderr must hold,
+#  setup: dict of extra files name -> bytes/str, or a callable(d))
+CASES: list[tuple] = []
+
+
+def case(cid, argv, code=2, needle=None, files=None):
+    CASES.append((cid, argv, code, needle, files or {}))
+
+
+BAD_FLOATS = ["nan", "inf", "-inf", "-1", "abc", ""]
+A = ["analyse", "{d}/rec.wav", "--out", "{d}/o"]
+for opt in (
+    "--g",
+    "--highpass-Hz",
+    "--ratio-min",
+    "--snr-min",
+    "--min-interval-s",
+    "--ball-mass",
+    "--ball-radius",
+    "--air-density",
+    "--air-viscosity",
+    "--drag-coefficient",
+    "--channel",
+):
+    for v in BAD_FLOATS:
+        case(f"analyse{opt}={v or 'empty'}", [*A, opt, v])
+case("analyse-radius-20m", [*A, "--ball-mass", "0.0027", "--ball-radius", "20"], 2, "unit mistake")
+case("analyse-mass-1e-12", [*A, "--ball-mass", "1e-12", "--ball-radius", "1"], 2, "unit mistake")
+case("analyse-drag-without-mass", [*A, "--air-density", "1.2"], 2)
+case("analyse-g-1e4", [*A, "--g", "1e4"], 2)
+case("analyse-missing-file", ["analyse", "{d}/nope.wav", "--out", "{d}/o"], 2)
+case("analyse-empty-file", ["analyse", "{d}/e.wav", "--out", "{d}/o"], 2, files={"e.wav": b""})
+case("analyse-text-as-wav", ["analyse", "{d}/t.wav", "--out", "{d}/o"], 2, files={"t.wav": "hi"})
+case(
+    "analyse-random-bytes",
+    ["analyse", "{d}/r.wav", "--out", "{d}/o"],
+    2,
+    files={"r.wav": bytes(range(256)) * 8},
+)
+case(
+    "analyse-riff-header-only",
+    ["analyse", "{d}/h.wav", "--out", "{d}/o"],
+    2,
+    files={"h.wav": b"RIFF\x24\x00\x00\x00WAVEfmt "},
+)
+case("analyse-mp3-garbage", ["analyse", "{d}/x.mp3", "--out", "{d}/o"], 2, files={"x.mp3": b"ID3"})
+case("analyse-directory-as-input", ["analyse", "{d}", "--out", "{d}/o"], 2)
+case("analyse-out-is-file", [*A[:3], "{d}/s.toml"], 2)
+case("analyse-out-under-file", [*A[:3], "{d}/s.toml/x"], 2)
+case("analyse-into-own-folder-csv-input", ["analyse", "{d}/take.csv", "--out", "{d}"], 2,
+     "input", files={"take.csv": "a,b\n"})
+case("analyse-two-same-stem", ["analyse", "{d}/rec.wav", "{d}/sub/rec.wav", "--out", "{d}/o"], 2,
+     files={"sub/rec.wav": b"RIFF"})
+case("analyse-long-name", [*A[:3], "{d}/" + "n" * 300], 2, "NAME_MAX")
+case("analyse-batch-one-bad", ["analyse", "{d}/rec.wav", "{d}/bad.wav", "--out", "{d}/o"], 1,
+     files={"bad.wav": b"junk"})
+case("analyse-channel-too-high", [*A, "--channel", "5"], 2)
+
+S = ["simulate", "{d}/s.toml", "--out", "{d}/i.csv"]
+for v in ["-1", "abc", "1.5", "nan", ""]:
+    case(f"simulate-seed={v or 'empty'}", [*S, "--seed", v])
+case("simulate-ok", S, 0)
+case("simulate-out=input", ["simulate", "{d}/s.toml", "--out", "{d}/s.toml"], 2, "input")
+case("simulate-out-dir", ["simulate", "{d}/s.toml", "--out", "{d}"], 2, "folder")
+case("simulate-out-under-file", ["simulate", "{d}/s.toml", "--out", "{d}/s.toml/x.csv"], 2)
+case("simulate-plot-is-file", [*S, "--plot", "{d}/s.toml"], 2)
+case("simulate-long-name", ["simulate", "{d}/s.toml", "--out", "{d}/" + "x" * 260 + ".csv"], 2)
+case("simulate-nested-new-dir", ["simulate", "{d}/s.toml", "--out", "{d}/a/b/i.csv"], 0)
+
+# scene variants: each checked by simulate, synth and budget
+BAD_SCENES = {
+    "not-toml": "[ball\nradius_m = ",
+    "empty": "",
+    "binary": b"\x00\xff\xfe\x00",
+    "utf16": SPHERE.encode("utf-16"),
+    "unknown-section": SPHERE + "[bogus]\nx = 1\n",
+    "unknown-key": SPHERE.replace("count = 1", "count = 1\nfoo = 2"),
+    "radius-negative": SPHERE.replace("radius_m = 0.003", "radius_m = -1"),
+    "radius-zero": SPHERE.replace("radius_m = 0.003", "radius_m = 0"),
+    "radius-1e300": SPHERE.replace("radius_m = 0.003", "radius_m = 1e300"),
+    "radius-string": SPHERE.replace("radius_m = 0.003", 'radius_m = "3 mm"'),
+    "radius-nan": SPHERE.replace("radius_m = 0.003", "radius_m = nan"),
+    "radius-inf": SPHERE.replace("radius_m = 0.003", "radius_m = inf"),
+    "tiny-radius-and-mass": SPHERE.replace("radius_m = 0.003", "radius_m = 1e-300").replace(
+        "mass_kg = 0.0009", "mass_kg = 1e-300"
+    ),
+    "radius-20m-mass-2.7g": SPHERE.replace("radius_m = 0.003", "radius_m = 20").replace(
+        "mass_kg = 0.0009", "mass_kg = 0.0027"
+    ),
+    "mass-negative": SPHERE.replace("mass_kg = 0.0009", "mass_kg = -0.001"),
+    "beta-2": SPHERE.replace("beta = 0.0467", "beta = 2"),
+    "height-negative": SPHERE.replace("height_m = 0.02", "height_m = -0.1"),
+    "height-reversed": SPHERE.replace("height_m = 0.02", "height_m = [0.2, 0.1]"),
+    "height-three": SPHERE.replace("height_m = 0.02", "height_m = [0.1, 0.2, 0.3]"),
+    "height-1e6": SPHERE.replace("height_m = 0.02", "height_m = 1e6"),
+    "count-zero": SPHERE.replace("count = 1", "count = 0"),
+    "count-float": SPHERE.replace("count = 1", "count = 1.5"),
+    "count-1e7": SPHERE.replace("count = 1", "count = 10000000"),
+    "count-too-big": SPHERE.replace("count = 1", "count = 100000000"),
+    "max-impacts-1e8": SPHERE.replace("count = 1", "count = 1\nmax_impacts = 100000000"),
+    "v-min-zero": SPHERE.replace("v_min_mps = 0.3", "v_min_mps = 0"),
+    "no-drop": SPHERE.split("[drop]")[0],
+    "ball-is-value": 'ball = 3\n[drop]\nheight_m = 0.1\n',
+    "bool-radius": SPHERE.replace("radius_m = 0.003", "radius_m = true"),
+    "eps-t-2": SPHERE.replace("beta = 0.0467", "beta = 0.0467\neps_t = 2"),
+}
+for name, text in BAD_SCENES.items():
+    files = {"bad.toml": text}
+    case(f"simulate-scene-{name}", ["simulate", "{d}/bad.toml", "--out", "{d}/i.csv"], 2, None, files)
+    case(f"synth-scene-{name}", ["synth", "{d}/bad.toml", "--out", "{d}/r.wav"], 2, None, files)
+    case(f"budget-scene-{name}", ["budget", "{d}/bad.toml"], 2, None, files)
+case("simulate-missing-scene", ["simulate", "{d}/nope.toml", "--out", "{d}/i.csv"], 2)
+case("simulate-scene-is-dir", ["simulate", "{d}", "--out", "{d}/i.csv"], 2)
+
+Y = ["synth", "{d}/synth.toml", "--out", "{d}/r.wav"]
+case("synth-ok", [*Y, "--truth", "{d}/t.csv"], 0)
+case("synth-out=truth", [*Y, "--truth", "{d}/r.wav"], 2, "also the output")
+case("synth-out=scene", ["synth", "{d}/synth.toml", "--out", "{d}/synth.toml"], 2)
+case("synth-truth=scene", [*Y, "--truth", "{d}/synth.toml"], 2, "input")
+case("synth-out-flac-for-wav", ["synth", "{d}/synth.toml", "--out", "{d}/r.flac"], 2)
+case("synth-out-no-ext", ["synth", "{d}/synth.toml", "--out", "{d}/r"], 2)
+case("synth-truth-under-file", [*Y, "--truth", "{d}/synth.toml/t.csv"], 2)
+case("synth-truth-is-dir", [*Y, "--truth", "{d}"], 2)
+case("synth-seed-negative", [*Y, "--seed", "-1"], 2)
+case("synth-seed-text", [*Y, "--seed", "x"], 2)
+case(
+    "synth-day-long",
+    [*Y],
+    2,
+    "limit",
+    {"synth.toml": SYNTH + "[drops]\ncount = 1\nlead_in_s = 3600\ntail_s = 3600\n"
+     "pause_s = 3600\n[noise]\n"},
+)
+case("synth-huge-wav", ["synth", "{d}/big.toml", "--out", "{d}/r.wav"], 2, None,
+     {"big.toml": SYNTH.replace("count = 1", "count = 40").replace("8000", "768000").replace(
+         "[recording]", "[drops]\npause_s = 3600\n[recording]\nchannels = 64\nsubtype = \"FLOAT\"")})
+
+F = ["fit", "{d}/d.csv", "--out", "{d}/c2.json"]
+for opt, vals in {
+    "--dV": ["nan", "inf", "-1", "0", "abc"],
+    "--n-boot": ["1e9", "-1", "0", "abc", "10"],
+    "--min-samples": ["-1", "0", "abc", "2"],
+    "--seed": ["-1", "abc", "1e30"],
+    "--bins": ["0", "-1", "abc", "1,0.5", "nan,1", "0.5", "1,,", "100000"],
+}.items():
+    for v in vals:
+        case(f"fit{opt}={v}", [*F, opt, v])
+case("fit-ok", F, 0)
+case("fit-out=input", ["fit", "{d}/d.csv", "--out", "{d}/d.csv"], 2, "input")
+case("fit-out=table", [*F, "--table", "{d}/c2.json"], 2, "also the output")
+case("fit-table=input", [*F, "--table", "{d}/d.csv"], 2, "input")
+case("fit-plot-is-file", [*F, "--plot", "{d}/d.csv"], 2)
+case("fit-out-dir", ["fit", "{d}/d.csv", "--out", "{d}"], 2)
+case("fit-missing", ["fit", "{d}/nope.csv", "--out", "{d}/c2.json"], 2)
+BAD_CSV = {
+    "empty": "",
+    "header-only": "V_mps,eps\n",
+    "wrong-columns": "a,b\n1,2\n",
+    "all-nan": "V_mps,eps\nnan,nan\n,\n",
+    "text-values": "V_mps,eps\nfast,high\n",
+    "binary": b"\x00\x01\x02\xff" * 50,
+    "negative-V": "V_mps,eps\n" + "-1,0.5\n" * 50,
+    "few-rows": "V_mps,eps\n0.5,0.9\n0.6,0.9\n",
+    "eps-above-1": "V_mps,eps\n" + "".join(f"{0.1 + i / 300:.4f},{1.2 + (i % 7) / 100}\n" for i in range(300)),
+    "ragged": "V_mps,eps\n1,2,3,4\n5\n",
+}
+for name, text in BAD_CSV.items():
+    case(f"fit-csv-{name}", ["fit", "{d}/bad.csv", "--out", "{d}/c2.json"], 2, None, {"bad.csv": text})
+
+C = ["cool", "--cor", "constant:0.5", "--particles", "200", "--decades", "1", "--out", "{d}/T.csv"]
+for opt, vals in {
+    "--particles": ["1", "0", "-5", "abc", "nan", "1e12"],
+    "--decades": ["nan", "inf", "-1", "0", "abc", "33", "1e300"],
+    "--until": ["nan", "2", "0", "-1", "1e-300"],
+    "--until-tau": ["nan", "-1", "0", "abc"],
+    "--window": ["nan", "-1", "0", "1e300", "abc"],
+    "--seed": ["-1", "abc", "1.5"],
+}.items():
+    for v in vals:
+        argv = [a for a in C]
+        if opt == "--until":
+            argv = argv[:5] + argv[7:]
+        if opt == "--particles":
+            argv[argv.index("--particles") + 1] = v
+        else:
+            argv += [opt, v]
+        case(f"cool{opt}={v}", argv)
+for spec in ["constant:", "constant:nan", "constant:2", "constant:-2", "constant:abc",
+             "viscoelastic:-1", "viscoelastic:nan", "viscoelastic:abc", "unknown:1", "",
+             "stochastic:{d}/nope.json", "stochastic:{d}"]:
+    case(f"cool-cor={spec.replace('{d}', 'D')}", ["cool", "--cor", spec, "--out", "{d}/T.csv"])
+case("cool-ok", C, 0)
+case("cool-plot-xyz", [*C, "--plot", "{d}/T.xyz"], 2, "unknown format")
+case("cool-out=plot", [*C, "--plot", "{d}/T.csv"], 2)
+case("cool-out=calibration", ["cool", "--cor", "stochastic:{d}/c.json", "--out", "{d}/c.json"], 2,
+     "input")
+case("cool-out-dir", ["cool", "--cor", "constant:0.5", "--out", "{d}"], 2)
+case("cool-over-budget", ["cool", "--cor", "constant:0.99", "--particles", "5000000",
+                          "--decades", "20", "--out", "{d}/T.csv"], 2, "--force")
+case("cool-eps1-no-tau", ["cool", "--cor", "constant:1", "--out", "{d}/T.csv"], 2)
+
+
+def _cal_variant(mut):
+    c = _calibration()
+    mut(c)
+    return json.dumps(c)
+
+
+BAD_CAL = {
+    "empty": "",
+    "not-json": "{",
+    "array": "[]",
+    "wrong-schema": _cal_variant(lambda c: c.update(schema="x")),
+    "version-2": _cal_variant(lambda c: c.update(version=2)),
+    "no-laws": _cal_variant(lambda c: c.pop("laws")),
+    "unknown-form": _cal_variant(lambda c: c["laws"]["mean"].update(form="spline")),
+    "range-reversed": _cal_variant(lambda c: c.update(V_range_mps=[2.0, 1.0])),
+    "range-nan": json.dumps(_calibration()).replace('"V_range_mps": [', '"V_range_mps": [NaN, '),
+    "sigma-p-1e300": _cal_variant(
+        lambda c: c["laws"].update(sigma_p={"form": "power", "params": {"a": 1e300, "b": 0.0}})
+    ),
+    "sigma-m-negative": _cal_variant(
+        lambda c: c["laws"].update(sigma_m={"form": "constant", "params": {"value": -0.1}})
+    ),
+    "eps-max-grows-below": _cal_variant(
+        lambda c: c["laws"].update(eps_max={"form": "power", "params": {"a": 0.9, "b": -0.5}})
+    ),
+    "two-eq48": _cal_variant(
+        lambda c: c["laws"].update(
+            sigma_m={"form": "eq48", "params": {}}, sigma_p={"form": "eq48", "params": {}}
+        )
+    ),
+    "extrapolation-bogus": _cal_variant(lambda c: c.update(extrapolation={"mode": "spline"})),
+}
+for name, text in BAD_CAL.items():
+    case(f"cool-cal-{name}", ["cool", "--cor", "stochastic:{d}/bad.json", "--particles", "200",
+                              "--decades", "1", "--out", "{d}/T.csv"], 2, None, {"bad.json": text})
+
+B = ["budget", "{d}/synth.toml", "--sources", "timing", "--no-total"]
+for opt, vals in {"--seed": ["-1", "abc"], "--drops": ["0", "-1", "abc", "20000000", "10000000"],
+                  "--bins": ["0", "-1", "abc"]}.items():
+    for v in vals:
+        case(f"budget{opt}={v}", [*B, opt, v])
+case("budget-report=scene", [*B, "--report", "{d}/synth.toml"], 2, "input")
+case("budget-report=recording", ["budget", "--recording", "{d}/rec.wav", "--report", "{d}/rec.wav"],
+     2, "input")
+case("budget-report-dir", [*B, "--report", "{d}"], 2)
+case("budget-report-under-file", [*B, "--report", "{d}/synth.toml/r.md"], 2)
+case("budget-plot-is-file", [*B, "--plot", "{d}/synth.toml"], 2)
+case("budget-scene-and-recording", [*B, "--recording", "{d}/rec.wav"], 2)
+case("budget-nothing", ["budget"], 2)
+case("budget-channel-for-scene", [*B, "--channel", "0"], 2)
+case("budget-sources-empty", ["budget", "{d}/synth.toml", "--sources", ","], 2)
+case("budget-sources-unknown", ["budget", "{d}/synth.toml", "--sources", "magic"], 2)
+case("budget-recording-missing", ["budget", "--recording", "{d}/nope.wav"], 2)
+case("budget-recording-garbage", ["budget", "--recording", "{d}/g.wav"], 2, None, {"g.wav": b"x"})
+case("no-command", [], 2)
+case("unknown-command", ["frobnicate"], 2)
+
+
+@pytest.mark.parametrize(("cid", "argv", "code", "needle", "files"), CASES, ids=[c[0] for c in CASES])
+def test_bad_or_unusual_input(cid, argv, code, needle, files, base, tmp_path, capsys):
+    d = tmp_path / "w"
+    shutil.copytree(base, d)
+    for name, content in files.items():
+        p = d / name
+        p.parent.mkdir(parents=True, exist_ok=True)
+        (p.write_bytes if isinstance(content, bytes) else p.write_text)(content)
+    before = _hashes(d)
+    argv = [a.replace("{d}", str(d)) for a in argv]
+    got, out, err = _run(argv, capsys)
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert got == code, (got, err[-2000:])
+    assert "internal error" not in err and "Traceback" not in err, err
+    after = _hashes(d)
+    assert not [p for p in after if ".part" in p], after  # no temporaries left
+    for name, h in before.items():  # inputs (and all earlier files) unchanged
+        if got == 0 and name.endswith((".csv", ".json", ".wav", ".png")) and name not in files:
+            continue
+        assert after.get(name) == h, f"{name} changed or vanished"
+    if code == 2:
+        assert len(lines) == 1, lines  # one line
+        assert after == before  # a refused run changes nothing
+        if needle:
+            assert needle in err, err
+
+
+def test_battery_has_at_least_250_cases():
+    assert len(CASES) + 4 >= 250  # + the 4 interruption cases below
+
+
+def test_two_runs_on_the_same_output(base, tmp_path, capsys):
+    d = tmp_path / "w"
+    shutil.copytree(base, d)
+    argv = ["simulate", str(d / "s.toml"), "--out", str(d / "i.csv")]
+    assert _run(argv, capsys)[0] == 0
+    first = (d / "i.csv").read_bytes()
+    assert _run(argv, capsys)[0] == 0
+    assert (d / "i.csv").read_bytes() == first
+    assert not list(d.glob(".*part*"))
+
+
+def test_failed_run_keeps_the_previous_outputs(base, tmp_path, capsys):
+    d = tmp_path / "w"
+    shutil.copytree(base, d)
+    assert _run(["fit", str(d / "d.csv"), "--out", str(d / "c2.json"), "--table",
+                 str(d / "b.csv")], capsys)[0] == 0
+    before = _hashes(d)
+    # the same run with a --plot that is a file: refused, c2.json and b.csv untouched
+    code, _, err = _run(["fit", str(d / "d.csv"), "--out", str(d / "c2.json"), "--table",
+                         str(d / "b.csv"), "--plot", str(d / "d.csv")], capsys)
+    assert code == 2 and _hashes(d) == before, err
+
+
+# ------------------------------------------------------------------ interruptions
+def _spawn(argv, cwd):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.Popen(
+        [sys.executable, "-m", "bouncelab", *argv],
+        cwd=cwd,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_interrupted_cool_writes_the_curve_so_far(sig, tmp_path):
+    out = tmp_path / "T.csv"
+    proc = _spawn(["cool", "--cor", "constant:0.999", "--particles", "20000", "--decades", "6",
+                   "--force", "--out", str(out)], tmp_path)
+    time.sleep(6.0)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert "Traceback" not in err and "internal error" not in err, err
+    assert proc.returncode == 130, err
+    assert not [p for p in tmp_path.iterdir() if ".part" in p.name]
+    if out.exists():  # interrupted during the run: the curve so far, said so
+        assert "curve so far" in err
+        assert len(pd.read_csv(out)) >= 2
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_interrupted_synth_leaves_nothing(sig, tmp_path):
+    scene = tmp_path / "s.toml"
+    scene.write_text(SYNTH.replace("count = 1", "count = 400").replace("8000", "192000"))
+    proc = _spawn(["synth", str(scene), "--out", str(tmp_path / "r.wav")], tmp_path)
+    time.sleep(4.0)
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=120)
+    assert "Traceback" not in err and "internal error" not in err, err
+    assert proc.returncode in (0, 130), err
+    left = sorted(p.name for p in tmp_path.iterdir())
+    assert left in (["r.wav", "s.toml"], ["s.toml"]), left
