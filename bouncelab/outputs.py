@@ -186,7 +186,7 @@ class OutputPlan:
 
     def __init__(self, *, inputs=()):
         self.inputs = [Path(p) for p in inputs if p is not None]
-        self.outputs: dict[Path, dict] = {}
+        self.outputs: list[tuple[Path, dict]] = []
         self._tmp: dict[Path, Path] = {}
         self._made_dirs: list[Path] = []
         self.checked = False
@@ -196,22 +196,30 @@ class OutputPlan:
         if path is None:
             return None
         path = Path(path)
-        self.outputs[path] = {"option": option, "formats": formats, "size": int(size_bytes)}
+        self.outputs.append((path, {"option": option, "formats": formats, "size": int(size_bytes)}))
         self.checked = False
         return path
 
-    def _fail(self, path: Path, why: str):
+    def spec(self, path) -> dict:
+        """The registered entry of ``path`` (``option``, ``formats``, ``size`` in bytes)."""
+        for p, spec in self.outputs:
+            if p == Path(path):
+                return spec
+        raise KeyError(f"{path} is not an output of this plan")
+
+    def _fail(self, path: Path, option: str, why: str):
         from bouncelab.errors import OutputError
 
-        raise OutputError(f"{self.outputs[path]['option']} {path}: {why}")
+        raise OutputError(f"{option} {path}: {why}")
 
     def check(self) -> OutputPlan:
         """Check every registered output (see the class docstring); returns ``self``."""
-        seen: list[Path] = []
+        seen: list[tuple[Path, str]] = []
         disk: dict[Path, int] = {}
-        for path, spec in self.outputs.items():
+        for path, spec in self.outputs:
+            opt = spec["option"]
             if not path.name or path.name in (".", ".."):
-                self._fail(path, "is not a file name")
+                self._fail(path, opt, "is not a file name")
             anc = _existing_ancestor(path.parent if str(path.parent) else Path("."))
             name_max = _limit(anc, "PC_NAME_MAX", 255)
             path_max = _limit(anc, "PC_PATH_MAX", 4096)
@@ -220,11 +228,11 @@ class OutputPlan:
             ]
             if too_long:
                 self._fail(
-                    path, f"a name of {len(os.fsencode(too_long[0]))} bytes is longer than "
+                    path, opt, f"a name of {len(os.fsencode(too_long[0]))} bytes is longer than "
                     f"the file system's limit of {name_max} (NAME_MAX)"
                 )
             if len(os.fsencode(os.path.abspath(path))) >= path_max:
-                self._fail(path, f"the path is longer than the limit of {path_max} (PATH_MAX)")
+                self._fail(path, opt, f"the path is longer than the limit of {path_max} (PATH_MAX)")
             fmts = spec["formats"]
             if fmts is not None:
                 allowed = plot_formats() if fmts == "plot" else frozenset(fmts)
@@ -232,26 +240,27 @@ class OutputPlan:
                 if ext not in allowed:
                     self._fail(
                         path,
+                        opt,
                         f"unknown format {path.suffix or '(no extension)'!r}; use one of "
                         + ", ".join(f".{e}" for e in sorted(allowed)),
                     )
             if path.is_dir():
-                self._fail(path, "is a folder; give a file name")
+                self._fail(path, opt, "is a folder; give a file name")
             if not anc.is_dir():
-                self._fail(path, f"{anc} is not a folder")
+                self._fail(path, opt, f"{anc} is not a folder")
             if not os.access(anc, os.W_OK | os.X_OK):
-                self._fail(path, f"cannot write into {anc} (permission denied)")
+                self._fail(path, opt, f"cannot write into {anc} (permission denied)")
             for inp in self.inputs:
                 if _same_file(path, inp):
-                    self._fail(path, f"is the input {inp}; writing it would destroy the input")
-            for other in seen:
+                    self._fail(path, opt, f"is the input {inp}; writing it would destroy the input")
+            for other, other_opt in seen:
                 if _same_file(path, other):
                     self._fail(
                         path,
-                        f"is also the output of {self.outputs[other]['option']}; "
-                        "give two different names",
+                        opt,
+                        f"is also the output of {other_opt}; give two different names",
                     )
-            seen.append(path)
+            seen.append((path, opt))
             if spec["size"]:
                 disk[anc] = disk.get(anc, 0) + spec["size"]
         for anc, need in disk.items():
@@ -269,8 +278,7 @@ class OutputPlan:
     def tmp(self, path) -> Path:
         """The temporary file to write ``path``'s content into (created empty, private)."""
         path = Path(path)
-        if path not in self.outputs:
-            raise KeyError(f"{path} is not an output of this plan")
+        self.spec(path)
         if not self.checked:
             self.check()
         if path in self._tmp:

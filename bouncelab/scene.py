@@ -51,9 +51,16 @@ def _positive(default=REQUIRED, doc="", hi=None):
 # means "not modelled". Keys are added here (and only here) as features grow.
 SECTIONS: dict[str, dict[str, Key]] = {
     "ball": {
-        "radius_m": _positive(doc="ball radius (dumbbell: radius R~ of each of its spheres)"),
-        "mass_kg": _positive(None, "ball mass (or give density_kgpm3)"),
-        "density_kgpm3": _positive(None, "ball density (or give mass_kg)"),
+        # a ball between a micron and 10 m; mass up to 10 t; density at most 1e5 kg/m^3
+        # (osmium has 2.26e4): outside these a value is a unit mistake
+        "radius_m": Key(
+            "float",
+            lo=1e-6,
+            hi=10.0,
+            doc="ball radius (dumbbell: radius R~ of each of its spheres), 1e-6..10 m",
+        ),
+        "mass_kg": Key("float", None, lo=1e-15, hi=1e4, doc="ball mass (or give density_kgpm3)"),
+        "density_kgpm3": _positive(None, "ball density (or give mass_kg)", hi=1e5),
         "beta": Key("float", None, lo=0.0, hi=1.0, doc="viscoelastic constant of Eq. (9), s^(1/5)"),
         "eps_t": Key("float", 1.0, lo=-1.0, hi=1.0, doc="microscopic tangential COR"),
     },

@@ -159,7 +159,10 @@ def check_simulation_size(scene: dict, *, drops_option: str = "[drop] count") ->
     per_drop = drop["max_impacts"] if capped else max(len(df) / max(n_pilot, 1), 1.0)
     row_bytes = float(df.memory_usage(deep=True).sum()) / max(len(df), 1)
     n_impacts = int(min(per_drop, drop["max_impacts"]) * drop["count"])
-    need = 3.0 * n_impacts * row_bytes + drop["max_impacts"] * len(df.columns) * 8.0
+    from model.bounce import NCOL
+
+    # the engine's per-drop buffer (max_impacts x NCOL) and its uniform draws (x 2), filled
+    need = 3.0 * n_impacts * row_bytes + drop["max_impacts"] * (NCOL + 2) * 8.0
     check_memory(
         need,
         f"~{n_impacts:.3g} impacts x {len(df.columns)} columns",

@@ -386,6 +386,17 @@ def calibration_from_bins(
         cal = validate_calibration(cal)
     except ParameterError as exc:
         raise FitError(f"fitted calibration is not usable: {exc}") from None
+    from model.calibration import extrapolation_problems
+
+    inside = np.geomspace(max(lo, 1e-12), hi, 200)
+    probs = extrapolation_problems(cal, inside)
+    if probs:
+        law, what, v = probs[0]
+        raise FitError(
+            f"fitted calibration is not physical on the data's own speed range: laws.{law}: "
+            f"{what} at V = {v:.4g} m/s (an impact cannot return more energy than it "
+            "had; check the data: eps > 1 on average means a timing or bookkeeping problem)"
+        )
     cal["extrapolation"] = extrapolation_report(cal)
     return cal
 

@@ -136,7 +136,9 @@ case("analyse-into-own-folder-csv-input", ["analyse", "{d}/take.csv", "--out", "
      "input", files={"take.csv": "a,b\n"})
 case("analyse-two-same-stem", ["analyse", "{d}/rec.wav", "{d}/sub/rec.wav", "--out", "{d}/o"], 2,
      files={"sub/rec.wav": b"RIFF"})
-case("analyse-long-name", [*A[:3], "{d}/" + "n" * 300], 2, "NAME_MAX")
+case("analyse-long-name", [*A[:3], "{d}/" + "n" * 300], 2, "too long")
+case("analyse-long-stem", ["analyse", "{d}/" + "r" * 250 + ".wav", "--out", "{d}/o"], 2,
+     "Format", {"r" * 250 + ".wav": b"RIFF"})
 case("analyse-batch-one-bad", ["analyse", "{d}/rec.wav", "{d}/bad.wav", "--out", "{d}/o"], 1,
      files={"bad.wav": b"junk"})
 case("analyse-channel-too-high", [*A, "--channel", "5"], 2)
@@ -213,8 +215,7 @@ case(
     [*Y],
     2,
     "limit",
-    {"synth.toml": SYNTH + "[drops]\ncount = 1\nlead_in_s = 3600\ntail_s = 3600\n"
-     "pause_s = 3600\n[noise]\n"},
+    {"synth.toml": SYNTH.replace("count = 1", "count = 30") + "[drops]\npause_s = 3600\n"},
 )
 case("synth-huge-wav", ["synth", "{d}/big.toml", "--out", "{d}/r.wav"], 2, None,
      {"big.toml": SYNTH.replace("count = 1", "count = 40").replace("8000", "768000").replace(

@@ -336,16 +336,16 @@ def run(args):
             "<= 0 on the way); give --until-tau to bound the run"
         )
     eta_s = total / RATE_COLLISIONS_PER_S
-    print(
-        f"bouncelab cool: estimate {cpp:.3g} collisions per particle, {total:.3g} collisions "
-        f"(~{eta_s:.3g} s at ~{RATE_COLLISIONS_PER_S:.0e} collisions/s)",
-        file=sys.stderr,
+    estimate = (
+        f"estimate {cpp:.3g} collisions per particle, {total:.3g} collisions "
+        f"(~{eta_s:.3g} s at ~{RATE_COLLISIONS_PER_S:.0e} collisions/s)"
     )
     if total > MAX_COLLISIONS and not args.force:
         raise ResourceError(
-            f"the run needs ~{total:.3g} collisions (~{eta_s:.3g} s), more than the budget of "
-            f"{MAX_COLLISIONS:g}; lower --particles or --decades, or give --force"
+            f"{estimate}: more than the budget of {MAX_COLLISIONS:g} collisions; lower "
+            "--particles or --decades, or give --force"
         )
+    print(f"bouncelab cool: {estimate}", file=sys.stderr)
     rng = np.random.default_rng(args.seed)
     bar, progress = _progress_bar(cpp)
     try:

@@ -94,7 +94,7 @@ def run(args) -> int:
             f"the recording would be ~{_human(nbytes)}, more than a WAV file can hold "
             "(4 GiB); use [recording] format = \"FLAC\" or fewer drops"
         )
-    plan.outputs[out]["size"] = int(nbytes)
+    plan.spec(out)["size"] = int(nbytes)
     plan.check()  # free disk for the estimated size
     with plan:
         s = synthesise_scene(
