@@ -53,13 +53,10 @@ SECTIONS: dict[str, dict[str, Key]] = {
     "ball": {
         # a ball between a micron and 10 m; mass up to 10 t; density at most 1e5 kg/m^3
         # (osmium has 2.26e4): outside these a value is a unit mistake
-        "radius_m": Key(
-            "float",
-            lo=1e-6,
-            hi=10.0,
-            doc="ball radius (dumbbell: radius R~ of each of its spheres), 1e-6..10 m",
+        "radius_m": _positive(
+            doc="ball radius (dumbbell: radius R~ of each of its spheres), 1e-6..10 m", hi=10.0
         ),
-        "mass_kg": Key("float", None, lo=1e-15, hi=1e4, doc="ball mass (or give density_kgpm3)"),
+        "mass_kg": _positive(None, "ball mass (or give density_kgpm3)"),
         "density_kgpm3": _positive(None, "ball density (or give mass_kg)", hi=1e5),
         "beta": Key("float", None, lo=0.0, hi=1.0, doc="viscoelastic constant of Eq. (9), s^(1/5)"),
         "eps_t": Key("float", 1.0, lo=-1.0, hi=1.0, doc="microscopic tangential COR"),
@@ -335,7 +332,30 @@ def validate_scene(raw: dict) -> dict[str, dict[str, Any]]:
             else:
                 out[name] = key.default
         scene[section] = out
+    _check_ball(scene.get("ball"))
     return scene
+
+
+BALL_RADIUS_MIN_M = 1e-6  # a micron: smaller grains are not balls bouncing in air
+
+
+def _check_ball(ball) -> None:
+    """Cross-key bounds of [ball]: a radius of at least a micron, a believable density."""
+    if ball is None:
+        return
+    r = ball["radius_m"]
+    if r < BALL_RADIUS_MIN_M:
+        raise SceneError(
+            f"[ball] radius_m: must be >= {BALL_RADIUS_MIN_M:g} m (a micron), got {r:g}; "
+            "the radius is in metres"
+        )
+    if ball.get("mass_kg") is not None:
+        from model.drag import check_ball_density
+
+        try:
+            check_ball_density(mass_kg=ball["mass_kg"], radius_m=r)
+        except ValueError as exc:
+            raise SceneError(f"[ball] {exc}") from None
 
 
 def load_scene(path: str | Path) -> dict[str, dict[str, Any]]:
