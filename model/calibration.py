@@ -309,23 +309,37 @@ def extrapolation_problems(calibration, V_mps):
 
     Returns a list of ``(law, what, V)``: the first speed at which ``sigma_m`` or
     ``sigma_p`` is not > 0 (or a law not finite), ``eps_max > 1``, the ``mean`` law > 1 or
-    the ALD's own mean ``eps_max + sigma_p - sigma_m`` (Eq. (48)) > 1.
+    < -1, the ALD's own mean ``eps_max + sigma_p - sigma_m`` (Eq. (48)) > 1, or its
+    ``<eps^2> = mean^2 + sigma_m^2 + sigma_p^2 > 1`` (the impact gains energy on average).
+    Each law is reported once, at the failing speed nearest to ``V_range_mps``.
     """
     V = np.atleast_1d(np.asarray(V_mps, dtype=float))
     with np.errstate(all="ignore"):
         vals = evaluate_calibration(calibration, V)
         ald_mean = vals["eps_max"] + vals["sigma_p"] - vals["sigma_m"]
+        ald_eps2 = ald_mean**2 + vals["sigma_m"] ** 2 + vals["sigma_p"] ** 2
     tests = [
         ("sigma_m", "sigma_m <= 0", ~(vals["sigma_m"] > 0)),
         ("sigma_p", "sigma_p <= 0", ~(vals["sigma_p"] > 0)),
         ("eps_max", "eps_max > 1", ~(vals["eps_max"] <= 1.0)),
         ("mean", "<eps> > 1", ~(vals["mean"] <= 1.0)),
+        ("mean", "<eps> < -1", ~(vals["mean"] >= -1.0)),
         ("sigma_m", "the ALD's mean eps_max + sigma_p - sigma_m > 1", ~(ald_mean <= 1.0)),
+        (
+            "sigma_m",
+            "the ALD's <eps^2> = mean^2 + sigma_m^2 + sigma_p^2 > 1 (an impact would gain "
+            "energy on average)",
+            ~(ald_eps2 <= 1.0),
+        ),
     ]
+    lo, hi = calibration["V_range_mps"]
+    with np.errstate(divide="ignore"):
+        # log-distance from the calibrated range: report the failing speed nearest to it
+        dist = np.where(V < lo, np.log(lo / V), np.where(V > hi, np.log(V / max(hi, 1e-300)), 0.0))
     out = []
     for law, what, bad in tests:
         if bad.any() and law not in [p[0] for p in out]:
-            k = int(np.argmax(bad))
+            k = int(np.flatnonzero(bad)[np.argmin(dist[bad])])
             x = {"sigma_m": vals["sigma_m"], "sigma_p": vals["sigma_p"]}.get(law)
             detail = f" ({law} = {x[k]:.3g})" if x is not None and "ALD" not in what else ""
             out.append((law, what + detail, float(V[k])))
@@ -350,7 +364,8 @@ def check_physical(calibration, V_mps, *, where="V"):
         return
     probs = extrapolation_problems(calibration, V[~inside])
     if probs:
-        law, what, v = probs[0]
+        # the failure nearest to the calibrated range is the one the run meets first
+        law, what, v = min(probs, key=lambda p: abs(math.log(p[2] / lo if p[2] < lo else p[2] / hi)))
         raise ParameterError(
             f"laws.{law}: {what} at V = {v:.4g} m/s, outside the calibrated range "
             f"{lo:g}..{hi:g} m/s but on {where}; the fitted law cannot be extrapolated "

@@ -29,10 +29,10 @@ from bouncelab import validate as V
 from bouncelab.errors import FitError, ParameterError, ResourceError
 from bouncelab.outputs import OutputPlan, save_figure, to_json, write_csv
 
-# collisions per second of the kernel assumed for the time estimate (measured on the
-# 2-core development machine under load, N = 2e4; a quiet machine is faster)
-RATE_COLLISIONS_PER_S = 2e6
-MAX_COLLISIONS = 1e8  # ~1 min at that rate: a larger run needs --force
+# collisions per second of the kernel assumed for the time estimate (measured 8.0e5/s on
+# the 2-core development machine under load, N = 2e4, stochastic COR; a quiet machine is faster)
+RATE_COLLISIONS_PER_S = 8e5
+MAX_COLLISIONS = 5e7  # ~1 min at that rate: a larger run needs --force
 
 
 def register(sub):
@@ -170,7 +170,8 @@ def summarise(run_, cor, *, window=2.0):
     if cor.kind == "stochastic":
         mean = cor.calibration["laws"]["mean"]
         e_eta = mean.get("errors", {}).get("eta")
-        if "eta" in mean["params"] and e_eta is not None:
+        clamped = cor.calibration.get("extrapolation", {}).get("mode") == "clamp"
+        if "eta" in mean["params"] and e_eta is not None and not clamped:
             out["k_theory_err"] = 2.0 * e_eta / (1.0 + mean["params"]["eta"]) ** 2
     out["k_theory_ald"] = k_ald  # asymptotic limit of the sampled ALD (may differ, see laws)
     out["tau0_theory"] = tau0_th
@@ -233,9 +234,14 @@ def summarise(run_, cor, *, window=2.0):
         lo, hi = cor.calibration["V_range_mps"]
         out["typical_gn_range"] = [g_lo, g_hi]
         if g_lo < lo or g_hi > hi:
+            how = (
+                "clamped to the range's end values (--extrapolate clamp)"
+                if cor.calibration.get("extrapolation", {}).get("mode") == "clamp"
+                else "extrapolated"
+            )
             notes.append(
                 f"typical normal speeds {g_lo:.3g}..{g_hi:.3g} leave the calibrated range "
-                f"V = {lo:g}..{hi:g} m/s: the laws are extrapolated"
+                f"V = {lo:g}..{hi:g} m/s: the laws are {how}"
             )
     if notes:
         out["fit_note"] = "; ".join([out["fit_note"], *notes]).strip("; ")
