@@ -168,6 +168,32 @@ def wav_truncation(path: str | os.PathLike) -> tuple[int, int] | None:
     return None
 
 
+def ogg_truncated(path: str | os.PathLike) -> bool:
+    """True for an Ogg file cut short: its last page is incomplete or lacks end-of-stream.
+
+    Every Ogg logical stream ends with a page whose header-type byte has bit 0x04 set
+    (RFC 3533, Sec. 6), and a page is 27 header bytes, its lacing table and the body the
+    table declares; a file cut by a full disk or an interrupted copy ends inside a page or
+    after an ordinary one, and libsndfile then reads the part present without a word.
+    Only the last 64 kB are read. Non-Ogg files give False.
+    """
+    path = Path(path)
+    size = path.stat().st_size
+    with open(path, "rb") as f:
+        if f.read(4) != b"OggS":
+            return False
+        f.seek(max(0, size - 65536))
+        tail = f.read()
+    k = tail.rfind(b"OggS")
+    if k < 0 or k + 27 > len(tail):
+        return True
+    n_seg = tail[k + 26]
+    if k + 27 + n_seg > len(tail):
+        return True
+    end = k + 27 + n_seg + sum(tail[k + 27 : k + 27 + n_seg])  # header, lacing, body
+    return end != len(tail) or not (tail[k + 5] & 0x04)
+
+
 def _check_channel(channel, n_channels: int, path) -> int:
     if isinstance(channel, bool) or not isinstance(channel, int | np.integer):
         raise ParameterError(f"channel must be an integer, got {channel!r}")

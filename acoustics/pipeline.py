@@ -315,6 +315,11 @@ def analyse_recording(
             f"truncated WAV: only {cut[1]} of the {cut[0]} bytes of samples the header "
             "declares are present; the part present was analysed"
         )
+    if io.ogg_truncated(path):
+        summ["notes"].append(
+            "truncated Ogg file: the last page has no end-of-stream flag; the part present "
+            "was analysed"
+        )
     if n_total < info.n_frames:
         summ["notes"].append(
             f"only {n_total} of the {info.n_frames} frames in the header could be decoded "

@@ -439,3 +439,150 @@ def test_interrupted_synth_leaves_nothing(sig, tmp_path):
     assert proc.returncode in (0, 130), err
     left = sorted(p.name for p in tmp_path.iterdir())
     assert left in (["r.wav", "s.toml"], ["s.toml"]), left
+
+
+# ------------------------------------------------------------------ property-based tests
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from bouncelab.errors import BounceLabError  # noqa: E402
+
+_toml_scalars = st.one_of(
+    st.integers(-(10**12), 10**12),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.booleans(),
+    st.text(max_size=8),
+    st.lists(st.floats(-1e3, 1e3), max_size=3),
+)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.dictionaries(
+        st.sampled_from(["ball", "drop", "recording", "plate", "noise", "bogus"]),
+        st.dictionaries(
+            st.sampled_from(
+                ["radius_m", "mass_kg", "density_kgpm3", "beta", "height_m", "count",
+                 "sample_rate_Hz", "white_rms", "max_impacts", "v_min_mps", "x"]
+            ),
+            _toml_scalars,
+            max_size=5,
+        ),
+        max_size=4,
+    )
+)
+def test_scene_validator_accepts_or_names_the_problem(raw):
+    """Any document: a validated scene within every declared bound, or a SceneError."""
+    from bouncelab.scene import SECTIONS, validate_scene
+
+    try:
+        scene = validate_scene(raw)
+    except BounceLabError as exc:
+        assert str(exc) and "\n" not in str(exc)
+        return
+    for section, values in scene.items():
+        for name, value in values.items():
+            key = SECTIONS[section][name]
+            nums = value if isinstance(value, list | tuple) else [value]
+            for v in nums:
+                if isinstance(v, int | float) and not isinstance(v, bool):
+                    assert np.isfinite(v)
+                    if key.lo is not None:
+                        assert v >= key.lo
+                    if key.hi is not None:
+                        assert v <= key.hi
+    if "ball" in scene and scene["ball"].get("mass_kg") is not None:
+        from model.drag import BALL_DENSITY_RANGE_KGPM3
+
+        r, m = scene["ball"]["radius_m"], scene["ball"]["mass_kg"]
+        rho = m / (4 / 3 * np.pi * r**3)
+        assert BALL_DENSITY_RANGE_KGPM3[0] <= rho <= BALL_DENSITY_RANGE_KGPM3[1]
+
+
+_law = st.one_of(
+    st.builds(lambda v: {"form": "constant", "params": {"value": v}}, st.floats(-2, 2)),
+    st.builds(lambda b: {"form": "pade14", "params": {"beta": b}}, st.floats(-0.1, 0.5)),
+    st.builds(
+        lambda a, b: {"form": "power", "params": {"a": a, "b": b}},
+        st.floats(-1, 1e300),
+        st.floats(-3, 3),
+    ),
+    st.builds(
+        lambda d, e: {"form": "power_mean", "params": {"delta": d, "eta": e}},
+        st.floats(-1, 1),
+        st.floats(-1, 1),
+    ),
+    st.just({"form": "eq48", "params": {}}),
+)
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    eps_max=_law,
+    sigma_m=_law,
+    sigma_p=_law,
+    mean=_law,
+    lo=st.floats(0, 2),
+    width=st.floats(-1, 3),
+)
+def test_calibration_loader_accepts_only_physical_laws(eps_max, sigma_m, sigma_p, mean, lo, width):
+    """A calibration is refused with a ParameterError, or it is physical on its range:
+    positive widths and finite laws everywhere on V_range_mps."""
+    from model.calibration import LAW_NAMES, evaluate_calibration, validate_calibration
+
+    d = {
+        "schema": "bouncelab.calibration",
+        "version": 1,
+        "laws": {"eps_max": eps_max, "sigma_m": sigma_m, "sigma_p": sigma_p, "mean": mean},
+        "V_range_mps": [lo, lo + width],
+    }
+    try:
+        c = validate_calibration(d)
+    except BounceLabError as exc:
+        assert str(exc)
+        return
+    lo_, hi_ = c["V_range_mps"]
+    assert 0 <= lo_ < hi_
+    V = np.geomspace(max(lo_, 1e-9 * hi_), hi_, 50)
+    vals = evaluate_calibration(c, V)
+    for k in LAW_NAMES:
+        assert np.all(np.isfinite(vals[k]))
+    assert np.all(vals["sigma_m"] > 0) and np.all(vals["sigma_p"] > 0)
+
+
+def test_truncated_ogg_is_detected(tmp_path):
+    from acoustics import io
+
+    x = np.zeros(48000 * 2)
+    x[::4800] = 0.5
+    sf.write(tmp_path / "a.ogg", x, 48000)
+    data = (tmp_path / "a.ogg").read_bytes()
+    (tmp_path / "cut.ogg").write_bytes(data[: len(data) * 3 // 4])
+    assert not io.ogg_truncated(tmp_path / "a.ogg")
+    assert io.ogg_truncated(tmp_path / "cut.ogg")
+
+
+# ------------------------------------------------------------------ the real pipeline
+def test_real_pipeline_refuses_then_runs_with_clamp(real_dir, tmp_path, capsys):
+    """analyse -> fit -> cool on the trampoline recording (issue 11): the fitted laws
+    (eta < 0, sigma_m ~ V^-1.8) gain energy below the fitted speeds, so cool refuses and
+    names the law; --extrapolate clamp runs to the end."""
+    rec = real_dir / "mth337_atomic_trampoline.wav"
+    if not rec.exists():
+        pytest.skip("trampoline recording absent")
+    assert main(["analyse", str(rec), "--out", str(tmp_path / "a")]) == 0
+    table = tmp_path / "a" / "mth337_atomic_trampoline.csv"
+    cal = tmp_path / "calib.json"
+    argv = ["fit", str(table), "--bins", "3", "--min-samples", "10", "--out", str(cal)]
+    assert main(argv) == 0
+    out, _ = capsys.readouterr()
+    assert "warning: laws." in out
+    assert json.loads(cal.read_text())["extrapolation"]["to_zero_ok"] is False
+    cool = ["cool", "--cor", f"stochastic:{cal}", "--particles", "2000", "--out", str(tmp_path / "T.csv")]
+    assert main(cool) == 2
+    _, err = capsys.readouterr()
+    assert "laws.sigma_m" in err and "--extrapolate clamp" in err
+    assert not (tmp_path / "T.csv").exists()
+    assert main([*cool, "--extrapolate", "clamp"]) == 0
+    out, err = capsys.readouterr()
+    assert "estimate" in err and "T fell by" in out and "clamped" in out
