@@ -228,8 +228,10 @@ class OutputPlan:
             ]
             if too_long:
                 self._fail(
-                    path, opt, f"a name of {len(os.fsencode(too_long[0]))} bytes is longer than "
-                    f"the file system's limit of {name_max} (NAME_MAX)"
+                    path,
+                    opt,
+                    f"a name of {len(os.fsencode(too_long[0]))} bytes is longer than "
+                    f"the file system's limit of {name_max} (NAME_MAX)",
                 )
             if len(os.fsencode(os.path.abspath(path))) >= path_max:
                 self._fail(path, opt, f"the path is longer than the limit of {path_max} (PATH_MAX)")
@@ -294,7 +296,9 @@ class OutputPlan:
         # writers that are atomic themselves add a second temporary name beside this one
         short = len(os.fsencode(path.name)) + 2 * _TMP_EXTRA > 255
         name = "bouncelab" if short else path.name
-        fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".part" + path.suffix, dir=path.parent)
+        fd, tmp = tempfile.mkstemp(
+            prefix=f".{name}.", suffix=".part" + path.suffix, dir=path.parent
+        )
         os.close(fd)
         self._tmp[path] = Path(tmp)
         return self._tmp[path]
@@ -302,7 +306,7 @@ class OutputPlan:
     def commit(self) -> None:
         """Move every written temporary onto its name (outputs never written are skipped)."""
         mode = 0o666 & ~_umask()
-        for path, tmp in self._tmp.items():
+        for tmp in self._tmp.values():
             os.chmod(tmp, mode)
         for path, tmp in list(self._tmp.items()):
             os.replace(tmp, path)

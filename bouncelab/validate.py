@@ -40,7 +40,9 @@ def finite(lo: float | None = None, hi: float | None = None, *, lo_open=False, w
             raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
         tail = f" ({why})" if why else ""
         if lo is not None and (x < lo or (lo_open and x == lo)):
-            raise argparse.ArgumentTypeError(f"must be {'>' if lo_open else '>='} {lo:g}{tail}, got {x:g}")
+            raise argparse.ArgumentTypeError(
+                f"must be {'>' if lo_open else '>='} {lo:g}{tail}, got {x:g}"
+            )
         if hi is not None and x > hi:
             raise argparse.ArgumentTypeError(f"must be <= {hi:g}{tail}, got {x:g}")
         return x

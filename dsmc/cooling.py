@@ -274,8 +274,28 @@ def run_cooling(
     try:
         while True:
             done = _advance_decade(
-                lo, ppd, tau_max, v, rs, fstate, icount, stop_v2, kind, eps_c, beta, codes,
-                params, n_sigma2, rescale, max_acc, m, taus, Ts, accs, N, progress,
+                lo,
+                ppd,
+                tau_max,
+                v,
+                rs,
+                fstate,
+                icount,
+                stop_v2,
+                kind,
+                eps_c,
+                beta,
+                codes,
+                params,
+                n_sigma2,
+                rescale,
+                max_acc,
+                m,
+                taus,
+                Ts,
+                accs,
+                N,
+                progress,
             )
             if done:
                 reached = Ts[-1] <= T_stop and not fstate[kernel.F_CAPPED]
@@ -312,8 +332,28 @@ def run_cooling(
 
 
 def _advance_decade(
-    lo, ppd, tau_max, v, rs, fstate, icount, stop_v2, kind, eps_c, beta, codes, params,
-    n_sigma2, rescale, max_acc, m, taus, Ts, accs, N, progress,
+    lo,
+    ppd,
+    tau_max,
+    v,
+    rs,
+    fstate,
+    icount,
+    stop_v2,
+    kind,
+    eps_c,
+    beta,
+    codes,
+    params,
+    n_sigma2,
+    rescale,
+    max_acc,
+    m,
+    taus,
+    Ts,
+    accs,
+    N,
+    progress,
 ):
     """One decade of output times, one kernel call per time (so that Ctrl-C and the
     progress bar act between them); appends to ``taus, Ts, accs``; True when the run ends."""
@@ -325,8 +365,22 @@ def _advance_decade(
     out_acc = np.zeros(1, dtype=np.int64)
     for t_out in chunk:
         nf = kernel._run(
-            v, rs, fstate, icount, np.array([t_out]), stop_v2, kind, eps_c, beta, codes,
-            params, n_sigma2, rescale, out_v2, out_acc, max_acc,
+            v,
+            rs,
+            fstate,
+            icount,
+            np.array([t_out]),
+            stop_v2,
+            kind,
+            eps_c,
+            beta,
+            codes,
+            params,
+            n_sigma2,
+            rescale,
+            out_v2,
+            out_acc,
+            max_acc,
         )
         if fstate[kernel.F_CAPPED] or nf == 0:
             return True

@@ -365,7 +365,9 @@ def check_physical(calibration, V_mps, *, where="V"):
     probs = extrapolation_problems(calibration, V[~inside])
     if probs:
         # the failure nearest to the calibrated range is the one the run meets first
-        law, what, v = min(probs, key=lambda p: abs(math.log(p[2] / lo if p[2] < lo else p[2] / hi)))
+        law, what, v = min(
+            probs, key=lambda p: abs(math.log(p[2] / lo if p[2] < lo else p[2] / hi))
+        )
         raise ParameterError(
             f"laws.{law}: {what} at V = {v:.4g} m/s, outside the calibrated range "
             f"{lo:g}..{hi:g} m/s but on {where}; the fitted law cannot be extrapolated "

@@ -132,15 +132,33 @@ case("analyse-mp3-garbage", ["analyse", "{d}/x.mp3", "--out", "{d}/o"], 2, files
 case("analyse-directory-as-input", ["analyse", "{d}", "--out", "{d}/o"], 2)
 case("analyse-out-is-file", [*A[:3], "{d}/s.toml"], 2)
 case("analyse-out-under-file", [*A[:3], "{d}/s.toml/x"], 2)
-case("analyse-into-own-folder-csv-input", ["analyse", "{d}/take.csv", "--out", "{d}"], 2,
-     "input", files={"take.csv": "a,b\n"})
-case("analyse-two-same-stem", ["analyse", "{d}/rec.wav", "{d}/sub/rec.wav", "--out", "{d}/o"], 2,
-     files={"sub/rec.wav": b"RIFF"})
+case(
+    "analyse-into-own-folder-csv-input",
+    ["analyse", "{d}/take.csv", "--out", "{d}"],
+    2,
+    "input",
+    files={"take.csv": "a,b\n"},
+)
+case(
+    "analyse-two-same-stem",
+    ["analyse", "{d}/rec.wav", "{d}/sub/rec.wav", "--out", "{d}/o"],
+    2,
+    files={"sub/rec.wav": b"RIFF"},
+)
 case("analyse-long-name", [*A[:3], "{d}/" + "n" * 300], 2, "too long")
-case("analyse-long-stem", ["analyse", "{d}/" + "r" * 250 + ".wav", "--out", "{d}/o"], 2,
-     "Format", {"r" * 250 + ".wav": b"RIFF"})
-case("analyse-batch-one-bad", ["analyse", "{d}/rec.wav", "{d}/bad.wav", "--out", "{d}/o"], 1,
-     files={"bad.wav": b"junk"})
+case(
+    "analyse-long-stem",
+    ["analyse", "{d}/" + "r" * 250 + ".wav", "--out", "{d}/o"],
+    2,
+    "Format",
+    {"r" * 250 + ".wav": b"RIFF"},
+)
+case(
+    "analyse-batch-one-bad",
+    ["analyse", "{d}/rec.wav", "{d}/bad.wav", "--out", "{d}/o"],
+    1,
+    files={"bad.wav": b"junk"},
+)
 case("analyse-channel-too-high", [*A, "--channel", "5"], 2)
 
 S = ["simulate", "{d}/s.toml", "--out", "{d}/i.csv"]
@@ -187,13 +205,15 @@ BAD_SCENES = {
     "max-impacts-1e8": SPHERE.replace("count = 1", "count = 1\nmax_impacts = 100000000"),
     "v-min-zero": SPHERE.replace("v_min_mps = 0.3", "v_min_mps = 0"),
     "no-drop": SPHERE.split("[drop]")[0],
-    "ball-is-value": 'ball = 3\n[drop]\nheight_m = 0.1\n',
+    "ball-is-value": "ball = 3\n[drop]\nheight_m = 0.1\n",
     "bool-radius": SPHERE.replace("radius_m = 0.003", "radius_m = true"),
     "eps-t-2": SPHERE.replace("beta = 0.0467", "beta = 0.0467\neps_t = 2"),
 }
 for name, text in BAD_SCENES.items():
     files = {"bad.toml": text}
-    case(f"simulate-scene-{name}", ["simulate", "{d}/bad.toml", "--out", "{d}/i.csv"], 2, None, files)
+    case(
+        f"simulate-scene-{name}", ["simulate", "{d}/bad.toml", "--out", "{d}/i.csv"], 2, None, files
+    )
     case(f"synth-scene-{name}", ["synth", "{d}/bad.toml", "--out", "{d}/r.wav"], 2, None, files)
     case(f"budget-scene-{name}", ["budget", "{d}/bad.toml"], 2, None, files)
 case("simulate-missing-scene", ["simulate", "{d}/nope.toml", "--out", "{d}/i.csv"], 2)
@@ -217,9 +237,19 @@ case(
     "limit",
     {"synth.toml": SYNTH.replace("count = 1", "count = 30") + "[drops]\npause_s = 3600\n"},
 )
-case("synth-huge-wav", ["synth", "{d}/big.toml", "--out", "{d}/r.wav"], 2, None,
-     {"big.toml": SYNTH.replace("count = 1", "count = 40").replace("8000", "768000").replace(
-         "[recording]", "[drops]\npause_s = 3600\n[recording]\nchannels = 64\nsubtype = \"FLOAT\"")})
+case(
+    "synth-huge-wav",
+    ["synth", "{d}/big.toml", "--out", "{d}/r.wav"],
+    2,
+    None,
+    {
+        "big.toml": SYNTH.replace("count = 1", "count = 40")
+        .replace("8000", "768000")
+        .replace(
+            "[recording]", '[drops]\npause_s = 3600\n[recording]\nchannels = 64\nsubtype = "FLOAT"'
+        )
+    },
+)
 
 F = ["fit", "{d}/d.csv", "--out", "{d}/c2.json"]
 for opt, vals in {
@@ -247,11 +277,18 @@ BAD_CSV = {
     "binary": b"\x00\x01\x02\xff" * 50,
     "negative-V": "V_mps,eps\n" + "-1,0.5\n" * 50,
     "few-rows": "V_mps,eps\n0.5,0.9\n0.6,0.9\n",
-    "eps-above-1": "V_mps,eps\n" + "".join(f"{0.1 + i / 300:.4f},{1.2 + (i % 7) / 100}\n" for i in range(300)),
+    "eps-above-1": "V_mps,eps\n"
+    + "".join(f"{0.1 + i / 300:.4f},{1.2 + (i % 7) / 100}\n" for i in range(300)),
     "ragged": "V_mps,eps\n1,2,3,4\n5\n",
 }
 for name, text in BAD_CSV.items():
-    case(f"fit-csv-{name}", ["fit", "{d}/bad.csv", "--out", "{d}/c2.json"], 2, None, {"bad.csv": text})
+    case(
+        f"fit-csv-{name}",
+        ["fit", "{d}/bad.csv", "--out", "{d}/c2.json"],
+        2,
+        None,
+        {"bad.csv": text},
+    )
 
 C = ["cool", "--cor", "constant:0.5", "--particles", "200", "--decades", "1", "--out", "{d}/T.csv"]
 for opt, vals in {
@@ -271,18 +308,47 @@ for opt, vals in {
         else:
             argv += [opt, v]
         case(f"cool{opt}={v}", argv)
-for spec in ["constant:", "constant:nan", "constant:2", "constant:-2", "constant:abc",
-             "viscoelastic:-1", "viscoelastic:nan", "viscoelastic:abc", "unknown:1", "",
-             "stochastic:{d}/nope.json", "stochastic:{d}"]:
+for spec in [
+    "constant:",
+    "constant:nan",
+    "constant:2",
+    "constant:-2",
+    "constant:abc",
+    "viscoelastic:-1",
+    "viscoelastic:nan",
+    "viscoelastic:abc",
+    "unknown:1",
+    "",
+    "stochastic:{d}/nope.json",
+    "stochastic:{d}",
+]:
     case(f"cool-cor={spec.replace('{d}', 'D')}", ["cool", "--cor", spec, "--out", "{d}/T.csv"])
 case("cool-ok", C, 0)
 case("cool-plot-xyz", [*C, "--plot", "{d}/T.xyz"], 2, "unknown format")
 case("cool-out=plot", [*C, "--plot", "{d}/T.csv"], 2)
-case("cool-out=calibration", ["cool", "--cor", "stochastic:{d}/c.json", "--out", "{d}/c.json"], 2,
-     "input")
+case(
+    "cool-out=calibration",
+    ["cool", "--cor", "stochastic:{d}/c.json", "--out", "{d}/c.json"],
+    2,
+    "input",
+)
 case("cool-out-dir", ["cool", "--cor", "constant:0.5", "--out", "{d}"], 2)
-case("cool-over-budget", ["cool", "--cor", "constant:0.99", "--particles", "5000000",
-                          "--decades", "20", "--out", "{d}/T.csv"], 2, "--force")
+case(
+    "cool-over-budget",
+    [
+        "cool",
+        "--cor",
+        "constant:0.99",
+        "--particles",
+        "5000000",
+        "--decades",
+        "20",
+        "--out",
+        "{d}/T.csv",
+    ],
+    2,
+    "--force",
+)
 case("cool-eps1-no-tau", ["cool", "--cor", "constant:1", "--out", "{d}/T.csv"], 2)
 
 
@@ -319,17 +385,39 @@ BAD_CAL = {
     "extrapolation-bogus": _cal_variant(lambda c: c.update(extrapolation={"mode": "spline"})),
 }
 for name, text in BAD_CAL.items():
-    case(f"cool-cal-{name}", ["cool", "--cor", "stochastic:{d}/bad.json", "--particles", "200",
-                              "--decades", "1", "--out", "{d}/T.csv"], 2, None, {"bad.json": text})
+    case(
+        f"cool-cal-{name}",
+        [
+            "cool",
+            "--cor",
+            "stochastic:{d}/bad.json",
+            "--particles",
+            "200",
+            "--decades",
+            "1",
+            "--out",
+            "{d}/T.csv",
+        ],
+        2,
+        None,
+        {"bad.json": text},
+    )
 
 B = ["budget", "{d}/synth.toml", "--sources", "timing", "--no-total"]
-for opt, vals in {"--seed": ["-1", "abc"], "--drops": ["0", "-1", "abc", "20000000", "10000000"],
-                  "--bins": ["0", "-1", "abc"]}.items():
+for opt, vals in {
+    "--seed": ["-1", "abc"],
+    "--drops": ["0", "-1", "abc", "20000000", "10000000"],
+    "--bins": ["0", "-1", "abc"],
+}.items():
     for v in vals:
         case(f"budget{opt}={v}", [*B, opt, v])
 case("budget-report=scene", [*B, "--report", "{d}/synth.toml"], 2, "input")
-case("budget-report=recording", ["budget", "--recording", "{d}/rec.wav", "--report", "{d}/rec.wav"],
-     2, "input")
+case(
+    "budget-report=recording",
+    ["budget", "--recording", "{d}/rec.wav", "--report", "{d}/rec.wav"],
+    2,
+    "input",
+)
 case("budget-report-dir", [*B, "--report", "{d}"], 2)
 case("budget-report-under-file", [*B, "--report", "{d}/synth.toml/r.md"], 2)
 case("budget-plot-is-file", [*B, "--plot", "{d}/synth.toml"], 2)
@@ -344,7 +432,9 @@ case("no-command", [], 2)
 case("unknown-command", ["frobnicate"], 2)
 
 
-@pytest.mark.parametrize(("cid", "argv", "code", "needle", "files"), CASES, ids=[c[0] for c in CASES])
+@pytest.mark.parametrize(
+    ("cid", "argv", "code", "needle", "files"), CASES, ids=[c[0] for c in CASES]
+)
 def test_bad_or_unusual_input(cid, argv, code, needle, files, base, tmp_path, capsys):
     d = tmp_path / "w"
     shutil.copytree(base, d)
@@ -389,12 +479,28 @@ def test_two_runs_on_the_same_output(base, tmp_path, capsys):
 def test_failed_run_keeps_the_previous_outputs(base, tmp_path, capsys):
     d = tmp_path / "w"
     shutil.copytree(base, d)
-    assert _run(["fit", str(d / "d.csv"), "--out", str(d / "c2.json"), "--table",
-                 str(d / "b.csv")], capsys)[0] == 0
+    assert (
+        _run(
+            ["fit", str(d / "d.csv"), "--out", str(d / "c2.json"), "--table", str(d / "b.csv")],
+            capsys,
+        )[0]
+        == 0
+    )
     before = _hashes(d)
     # the same run with a --plot that is a file: refused, c2.json and b.csv untouched
-    code, _, err = _run(["fit", str(d / "d.csv"), "--out", str(d / "c2.json"), "--table",
-                         str(d / "b.csv"), "--plot", str(d / "d.csv")], capsys)
+    code, _, err = _run(
+        [
+            "fit",
+            str(d / "d.csv"),
+            "--out",
+            str(d / "c2.json"),
+            "--table",
+            str(d / "b.csv"),
+            "--plot",
+            str(d / "d.csv"),
+        ],
+        capsys,
+    )
     assert code == 2 and _hashes(d) == before, err
 
 
@@ -414,8 +520,21 @@ def _spawn(argv, cwd):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_interrupted_cool_writes_the_curve_so_far(sig, tmp_path):
     out = tmp_path / "T.csv"
-    proc = _spawn(["cool", "--cor", "constant:0.999", "--particles", "20000", "--decades", "6",
-                   "--force", "--out", str(out)], tmp_path)
+    proc = _spawn(
+        [
+            "cool",
+            "--cor",
+            "constant:0.999",
+            "--particles",
+            "20000",
+            "--decades",
+            "6",
+            "--force",
+            "--out",
+            str(out),
+        ],
+        tmp_path,
+    )
     time.sleep(6.0)
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=120)
@@ -462,8 +581,19 @@ _toml_scalars = st.one_of(
         st.sampled_from(["ball", "drop", "recording", "plate", "noise", "bogus"]),
         st.dictionaries(
             st.sampled_from(
-                ["radius_m", "mass_kg", "density_kgpm3", "beta", "height_m", "count",
-                 "sample_rate_Hz", "white_rms", "max_impacts", "v_min_mps", "x"]
+                [
+                    "radius_m",
+                    "mass_kg",
+                    "density_kgpm3",
+                    "beta",
+                    "height_m",
+                    "count",
+                    "sample_rate_Hz",
+                    "white_rms",
+                    "max_impacts",
+                    "v_min_mps",
+                    "x",
+                ]
             ),
             _toml_scalars,
             max_size=5,
@@ -578,7 +708,15 @@ def test_real_pipeline_refuses_then_runs_with_clamp(real_dir, tmp_path, capsys):
     out, _ = capsys.readouterr()
     assert "warning: laws." in out
     assert json.loads(cal.read_text())["extrapolation"]["to_zero_ok"] is False
-    cool = ["cool", "--cor", f"stochastic:{cal}", "--particles", "2000", "--out", str(tmp_path / "T.csv")]
+    cool = [
+        "cool",
+        "--cor",
+        f"stochastic:{cal}",
+        "--particles",
+        "2000",
+        "--out",
+        str(tmp_path / "T.csv"),
+    ]
     assert main(cool) == 2
     _, err = capsys.readouterr()
     assert "laws.sigma_m" in err and "--extrapolate clamp" in err

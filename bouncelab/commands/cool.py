@@ -60,7 +60,9 @@ def register(sub):
     stop.add_argument(
         "--decades", type=float, metavar="D", help="run until T has fallen by D decades (default 4)"
     )
-    stop.add_argument("--until", type=V.finite(0, lo_open=True), metavar="T", help="run until T <= this (T0 = 1)")
+    stop.add_argument(
+        "--until", type=V.finite(0, lo_open=True), metavar="T", help="run until T <= this (T0 = 1)"
+    )
     p.add_argument(
         "--until-tau",
         type=V.finite(0, lo_open=True),
@@ -310,7 +312,7 @@ def run(args):
             f"--decades: must be in (0, {cooling.MAX_DECADES}] (the DSMC's T stops falling near "
             f"1e-32 in double precision), got {args.decades:g}"
         )
-    if args.until is not None and not (10.0 ** -cooling.MAX_DECADES <= args.until < 1):
+    if args.until is not None and not (10.0**-cooling.MAX_DECADES <= args.until < 1):
         raise ParameterError(
             f"--until: must be a temperature in [1e-{cooling.MAX_DECADES}, 1) (T0 = 1), "
             f"got {args.until:g}"
@@ -326,7 +328,9 @@ def run(args):
     plan.check()
     cor = parse_cor(args.cor, extrapolate=args.extrapolate)
     V.check_memory(
-        6.0 * 8.0 * args.particles, f"{args.particles} particles x 3 velocities", smaller="lower --particles"
+        6.0 * 8.0 * args.particles,
+        f"{args.particles} particles x 3 velocities",
+        smaller="lower --particles",
     )
     T_stop = args.until if args.until is not None else 10.0 ** -(args.decades or 4.0)
     try:

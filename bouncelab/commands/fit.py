@@ -54,7 +54,10 @@ def register(sub):
         help="number of equal-width V bins, or comma-separated edges in m/s (default 12)",
     )
     p.add_argument(
-        "--n-boot", type=Val.count(1, 1_000_000, why="more resamples do not sharpen an error"), default=200, help="bootstrap resamples per bin (default 200)"
+        "--n-boot",
+        type=Val.count(1, 1_000_000, why="more resamples do not sharpen an error"),
+        default=200,
+        help="bootstrap resamples per bin (default 200)",
     )
     p.add_argument(
         "--min-samples",

@@ -92,7 +92,7 @@ def run(args) -> int:
     if fmt == "WAV" and nbytes > WAV_MAX_BYTES:
         raise ResourceError(
             f"the recording would be ~{_human(nbytes)}, more than a WAV file can hold "
-            "(4 GiB); use [recording] format = \"FLAC\" or fewer drops"
+            '(4 GiB); use [recording] format = "FLAC" or fewer drops'
         )
     plan.spec(out)["size"] = int(nbytes)
     plan.check()  # free disk for the estimated size
