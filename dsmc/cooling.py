@@ -271,32 +271,15 @@ def run_cooling(
     reached = False
     interrupted = False
     stop_v2 = -1.0 if no_cooling else T_stop / m
+    state = (v, rs, fstate, icount)  # the kernel's state, carried from call to call
+    law = (kind, eps_c, beta, codes, params, n_sigma2, rescale)
     try:
         while True:
-            done = _advance_decade(
-                lo,
-                ppd,
-                tau_max,
-                v,
-                rs,
-                fstate,
-                icount,
-                stop_v2,
-                kind,
-                eps_c,
-                beta,
-                codes,
-                params,
-                n_sigma2,
-                rescale,
-                max_acc,
-                m,
-                taus,
-                Ts,
-                accs,
-                N,
-                progress,
-            )
+            chunk = 10.0 ** (lo + np.arange(ppd) / ppd)  # one decade of tau
+            if tau_max is not None:
+                chunk = chunk[chunk < tau_max]
+                chunk = np.append(chunk, tau_max) if (len(chunk) < ppd) else chunk
+            done = _advance(chunk, state, stop_v2, law, max_acc, m, (taus, Ts, accs), progress)
             if done:
                 reached = Ts[-1] <= T_stop and not fstate[kernel.F_CAPPED]
                 break
@@ -331,57 +314,17 @@ def run_cooling(
     )
 
 
-def _advance_decade(
-    lo,
-    ppd,
-    tau_max,
-    v,
-    rs,
-    fstate,
-    icount,
-    stop_v2,
-    kind,
-    eps_c,
-    beta,
-    codes,
-    params,
-    n_sigma2,
-    rescale,
-    max_acc,
-    m,
-    taus,
-    Ts,
-    accs,
-    N,
-    progress,
-):
-    """One decade of output times, one kernel call per time (so that Ctrl-C and the
-    progress bar act between them); appends to ``taus, Ts, accs``; True when the run ends."""
-    chunk = 10.0 ** (lo + np.arange(ppd) / ppd)
-    if tau_max is not None:
-        chunk = chunk[chunk < tau_max]
-        chunk = np.append(chunk, tau_max) if (len(chunk) < ppd) else chunk
+def _advance(chunk, state, stop_v2, law, max_acc, m, curve, progress):
+    """Advance the gas through the output times ``chunk``, one kernel call per time (so
+    that Ctrl-C and the progress bar act between them); appends to ``curve = (taus, Ts,
+    accs)``; True when the run ends (target reached or collision cap)."""
+    fstate = state[2]
+    N = state[0].shape[0]
+    taus, Ts, accs = curve
     out_v2 = np.zeros(1)
     out_acc = np.zeros(1, dtype=np.int64)
     for t_out in chunk:
-        nf = kernel._run(
-            v,
-            rs,
-            fstate,
-            icount,
-            np.array([t_out]),
-            stop_v2,
-            kind,
-            eps_c,
-            beta,
-            codes,
-            params,
-            n_sigma2,
-            rescale,
-            out_v2,
-            out_acc,
-            max_acc,
-        )
+        nf = kernel._run(*state, np.array([t_out]), stop_v2, *law, out_v2, out_acc, max_acc)
         if fstate[kernel.F_CAPPED] or nf == 0:
             return True
         taus.append(float(t_out))
