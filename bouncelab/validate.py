@@ -1,7 +1,7 @@
 """Checks of command-line numbers and of a run's resources, shared by every command.
 
-* argparse ``type=`` helpers that refuse NaN, inf and out-of-range values with a message
-  naming the bound (:func:`finite`, :func:`seed`);
+* checks of parsed options that refuse NaN, inf and out-of-range values with a message
+  naming the option, the bound and its reason (:func:`check_number`, :func:`check_options`);
 * estimates of memory and disk against what the machine has (:func:`check_memory`,
   :func:`available_memory_bytes`), refused up front with the estimate and how to make the
   run smaller.
@@ -9,7 +9,6 @@
 
 from __future__ import annotations
 
-import argparse
 import math
 import os
 
@@ -19,71 +18,39 @@ from bouncelab.outputs import _human
 MEMORY_SHARE = 0.8  # a run may plan to use at most 80 % of the memory available now
 
 
-def finite(lo: float | None = None, hi: float | None = None, *, lo_open=False, why=""):
-    """An argparse ``type``: a finite float within ``[lo, hi]`` (``(lo, hi]`` if ``lo_open``).
+def check_number(option: str, x, lo=None, hi=None, *, lo_open=False, why="") -> None:
+    """Refuse a number that is NaN, inf or outside ``[lo, hi]`` (``(lo, hi]`` if ``lo_open``).
+
+    The message names the option, the bound and (``why``) its reason.
 
     Examples
     --------
-    >>> finite(0, lo_open=True)("2.5")
-    2.5
-    >>> finite(0, lo_open=True)("nan")
+    >>> check_number("--g", 9.81, 0, 1e3, lo_open=True)
+    >>> check_number("--snr-min", float("nan"), 0, lo_open=True)
     Traceback (most recent call last):
-    argparse.ArgumentTypeError: must be a finite number, got 'nan'
+    bouncelab.errors.ParameterError: --snr-min: must be a finite number, got nan
     """
-
-    def parse(text: str) -> float:
-        try:
-            x = float(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-        if not math.isfinite(x):
-            raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
-        tail = f" ({why})" if why else ""
-        if lo is not None and (x < lo or (lo_open and x == lo)):
-            raise argparse.ArgumentTypeError(
-                f"must be {'>' if lo_open else '>='} {lo:g}{tail}, got {x:g}"
-            )
-        if hi is not None and x > hi:
-            raise argparse.ArgumentTypeError(f"must be <= {hi:g}{tail}, got {x:g}")
-        return x
-
-    parse.__name__ = "number"
-    return parse
+    if x is None:
+        return
+    if not math.isfinite(x):
+        raise ParameterError(f"{option}: must be a finite number, got {x}")
+    tail = f" ({why})" if why else ""
+    if lo is not None and (x < lo or (lo_open and x == lo)):
+        raise ParameterError(
+            f"{option}: must be {'>' if lo_open else '>='} {lo:g}{tail}, got {x:g}"
+        )
+    if hi is not None and x > hi:
+        raise ParameterError(f"{option}: must be <= {hi:g}{tail}, got {x:g}")
 
 
-def seed(text: str) -> int:
-    """An argparse ``type``: a random seed, an integer in [0, 2**63)."""
-    try:
-        s = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"a seed is an integer >= 0, got {text!r}") from None
-    if not 0 <= s < 2**63:
-        raise argparse.ArgumentTypeError(f"a seed is an integer in [0, 2^63), got {s}")
-    return s
+def check_options(args, bounds: dict) -> None:
+    """:func:`check_number` on every option ``dest -> (lo, hi, lo_open, why)`` of ``args``."""
+    for dest, (lo, hi, lo_open, why) in bounds.items():
+        flag = "--" + dest.replace("_", "-")
+        check_number(flag, getattr(args, dest, None), lo, hi, lo_open=lo_open, why=why)
 
 
-def count(lo: int = 1, hi: int | None = None, *, why=""):
-    """An argparse ``type``: an integer in ``[lo, hi]``."""
-
-    def parse(text: str) -> int:
-        try:
-            n = int(text)
-        except ValueError:
-            try:
-                x = float(text)
-            except ValueError:
-                x = math.nan
-            if not (math.isfinite(x) and x == int(x)):
-                raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
-            n = int(x)
-        tail = f" ({why})" if why else ""
-        if n < lo or (hi is not None and n > hi):
-            rng = f">= {lo}" if hi is None else f"in {lo}..{hi:g}"
-            raise argparse.ArgumentTypeError(f"must be {rng}{tail}, got {n}")
-        return n
-
-    parse.__name__ = "integer"
-    return parse
+SEED_BOUNDS = {"seed": (0, 2**63 - 1, False, "a seed is an integer >= 0")}
 
 
 def available_memory_bytes() -> int:

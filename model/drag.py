@@ -156,7 +156,6 @@ def drag_constants(
     """
     mass_kg = _finite("mass_kg", mass_kg, positive=True)
     radius_m = _finite("radius_m", radius_m, positive=True)
-    check_ball_density(mass_kg=mass_kg, radius_m=radius_m)
     rho = _finite("air_density_kgpm3", air_density_kgpm3)
     mu = _finite("viscosity_Pas", viscosity_Pas)
     cd = _finite("drag_coefficient", drag_coefficient)

@@ -35,35 +35,35 @@ def add_speed_options(p) -> None:
     )
     g.add_argument(
         "--ball-mass",
-        type=V.finite(0, lo_open=True),
+        type=float,
         dest="ball_mass",
         metavar="KG",
         help="ball mass in kg (e.g. 0.0027 for a ping-pong ball)",
     )
     g.add_argument(
         "--ball-radius",
-        type=V.finite(0, lo_open=True),
+        type=float,
         dest="ball_radius",
         metavar="M",
         help="ball radius in m (e.g. 0.02)",
     )
     g.add_argument(
         "--air-density",
-        type=V.finite(0, 100, why="kg/m^3; air at sea level is 1.2"),
+        type=float,
         dest="air_density",
         metavar="KGPM3",
         help="air density in kg/m^3 (default 1.2)",
     )
     g.add_argument(
         "--air-viscosity",
-        type=V.finite(0, 1, why="Pa s; air is 1.81e-5"),
+        type=float,
         dest="air_viscosity",
         metavar="PAS",
         help="dynamic viscosity of air in Pa s (default 1.81e-5)",
     )
     g.add_argument(
         "--drag-coefficient",
-        type=V.finite(0, 10, why="a sphere has 0.47"),
+        type=float,
         dest="drag_coefficient",
         metavar="CD",
         help="quadratic drag coefficient C_d (default 0.47)",
@@ -87,7 +87,7 @@ def speed_hooks(args) -> tuple:
         return None, None, "Eq. (2), no drag"
     if mass is None or radius is None:
         raise ParameterError("the drag correction needs both --ball-mass KG and --ball-radius M")
-    from model.drag import drag_constants, flight_speed_maps
+    from model.drag import check_ball_density, drag_constants, flight_speed_maps
 
     kw = {
         "air_density_kgpm3": air["air_density"],
@@ -95,8 +95,9 @@ def speed_hooks(args) -> tuple:
         "drag_coefficient": air["drag_coefficient"],
     }
     kw = {k: v for k, v in kw.items() if v is not None}
+    k1, k2 = drag_constants(mass_kg=mass, radius_m=radius, **kw)
     try:
-        k1, k2 = drag_constants(mass_kg=mass, radius_m=radius, **kw)
+        check_ball_density(mass_kg=mass, radius_m=radius)
     except ParameterError as exc:
         raise ParameterError(f"--ball-mass {mass:g} --ball-radius {radius:g}: {exc}") from None
     speed, launch = flight_speed_maps(k1=k1, k2=k2, g=args.g)
@@ -120,7 +121,7 @@ def register(sub):
     p.add_argument("--plot", action="store_true", help="also write <stem>.png")
     p.add_argument(
         "--channel",
-        type=V.count(0, 1023),
+        type=int,
         default=None,
         metavar="N",
         help="channel index from 0 (default: the most impulsive channel)",
@@ -134,7 +135,7 @@ def register(sub):
     )
     p.add_argument(
         "--g",
-        type=V.finite(0, 1e3, lo_open=True, why="m/s^2; Earth has 9.81"),
+        type=float,
         default=9.81,
         metavar="MPS2",
         help="gravitational acceleration in m/s^2 (default 9.81)",
@@ -149,28 +150,28 @@ def register(sub):
     d = p.add_argument_group("detector options")
     d.add_argument(
         "--highpass-Hz",
-        type=V.finite(0),
+        type=float,
         dest="highpass_Hz",
         metavar="HZ",
         help="high-pass cut-off (default 1000)",
     )
     d.add_argument(
         "--ratio-min",
-        type=V.finite(0, lo_open=True),
+        type=float,
         dest="ratio_min",
         metavar="R",
         help="power jump that triggers an onset (default 10)",
     )
     d.add_argument(
         "--snr-min",
-        type=V.finite(0, lo_open=True),
+        type=float,
         dest="snr_min",
         metavar="R",
         help="power over the noise floor needed (default 10)",
     )
     d.add_argument(
         "--min-interval-s",
-        type=V.finite(0, lo_open=True),
+        type=float,
         dest="min_interval_s",
         metavar="S",
         help="shortest flight resolved (default 0.0025)",
@@ -239,7 +240,21 @@ def _analyse_one(path: Path, out: Path, args, hooks, plan) -> dict:
     return summary
 
 
+# option -> (lo, hi, lo_open, why): physical bounds of the numbers analyse accepts
+OPTION_BOUNDS = {
+    "g": (0.0, 1e3, True, "m/s^2; Earth has 9.81"),
+    "channel": (0, 1023, False, "a channel index from 0"),
+    "highpass_Hz": (0.0, None, False, ""),
+    "ratio_min": (0.0, None, True, ""),
+    "snr_min": (0.0, None, True, ""),
+    "min_interval_s": (0.0, None, True, ""),
+}
+
+
 def run(args) -> int:
+    if not (args.g > 0 and args.g < 1e3):
+        raise ParameterError(f"--g must be a positive acceleration in m/s^2, got {args.g}")
+    V.check_options(args, OPTION_BOUNDS)
     paths = [Path(r) for r in args.recordings]
     stems = [p.stem for p in paths]
     dup = sorted({s for s in stems if stems.count(s) > 1})

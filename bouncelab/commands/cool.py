@@ -60,12 +60,10 @@ def register(sub):
     stop.add_argument(
         "--decades", type=float, metavar="D", help="run until T has fallen by D decades (default 4)"
     )
-    stop.add_argument(
-        "--until", type=V.finite(0, lo_open=True), metavar="T", help="run until T <= this (T0 = 1)"
-    )
+    stop.add_argument("--until", type=float, metavar="T", help="run until T <= this (T0 = 1)")
     p.add_argument(
         "--until-tau",
-        type=V.finite(0, lo_open=True),
+        type=float,
         metavar="TAU",
         help="also stop at this time (required for constant:1, which does not cool)",
     )
@@ -76,7 +74,7 @@ def register(sub):
         metavar="DECADES",
         help="fit the exponent over the last DECADES decades of T (default 2)",
     )
-    p.add_argument("--seed", type=V.seed, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument(
         "--extrapolate",
         choices=("none", "clamp"),
@@ -317,6 +315,14 @@ def run(args):
             f"--until: must be a temperature in [1e-{cooling.MAX_DECADES}, 1) (T0 = 1), "
             f"got {args.until:g}"
         )
+    V.check_options(
+        args,
+        {
+            "until": (0.0, None, True, "T0 = 1"),
+            "until_tau": (0.0, None, True, "a time in 1/(n sigma^2 sqrt(T0/m))"),
+            **V.SEED_BOUNDS,
+        },
+    )
     if not (math.isfinite(args.window) and 0 < args.window <= 30):
         raise ParameterError(f"--window: must be > 0 decades (at most 30), got {args.window:g}")
     if not 2 <= args.particles <= 50_000_000:

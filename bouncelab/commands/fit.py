@@ -44,7 +44,7 @@ def register(sub):
     p.add_argument("--table", metavar="BINS.csv", help="also write the per-bin fit table")
     p.add_argument(
         "--dV",
-        type=Val.finite(0, 10, lo_open=True, why="m/s"),
+        type=float,
         default=0.01,
         help="half-width of the Eq. (10) / running-quantile window, m/s (default 0.01)",
     )
@@ -55,17 +55,17 @@ def register(sub):
     )
     p.add_argument(
         "--n-boot",
-        type=Val.count(1, 1_000_000, why="more resamples do not sharpen an error"),
+        type=int,
         default=200,
         help="bootstrap resamples per bin (default 200)",
     )
     p.add_argument(
         "--min-samples",
-        type=Val.count(1),
+        type=int,
         default=20,
         help="bins with fewer points are reported but not used for the laws",
     )
-    p.add_argument("--seed", type=Val.seed, default=0, help="random seed of the bootstrap")
+    p.add_argument("--seed", type=int, default=0, help="random seed of the bootstrap")
     p.add_argument(
         "--keep-flagged",
         action="store_true",
@@ -171,6 +171,7 @@ def run(args):
 
     if not (np.isfinite(args.dV) and args.dV > 0):
         raise ParameterError(f"--dV: must be > 0 (m/s), got {args.dV}")
+    Val.check_options(args, Val.SEED_BOUNDS)
     if args.n_boot < 20:
         raise ParameterError(f"--n-boot: need >= 20 resamples for usable errors, got {args.n_boot}")
     if args.min_samples < 5:
@@ -189,6 +190,10 @@ def run(args):
         f"{args.n_boot} bootstrap resamples x {V.size} points x 8 B",
         smaller="lower --n-boot",
     )
+    if args.n_boot > 1_000_000:
+        raise ParameterError(
+            f"--n-boot: at most 1e6 resamples (more do not sharpen an error), got {args.n_boot}"
+        )
     for r in report:
         print(
             f"{r['path']}: {r['rows']} rows, {r['flagged']} flagged rows skipped, "

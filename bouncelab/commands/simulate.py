@@ -29,7 +29,7 @@ def register(sub):
     )
     p.add_argument("scene", metavar="SCENE.toml", help="scene file")
     p.add_argument("--out", required=True, metavar="IMPACTS.csv", help="CSV file to write")
-    p.add_argument("--seed", type=V.seed, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     p.add_argument("--plot", metavar="DIR", help="also write the figures (PNG) into DIR")
     p.add_argument("--quiet", action="store_true", help="no progress line on stderr")
     p.set_defaults(func=run)
@@ -59,6 +59,7 @@ def run(args) -> int:
     from bouncelab.scene import load_scene
     from model.simulate import simulate_scene
 
+    V.check_options(args, V.SEED_BOUNDS)
     scene = load_scene(args.scene)
     if "drop" not in scene:
         raise ParameterError(f"{args.scene}: [drop] section is missing (height_m, count)")
