@@ -29,10 +29,11 @@ from bouncelab import validate as V
 from bouncelab.errors import FitError, ParameterError, ResourceError
 from bouncelab.outputs import OutputPlan, save_figure, to_json, write_csv
 
-# collisions per second of the kernel assumed for the time estimate (measured 8.0e5/s on
-# the 2-core development machine under load, N = 2e4, stochastic COR; a quiet machine is faster)
-RATE_COLLISIONS_PER_S = 8e5
-MAX_COLLISIONS = 5e7  # ~1 min at that rate: a larger run needs --force
+# collisions per second assumed for the time estimate: the slowest law (stochastic) measured
+# 1.5e6-2.0e6/s on the 2-core development machine under load (N = 2e4..1e5, numba cache
+# warm); constant eps is ~10x faster, so the estimate is an upper bound
+RATE_COLLISIONS_PER_S = 1.5e6
+MAX_COLLISIONS = 9e7  # ~1 min at that rate: a larger run needs --force
 
 
 def register(sub):
