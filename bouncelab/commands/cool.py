@@ -355,7 +355,7 @@ def run(args):
     eta_s = total / RATE_COLLISIONS_PER_S
     estimate = (
         f"estimate {cpp:.3g} collisions per particle, {total:.3g} collisions "
-        f"(~{eta_s:.3g} s at ~{RATE_COLLISIONS_PER_S:.0e} collisions/s)"
+        f"(~{eta_s:.3g} s at ~{RATE_COLLISIONS_PER_S:.2g} collisions/s)"
     )
     if total > MAX_COLLISIONS and not args.force:
         raise ResourceError(
