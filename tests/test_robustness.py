@@ -724,3 +724,29 @@ def test_real_pipeline_refuses_then_runs_with_clamp(real_dir, tmp_path, capsys):
     assert main([*cool, "--extrapolate", "clamp"]) == 0
     out, err = capsys.readouterr()
     assert "estimate" in err and "T fell by" in out and "clamped" in out
+
+
+def test_disk_full_on_one_file_fails_that_file_only(base, tmp_path, capsys, monkeypatch):
+    """An environment error (ENOSPC) while writing one recording's outputs is that file's
+    failure: the batch goes on, exit 1, one line for it, no temporaries."""
+    import errno
+
+    from bouncelab import outputs
+
+    d = tmp_path / "w"
+    shutil.copytree(base, d)
+    shutil.copy(d / "rec.wav", d / "rec2.wav")
+    real_commit = outputs.OutputPlan.commit
+
+    def commit(self):
+        if any(p.stem == "rec" for p, _ in self.outputs):
+            raise OSError(errno.ENOSPC, "No space left on device", str(d / "o"))
+        real_commit(self)
+
+    monkeypatch.setattr(outputs.OutputPlan, "commit", commit)
+    code, _, err = _run(
+        ["analyse", str(d / "rec.wav"), str(d / "rec2.wav"), "--out", str(d / "o")], capsys
+    )
+    assert code == 1, err
+    assert "No space left on device" in err and "internal error" not in err
+    assert sorted(p.name for p in (d / "o").iterdir()) == ["rec2.csv", "rec2.json"]
