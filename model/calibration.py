@@ -255,6 +255,10 @@ def validate_calibration(d):
     hi = _number("V_range_mps[1]", vr[1])
     if not (0.0 <= lo < hi):
         raise ParameterError(f"V_range_mps: need 0 <= lo < hi (m/s), got {vr!r}")
+    if hi < 1e-9 or hi > 1e6:
+        raise ParameterError(
+            f"V_range_mps: hi must be in 1e-9..1e6 m/s (impact speeds of a measurement), got {hi!r}"
+        )
     source = d.get("source", {})
     if not isinstance(source, dict):
         raise ParameterError(f"source: must be an object, got {source!r}")

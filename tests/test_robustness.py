@@ -561,7 +561,7 @@ def test_interrupted_synth_leaves_nothing(sig, tmp_path):
 
 
 # ------------------------------------------------------------------ property-based tests
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import HealthCheck, example, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from bouncelab.errors import BounceLabError  # noqa: E402
@@ -654,6 +654,14 @@ _law = st.one_of(
     mean=_law,
     lo=st.floats(0, 2),
     width=st.floats(-1, 3),
+)
+@example(  # found by hypothesis: V_range_mps = [0, 5e-324] crashed the loader's geomspace
+    eps_max={"form": "constant", "params": {"value": 0.0}},
+    sigma_m={"form": "constant", "params": {"value": 0.0}},
+    sigma_p={"form": "constant", "params": {"value": 0.0}},
+    mean={"form": "eq48", "params": {}},
+    lo=0.0,
+    width=5e-324,
 )
 def test_calibration_loader_accepts_only_physical_laws(eps_max, sigma_m, sigma_p, mean, lo, width):
     """A calibration is refused with a ParameterError, or it is physical on its range:
