@@ -28,6 +28,7 @@ import math
 import sys
 from pathlib import Path
 
+from bouncelab import validate as V
 from bouncelab.errors import BounceLabError, ParameterError
 
 
@@ -124,7 +125,7 @@ def speed_hooks(args) -> tuple:
         return None, None, "Eq. (2), no drag"
     if mass is None or radius is None:
         raise ParameterError("the drag correction needs both --ball-mass KG and --ball-radius M")
-    from model.drag import drag_constants, flight_speed_maps
+    from model.drag import check_ball_density, drag_constants, flight_speed_maps
 
     kw = {
         "air_density_kgpm3": air["air_density"],
@@ -133,6 +134,10 @@ def speed_hooks(args) -> tuple:
     }
     kw = {k: v for k, v in kw.items() if v is not None}
     k1, k2 = drag_constants(mass_kg=mass, radius_m=radius, **kw)
+    try:
+        check_ball_density(mass_kg=mass, radius_m=radius)
+    except ParameterError as exc:
+        raise ParameterError(f"--ball-mass {mass:g} --ball-radius {radius:g}: {exc}") from None
     speed, launch = flight_speed_maps(k1=k1, k2=k2, g=args.g)
     desc = (
         f"flight with air drag (model/drag.py): mass {mass:g} kg, radius {radius:g} m, "
@@ -249,10 +254,25 @@ def _detector_options(args) -> dict:
     return opts
 
 
-def _analyse_one(path: Path, out: Path, args, hooks) -> dict:
+def plan_outputs(path: Path, out: Path, args, inputs):
+    """The :class:`bouncelab.outputs.OutputPlan` of one recording (CSV, JSON, PNG)."""
+    from bouncelab.outputs import OutputPlan
+
+    plan = OutputPlan(inputs=inputs)
+    stem = path.stem
+    plan.add(out / f"{stem}.csv", option="--out")
+    plan.add(out / f"{stem}.json", option="--out")
+    if args.plot:
+        plan.add(out / f"{stem}.png", option="--plot", formats="plot")
+    if args.report:
+        plan.add(out / f"{stem}.html", option="--report")
+    return plan
+
+
+def _analyse_one(path: Path, out: Path, args, hooks, plan) -> dict:
     from acoustics import io
     from acoustics.pipeline import analyse_recording
-    from bouncelab.outputs import save_figure, write_csv, write_json
+    from bouncelab.outputs import save_figure, write_csv, write_json, write_text
 
     speed, launch, speed_desc = hooks
     table, summary = analyse_recording(
@@ -275,18 +295,20 @@ def _analyse_one(path: Path, out: Path, args, hooks) -> dict:
             "first order; common to all impacts)"
         )
     stem = path.stem
-    write_csv(table, out / f"{stem}.csv", na_rep="", float_format="%.10g")
-    if args.plot:
-        from acoustics.figures import analysis_figure
+    V.check_finite_table(table, what=f"{path}: the impact table")
+    with plan:
+        write_csv(table, out / f"{stem}.csv", plan=plan, na_rep="", float_format="%.10g")
+        if args.plot:
+            from acoustics.figures import analysis_figure
 
-        wave = io.read_envelope(path, channel=summary["channel"])
-        fig = analysis_figure(table, waveform=wave, title=f"{path.name}: {len(table)} impacts")
-        save_figure(fig, out / f"{stem}.png")
-    if args.report:
-        from acoustics.report import write_report
+            wave = io.read_envelope(path, channel=summary["channel"])
+            fig = analysis_figure(table, waveform=wave, title=f"{path.name}: {len(table)} impacts")
+            save_figure(fig, out / f"{stem}.png", plan=plan)
+        if args.report:
+            from acoustics.report import report_html
 
-        write_report(out / f"{stem}.html", table, summary, recording=path)
-    write_json(summary, out / f"{stem}.json")
+            write_text(report_html(table, summary, recording=path), out / f"{stem}.html", plan=plan)
+        write_json(summary, out / f"{stem}.json", plan=plan)
     return summary
 
 
@@ -310,9 +332,21 @@ def _write_index(out: Path, paths: list, summaries: list, errors: dict) -> None:
     write_index(out / "index.html", rows)
 
 
+# option -> (lo, hi, lo_open, why): physical bounds of the numbers analyse accepts
+OPTION_BOUNDS = {
+    "g": (0.0, 1e3, True, "m/s^2; Earth has 9.81"),
+    "channel": (0, 1023, False, "a channel index from 0"),
+    "highpass_Hz": (0.0, None, False, ""),
+    "ratio_min": (0.0, None, True, ""),
+    "snr_min": (0.0, None, True, ""),
+    "min_interval_s": (0.0, None, True, ""),
+}
+
+
 def run(args) -> int:
     if not (args.g > 0 and args.g < 1e3):
         raise ParameterError(f"--g must be a positive acceleration in m/s^2, got {args.g}")
+    V.check_options(args, OPTION_BOUNDS)
     paths = [Path(r) for r in args.recordings]
     stems = [p.stem for p in paths]
     dup = sorted({s for s in stems if stems.count(s) > 1})
@@ -325,19 +359,31 @@ def run(args) -> int:
     if out.exists() and not out.is_dir():
         raise ParameterError(f"--out {out} exists and is not a folder")
     hooks = speed_hooks(args)
+    # every output of the batch checked before the first recording is read
+    plans = [plan_outputs(p, out, args, paths) for p in paths]
+    for plan in plans:
+        plan.check()
     from tqdm import tqdm
+
+    from bouncelab.cli import environment_error, one_line
 
     show = len(paths) > 1 and sys.stderr.isatty()
     summaries, failed, errors = [], [], {}
-    for path in tqdm(paths, desc="analyse", unit="file", disable=not show, file=sys.stderr):
+    bar = tqdm(paths, desc="analyse", unit="file", disable=not show, file=sys.stderr)
+    for path, plan in zip(bar, plans, strict=True):
         try:
-            summ = _analyse_one(path, out, args, hooks)
-        except BounceLabError as exc:
+            summ = _analyse_one(path, out, args, hooks, plan)
+        except Exception as exc:
+            # bad input or the environment (permission, disk full) fails this file only
+            env = environment_error(exc)
+            if not isinstance(exc, BounceLabError) and env is None:
+                raise
             if len(paths) == 1:
                 raise
             failed.append(str(path))
-            errors[str(path)] = str(exc)
-            print(f"bouncelab analyse: error: {exc}", file=sys.stderr)
+            msg = one_line(exc) if isinstance(exc, BounceLabError) else f"{path}: {env}"
+            errors[str(path)] = msg
+            print(f"bouncelab analyse: error: {msg}", file=sys.stderr)
             continue
         for note in summ["notes"]:
             print(f"bouncelab analyse: note: {path}: {note}", file=sys.stderr)
