@@ -324,6 +324,7 @@ def iter_blocks(
     block_frames: int = 2**21,
     overlap_frames: int = 0,
     info: AudioInfo | None = None,
+    first_block: int = 0,
 ) -> Iterator[tuple[int, np.ndarray, bool]]:
     """Yield ``(start_frame, samples, is_last)`` blocks of one channel, in order.
 
@@ -331,7 +332,8 @@ def iter_blocks(
     extended by up to ``overlap_frames`` on both sides (clipped to the file), so a caller
     can work on the nominal range with full context; ``samples`` covers
     ``[start_frame, start_frame + len(samples))``. The last block (``is_last``) runs to the
-    end of the decodable data. Memory use is about
+    end of the decodable data; ``first_block`` starts the iteration at block
+    ``first_block`` (the same blocks as from 0: for parallel work on one file). Memory use is about
     ``(block_frames + 2*overlap_frames) * n_channels`` float64 values. ``info``: the
     file's :func:`probe` result if the caller has it already (saves reading the header).
 
@@ -346,11 +348,11 @@ def iter_blocks(
         if channel is None
         else _check_channel(channel, info.n_channels, info.path)
     )
-    if block_frames < 1 or overlap_frames < 0:
-        raise ParameterError("block_frames must be >= 1 and overlap_frames >= 0")
+    if block_frames < 1 or overlap_frames < 0 or first_block < 0:
+        raise ParameterError("block_frames must be >= 1, overlap_frames >= 0 and first_block >= 0")
     got_any = False
     with sf.SoundFile(str(info.path)) as f:
-        nominal = 0
+        nominal = first_block * block_frames
         while True:
             start = max(0, nominal - overlap_frames)
             want = nominal + block_frames + overlap_frames - start

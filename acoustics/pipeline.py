@@ -12,6 +12,7 @@ from __future__ import annotations
 import inspect
 import os
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,16 @@ import pandas as pd
 from acoustics import io, onset, sequence
 from bouncelab.errors import AudioError, ParameterError
 
-__all__ = ["analyse_recording", "analyse_signal", "TABLE_COLUMNS", "finish_table"]
+__all__ = [
+    "analyse_recording",
+    "analyse_signal",
+    "TABLE_COLUMNS",
+    "finish_table",
+    "RecordingPlan",
+    "plan_recording",
+    "detect_blocks",
+    "finish_recording",
+]
 
 # Columns of the impact table, in order (units in the names; see README "bouncelab analyse").
 TABLE_COLUMNS = [
@@ -258,6 +268,91 @@ def analyse_recording(
         Unknown method or option.
     """
     t0 = time.perf_counter()
+    plan = plan_recording(
+        path,
+        channel=channel,
+        method=method,
+        g_mps2=g_mps2,
+        block_s=block_s,
+        allow_truncated=allow_truncated,
+        **detector_opts,
+    )
+    det = plan.detector()
+    parts, n_total = [], 0
+    for _k, part, n_end, _last in detect_blocks(plan, det):
+        parts.append(part)
+        n_total = max(n_total, n_end)
+    return finish_recording(
+        plan,
+        parts,
+        det,
+        n_total,
+        speed_from_dtau=speed_from_dtau,
+        launch_speed_from_dtau=launch_speed_from_dtau,
+        t0=t0,
+    )
+
+
+@dataclass(frozen=True)
+class RecordingPlan:
+    """How :func:`analyse_recording` cuts one recording into blocks (plain, picklable data).
+
+    ``block`` frames per block (block ``k`` nominally ``[k*block, (k+1)*block)``), read
+    with ``overlap`` frames on each side; ``n_blocks`` blocks if the file decodes in
+    full; ``splittable``: blocks can be detected in separate processes and merged
+    exactly (uncompressed or lossless samples, not truncated, method not ``"xcorr"``,
+    whose template is the recording's first clean impact).
+    """
+
+    path: str
+    info: io.AudioInfo
+    cut: tuple | None
+    channel: int
+    method: str
+    settings: onset.DetectorSettings
+    seq_opts: dict
+    g_mps2: float
+    block: int
+    overlap: int
+
+    @property
+    def block_s(self) -> float:
+        return self.block / self.info.fs_Hz
+
+    @property
+    def n_blocks(self) -> int:
+        # the last block runs to the end: it absorbs a remainder within the overlap
+        return max(1, -(-(self.info.n_frames - self.overlap) // self.block))
+
+    @property
+    def splittable(self) -> bool:
+        return (
+            self.cut is None
+            and self.method != "xcorr"
+            and self.info.subtype.startswith(("PCM", "FLOAT", "DOUBLE", "ULAW", "ALAW"))
+        )
+
+    def detector(self) -> onset.BlockDetector:
+        """A fresh detector for the blocks of this recording."""
+        return onset.BlockDetector(
+            fs_Hz=self.info.fs_Hz, method=self.method, settings=self.settings
+        )
+
+
+def plan_recording(
+    path: str | os.PathLike,
+    *,
+    channel: int | None = None,
+    method: str = "aic",
+    g_mps2: float = 9.81,
+    block_s: float = 60.0,
+    allow_truncated: bool = False,
+    **detector_opts,
+) -> RecordingPlan:
+    """Check a recording and the options, choose the channel and the blocks (no detection).
+
+    Arguments as :func:`analyse_recording`; raises its errors.
+    """
     info = io.probe(path)
     cut = io.wav_truncation(path)
     if cut is not None and not allow_truncated:
@@ -278,15 +373,62 @@ def analyse_recording(
     frame = det.geo["frame"]
     # soundfile decodes all channels of a block: keep the block's memory independent of them
     block = max(frame, int(block_s * info.fs_Hz / info.n_channels) // frame * frame)
-    ctx = det.context
-    parts = []
-    n_total = 0
-    blocks = io.iter_blocks(path, channel=ch, block_frames=block, overlap_frames=ctx, info=info)
-    for k, (start, x, last) in enumerate(blocks):
-        core_lo = k * block  # the nominal range of block k; the last one runs to the end
-        core_hi = start + x.size if last else core_lo + block
-        n_total = max(n_total, start + x.size)
-        parts.append(det.process(x, start, core_lo, core_hi))
+    return RecordingPlan(
+        path=str(path),
+        info=info,
+        cut=cut,
+        channel=ch,
+        method=method,
+        settings=settings,
+        seq_opts=seq_opts,
+        g_mps2=g_mps2,
+        block=block,
+        overlap=det.context,
+    )
+
+
+def detect_blocks(plan: RecordingPlan, det: onset.BlockDetector, first: int = 0, stop=None):
+    """Detect block by block from block ``first`` (to ``stop`` or the end) with ``det``.
+
+    Yields ``(k, impacts, n_end, is_last)`` per block ``k``: the impacts triggered in its
+    nominal range (:meth:`acoustics.onset.BlockDetector.process`) and the end of the
+    samples read (frames). ``det`` carries its state from block to block, so blocks must
+    come in order; started at ``first > 0`` with a fresh detector, the result equals the
+    serial one only where the state agrees (see :mod:`bouncelab.archive`).
+    """
+    blocks = io.iter_blocks(
+        plan.path,
+        channel=plan.channel,
+        block_frames=plan.block,
+        overlap_frames=plan.overlap,
+        info=plan.info,
+        first_block=first,
+    )
+    for k, (start, x, last) in enumerate(blocks, start=first):
+        if stop is not None and k >= stop:
+            break
+        core_lo = k * plan.block  # the nominal range of block k; the last one runs to the end
+        core_hi = start + x.size if last else core_lo + plan.block
+        yield k, det.process(x, start, core_lo, core_hi), start + x.size, last
+
+
+def finish_recording(
+    plan: RecordingPlan,
+    parts: list,
+    det: onset.BlockDetector,
+    n_total: int,
+    *,
+    speed_from_dtau=None,
+    launch_speed_from_dtau=None,
+    t0: float | None = None,
+) -> tuple[pd.DataFrame, dict]:
+    """Impact table and summary from the per-block detections of :func:`detect_blocks`.
+
+    ``det`` is the detector after the last block, ``n_total`` the frames decoded,
+    ``t0`` the :func:`time.perf_counter` at the start (for ``elapsed_s``).
+    """
+    t0 = time.perf_counter() if t0 is None else t0
+    settings, info, cut = plan.settings, plan.info, plan.cut
     imp = pd.concat(parts, ignore_index=True) if parts else onset._empty_table()
     imp = det.finalize(imp)
     imp = imp[imp["tau_s"].notna()].sort_values("tau_s", kind="stable").reset_index(drop=True)
@@ -294,20 +436,20 @@ def analyse_recording(
     imp.attrs.update(n_clutter_removed=n_weak)
     tab = finish_table(
         imp,
-        g_mps2=g_mps2,
+        g_mps2=plan.g_mps2,
         resolve_s=settings.min_interval_s,
         speed_from_dtau=speed_from_dtau,
         launch_speed_from_dtau=launch_speed_from_dtau,
-        **seq_opts,
+        **plan.seq_opts,
     )
     summ = _summary(
         tab,
         imp,
         fs_Hz=info.fs_Hz,
         n_samples=n_total,
-        method=method,
+        method=plan.method,
         settings=settings,
-        g_mps2=g_mps2,
+        g_mps2=plan.g_mps2,
         elapsed_s=time.perf_counter() - t0,
     )
     if cut is not None:
@@ -321,6 +463,9 @@ def analyse_recording(
             "(truncated file?)"
         )
     summ.update(
-        path=str(Path(path)), channel=int(ch), n_channels=info.n_channels, subtype=info.subtype
+        path=str(Path(plan.path)),
+        channel=int(plan.channel),
+        n_channels=info.n_channels,
+        subtype=info.subtype,
     )
     return tab, summ

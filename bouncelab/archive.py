@@ -1,0 +1,919 @@
+"""Analyse an archive of recordings: every core (or a Dask cluster), resumable, one table.
+
+:func:`analyse_archive` is what ``bouncelab analyse DIR|GLOB|FILE... --out DIR`` does:
+
+1. :func:`expand_inputs` turns folders (searched recursively), glob patterns and file
+   names into a sorted list of recordings, and :func:`output_keys` gives each one its
+   output name (its path relative to the inputs' common folder, without the suffix).
+2. A :class:`Manifest` (SQLite, ``<out>/manifest.sqlite``) remembers per recording its
+   size, ``mtime_ns``, content hash (BLAKE2b of the bytes), the hash of the analysis
+   settings, the status (``done``/``failed``), the error and the outputs. A rerun skips a
+   recording that is done with the same settings and unchanged (same size and mtime, or
+   same content hash) and redoes the rest. A recording is marked done only after its
+   outputs are in place (each written atomically), so an interrupted run -- Ctrl-C,
+   ``kill -9``, power cut -- loses nothing that had finished.
+3. Tasks (:func:`analyse_task`: one whole recording, or one segment of the blocks of a
+   long recording, see below) run in a process pool (:mod:`concurrent.futures`, start
+   method ``forkserver`` where available, else ``spawn``: a forked numba/threads state is
+   never inherited) or, with ``scheduler=ADDRESS``, on a ``dask.distributed`` cluster.
+4. At the end ``<out>/impacts.parquet`` is rebuilt from all done recordings: the impact
+   table of every recording with ``file``, ``drop_id`` and ``impact_id`` columns.
+
+A long recording (more than ``split_s`` of audio) is cut into segments of whole blocks
+of :func:`acoustics.pipeline.analyse_recording`; each segment task detects the impacts of
+its blocks with a detector warmed up on the block before (:func:`detect_segment`). The
+detector carries a state from block to block (the last onset); the merge
+(:func:`merge_segments`) compares, at each seam, the state the segment started from with
+the state the serial run reaches there and re-detects the first blocks of the segment
+with the serial state where they differ, so the result is that of the serial run bit for
+bit (:func:`acoustics.pipeline.detect_blocks`, :func:`acoustics.pipeline.finish_recording`).
+The state is compared whole (every attribute of the detector), so this stays exact if
+the detector gains state; it costs a serial re-detection only where a segment starts in
+silence longer than one block (the warm-up then finds no onset to agree on).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import fcntl
+import glob
+import hashlib
+import json
+import os
+import sqlite3
+import sys
+import time
+from collections.abc import Callable, Iterable, Iterator
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from bouncelab.errors import BounceLabError, ParameterError
+
+__all__ = [
+    "AUDIO_SUFFIXES",
+    "ArchiveSettings",
+    "Manifest",
+    "analyse_archive",
+    "analyse_task",
+    "detect_segment",
+    "merge_segments",
+    "default_jobs",
+    "expand_inputs",
+    "file_hash",
+    "merge_tables",
+    "output_keys",
+    "read_impacts",
+    "speed_maps",
+]
+
+AUDIO_SUFFIXES = (".wav", ".flac", ".ogg", ".oga", ".aif", ".aiff", ".w64", ".rf64", ".caf")
+MANIFEST_NAME = "manifest.sqlite"
+LOCK_NAME = ".analyse.lock"
+PARTS_DIR = ".parts"  # full-precision per-recording tables merged into impacts.parquet
+TABLE_NAME = "impacts.parquet"
+# a recording longer than this is split into segments of blocks (when jobs > 1)
+SPLIT_S = 1800.0  # 30 min: a 10 h file becomes 20 tasks; shorter files run whole
+
+
+def default_jobs() -> int:
+    """Number of CPU cores this process may use (``os.process_cpu_count`` or affinity)."""
+    count = getattr(os, "process_cpu_count", None)
+    if count is not None:
+        return max(1, count() or 1)
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+# ---------------------------------------------------------------------------------- inputs
+def expand_inputs(specs: Iterable[str]) -> list[Path]:
+    """Recordings named by folders (recursive), glob patterns or file names, in order.
+
+    Folders contribute their files with an audio suffix (:data:`AUDIO_SUFFIXES`), sorted;
+    a pattern (``*``, ``?``, ``[``; ``**`` recursive) its matches, sorted; a file itself,
+    whatever its suffix. A recording named twice is kept once.
+
+    Raises
+    ------
+    ParameterError
+        A name that is neither an existing file or folder nor a pattern with matches.
+
+    Examples
+    --------
+    >>> expand_inputs(["/no/such/file.wav"])
+    Traceback (most recent call last):
+    ...
+    bouncelab.errors.ParameterError: /no/such/file.wav: no such file, folder or matching pattern
+    """
+    out: list[Path] = []
+    for spec in specs:
+        p = Path(spec)
+        if p.is_dir():
+            found = sorted(
+                q for q in p.rglob("*") if q.is_file() and q.suffix.lower() in AUDIO_SUFFIXES
+            )
+            if not found:
+                raise ParameterError(
+                    f"{p}: folder holds no recordings ({', '.join(AUDIO_SUFFIXES)})"
+                )
+            out.extend(found)
+        elif p.exists():
+            out.append(p)
+        elif glob.has_magic(spec):
+            found = sorted(Path(q) for q in glob.glob(spec, recursive=True) if Path(q).is_file())
+            if not found:
+                raise ParameterError(f"{spec}: pattern matches no file")
+            out.extend(found)
+        else:
+            raise ParameterError(f"{spec}: no such file, folder or matching pattern")
+    seen, uniq = set(), []
+    for p in out:
+        r = p.resolve()
+        if r not in seen:
+            seen.add(r)
+            uniq.append(p)
+    return uniq
+
+
+def output_keys(paths: list[Path]) -> list[str]:
+    """Output name of each recording: its path below the common folder, no suffix.
+
+    ``a/x.wav, a/b/y.wav -> "x", "b/y"``; outputs go to ``<out>/<key>.csv`` etc.
+
+    Raises
+    ------
+    ParameterError
+        Two recordings with the same key (``x.wav`` and ``x.flac`` in one folder).
+    """
+    if not paths:
+        return []
+    parents = [str(p.resolve().parent) for p in paths]
+    root = Path(os.path.commonpath(parents))
+    keys = [p.resolve().relative_to(root).with_suffix("").as_posix() for p in paths]
+    dup = sorted({k for k in keys if keys.count(k) > 1})
+    if dup:
+        raise ParameterError(
+            f"several recordings would write the same output name {dup}; "
+            "analyse them into different --out folders"
+        )
+    return keys
+
+
+def file_hash(path: str | os.PathLike, *, chunk: int = 1 << 22) -> str:
+    """BLAKE2b (128 bit) of a file's bytes, read in 4 MiB chunks (bounded memory)."""
+    h = hashlib.blake2b(digest_size=16)
+    with open(path, "rb") as f:
+        while b := f.read(chunk):
+            h.update(b)
+    return h.hexdigest()
+
+
+# -------------------------------------------------------------------------------- settings
+@dataclasses.dataclass(frozen=True)
+class ArchiveSettings:
+    """What an archive analysis does to each recording (plain data: sent to workers).
+
+    ``options`` are the keyword arguments of :func:`acoustics.pipeline.analyse_recording`
+    (channel, method, g_mps2, split, detector options, allow_truncated); ``drag`` the
+    keyword arguments of :func:`speed_maps` or None (Eq. (2) without drag); ``plot``
+    also writes ``<key>.png``.
+    """
+
+    options: dict
+    drag: dict | None = None
+    plot: bool = False
+
+    def digest(self) -> str:
+        """Hash of the settings: a rerun with other settings redoes every recording."""
+        text = json.dumps(
+            {"options": self.options, "drag": self.drag, "plot": self.plot, "v": 1},
+            sort_keys=True,
+        )
+        return hashlib.blake2b(text.encode(), digest_size=16).hexdigest()
+
+
+def speed_maps(
+    *,
+    mass_kg: float,
+    radius_m: float,
+    g_mps2: float,
+    air_density_kgpm3: float | None = None,
+    viscosity_Pas: float | None = None,
+    drag_coefficient: float | None = None,
+) -> tuple[Callable, Callable, str]:
+    """``(speed_from_dtau, launch_speed_from_dtau, description)`` of a flight with drag.
+
+    The exact vertical flight with linear + quadratic air drag
+    (:func:`model.drag.flight_speed_maps`); air properties default to those of
+    :func:`model.drag.drag_constants`.
+    """
+    from model.drag import drag_constants, flight_speed_maps
+
+    kw = {
+        "air_density_kgpm3": air_density_kgpm3,
+        "viscosity_Pas": viscosity_Pas,
+        "drag_coefficient": drag_coefficient,
+    }
+    kw = {k: v for k, v in kw.items() if v is not None}
+    k1, k2 = drag_constants(mass_kg=mass_kg, radius_m=radius_m, **kw)
+    speed, launch = flight_speed_maps(k1=k1, k2=k2, g=g_mps2)
+    desc = (
+        f"flight with air drag (model/drag.py): mass {mass_kg:g} kg, radius {radius_m:g} m, "
+        f"k1 = {k1:.6g} 1/s, k2 = {k2:.6g} 1/m"
+    )
+    return speed, launch, desc
+
+
+def _hooks(settings: ArchiveSettings) -> tuple:
+    if settings.drag is None:
+        return None, None, "Eq. (2), no drag"
+    return speed_maps(g_mps2=settings.options.get("g_mps2", 9.81), **settings.drag)
+
+
+# -------------------------------------------------------------------------------- manifest
+class Manifest:
+    """The SQLite manifest of an output folder: one row per recording (by output key).
+
+    Columns: ``key, path, size, mtime_ns, hash, settings, status, error, n_impacts,
+    duration_s, elapsed_s, outputs`` (JSON list of file names), ``finished`` (Unix time).
+    Every :meth:`record` is its own committed transaction (SQLite's journal makes it
+    atomic), so the manifest is consistent after a crash at any instant.
+    """
+
+    COLUMNS = (
+        "key",
+        "path",
+        "size",
+        "mtime_ns",
+        "hash",
+        "settings",
+        "status",
+        "error",
+        "n_impacts",
+        "duration_s",
+        "elapsed_s",
+        "outputs",
+        "finished",
+    )
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self.db = sqlite3.connect(self.path, timeout=30.0)
+        self.db.execute(
+            "CREATE TABLE IF NOT EXISTS files (key TEXT PRIMARY KEY, path TEXT, size INTEGER, "
+            "mtime_ns INTEGER, hash TEXT, settings TEXT, status TEXT, error TEXT, "
+            "n_impacts INTEGER, duration_s REAL, elapsed_s REAL, outputs TEXT, finished REAL)"
+        )
+        self.db.commit()
+
+    def close(self) -> None:
+        self.db.close()
+
+    def get(self, key: str) -> dict | None:
+        row = self.db.execute(
+            f"SELECT {', '.join(self.COLUMNS)} FROM files WHERE key = ?", (key,)
+        ).fetchone()
+        return None if row is None else dict(zip(self.COLUMNS, row, strict=True))
+
+    def rows(self) -> list[dict]:
+        cur = self.db.execute(f"SELECT {', '.join(self.COLUMNS)} FROM files ORDER BY key")
+        return [dict(zip(self.COLUMNS, r, strict=True)) for r in cur]
+
+    def record(self, row: dict) -> None:
+        vals = [row.get(c) for c in self.COLUMNS]
+        with self.db:  # one transaction, committed on exit
+            self.db.execute(
+                f"INSERT OR REPLACE INTO files ({', '.join(self.COLUMNS)}) "
+                f"VALUES ({', '.join('?' * len(self.COLUMNS))})",
+                vals,
+            )
+
+
+@contextlib.contextmanager
+def output_lock(out: Path) -> Iterator[None]:
+    """Hold ``<out>/.analyse.lock`` (``fcntl.flock``) or refuse: one run per output folder.
+
+    The kernel releases the lock when the holding process dies (even by ``kill -9``), so a
+    killed run never blocks the next one.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    lock = out / LOCK_NAME
+    fd = os.open(lock, os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            other = os.pread(fd, 64, 0).decode(errors="replace").strip() or "?"
+            raise ParameterError(
+                f"--out {out} is in use by another `bouncelab analyse` run (pid {other}); "
+                "wait for it to finish or choose another --out folder"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        yield
+    finally:
+        os.close(fd)  # releases the lock
+
+
+def _stat(path: Path) -> tuple[int, int]:
+    st = path.stat()
+    return st.st_size, st.st_mtime_ns
+
+
+def _is_current(row: dict | None, path: Path, settings_digest: str) -> tuple[bool, str | None]:
+    """``(skip, hash)``: done with these settings and the same bytes? (hash if computed)."""
+    if row is None or row["status"] != "done" or row["settings"] != settings_digest:
+        return False, None
+    size, mtime = _stat(path)
+    if size == row["size"] and mtime == row["mtime_ns"]:
+        return True, row["hash"]
+    if size != row["size"]:
+        return False, None
+    h = file_hash(path)  # touched but maybe unchanged: compare the content
+    return h == row["hash"], h
+
+
+# ----------------------------------------------------------------------------------- tasks
+def analyse_task(task: dict) -> dict:
+    """Run one task in a worker: a whole recording, or one segment of a long one.
+
+    ``task`` is plain data (it travels to a worker process or a Dask worker):
+    ``kind`` (``"file"`` or ``"segment"``), ``path``, ``out`` (folder), ``key``,
+    ``settings`` (an :class:`ArchiveSettings`); a segment also has ``blocks``
+    ``(first, stop)``. A file task writes ``<key>.csv``, ``<key>.json``
+    (``<key>.png``) and the full-precision part table, each atomically, and returns
+    ``{"status": "done", "summary": ..., "outputs": [...], "hash": ...}``; a bad
+    recording gives ``{"status": "failed", "error": message}`` (never raises for it).
+    A segment task returns the detections of its blocks (:func:`detect_segment`).
+    """
+    try:
+        if task["kind"] == "segment":
+            return {"status": "done", "segment": detect_segment(task["plan"], *task["blocks"])}
+        t0 = time.perf_counter()
+        h = file_hash(task["path"])
+        table, summary = _analyse_whole(task)
+        return _write_outputs(task, table, summary, h, time.perf_counter() - t0)
+    except BounceLabError as exc:
+        return {"status": "failed", "error": str(exc)}
+    except (MemoryError, RecursionError) as exc:
+        return {"status": "failed", "error": f"{task['path']}: {type(exc).__name__}"}
+
+
+def _analyse_whole(task: dict) -> tuple[pd.DataFrame, dict]:
+    from acoustics.pipeline import analyse_recording
+
+    speed, launch, desc = _hooks(task["settings"])
+    table, summary = analyse_recording(
+        task["path"],
+        speed_from_dtau=speed,
+        launch_speed_from_dtau=launch,
+        **task["settings"].options,
+    )
+    summary["speed_model"] = desc
+    return table, summary
+
+
+def _write_outputs(task: dict, table: pd.DataFrame, summary: dict, h: str, elapsed: float) -> dict:
+    """Per-recording outputs, each atomic; the summary JSON last."""
+    from bouncelab.outputs import atomic_path, save_figure, write_csv, write_json
+
+    out, key = Path(task["out"]), task["key"]
+    outputs = [f"{key}.csv", f"{key}.json"]
+    write_csv(table, out / f"{key}.csv", na_rep="", float_format="%.10g")
+    if task["settings"].plot:
+        from acoustics import io
+        from acoustics.figures import analysis_figure
+
+        wave = io.read_envelope(task["path"], channel=summary["channel"])
+        name = Path(task["path"]).name
+        fig = analysis_figure(table, waveform=wave, title=f"{name}: {len(table)} impacts")
+        save_figure(fig, out / f"{key}.png")
+        outputs.append(f"{key}.png")
+    part = _part_path(out, key)
+    with atomic_path(part) as tmp:
+        _plain(table).to_parquet(tmp, index=False)
+    write_json(summary, out / f"{key}.json")
+    return {
+        "status": "done",
+        "summary": summary,
+        "outputs": outputs,
+        "hash": h,
+        "elapsed_s": elapsed,
+    }
+
+
+def _plain(table: pd.DataFrame) -> pd.DataFrame:
+    t = table.copy(deep=False)
+    t.attrs = {}  # parquet stores attrs as JSON metadata: keep the table alone
+    return t
+
+
+def _part_path(out: Path, key: str) -> Path:
+    return out / PARTS_DIR / f"{key}.parquet"
+
+
+# -------------------------------------------------------------------------- long files
+@dataclasses.dataclass
+class Segment:
+    """Detections of blocks ``first .. stop-1`` of one recording (:func:`detect_segment`).
+
+    ``start_state``: the detector state the segment started from (after the warm-up
+    block ``first - 1``); ``parts[i]``, ``states[i]``, ``n_end[i]``, ``last[i]``: the
+    impacts of block ``first + i``, the state after it, the end of its samples, whether
+    it was the last block; ``det``: the detector after block ``stop - 1``.
+    """
+
+    first: int
+    start_state: dict
+    parts: list
+    states: list
+    n_end: list
+    last: list
+    det: object
+    elapsed_s: float
+
+
+def _state(det) -> dict:
+    """Everything the detector carries between blocks (all its attributes), copied."""
+    import copy
+
+    return copy.deepcopy(vars(det))
+
+
+def _same(a, b) -> bool:
+    """Exact equality of nested states (arrays by dtype, shape and bytes)."""
+    if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        a, b = np.asarray(a), np.asarray(b)
+        return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list | tuple) and isinstance(b, list | tuple):
+        return type(a) is type(b) and len(a) == len(b) and all(map(_same, a, b))
+    if isinstance(a, float) and isinstance(b, float):
+        return np.float64(a).tobytes() == np.float64(b).tobytes()
+    return type(a) is type(b) and a == b
+
+
+def detect_segment(plan, first: int, stop: int) -> Segment:
+    """Detect blocks ``first .. stop-1`` of ``plan`` with a fresh detector.
+
+    For ``first > 0`` the detector is first run on block ``first - 1`` (a warm-up whose
+    impacts are dropped) so that its state at block ``first`` is, in all but rare cases,
+    the serial one; :func:`merge_segments` checks that exactly.
+    """
+    from acoustics.pipeline import detect_blocks
+
+    t0 = time.perf_counter()
+    det = plan.detector()
+    if first > 0:
+        for _ in detect_blocks(plan, det, first - 1, first):
+            pass
+    seg = Segment(first, _state(det), [], [], [], [], None, 0.0)
+    for _k, part, n_end, last in detect_blocks(plan, det, first, stop):
+        seg.parts.append(part)
+        seg.states.append(_state(det))
+        seg.n_end.append(n_end)
+        seg.last.append(last)
+    seg.det = det
+    seg.elapsed_s = time.perf_counter() - t0
+    return seg
+
+
+def merge_segments(plan, segments: list[Segment]) -> tuple[list, object, int, int]:
+    """Per-block detections of the whole recording, equal to the serial run bit for bit.
+
+    Walks the seams in order: where a segment started from another state than the serial
+    run has at its first block, its blocks are re-detected here with the serial state
+    until the state after a block agrees with the segment's (from there on the segment's
+    results are the serial ones). Returns ``(parts, det, n_total, n_redone)``: the
+    impacts per block, the detector after the last block, the frames decoded and the
+    number of blocks re-detected.
+    """
+    import copy
+
+    from acoustics.pipeline import detect_blocks
+
+    parts, n_end, last = [], [], []
+    det, n_redone = None, 0
+    for seg in segments:
+        if seg.first != len(parts):
+            raise RuntimeError(f"segments do not tile the blocks (gap at block {len(parts)})")
+        if det is None or _same(_state(det), seg.start_state):
+            parts += seg.parts
+            n_end += seg.n_end
+            last += seg.last
+            det = seg.det
+            continue
+        det = copy.deepcopy(det)
+        agreed = False
+        stop = seg.first + len(seg.parts)
+        for k, part, end, is_last in detect_blocks(plan, det, seg.first, stop):
+            n_redone += 1
+            parts.append(part)
+            n_end.append(end)
+            last.append(is_last)
+            i = k - seg.first
+            if _same(_state(det), seg.states[i]):
+                parts += seg.parts[i + 1 :]
+                n_end += seg.n_end[i + 1 :]
+                last += seg.last[i + 1 :]
+                det, agreed = seg.det, True
+                break
+        if not agreed and len(parts) != stop:
+            raise RuntimeError("re-detection read fewer blocks than the segment")
+    if not last or not last[-1] or any(last[:-1]):
+        raise RuntimeError(f"block plan of {plan.path} does not match the file's blocks")
+    return parts, det, max(n_end), n_redone
+
+
+# ------------------------------------------------------------------------------ the table
+def merge_tables(out: Path, keys: list[str]) -> pd.DataFrame:
+    """The archive table from the part tables of ``keys``, in that order.
+
+    Columns: ``file`` (output key), ``drop_id`` (drop number in this table, from 0),
+    ``impact_id`` (row number), then the columns of
+    :data:`acoustics.pipeline.TABLE_COLUMNS` (``sequence``, ``i`` are per recording).
+    """
+    from acoustics.pipeline import TABLE_COLUMNS
+
+    parts, n_drops = [], 0
+    for key in keys:
+        t = pd.read_parquet(_part_path(out, key))
+        seq = t["sequence"].to_numpy()
+        # drops are numbered in order of appearance (sequence labels are sorted per file)
+        _, inv = np.unique(seq, return_inverse=True)
+        head = pd.DataFrame(
+            {"file": pd.Series([key] * len(t), dtype=object), "drop_id": inv + n_drops}
+        )
+        n_drops += int(inv.max()) + 1 if len(t) else 0
+        parts.append(pd.concat([head, t.reset_index(drop=True)], axis=1))
+    cols = ["file", "drop_id", *TABLE_COLUMNS]
+    tab = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=cols)
+    tab["drop_id"] = tab["drop_id"].astype(np.int64)
+    tab.insert(2, "impact_id", np.arange(len(tab), dtype=np.int64))
+    return tab
+
+
+def read_impacts(path: str | os.PathLike) -> pd.DataFrame:
+    """Read an ``impacts.parquet`` written by :func:`analyse_archive`.
+
+    Raises
+    ------
+    ParameterError
+        Not a readable parquet file.
+    """
+    try:
+        return pd.read_parquet(path)
+    except (OSError, ValueError) as exc:
+        raise ParameterError(f"{path}: not a readable parquet table ({exc})") from None
+    except Exception as exc:  # pyarrow.lib.ArrowInvalid derives from ValueError; others
+        raise ParameterError(f"{path}: not a readable parquet table ({exc})") from None
+
+
+# ------------------------------------------------------------------------------ executors
+class _Local:
+    """``submit(task) -> future`` over a process pool (or in-process with one job)."""
+
+    def __init__(self, jobs: int):
+        self.jobs = jobs
+        self.pool = None
+        if jobs > 1:
+            import multiprocessing as mp
+            from concurrent.futures import ProcessPoolExecutor
+
+            methods = mp.get_all_start_methods()
+            ctx = mp.get_context("forkserver" if "forkserver" in methods else "spawn")
+            if ctx.get_start_method() == "forkserver":
+                ctx.set_forkserver_preload(["acoustics.archive", "acoustics.pipeline"])
+            self.pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
+
+    def map_unordered(self, tasks: list[dict]) -> Iterator[tuple[int, dict]]:
+        if self.pool is None:
+            for k, t in enumerate(tasks):
+                yield k, analyse_task(t)
+            return
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        futs = {self.pool.submit(analyse_task, t): k for k, t in enumerate(tasks)}
+        pending = set(futs)
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in done:
+                yield futs[f], f.result()
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+class _Dask:
+    """The same interface on a ``dask.distributed`` cluster at ``address``."""
+
+    def __init__(self, address: str):
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise ParameterError(
+                "--scheduler needs dask.distributed: pip install 'bouncelab[dask]'"
+            ) from None
+        try:
+            self.client = Client(address, timeout="20s")
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise ParameterError(f"--scheduler {address}: cannot connect ({exc})") from None
+        self.jobs = sum(self.client.nthreads().values()) or 1
+
+    def map_unordered(self, tasks: list[dict]) -> Iterator[tuple[int, dict]]:
+        from dask.distributed import as_completed
+
+        futs = [
+            self.client.submit(analyse_task, t, pure=False, key=f"bouncelab-{k}-{os.getpid()}")
+            for k, t in enumerate(tasks)
+        ]
+        index = {f.key: k for k, f in enumerate(futs)}
+        for f in as_completed(futs):
+            yield index[f.key], f.result()
+
+    def close(self) -> None:
+        self.client.close()
+
+
+# ---------------------------------------------------------------------------- the archive
+def analyse_archive(
+    paths: list[Path],
+    *,
+    out: str | os.PathLike,
+    settings: ArchiveSettings,
+    jobs: int | None = None,
+    scheduler: str | None = None,
+    split_s: float = SPLIT_S,
+    progress: bool = False,
+    on_result: Callable[[str, dict], None] | None = None,
+) -> dict:
+    """Analyse recordings into ``out``: resumable, in parallel, with one merged table.
+
+    Parameters
+    ----------
+    paths : list of Path
+        Recordings (:func:`expand_inputs`).
+    out : path
+        Output folder: per recording ``<key>.csv``, ``<key>.json`` (``<key>.png``), and
+        ``manifest.sqlite``, ``impacts.parquet``.
+    settings : ArchiveSettings
+        The analysis of each recording.
+    jobs : int, optional
+        Worker processes (default :func:`default_jobs`); 1 runs in this process.
+    scheduler : str, optional
+        Address of a ``dask.distributed`` scheduler (``tcp://host:8786``): the tasks run
+        there (the workers must see the same paths) instead of a local pool.
+    split_s : float
+        Recordings longer than this (s) are split into segments of blocks when more
+        than one worker runs; the result is the same bit for bit.
+    progress : bool
+        Show a progress bar (files, hours of audio, ETA) on stderr.
+    on_result : callable, optional
+        ``on_result(key, result)`` after each recording (done or failed).
+
+    Returns
+    -------
+    dict
+        ``n_files, n_done, n_failed, n_skipped, n_impacts, audio_s`` (this run),
+        ``elapsed_s, x_real_time, jobs, failed`` (list of ``(path, error)``),
+        ``summaries`` (of the recordings analysed now, in input order), ``table`` (path
+        of impacts.parquet).
+
+    Raises
+    ------
+    ParameterError
+        Another run holds the output folder; a scheduler cannot be reached.
+    """
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ParameterError(f"--out {out} exists and is not a folder")
+    keys = output_keys(paths)
+    t0 = time.perf_counter()
+    with output_lock(out):
+        manifest = Manifest(out / MANIFEST_NAME)
+        try:
+            res = _run(
+                paths, keys, out, settings, manifest, jobs, scheduler, split_s, progress, on_result
+            )
+            done = [r["key"] for r in manifest.rows() if r["status"] == "done"]
+            order = {k: j for j, k in enumerate(keys)}
+            done.sort(key=lambda k: (order.get(k, len(order)), k))  # inputs first, then others
+            from bouncelab.outputs import atomic_path
+
+            table = merge_tables(out, done)
+            with atomic_path(out / TABLE_NAME) as tmp:
+                table.to_parquet(tmp, index=False)
+        finally:
+            manifest.close()
+    res["elapsed_s"] = time.perf_counter() - t0
+    res["x_real_time"] = res["audio_s"] / res["elapsed_s"] if res["elapsed_s"] > 0 else None
+    res["table"] = str(out / TABLE_NAME)
+    res["n_table_impacts"] = len(table)
+    return res
+
+
+def _run(paths, keys, out, settings, manifest, jobs, scheduler, split_s, progress, on_result):
+    digest = settings.digest()
+    todo, n_skipped = [], 0
+    for path, key in zip(paths, keys, strict=True):
+        try:
+            skip, _ = _is_current(manifest.get(key), path, digest)
+        except OSError:
+            skip = False
+        if skip:
+            n_skipped += 1
+        else:
+            todo.append((path, key))
+    ex = _Dask(scheduler) if scheduler else _Local(jobs or default_jobs())
+    res = {
+        "n_files": len(paths),
+        "n_done": 0,
+        "n_failed": 0,
+        "n_skipped": n_skipped,
+        "n_impacts": 0,
+        "audio_s": 0.0,
+        "jobs": ex.jobs,
+        "failed": [],
+    }
+    summaries: dict[int, dict] = {}
+    try:
+        tasks, sizes = _plan_tasks(todo, out, settings, split_s if ex.jobs > 1 else np.inf)
+        bar = _progress_bar(sum(sizes.values()), len(todo), progress)
+        assembler = _Assembler(tasks, out)
+        for k, result in ex.map_unordered(tasks):
+            for j, (path, key), rec in assembler.add(k, result):
+                row = {
+                    "key": key,
+                    "path": str(path),
+                    "settings": digest,
+                    "finished": time.time(),
+                }
+                size, mtime = _stat(path) if path.exists() else (None, None)
+                row.update(size=size, mtime_ns=mtime, hash=rec.get("hash"))
+                if rec["status"] == "done":
+                    s = rec["summary"]
+                    row.update(
+                        status="done",
+                        n_impacts=s["n_impacts"],
+                        duration_s=s["duration_s"],
+                        elapsed_s=rec["elapsed_s"],
+                        outputs=json.dumps(rec["outputs"]),
+                    )
+                    res["n_done"] += 1
+                    res["n_impacts"] += s["n_impacts"]
+                    res["audio_s"] += s["duration_s"]
+                    summaries[j] = s
+                else:
+                    row.update(status="failed", error=rec["error"])
+                    res["n_failed"] += 1
+                    res["failed"].append((str(path), rec["error"]))
+                manifest.record(row)  # committed: the outputs are in place already
+                if on_result is not None:
+                    on_result(key, rec)
+                bar.update(sizes.get(key, 0.0) / 3600)
+                bar.set_postfix_str(
+                    f"files {res['n_done'] + res['n_failed']}/{len(todo)}"
+                    + (f", {res['n_failed']} failed" if res["n_failed"] else "")
+                )
+        bar.close()
+    finally:
+        ex.close()
+    res["summaries"] = [summaries[j] for j in sorted(summaries)]
+    return res
+
+
+def _progress_bar(total_h: float, n_files: int, show: bool):
+    from tqdm import tqdm
+
+    return tqdm(
+        total=round(total_h, 4),
+        desc=f"analyse {n_files} files",
+        unit="h audio",
+        unit_scale=False,
+        bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} h audio "
+        "[{elapsed}<{remaining}, {rate_fmt}{postfix}]",
+        disable=not show,
+        file=sys.stderr,
+    )
+
+
+def _duration_s(path: Path) -> float:
+    from acoustics import io
+
+    try:
+        info = io.probe(path)
+        return info.n_frames / info.fs_Hz
+    except BounceLabError:
+        return 0.0
+
+
+def _plan_tasks(todo, out, settings, split_s):
+    """Tasks for the recordings to do: whole files, long ones as segments; longest first."""
+    from acoustics.pipeline import plan_recording
+
+    tasks, sizes = [], {}
+    for j, (path, key) in enumerate(todo):
+        sizes[key] = _duration_s(path)
+        base = {"path": str(path), "out": str(out), "key": key, "settings": settings, "index": j}
+        plan = None
+        if sizes[key] > split_s:
+            plan = _segment_plan(path, settings)
+        if plan is None:
+            tasks.append({**base, "kind": "file"})
+            continue
+        n_blocks = plan.n_blocks
+        per = max(1, int(np.ceil(split_s / plan.block_s)))
+        for first in range(0, n_blocks, per):
+            tasks.append(
+                {
+                    **base,
+                    "kind": "segment",
+                    "plan": plan,
+                    "blocks": (first, min(first + per, n_blocks)),
+                }
+            )
+    del plan_recording
+    # longest first: the pool stays busy to the end (files are seconds to hours long)
+    order = sorted(
+        range(len(tasks)),
+        key=lambda i: -(sizes[tasks[i]["key"]] if tasks[i]["kind"] == "file" else split_s),
+    )
+    return [tasks[i] for i in order], sizes
+
+
+def _segment_plan(path: Path, settings: ArchiveSettings):
+    """The block plan of a long recording, or None to analyse it whole (errors, formats)."""
+    from acoustics.pipeline import plan_recording
+
+    speed, launch, _ = _hooks(settings)
+    try:
+        plan = plan_recording(
+            path, speed_from_dtau=speed, launch_speed_from_dtau=launch, **settings.options
+        )
+    except BounceLabError:
+        return None  # the whole-file task reports the error
+    return plan if plan.splittable else None
+
+
+class _Assembler:
+    """Collects task results; yields ``(index, (path, key), record)`` per finished file.
+
+    A file task's record is its result. The segments of a long recording are merged when
+    the last one arrives (:func:`acoustics.pipeline.merge_segments`, exact), and its
+    outputs written here.
+    """
+
+    def __init__(self, tasks: list[dict], out: Path):
+        self.tasks = tasks
+        self.out = out
+        self.pending: dict[str, dict] = {}
+        for t in tasks:
+            if t["kind"] == "segment":
+                self.pending.setdefault(t["key"], {"n": 0, "got": {}, "failed": None})
+                self.pending[t["key"]]["n"] += 1
+
+    def add(self, k: int, result: dict):
+        t = self.tasks[k]
+        ident = (t["index"], (Path(t["path"]), t["key"]))
+        if t["kind"] == "file":
+            yield *ident, result
+            return
+        p = self.pending[t["key"]]
+        if result["status"] != "done":
+            p["failed"] = result
+        else:
+            p["got"][t["blocks"][0]] = result["segment"]
+        p["n"] -= 1
+        if p["n"] > 0:
+            return
+        del self.pending[t["key"]]
+        if p["failed"] is not None:
+            yield *ident, p["failed"]
+            return
+        yield *ident, self._finish(t, [p["got"][f] for f in sorted(p["got"])])
+
+    def _finish(self, t: dict, segments: list) -> dict:
+        from acoustics.pipeline import finish_recording
+
+        t0 = time.perf_counter()
+        try:
+            h = file_hash(t["path"])
+            plan = t["plan"]
+            parts, det, n_total, n_redone = merge_segments(plan, segments)
+            speed, launch, desc = _hooks(t["settings"])
+            table, summary = finish_recording(
+                plan, parts, det, n_total, speed_from_dtau=speed, launch_speed_from_dtau=launch
+            )
+            summary["elapsed_s"] = sum(s.elapsed_s for s in segments) + time.perf_counter() - t0
+            d = summary["duration_s"]
+            summary["x_real_time"] = d / summary["elapsed_s"] if summary["elapsed_s"] > 0 else None
+            summary["speed_model"] = desc
+            return _write_outputs(t, table, summary, h, summary["elapsed_s"])
+        except BounceLabError as exc:
+            return {"status": "failed", "error": str(exc)}
