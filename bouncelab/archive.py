@@ -3,8 +3,7 @@
 :func:`analyse_archive` is what ``bouncelab analyse DIR|GLOB|FILE... --out DIR`` does:
 
 1. :func:`expand_inputs` turns folders (searched recursively), glob patterns and file
-   names into a sorted list of recordings, and :func:`output_keys` gives each one its
-   output name (its path relative to the inputs' common folder, without the suffix).
+   names into a sorted list of recordings, each with its output name (key).
 2. A :class:`Manifest` (SQLite, ``<out>/manifest.sqlite``) remembers per recording its
    size, ``mtime_ns``, content hash (BLAKE2b of the bytes), the hash of the analysis
    settings, the status (``done``/``failed``), the error and the outputs. A rerun skips a
@@ -64,7 +63,6 @@ __all__ = [
     "expand_inputs",
     "file_hash",
     "merge_tables",
-    "output_keys",
     "read_impacts",
     "speed_maps",
 ]
@@ -72,7 +70,7 @@ __all__ = [
 AUDIO_SUFFIXES = (".wav", ".flac", ".ogg", ".oga", ".aif", ".aiff", ".w64", ".rf64", ".caf")
 MANIFEST_NAME = "manifest.sqlite"
 LOCK_NAME = ".analyse.lock"
-PARTS_DIR = ".parts"  # full-precision per-recording tables merged into impacts.parquet
+PARTS_DIR = ".tables"  # full-precision per-recording tables merged into impacts.parquet
 TABLE_NAME = "impacts.parquet"
 # a recording longer than this is split into segments of blocks (when jobs > 1)
 SPLIT_S = 1800.0  # 30 min: a 10 h file becomes 20 tasks; shorter files run whole
@@ -90,26 +88,30 @@ def default_jobs() -> int:
 
 
 # ---------------------------------------------------------------------------------- inputs
-def expand_inputs(specs: Iterable[str]) -> list[Path]:
-    """Recordings named by folders (recursive), glob patterns or file names, in order.
+def expand_inputs(specs: Iterable[str]) -> list[tuple[Path, str]]:
+    """Recordings named by folders (recursive), glob patterns or file names, with output keys.
 
-    Folders contribute their files with an audio suffix (:data:`AUDIO_SUFFIXES`), sorted;
-    a pattern (``*``, ``?``, ``[``; ``**`` recursive) its matches, sorted; a file itself,
-    whatever its suffix. A recording named twice is kept once.
+    Returns ``(path, key)`` pairs in order; outputs go to ``<out>/<key>.csv`` etc. A file
+    named directly has the key of its stem (as ``bouncelab analyse`` always had); the
+    files of a folder (those with an audio suffix, :data:`AUDIO_SUFFIXES`, sorted) or of
+    a pattern (``*``, ``?``, ``[``; ``**`` recursive; matches sorted) have their path
+    below the folder (below the pattern's fixed leading folders) without the suffix, so
+    ``day1/r001.wav`` and ``day2/r001.wav`` stay apart. A name that is neither a folder
+    nor a pattern is taken as a file (a missing one fails as a bad recording). A
+    recording named twice is kept once.
 
     Raises
     ------
     ParameterError
-        A name that is neither an existing file or folder nor a pattern with matches.
+        A folder without recordings, a pattern without matches, or two recordings with
+        the same key (``x.wav`` and ``x.flac``).
 
     Examples
     --------
-    >>> expand_inputs(["/no/such/file.wav"])
-    Traceback (most recent call last):
-    ...
-    bouncelab.errors.ParameterError: /no/such/file.wav: no such file, folder or matching pattern
+    >>> expand_inputs(["rec.wav", "other/rec2.flac"])
+    [(PosixPath('rec.wav'), 'rec'), (PosixPath('other/rec2.flac'), 'rec2')]
     """
-    out: list[Path] = []
+    out: list[tuple[Path, str]] = []
     for spec in specs:
         p = Path(spec)
         if p.is_dir():
@@ -120,47 +122,34 @@ def expand_inputs(specs: Iterable[str]) -> list[Path]:
                 raise ParameterError(
                     f"{p}: folder holds no recordings ({', '.join(AUDIO_SUFFIXES)})"
                 )
-            out.extend(found)
-        elif p.exists():
-            out.append(p)
-        elif glob.has_magic(spec):
+            out.extend((q, q.relative_to(p).with_suffix("").as_posix()) for q in found)
+        elif not p.exists() and glob.has_magic(spec):
             found = sorted(Path(q) for q in glob.glob(spec, recursive=True) if Path(q).is_file())
             if not found:
                 raise ParameterError(f"{spec}: pattern matches no file")
-            out.extend(found)
+            fixed = []
+            for part in p.parent.parts:
+                if glob.has_magic(part):
+                    break
+                fixed.append(part)
+            root = Path(*fixed) if fixed else Path()
+            out.extend((q, q.relative_to(root).with_suffix("").as_posix()) for q in found)
         else:
-            raise ParameterError(f"{spec}: no such file, folder or matching pattern")
+            out.append((p, p.stem))
     seen, uniq = set(), []
-    for p in out:
+    for p, key in out:
         r = p.resolve()
         if r not in seen:
             seen.add(r)
-            uniq.append(p)
-    return uniq
-
-
-def output_keys(paths: list[Path]) -> list[str]:
-    """Output name of each recording: its path below the common folder, no suffix.
-
-    ``a/x.wav, a/b/y.wav -> "x", "b/y"``; outputs go to ``<out>/<key>.csv`` etc.
-
-    Raises
-    ------
-    ParameterError
-        Two recordings with the same key (``x.wav`` and ``x.flac`` in one folder).
-    """
-    if not paths:
-        return []
-    parents = [str(p.resolve().parent) for p in paths]
-    root = Path(os.path.commonpath(parents))
-    keys = [p.resolve().relative_to(root).with_suffix("").as_posix() for p in paths]
+            uniq.append((p, key))
+    keys = [k for _, k in uniq]
     dup = sorted({k for k in keys if keys.count(k) > 1})
     if dup:
         raise ParameterError(
             f"several recordings would write the same output name {dup}; "
             "analyse them into different --out folders"
         )
-    return keys
+    return uniq
 
 
 def file_hash(path: str | os.PathLike, *, chunk: int = 1 << 22) -> str:
@@ -354,13 +343,20 @@ def analyse_task(task: dict) -> dict:
         if task["kind"] == "segment":
             return {"status": "done", "segment": detect_segment(task["plan"], *task["blocks"])}
         t0 = time.perf_counter()
-        h = file_hash(task["path"])
+        h = _hash_or_none(task["path"])  # before reading: the hash is of what was analysed
         table, summary = _analyse_whole(task)
         return _write_outputs(task, table, summary, h, time.perf_counter() - t0)
     except BounceLabError as exc:
         return {"status": "failed", "error": str(exc)}
     except (MemoryError, RecursionError) as exc:
         return {"status": "failed", "error": f"{task['path']}: {type(exc).__name__}"}
+
+
+def _hash_or_none(path) -> str | None:
+    try:
+        return file_hash(path)
+    except OSError:  # missing or unreadable: the reader gives the error message
+        return None
 
 
 def _analyse_whole(task: dict) -> tuple[pd.DataFrame, dict]:
@@ -643,7 +639,7 @@ class _Dask:
 
 # ---------------------------------------------------------------------------- the archive
 def analyse_archive(
-    paths: list[Path],
+    inputs: list[tuple[Path, str]],
     *,
     out: str | os.PathLike,
     settings: ArchiveSettings,
@@ -657,8 +653,8 @@ def analyse_archive(
 
     Parameters
     ----------
-    paths : list of Path
-        Recordings (:func:`expand_inputs`).
+    inputs : list of (Path, str)
+        Recordings and their output keys (:func:`expand_inputs`).
     out : path
         Output folder: per recording ``<key>.csv``, ``<key>.json`` (``<key>.png``), and
         ``manifest.sqlite``, ``impacts.parquet``.
@@ -693,7 +689,8 @@ def analyse_archive(
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ParameterError(f"--out {out} exists and is not a folder")
-    keys = output_keys(paths)
+    paths = [p for p, _ in inputs]
+    keys = [k for _, k in inputs]
     t0 = time.perf_counter()
     with output_lock(out):
         manifest = Manifest(out / MANIFEST_NAME)
@@ -721,15 +718,19 @@ def analyse_archive(
 def _run(paths, keys, out, settings, manifest, jobs, scheduler, split_s, progress, on_result):
     digest = settings.digest()
     todo, n_skipped = [], 0
-    for path, key in zip(paths, keys, strict=True):
+    summaries: dict[int, dict] = {}
+    for i, (path, key) in enumerate(zip(paths, keys, strict=True)):
         try:
             skip, _ = _is_current(manifest.get(key), path, digest)
+            stat = _stat(path)
         except OSError:
-            skip = False
+            skip, stat = False, (None, None)
         if skip:
             n_skipped += 1
+            with contextlib.suppress(OSError, ValueError):
+                summaries[i] = json.loads((out / f"{key}.json").read_text())
         else:
-            todo.append((path, key))
+            todo.append((i, path, key, stat))
     ex = _Dask(scheduler) if scheduler else _Local(jobs or default_jobs())
     res = {
         "n_files": len(paths),
@@ -741,8 +742,8 @@ def _run(paths, keys, out, settings, manifest, jobs, scheduler, split_s, progres
         "jobs": ex.jobs,
         "failed": [],
     }
-    summaries: dict[int, dict] = {}
     try:
+        stats = {key: st for _, _, key, st in todo}
         tasks, sizes = _plan_tasks(todo, out, settings, split_s if ex.jobs > 1 else np.inf)
         bar = _progress_bar(sum(sizes.values()), len(todo), progress)
         assembler = _Assembler(tasks, out)
@@ -754,7 +755,7 @@ def _run(paths, keys, out, settings, manifest, jobs, scheduler, split_s, progres
                     "settings": digest,
                     "finished": time.time(),
                 }
-                size, mtime = _stat(path) if path.exists() else (None, None)
+                size, mtime = stats[key]  # from before the analysis: a change redoes it
                 row.update(size=size, mtime_ns=mtime, hash=rec.get("hash"))
                 if rec["status"] == "done":
                     s = rec["summary"]
@@ -815,10 +816,8 @@ def _duration_s(path: Path) -> float:
 
 def _plan_tasks(todo, out, settings, split_s):
     """Tasks for the recordings to do: whole files, long ones as segments; longest first."""
-    from acoustics.pipeline import plan_recording
-
     tasks, sizes = [], {}
-    for j, (path, key) in enumerate(todo):
+    for j, path, key, _ in todo:
         sizes[key] = _duration_s(path)
         base = {"path": str(path), "out": str(out), "key": key, "settings": settings, "index": j}
         plan = None
@@ -828,6 +827,7 @@ def _plan_tasks(todo, out, settings, split_s):
             tasks.append({**base, "kind": "file"})
             continue
         n_blocks = plan.n_blocks
+        base["hash"] = _hash_or_none(path)  # before reading, as a whole-file task
         per = max(1, int(np.ceil(split_s / plan.block_s)))
         for first in range(0, n_blocks, per):
             tasks.append(
@@ -838,7 +838,6 @@ def _plan_tasks(todo, out, settings, split_s):
                     "blocks": (first, min(first + per, n_blocks)),
                 }
             )
-    del plan_recording
     # longest first: the pool stays busy to the end (files are seconds to hours long)
     order = sorted(
         range(len(tasks)),
@@ -903,7 +902,7 @@ class _Assembler:
 
         t0 = time.perf_counter()
         try:
-            h = file_hash(t["path"])
+            h = t["hash"]
             plan = t["plan"]
             parts, det, n_total, n_redone = merge_segments(plan, segments)
             speed, launch, desc = _hooks(t["settings"])

@@ -1,13 +1,16 @@
 """`bouncelab analyse`: impact times, impact speeds and the COR of every bounce.
 
-    bouncelab analyse REC [REC ...] --out DIR [--plot] [--channel N] [--method aic|threshold|xcorr]
-                      [--g 9.81] [detector options] [--json]
+    bouncelab analyse DIR|GLOB|FILE ... --out DIR [--jobs N] [--scheduler ADDRESS] [--plot]
+                      [--channel N] [--method aic|threshold|xcorr] [--g 9.81]
+                      [detector options] [--json]
 
 Per recording ``<stem>.csv`` (one row per impact, columns of
 :data:`acoustics.pipeline.TABLE_COLUMNS`, empty cells where undefined), ``<stem>.json``
 (summary) and with ``--plot`` ``<stem>.png`` (waveform with the impacts, eps against V
 with running median and 5 %/95 % quantiles). All files are written atomically; inputs are
-only read.
+only read. Batches (:mod:`bouncelab.archive`) run in parallel (``--jobs``, or a Dask
+cluster with ``--scheduler``), resume after an interruption (``manifest.sqlite``) and end
+with one table of all recordings, ``impacts.parquet``.
 
 Hook for drag-corrected speeds: :func:`add_speed_options` adds
 ``--ball-mass KG --ball-radius M [--air-density] [--air-viscosity] [--drag-coefficient]``
@@ -86,21 +89,14 @@ def speed_hooks(args) -> tuple:
         return None, None, "Eq. (2), no drag"
     if mass is None or radius is None:
         raise ParameterError("the drag correction needs both --ball-mass KG and --ball-radius M")
-    from model.drag import drag_constants, flight_speed_maps
+    from bouncelab.archive import speed_maps
 
     kw = {
         "air_density_kgpm3": air["air_density"],
         "viscosity_Pas": air["air_viscosity"],
         "drag_coefficient": air["drag_coefficient"],
     }
-    kw = {k: v for k, v in kw.items() if v is not None}
-    k1, k2 = drag_constants(mass_kg=mass, radius_m=radius, **kw)
-    speed, launch = flight_speed_maps(k1=k1, k2=k2, g=args.g)
-    desc = (
-        f"flight with air drag (model/drag.py): mass {mass:g} kg, radius {radius:g} m, "
-        f"k1 = {k1:.6g} 1/s, k2 = {k2:.6g} 1/m"
-    )
-    return speed, launch, desc
+    return speed_maps(mass_kg=mass, radius_m=radius, g_mps2=args.g, **kw)
 
 
 def register(sub):
@@ -111,8 +107,40 @@ def register(sub):
         "drop sequences and compute V_i = (g/2) dtau_i and "
         "eps_i = dtau_{i+1}/dtau_i with their uncertainties (seed paper Eq. (2)).",
     )
-    p.add_argument("recordings", nargs="+", metavar="REC", help="recording file(s)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument(
+        "recordings",
+        nargs="+",
+        metavar="DIR|GLOB|FILE",
+        help="recordings: files, folders (searched recursively) or glob patterns ('**/*.wav')",
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="output folder (per recording CSV/JSON, manifest.sqlite, impacts.parquet)",
+    )
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="worker processes (default: all cores of this machine)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on a Dask cluster (tcp://host:8786; needs bouncelab[dask] and the files "
+        "on storage the workers share)",
+    )
+    p.add_argument(
+        "--split-s",
+        type=float,
+        default=1800.0,
+        dest="split_s",
+        metavar="S",
+        help="recordings longer than S seconds are analysed in segments by several workers "
+        "(same result; default 1800)",
+    )
     p.add_argument("--plot", action="store_true", help="also write <stem>.png")
     p.add_argument(
         "--channel",
@@ -190,74 +218,96 @@ def _detector_options(args) -> dict:
     return opts
 
 
-def _analyse_one(path: Path, out: Path, args, hooks) -> dict:
-    from acoustics import io
-    from acoustics.pipeline import analyse_recording
-    from bouncelab.outputs import save_figure, write_csv, write_json
+def _settings(args):
+    """The analysis of each recording as plain data (:class:`bouncelab.archive.ArchiveSettings`)."""
+    from acoustics.onset import settings_from_options
+    from bouncelab.archive import ArchiveSettings
 
-    speed, launch, speed_desc = hooks
-    table, summary = analyse_recording(
-        path,
-        channel=args.channel,
-        method=args.method,
-        g_mps2=args.g,
-        split=args.split,
-        speed_from_dtau=speed,
-        launch_speed_from_dtau=launch,
-        allow_truncated=args.allow_truncated,
-        **_detector_options(args),
-    )
-    summary["speed_model"] = speed_desc
-    stem = path.stem
-    write_csv(table, out / f"{stem}.csv", na_rep="", float_format="%.10g")
-    if args.plot:
-        from acoustics.figures import analysis_figure
-
-        wave = io.read_envelope(path, channel=summary["channel"])
-        fig = analysis_figure(table, waveform=wave, title=f"{path.name}: {len(table)} impacts")
-        save_figure(fig, out / f"{stem}.png")
-    write_json(summary, out / f"{stem}.json")
-    return summary
+    det = _detector_options(args)
+    settings_from_options(**det)  # bad detector options: one error before any file
+    drag = None
+    if getattr(args, "ball_mass", None) is not None:
+        drag = {
+            "mass_kg": args.ball_mass,
+            "radius_m": args.ball_radius,
+            "air_density_kgpm3": args.air_density,
+            "viscosity_Pas": args.air_viscosity,
+            "drag_coefficient": args.drag_coefficient,
+        }
+    options = {
+        "channel": args.channel,
+        "method": args.method,
+        "g_mps2": args.g,
+        "split": args.split,
+        "allow_truncated": args.allow_truncated,
+        **det,
+    }
+    return ArchiveSettings(options=options, drag=drag, plot=args.plot)
 
 
 def run(args) -> int:
     if not (args.g > 0 and args.g < 1e3):
         raise ParameterError(f"--g must be a positive acceleration in m/s^2, got {args.g}")
-    paths = [Path(r) for r in args.recordings]
-    stems = [p.stem for p in paths]
-    dup = sorted({s for s in stems if stems.count(s) > 1})
-    if dup:
-        raise ParameterError(
-            f"several recordings would write the same output name {dup}; "
-            "analyse them into different --out folders"
-        )
+    if args.jobs is not None and args.jobs < 1:
+        raise ParameterError(f"--jobs must be >= 1, got {args.jobs}")
+    if not args.split_s > 0:
+        raise ParameterError(f"--split-s must be > 0 s, got {args.split_s}")
+    from bouncelab.archive import analyse_archive, expand_inputs
+
+    inputs = expand_inputs(args.recordings)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ParameterError(f"--out {out} exists and is not a folder")
-    hooks = speed_hooks(args)
-    from tqdm import tqdm
+    speed_hooks(args)  # checks the drag options
+    settings = _settings(args)
+    single = len(inputs) == 1
 
-    show = len(paths) > 1 and sys.stderr.isatty()
-    summaries, failed = [], []
-    for path in tqdm(paths, desc="analyse", unit="file", disable=not show, file=sys.stderr):
-        try:
-            summ = _analyse_one(path, out, args, hooks)
-        except BounceLabError as exc:
-            if len(paths) == 1:
-                raise
-            failed.append(str(path))
-            print(f"bouncelab analyse: error: {exc}", file=sys.stderr)
-            continue
-        for note in summ["notes"]:
-            print(f"bouncelab analyse: note: {path}: {note}", file=sys.stderr)
-        summaries.append(summ)
+    def report(key, rec):
+        if rec["status"] != "done":
+            if not single:
+                print(f"bouncelab analyse: error: {rec['error']}", file=sys.stderr)
+            return
+        for note in rec["summary"]["notes"]:
+            print(f"bouncelab analyse: note: {rec['summary']['path']}: {note}", file=sys.stderr)
+
+    res = analyse_archive(
+        inputs,
+        out=out,
+        settings=settings,
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        split_s=args.split_s,
+        progress=not single and sys.stderr.isatty(),
+        on_result=report,
+    )
+    if single and res["failed"]:
+        raise BounceLabError(res["failed"][0][1])
     if args.json:
         from bouncelab.outputs import to_json
 
-        print(to_json(summaries if len(paths) > 1 else summaries[0]))
-    if failed:
+        summaries = res["summaries"]
+        print(to_json(summaries if not single else (summaries or [None])[0]))
+    if not single:
+        print(_summary_line(res), file=sys.stderr)
+    if res["failed"]:
         print(
-            f"bouncelab analyse: {len(failed)} of {len(paths)} recordings failed", file=sys.stderr
+            f"bouncelab analyse: {len(res['failed'])} of {len(inputs)} recordings failed",
+            file=sys.stderr,
         )
         return 1
     return 0
+
+
+def _summary_line(res: dict) -> str:
+    xrt = res["x_real_time"]
+    return (
+        f"bouncelab analyse: {res['n_files']} files: {res['n_done']} ok, {res['n_failed']} "
+        f"failed, {res['n_skipped']} skipped (done before); {res['n_impacts']} impacts in "
+        f"{res['audio_s'] / 3600:.3f} h of audio in {res['elapsed_s']:.1f} s "
+        f"({xrt:.0f}x real time, {res['jobs']} jobs); table {res['table']} "
+        f"({res['n_table_impacts']} impacts)"
+        if xrt
+        else f"bouncelab analyse: {res['n_files']} files: {res['n_done']} ok, "
+        f"{res['n_failed']} failed, {res['n_skipped']} skipped (done before); "
+        f"table {res['table']} ({res['n_table_impacts']} impacts)"
+    )
