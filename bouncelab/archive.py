@@ -64,6 +64,7 @@ __all__ = [
     "file_hash",
     "merge_tables",
     "read_impacts",
+    "drops_table",
     "speed_maps",
 ]
 
@@ -568,6 +569,23 @@ def read_impacts(path: str | os.PathLike) -> pd.DataFrame:
         raise ParameterError(f"{path}: not a readable parquet table ({exc})") from None
     except Exception as exc:  # pyarrow.lib.ArrowInvalid derives from ValueError; others
         raise ParameterError(f"{path}: not a readable parquet table ({exc})") from None
+
+
+def drops_table(path: str | os.PathLike) -> pd.DataFrame:
+    """An ``impacts.parquet`` as one impact table: ``sequence`` numbers the drops of all files.
+
+    The per-recording ``sequence`` labels repeat across files; Eq. (2) and the budget
+    work per drop, so ``sequence`` becomes ``drop_id`` (unique in the table).
+    """
+    tab = read_impacts(path)
+    missing = [c for c in ("file", "drop_id", "sequence") if c not in tab.columns]
+    if missing:
+        raise ParameterError(
+            f"{path}: missing column(s) {missing}: not an impacts.parquet of `bouncelab analyse`"
+        )
+    tab = tab.copy()
+    tab["sequence"] = tab["drop_id"].to_numpy()
+    return tab
 
 
 # ------------------------------------------------------------------------------ executors

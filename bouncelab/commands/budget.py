@@ -30,7 +30,11 @@ def register(sub):
         "--recording, estimate the timing part of a real recording's scatter.",
     )
     p.add_argument("scene", nargs="?", metavar="SCENE.toml", help="scene file")
-    p.add_argument("--recording", metavar="REC", help="budget of a real recording instead")
+    p.add_argument(
+        "--recording",
+        metavar="REC",
+        help="budget of a real recording instead (or of impacts.parquet of an archive)",
+    )
     p.add_argument(
         "--channel",
         type=int,
@@ -105,7 +109,14 @@ def _run_recording(args) -> int:
     from acoustics.pipeline import analyse_recording
 
     t0 = time.perf_counter()
-    table, _summary = analyse_recording(path, channel=args.channel)
+    if path.suffix.lower() == ".parquet":  # the table of `bouncelab analyse` on an archive
+        from bouncelab.archive import drops_table
+
+        if args.channel is not None:
+            raise ParameterError("--channel applies to a recording, not to impacts.parquet")
+        table = drops_table(path)
+    else:
+        table, _summary = analyse_recording(path, channel=args.channel)
     t1 = time.perf_counter()
     rb = recording_budget(table, **({"V_bins": args.bins} if args.bins else {}))
     t2 = time.perf_counter()

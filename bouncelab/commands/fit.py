@@ -1,7 +1,8 @@
 """`bouncelab fit`: the stochastic COR of a ball from (V, eps) data -> a calibration file.
 
 Reads one or more CSV tables with columns ``V_mps`` and ``eps`` (``bouncelab analyse``
-output, with an optional ``flag`` column, or ``bouncelab simulate`` output), fits the
+output, with an optional ``flag`` column, its ``impacts.parquet`` of an archive, or
+``bouncelab simulate`` output), fits the
 asymmetric Laplace distribution per speed bin (:func:`model.stats.fit_bins`), the smooth
 laws over V (:func:`model.calibrate.calibrate`) and writes the calibration JSON
 (schema of :mod:`model.calibration`). ``--plot DIR`` writes the figures of
@@ -36,7 +37,8 @@ def register(sub):
         "data",
         nargs="+",
         metavar="DATA.csv",
-        help="tables with columns V_mps, eps (analyse or simulate output)",
+        help="tables with columns V_mps, eps (CSV of analyse or simulate, or the "
+        "impacts.parquet of analyse on an archive)",
     )
     p.add_argument("--out", required=True, metavar="CALIB.json", help="calibration file to write")
     p.add_argument("--plot", metavar="DIR", help="write the figures (PNG) into DIR")
@@ -89,6 +91,17 @@ def _parse_bins(text):
     return np.asarray(edges)
 
 
+def _read_csv(p):
+    import pandas as pd
+
+    try:
+        return pd.read_csv(p, comment="#")
+    except pd.errors.EmptyDataError:
+        raise ParameterError(f"{p}: empty file (need a header with V_mps, eps)") from None
+    except (pd.errors.ParserError, UnicodeDecodeError, OSError) as exc:
+        raise ParameterError(f"{p}: not a readable CSV table ({exc})") from None
+
+
 def read_tables(paths, *, keep_flagged=False):
     """Read and clean (V, eps) tables; returns ``(V, eps, report)``.
 
@@ -103,12 +116,12 @@ def read_tables(paths, *, keep_flagged=False):
         p = Path(path)
         if not p.is_file():
             raise ParameterError(f"{p}: no such file")
-        try:
-            df = pd.read_csv(p, comment="#")
-        except pd.errors.EmptyDataError:
-            raise ParameterError(f"{p}: empty file (need a header with V_mps, eps)") from None
-        except (pd.errors.ParserError, UnicodeDecodeError, OSError) as exc:
-            raise ParameterError(f"{p}: not a readable CSV table ({exc})") from None
+        if p.suffix.lower() == ".parquet":  # impacts.parquet of `analyse` on an archive
+            from bouncelab.archive import read_impacts
+
+            df = read_impacts(p)
+        else:
+            df = _read_csv(p)
         missing = [c for c in ("V_mps", "eps") if c not in df.columns]
         if missing:
             raise ParameterError(
