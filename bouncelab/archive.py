@@ -635,16 +635,19 @@ class _Dask:
                 "--scheduler needs dask.distributed: pip install 'bouncelab[dask]'"
             ) from None
         try:
-            self.client = Client(address, timeout="20s")
+            self.client = Client(address)  # timeout: distributed.comm.timeouts.connect
         except (OSError, TimeoutError, ValueError) as exc:
             raise ParameterError(f"--scheduler {address}: cannot connect ({exc})") from None
         self.jobs = sum(self.client.nthreads().values()) or 1
 
     def map_unordered(self, tasks: list[dict]) -> Iterator[tuple[int, dict]]:
+        import uuid
+
         from dask.distributed import as_completed
 
+        run = uuid.uuid4().hex
         futs = [
-            self.client.submit(analyse_task, t, pure=False, key=f"bouncelab-{k}-{os.getpid()}")
+            self.client.submit(analyse_task, t, pure=False, key=f"bouncelab-{run}-{k}")
             for k, t in enumerate(tasks)
         ]
         index = {f.key: k for k, f in enumerate(futs)}
@@ -711,6 +714,7 @@ def analyse_archive(
     keys = [k for _, k in inputs]
     t0 = time.perf_counter()
     with output_lock(out):
+        _sweep_temporaries(out)
         manifest = Manifest(out / MANIFEST_NAME)
         try:
             res = _run(
@@ -733,10 +737,23 @@ def analyse_archive(
     return res
 
 
+def _sweep_temporaries(out: Path) -> None:
+    """Remove the temporary files a killed run left (``.<name>.<random>.part<suffix>``).
+
+    Called under the lock: no other run is writing; a run killed by a signal that
+    cannot be caught (``kill -9``) has no chance to remove its own.
+    """
+    for p in out.rglob(".*.part*"):
+        if p.is_file():
+            with contextlib.suppress(OSError):
+                p.unlink()
+
+
 def _run(paths, keys, out, settings, manifest, jobs, scheduler, split_s, progress, on_result):
     digest = settings.digest()
     todo, n_skipped = [], 0
     summaries: dict[int, dict] = {}
+    fresh: list[int] = []  # recordings analysed in this run
     for i, (path, key) in enumerate(zip(paths, keys, strict=True)):
         try:
             skip, _ = _is_current(manifest.get(key), path, digest)
@@ -785,9 +802,8 @@ def _run(paths, keys, out, settings, manifest, jobs, scheduler, split_s, progres
                         outputs=json.dumps(rec["outputs"]),
                     )
                     res["n_done"] += 1
-                    res["n_impacts"] += s["n_impacts"]
-                    res["audio_s"] += s["duration_s"]
                     summaries[j] = s
+                    fresh.append(j)
                 else:
                     row.update(status="failed", error=rec["error"])
                     res["n_failed"] += 1
@@ -803,6 +819,9 @@ def _run(paths, keys, out, settings, manifest, jobs, scheduler, split_s, progres
         bar.close()
     finally:
         ex.close()
+    fresh.sort()  # sums in input order: the same figures from any number of jobs
+    res["n_impacts"] = sum(summaries[j]["n_impacts"] for j in fresh)
+    res["audio_s"] = float(sum(summaries[j]["duration_s"] for j in fresh))
     res["summaries"] = [summaries[j] for j in sorted(summaries)]
     return res
 
@@ -868,11 +887,8 @@ def _segment_plan(path: Path, settings: ArchiveSettings):
     """The block plan of a long recording, or None to analyse it whole (errors, formats)."""
     from acoustics.pipeline import plan_recording
 
-    speed, launch, _ = _hooks(settings)
     try:
-        plan = plan_recording(
-            path, speed_from_dtau=speed, launch_speed_from_dtau=launch, **settings.options
-        )
+        plan = plan_recording(path, **settings.options)
     except BounceLabError:
         return None  # the whole-file task reports the error
     return plan if plan.splittable else None
@@ -931,6 +947,8 @@ class _Assembler:
             d = summary["duration_s"]
             summary["x_real_time"] = d / summary["elapsed_s"] if summary["elapsed_s"] > 0 else None
             summary["speed_model"] = desc
+            summary["n_segments"] = len(segments)  # parallel segments, merged exactly
+            summary["n_blocks_redetected"] = n_redone  # at seams whose state differed
             return _write_outputs(t, table, summary, h, summary["elapsed_s"])
         except BounceLabError as exc:
             return {"status": "failed", "error": str(exc)}
