@@ -602,7 +602,8 @@ class _Local:
             methods = mp.get_all_start_methods()
             ctx = mp.get_context("forkserver" if "forkserver" in methods else "spawn")
             if ctx.get_start_method() == "forkserver":
-                ctx.set_forkserver_preload(["acoustics.archive", "acoustics.pipeline"])
+                # the server imports and warms the numba kernels once; workers fork warm
+                ctx.set_forkserver_preload(["bouncelab._warm"])
             self.pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
 
     def map_unordered(self, tasks: list[dict]) -> Iterator[tuple[int, dict]]:

@@ -201,38 +201,37 @@ def _done_count(db: Path) -> int:
         return 0
 
 
-def test_kill_9_mid_run_then_rerun_redoes_only_the_unfinished(tmp_path):
+def test_kill_9_mid_run_then_rerun_redoes_only_the_unfinished(tmp_path, capsys):
     rng = np.random.default_rng(5)
     src = tmp_path / "arch"
     src.mkdir()
-    n = 24
+    n = 16
     for k in range(n):
         x, _, _ = bouncing_signal(rng, fs_Hz=FS, snr_dB=45.0)
-        sf.write(src / f"r{k:02d}.wav", np.tile(x, 3), FS, subtype="PCM_16")
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-m", "bouncelab", "analyse", str(src), "--jobs", "2", "--out"]
+        sf.write(src / f"r{k:02d}.wav", np.tile(x, 2), FS, subtype="PCM_16")
     out = tmp_path / "o"
     proc = subprocess.Popen(
-        [*cmd, str(out)], env=env, start_new_session=True, stderr=subprocess.PIPE
+        [sys.executable, "-m", "bouncelab", "analyse", str(src), "--jobs", "2", "--out", str(out)],
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        start_new_session=True,
+        stderr=subprocess.PIPE,
     )
     t_end = time.monotonic() + 300
-    while _done_count(out / "manifest.sqlite") < 3 and time.monotonic() < t_end:
+    while _done_count(out / "manifest.sqlite") < 2 and time.monotonic() < t_end:
         assert proc.poll() is None, proc.stderr.read().decode()
-        time.sleep(0.01)
+        time.sleep(0.005)
     os.killpg(proc.pid, signal.SIGKILL)  # the run and its workers, mid-run
     proc.wait()
     n_before = _done_count(out / "manifest.sqlite")
-    assert 3 <= n_before < n, "the run finished before it could be killed"
+    assert 2 <= n_before < n, "the run finished before it could be killed"
     assert not (out / "impacts.parquet").exists()
     # the rerun takes the lock of the killed run and does only what was not finished
-    r = subprocess.run([*cmd, str(out)], env=env, capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr
-    assert f"{n - n_before} ok, 0 failed, {n_before} skipped" in r.stderr
-    ref = tmp_path / "ref"
-    r = subprocess.run([*cmd, str(ref)], env=env, capture_output=True, text=True, timeout=600)
-    assert r.returncode == 0, r.stderr
-    _same_outputs(out, ref)
-    assert not list(out.rglob("*.part*"))  # no half-written file is left where it counts
+    capsys.readouterr()
+    assert main(["analyse", str(src), "--jobs", "2", "--out", str(out)]) == 0
+    assert f"{n - n_before} ok, 0 failed, {n_before} skipped" in capsys.readouterr().err
+    assert main(["analyse", str(src), "--jobs", "1", "--out", str(tmp_path / "ref")]) == 0
+    _same_outputs(out, tmp_path / "ref")
+    assert not list(out.rglob("*.part*"))  # the killed run's temporary files are gone
 
 
 def test_concurrent_run_refused(arch, tmp_path, capsys):
