@@ -18,7 +18,9 @@ workers). Rates are hours of audio per wall hour (x real time) and per CPU hour;
 speed-up is the ratio of the two rates measured in this run (target >= 1.8 with 2
 workers on 2 free cores). Last, a --jobs 2 run killed with SIGKILL when about half the
 recordings are done, and a rerun: it must analyse only the rest and end with the same
-impacts.parquet and CSVs as the uninterrupted run.
+impacts.parquet and CSVs as the uninterrupted run. The fixed cost of the pool (start-up
+of the forkserver, which imports bouncelab and loads the numba kernels once) is measured
+on one short file; at --quick size it dominates the speed-up.
 """
 
 from __future__ import annotations
@@ -227,6 +229,14 @@ def main() -> int:
             f"speed-up --jobs {j} / --jobs 1: {rows[j]['rate'] / rows[1]['rate']:.2f}x "
             f"(target >= 1.8x on {j} free cores); outputs identical: "
             f"{same_outputs(tmp / 'jobs1', tmp / f'jobs{j}')}"
+        )
+        one = sorted((recs / "day1").glob("*.wav"))[:1]
+        w = {}
+        for jobs in (1, j):
+            w[jobs] = measured(analyse_cmd(one[0], tmp / f"one{jobs}", jobs, size["split_s"]))
+        print(
+            f"fixed cost of the pool (one short file, --jobs {j} minus --jobs 1): wall "
+            f"{w[j]['wall_s'] - w[1]['wall_s']:.1f} s, CPU {w[j]['cpu_s'] - w[1]['cpu_s']:.1f} s"
         )
         print(f"load average after: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
         if not a.no_kill:

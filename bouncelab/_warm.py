@@ -1,6 +1,6 @@
 """Warm-up imported by the forkserver of :mod:`bouncelab.archive`'s local process pool.
 
-Importing this module runs the detector once on a short synthetic click train, so that
+Importing this module runs the analysis once on a short synthetic bouncing ball, so that
 the numba kernels are loaded (from numba's cache, or compiled) in the forkserver; every
 worker forked from it starts with them ready instead of loading them itself (seconds
 per worker). Nothing else happens; a failure here only costs that time.
@@ -15,9 +15,10 @@ def _warm() -> None:
     from acoustics.pipeline import analyse_signal
 
     fs = 48000.0
-    t = np.arange(int(0.6 * fs)) / fs
+    t = np.arange(int(1.2 * fs)) / fs
     x = 1e-4 * np.sin(2 * np.pi * 50.0 * t)
-    for t0 in (0.1, 0.3, 0.45):  # three clicks: a sequence with one eps
+    # eight impacts of a ball bouncing with eps = 0.9: detection and drop tracking run
+    for t0 in 0.05 + 0.2 * np.cumsum(np.r_[0.0, 0.9 ** np.arange(7)]):
         u = np.clip(t - t0, 0.0, None)
         x += np.where(t > t0, 0.5 * np.exp(-u / 4e-3) * np.sin(2 * np.pi * 3000.0 * u), 0.0)
     analyse_signal(x, fs_Hz=fs)

@@ -185,6 +185,8 @@ def test_rerun_skips_done_redoes_changed_and_failed(arch, tmp_path):
     sf.write(src / "bad.wav", x, FS, subtype="PCM_16")  # repaired
     r4 = _run(src, out, jobs=1)
     assert (r4["n_done"], r4["n_failed"], r4["n_skipped"]) == (1, 0, 1)
+    (out / "long.csv").unlink()  # an output deleted: redone
+    assert _run(src, out, jobs=1)["n_done"] == 1 and (out / "long.csv").is_file()
     r5 = _run(src, out, jobs=1, block_s=2.0)  # other settings: everything again
     assert r5["n_done"] == 2
     assert set(pd.read_parquet(out / "impacts.parquet")["file"]) == {"bad", "long"}
