@@ -14,7 +14,8 @@ Then, each as its own ``python -m bouncelab analyse ARCHIVE --out OUT --jobs N``
 under a wrapper that reaps the whole process tree (Linux child subreaper): wall time,
 CPU time and the maximum resident set size of any process of the run (with --jobs 1 the
 one process that does all the work; with --jobs 2 the largest of the parent and the
-workers). Rates are hours of audio per wall hour (x real time) and per CPU hour; the
+workers). Rates are hours of audio per wall hour (x real time) and per CPU hour, and
+per worker from the recordings' own analysis times in the manifest (no start-up); the
 speed-up is the ratio of the two rates measured in this run (target >= 1.8 with 2
 workers on 2 free cores). Last, a --jobs 2 run killed with SIGKILL when about half the
 recordings are done, and a rerun: it must analyse only the rest and end with the same
@@ -219,10 +220,17 @@ def main() -> int:
             m["rate"] = info["audio_h"] * 3600 / m["wall_s"]
             m["per_cpu_h"] = info["audio_h"] / (m["cpu_s"] / 3600)
             rows[jobs] = m
+            con = sqlite3.connect(out / "manifest.sqlite")
+            dur, el = con.execute(
+                "SELECT SUM(duration_s), SUM(elapsed_s) FROM files WHERE status='done'"
+            ).fetchone()
+            con.close()
+            m["per_core"] = dur / el  # the files' own analysis time, without start-up
             print(
                 f"--jobs {jobs}: exit {m['rc']}, wall {m['wall_s']:.1f} s = {m['rate']:.0f}x real "
                 f"time, CPU {m['cpu_s']:.1f} s = {m['per_cpu_h']:.0f} h of audio per CPU-hour, "
-                f"max RSS of any process {m['max_rss_MB']:.0f} MB"
+                f"max RSS of any process {m['max_rss_MB']:.0f} MB; per worker, without "
+                f"start-up: {m['per_core']:.0f}x real time"
             )
         j = a.jobs_max
         print(

@@ -15,8 +15,9 @@
    long recording, see below) run in a process pool (:mod:`concurrent.futures`, start
    method ``forkserver`` where available, else ``spawn``: a forked numba/threads state is
    never inherited) or, with ``scheduler=ADDRESS``, on a ``dask.distributed`` cluster.
-4. At the end ``<out>/impacts.parquet`` is rebuilt from all done recordings: the impact
-   table of every recording with ``file``, ``drop_id`` and ``impact_id`` columns.
+4. At the end ``<out>/impacts.parquet`` is rebuilt from all recordings done into ``out``
+   with these settings (:func:`write_table`, streamed): the impact table of every
+   recording with ``file``, ``drop_id`` and ``impact_id`` columns.
 
 A long recording (more than ``split_s`` of audio) is cut into segments of whole blocks
 of :func:`acoustics.pipeline.analyse_recording`; each segment task detects the impacts of
@@ -62,7 +63,7 @@ __all__ = [
     "default_jobs",
     "expand_inputs",
     "file_hash",
-    "merge_tables",
+    "write_table",
     "read_impacts",
     "drops_table",
     "speed_maps",
@@ -547,31 +548,58 @@ def merge_segments(plan, segments: list[Segment]) -> tuple[list, object, int, in
 
 
 # ------------------------------------------------------------------------------ the table
-def merge_tables(out: Path, keys: list[str]) -> pd.DataFrame:
-    """The archive table from the part tables of ``keys``, in that order.
+def write_table(out: Path, keys: list[str], path: Path) -> int:
+    """Write the archive table of the part tables of ``keys`` (in order) to ``path``.
 
     Columns: ``file`` (output key), ``drop_id`` (drop number in this table, from 0),
     ``impact_id`` (row number), then the columns of
     :data:`acoustics.pipeline.TABLE_COLUMNS` (``sequence``, ``i`` are per recording).
+    Streamed one recording at a time (a parquet row group each): memory stays that of
+    the largest recording's table, whatever the size of the archive. Returns the rows.
     """
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
     from acoustics.pipeline import TABLE_COLUMNS
 
-    parts, n_drops = [], 0
-    for key in keys:
-        t = pd.read_parquet(_part_path(out, key))
-        seq = t["sequence"].to_numpy()
-        # drops are numbered in order of appearance (sequence labels are sorted per file)
-        _, inv = np.unique(seq, return_inverse=True)
-        head = pd.DataFrame(
-            {"file": pd.Series([key] * len(t), dtype=object), "drop_id": inv + n_drops}
-        )
-        n_drops += int(inv.max()) + 1 if len(t) else 0
-        parts.append(pd.concat([head, t.reset_index(drop=True)], axis=1))
-    cols = ["file", "drop_id", *TABLE_COLUMNS]
-    tab = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=cols)
-    tab["drop_id"] = tab["drop_id"].astype(np.int64)
-    tab.insert(2, "impact_id", np.arange(len(tab), dtype=np.int64))
-    return tab
+    types = {
+        "file": pa.string(),
+        "drop_id": pa.int64(),
+        "impact_id": pa.int64(),
+        "flag": pa.string(),
+    }
+    writer, n_rows, n_drops = None, 0, 0
+    try:
+        for key in keys:
+            t = pd.read_parquet(_part_path(out, key))
+            # drops numbered in order of appearance (sequence labels are sorted per file)
+            _, inv = np.unique(t["sequence"].to_numpy(), return_inverse=True)
+            head = {
+                "file": pd.Series([key] * len(t), dtype=object),
+                "drop_id": (inv + n_drops).astype(np.int64),
+                "impact_id": np.arange(n_rows, n_rows + len(t), dtype=np.int64),
+            }
+            df = pd.concat([pd.DataFrame(head), t[TABLE_COLUMNS].reset_index(drop=True)], axis=1)
+            n_drops += int(inv.max()) + 1 if len(t) else 0
+            n_rows += len(t)
+            if writer is None:
+                schema = pa.Schema.from_pandas(df, preserve_index=False)
+                schema = pa.schema(
+                    [pa.field(f.name, types.get(f.name, f.type)) for f in schema],
+                    metadata=schema.metadata,
+                )
+                writer = pq.ParquetWriter(path, schema)
+            writer.write_table(pa.Table.from_pandas(df, schema=schema, preserve_index=False))
+        if writer is None:  # no recording done: an empty table with the columns
+            cols = {
+                c: pd.Series([], dtype=object if c in ("file", "flag") else float)
+                for c in ["file", "drop_id", "impact_id", *TABLE_COLUMNS]
+            }
+            pd.DataFrame(cols).to_parquet(path, index=False)
+    finally:
+        if writer is not None:
+            writer.close()
+    return n_rows
 
 
 def read_impacts(path: str | os.PathLike) -> pd.DataFrame:
@@ -740,20 +768,27 @@ def analyse_archive(
             res = _run(
                 paths, keys, out, settings, manifest, jobs, scheduler, split_s, progress, on_result
             )
-            done = [r["key"] for r in manifest.rows() if r["status"] == "done"]
+            # every recording done into this folder with these settings: inputs first
+            digest = settings.digest()
+            done = [
+                r["key"]
+                for r in manifest.rows()
+                if r["status"] == "done"
+                and r["settings"] == digest
+                and _part_path(out, r["key"]).is_file()
+            ]
             order = {k: j for j, k in enumerate(keys)}
-            done.sort(key=lambda k: (order.get(k, len(order)), k))  # inputs first, then others
+            done.sort(key=lambda k: (order.get(k, len(order)), k))
             from bouncelab.outputs import atomic_path
 
-            table = merge_tables(out, done)
             with atomic_path(out / TABLE_NAME) as tmp:
-                table.to_parquet(tmp, index=False)
+                n_rows = write_table(out, done, tmp)
         finally:
             manifest.close()
     res["elapsed_s"] = time.perf_counter() - t0
     res["x_real_time"] = res["audio_s"] / res["elapsed_s"] if res["elapsed_s"] > 0 else None
     res["table"] = str(out / TABLE_NAME)
-    res["n_table_impacts"] = len(table)
+    res["n_table_impacts"] = n_rows
     return res
 
 
