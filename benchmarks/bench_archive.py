@@ -157,15 +157,10 @@ def measured(cmd: list[str]) -> dict:
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
-def _done(db: Path) -> int:
-    try:
-        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1.0)
-        try:
-            return con.execute("SELECT COUNT(*) FROM files WHERE status='done'").fetchone()[0]
-        finally:
-            con.close()
-    except sqlite3.Error:
-        return 0
+def _done(out: Path) -> int:
+    from bouncelab.archive import manifest_counts
+
+    return manifest_counts(out).get("done", 0)
 
 
 def same_outputs(a: Path, b: Path) -> bool:
@@ -184,11 +179,11 @@ def kill_and_resume(recs: Path, out: Path, ref: Path, jobs: int, split_s: float,
     p = subprocess.Popen(
         cmd, env=env, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
     )
-    while _done(out / "manifest.sqlite") < n_ok // 2 and p.poll() is None:
-        time.sleep(0.05)
+    while _done(out) < n_ok // 2 and p.poll() is None:
+        time.sleep(0.01)
     os.killpg(p.pid, signal.SIGKILL)
     p.wait()
-    before = _done(out / "manifest.sqlite")
+    before = _done(out)
     r = subprocess.run(cmd, env=env, capture_output=True, text=True)
     line = [s for s in r.stderr.splitlines() if " ok, " in s]
     return before, (line[-1] if line else r.stderr.strip()), same_outputs(out, ref)

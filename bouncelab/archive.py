@@ -60,6 +60,8 @@ __all__ = [
     "analyse_task",
     "detect_segment",
     "merge_segments",
+    "finish_segments",
+    "manifest_counts",
     "default_jobs",
     "expand_inputs",
     "file_hash",
@@ -299,6 +301,23 @@ class Manifest:
             )
 
 
+def manifest_counts(out: str | os.PathLike) -> dict:
+    """``{status: number of recordings}`` of the manifest in ``out``, read-only.
+
+    Safe while a run writes it (another process may watch progress); ``{}`` when there is
+    no manifest (yet) or it cannot be read at this instant.
+    """
+    db = Path(out) / MANIFEST_NAME
+    try:
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1.0)
+        try:
+            return dict(con.execute("SELECT status, COUNT(*) FROM files GROUP BY status"))
+        finally:
+            con.close()
+    except sqlite3.Error:
+        return {}
+
+
 @contextlib.contextmanager
 def output_lock(out: Path) -> Iterator[None]:
     """Hold ``<out>/.analyse.lock`` (``fcntl.flock``) or refuse: one run per output folder.
@@ -352,7 +371,8 @@ def analyse_task(task: dict) -> dict:
     """Run one task in a worker: a whole recording, or one segment of a long one.
 
     ``task`` is plain data (it travels to a worker process or a Dask worker):
-    ``kind`` (``"file"`` or ``"segment"``), ``path``, ``out`` (folder), ``key``,
+    ``kind`` (``"file"``, ``"segment"`` or ``"finish"``: :func:`finish_segments`),
+    ``path``, ``out`` (folder), ``key``,
     ``settings`` (an :class:`ArchiveSettings`); a segment also has ``blocks``
     ``(first, stop)``. A file task writes ``<key>.csv``, ``<key>.json``
     (``<key>.png``) and the full-precision part table, each atomically, and returns
@@ -363,6 +383,8 @@ def analyse_task(task: dict) -> dict:
     try:
         if task["kind"] == "segment":
             return {"status": "done", "segment": detect_segment(task["plan"], *task["blocks"])}
+        if task["kind"] == "finish":
+            return finish_segments(task)
         t0 = time.perf_counter()
         h = _hash_or_none(task["path"])  # before reading: the hash is of what was analysed
         table, summary = _analyse_whole(task)
@@ -637,11 +659,17 @@ def drops_table(path: str | os.PathLike) -> pd.DataFrame:
 
 # ------------------------------------------------------------------------------ executors
 class _Local:
-    """``submit(task) -> future`` over a process pool (or in-process with one job)."""
+    """Tasks on a process pool (or, with one job, one after the other in this process).
+
+    :meth:`submit` may be called while :meth:`results` is being iterated (the merge of
+    a long recording's segments is submitted when its last segment is in).
+    """
 
     def __init__(self, jobs: int):
         self.jobs = jobs
         self.pool = None
+        self.pending: dict = {}  # future -> task id
+        self.queue: list = []  # one job: (task id, task) still to run
         if jobs > 1:
             import multiprocessing as mp
             from concurrent.futures import ProcessPoolExecutor
@@ -653,19 +681,23 @@ class _Local:
                 ctx.set_forkserver_preload(["bouncelab._warm"])
             self.pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
 
-    def map_unordered(self, tasks: list[dict]) -> Iterator[tuple[int, dict]]:
+    def submit(self, tid: int, task: dict, *, first: bool = False) -> None:
         if self.pool is None:
-            for k, t in enumerate(tasks):
-                yield k, analyse_task(t)
-            return
+            self.queue.insert(0 if first else len(self.queue), (tid, task))
+        else:
+            self.pending[self.pool.submit(analyse_task, task)] = tid
+
+    def results(self) -> Iterator[tuple[int, dict]]:
         from concurrent.futures import FIRST_COMPLETED, wait
 
-        futs = {self.pool.submit(analyse_task, t): k for k, t in enumerate(tasks)}
-        pending = set(futs)
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+        while self.queue or self.pending:
+            if self.pool is None:
+                tid, task = self.queue.pop(0)
+                yield tid, analyse_task(task)
+                continue
+            done, _ = wait(list(self.pending), return_when=FIRST_COMPLETED)
             for f in done:
-                yield futs[f], f.result()
+                yield self.pending.pop(f), f.result()
 
     def close(self) -> None:
         if self.pool is not None:
@@ -677,7 +709,7 @@ class _Dask:
 
     def __init__(self, address: str):
         try:
-            from dask.distributed import Client
+            from dask.distributed import Client, as_completed
         except ImportError:
             raise ParameterError(
                 "--scheduler needs dask.distributed: pip install 'bouncelab[dask]'"
@@ -687,20 +719,26 @@ class _Dask:
         except (OSError, TimeoutError, ValueError) as exc:
             raise ParameterError(f"--scheduler {address}: cannot connect ({exc})") from None
         self.jobs = sum(self.client.nthreads().values()) or 1
-
-    def map_unordered(self, tasks: list[dict]) -> Iterator[tuple[int, dict]]:
+        self.done = as_completed()
+        self.ids: dict = {}
         import uuid
 
-        from dask.distributed import as_completed
+        self.run = uuid.uuid4().hex
 
-        run = uuid.uuid4().hex
-        futs = [
-            self.client.submit(analyse_task, t, pure=False, key=f"bouncelab-{run}-{k}")
-            for k, t in enumerate(tasks)
-        ]
-        index = {f.key: k for k, f in enumerate(futs)}
-        for f in as_completed(futs):
-            yield index[f.key], f.result()
+    def submit(self, tid: int, task: dict, *, first: bool = False) -> None:
+        f = self.client.submit(
+            analyse_task,
+            task,
+            pure=False,
+            key=f"bouncelab-{self.run}-{tid}",
+            priority=1 if first else 0,
+        )
+        self.ids[f.key] = tid
+        self.done.add(f)
+
+    def results(self) -> Iterator[tuple[int, dict]]:
+        for f in self.done:
+            yield self.ids.pop(f.key), f.result()
 
     def close(self) -> None:
         self.client.close()
@@ -836,9 +874,15 @@ def _run(paths, keys, out, settings, manifest, jobs, scheduler, split_s, progres
         stats = {key: st for _, _, key, st in todo}
         tasks, sizes = _plan_tasks(todo, out, settings, split_s if ex.jobs > 1 else np.inf)
         bar = _progress_bar(sum(sizes.values()), len(todo), progress)
-        assembler = _Assembler(tasks, out)
-        for k, result in ex.map_unordered(tasks):
-            for j, (path, key), rec in assembler.add(k, result):
+        assembler = _Assembler(tasks)
+        for tid, t in enumerate(tasks):
+            ex.submit(tid, t)
+        for tid, result in ex.results():
+            for j, (path, key), rec in assembler.add(tid, result):
+                if rec.get("kind") == "finish":  # all segments in: merge them on a worker
+                    assembler.tasks.append(rec)
+                    ex.submit(len(assembler.tasks) - 1, rec, first=True)
+                    continue
                 row = {
                     "key": key,
                     "path": str(path),
@@ -882,9 +926,13 @@ def _run(paths, keys, out, settings, manifest, jobs, scheduler, split_s, progres
 
 
 def _progress_bar(total_h: float, n_files: int, show: bool):
+    import shutil
+
     from tqdm import tqdm
 
+    cols = shutil.get_terminal_size(fallback=(100, 24)).columns  # a pty without a size: 100
     return tqdm(
+        ncols=cols if cols >= 40 else 100,
         total=round(total_h, 4),
         desc=f"analyse {n_files} files",
         unit="h audio",
@@ -952,14 +1000,13 @@ def _segment_plan(path: Path, settings: ArchiveSettings):
 class _Assembler:
     """Collects task results; yields ``(index, (path, key), record)`` per finished file.
 
-    A file task's record is its result. The segments of a long recording are merged when
-    the last one arrives (:func:`acoustics.pipeline.merge_segments`, exact), and its
-    outputs written here.
+    A file task's record is its result. When the last segment of a long recording is
+    in, the record is a ``"finish"`` task (merge and outputs, :func:`finish_segments`)
+    for the caller to submit; its result is then the recording's record.
     """
 
-    def __init__(self, tasks: list[dict], out: Path):
+    def __init__(self, tasks: list[dict]):
         self.tasks = tasks
-        self.out = out
         self.pending: dict[str, dict] = {}
         for t in tasks:
             if t["kind"] == "segment":
@@ -969,7 +1016,7 @@ class _Assembler:
     def add(self, k: int, result: dict):
         t = self.tasks[k]
         ident = (t["index"], (Path(t["path"]), t["key"]))
-        if t["kind"] == "file":
+        if t["kind"] != "segment":
             yield *ident, result
             return
         p = self.pending[t["key"]]
@@ -984,26 +1031,30 @@ class _Assembler:
         if p["failed"] is not None:
             yield *ident, p["failed"]
             return
-        yield *ident, self._finish(t, [p["got"][f] for f in sorted(p["got"])])
+        segments = [p["got"][f] for f in sorted(p["got"])]
+        fin = {k: v for k, v in t.items() if k != "blocks"}
+        yield *ident, {**fin, "kind": "finish", "segments": segments}
 
-    def _finish(self, t: dict, segments: list) -> dict:
-        from acoustics.pipeline import finish_recording
 
-        t0 = time.perf_counter()
-        try:
-            h = t["hash"]
-            plan = t["plan"]
-            parts, det, n_total, n_redone = merge_segments(plan, segments)
-            speed, launch, desc = _hooks(t["settings"])
-            table, summary = finish_recording(
-                plan, parts, det, n_total, speed_from_dtau=speed, launch_speed_from_dtau=launch
-            )
-            summary["elapsed_s"] = sum(s.elapsed_s for s in segments) + time.perf_counter() - t0
-            d = summary["duration_s"]
-            summary["x_real_time"] = d / summary["elapsed_s"] if summary["elapsed_s"] > 0 else None
-            summary["speed_model"] = desc
-            summary["n_segments"] = len(segments)  # parallel segments, merged exactly
-            summary["n_blocks_redetected"] = n_redone  # at seams whose state differed
-            return _write_outputs(t, table, summary, h, summary["elapsed_s"])
-        except BounceLabError as exc:
-            return {"status": "failed", "error": str(exc)}
+def finish_segments(task: dict) -> dict:
+    """A ``"finish"`` task: merge a long recording's segments exactly and write its outputs.
+
+    The record is that of a whole-file task; the summary also has ``n_segments`` and
+    ``n_blocks_redetected`` (blocks re-detected at seams where the state differed).
+    """
+    from acoustics.pipeline import finish_recording
+
+    t0 = time.perf_counter()
+    plan, segments = task["plan"], task["segments"]
+    parts, det, n_total, n_redone = merge_segments(plan, segments)
+    speed, launch, desc = _hooks(task["settings"])
+    table, summary = finish_recording(
+        plan, parts, det, n_total, speed_from_dtau=speed, launch_speed_from_dtau=launch
+    )
+    elapsed = sum(s.elapsed_s for s in segments) + time.perf_counter() - t0
+    summary["elapsed_s"] = elapsed  # summed over the workers
+    summary["x_real_time"] = summary["duration_s"] / elapsed if elapsed > 0 else None
+    summary["speed_model"] = desc
+    summary["n_segments"] = len(segments)
+    summary["n_blocks_redetected"] = n_redone
+    return _write_outputs(task, table, summary, task["hash"], elapsed)

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import os
 import signal
-import sqlite3
 import subprocess
 import sys
 import time
@@ -25,6 +24,7 @@ from bouncelab.archive import (
     analyse_archive,
     detect_segment,
     expand_inputs,
+    manifest_counts,
     merge_segments,
     output_lock,
 )
@@ -192,15 +192,8 @@ def test_rerun_skips_done_redoes_changed_and_failed(arch, tmp_path):
     assert set(pd.read_parquet(out / "impacts.parquet")["file"]) == {"bad", "long"}
 
 
-def _done_count(db: Path) -> int:
-    try:
-        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=1.0)
-        try:
-            return con.execute("SELECT COUNT(*) FROM files WHERE status='done'").fetchone()[0]
-        finally:
-            con.close()
-    except sqlite3.Error:
-        return 0
+def _done_count(out: Path) -> int:
+    return manifest_counts(out).get("done", 0)
 
 
 def test_kill_9_mid_run_then_rerun_redoes_only_the_unfinished(tmp_path, capsys):
@@ -219,12 +212,12 @@ def test_kill_9_mid_run_then_rerun_redoes_only_the_unfinished(tmp_path, capsys):
         stderr=subprocess.PIPE,
     )
     t_end = time.monotonic() + 300
-    while _done_count(out / "manifest.sqlite") < 2 and time.monotonic() < t_end:
+    while _done_count(out) < 2 and time.monotonic() < t_end:
         assert proc.poll() is None, proc.stderr.read().decode()
         time.sleep(0.005)
     os.killpg(proc.pid, signal.SIGKILL)  # the run and its workers, mid-run
     proc.wait()
-    n_before = _done_count(out / "manifest.sqlite")
+    n_before = _done_count(out)
     assert 2 <= n_before < n, "the run finished before it could be killed"
     assert not (out / "impacts.parquet").exists()
     # the rerun takes the lock of the killed run and does only what was not finished
