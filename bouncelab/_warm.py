@@ -3,10 +3,17 @@
 Importing this module runs the analysis once on a short synthetic bouncing ball, so that
 the numba kernels are loaded (from numba's cache, or compiled) in the forkserver; every
 worker forked from it starts with them ready instead of loading them itself (seconds
-per worker). Nothing else happens; a failure here only costs that time.
+per worker). It also caps the thread pools of the numerical libraries at one thread per
+worker (unless set by the user): the pool already uses every core, more threads would
+only compete. Nothing else happens; a failure here only costs that time.
 """
 
 from __future__ import annotations
+
+import os
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # before numpy and numba are imported in the server
 
 
 def _warm() -> None:
@@ -22,6 +29,9 @@ def _warm() -> None:
         u = np.clip(t - t0, 0.0, None)
         x += np.where(t > t0, 0.5 * np.exp(-u / 4e-3) * np.sin(2 * np.pi * 3000.0 * u), 0.0)
     analyse_signal(x, fs_Hz=fs)
+    import pyarrow
+
+    pyarrow.set_cpu_count(1)  # the part tables are small
 
 
 try:
