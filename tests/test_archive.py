@@ -255,8 +255,11 @@ def test_cli_archive_jobs_summary_fit_and_budget(arch, serial, tmp_path, capsys)
     assert main(["fit", str(out / "impacts.parquet"), "--out", str(tmp_path / "cal.json")]) == 0
     code = main(["budget", "--recording", str(out / "impacts.parquet"), "--json"])
     assert code == 0
-    for bad in (tmp_path / "cal.json",):
-        assert main(["budget", "--recording", str(bad.with_suffix(".parquet"))]) == 2
+    (tmp_path / "not.parquet").write_text("a,b\n1,2\n")
+    for bad in (tmp_path / "missing.parquet", tmp_path / "not.parquet"):
+        assert main(["budget", "--recording", str(bad)]) == 2
+        assert main(["fit", str(bad), "--out", str(tmp_path / "c.json")]) == 2
+    assert "not a readable parquet table" in capsys.readouterr().err
 
 
 def test_cli_bad_jobs_and_missing_pattern(arch, tmp_path, capsys):
