@@ -4,7 +4,11 @@
 file block-wise (bounded memory for any length), detects the impacts
 (:mod:`acoustics.onset`), splits them into drop sequences and computes Eq. (2)
 (:mod:`acoustics.sequence`). :func:`analyse_signal` does the same for a signal in memory.
-Both return ``(table, summary)``.
+Both return ``(table, summary)``. The stages of :func:`analyse_recording` are public so
+that blocks can be detected in other processes (:mod:`bouncelab.archive`):
+:func:`plan_recording` (checks, channel, blocks) -> :func:`detect_blocks` (per block,
+with a :class:`acoustics.onset.BlockDetector` carried along) -> :func:`finish_recording`
+(table and summary).
 """
 
 from __future__ import annotations
