@@ -382,7 +382,10 @@ def analyse_task(task: dict) -> dict:
     """
     try:
         if task["kind"] == "segment":
-            return {"status": "done", "segment": detect_segment(task["plan"], *task["blocks"])}
+            # the first segment hashes the file (before reading it), on a worker
+            h = _hash_or_none(task["path"]) if task["blocks"][0] == 0 else None
+            seg = detect_segment(task["plan"], *task["blocks"])
+            return {"status": "done", "segment": seg, "hash": h}
         if task["kind"] == "finish":
             return finish_segments(task)
         t0 = time.perf_counter()
@@ -680,6 +683,8 @@ class _Local:
                 # the server imports and warms the numba kernels once; workers fork warm
                 ctx.set_forkserver_preload(["bouncelab._warm"])
             self.pool = ProcessPoolExecutor(max_workers=jobs, mp_context=ctx)
+            for _ in range(jobs):  # start the forkserver and workers while the caller plans
+                self.pool.submit(int)
 
     def submit(self, tid: int, task: dict, *, first: bool = False) -> None:
         if self.pool is None:
@@ -859,7 +864,10 @@ def _run(paths, keys, out, settings, manifest, jobs, scheduler, split_s, progres
                 summaries[i] = json.loads((out / f"{key}.json").read_text())
         else:
             todo.append((i, path, key, stat))
-    ex = _Dask(scheduler) if scheduler else _Local(jobs or default_jobs())
+    if scheduler:
+        ex = _Dask(scheduler)
+    else:  # nothing to do: no pool to start
+        ex = _Local((jobs or default_jobs()) if todo else 1)
     res = {
         "n_files": len(paths),
         "n_done": 0,
@@ -967,7 +975,6 @@ def _plan_tasks(todo, out, settings, split_s):
             tasks.append({**base, "kind": "file"})
             continue
         n_blocks = plan.n_blocks
-        base["hash"] = _hash_or_none(path)  # before reading, as a whole-file task
         per = max(1, int(np.ceil(split_s / plan.block_s)))
         for first in range(0, n_blocks, per):
             tasks.append(
@@ -1010,7 +1017,7 @@ class _Assembler:
         self.pending: dict[str, dict] = {}
         for t in tasks:
             if t["kind"] == "segment":
-                self.pending.setdefault(t["key"], {"n": 0, "got": {}, "failed": None})
+                self.pending.setdefault(t["key"], {"n": 0, "got": {}, "failed": None, "hash": None})
                 self.pending[t["key"]]["n"] += 1
 
     def add(self, k: int, result: dict):
@@ -1024,6 +1031,8 @@ class _Assembler:
             p["failed"] = result
         else:
             p["got"][t["blocks"][0]] = result["segment"]
+            if t["blocks"][0] == 0:
+                p["hash"] = result["hash"]
         p["n"] -= 1
         if p["n"] > 0:
             return
@@ -1033,7 +1042,7 @@ class _Assembler:
             return
         segments = [p["got"][f] for f in sorted(p["got"])]
         fin = {k: v for k, v in t.items() if k != "blocks"}
-        yield *ident, {**fin, "kind": "finish", "segments": segments}
+        yield *ident, {**fin, "kind": "finish", "segments": segments, "hash": p["hash"]}
 
 
 def finish_segments(task: dict) -> dict:
