@@ -1,15 +1,18 @@
 """`bouncelab analyse`: impact times, impact speeds and the COR of every bounce.
 
-    bouncelab analyse REC [REC ...] --out DIR [--plot] [--report] [--channel N]
-                      [--method aic|threshold|xcorr]
-                      [--g 9.81] [detector options] [--json]
+    bouncelab analyse DIR|GLOB|FILE ... --out DIR [--jobs N] [--scheduler ADDRESS] [--plot]
+                      [--report] [--channel N] [--method aic|threshold|xcorr] [--g 9.81]
+                      [detector options] [--error-method shift|bootstrap] [--json]
 
 Per recording ``<stem>.csv`` (one row per impact, columns of
 :data:`acoustics.pipeline.TABLE_COLUMNS`, empty cells where undefined), ``<stem>.json``
 (summary) and with ``--plot`` ``<stem>.png`` (waveform with the impacts, eps against V
 with running median and 5 %/95 % quantiles); with ``--report`` ``<stem>.html`` (every pick,
 :mod:`acoustics.report`) and for several recordings ``index.html``. All files are written
-atomically; inputs are only read.
+atomically (each recording's together, after every output of the run was checked); inputs
+are only read. Batches (:mod:`bouncelab.archive`) run in parallel (``--jobs``, or a Dask
+cluster with ``--scheduler``), resume after an interruption (``manifest.sqlite``) and end
+with one table of all recordings, ``impacts.parquet``.
 
 Hook for drag-corrected speeds: :func:`add_speed_options` adds
 ``--ball-mass KG --ball-radius M [--air-density] [--air-viscosity] [--drag-coefficient]``
@@ -125,25 +128,20 @@ def speed_hooks(args) -> tuple:
         return None, None, "Eq. (2), no drag"
     if mass is None or radius is None:
         raise ParameterError("the drag correction needs both --ball-mass KG and --ball-radius M")
-    from model.drag import check_ball_density, drag_constants, flight_speed_maps
+    from bouncelab.archive import speed_maps
+    from model.drag import check_ball_density
 
     kw = {
         "air_density_kgpm3": air["air_density"],
         "viscosity_Pas": air["air_viscosity"],
         "drag_coefficient": air["drag_coefficient"],
     }
-    kw = {k: v for k, v in kw.items() if v is not None}
-    k1, k2 = drag_constants(mass_kg=mass, radius_m=radius, **kw)
+    hooks = speed_maps(mass_kg=mass, radius_m=radius, g_mps2=args.g, **kw)
     try:
         check_ball_density(mass_kg=mass, radius_m=radius)
     except ParameterError as exc:
         raise ParameterError(f"--ball-mass {mass:g} --ball-radius {radius:g}: {exc}") from None
-    speed, launch = flight_speed_maps(k1=k1, k2=k2, g=args.g)
-    desc = (
-        f"flight with air drag (model/drag.py): mass {mass:g} kg, radius {radius:g} m, "
-        f"k1 = {k1:.6g} 1/s, k2 = {k2:.6g} 1/m"
-    )
-    return speed, launch, desc
+    return hooks
 
 
 def register(sub):
@@ -154,8 +152,40 @@ def register(sub):
         "drop sequences and compute V_i = (g/2) dtau_i and "
         "eps_i = dtau_{i+1}/dtau_i with their uncertainties (seed paper Eq. (2)).",
     )
-    p.add_argument("recordings", nargs="+", metavar="REC", help="recording file(s)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    p.add_argument(
+        "recordings",
+        nargs="+",
+        metavar="DIR|GLOB|FILE",
+        help="recordings: files, folders (searched recursively) or glob patterns ('**/*.wav')",
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="output folder (per recording CSV/JSON, manifest.sqlite, impacts.parquet)",
+    )
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="worker processes (default: all cores of this machine)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on a Dask cluster (tcp://host:8786; needs bouncelab[dask] and the files "
+        "on storage the workers share)",
+    )
+    p.add_argument(
+        "--split-s",
+        type=float,
+        default=1800.0,
+        dest="split_s",
+        metavar="S",
+        help="recordings longer than S seconds are analysed in segments by several workers "
+        "(same result; default 1800)",
+    )
     p.add_argument("--plot", action="store_true", help="also write <stem>.png")
     p.add_argument(
         "--report",
@@ -249,87 +279,47 @@ def _detector_options(args) -> dict:
         v = getattr(args, name, None)
         if v is not None:
             opts[name] = v
-    opts["error_method"] = getattr(args, "error_method", "shift")
-    opts["n_boot"] = getattr(args, "n_boot", 40)
     return opts
 
 
-def plan_outputs(path: Path, out: Path, args, inputs):
-    """The :class:`bouncelab.outputs.OutputPlan` of one recording (CSV, JSON, PNG)."""
-    from bouncelab.outputs import OutputPlan
-
-    plan = OutputPlan(inputs=inputs)
-    stem = path.stem
-    plan.add(out / f"{stem}.csv", option="--out")
-    plan.add(out / f"{stem}.json", option="--out")
-    if args.plot:
-        plan.add(out / f"{stem}.png", option="--plot", formats="plot")
-    if args.report:
-        plan.add(out / f"{stem}.html", option="--report")
-    return plan
+def _error_options(args) -> dict:
+    """Options of the timing-error stage (acoustics/uncertainty.py)."""
+    return {
+        "error_method": getattr(args, "error_method", "shift"),
+        "n_boot": getattr(args, "n_boot", 40),
+    }
 
 
-def _analyse_one(path: Path, out: Path, args, hooks, plan) -> dict:
-    from acoustics import io
-    from acoustics.pipeline import analyse_recording
-    from bouncelab.outputs import save_figure, write_csv, write_json, write_text
+def _settings(args):
+    """The analysis of each recording as plain data (:class:`bouncelab.archive.ArchiveSettings`)."""
+    from acoustics.onset import settings_from_options
+    from bouncelab.archive import ArchiveSettings
 
-    speed, launch, speed_desc = hooks
-    table, summary = analyse_recording(
-        path,
-        channel=args.channel,
-        method=args.method,
-        g_mps2=args.g,
-        split=args.split,
-        speed_from_dtau=speed,
-        launch_speed_from_dtau=launch,
-        speed_variants=speed_variants(args),
-        allow_truncated=args.allow_truncated,
-        **_detector_options(args),
+    det = _detector_options(args)
+    settings_from_options(**det)  # bad detector options: one error before any file
+    drag = drag_err = None
+    if getattr(args, "ball_mass", None) is not None:
+        drag = {
+            "mass_kg": args.ball_mass,
+            "radius_m": args.ball_radius,
+            "air_density_kgpm3": args.air_density,
+            "viscosity_Pas": args.air_viscosity,
+            "drag_coefficient": args.drag_coefficient,
+        }
+        errs = {"mass_kg": args.ball_mass_err, "radius_m": args.ball_radius_err}
+        drag_err = {k: v for k, v in errs.items() if v is not None} or None
+    options = {
+        "channel": args.channel,
+        "method": args.method,
+        "g_mps2": args.g,
+        "split": args.split,
+        "allow_truncated": args.allow_truncated,
+        **det,
+        **_error_options(args),
+    }
+    return ArchiveSettings(
+        options=options, drag=drag, drag_err=drag_err, plot=args.plot, report=args.report
     )
-    summary["speed_model"] = speed_desc
-    if getattr(args, "ball_mass_err", None) is not None or getattr(args, "ball_radius_err", None):
-        summary["speed_model"] += (
-            f"; V_err_mps and eps_err include the drag parameters' errors (mass "
-            f"+-{args.ball_mass_err or 0:g} kg, radius +-{args.ball_radius_err or 0:g} m, "
-            "first order; common to all impacts)"
-        )
-    stem = path.stem
-    V.check_finite_table(table, what=f"{path}: the impact table")
-    with plan:
-        write_csv(table, out / f"{stem}.csv", plan=plan, na_rep="", float_format="%.10g")
-        if args.plot:
-            from acoustics.figures import analysis_figure
-
-            wave = io.read_envelope(path, channel=summary["channel"])
-            fig = analysis_figure(table, waveform=wave, title=f"{path.name}: {len(table)} impacts")
-            save_figure(fig, out / f"{stem}.png", plan=plan)
-        if args.report:
-            from acoustics.report import report_html
-
-            write_text(report_html(table, summary, recording=path), out / f"{stem}.html", plan=plan)
-        write_json(summary, out / f"{stem}.json", plan=plan)
-    return summary
-
-
-def _write_index(out: Path, paths: list, summaries: list, errors: dict) -> None:
-    """``out/index.html``: one line per recording, linking its report (flags from its CSV)."""
-    import pandas as pd
-
-    from acoustics.report import write_index
-
-    by_path = {s["path"]: s for s in summaries}
-    rows = []
-    for path in paths:
-        row = {"name": path.name}
-        summ = by_path.get(str(path))
-        if summ is None:
-            row["error"] = errors.get(str(path), "failed")
-        else:
-            row.update(href=f"{path.stem}.html", summary=summ)
-            row["table"] = pd.read_csv(out / f"{path.stem}.csv", dtype={"flag": str})
-        rows.append(row)
-    write_index(out / "index.html", rows)
 
 
 # option -> (lo, hi, lo_open, why): physical bounds of the numbers analyse accepts
@@ -340,6 +330,7 @@ OPTION_BOUNDS = {
     "ratio_min": (0.0, None, True, ""),
     "snr_min": (0.0, None, True, ""),
     "min_interval_s": (0.0, None, True, ""),
+    "n_boot": (2, 100_000, False, "bootstrap replicates per impact"),
 }
 
 
@@ -347,56 +338,71 @@ def run(args) -> int:
     if not (args.g > 0 and args.g < 1e3):
         raise ParameterError(f"--g must be a positive acceleration in m/s^2, got {args.g}")
     V.check_options(args, OPTION_BOUNDS)
-    paths = [Path(r) for r in args.recordings]
-    stems = [p.stem for p in paths]
-    dup = sorted({s for s in stems if stems.count(s) > 1})
-    if dup:
-        raise ParameterError(
-            f"several recordings would write the same output name {dup}; "
-            "analyse them into different --out folders"
-        )
+    if args.jobs is not None and args.jobs < 1:
+        raise ParameterError(f"--jobs must be >= 1, got {args.jobs}")
+    if not args.split_s > 0:
+        raise ParameterError(f"--split-s must be > 0 s, got {args.split_s}")
+    from bouncelab.archive import analyse_archive, expand_inputs
+
+    inputs = expand_inputs(args.recordings)
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ParameterError(f"--out {out} exists and is not a folder")
-    hooks = speed_hooks(args)
-    # every output of the batch checked before the first recording is read
-    plans = [plan_outputs(p, out, args, paths) for p in paths]
-    for plan in plans:
-        plan.check()
-    from tqdm import tqdm
+    speed_hooks(args)  # checks the drag options
+    speed_variants(args)  # and their errors
+    settings = _settings(args)
+    single = len(inputs) == 1
 
-    from bouncelab.cli import environment_error, one_line
+    def report(key, rec):
+        if rec["status"] != "done":
+            if not single:
+                print(f"bouncelab analyse: error: {one_line(rec['error'])}", file=sys.stderr)
+            return
+        for note in rec["summary"]["notes"]:
+            print(f"bouncelab analyse: note: {rec['summary']['path']}: {note}", file=sys.stderr)
 
-    show = len(paths) > 1 and sys.stderr.isatty()
-    summaries, failed, errors = [], [], {}
-    bar = tqdm(paths, desc="analyse", unit="file", disable=not show, file=sys.stderr)
-    for path, plan in zip(bar, plans, strict=True):
-        try:
-            summ = _analyse_one(path, out, args, hooks, plan)
-        except Exception as exc:
-            # bad input or the environment (permission, disk full) fails this file only
-            env = environment_error(exc)
-            if not isinstance(exc, BounceLabError) and env is None:
-                raise
-            if len(paths) == 1:
-                raise
-            failed.append(str(path))
-            msg = one_line(exc) if isinstance(exc, BounceLabError) else f"{path}: {env}"
-            errors[str(path)] = msg
-            print(f"bouncelab analyse: error: {msg}", file=sys.stderr)
-            continue
-        for note in summ["notes"]:
-            print(f"bouncelab analyse: note: {path}: {note}", file=sys.stderr)
-        summaries.append(summ)
-    if args.report and len(paths) > 1:
-        _write_index(out, paths, summaries, errors)
+    from bouncelab.cli import one_line
+
+    # every output of the run is checked (bouncelab.archive.check_outputs) before the first
+    # recording is read; each recording's outputs are moved into place together
+    res = analyse_archive(
+        inputs,
+        out=out,
+        settings=settings,
+        jobs=args.jobs,
+        scheduler=args.scheduler,
+        split_s=args.split_s,
+        progress=not single and sys.stderr.isatty(),
+        on_result=report,
+    )
+    if single and res["failed"]:
+        raise BounceLabError(res["failed"][0][1])
     if args.json:
         from bouncelab.outputs import to_json
 
-        print(to_json(summaries if len(paths) > 1 else summaries[0]))
-    if failed:
+        summaries = res["summaries"]
+        print(to_json(summaries if not single else (summaries or [None])[0]))
+    if not single:
+        print(_summary_line(res), file=sys.stderr)
+    if res["failed"]:
         print(
-            f"bouncelab analyse: {len(failed)} of {len(paths)} recordings failed", file=sys.stderr
+            f"bouncelab analyse: {len(res['failed'])} of {len(inputs)} recordings failed",
+            file=sys.stderr,
         )
         return 1
     return 0
+
+
+def _summary_line(res: dict) -> str:
+    xrt = res["x_real_time"]
+    return (
+        f"bouncelab analyse: {res['n_files']} files: {res['n_done']} ok, {res['n_failed']} "
+        f"failed, {res['n_skipped']} skipped (done before); {res['n_impacts']} impacts in "
+        f"{res['audio_s'] / 3600:.3f} h of audio in {res['elapsed_s']:.1f} s "
+        f"({xrt:.0f}x real time, {res['jobs']} jobs); table {res['table']} "
+        f"({res['n_table_impacts']} impacts)"
+        if xrt
+        else f"bouncelab analyse: {res['n_files']} files: {res['n_done']} ok, "
+        f"{res['n_failed']} failed, {res['n_skipped']} skipped (done before); "
+        f"table {res['table']} ({res['n_table_impacts']} impacts)"
+    )
