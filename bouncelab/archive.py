@@ -554,9 +554,7 @@ def _write_outputs(task: dict, table: pd.DataFrame, summary: dict, h: str, elaps
             write_text(report_html(table, summary, recording=path), out / f"{key}.html", plan=plan)
         _plain(table).to_parquet(plan.tmp(_part_path(out, key)), index=False)
         write_json(summary, out / f"{key}.json", plan=plan)
-    outputs = [
-        q.relative_to(out).as_posix() for q, _ in plan.outputs if q.parent.name != PARTS_DIR
-    ]
+    outputs = [q.relative_to(out).as_posix() for q, _ in plan.outputs if q.parent.name != PARTS_DIR]
     return {
         "status": "done",
         "summary": summary,

@@ -4,6 +4,7 @@ merged impacts.parquet, Dask."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -167,6 +168,38 @@ def test_merge_repairs_a_wrong_start_state(arch):
     assert n_redone >= 1
 
 
+@pytest.mark.parametrize("per", [1, 4])
+def test_segments_with_bootstrap_errors_equal_serial(arch, per):
+    """The per-pick timing errors (acoustics/uncertainty.py, here its bootstrap with a
+    random stream per pick) do not depend on where a long file is cut into segments."""
+    path = arch / "long.wav"
+    opts = {"error_method": "bootstrap", "n_boot": 6}
+    plan = plan_recording(path, block_s=1.0, **opts)
+    segs = [
+        detect_segment(plan, f, min(f + per, plan.n_blocks)) for f in range(0, plan.n_blocks, per)
+    ]
+    parts, det, n_total, _ = merge_segments(plan, segs)
+    tab, summ = finish_recording(plan, parts, det, n_total)
+    ref, _ = analyse_recording(path, block_s=1.0, **opts)
+    pd.testing.assert_frame_equal(tab, ref, check_exact=True)
+    shift, _ = analyse_recording(path, block_s=1.0)
+    assert summ["tau_err"]["error_method"] == "bootstrap"
+    assert (tab["tau_err_s"] > 0).all() and not np.array_equal(tab["tau_err_s"], shift["tau_err_s"])
+
+
+def test_merge_repairs_a_wrong_last_pick(arch):
+    """The last pick (it limits the next pick's error window) is part of the seam state."""
+    plan = plan_recording(arch / "long.wav", block_s=1.0)
+    a = detect_segment(plan, 0, 6)
+    b = detect_segment(plan, 6, plan.n_blocks)
+    assert b.start_state["last_pick_s"] is not None
+    b.start_state = {**b.start_state, "last_pick_s": None}
+    parts, det, n_total, n_redone = merge_segments(plan, [a, b])
+    ref, _ = analyse_recording(arch / "long.wav", block_s=1.0)
+    pd.testing.assert_frame_equal(finish_recording(plan, parts, det, n_total)[0], ref)
+    assert n_redone >= 1
+
+
 # ---------------------------------------------------------------------------- resuming
 def test_rerun_skips_done_redoes_changed_and_failed(arch, tmp_path):
     src = tmp_path / "a"
@@ -267,6 +300,49 @@ def test_cli_bad_jobs_and_missing_pattern(arch, tmp_path, capsys):
     assert main(["analyse", str(arch / "*.flac"), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "--jobs must be >= 1" in err and "matches no file" in err
+
+
+def test_cli_report_pages_and_index_with_skipped_and_failed(arch, tmp_path, capsys):
+    """--report on an archive: a page per recording under its key, index.html linking
+    every page (recordings skipped on the rerun too) and naming the failure."""
+    src = tmp_path / "a"
+    for k in ("day0/r0", "day1/r1"):
+        (src / k).parent.mkdir(parents=True, exist_ok=True)
+        (src / f"{k}.wav").write_bytes((arch / f"{k}.wav").read_bytes())
+    (src / "bad.wav").write_text("not audio\n" * 50)
+    out = tmp_path / "o"
+    argv = ["analyse", str(src), "--out", str(out), "--report", "--jobs", "1"]
+    assert main(argv) == 1
+    for k in ("day0/r0", "day1/r1"):
+        page = (out / f"{k}.html").read_text()
+        assert "<html" in page and "<canvas" in page
+        assert json.loads((out / f"{k}.json").read_text())["path"].endswith(f"{k}.wav")
+    index = (out / "index.html").read_text()
+    assert 'href="day0/r0.html"' in index and 'href="day1/r1.html"' in index
+    assert "bad.wav" in index and "failed" in index
+    (out / "index.html").unlink()
+    assert main(argv) == 1  # the two done are skipped, the index lists them again
+    assert "2 skipped" in capsys.readouterr().err
+    index = (out / "index.html").read_text()
+    assert 'href="day0/r0.html"' in index and 'href="day1/r1.html"' in index
+    # a recording whose page would be the index is refused before anything is written
+    (src / "index.wav").write_bytes((arch / "day0/r0.wav").read_bytes())
+    before = sorted(p.name for p in out.rglob("*"))
+    assert main(argv) == 2
+    assert "index.html" in capsys.readouterr().err
+    assert sorted(p.name for p in out.rglob("*")) == before
+
+
+def test_cli_refused_runs_leave_nothing(arch, tmp_path, capsys):
+    """A bad single recording and an output that is an input: no folder, no file."""
+    out = tmp_path / "new" / "o"
+    assert main(["analyse", str(arch / "bad.wav"), "--out", str(out)]) == 2
+    assert not (tmp_path / "new").exists()
+    take = tmp_path / "take.csv"
+    take.write_text("a,b\n")
+    assert main(["analyse", str(take), "--out", str(tmp_path)]) == 2
+    assert "is the input" in capsys.readouterr().err and take.read_text() == "a,b\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["take.csv"]
 
 
 # ------------------------------------------------------------------------------- Dask

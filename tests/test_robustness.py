@@ -129,7 +129,22 @@ case(
     files={"h.wav": b"RIFF\x24\x00\x00\x00WAVEfmt "},
 )
 case("analyse-mp3-garbage", ["analyse", "{d}/x.mp3", "--out", "{d}/o"], 2, files={"x.mp3": b"ID3"})
-case("analyse-directory-as-input", ["analyse", "{d}", "--out", "{d}/o"], 2)
+# a folder is an input since issue 12 (its recordings, searched recursively)
+case("analyse-directory-as-input", ["analyse", "{d}", "--out", "{d}/o"], 0)
+case(
+    "analyse-folder-without-recordings",
+    ["analyse", "{d}/empty", "--out", "{d}/o"],
+    2,
+    "no recordings",
+    files={"empty/notes.txt": "no audio here"},
+)
+case(
+    "analyse-into-own-folder-table-input",
+    ["analyse", "{d}/impacts.parquet", "--out", "{d}"],
+    2,
+    "input",
+    files={"impacts.parquet": b"PAR1"},
+)
 case("analyse-out-is-file", [*A[:3], "{d}/s.toml"], 2)
 case("analyse-out-under-file", [*A[:3], "{d}/s.toml/x"], 2)
 case(
@@ -753,8 +768,12 @@ def test_disk_full_on_one_file_fails_that_file_only(base, tmp_path, capsys, monk
 
     monkeypatch.setattr(outputs.OutputPlan, "commit", commit)
     code, _, err = _run(
-        ["analyse", str(d / "rec.wav"), str(d / "rec2.wav"), "--out", str(d / "o")], capsys
+        ["analyse", str(d / "rec.wav"), str(d / "rec2.wav"), "--out", str(d / "o"), "--jobs", "1"],
+        capsys,
     )
     assert code == 1, err
     assert "No space left on device" in err and "internal error" not in err
-    assert sorted(p.name for p in (d / "o").iterdir()) == ["rec2.csv", "rec2.json"]
+    archive = {"manifest.sqlite", "impacts.parquet"}  # the archive's own files (issue 12)
+    names = [p.name for p in (d / "o").iterdir() if not p.name.startswith(".")]
+    assert sorted(set(names) - archive) == ["rec2.csv", "rec2.json"]
+    assert not [p for p in (d / "o").rglob("*") if ".part" in p.name]
