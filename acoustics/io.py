@@ -375,6 +375,31 @@ def iter_blocks(
         raise AudioError(f"{info.path}: no samples could be decoded (truncated or corrupt file)")
 
 
+class SegmentReader:
+    """``read(lo, hi)``: samples ``[lo, hi)`` of one channel of a file kept open.
+
+    For short windows of a long recording (the guided pass of :mod:`acoustics.guided`);
+    use as a context manager.
+    """
+
+    def __init__(self, path: str | os.PathLike, channel: int, info: AudioInfo | None = None):
+        self.info = probe(path) if info is None else info
+        self.channel = int(channel)
+        self._f = None
+
+    def __enter__(self):
+        self._f = sf.SoundFile(str(self.info.path))
+        return self
+
+    def __exit__(self, *exc):
+        self._f.close()
+
+    def __call__(self, lo: int, hi: int) -> np.ndarray:
+        lo = max(0, int(lo))
+        self._f.seek(lo)
+        return _read_frames(self._f, max(0, int(hi) - lo), self.info.path, self.channel)
+
+
 def read_envelope(
     path: str | os.PathLike, *, channel: int | None = None, n_max: int = 200_000
 ) -> tuple[np.ndarray, np.ndarray]:

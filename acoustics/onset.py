@@ -125,6 +125,8 @@ class DetectorSettings:
     weak_dB: float = 26.0  # drop detections this much weaker than a neighbour (see below)
     weak_before_s: float = 0.1  # ... than one in the 100 ms before (clutter in a loud tail)
     weak_after_s: float = 5e-3  # ... or in the 5 ms after (precursor of a loud onset)
+    guided: bool = True  # second pass where each drop's chain predicts the next bounce
+    guided_pfa: float = 1e-3  # ... accepting a window's best onset at this false-alarm rate
 
     def validate(self, fs_Hz: float) -> DetectorSettings:
         for name in (
@@ -157,6 +159,8 @@ class DetectorSettings:
             raise ParameterError(
                 f"highpass_Hz = {self.highpass_Hz} Hz must be below 0.45 fs = {0.45 * fs_Hz} Hz"
             )
+        if not 0 < self.guided_pfa < 1:
+            raise ParameterError(f"guided_pfa must be in (0, 1), got {self.guided_pfa!r}")
         if not 2 <= self.lpc_order <= 64:
             raise ParameterError("lpc_order must be in 2..64")
         if self.clip_level is not None and not self.clip_level > 0:
@@ -1020,6 +1024,7 @@ class BlockDetector:
         self._template = None  # method "xcorr": (waveform, tau_s, window start in s)
         self._xcorr_diffs: list = []  # method "xcorr": (xcorr - aic) of the first clean ones
         self.clip_level = self.st.clip_level
+        self.clip_seen = 0.0  # the largest clip level of the blocks so far (0: none)
 
     @property
     def context(self) -> int:
@@ -1131,30 +1136,8 @@ class BlockDetector:
         else:
             clip = float(self.clip_level)
         floor_s = floor_hop[np.clip(ons // hop, 0, max(nh - 1, 0))] / hop if nh else np.zeros(0)
-        t = np.empty(ons.size)
-        err = np.empty(ons.size)
-        amp0 = np.empty(ons.size)
-        flag = np.zeros(ons.size, dtype=np.int64)
-        w_post = max(4, int(round(self.st.fwd_s * self.fs_Hz)))
-        k_pre = max(3, int(round(2e-5 * self.fs_Hz)))
-        lpc_len = max(4 * self.st.lpc_order, int(round(self.st.lpc_window_s * self.fs_Hz)))
-        _refine_kernel(
-            y,
-            x,
-            ons,
-            prev,
-            floor_s,
-            clip,
-            1 if self.method == "threshold" else 0,
-            w_post,
-            k_pre,
-            self.st.lpc_order,
-            lpc_len,
-            t,
-            err,
-            amp0,
-            flag,
-        )
+        self.clip_seen = max(self.clip_seen, clip)
+        t, err, amp0, flag = self.pick(y, x, ons, prev, floor_s, clip)
         self._last_onset = int(ons[-1]) + start
         # amplitude: peak |y| from the onset to 2 ms later or to the next onset
         na = int(round(self.st.amplitude_window_s * self.fs_Hz))
@@ -1178,6 +1161,54 @@ class BlockDetector:
             }
         )
         return df
+
+    def pick(self, y, x, ons, prev, floor_s, clip):
+        """Sub-sample onsets of sample-level picks (the method's picker, any caller).
+
+        Parameters
+        ----------
+        y, x : ndarray
+            High-passed and raw signal (same samples).
+        ons, prev : ndarray of int64
+            Sample-level picks and, per pick, the previous onset (index into ``y``; the
+            tail predictor is fitted after it).
+        floor_s : ndarray
+            Noise power per sample at each pick.
+        clip : float
+            ``|x|`` at which the recording clips (0: none).
+
+        Returns
+        -------
+        t, err, amp0, flag : ndarray
+            Onset (samples into ``y``), its 1-sigma error (samples), the onset amplitude
+            and the flag bits (1 clipped, 2 tail removed, 4 pick failed).
+        """
+        ons = np.ascontiguousarray(ons, dtype=np.int64)
+        t = np.empty(ons.size)
+        err = np.empty(ons.size)
+        amp0 = np.empty(ons.size)
+        flag = np.zeros(ons.size, dtype=np.int64)
+        w_post = max(4, int(round(self.st.fwd_s * self.fs_Hz)))
+        k_pre = max(3, int(round(2e-5 * self.fs_Hz)))
+        lpc_len = max(4 * self.st.lpc_order, int(round(self.st.lpc_window_s * self.fs_Hz)))
+        _refine_kernel(
+            np.ascontiguousarray(y, dtype=np.float64),
+            np.ascontiguousarray(x, dtype=np.float64),
+            ons,
+            np.ascontiguousarray(prev, dtype=np.int64),
+            np.ascontiguousarray(floor_s, dtype=np.float64),
+            float(clip),
+            1 if self.method == "threshold" else 0,
+            w_post,
+            k_pre,
+            self.st.lpc_order,
+            lpc_len,
+            t,
+            err,
+            amp0,
+            flag,
+        )
+        return t, err, amp0, flag
 
     def finalize(self, impacts: pd.DataFrame) -> pd.DataFrame:
         """Last step after all blocks: ``xcorr`` impacts not re-timed get the offset."""
@@ -1319,6 +1350,7 @@ def detect_impacts(
     fs_Hz: float,
     method: str = "aic",
     settings: DetectorSettings | None = None,
+    return_detector: bool = False,
     **detector_opts,
 ) -> pd.DataFrame:
     """Detect the impacts in a signal and time their onsets to a fraction of a sample.
@@ -1334,6 +1366,9 @@ def detect_impacts(
         fast, "xcorr" relative to a template impact.
     settings : DetectorSettings, optional
         Detector parameters; or give them as keyword options (``ratio_min=...``).
+    return_detector : bool
+        Also return the :class:`BlockDetector` (its picker and state, for the guided
+        pass of :mod:`acoustics.guided`).
 
     Returns
     -------
@@ -1369,4 +1404,4 @@ def detect_impacts(
     imp = det.finalize(det.process(x, 0, 0, x.size)) if x.size else _empty_table()
     imp, n_weak = remove_clutter(imp, det.st)
     imp.attrs.update(n_clutter_removed=n_weak)
-    return imp
+    return (imp, det) if return_detector else imp

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from acoustics import io, onset, sequence
+from acoustics import guided, io, onset, sequence
 from bouncelab.errors import AudioError, ParameterError
 
 __all__ = ["analyse_recording", "analyse_signal", "TABLE_COLUMNS", "finish_table"]
@@ -35,6 +35,7 @@ TABLE_COLUMNS = [
     "eps_err",
     "amplitude",
     "snr_dB",
+    "pfa",
     "flag",
 ]
 
@@ -60,12 +61,15 @@ def finish_table(
     resolve_s: float = 2.5e-3,
     speed_from_dtau=None,
     launch_speed_from_dtau=None,
+    labels=None,
     **sequence_opts,
 ) -> pd.DataFrame:
     """Impact table (Eq. (2), flags) from detected impacts (``tau_s``, ``tau_err_s``, ...).
 
-    Detector columns ``amplitude``, ``snr_dB`` are carried over; a ``clipped`` impact gets
-    the flag ``clipped`` added. ``impacts`` must be sorted by ``tau_s``.
+    Detector columns ``amplitude``, ``snr_dB``, ``pfa`` are carried over; a ``clipped``
+    impact gets the flag ``clipped`` added, one found only by the guided search
+    (column ``faint``) the flag ``faint``. ``impacts`` must be sorted by ``tau_s``;
+    ``labels``: sequence labels per impact (:func:`acoustics.guided.walk_chains`).
     """
     amp = impacts["amplitude"].to_numpy() if "amplitude" in impacts else None
     # numpy columns, one DataFrame at the end
@@ -78,19 +82,21 @@ def finish_table(
             resolve_s=resolve_s,
             speed_from_dtau=speed_from_dtau,
             launch_speed_from_dtau=launch_speed_from_dtau,
+            labels=labels,
             **sequence_opts,
         ),
     )
     rows = cols["row"]  # impact_table sorts its input; impacts are sorted already
-    for col in ("amplitude", "snr_dB"):
+    for col in ("amplitude", "snr_dB", "pfa"):
         cols[col] = impacts[col].to_numpy()[rows] if col in impacts else np.full(rows.size, np.nan)
-    if "clipped" in impacts and rows.size:
-        clipped = np.flatnonzero(impacts["clipped"].to_numpy()[rows])
-        if clipped.size:
-            flag = cols["flag"].astype(object)
-            for j in clipped:
-                flag[j] = f"{flag[j]};clipped" if flag[j] else "clipped"
-            cols["flag"] = flag
+    for col in ("clipped", "faint"):
+        if col in impacts and rows.size:
+            marked = np.flatnonzero(impacts[col].to_numpy()[rows])
+            if marked.size:
+                flag = cols["flag"].astype(object)
+                for j in marked:
+                    flag[j] = f"{flag[j]};{col}" if flag[j] else col
+                cols["flag"] = flag
     out = pd.DataFrame({c: cols[c] for c in TABLE_COLUMNS})
     out.attrs["rejected_tau_s"] = rejected
     return out
@@ -109,6 +115,47 @@ _IMPACT_DEFAULTS = {
     for k, p in inspect.signature(sequence.impact_table).parameters.items()
     if p.kind is inspect.Parameter.KEYWORD_ONLY
 }
+
+
+def _guided_pass(
+    imp: pd.DataFrame, det: onset.BlockDetector, read, n_samples: int, seq_opts: dict
+) -> tuple[pd.DataFrame, np.ndarray | None, int]:
+    """First-pass impacts plus those of the guided walk (:mod:`acoustics.guided`).
+
+    Returns the impacts (sorted, with columns ``pfa`` and ``faint``), their sequence
+    labels (None: no walk, the tracker of :func:`finish_table` decides) and the number of
+    windows searched.
+    """
+    st = det.st
+    imp = imp.copy()
+    n_fwd = max(1, int(round(st.fwd_s * det.fs_Hz)))
+    imp["pfa"] = guided.first_pass_pfa(imp["trigger_ratio"].to_numpy(), n_fwd)
+    imp["faint"] = np.zeros(len(imp), dtype=bool)
+    opts = _impact_options(**seq_opts)
+    if not st.guided or opts["split"] != "track" or len(imp) < guided.MIN_CHAIN:
+        return imp, None, 0
+    t = imp["tau_s"].to_numpy()
+    amp = imp["amplitude"].to_numpy()
+    labels = sequence.track_sequences(
+        t, amp, eps_range=opts["eps_range"], max_flight_s=opts["max_flight_s"]
+    )
+    floor = amp**2 / 10 ** (imp["snr_dB"].to_numpy() / 10)
+
+    def floor_at(tau_s: float) -> float:
+        j = int(np.clip(np.searchsorted(t, tau_s), 1, t.size - 1))
+        return float(floor[j - 1] if tau_s - t[j - 1] < t[j] - tau_s else floor[j])
+
+    search = guided.WindowSearch(det, read, n_samples, floor_at, st.guided_pfa)
+    lab, found = guided.walk_chains(t, labels, search, resolve_s=st.min_interval_s)
+    if found:
+        new = pd.DataFrame(found)
+        if det.method == "xcorr" and det._xcorr_diffs:
+            new["tau_s"] += float(np.median(det._xcorr_diffs)) / det.fs_Hz
+        imp = pd.concat([imp, new[imp.columns]], ignore_index=True)
+        order = np.argsort(imp["tau_s"].to_numpy(), kind="stable")
+        imp = imp.iloc[order].reset_index(drop=True)
+        lab = lab[order]
+    return imp, lab, search.n_windows
 
 
 def _summary(
@@ -147,6 +194,8 @@ def _summary(
         "elapsed_s": elapsed_s,
         "x_real_time": (n_samples / fs_Hz) / elapsed_s if elapsed_s > 0 else None,
         "n_clutter_removed": int(imp.attrs.get("n_clutter_removed", 0)),
+        "n_faint": int(imp["faint"].sum()) if "faint" in imp else 0,
+        "n_guided_windows": int(imp.attrs.get("n_guided_windows", 0)),
         "n_rejected": len(rejected),
         "rejected_tau_s": rejected,
         "notes": notes,
@@ -191,9 +240,15 @@ def analyse_signal(
     t0 = time.perf_counter()
     det_opts, seq_opts = _split_opts(dict(detector_opts))
     settings = onset.settings_from_options(**det_opts)
-    imp = onset.detect_impacts(x, fs_Hz=fs_Hz, method=method, settings=settings)
+    x = np.asarray(x, dtype=np.float64)
+    imp, det = onset.detect_impacts(
+        x, fs_Hz=fs_Hz, method=method, settings=settings, return_detector=True
+    )
+    imp, labels, n_win = _guided_pass(imp, det, lambda lo, hi: x[lo:hi], x.size, seq_opts)
+    imp.attrs["n_guided_windows"] = n_win
     tab = finish_table(
         imp,
+        labels=labels,
         g_mps2=g_mps2,
         resolve_s=settings.min_interval_s,
         speed_from_dtau=speed_from_dtau,
@@ -291,9 +346,12 @@ def analyse_recording(
     imp = det.finalize(imp)
     imp = imp[imp["tau_s"].notna()].sort_values("tau_s", kind="stable").reset_index(drop=True)
     imp, n_weak = onset.remove_clutter(imp, settings)
-    imp.attrs.update(n_clutter_removed=n_weak)
+    with io.SegmentReader(path, ch, info) as read:
+        imp, labels, n_win = _guided_pass(imp, det, read, n_total, seq_opts)
+    imp.attrs.update(n_clutter_removed=n_weak, n_guided_windows=n_win)
     tab = finish_table(
         imp,
+        labels=labels,
         g_mps2=g_mps2,
         resolve_s=settings.min_interval_s,
         speed_from_dtau=speed_from_dtau,

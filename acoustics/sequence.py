@@ -500,6 +500,7 @@ def impact_table(
     double_factor: float = 0.6,
     speed_from_dtau: Callable | None = None,
     launch_speed_from_dtau: Callable | None = None,
+    labels=None,
 ) -> pd.DataFrame:
     """Split impacts into drop sequences and compute Eq. (2) with errors and flags.
 
@@ -530,6 +531,10 @@ def impact_table(
         Thresholds of the ``missed?`` and ``double?`` flags (see the module docstring).
     speed_from_dtau, launch_speed_from_dtau : callable, optional
         Drag hook (module docstring); default the drag-free Eq. (2).
+    labels : array_like of int, shape (n,), optional
+        Sequence label per impact (in the order of ``tau_s``; -1 = not an impact), as
+        :func:`track_sequences` returns them, e.g. from the guided walk of
+        :func:`acoustics.guided.walk_chains`; given, ``split`` is not used.
 
     Returns
     -------
@@ -558,6 +563,7 @@ def impact_table(
         double_factor=double_factor,
         speed_from_dtau=speed_from_dtau,
         launch_speed_from_dtau=launch_speed_from_dtau,
+        labels=labels,
     )
     tab = pd.DataFrame(cols)
     tab.attrs["rejected_tau_s"] = rejected
@@ -579,6 +585,7 @@ def _impact_columns(
     double_factor,
     speed_from_dtau,
     launch_speed_from_dtau,
+    labels=None,
 ) -> tuple[dict, list]:
     """:func:`impact_table` as a dict of numpy columns and the rejected times (no pandas)."""
     t = np.asarray(tau_s, dtype=float).ravel()
@@ -602,7 +609,12 @@ def _impact_columns(
     amp = None if amplitude is None else np.asarray(amplitude, dtype=float).ravel()[order]
     if t.size > 1 and (np.diff(t) <= 0).any():
         raise ParameterError("impact times must be distinct")
-    if split == "track":
+    if labels is not None:
+        seq = np.asarray(labels, dtype=np.int64).ravel()
+        if seq.shape != t.shape:
+            raise ParameterError(f"labels has {seq.size} values for {t.size} impact times")
+        seq = seq[order]
+    elif split == "track":
         seq = track_sequences(t, amp, eps_range=eps_range, max_flight_s=max_flight_s)
     else:
         seq = _split(t, split_factor, max_flight_s)

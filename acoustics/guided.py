@@ -1,0 +1,289 @@
+"""Physics-guided second pass: follow each drop where the next bounce must be.
+
+The first pass (:mod:`acoustics.onset`) triggers on a jump of power or of a predictor's
+error over the *whole* recording, so its thresholds must keep the false alarms of hours
+of sound low; a late bounce that arrives inside the ring-down of the previous one can be
+far above the noise and still below them. Once a drop's chain of impacts is known
+(:func:`acoustics.sequence.track_sequences`), the next impact is expected near
+
+    tau_pred = tau_i + eps_hat * dtau_i,
+
+with ``eps_hat`` the median of the chain's last five flight ratios and its scatter the
+robust (MAD) scatter of the chain's last ten log-ratios. :func:`walk_chains` walks each
+chain forward from its start: a first-pass detection in the window around the
+prediction is the next impact; otherwise the window is searched again by
+:class:`WindowSearch`, a test whose threshold comes from the local background itself.
+
+The test (:meth:`WindowSearch.__call__`): an AR model (order up to ``lpc_order``) is
+fitted on the high-passed signal between the previous impact (+1 ms) and the window, the
+*ring-down of the previous impacts plus the noise* as it is just before the window; its
+one-step prediction error ``e`` is white with power ``s^2`` while only that background
+goes on (a sum of damped modes is linearly predictable; the noise is the innovation),
+and a new onset is not predictable. ``s^2`` is the median of ``e^2`` over the fit and the
+window divided by 0.4549 (the median of chi^2 with one degree of freedom: robust to the
+onset inside the window). The statistic is the largest sum of ``e^2 / s^2`` over
+``m`` = 0.25 ms in the window, chi^2 with ``m`` degrees of freedom under the background
+alone; its false-alarm probability is ``P = min(1, N chi2.sf(S, m))`` with ``N`` the
+number of disjoint 0.25 ms positions in the window (Bonferroni). An impact is accepted
+when ``P <= guided_pfa`` (default 1e-3) and is timed by the detector's own sub-sample
+picker (:meth:`acoustics.onset.BlockDetector.pick`), so its ``tau_err_s`` is made the
+same way as the first pass's. Everything is relative to the measured background: the
+result does not depend on the recording's level.
+
+The walk of a chain stops when the predicted flight is shorter than the detector
+resolves (``min_interval_s``) or when neither the window nor the one after the next
+(a bounce that is not heard at all: ``tau_i + dtau_i (eps + eps^2)``) holds an impact.
+Detections that are not at a predicted time (clicks, speech, handling, bursts) are
+skipped: they never end a chain. Walking also joins the pieces of a drop that the
+tracker split at a missed impact.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+from scipy import signal, stats
+
+from acoustics import onset
+
+__all__ = ["walk_chains", "WindowSearch", "first_pass_pfa", "GUIDED_COLUMNS"]
+
+GUIDED_COLUMNS = ("pfa", "faint")
+_CHI2_MEDIAN_1 = 0.454936  # median of chi^2 with one degree of freedom
+MIN_CHAIN = 4  # impacts of a tracked chain before it is walked (two eps)
+
+
+def first_pass_pfa(trigger_ratio: np.ndarray, n_samples: int) -> np.ndarray:
+    """False-alarm probability of one first-pass trigger test (white Gaussian background).
+
+    The energy trigger compares the mean power of ``n_samples`` (the forward window)
+    with the background's; under the background alone their ratio is chi^2_n / n.
+    """
+    r = np.asarray(trigger_ratio, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return stats.chi2.sf(n_samples * np.maximum(r, 0.0), n_samples)
+
+
+def _predict(times: list, resolve_s: float):
+    """``(tau_pred, half_window_s, flight_pred_s, eps_hat)`` of the next impact, or None."""
+    d = np.diff(np.asarray(times[-12:]))
+    lr = np.log(d[1:] / d[:-1])
+    if lr.size == 0:
+        return None
+    eps_hat = float(np.exp(np.median(lr[-5:])))
+    tail = lr[-10:]
+    sig = 1.4826 * float(np.median(np.abs(tail - np.median(tail)))) if tail.size >= 3 else 0.05
+    sig = max(sig, 0.01)
+    flight = eps_hat * d[-1]
+    if flight < resolve_s:
+        return None
+    half = float(np.clip(4.0 * sig * flight, 5e-4, 0.3 * flight))
+    return times[-1] + flight, half, flight, eps_hat
+
+
+def walk_chains(
+    tau_s: np.ndarray,
+    labels: np.ndarray,
+    search: Callable | None,
+    *,
+    resolve_s: float,
+) -> tuple[np.ndarray, list]:
+    """Walk every tracked chain forward; new sequence labels and the impacts found anew.
+
+    Parameters
+    ----------
+    tau_s : ndarray
+        First-pass detection times (sorted), s.
+    labels : ndarray of int
+        :func:`acoustics.sequence.track_sequences` labels of the detections.
+    search : callable or None
+        ``search(lo_s, hi_s, prev_s)`` -> dict with ``tau_s`` (and the detector's
+        columns) of an impact found in ``[lo_s, hi_s]``, or None; None: only first-pass
+        detections are followed.
+    resolve_s : float
+        Shortest flight the detector resolves: the walk stops below it.
+
+    Returns
+    -------
+    labels : ndarray of int
+        Sequence label per first-pass detection, then per new impact (in the order of
+        ``found``); -1 for detections inside a walked drop but not in it.
+    found : list of dict
+        The impacts found by ``search``, in the order of the walk.
+    """
+    t = np.asarray(tau_s, dtype=float)
+    lab = np.asarray(labels, dtype=np.int64)
+    used = np.zeros(t.size, dtype=bool)
+    found: list = []
+    chains: list = []  # per chain: list of (time, ("d", index) | ("n", index into found))
+    starts = []
+    for k in np.unique(lab[lab >= 0]):
+        m = np.flatnonzero(lab == k)
+        if m.size >= MIN_CHAIN:
+            starts.append(m)
+    starts.sort(key=lambda m: t[m[0]])
+    for m in starts:
+        if used[m[0]]:
+            continue
+        members = [(t[j], ("d", int(j))) for j in m[:3]]
+        rest = [int(j) for j in m[3:]]
+        used[m[:3]] = True
+        while True:
+            times = [c[0] for c in members]
+            pr = _predict(times, resolve_s)
+            if pr is None:
+                break
+            tp, half, flight, eps_hat = pr
+            step = _next_member(t, used, tp, half)
+            if step is None and search is not None:
+                hit = search(tp - half, tp + half, times[-1])
+                if hit is not None:
+                    found.append(hit)
+                    members.append((hit["tau_s"], ("n", len(found) - 1)))
+                    continue
+            if step is None:
+                # a bounce not heard at all: the one after it, with a wider window
+                tp2 = times[-1] + flight * (1 + eps_hat)
+                step = _next_member(t, used, tp2, 2 * half)
+            if step is None:
+                # the tracker's chain goes on where the prediction did not look
+                later = [j for j in rest if not used[j] and t[j] > times[-1]]
+                if not later:
+                    break
+                step = later[0]
+            used[step] = True
+            members.append((t[step], ("d", int(step))))
+        chains.append(members)
+    out_det = np.full(t.size, -1, dtype=np.int64)
+    out_new = np.full(len(found), -1, dtype=np.int64)
+    spans = [(c[0][0], c[-1][0]) for c in chains]
+    for q, c in enumerate(chains):
+        for _, (kind, j) in c:
+            (out_det if kind == "d" else out_new)[j] = q
+    nq = len(chains)
+    off = nq
+    for j in np.flatnonzero(out_det < 0):
+        if any(lo <= t[j] <= hi for lo, hi in spans):
+            continue  # inside a drop but not in it: rejected
+        if lab[j] >= 0:
+            out_det[j] = off + lab[j]
+    # renumber in time order of each sequence's first impact
+    all_lab = np.concatenate([out_det, out_new])
+    all_t = np.concatenate([t, [f["tau_s"] for f in found]])
+    ok = all_lab >= 0
+    if ok.any():
+        uniq = np.unique(all_lab[ok])
+        first = np.array([all_t[all_lab == u].min() for u in uniq])
+        rank = np.empty(uniq.size, dtype=np.int64)
+        rank[np.argsort(first, kind="stable")] = np.arange(uniq.size)
+        all_lab[ok] = rank[np.searchsorted(uniq, all_lab[ok])]
+    return all_lab, found
+
+
+def _next_member(t, used, tp, half):
+    lo, hi = np.searchsorted(t, [tp - half, tp + half])
+    cand = [j for j in range(lo, hi) if not used[j]]
+    if not cand:
+        return None
+    return min(cand, key=lambda j: abs(t[j] - tp))
+
+
+class WindowSearch:
+    """The guided test in one window of a recording (module docstring).
+
+    Parameters
+    ----------
+    det : acoustics.onset.BlockDetector
+        The first pass's detector (its settings, high-pass and sub-sample picker).
+    read : callable
+        ``read(lo, hi)`` -> raw samples ``[lo, hi)`` of the analysed channel (absolute
+        sample indices, clipped to the recording by the caller's reader).
+    n_samples : int
+        Length of the recording.
+    floor_at : callable
+        ``floor_at(tau_s)`` -> noise power per sample near ``tau_s`` (the first pass's).
+    pfa : float
+        False-alarm probability accepted per window.
+    """
+
+    def __init__(self, det, read: Callable, n_samples: int, floor_at: Callable, pfa: float):
+        self.det = det
+        self.read = read
+        self.n = int(n_samples)
+        self.floor_at = floor_at
+        self.pfa = float(pfa)
+        fs = det.fs_Hz
+        self.m = max(4, int(round(2.5e-4 * fs)))
+        self.fit_len = max(4 * det.st.lpc_order, int(round(5e-3 * fs)))
+        self.lpc_len = max(4 * det.st.lpc_order, int(round(det.st.lpc_window_s * fs)))
+        self.warm = int(round(max(0.02, 20.0 / det.st.highpass_Hz) * fs))
+        self.post = int(round(max(det.st.fwd_s, det.st.amplitude_window_s) * fs)) + 8
+        self.back = int(round(2e-3 * fs))
+        self.n_windows = 0
+
+    def __call__(self, lo_s: float, hi_s: float, prev_s: float) -> dict | None:
+        det = self.det
+        fs = det.fs_Hz
+        self.n_windows += 1
+        a = int(np.floor(lo_s * fs))
+        b = int(np.ceil(hi_s * fs))
+        prev = int(round(prev_s * fs))
+        fit_lo = max(prev + int(round(1e-3 * fs)), a - self.fit_len, 0)
+        if b + self.m + self.post > self.n or a - fit_lo < 16:
+            return None
+        g0 = max(0, min(fit_lo, prev) - self.lpc_len - self.warm)
+        g1 = min(self.n, b + self.m + self.post)
+        x = np.ascontiguousarray(self.read(g0, g1), dtype=np.float64)
+        y = signal.sosfilt(det.sos, x)
+        f0, a0, b0 = fit_lo - g0, a - g0, b - g0
+        p = min(det.st.lpc_order, (a0 - f0) // 4)
+        if p < 2:
+            return None
+        seg = y[f0:a0]
+        ac = np.array([seg[q:] @ seg[: seg.size - q] for q in range(p + 1)])
+        if not ac[0] > 0:
+            return None
+        coef, _ = onset._levinson(ac, p)
+        e = signal.lfilter(np.r_[1.0, -coef[1:]], 1.0, y[f0 - p : b0 + self.m] if f0 >= p else y)
+        e = e[p:] if f0 >= p else e[f0:]
+        e2 = e * e  # e[k] is the error at y[f0 + k]
+        s2 = float(np.median(e2)) / _CHI2_MEDIAN_1
+        if not s2 > 0:
+            return None
+        c = np.concatenate([[0.0], np.cumsum(e2 / s2)])
+        k0, k1 = a0 - f0, b0 - f0
+        stat = c[k0 + self.m : k1 + self.m + 1] - c[k0 : k1 + 1]
+        kb = int(np.argmax(stat))
+        s_max = float(stat[kb])
+        n_tests = max(1.0, (k1 - k0 + 1) / self.m)
+        pfa = min(1.0, n_tests * float(stats.chi2.sf(s_max, self.m)))
+        if pfa > self.pfa:
+            return None
+        # sample-level pick: AIC change point of the error from 2 ms before the loudest
+        # 0.25 ms to its end (the first departure, not the loudest part of the impact)
+        lo = max(k0 + kb - self.back, 0)
+        hi = min(k0 + kb + self.m, e.size)
+        na = int(onset._aic_kernel(e, lo, hi)) + f0 if hi - lo > 8 else k0 + kb + f0
+        floor = float(self.floor_at(na / fs + g0 / fs))
+        clip = det.clip_level if det.clip_level is not None else det.clip_seen
+        tt, err, amp0, flag = det.pick(
+            y, x, np.array([na]), np.array([prev - g0]), np.array([floor]), clip
+        )
+        namp = int(round(det.st.amplitude_window_s * fs))
+        amp, clipped = onset._peak_kernel(y, x, np.array([na], dtype=np.int64), namp, clip)
+        flag = int(flag[0]) | int(clipped[0])
+        return {
+            "tau_s": (tt[0] + g0) / fs,
+            "tau_err_s": err[0] / fs,
+            "amplitude": float(amp[0]),
+            "snr_dB": float(10 * np.log10(max(amp[0] ** 2, 1e-300) / max(floor, 1e-300))),
+            "onset_amplitude": float(amp0[0]),
+            "trigger_ratio": s_max / self.m,
+            "clipped": bool(flag & 1),
+            "tail_removed": bool(flag & 2),
+            "pick_failed": bool(flag & 4),
+            "xcorr_skipped": det.method == "xcorr",
+            "pfa": pfa,
+            "faint": True,
+        }
