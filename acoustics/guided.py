@@ -9,7 +9,8 @@ far above the noise and still below them. Once a drop's chain of impacts is know
     tau_pred = tau_i + eps_hat * dtau_i,
 
 with ``eps_hat`` the median of the chain's last five flight ratios and its scatter the
-robust (MAD) scatter of the chain's last ten log-ratios. :func:`walk_chains` walks each
+robust (MAD) scatter ``s`` of the chain's last twenty log-ratios (at least 0.01); the
+window is ``tau_pred +- 3 s eps_hat dtau_i`` (at least 0.5 ms, at most 0.3 of the flight). :func:`walk_chains` walks each
 chain forward from its start: a first-pass detection in the window around the
 prediction is the next impact; otherwise the window is searched again by
 :class:`WindowSearch`, a test whose threshold comes from the local background itself.
@@ -52,6 +53,7 @@ __all__ = ["walk_chains", "WindowSearch", "first_pass_pfa", "GUIDED_COLUMNS"]
 GUIDED_COLUMNS = ("pfa", "faint")
 _CHI2_MEDIAN_1 = 0.454936  # median of chi^2 with one degree of freedom
 MIN_CHAIN = 4  # impacts of a tracked chain before it is walked (two eps)
+WINDOW_SIGMA = 3.0  # half-width of the search window in units of the predicted scatter
 
 
 def first_pass_pfa(trigger_ratio: np.ndarray, n_samples: int) -> np.ndarray:
@@ -72,13 +74,13 @@ def _predict(times: list, resolve_s: float):
     if lr.size == 0:
         return None
     eps_hat = float(np.exp(np.median(lr[-5:])))
-    tail = lr[-10:]
+    tail = lr[-20:]
     sig = 1.4826 * float(np.median(np.abs(tail - np.median(tail)))) if tail.size >= 3 else 0.05
     sig = max(sig, 0.01)
     flight = eps_hat * d[-1]
     if flight < resolve_s:
         return None
-    half = float(np.clip(4.0 * sig * flight, 5e-4, 0.3 * flight))
+    half = float(np.clip(WINDOW_SIGMA * sig * flight, 5e-4, 0.3 * flight))
     return times[-1] + flight, half, flight, eps_hat
 
 

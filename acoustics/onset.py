@@ -114,7 +114,8 @@ class DetectorSettings:
     snr_min: float = 10.0  # 10 dB above the noise floor in power
     floor_window_s: float = 1.0  # noise floor: 2 % quantile of 16 ms frames over 1 s
     floor_quantile: float = 0.02  # low: dense ring-downs must not count as noise
-    floor_min: float = 1e-10  # -100 dBFS per sample: below 16-bit quantisation noise
+    floor_min: float = 1e-10  # floor >= 1e-10 x the loudest 16 ms frame within the floor
+    # window (100 dB down; relative, so the detector does not depend on the level)
     min_interval_s: float = 2.5e-3  # shortest flight resolved (forward + back windows)
     lpc_order: int = 16  # autoregressive order of the tail predictor (8 damped modes)
     tail_trigger: bool = True  # also trigger on the prediction error inside loud ring-downs
@@ -1057,7 +1058,10 @@ class BlockDetector:
         fl = ndimage.percentile_filter(
             fr, 100 * self.st.floor_quantile, size=g["nfr"], mode="nearest"
         )
-        fl = np.maximum(fl, self.st.floor_min)
+        # relative lower bound: the loudest frame within the same window (no absolute
+        # level: a recording scaled by any factor gives the same impacts)
+        top = ndimage.maximum_filter1d(fr, size=g["nfr"], mode="nearest")
+        fl = np.maximum(fl, np.maximum(self.st.floor_min * top, 1e-300))
         floor_hop = np.repeat(fl, nfh)[:nh] * hop  # same units as e_hop (summed power)
         if floor_hop.size < nh:
             floor_hop = np.append(floor_hop, np.full(nh - floor_hop.size, fl[-1] * hop))
