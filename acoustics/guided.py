@@ -44,7 +44,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from scipy import signal, stats
+from scipy import signal, special
 
 from acoustics import onset
 
@@ -64,7 +64,7 @@ def first_pass_pfa(trigger_ratio: np.ndarray, n_samples: int) -> np.ndarray:
     """
     r = np.asarray(trigger_ratio, dtype=float)
     with np.errstate(invalid="ignore"):
-        return stats.chi2.sf(n_samples * np.maximum(r, 0.0), n_samples)
+        return special.chdtrc(n_samples, n_samples * np.maximum(r, 0.0))
 
 
 def _predict(times: list, resolve_s: float):
@@ -140,10 +140,20 @@ def walk_chains(
             step = _next_member(t, used, tp, half)
             if step is None and search is not None:
                 hit = search(tp - half, tp + half, times[-1])
+                if hit is not None and hit["tau_s"] - times[-1] < resolve_s:
+                    hit = None  # the tail of the previous impact, not a new one
+                if hit is not None and any(
+                    abs(f["tau_s"] - hit["tau_s"]) < resolve_s for f in found[-50:]
+                ):
+                    hit = None  # found already (by the walk of an overlapping chain)
                 if hit is not None:
-                    found.append(hit)
-                    members.append((hit["tau_s"], ("n", len(found) - 1)))
-                    continue
+                    near = _next_member(t, np.zeros_like(used), hit["tau_s"], resolve_s / 2)
+                    if near is None:
+                        found.append(hit)
+                        members.append((hit["tau_s"], ("n", len(found) - 1)))
+                        continue
+                    if not used[near]:  # the test re-found a first-pass detection
+                        step = near
             if step is None:
                 # a bounce not heard at all: the one after it, with a wider window
                 tp2 = times[-1] + flight * (1 + eps_hat)
@@ -259,7 +269,7 @@ class WindowSearch:
         kb = int(np.argmax(stat))
         s_max = float(stat[kb])
         n_tests = max(1.0, (k1 - k0 + 1) / self.m)
-        pfa = min(1.0, n_tests * float(stats.chi2.sf(s_max, self.m)))
+        pfa = min(1.0, n_tests * float(special.chdtrc(self.m, s_max)))
         if pfa > self.pfa:
             return None
         # sample-level pick: AIC change point of the error from 2 ms before the loudest

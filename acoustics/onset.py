@@ -91,11 +91,13 @@ __all__ = [
     "remove_clutter",
     "weak_mask",
     "settings_from_options",
+    "choose_highpass",
 ]
 
 METHODS = ("aic", "threshold", "xcorr")
 TAIL_TRIGGER_ORDER = 4  # AR order of the in-tail trigger (2 modes; the fit uses lpc_order)
 RESIDUAL_WEIGHT = 0.1  # share of the fit residual counted as timing noise (calibrated on synth)
+HIGH_SHARE = 0.1  # choose_highpass keeps the default when this share of the impacts is above
 MODEL_ERR_SAMPLES = 0.02  # onset-model error of "aic" in samples (hand-built bursts, 2-4 kHz)
 
 
@@ -104,6 +106,7 @@ class DetectorSettings:
     """Tuned defaults of the detector, each with its physical meaning (all SI)."""
 
     highpass_Hz: float = 1000.0  # removes DC, hum (50/60 Hz + harmonics), rumble; order 4
+    adaptive_highpass: bool = False  # lower it for impacts that ring low (choose_highpass)
     hop_s: float = 2.5e-4  # trigger grid; sample-level pick follows, so only speed matters
     fwd_s: float = 5e-4  # forward window: an onset reaches its first peaks within 0.5 ms
     back_s: float = 1e-3  # back window: what precedes the onset (noise or the previous tail)
@@ -1409,3 +1412,38 @@ def detect_impacts(
     imp, n_weak = remove_clutter(imp, det.st)
     imp.attrs.update(n_clutter_removed=n_weak)
     return (imp, det) if return_detector else imp
+
+
+def choose_highpass(x: np.ndarray, *, fs_Hz: float, default_Hz: float = 1000.0) -> float:
+    """High-pass cutoff from the recording's own impact spectrum (Hz).
+
+    Frames of ~20 ms (half overlap) whose power rises 4x over the frame two before and
+    exceeds 4x the median frame power are onset frames; their power spectrum minus the
+    median spectrum of all frames (the stationary background: noise, hum, rumble) is the
+    impacts' excess spectrum. If at least 10 % of the excess lies above ``default_Hz``
+    the default is kept (the impacts ring high: a 1 kHz high-pass removes only hum and
+    rumble); otherwise (a basketball on a floor rings at ~100 Hz) the cutoff is half the
+    frequency below which 10 % of the excess lies, at least 20 Hz.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    nfft = 1 << int(np.ceil(np.log2(max(0.02 * fs_Hz, 16))))
+    hop = nfft // 2
+    nfr = (x.size - nfft) // hop + 1
+    if nfr < 8:
+        return float(default_Hz)
+    idx = np.arange(nfft)[None, :] + hop * np.arange(nfr)[:, None]
+    fr = x[idx]
+    fr = fr - fr.mean(axis=1, keepdims=True)
+    spec = np.abs(np.fft.rfft(fr * np.hanning(nfft), axis=1)) ** 2
+    f = np.fft.rfftfreq(nfft, 1 / fs_Hz)
+    p = spec.sum(axis=1)
+    rise = np.zeros(nfr, dtype=bool)
+    rise[2:] = (p[2:] > 4 * p[:-2]) & (p[2:] > 4 * np.median(p))
+    if rise.sum() < 2:
+        return float(default_Hz)
+    exc = np.maximum(spec[rise] - np.median(spec, axis=0), 0.0).sum(axis=0)
+    tot = exc.sum()
+    if not tot > 0 or exc[f >= default_Hz].sum() >= HIGH_SHARE * tot:
+        return float(default_Hz)
+    f10 = f[np.searchsorted(np.cumsum(exc) / tot, 0.1)]
+    return float(np.clip(0.5 * f10, 20.0, default_Hz))

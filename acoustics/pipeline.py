@@ -9,6 +9,7 @@ Both return ``(table, summary)``.
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import os
 import time
@@ -115,6 +116,18 @@ _IMPACT_DEFAULTS = {
     for k, p in inspect.signature(sequence.impact_table).parameters.items()
     if p.kind is inspect.Parameter.KEYWORD_ONLY
 }
+
+
+HIGHPASS_PROBE_S = 30.0  # the adaptive high-pass is chosen on the first 30 s
+
+
+def _adapt(settings: onset.DetectorSettings, x: np.ndarray, fs_Hz: float):
+    """Settings with the high-pass chosen from the first 30 s (:func:`onset.choose_highpass`)."""
+    if not settings.adaptive_highpass:
+        return settings
+    x = np.asarray(x[: int(HIGHPASS_PROBE_S * fs_Hz)], dtype=np.float64)
+    f_c = onset.choose_highpass(x, fs_Hz=fs_Hz, default_Hz=settings.highpass_Hz)
+    return dataclasses.replace(settings, highpass_Hz=f_c)
 
 
 def _guided_pass(
@@ -241,6 +254,8 @@ def analyse_signal(
     det_opts, seq_opts = _split_opts(dict(detector_opts))
     settings = onset.settings_from_options(**det_opts)
     x = np.asarray(x, dtype=np.float64)
+    if x.ndim == 1 and x.size:
+        settings = _adapt(settings, x, fs_Hz)
     imp, det = onset.detect_impacts(
         x, fs_Hz=fs_Hz, method=method, settings=settings, return_detector=True
     )
@@ -323,13 +338,17 @@ def analyse_recording(
         )
     det_opts, seq_opts = _split_opts(dict(detector_opts))
     settings = onset.settings_from_options(**det_opts)
-    det = onset.BlockDetector(fs_Hz=info.fs_Hz, method=method, settings=settings)
+    settings.validate(info.fs_Hz)
     if not (np.isfinite(block_s) and block_s > 0):
         raise ParameterError(f"block_s must be > 0, got {block_s!r}")
     if channel is not None:
         ch = channel
     else:  # select_channel reads the file; a mono file has one choice
         ch = 0 if info.n_channels == 1 else io.select_channel(path)
+    if settings.adaptive_highpass:
+        with io.SegmentReader(path, ch, info) as read:
+            settings = _adapt(settings, read(0, int(HIGHPASS_PROBE_S * info.fs_Hz)), info.fs_Hz)
+    det = onset.BlockDetector(fs_Hz=info.fs_Hz, method=method, settings=settings)
     frame = det.geo["frame"]
     # soundfile decodes all channels of a block: keep the block's memory independent of them
     block = max(frame, int(block_s * info.fs_Hz / info.n_channels) // frame * frame)
