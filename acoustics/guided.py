@@ -53,6 +53,8 @@ __all__ = ["walk_chains", "WindowSearch", "first_pass_pfa", "GUIDED_COLUMNS"]
 GUIDED_COLUMNS = ("pfa", "faint")
 _CHI2_MEDIAN_1 = 0.454936  # median of chi^2 with one degree of freedom
 MIN_CHAIN = 4  # impacts of a tracked chain before it is walked (two eps)
+SCALES_S = (2.5e-4, 5e-4)  # the test sums e^2 over 0.25 ms (a sharp onset) or 0.5 ms (a soft one)
+LAG_S = 2.5e-4  # ... starting up to 0.25 ms after the window (a soft onset is heard later)
 WINDOW_SIGMA = 3.0  # half-width of the search window in units of the predicted scatter
 
 
@@ -226,7 +228,8 @@ class WindowSearch:
         self.floor_at = floor_at
         self.pfa = float(pfa)
         fs = det.fs_Hz
-        self.m = max(4, int(round(2.5e-4 * fs)))
+        self.m = tuple(max(4, int(round(w * fs))) for w in SCALES_S)
+        self.lag = int(round(LAG_S * fs))
         self.fit_len = max(4 * det.st.lpc_order, int(round(5e-3 * fs)))
         self.lpc_len = max(4 * det.st.lpc_order, int(round(det.st.lpc_window_s * fs)))
         self.warm = int(round(max(0.02, 20.0 / det.st.highpass_Hz) * fs))
@@ -238,14 +241,15 @@ class WindowSearch:
         det = self.det
         fs = det.fs_Hz
         self.n_windows += 1
+        self.dbg = None
         a = int(np.floor(lo_s * fs))
         b = int(np.ceil(hi_s * fs))
         prev = int(round(prev_s * fs))
         fit_lo = max(prev + int(round(1e-3 * fs)), a - self.fit_len, 0)
-        if b + self.m + self.post > self.n or a - fit_lo < 16:
+        if b + self.lag + self.m[-1] + self.post > self.n or a - fit_lo < 16:
             return None
         g0 = max(0, min(fit_lo, prev) - self.lpc_len - self.warm)
-        g1 = min(self.n, b + self.m + self.post)
+        g1 = min(self.n, b + self.lag + self.m[-1] + self.post)
         x = np.ascontiguousarray(self.read(g0, g1), dtype=np.float64)
         y = signal.sosfilt(det.sos, x)
         f0, a0, b0 = fit_lo - g0, a - g0, b - g0
@@ -257,25 +261,31 @@ class WindowSearch:
         if not ac[0] > 0:
             return None
         coef, _ = onset._levinson(ac, p)
-        e = signal.lfilter(np.r_[1.0, -coef[1:]], 1.0, y[f0 - p : b0 + self.m] if f0 >= p else y)
+        e = signal.lfilter(np.r_[1.0, -coef[1:]], 1.0, y[f0 - p : g1 - g0] if f0 >= p else y)
         e = e[p:] if f0 >= p else e[f0:]
         e2 = e * e  # e[k] is the error at y[f0 + k]
         s2 = float(np.median(e2)) / _CHI2_MEDIAN_1
         if not s2 > 0:
             return None
         c = np.concatenate([[0.0], np.cumsum(e2 / s2)])
-        k0, k1 = a0 - f0, b0 - f0
-        stat = c[k0 + self.m : k1 + self.m + 1] - c[k0 : k1 + 1]
-        kb = int(np.argmax(stat))
-        s_max = float(stat[kb])
-        n_tests = max(1.0, (k1 - k0 + 1) / self.m)
-        pfa = min(1.0, n_tests * float(special.chdtrc(self.m, s_max)))
+        k0, k1 = a0 - f0, b0 - f0 + self.lag
+        best = (2.0, 0, 0.0, self.m[0])
+        for m in self.m:  # a sharp onset (0.25 ms) or a soft one, spread over 1 ms
+            stat = c[k0 + m : k1 + m + 1] - c[k0 : k1 + 1]
+            kb = int(np.argmax(stat))
+            n_tests = len(self.m) * max(1.0, (k1 - k0 + 1) / m)
+            pfa = min(1.0, n_tests * float(special.chdtrc(m, stat[kb])))
+            if pfa < best[0]:
+                best = (pfa, kb, float(stat[kb]), m)
+        pfa, kb, s_max, m = best
+        self.dbg = (p, round(s_max, 1), m, pfa)
         if pfa > self.pfa:
             return None
         # sample-level pick: AIC change point of the error from 2 ms before the loudest
-        # 0.25 ms to its end (the first departure, not the loudest part of the impact)
-        lo = max(k0 + kb - self.back, 0)
-        hi = min(k0 + kb + self.m, e.size)
+        # part to its end (the first departure, not the loudest part of the impact), not
+        # before the window (less 0.25 ms)
+        lo = max(k0 + kb - self.back, k0 - self.m[0], 0)
+        hi = min(k0 + kb + m, e.size)
         na = int(onset._aic_kernel(e, lo, hi)) + f0 if hi - lo > 8 else k0 + kb + f0
         floor = float(self.floor_at(na / fs + g0 / fs))
         clip = det.clip_level if det.clip_level is not None else det.clip_seen
@@ -291,7 +301,7 @@ class WindowSearch:
             "amplitude": float(amp[0]),
             "snr_dB": float(10 * np.log10(max(amp[0] ** 2, 1e-300) / max(floor, 1e-300))),
             "onset_amplitude": float(amp0[0]),
-            "trigger_ratio": s_max / self.m,
+            "trigger_ratio": s_max / m,
             "clipped": bool(flag & 1),
             "tail_removed": bool(flag & 2),
             "pick_failed": bool(flag & 4),
