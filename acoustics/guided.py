@@ -51,7 +51,8 @@ from acoustics import onset
 __all__ = ["walk_chains", "WindowSearch", "first_pass_pfa", "GUIDED_COLUMNS"]
 
 GUIDED_COLUMNS = ("pfa", "faint")
-_CHI2_MEDIAN_1 = 0.454936  # median of chi^2 with one degree of freedom
+TRIM = 0.9  # the background's error power: mean of the lowest 90 % of e^2 ...
+_TRIM_MEAN = float(special.chdtr(3, special.chdtri(1, 1 - TRIM)) / TRIM)  # ... of chi^2_1: 0.623
 MIN_CHAIN = 4  # impacts of a tracked chain before it is walked (two eps)
 SCALES_S = (2.5e-4, 5e-4)  # the test sums e^2 over 0.25 ms (a sharp onset) or 0.5 ms (a soft one)
 LAG_S = 2.5e-4  # ... starting up to 0.25 ms after the window (a soft onset is heard later)
@@ -133,6 +134,7 @@ def walk_chains(
         members = [(t[j], ("d", int(j))) for j in m[:3]]
         rest = [int(j) for j in m[3:]]
         used[m[:3]] = True
+        _walk_back(t, used, members, [t[j] for j in m])
         while True:
             times = [c[0] for c in members]
             pr = _predict(times, resolve_s)
@@ -195,6 +197,26 @@ def walk_chains(
     return all_lab, found
 
 
+def _walk_back(t, used, members: list, chain_t: list) -> None:
+    """Prepend the first-pass detections where the chain predicts its earlier impacts.
+
+    The prediction is that of :func:`_predict` on the time-reversed chain (flights grow
+    by 1/eps going back); only detections are taken (the earlier impacts are the louder).
+    """
+    back = [-v for v in reversed(chain_t)]
+    while True:
+        pr = _predict(back[-12:], 0.0)
+        if pr is None:
+            return
+        tp, half = -pr[0], pr[1]
+        j = _next_member(t, used, tp, half)
+        if j is None:
+            return
+        used[j] = True
+        members.insert(0, (t[j], ("d", int(j))))
+        back.append(-t[j])
+
+
 def _next_member(t, used, tp, half):
     lo, hi = np.searchsorted(t, [tp - half, tp + half])
     cand = [j for j in range(lo, hi) if not used[j]]
@@ -230,11 +252,12 @@ class WindowSearch:
         fs = det.fs_Hz
         self.m = tuple(max(4, int(round(w * fs))) for w in SCALES_S)
         self.lag = int(round(LAG_S * fs))
-        self.fit_len = max(4 * det.st.lpc_order, int(round(5e-3 * fs)))
+        self.fit_len = max(4 * det.st.lpc_order, int(round(1e-2 * fs)))
         self.lpc_len = max(4 * det.st.lpc_order, int(round(det.st.lpc_window_s * fs)))
         self.warm = int(round(max(0.02, 20.0 / det.st.highpass_Hz) * fs))
         self.post = int(round(max(det.st.fwd_s, det.st.amplitude_window_s) * fs)) + 8
         self.back = int(round(2e-3 * fs))
+        self.gap = int(round(1e-3 * fs))
         self.n_windows = 0
 
     def __call__(self, lo_s: float, hi_s: float, prev_s: float) -> dict | None:
@@ -253,18 +276,21 @@ class WindowSearch:
         x = np.ascontiguousarray(self.read(g0, g1), dtype=np.float64)
         y = signal.sosfilt(det.sos, x)
         f0, a0, b0 = fit_lo - g0, a - g0, b - g0
-        p = min(det.st.lpc_order, (a0 - f0) // 4)
-        if p < 2:
+        gap = min(self.gap, (a0 - f0) // 3)  # fitted before it, the background is tested
+        p = min(det.st.lpc_order, (a0 - gap - f0) // 4)
+        if p < 2 or f0 < p:
             return None
-        seg = y[f0:a0]
+        seg = y[f0 : a0 - gap]
         ac = np.array([seg[q:] @ seg[: seg.size - q] for q in range(p + 1)])
         if not ac[0] > 0:
             return None
         coef, _ = onset._levinson(ac, p)
-        e = signal.lfilter(np.r_[1.0, -coef[1:]], 1.0, y[f0 - p : g1 - g0] if f0 >= p else y)
-        e = e[p:] if f0 >= p else e[f0:]
+        e = signal.lfilter(np.r_[1.0, -coef[1:]], 1.0, y[f0 - p : g1 - g0])[p:]
         e2 = e * e  # e[k] is the error at y[f0 + k]
-        s2 = float(np.median(e2)) / _CHI2_MEDIAN_1
+        # the background's error power: mean of the lowest 90 % of e^2 (robust to the
+        # onset inside the window), over the fit, the gap, the window and what follows
+        z = np.sort(e2)[: int(TRIM * e2.size)]
+        s2 = float(z.mean()) / _TRIM_MEAN if z.size else 0.0
         if not s2 > 0:
             return None
         c = np.concatenate([[0.0], np.cumsum(e2 / s2)])
@@ -273,7 +299,7 @@ class WindowSearch:
         for m in self.m:  # a sharp onset (0.25 ms) or a soft one, spread over 1 ms
             stat = c[k0 + m : k1 + m + 1] - c[k0 : k1 + 1]
             kb = int(np.argmax(stat))
-            n_tests = len(self.m) * max(1.0, (k1 - k0 + 1) / m)
+            n_tests = len(self.m) * (k1 - k0 + 1.0)  # every position tested (Bonferroni)
             pfa = min(1.0, n_tests * float(special.chdtrc(m, stat[kb])))
             if pfa < best[0]:
                 best = (pfa, kb, float(stat[kb]), m)

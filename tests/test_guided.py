@@ -1,0 +1,171 @@
+"""The guided second pass (acoustics/guided.py): each failure mode of the first pass on a
+small generated signal (damped sinusoids built here, exactly known onsets)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from test_onset import bouncing_times, burst, match
+
+from acoustics import guided, onset
+from acoustics.pipeline import analyse_signal
+
+FS = 48000.0
+
+
+def _drop(rng, *, T_s=4e-3, f_Hz=3000.0, dyn_dB=30.0, snr_dB=40.0, eps=0.9, dtau_min=0.015,
+          weak=None, extra=None, n_tail=0.2):
+    """A drop: geometric flights, amplitudes falling by dyn_dB; ``weak``: {index: gain}."""
+    times = bouncing_times(eps=eps, dtau_min=dtau_min) + rng.uniform(0, 1 / FS)
+    amps = 0.5 * np.geomspace(1.0, 10 ** (-dyn_dB / 20), times.size)
+    for j, gain in (weak or {}).items():
+        amps[j] *= gain
+    n = int((times[-1] + n_tail) * FS)
+    t = np.arange(n) / FS
+    x = np.zeros(n)
+    for t0, a in zip(times, amps, strict=True):
+        i0 = max(0, int(t0 * FS) - 1)
+        i1 = min(n, i0 + int(max(0.15, 8 * T_s) * FS))
+        x[i0:i1] += burst(t[i0:i1], t0, a, f_Hz=f_Hz, T_s=T_s, phase=rng.uniform(0, np.pi))
+    for t0, a, kind in extra or []:
+        i0 = int(t0 * FS)
+        if kind == "click":
+            x[i0 : i0 + 4] += a * np.array([1.0, -0.8, 0.5, -0.2])
+    x += rng.normal(0.0, amps.min() / 10 ** (snr_dB / 20), n)
+    return x, times, amps
+
+
+def _sequences(tab):
+    size = tab.groupby("sequence")["tau_s"].transform("size")
+    return tab[size >= 3]
+
+
+def test_bounce_inside_a_ringdown_louder_than_itself(rng):
+    # ring-down 80 ms (longer than the late flights of 15-25 ms): the late bounces arrive
+    # while the tails of the ones before are louder than the new bounce itself
+    x, times, amps = _drop(rng, T_s=0.08, dyn_dB=30.0, snr_dB=40.0)
+    t = np.arange(x.size) / FS
+    late = np.flatnonzero(np.r_[np.inf, np.diff(times)] < 0.03)
+    tail = []
+    for j in late:
+        seg = t[(t > times[j] - 2e-3) & (t < times[j])]
+        clean = sum(burst(seg, times[k], amps[k], T_s=0.08) for k in range(j))
+        tail.append(np.max(np.abs(clean)))
+    assert np.mean(np.array(tail) > amps[late]) > 0.5  # the failure mode
+    off, _ = analyse_signal(x, fs_Hz=FS, guided=False)
+    tab, summ = analyse_signal(x, fs_Hz=FS)
+    rec_off, _, _ = match(_sequences(off)["tau_s"].to_numpy(), times)
+    rec, prec, err = match(_sequences(tab)["tau_s"].to_numpy(), times)
+    assert rec == 1.0 and prec == 1.0, (rec_off, rec, prec)
+    assert tab["sequence"].nunique() == 1
+    faint = tab["flag"].str.contains("faint")
+    assert summ["n_faint"] == faint.sum()
+    # impacts found by the guided search carry its significance
+    assert (tab.loc[faint, "pfa"] <= onset.DetectorSettings().guided_pfa).all()
+    assert np.isfinite(tab["snr_dB"]).all() and np.isfinite(tab["pfa"]).all()
+
+
+def test_chain_across_a_missed_first_pass_detection(rng):
+    # bounce 8 is 30 dB weaker than its neighbours: the first pass (and its clutter
+    # filter) lose it; the chain predicts it and the guided test finds it
+    x, times, _ = _drop(rng, weak={8: 10 ** (-30 / 20)}, snr_dB=50.0)
+    off, _ = analyse_signal(x, fs_Hz=FS, guided=False)
+    assert match(off["tau_s"].to_numpy(), times[8:9])[0] == 0.0  # missed by the first pass
+    tab, _ = analyse_signal(x, fs_Hz=FS)
+    rec, prec, _ = match(_sequences(tab)["tau_s"].to_numpy(), times)
+    assert rec == 1.0 and prec == 1.0
+    assert tab["sequence"].nunique() == 1
+    row = tab.iloc[np.argmin(np.abs(tab["tau_s"].to_numpy() - times[8]))]
+    assert "faint" in row["flag"] and "missed?" not in "".join(tab["flag"])
+
+
+def test_distractor_between_two_bounces_does_not_end_the_chain():
+    # clicks twice as loud as the bounce before them, halfway between two bounces
+    _, times, amps = _drop(np.random.default_rng(11), snr_dB=45.0)
+    clicks = [(0.5 * (times[j] + times[j + 1]), 2 * amps[j], "click") for j in (5, 12, 20)]
+    x, times, amps = _drop(np.random.default_rng(11), snr_dB=45.0, extra=clicks)
+    tab, summ = analyse_signal(x, fs_Hz=FS)
+    rec, prec, _ = match(_sequences(tab)["tau_s"].to_numpy(), times)
+    assert rec == 1.0 and prec == 1.0
+    assert tab["sequence"].nunique() == 1
+    assert match(np.array(summ["rejected_tau_s"]), np.array([c[0] for c in clicks]))[0] == 1.0
+
+
+def test_double_contact_is_one_impact_timed_at_the_first_contact(rng):
+    # every bounce has a second contact 1.2 ms later, 0.4 times as strong
+    times = bouncing_times() + rng.uniform(0, 1 / FS)
+    amps = 0.5 * np.geomspace(1.0, 10 ** (-25 / 20), times.size)
+    n = int((times[-1] + 0.2) * FS)
+    t = np.arange(n) / FS
+    x = rng.normal(0.0, amps.min() / 10 ** (45 / 20), n)
+    for t0, a in zip(times, amps, strict=True):
+        x += burst(t, t0, a) + burst(t, t0 + 1.2e-3, 0.4 * a, phase=1.0)
+    tab, _ = analyse_signal(x, fs_Hz=FS)
+    seq = _sequences(tab)
+    rec, prec, err = match(seq["tau_s"].to_numpy(), times, tol_s=2e-4)
+    assert rec == 1.0 and prec == 1.0  # tau is the first contact, the second is no impact
+    assert np.sqrt(np.mean(err**2)) < 5e-6
+
+
+def test_low_frequency_impacts_need_the_adaptive_highpass(rng):
+    # a basketball-like drop: 120 Hz ring, which the default 1 kHz high-pass removes
+    x, times, _ = _drop(rng, f_Hz=120.0, T_s=0.03, dyn_dB=20.0, snr_dB=40.0)
+    assert onset.choose_highpass(x, fs_Hz=FS) < 100.0
+    off, _ = analyse_signal(x, fs_Hz=FS)
+    tab, summ = analyse_signal(x, fs_Hz=FS, adaptive_highpass=True)
+    assert summ["detector"]["highpass_Hz"] < 100.0
+    rec_off = match(_sequences(off)["tau_s"].to_numpy(), times, tol_s=1e-3)[0]
+    rec, prec, _ = match(_sequences(tab)["tau_s"].to_numpy(), times, tol_s=1e-3)
+    assert rec >= 0.9 and prec == 1.0, (rec_off, rec, prec)
+    assert rec > rec_off
+
+
+def test_highpass_stays_at_1kHz_for_impacts_that_ring_high(rng):
+    x, _, _ = _drop(rng, snr_dB=40.0)
+    x = x + 0.05 * np.sin(2 * np.pi * 50 * np.arange(x.size) / FS)  # hum is not an impact
+    assert onset.choose_highpass(x, fs_Hz=FS) == 1000.0
+
+
+@pytest.mark.parametrize("scale", [1e-6, 1e-3, 30.0])
+def test_level_scaling_gives_the_same_impacts(scale, rng):
+    x, times, _ = _drop(rng, T_s=0.02, snr_dB=40.0)
+    ref, _ = analyse_signal(x, fs_Hz=FS)
+    tab, _ = analyse_signal(x * scale, fs_Hz=FS)
+    assert len(tab) == len(ref)
+    np.testing.assert_allclose(tab["tau_s"], ref["tau_s"], rtol=0, atol=1e-9)
+    assert (tab["flag"].to_numpy() == ref["flag"].to_numpy()).all()
+    np.testing.assert_allclose(tab["snr_dB"], ref["snr_dB"], atol=1e-6)
+
+
+def test_guided_test_keeps_its_false_alarm_rate(rng):
+    """On background alone (a ring-down plus white noise, no impact in the windows) the
+    test accepts a window at about its stated rate."""
+    x, times, _ = _drop(rng, T_s=0.05, snr_dB=30.0, dtau_min=0.1)
+    det = onset.BlockDetector(fs_Hz=FS)
+    det.process(x, 0, 0, x.size)
+    pfa = 0.01
+    search = guided.WindowSearch(det, lambda lo, hi: x[lo:hi], x.size, lambda s: 1e-12, pfa)
+    hits = 0
+    n = 0
+    for t0, t1 in zip(times[:-1], times[1:], strict=True):
+        for c in np.arange(t0 + 0.01, t1 - 0.005, 0.004):  # windows of 1 ms, no onset
+            n += 1
+            hits += search(c - 5e-4, c + 5e-4, t0) is not None
+    assert n > 300
+    assert hits / n < 3 * pfa, (hits, n)
+
+
+def test_walk_stops_below_resolution_and_at_nothing():
+    t = np.array([0.0, 0.2, 0.38, 0.542])
+    lab = np.zeros(4, dtype=np.int64)
+    calls = []
+
+    def search(lo, hi, prev):
+        calls.append((lo, hi))
+        return None
+
+    out, found = guided.walk_chains(t, lab, search, resolve_s=2.5e-3)
+    assert found == [] and (out == 0).all()
+    assert len(calls) == 1  # one window after the last impact; nothing there ends the walk
+    lo, hi = calls[0]
+    assert lo < 0.542 + 0.9 * 0.162 < hi
