@@ -56,6 +56,7 @@ _TRIM_MEAN = float(special.chdtr(3, special.chdtri(1, 1 - TRIM)) / TRIM)  # ... 
 MIN_CHAIN = 4  # impacts of a tracked chain before it is walked (two eps)
 SCALES_S = (2.5e-4, 5e-4)  # the test sums e^2 over 0.25 ms (a sharp onset) or 0.5 ms (a soft one)
 LAG_S = 2.5e-4  # ... starting up to 0.25 ms after the window (a soft onset is heard later)
+ONSET_PFA = 1e-3  # the first 0.25 ms this significant is where the pick is made
 WINDOW_SIGMA = 3.0  # half-width of the search window in units of the predicted scatter
 
 
@@ -258,6 +259,7 @@ class WindowSearch:
         self.post = int(round(max(det.st.fwd_s, det.st.amplitude_window_s) * fs)) + 8
         self.back = int(round(2e-3 * fs))
         self.gap = int(round(1e-3 * fs))
+        self.thr0 = float(special.chdtri(self.m[0], ONSET_PFA))
         self.n_windows = 0
 
     def __call__(self, lo_s: float, hi_s: float, prev_s: float) -> dict | None:
@@ -307,12 +309,18 @@ class WindowSearch:
         self.dbg = (p, round(s_max, 1), m, pfa)
         if pfa > self.pfa:
             return None
-        # sample-level pick: AIC change point of the error from 2 ms before the loudest
-        # part to its end (the first departure, not the loudest part of the impact), not
-        # before the window (less 0.25 ms)
-        lo = max(k0 + kb - self.back, k0 - self.m[0], 0)
-        hi = min(k0 + kb + m, e.size)
-        na = int(onset._aic_kernel(e, lo, hi)) + f0 if hi - lo > 8 else k0 + kb + f0
+        # sample-level pick: the first 0.25 ms from the window start (less 0.25 ms) to the
+        # detection whose error power alone is significant (one test at ONSET_PFA) marks
+        # the first departure (not the loudest part of the impact); the AIC change point of
+        # the error around it is the pick
+        m0 = self.m[0]
+        lo = max(k0 - m0, 0)
+        s0 = c[lo + m0 : k0 + kb + m + 1] - c[lo : k0 + kb + m - m0 + 1]
+        over = np.flatnonzero(s0 > self.thr0)
+        first = lo + (int(over[0]) if over.size else kb)
+        lo = max(first - m0, 0)
+        hi = min(first + 2 * m0, e.size)
+        na = int(onset._aic_kernel(e, lo, hi)) + f0 if hi - lo > 8 else first + f0
         floor = float(self.floor_at(na / fs + g0 / fs))
         clip = det.clip_level if det.clip_level is not None else det.clip_seen
         tt, err, amp0, flag = det.pick(
