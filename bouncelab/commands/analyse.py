@@ -171,6 +171,27 @@ def register(sub):
         metavar="S",
         help="shortest flight resolved (default 0.0025)",
     )
+    d.add_argument(
+        "--guided-pfa",
+        type=float,
+        dest="guided_pfa",
+        metavar="P",
+        help="false-alarm probability per window of the guided search (default 0.001)",
+    )
+    d.add_argument(
+        "--no-guided",
+        action="store_false",
+        dest="guided",
+        default=None,
+        help="no guided search where each drop predicts its next bounce",
+    )
+    d.add_argument(
+        "--adaptive-highpass",
+        action="store_true",
+        dest="adaptive_highpass",
+        default=None,
+        help="lower the high-pass for impacts that ring below 1 kHz (from the first 30 s)",
+    )
     p.add_argument("--json", action="store_true", help="print the summaries as JSON on stdout")
     p.add_argument(
         "--allow-truncated",
@@ -183,7 +204,15 @@ def register(sub):
 
 def _detector_options(args) -> dict:
     opts = {}
-    for name in ("highpass_Hz", "ratio_min", "snr_min", "min_interval_s"):
+    for name in (
+        "highpass_Hz",
+        "ratio_min",
+        "snr_min",
+        "min_interval_s",
+        "guided_pfa",
+        "guided",
+        "adaptive_highpass",
+    ):
         v = getattr(args, name, None)
         if v is not None:
             opts[name] = v
