@@ -10,10 +10,11 @@ far above the noise and still below them. Once a drop's chain of impacts is know
 
 with ``eps_hat`` the median of the chain's last five flight ratios and its scatter the
 robust (MAD) scatter ``s`` of the chain's last twenty log-ratios (at least 0.01); the
-window is ``tau_pred +- 3 s eps_hat dtau_i`` (at least 0.5 ms, at most 0.3 of the flight). :func:`walk_chains` walks each
-chain forward from its start: a first-pass detection in the window around the
-prediction is the next impact; otherwise the window is searched again by
-:class:`WindowSearch`, a test whose threshold comes from the local background itself.
+window is ``tau_pred +- 3 s eps_hat dtau_i`` (at least 0.5 ms, at most 0.3 of the
+flight). :func:`walk_chains` walks each chain forward from its start: a first-pass
+detection in the window around the prediction is the next impact; otherwise the
+window is searched again by :class:`WindowSearch`, a test whose threshold comes from
+the local background itself.
 
 The test (:meth:`WindowSearch.__call__`): an AR model (order up to ``lpc_order``) is
 fitted on the high-passed signal between the previous impact (+1 ms) and the window, the
@@ -32,8 +33,9 @@ same way as the first pass's. Everything is relative to the measured background:
 result does not depend on the recording's level.
 
 The walk of a chain stops when the predicted flight is shorter than the detector
-resolves (``min_interval_s``) or when neither the window nor the one after the next
-(a bounce that is not heard at all: ``tau_i + dtau_i (eps + eps^2)``) holds an impact.
+resolves (``min_interval_s``) or when the window holds nothing at ``guided_pfa`` and no
+first-pass detection lies where the bounce after it is due (a bounce not heard at all:
+``tau_i + dtau_i (eps + eps^2)``, twice the window) or later in the tracker's chain.
 Detections that are not at a predicted time (clicks, speech, handling, bursts) are
 skipped: they never end a chain. Walking also joins the pieces of a drop that the
 tracker split at a missed impact.

@@ -13,8 +13,20 @@ from acoustics.pipeline import analyse_signal
 FS = 48000.0
 
 
-def _drop(rng, *, T_s=4e-3, f_Hz=3000.0, dyn_dB=30.0, snr_dB=40.0, eps=0.9, dtau_min=0.015,
-          weak=None, extra=None, n_tail=0.2, rise_s=0.0):
+def _drop(
+    rng,
+    *,
+    T_s=4e-3,
+    f_Hz=3000.0,
+    dyn_dB=30.0,
+    snr_dB=40.0,
+    eps=0.9,
+    dtau_min=0.015,
+    weak=None,
+    extra=None,
+    n_tail=0.2,
+    rise_s=0.0,
+):
     """A drop: geometric flights, amplitudes falling by dyn_dB, noise snr_dB below the
     last; ``weak``: {index: gain}; ``rise_s``: a smooth onset (no broadband step)."""
     times = bouncing_times(eps=eps, dtau_min=dtau_min) + rng.uniform(0, 1 / FS)

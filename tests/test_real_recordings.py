@@ -135,7 +135,9 @@ def test_every_reference_bounce_found_in_its_drop(results, real_dir, name):
     d = tab["tau_s"].to_numpy()[j] - t_ref
     assert np.all(np.abs(d) <= tol), t_ref[np.abs(d) > tol]
     assert np.unique(j).size == j.size
-    assert tab["sequence"].to_numpy()[j].tolist() == [_main_sequence(tab)["sequence"].iloc[0]] * j.size
+    assert (
+        tab["sequence"].to_numpy()[j].tolist() == [_main_sequence(tab)["sequence"].iloc[0]] * j.size
+    )
 
 
 @pytest.mark.parametrize("name", NAMES)
