@@ -10,7 +10,8 @@ are 30-40 dB weaker. The detector works in three stages:
 2. **Trigger** on a hop grid (hop 0.25 ms): the mean power of the high-passed signal
    in a short *forward* window (0.5 ms) against a reference plus the local noise floor
    (2 % quantile of 16 ms frame powers over 1 s, at least ``floor_min`` times the
-   loudest of those frames: relative, so the result does not depend on the level). Out of quiet (the 1 ms before is
+   loudest of those frames: relative, so the result does not depend on the level). Out
+   of quiet (the 1 ms before is
    within 20 dB of the floor) the reference is that 1 ms; while busy it is the loudest
    1 ms of the last 20 ms, so vowels (pitch pulses), machines and ring-downs do not
    trigger. An impact triggers when forward/(reference + floor) >= ``ratio_min`` and
