@@ -43,6 +43,8 @@ tracker split at a missed impact.
 
 from __future__ import annotations
 
+import math
+import statistics
 from collections.abc import Callable
 
 import numpy as np
@@ -74,19 +76,28 @@ def first_pass_pfa(trigger_ratio: np.ndarray, n_samples: int) -> np.ndarray:
 
 
 def _predict(times: list, resolve_s: float):
-    """``(tau_pred, half_window_s, flight_pred_s, eps_hat)`` of the next impact, or None."""
-    d = np.diff(np.asarray(times[-12:]))
-    lr = np.log(d[1:] / d[:-1])
-    if lr.size == 0:
+    """``(tau_pred, half_window_s, flight_pred_s, eps_hat)`` of the next impact, or None.
+
+    Plain Python on at most 12 times (called once per step of a walk: numpy's per-call
+    cost would dominate).
+    """
+    tt = times[-12:]
+    d = [b - a for a, b in zip(tt[:-1], tt[1:], strict=True)]
+    lr = [math.log(b / a) for a, b in zip(d[:-1], d[1:], strict=True)]
+    if not lr:
         return None
-    eps_hat = float(np.exp(np.median(lr[-5:])))
+    eps_hat = math.exp(statistics.median(lr[-5:]))
     tail = lr[-20:]
-    sig = 1.4826 * float(np.median(np.abs(tail - np.median(tail)))) if tail.size >= 3 else 0.05
+    if len(tail) >= 3:
+        med = statistics.median(tail)
+        sig = 1.4826 * statistics.median([abs(v - med) for v in tail])
+    else:
+        sig = 0.05
     sig = max(sig, 0.01)
     flight = eps_hat * d[-1]
     if flight < resolve_s:
         return None
-    half = float(np.clip(WINDOW_SIGMA * sig * flight, 5e-4, 0.3 * flight))
+    half = min(max(WINDOW_SIGMA * sig * flight, 5e-4), 0.3 * flight)
     return times[-1] + flight, half, flight, eps_hat
 
 
@@ -289,7 +300,7 @@ class WindowSearch:
         if not ac[0] > 0:
             return None
         coef, _ = onset._levinson(ac, p)
-        e = signal.lfilter(np.r_[1.0, -coef[1:]], 1.0, y[f0 - p : g1 - g0])[p:]
+        e = signal.lfilter(np.concatenate(([1.0], -coef[1:])), 1.0, y[f0 - p : g1 - g0])[p:]
         e2 = e * e  # e[k] is the error at y[f0 + k]
         # the background's error power: mean of the lowest 90 % of e^2 (robust to the
         # onset inside the window), over the fit, the gap, the window and what follows
