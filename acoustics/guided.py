@@ -149,8 +149,8 @@ def walk_chains(
         rest = [int(j) for j in m[3:]]
         used[m[:3]] = True
         _walk_back(t, used, members, [t[j] for j in m])
+        times = [c[0] for c in members]  # the members and the unheard bounces between them
         while True:
-            times = [c[0] for c in members]
             pr = _predict(times, resolve_s)
             if pr is None:
                 break
@@ -169,6 +169,7 @@ def walk_chains(
                     if near is None:
                         found.append(hit)
                         members.append((hit["tau_s"], ("n", len(found) - 1)))
+                        times.append(hit["tau_s"])
                         continue
                     if not used[near]:  # the test re-found a first-pass detection
                         step = near
@@ -184,6 +185,8 @@ def walk_chains(
                 step = later[0]
             used[step] = True
             members.append((t[step], ("d", int(step))))
+            times.extend(_unheard(times[-1], flight, eps_hat, t[step]))
+            times.append(t[step])
         chains.append(members)
     out_det = np.full(t.size, -1, dtype=np.int64)
     out_new = np.full(len(found), -1, dtype=np.int64)
@@ -209,6 +212,20 @@ def walk_chains(
         rank[np.argsort(first, kind="stable")] = np.arange(uniq.size)
         all_lab[ok] = rank[np.searchsorted(uniq, all_lab[ok])]
     return all_lab, found
+
+
+def _unheard(t_last: float, flight: float, eps_hat: float, t_next: float) -> list:
+    """Predicted times of the bounces not heard between ``t_last`` and ``t_next``.
+
+    The walk predicts from consecutive bounces: after a gap it goes on from these.
+    """
+    out = []
+    t_v, f = t_last + flight, flight
+    while t_v < t_next - 0.5 * f * eps_hat and len(out) < 50:
+        out.append(t_v)
+        f *= eps_hat
+        t_v += f
+    return out
 
 
 def _walk_back(t, used, members: list, chain_t: list) -> None:

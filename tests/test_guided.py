@@ -210,3 +210,16 @@ def test_walk_stops_below_resolution_and_at_nothing():
     assert len(calls) == 1  # one window after the last impact; nothing there ends the walk
     lo, hi = calls[0]
     assert lo < 0.542 + 0.9 * 0.162 < hi
+
+
+def test_chain_goes_on_across_a_bounce_not_heard_at_all(rng):
+    # bounce 8 makes no sound at all: the walk predicts across it and goes on from the
+    # predicted time (not from the doubled flight), so the rest of the drop stays in it
+    x, times = _four_mode_drop(rng, weak={8: 0.0})
+    heard = np.delete(times, 8)
+    tab, _ = analyse_signal(x, fs_Hz=FS)
+    rec, prec, _ = match(_sequences(tab)["tau_s"].to_numpy(), heard)
+    assert rec == 1.0 and prec == 1.0
+    assert tab["sequence"].nunique() == 1
+    row = tab.iloc[np.argmin(np.abs(tab["tau_s"].to_numpy() - times[9]))]
+    assert "missed?" in row["flag"]
