@@ -9,7 +9,9 @@ are 30-40 dB weaker. The detector works in three stages:
    respond before its input, so the onset stays where it is.
 2. **Trigger** on a hop grid (hop 0.25 ms): the mean power of the high-passed signal
    in a short *forward* window (0.5 ms) against a reference plus the local noise floor
-   (2 % quantile of 16 ms frame powers over 1 s). Out of quiet (the 1 ms before is
+   (2 % quantile of 16 ms frame powers over 1 s, at least ``floor_min`` times the
+   loudest of those frames: relative, so the result does not depend on the level). Out
+   of quiet (the 1 ms before is
    within 20 dB of the floor) the reference is that 1 ms; while busy it is the loudest
    1 ms of the last 20 ms, so vowels (pitch pulses), machines and ring-downs do not
    trigger. An impact triggers when forward/(reference + floor) >= ``ratio_min`` and
@@ -89,10 +91,12 @@ __all__ = [
     "remove_clutter",
     "weak_mask",
     "settings_from_options",
+    "choose_highpass",
 ]
 
 METHODS = ("aic", "threshold", "xcorr")
 TAIL_TRIGGER_ORDER = 4  # AR order of the in-tail trigger (2 modes; the fit uses lpc_order)
+HIGH_SHARE = 0.1  # choose_highpass keeps the default when this share of the impacts is above
 
 
 @dataclass(frozen=True)
@@ -100,6 +104,7 @@ class DetectorSettings:
     """Tuned defaults of the detector, each with its physical meaning (all SI)."""
 
     highpass_Hz: float = 1000.0  # removes DC, hum (50/60 Hz + harmonics), rumble; order 4
+    adaptive_highpass: bool = False  # lower it for impacts that ring low (choose_highpass)
     hop_s: float = 2.5e-4  # trigger grid; sample-level pick follows, so only speed matters
     fwd_s: float = 5e-4  # forward window: an onset reaches its first peaks within 0.5 ms
     back_s: float = 1e-3  # back window: what precedes the onset (noise or the previous tail)
@@ -110,7 +115,8 @@ class DetectorSettings:
     snr_min: float = 10.0  # 10 dB above the noise floor in power
     floor_window_s: float = 1.0  # noise floor: 2 % quantile of 16 ms frames over 1 s
     floor_quantile: float = 0.02  # low: dense ring-downs must not count as noise
-    floor_min: float = 1e-10  # -100 dBFS per sample: below 16-bit quantisation noise
+    floor_min: float = 1e-10  # floor >= 1e-10 x the loudest 16 ms frame within the floor
+    # window (100 dB down; relative, so the detector does not depend on the level)
     min_interval_s: float = 2.5e-3  # shortest flight resolved (forward + back windows)
     lpc_order: int = 16  # autoregressive order of the tail predictor (8 damped modes)
     tail_trigger: bool = True  # also trigger on the prediction error inside loud ring-downs
@@ -121,6 +127,8 @@ class DetectorSettings:
     weak_dB: float = 26.0  # drop detections this much weaker than a neighbour (see below)
     weak_before_s: float = 0.1  # ... than one in the 100 ms before (clutter in a loud tail)
     weak_after_s: float = 5e-3  # ... or in the 5 ms after (precursor of a loud onset)
+    guided: bool = True  # second pass where each drop's chain predicts the next bounce
+    guided_pfa: float = 1e-3  # ... accepting a window's best onset at this false-alarm rate
 
     def validate(self, fs_Hz: float) -> DetectorSettings:
         for name in (
@@ -153,6 +161,8 @@ class DetectorSettings:
             raise ParameterError(
                 f"highpass_Hz = {self.highpass_Hz} Hz must be below 0.45 fs = {0.45 * fs_Hz} Hz"
             )
+        if not 0 < self.guided_pfa < 1:
+            raise ParameterError(f"guided_pfa must be in (0, 1), got {self.guided_pfa!r}")
         if not 2 <= self.lpc_order <= 64:
             raise ParameterError("lpc_order must be in 2..64")
         if self.clip_level is not None and not self.clip_level > 0:
@@ -1014,6 +1024,7 @@ class BlockDetector:
         self._template = None  # method "xcorr": (waveform, tau_s, window start in s)
         self._xcorr_diffs: list = []  # method "xcorr": (xcorr - aic) of the first clean ones
         self.clip_level = self.st.clip_level
+        self.clip_seen = 0.0  # the largest clip level of the blocks so far (0: none)
 
     @property
     def context(self) -> int:
@@ -1046,7 +1057,10 @@ class BlockDetector:
         fl = ndimage.percentile_filter(
             fr, 100 * self.st.floor_quantile, size=g["nfr"], mode="nearest"
         )
-        fl = np.maximum(fl, self.st.floor_min)
+        # relative lower bound: the loudest frame within the same window (no absolute
+        # level: a recording scaled by any factor gives the same impacts)
+        top = ndimage.maximum_filter1d(fr, size=g["nfr"], mode="nearest")
+        fl = np.maximum(fl, np.maximum(self.st.floor_min * top, 1e-300))
         floor_hop = np.repeat(fl, nfh)[:nh] * hop  # same units as e_hop (summed power)
         if floor_hop.size < nh:
             floor_hop = np.append(floor_hop, np.full(nh - floor_hop.size, fl[-1] * hop))
@@ -1125,30 +1139,8 @@ class BlockDetector:
         else:
             clip = float(self.clip_level)
         floor_s = floor_hop[np.clip(ons // hop, 0, max(nh - 1, 0))] / hop if nh else np.zeros(0)
-        t = np.empty(ons.size)
-        err = np.empty(ons.size)
-        amp0 = np.empty(ons.size)
-        flag = np.zeros(ons.size, dtype=np.int64)
-        w_post = max(4, int(round(self.st.fwd_s * self.fs_Hz)))
-        k_pre = max(3, int(round(2e-5 * self.fs_Hz)))
-        lpc_len = max(4 * self.st.lpc_order, int(round(self.st.lpc_window_s * self.fs_Hz)))
-        _refine_kernel(
-            y,
-            x,
-            ons,
-            prev,
-            floor_s,
-            clip,
-            1 if self.method == "threshold" else 0,
-            w_post,
-            k_pre,
-            self.st.lpc_order,
-            lpc_len,
-            t,
-            err,
-            amp0,
-            flag,
-        )
+        self.clip_seen = max(self.clip_seen, clip)
+        t, err, amp0, flag = self.pick(y, x, ons, prev, floor_s, clip)
         self._last_onset = int(ons[-1]) + start
         # amplitude: peak |y| from the onset to 2 ms later or to the next onset
         na = int(round(self.st.amplitude_window_s * self.fs_Hz))
@@ -1172,6 +1164,54 @@ class BlockDetector:
             }
         )
         return df
+
+    def pick(self, y, x, ons, prev, floor_s, clip):
+        """Sub-sample onsets of sample-level picks (the method's picker, any caller).
+
+        Parameters
+        ----------
+        y, x : ndarray
+            High-passed and raw signal (same samples).
+        ons, prev : ndarray of int64
+            Sample-level picks and, per pick, the previous onset (index into ``y``; the
+            tail predictor is fitted after it).
+        floor_s : ndarray
+            Noise power per sample at each pick.
+        clip : float
+            ``|x|`` at which the recording clips (0: none).
+
+        Returns
+        -------
+        t, err, amp0, flag : ndarray
+            Onset (samples into ``y``), its 1-sigma error (samples), the onset amplitude
+            and the flag bits (1 clipped, 2 tail removed, 4 pick failed).
+        """
+        ons = np.ascontiguousarray(ons, dtype=np.int64)
+        t = np.empty(ons.size)
+        err = np.empty(ons.size)
+        amp0 = np.empty(ons.size)
+        flag = np.zeros(ons.size, dtype=np.int64)
+        w_post = max(4, int(round(self.st.fwd_s * self.fs_Hz)))
+        k_pre = max(3, int(round(2e-5 * self.fs_Hz)))
+        lpc_len = max(4 * self.st.lpc_order, int(round(self.st.lpc_window_s * self.fs_Hz)))
+        _refine_kernel(
+            np.ascontiguousarray(y, dtype=np.float64),
+            np.ascontiguousarray(x, dtype=np.float64),
+            ons,
+            np.ascontiguousarray(prev, dtype=np.int64),
+            np.ascontiguousarray(floor_s, dtype=np.float64),
+            float(clip),
+            1 if self.method == "threshold" else 0,
+            w_post,
+            k_pre,
+            self.st.lpc_order,
+            lpc_len,
+            t,
+            err,
+            amp0,
+            flag,
+        )
+        return t, err, amp0, flag
 
     def finalize(self, impacts: pd.DataFrame) -> pd.DataFrame:
         """Last step after all blocks: ``xcorr`` impacts not re-timed get the offset."""
@@ -1319,6 +1359,7 @@ def detect_impacts(
     fs_Hz: float,
     method: str = "aic",
     settings: DetectorSettings | None = None,
+    return_detector: bool = False,
     **detector_opts,
 ) -> pd.DataFrame:
     """Detect the impacts in a signal and time their onsets to a fraction of a sample.
@@ -1334,6 +1375,9 @@ def detect_impacts(
         fast, "xcorr" relative to a template impact.
     settings : DetectorSettings, optional
         Detector parameters; or give them as keyword options (``ratio_min=...``).
+    return_detector : bool
+        Also return the :class:`BlockDetector` (its picker and state, for the guided
+        pass of :mod:`acoustics.guided`).
 
     Returns
     -------
@@ -1371,4 +1415,39 @@ def detect_impacts(
     imp = det.finalize(det.process(x, 0, 0, x.size)) if x.size else _empty_table()
     imp, clutter = remove_clutter(imp, det.st, return_removed=True)
     imp.attrs.update(n_clutter_removed=len(clutter), clutter_tau_s=clutter["tau_s"].tolist())
-    return imp
+    return (imp, det) if return_detector else imp
+
+
+def choose_highpass(x: np.ndarray, *, fs_Hz: float, default_Hz: float = 1000.0) -> float:
+    """High-pass cutoff from the recording's own impact spectrum (Hz).
+
+    Frames of ~20 ms (half overlap) whose power rises 4x over the frame two before and
+    exceeds 4x the median frame power are onset frames; their power spectrum minus the
+    median spectrum of all frames (the stationary background: noise, hum, rumble) is the
+    impacts' excess spectrum. If at least 10 % of the excess lies above ``default_Hz``
+    the default is kept (the impacts ring high: a 1 kHz high-pass removes only hum and
+    rumble); otherwise (a basketball on a floor rings at ~100 Hz) the cutoff is half the
+    frequency below which 10 % of the excess lies, at least 20 Hz.
+    """
+    x = np.asarray(x, dtype=np.float64)
+    nfft = 1 << int(np.ceil(np.log2(max(0.02 * fs_Hz, 16))))
+    hop = nfft // 2
+    nfr = (x.size - nfft) // hop + 1
+    if nfr < 8:
+        return float(default_Hz)
+    idx = np.arange(nfft)[None, :] + hop * np.arange(nfr)[:, None]
+    fr = x[idx]
+    fr = fr - fr.mean(axis=1, keepdims=True)
+    spec = np.abs(np.fft.rfft(fr * np.hanning(nfft), axis=1)) ** 2
+    f = np.fft.rfftfreq(nfft, 1 / fs_Hz)
+    p = spec.sum(axis=1)
+    rise = np.zeros(nfr, dtype=bool)
+    rise[2:] = (p[2:] > 4 * p[:-2]) & (p[2:] > 4 * np.median(p))
+    if rise.sum() < 2:
+        return float(default_Hz)
+    exc = np.maximum(spec[rise] - np.median(spec, axis=0), 0.0).sum(axis=0)
+    tot = exc.sum()
+    if not tot > 0 or exc[f >= default_Hz].sum() >= HIGH_SHARE * tot:
+        return float(default_Hz)
+    f10 = f[np.searchsorted(np.cumsum(exc) / tot, 0.1)]
+    return float(np.clip(0.5 * f10, 20.0, default_Hz))

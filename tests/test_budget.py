@@ -360,7 +360,7 @@ def test_eccentric_glass_bead_sigma_is_a_few_per_mille():
 
 
 @pytest.mark.xfail(
-    strict=False,
+    strict=True,
     reason=(
         "seed paper Sec. 2.3.2: 20-50 % of 1 - eps for L/R~ = 0.02. Measured (model/ dumbbell, "
         "beta = 0.0467, so 1 - eps = 0.035-0.05; 30 drops, seed 11): 6.2, 4.6, 3.4 % at "
@@ -503,7 +503,7 @@ def test_eps_err_is_roughly_calibrated_on_the_coherent_field():
 
 
 @pytest.mark.xfail(
-    strict=False,
+    strict=True,
     reason=(
         "issue 5: the timing part of a clean 96 kHz recording should be orders of magnitude "
         "below the eccentricity part. Measured (acoustics.onset 'aic' on the acoustics.synth glass "
