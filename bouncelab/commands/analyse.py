@@ -369,6 +369,7 @@ OPTION_BOUNDS = {
     "ratio_min": (0.0, None, True, ""),
     "snr_min": (0.0, None, True, ""),
     "min_interval_s": (0.0, None, True, ""),
+    "guided_pfa": (0.0, 1.0, True, "a false-alarm probability per window"),
 }
 
 
