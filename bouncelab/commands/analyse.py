@@ -370,6 +370,7 @@ OPTION_BOUNDS = {
     "snr_min": (0.0, None, True, ""),
     "min_interval_s": (0.0, None, True, ""),
     "guided_pfa": (0.0, 1.0, True, "a false-alarm probability per window"),
+    "n_boot": (2, 10_000, False, "bootstrap replicates per impact; 40 give sigma to ~11 %"),
 }
 
 
