@@ -13,6 +13,7 @@ with a :class:`acoustics.onset.BlockDetector` carried along) -> :func:`finish_re
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import os
 import time
@@ -22,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from acoustics import io, onset, sequence, uncertainty
+from acoustics import guided, io, onset, sequence, uncertainty
 from bouncelab.errors import AudioError, ParameterError
 
 __all__ = [
@@ -50,6 +51,7 @@ TABLE_COLUMNS = [
     "eps_err",
     "amplitude",
     "snr_dB",
+    "pfa",
     "flag",
 ]
 
@@ -76,11 +78,13 @@ def detect_with_errors(
     fs_Hz: float,
     method: str = "aic",
     settings: onset.DetectorSettings | None = None,
+    return_detector: bool = False,
     **error_opts,
-) -> pd.DataFrame:
+) -> pd.DataFrame | tuple[pd.DataFrame, onset.BlockDetector]:
     """:func:`acoustics.onset.detect_impacts` with ``tau_err_s`` from
     :func:`acoustics.uncertainty.pick_uncertainty` (before the clutter is removed, as
-    :func:`analyse_recording` does block by block)."""
+    :func:`analyse_recording` does block by block). With ``return_detector`` the
+    :class:`~acoustics.onset.BlockDetector` is returned too (for the guided pass)."""
     settings = settings or onset.DetectorSettings()
     det = onset.BlockDetector(fs_Hz=fs_Hz, method=method, settings=settings)
     x = np.asarray(x, dtype=np.float64)
@@ -95,7 +99,7 @@ def detect_with_errors(
     imp = det.finalize(imp)
     imp, clutter = onset.remove_clutter(imp, det.st, return_removed=True)
     imp.attrs.update(n_clutter_removed=len(clutter), clutter_tau_s=clutter["tau_s"].tolist())
-    return imp
+    return (imp, det) if return_detector else imp
 
 
 def finish_table(
@@ -106,6 +110,7 @@ def finish_table(
     speed_from_dtau=None,
     launch_speed_from_dtau=None,
     speed_variants=(),
+    labels=None,
     **sequence_opts,
 ) -> pd.DataFrame:
     """Impact table (Eq. (2), flags) from detected impacts (``tau_s``, ``tau_err_s``, ...).
@@ -116,6 +121,9 @@ def finish_table(
     model with one parameter moved by its 1-sigma error; the change of ``V`` and ``eps``
     under each is added in quadrature to ``V_err_mps`` and ``eps_err`` (first order; these
     errors are common to all impacts of a recording, not independent like the timing).
+    Detector column ``pfa`` is carried over too; one found only by the guided search
+    (column ``faint``) gets the flag ``faint``.
+    ``labels``: sequence labels per impact (:func:`acoustics.guided.walk_chains`).
     """
     amp = impacts["amplitude"].to_numpy() if "amplitude" in impacts else None
     # numpy columns, one DataFrame at the end
@@ -128,19 +136,21 @@ def finish_table(
             resolve_s=resolve_s,
             speed_from_dtau=speed_from_dtau,
             launch_speed_from_dtau=launch_speed_from_dtau,
+            labels=labels,
             **sequence_opts,
         ),
     )
     rows = cols["row"]  # impact_table sorts its input; impacts are sorted already
-    for col in ("amplitude", "snr_dB"):
+    for col in ("amplitude", "snr_dB", "pfa"):
         cols[col] = impacts[col].to_numpy()[rows] if col in impacts else np.full(rows.size, np.nan)
-    if "clipped" in impacts and rows.size:
-        clipped = np.flatnonzero(impacts["clipped"].to_numpy()[rows])
-        if clipped.size:
-            flag = cols["flag"].astype(object)
-            for j in clipped:
-                flag[j] = f"{flag[j]};clipped" if flag[j] else "clipped"
-            cols["flag"] = flag
+    for col in ("clipped", "faint"):
+        if col in impacts and rows.size:
+            marked = np.flatnonzero(impacts[col].to_numpy()[rows])
+            if marked.size:
+                flag = cols["flag"].astype(object)
+                for j in marked:
+                    flag[j] = f"{flag[j]};{col}" if flag[j] else col
+                cols["flag"] = flag
     if speed_variants and rows.size:
         _add_model_errors(cols, speed_variants, g_mps2)
     out = pd.DataFrame({c: cols[c] for c in TABLE_COLUMNS})
@@ -184,6 +194,102 @@ _IMPACT_DEFAULTS = {
 }
 
 
+HIGHPASS_PROBE_S = 30.0  # the adaptive high-pass is chosen on the first 30 s
+
+
+def _adapt(settings: onset.DetectorSettings, x: np.ndarray, fs_Hz: float):
+    """Settings with the high-pass chosen from the first 30 s (:func:`onset.choose_highpass`)."""
+    if not settings.adaptive_highpass:
+        return settings
+    x = np.asarray(x[: int(HIGHPASS_PROBE_S * fs_Hz)], dtype=np.float64)
+    f_c = onset.choose_highpass(x, fs_Hz=fs_Hz, default_Hz=settings.highpass_Hz)
+    return dataclasses.replace(settings, highpass_Hz=f_c)
+
+
+def _guided_pass(
+    imp: pd.DataFrame,
+    det: onset.BlockDetector,
+    read,
+    n_samples: int,
+    seq_opts: dict,
+    *,
+    method: str = "aic",
+    err_opts: dict | None = None,
+) -> tuple[pd.DataFrame, np.ndarray | None, int]:
+    """First-pass impacts plus those of the guided walk (:mod:`acoustics.guided`).
+
+    Returns the impacts (sorted, with columns ``pfa`` and ``faint``), their sequence
+    labels (None: no walk, the tracker of :func:`finish_table` decides) and the number of
+    windows searched. The impacts the walk adds get ``tau_err_s`` from the same stage as
+    the first pass (:func:`acoustics.uncertainty.with_pick_uncertainty`), on a window of
+    the recording read around each of them (``read(lo, hi)`` returns samples lo..hi).
+    """
+    st = det.st
+    imp = imp.copy()
+    n_fwd = max(1, int(round(st.fwd_s * det.fs_Hz)))
+    imp["pfa"] = guided.first_pass_pfa(imp["trigger_ratio"].to_numpy(), n_fwd)
+    imp["faint"] = np.zeros(len(imp), dtype=bool)
+    opts = _impact_options(**seq_opts)
+    if not st.guided or opts["split"] != "track" or len(imp) < guided.MIN_CHAIN:
+        return imp, None, 0
+    t = imp["tau_s"].to_numpy()
+    amp = imp["amplitude"].to_numpy()
+    labels = sequence.track_sequences(
+        t, amp, eps_range=opts["eps_range"], max_flight_s=opts["max_flight_s"]
+    )
+    floor = amp**2 / 10 ** (imp["snr_dB"].to_numpy() / 10)
+
+    def floor_at(tau_s: float) -> float:
+        j = int(np.clip(np.searchsorted(t, tau_s), 1, t.size - 1))
+        return float(floor[j - 1] if tau_s - t[j - 1] < t[j] - tau_s else floor[j])
+
+    search = guided.WindowSearch(det, read, n_samples, floor_at, st.guided_pfa)
+    lab, found = guided.walk_chains(t, labels, search, resolve_s=st.min_interval_s)
+    if found:
+        new = pd.DataFrame(found)
+        if det.method == "xcorr" and det._xcorr_diffs:
+            new["tau_s"] += float(np.median(det._xcorr_diffs)) / det.fs_Hz
+        new = _guided_errors(new, t, det, read, n_samples, method, err_opts or {})
+        imp = pd.concat([imp, new[imp.columns]], ignore_index=True)
+        order = np.argsort(imp["tau_s"].to_numpy(), kind="stable")
+        imp = imp.iloc[order].reset_index(drop=True)
+        lab = lab[order]
+    return imp, lab, search.n_windows
+
+
+GUIDED_ERR_BEFORE_S = 0.05  # samples read before a guided pick for its error (> warm-up + 3 ms)
+GUIDED_ERR_AFTER_S = 0.01  # and after it (> the 0.5 ms fit window)
+
+
+def _guided_errors(new, t_first, det, read, n_samples, method, err_opts) -> pd.DataFrame:
+    """``tau_err_s`` of the guided walk's picks ``new``, one window of the file each."""
+    fs = det.fs_Hz
+    rows = []
+    for j in range(len(new)):
+        row = new.iloc[[j]]
+        tau = float(row["tau_s"].iloc[0])
+        lo = max(0, int(np.floor((tau - GUIDED_ERR_BEFORE_S) * fs)))
+        hi = min(n_samples, int(np.ceil((tau + GUIDED_ERR_AFTER_S) * fs)))
+        k = np.searchsorted(t_first, tau) - 1  # the previous first-pass pick
+        prev = [float(t_first[k])] if k >= 0 else []
+        prev += [float(v) for v in new["tau_s"].to_numpy() if v < tau]
+        before = max(prev) if prev else None
+        x = np.asarray(read(lo, hi), dtype=np.float64)
+        rows.append(
+            uncertainty.with_pick_uncertainty(
+                row,
+                x,
+                fs_Hz=fs,
+                method=method,
+                settings=det.st,
+                start=lo,
+                before_s=before,
+                **err_opts,
+            )
+        )
+    return pd.concat(rows, ignore_index=True) if rows else new
+
+
 def _summary(
     tab: pd.DataFrame,
     imp: pd.DataFrame,
@@ -220,6 +326,8 @@ def _summary(
         "elapsed_s": elapsed_s,
         "x_real_time": (n_samples / fs_Hz) / elapsed_s if elapsed_s > 0 else None,
         "n_clutter_removed": int(imp.attrs.get("n_clutter_removed", 0)),
+        "n_faint": int(imp["faint"].sum()) if "faint" in imp else 0,
+        "n_guided_windows": int(imp.attrs.get("n_guided_windows", 0)),
         "n_rejected": len(rejected),
         "rejected_tau_s": rejected,
         "clutter_tau_s": list(imp.attrs.get("clutter_tau_s", [])),
@@ -270,9 +378,19 @@ def analyse_signal(
     t0 = time.perf_counter()
     det_opts, seq_opts, err_opts = _split_opts(dict(detector_opts))
     settings = onset.settings_from_options(**det_opts)
-    imp = detect_with_errors(x, fs_Hz=fs_Hz, method=method, settings=settings, **err_opts)
+    x = np.asarray(x, dtype=np.float64)
+    if x.ndim == 1 and x.size:
+        settings = _adapt(settings, x, fs_Hz)
+    imp, det = detect_with_errors(
+        x, fs_Hz=fs_Hz, method=method, settings=settings, return_detector=True, **err_opts
+    )
+    imp, labels, n_win = _guided_pass(
+        imp, det, lambda lo, hi: x[lo:hi], x.size, seq_opts, method=method, err_opts=err_opts
+    )
+    imp.attrs["n_guided_windows"] = n_win
     tab = finish_table(
         imp,
+        labels=labels,
         g_mps2=g_mps2,
         resolve_s=settings.min_interval_s,
         speed_from_dtau=speed_from_dtau,
@@ -460,13 +578,17 @@ def plan_recording(
         )
     det_opts, seq_opts, err_opts = _split_opts(dict(detector_opts))
     settings = onset.settings_from_options(**det_opts)
-    det = onset.BlockDetector(fs_Hz=info.fs_Hz, method=method, settings=settings)
+    settings.validate(info.fs_Hz)
     if not (np.isfinite(block_s) and block_s > 0):
         raise ParameterError(f"block_s must be > 0, got {block_s!r}")
     if channel is not None:
         ch = channel
     else:  # select_channel reads the file; a mono file has one choice
         ch = 0 if info.n_channels == 1 else io.select_channel(path)
+    if settings.adaptive_highpass:
+        with io.SegmentReader(path, ch, info) as read:
+            settings = _adapt(settings, read(0, int(HIGHPASS_PROBE_S * info.fs_Hz)), info.fs_Hz)
+    det = onset.BlockDetector(fs_Hz=info.fs_Hz, method=method, settings=settings)
     frame = det.geo["frame"]
     # soundfile decodes all channels of a block: keep the block's memory independent of them
     block = max(frame, int(block_s * info.fs_Hz / info.n_channels) // frame * frame)
@@ -549,9 +671,20 @@ def finish_recording(
     imp = det.finalize(imp)
     imp = imp[imp["tau_s"].notna()].sort_values("tau_s", kind="stable").reset_index(drop=True)
     imp, clutter = onset.remove_clutter(imp, settings, return_removed=True)
-    imp.attrs.update(n_clutter_removed=len(clutter), clutter_tau_s=clutter["tau_s"].tolist())
+    # the guided second pass runs on the whole recording after the blocks are merged: the
+    # same result however the blocks were detected (serially or in segments)
+    with io.SegmentReader(plan.path, plan.channel, info) as read:
+        imp, labels, n_win = _guided_pass(
+            imp, det, read, n_total, plan.seq_opts, method=plan.method, err_opts=plan.err_opts
+        )
+    imp.attrs.update(
+        n_clutter_removed=len(clutter),
+        clutter_tau_s=clutter["tau_s"].tolist(),
+        n_guided_windows=n_win,
+    )
     tab = finish_table(
         imp,
+        labels=labels,
         g_mps2=plan.g_mps2,
         resolve_s=settings.min_interval_s,
         speed_from_dtau=speed_from_dtau,
