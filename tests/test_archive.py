@@ -187,6 +187,31 @@ def test_segments_with_bootstrap_errors_equal_serial(arch, per):
     assert (tab["tau_err_s"] > 0).all() and not np.array_equal(tab["tau_err_s"], shift["tau_err_s"])
 
 
+@pytest.mark.parametrize("per", [1, 3])
+def test_segments_with_guided_finds_equal_serial(tmp_path, per):
+    """Drops whose late bounces only the guided second pass finds (acoustics/guided.py):
+    the pass runs after the segments are merged, so every cut gives the serial table."""
+    from test_guided import _drop
+
+    rng = np.random.default_rng(9)
+    xs = []
+    for _ in range(3):
+        x, _, _ = _drop(rng, T_s=0.08, dyn_dB=30.0, snr_dB=40.0)
+        xs += [x, rng.normal(0, 1e-5, int(0.7 * FS))]
+    path = tmp_path / "ring.wav"
+    sf.write(path, np.concatenate(xs), FS, subtype="FLOAT")
+    plan = plan_recording(path, block_s=1.0)
+    segs = [
+        detect_segment(plan, f, min(f + per, plan.n_blocks)) for f in range(0, plan.n_blocks, per)
+    ]
+    parts, det, n_total, _ = merge_segments(plan, segs)
+    tab, summ = finish_recording(plan, parts, det, n_total)
+    ref, ref_summ = analyse_recording(path, block_s=1.0)
+    pd.testing.assert_frame_equal(tab, ref, check_exact=True)
+    assert summ["n_faint"] == ref_summ["n_faint"] > 0
+    assert summ["n_guided_windows"] == ref_summ["n_guided_windows"]
+
+
 def test_merge_repairs_a_wrong_last_pick(arch):
     """The last pick (it limits the next pick's error window) is part of the seam state."""
     plan = plan_recording(arch / "long.wav", block_s=1.0)
