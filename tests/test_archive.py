@@ -137,6 +137,15 @@ def test_jobs_2_equals_jobs_1_bit_for_bit(arch, serial, tmp_path):
     assert long["n_segments"] > 1  # the long file really was split
 
 
+def _segmented(plan, per: int):
+    """Table, summary and blocks re-detected of ``plan`` cut into segments of ``per`` blocks."""
+    segs = [
+        detect_segment(plan, f, min(f + per, plan.n_blocks)) for f in range(0, plan.n_blocks, per)
+    ]
+    parts, det, n_total, n_redone = merge_segments(plan, segs)
+    return (*finish_recording(plan, parts, det, n_total), n_redone)
+
+
 @pytest.mark.parametrize("per", [1, 2, 3, 5])
 def test_segments_merge_to_the_serial_result(arch, per):
     """Any cut of a long file into segments gives the serial table bit for bit; seams whose
@@ -144,11 +153,7 @@ def test_segments_merge_to_the_serial_result(arch, per):
     path = arch / "long.wav"
     plan = plan_recording(path, block_s=1.0)
     assert plan.splittable and plan.n_blocks > 10
-    segs = [
-        detect_segment(plan, f, min(f + per, plan.n_blocks)) for f in range(0, plan.n_blocks, per)
-    ]
-    parts, det, n_total, n_redone = merge_segments(plan, segs)
-    tab, summ = finish_recording(plan, parts, det, n_total)
+    tab, summ, n_redone = _segmented(plan, per)
     ref, ref_summ = analyse_recording(path, block_s=1.0)
     pd.testing.assert_frame_equal(tab, ref, check_exact=True)
     assert summ["n_samples"] == ref_summ["n_samples"]
@@ -175,11 +180,7 @@ def test_segments_with_bootstrap_errors_equal_serial(arch, per):
     path = arch / "long.wav"
     opts = {"error_method": "bootstrap", "n_boot": 6}
     plan = plan_recording(path, block_s=1.0, **opts)
-    segs = [
-        detect_segment(plan, f, min(f + per, plan.n_blocks)) for f in range(0, plan.n_blocks, per)
-    ]
-    parts, det, n_total, _ = merge_segments(plan, segs)
-    tab, summ = finish_recording(plan, parts, det, n_total)
+    tab, summ, _ = _segmented(plan, per)
     ref, _ = analyse_recording(path, block_s=1.0, **opts)
     pd.testing.assert_frame_equal(tab, ref, check_exact=True)
     shift, _ = analyse_recording(path, block_s=1.0)
@@ -201,11 +202,7 @@ def test_segments_with_guided_finds_equal_serial(tmp_path, per):
     path = tmp_path / "ring.wav"
     sf.write(path, np.concatenate(xs), FS, subtype="FLOAT")
     plan = plan_recording(path, block_s=1.0)
-    segs = [
-        detect_segment(plan, f, min(f + per, plan.n_blocks)) for f in range(0, plan.n_blocks, per)
-    ]
-    parts, det, n_total, _ = merge_segments(plan, segs)
-    tab, summ = finish_recording(plan, parts, det, n_total)
+    tab, summ, _ = _segmented(plan, per)
     ref, ref_summ = analyse_recording(path, block_s=1.0)
     pd.testing.assert_frame_equal(tab, ref, check_exact=True)
     assert summ["n_faint"] == ref_summ["n_faint"] > 0
