@@ -17,7 +17,12 @@
    never inherited) or, with ``scheduler=ADDRESS``, on a ``dask.distributed`` cluster.
 4. At the end ``<out>/impacts.parquet`` is rebuilt from all recordings done into ``out``
    with these settings (:func:`write_table`, streamed): the impact table of every
-   recording with ``file``, ``drop_id`` and ``impact_id`` columns.
+   recording with ``file``, ``drop_id`` and ``impact_id`` columns; with ``report`` and
+   several recordings ``<out>/index.html`` (:func:`write_index`).
+
+Before anything is read or written, :func:`check_outputs` checks every output of the run
+(:class:`bouncelab.outputs.OutputPlan` per recording, :func:`plan_outputs`); a worker
+writes a recording's outputs to temporaries and moves them into place together.
 
 A long recording (more than ``split_s`` of audio) is cut into segments of whole blocks
 of :func:`acoustics.pipeline.analyse_recording`; each segment task detects the impacts of
@@ -69,6 +74,9 @@ __all__ = [
     "read_impacts",
     "drops_table",
     "speed_maps",
+    "plan_outputs",
+    "check_outputs",
+    "write_index",
 ]
 
 AUDIO_SUFFIXES = (".wav", ".flac", ".ogg", ".oga", ".aif", ".aiff", ".w64", ".rf64", ".caf")
@@ -886,8 +894,9 @@ def analyse_archive(
     inputs : list of (Path, str)
         Recordings and their output keys (:func:`expand_inputs`).
     out : path
-        Output folder: per recording ``<key>.csv``, ``<key>.json`` (``<key>.png``), and
-        ``manifest.sqlite``, ``impacts.parquet``.
+        Output folder: per recording ``<key>.csv``, ``<key>.json`` (``<key>.png``,
+        ``<key>.html``), and ``manifest.sqlite``, ``impacts.parquet`` (``index.html``
+        with ``settings.report`` and more than one recording).
     settings : ArchiveSettings
         The analysis of each recording.
     jobs : int, optional
@@ -908,13 +917,18 @@ def analyse_archive(
     dict
         ``n_files, n_done, n_failed, n_skipped, n_impacts, audio_s`` (this run),
         ``elapsed_s, x_real_time, jobs, failed`` (list of ``(path, error)``),
-        ``summaries`` (of the recordings analysed now, in input order), ``table`` (path
-        of impacts.parquet).
+        ``summaries`` (of the recordings analysed now, in input order), ``files`` (per
+        input in order: ``key, path, name, status`` (done/skipped/failed), ``summary``,
+        ``error``), ``table`` (path of impacts.parquet; None when the run did nothing
+        into a folder it created, which it then removed again).
 
     Raises
     ------
     ParameterError
         Another run holds the output folder; a scheduler cannot be reached.
+    OutputError
+        An output that cannot be written or would overwrite an input
+        (:func:`check_outputs`, before anything is read or written).
     """
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -950,12 +964,13 @@ def analyse_archive(
                 write_index(out, res["files"])
         finally:
             manifest.close()
-        if created and not done and not (settings.report and len(inputs) > 1):
+        removed = bool(created) and not done and not (settings.report and len(inputs) > 1)
+        if removed:
             # nothing came of a run into a new folder (a bad recording): leave no folder
             _remove_run_files(out, created)
     res["elapsed_s"] = time.perf_counter() - t0
     res["x_real_time"] = res["audio_s"] / res["elapsed_s"] if res["elapsed_s"] > 0 else None
-    res["table"] = str(out / TABLE_NAME)
+    res["table"] = None if removed else str(out / TABLE_NAME)
     res["n_table_impacts"] = n_rows
     return res
 

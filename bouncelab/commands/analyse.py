@@ -425,14 +425,15 @@ def run(args) -> int:
 
 def _summary_line(res: dict) -> str:
     xrt = res["x_real_time"]
-    return (
+    head = (
         f"bouncelab analyse: {res['n_files']} files: {res['n_done']} ok, {res['n_failed']} "
-        f"failed, {res['n_skipped']} skipped (done before); {res['n_impacts']} impacts in "
-        f"{res['audio_s'] / 3600:.3f} h of audio in {res['elapsed_s']:.1f} s "
-        f"({xrt:.0f}x real time, {res['jobs']} jobs); table {res['table']} "
-        f"({res['n_table_impacts']} impacts)"
-        if xrt
-        else f"bouncelab analyse: {res['n_files']} files: {res['n_done']} ok, "
-        f"{res['n_failed']} failed, {res['n_skipped']} skipped (done before); "
-        f"table {res['table']} ({res['n_table_impacts']} impacts)"
+        f"failed, {res['n_skipped']} skipped (done before)"
     )
+    if xrt:
+        head += (
+            f"; {res['n_impacts']} impacts in {res['audio_s'] / 3600:.3f} h of audio in "
+            f"{res['elapsed_s']:.1f} s ({xrt:.0f}x real time, {res['jobs']} jobs)"
+        )
+    if res["table"] is None:  # nothing done into a new folder: none was left
+        return head + "; no output folder written"
+    return head + f"; table {res['table']} ({res['n_table_impacts']} impacts)"
