@@ -20,7 +20,8 @@ import numpy as np
 from scipy import optimize
 
 from bouncelab.errors import FitError, ParameterError
-from dsmc import kernel, theory
+from dsmc import blocked, theory
+from dsmc import kernel as kernel_mod
 from model import calibration as cal
 
 GMAX_FACTOR = 7.0  # g_max = 7 v_T, seed paper Eq. (55)
@@ -121,6 +122,10 @@ def run_cooling(
     rescale=True,
     velocities=None,
     max_collisions_per_particle=MAX_COLLISIONS_PER_PARTICLE,
+    kernel="serial",
+    threads=None,
+    block_size=None,
+    reshuffle_every=None,
 ):
     """DSMC of the homogeneous cooling state with COR law ``cor``.
 
@@ -149,6 +154,16 @@ def run_cooling(
         Safety stop (default 1e5; the paper's 8 decades take ~1e3): the run ends there with
         ``reached_target = False`` and ``extra["capped"] = True`` (a gas that heats or does
         not cool would otherwise never end).
+    kernel : {"serial", "blocked"}
+        ``"serial"`` (default): :mod:`dsmc.kernel`, float64, one core, pairs from all N.
+        ``"blocked"``: :mod:`dsmc.blocked`, float32 storage, pairs within cache-sized blocks
+        reshuffled every ``reshuffle_every`` collisions per particle, blocks in parallel on
+        ``threads`` threads (default all cores); identical results for any thread count.
+        ``extra`` then holds ``a2`` (Sonine coefficient at each output after tau = 0),
+        ``energy_drift_max``, ``n_blocks``, ``threads``, ``reshuffles``, ``state_bytes``.
+    threads, block_size, reshuffle_every : optional
+        Blocked kernel only (defaults: all cores, ``dsmc.blocked.BLOCK_SIZE``,
+        ``dsmc.blocked.RESHUFFLE_EVERY``; ``reshuffle_every=0`` never reshuffles).
 
     Returns
     -------
@@ -162,8 +177,13 @@ def run_cooling(
     N = _positive("n_particles", n_particles, integer=True)
     if N < 2:
         raise ParameterError(f"n_particles: need at least 2 particles, got {n_particles!r}")
-    if N > 50_000_000:
-        raise ParameterError(f"n_particles: at most 5e7 (memory), got {n_particles!r}")
+    if kernel not in ("serial", "blocked"):
+        raise ParameterError(f"kernel: 'serial' or 'blocked', got {kernel!r}")
+    n_max = 50_000_000 if kernel == "serial" else 200_000_000  # 24 bytes/particle either way
+    if N > n_max:
+        raise ParameterError(f"n_particles: at most {n_max:.0e} (memory), got {n_particles!r}")
+    if kernel == "blocked":
+        stepper = blocked.make_stepper(threads, block_size, reshuffle_every)
     T0 = _positive("T0", T0)
     m = _positive("m", m)
     n_sigma2 = _positive("n_sigma2", n_sigma2)
@@ -189,7 +209,9 @@ def run_cooling(
         raise ParameterError("eps = 1 does not cool: give tau_max (CLI: --until-tau)")
     _check_speed_range(cor, T0, T_stop, m)
 
-    if velocities is None:
+    if velocities is None and kernel == "blocked":
+        v = blocked.maxwellian32(N, T0=T0, m=m, rng=rng)
+    elif velocities is None:
         v = maxwellian(N, T0=T0, m=m, rng=rng)
     else:
         v = np.array(velocities, dtype=np.float64, order="C")
@@ -202,8 +224,13 @@ def run_cooling(
     kind, eps_c, beta, codes, params = cor.kernel_args()
     cap = _positive("max_collisions_per_particle", max_collisions_per_particle)
     max_acc = int(min(cap * N / 2.0, 2**62))
-    fstate = np.array([0.0, 1.0, gmax_factor, 0.0, 0.0])
-    icount = np.zeros(3, dtype=np.int64)
+    if kernel == "blocked":
+        T0_ledger = T0 / m if velocities is None else None  # else: the given v's energy
+        gas = stepper(v, seed=int(rs[0]), gmax_factor=gmax_factor, T0_ledger=T0_ledger)
+        fstate, icount, v = gas.fstate, gas.icount, None  # the float32 copy is the state
+    else:
+        fstate = np.array([0.0, 1.0, gmax_factor, 0.0, 0.0])
+        icount = np.zeros(3, dtype=np.int64)
 
     try:
         t_scale = theory.tau0_theory(cor, T0=T0, n_sigma2=n_sigma2, m=m) if not no_cooling else 1.0
@@ -224,31 +251,41 @@ def run_cooling(
         if tau_max is not None:
             chunk = chunk[chunk < tau_max]
             chunk = np.append(chunk, tau_max) if (len(chunk) < ppd) else chunk
-        out_v2 = np.zeros(len(chunk))
-        out_acc = np.zeros(len(chunk), dtype=np.int64)
         stop_v2 = -1.0 if no_cooling else T_stop / m
-        nf = kernel._run(
-            v,
-            rs,
-            fstate,
-            icount,
-            chunk,
-            stop_v2,
-            kind,
-            eps_c,
-            beta,
-            codes,
-            params,
-            n_sigma2,
-            rescale,
-            out_v2,
-            out_acc,
-            max_acc,
-        )
+        if kernel == "blocked":
+            nf, out_v2, out_acc = gas.advance(
+                chunk,
+                stop_v2=stop_v2,
+                kernel_args=(kind, eps_c, beta, codes, params),
+                n_sigma2=n_sigma2,
+                rescale=rescale,
+                max_acc=max_acc,
+            )
+        else:
+            out_v2 = np.zeros(len(chunk))
+            out_acc = np.zeros(len(chunk), dtype=np.int64)
+            nf = kernel_mod._run(
+                v,
+                rs,
+                fstate,
+                icount,
+                chunk,
+                stop_v2,
+                kind,
+                eps_c,
+                beta,
+                codes,
+                params,
+                n_sigma2,
+                rescale,
+                out_v2,
+                out_acc,
+                max_acc,
+            )
         taus.extend(chunk[:nf])
         Ts.extend(m * out_v2[:nf])
         accs.extend(out_acc[:nf])
-        if fstate[kernel.F_CAPPED]:
+        if fstate[kernel_mod.F_CAPPED]:
             break
         if nf < len(chunk) or (Ts[-1] <= T_stop):
             reached = Ts[-1] <= T_stop
@@ -278,7 +315,8 @@ def run_cooling(
         reached_target=reached,
         cor_label=cor.label,
         cpu_time_s=cpu_time,
-        extra={"capped": bool(fstate[kernel.F_CAPPED])},
+        extra={"capped": bool(fstate[kernel_mod.F_CAPPED]), "kernel": kernel}
+        | (blocked.summary(gas) if kernel == "blocked" else {}),
     )
 
 

@@ -125,9 +125,15 @@ def next_u64(s):
 def collide(v, i, j, ex, ey, ez, eps):
     """Eq. (35) on particles ``i, j`` of ``v`` (N, 3) along unit ``e``; returns ``g_n = v12 . e``.
 
+    Arithmetic in float64 for any dtype of ``v`` (a float32 ``v`` is rounded on store).
+
     The change of ``sum |v|^2`` is exactly ``-(1 - eps^2)/2 g_n^2`` (energy ``m/2`` times that).
     """
-    gn = (v[i, 0] - v[j, 0]) * ex + (v[i, 1] - v[j, 1]) * ey + (v[i, 2] - v[j, 2]) * ez
+    gn = (
+        (float(v[i, 0]) - float(v[j, 0])) * ex
+        + (float(v[i, 1]) - float(v[j, 1])) * ey
+        + (float(v[i, 2]) - float(v[j, 2])) * ez
+    )
     f = 0.5 * (1.0 + eps) * gn
     v[i, 0] -= f * ex
     v[i, 1] -= f * ey
@@ -147,6 +153,72 @@ def cor_value(kind, eps_c, beta, codes, params, speed, u):
         return pade14_scalar(speed, beta)
     e, sm, sp = ald_params(codes, params, speed)
     return ald_ppf(u, e, sm, sp)
+
+
+@njit(cache=True)
+def try_pair(v, i, j, rs, gmax, gmax2, vT, scale, kind, eps_c, beta, codes, params):
+    """One candidate pair ``i != j`` of ``v`` (N, 3), float64 arithmetic whatever ``v``'s dtype.
+
+    Draws ``z`` and the acceptance number from ``rs`` (and, if accepted, ``phi`` and the COR
+    number), accepts with probability ``|e . v12|/g_max`` and collides by Eq. (35).
+    Returns ``(status, ratio, dsum2)``: status 0 rejected, 1 accepted, 2 accepted bound
+    violation (``|e . v12| > g_max``; ``ratio = |e . v12|/v_T``); ``dsum2`` is the exact
+    change of ``sum |v|^2`` (``-(1 - eps^2)/2 g_n^2``), stored units. njit.
+    """
+    gx = float(v[i, 0]) - float(v[j, 0])
+    gy = float(v[i, 1]) - float(v[j, 1])
+    gz = float(v[i, 2]) - float(v[j, 2])
+    g2 = gx * gx + gy * gy + gz * gz
+    z = 2.0 * next_double(rs) - 1.0
+    gn2 = g2 * z * z
+    u = next_double(rs)
+    status = 1
+    ratio = 0.0
+    if gn2 > gmax2:
+        status = 2
+        ratio = math.sqrt(gn2) / vT
+    else:
+        ug = u * gmax
+        if gn2 <= ug * ug:
+            return 0, 0.0, 0.0
+    dsum = collide_accepted(v, i, j, gx, gy, gz, g2, z, rs, scale, kind, eps_c, beta, codes, params)
+    return status, ratio, dsum
+
+
+@njit(cache=True)
+def collide_accepted(v, i, j, gx, gy, gz, g2, z, rs, scale, kind, eps_c, beta, codes, params):
+    """Collide an accepted pair: ``e`` uniform on the sphere with ``e . ghat = z``, Eq. (35).
+
+    ``(gx, gy, gz)`` is ``v_i - v_j`` (float64), ``g2`` its square; draws ``phi`` (and for the
+    stochastic law the COR number) from ``rs``. Returns the exact change of ``sum |v|^2``,
+    ``-(1 - eps^2)/2 g_n^2`` (stored units). njit.
+    """
+    # accepted: build e uniform on the sphere with e . ghat = z
+    g = math.sqrt(g2)
+    hx = gx / g
+    hy = gy / g
+    hz = gz / g
+    sgn = 1.0 if hz >= 0.0 else -1.0
+    a = -1.0 / (sgn + hz)
+    b = hx * hy * a
+    t1x = 1.0 + sgn * hx * hx * a
+    t1y = sgn * b
+    t1z = -sgn * hx
+    t2x = b
+    t2y = sgn + hy * hy * a
+    t2z = -hy
+    phi = _TWO_PI * next_double(rs)
+    r = math.sqrt(max(0.0, 1.0 - z * z))
+    cp = r * math.cos(phi)
+    sp = r * math.sin(phi)
+    ex = z * hx + cp * t1x + sp * t2x
+    ey = z * hy + cp * t1y + sp * t2y
+    ez = z * hz + cp * t1z + sp * t2z
+    speed = abs(g * z) * scale
+    ueps = next_double(rs) if kind == 2 else 0.5
+    eps = cor_value(kind, eps_c, beta, codes, params, speed, ueps)
+    gn = collide(v, i, j, ex, ey, ez, eps)
+    return -0.5 * (1.0 - eps * eps) * gn * gn
 
 
 @njit(cache=True)
@@ -223,50 +295,18 @@ def _run(
                 j = np.int64(((r64 & m32) * nN1) >> np.uint64(32))
                 if j >= i:
                     j += 1
-                gx = v[i, 0] - v[j, 0]
-                gy = v[i, 1] - v[j, 1]
-                gz = v[i, 2] - v[j, 2]
-                g2 = gx * gx + gy * gy + gz * gz
-                z = 2.0 * next_double(rs) - 1.0
-                gn2 = g2 * z * z
-                u = next_double(rs)
-                if gn2 > gmax2:
+                status, ratio, dsum = try_pair(
+                    v, i, j, rs, gmax, gmax2, vT, scale, kind, eps_c, beta, codes, params
+                )
+                if status == 0:
+                    continue
+                if status == 2:
                     n_viol += 1
-                    ratio = math.sqrt(gn2) / vT
                     if ratio > maxratio:
                         maxratio = ratio
                     gfac = 1.1 * ratio
                     raised = True
-                else:
-                    ug = u * gmax
-                    if gn2 <= ug * ug:
-                        continue
-                # accepted: build e uniform on the sphere with e . ghat = z
-                g = math.sqrt(g2)
-                hx = gx / g
-                hy = gy / g
-                hz = gz / g
-                sgn = 1.0 if hz >= 0.0 else -1.0
-                a = -1.0 / (sgn + hz)
-                b = hx * hy * a
-                t1x = 1.0 + sgn * hx * hx * a
-                t1y = sgn * b
-                t1z = -sgn * hx
-                t2x = b
-                t2y = sgn + hy * hy * a
-                t2z = -hy
-                phi = _TWO_PI * next_double(rs)
-                r = math.sqrt(max(0.0, 1.0 - z * z))
-                cp = r * math.cos(phi)
-                sp = r * math.sin(phi)
-                ex = z * hx + cp * t1x + sp * t2x
-                ey = z * hy + cp * t1y + sp * t2y
-                ez = z * hz + cp * t1z + sp * t2z
-                speed = abs(g * z) * scale
-                ueps = next_double(rs) if kind == 2 else 0.5
-                eps = cor_value(kind, eps_c, beta, codes, params, speed, ueps)
-                gn = collide(v, i, j, ex, ey, ez, eps)
-                sum2 -= 0.5 * (1.0 - eps * eps) * gn * gn
+                sum2 += dsum
                 n_acc += 1
                 if raised:
                     break

@@ -1,0 +1,627 @@
+r"""Blocked, parallel DSMC of the homogeneous cooling state for 1e6-1e8 particles.
+
+The physics is that of :mod:`dsmc.kernel` (candidate pair uniform, ``e`` uniform on the
+sphere, acceptance ``|e . v12|/g_max``, Eq. (35), the same time increment
+``dtau = 1/(N n sigma^2 pi g_max)`` per candidate, rescaling to ``T = 1`` at every output;
+:func:`dsmc.kernel.collide_accepted` is the shared collision step; ``z`` and the
+acceptance number share one 64-bit draw, 32 bits each). What changes is *which* pairs
+are candidates, and where the velocities live.
+
+Blocks. The particles are split into ``nb`` contiguous blocks of ``B ~ block_size`` particles
+(default 2^15: 384 kB of float32 velocities, inside the 2 MB L2 cache of a core). For a
+time ``Dtau`` every block runs its own candidates, pairs drawn uniformly *within* the block:
+a block of ``B_b`` particles is a gas of the same density ``n`` in the volume ``B_b/n``, so
+its candidates come at the rate ``B_b n sigma^2 pi g_max`` and it gets
+``K_b = ceil(K B_b / N)`` of the ``K`` candidates of the step; the clock advances by
+``sum_b K_b dtau`` with the global ``dtau`` above — exactly the serial accounting (the
+global collision rate is the sum of the blocks' rates). All blocks use the same global
+``g_max`` (re-estimated at every step from the energy ledger below).
+
+Reshuffling. Every ``reshuffle_every`` collisions per particle (default 0.5, i.e. after
+``N/4`` accepted collisions) the block membership is redrawn: (1) each block is shuffled in
+place (Fisher-Yates, in cache), (2) block ``a`` is cut into ``nb`` equal chunks and chunk
+``k`` goes to new block ``(k + a + r) mod nb`` with a random rotation ``r`` (a skewed
+transpose, a sequential copy of chunks of ``B/nb`` particles). Two particles that shared a
+block share the next one with probability ``~1/nb``, as for a uniform permutation of all
+``N``. Why every 0.5 collisions per particle is enough: within a step a block is an isolated
+DSMC of ``B_b`` particles, so it differs from the whole gas only by effects of relative
+order ``1/B`` — its own momentum (a kinetic energy fraction ``~1/B`` that does not dissipate
+until the next reshuffle; the whole gas has the same for ``1/N`` forever), recollisions
+with a previous partner (probability ``~ M^2/B`` for ``M`` collisions per particle between
+reshuffles: 1e-5 for ``M = 0.5``, ``B = 2^15``) and the spread of block temperatures
+(``<dT_b^2>/T^2 = 2/(3B)``, a cooling-rate shift of ``(3/8) 2/(3B) ~ 1e-5``). Without
+reshuffling they accumulate: each block keeps its momentum for ever, so ``T`` cannot fall
+below ``~T0/B`` — the tests run such a configuration and see Haff's law and ``a2`` fail.
+A reshuffle costs about as much as 0.1 collisions per particle (measured, benchmark).
+
+Storage. Velocities are float32, AoS ``(N, 3)`` (12 bytes per particle, one 16-byte
+read per particle of a pair), plus a second array of the same size for the reshuffle copy:
+24 bytes per particle, 2.4 GB at N = 1e8. Every collision is computed in float64 from the
+stored values and rounded once on store (relative 6e-8 per component, unbiased). The
+energy is kept in a float64 *ledger*: the exact change ``-(1 - eps^2)(m/4) g_n^2`` of every
+collision, summed from the last output on. At every output the sum of the stored energies
+is recomputed (float64 sums), its relative difference from the ledger is recorded
+(``extra["energy_drift_max"]``: the rounding of one output interval, a random walk of
+~1e-9, tested < 1e-7) and the ledger restarts from it; the reported ``T`` is the stored
+one, as in the serial kernel. (A ledger never resynchronised would not do: the rounding
+errors are absolute, do not dissipate, and grow relative to ``T`` as ``T`` falls.) float32
+is safe over any number of decades because the velocities are rescaled to ``T = 1`` at
+every output (the factor actually applied, measured from the sums before and after, is
+kept in float64) and because the dissipation per collision, ``(1 - eps^2)/2 g_n^2``, is
+>= 1e-3 of ``g_n^2`` for every law here, far above the 6e-8 rounding (``eps = 1``: ``T``
+stays constant to float32 precision, not to 1e-12). The velocity statistics (``a2``)
+come from the stored velocities.
+
+Random numbers and reproducibility. One xoshiro256** stream per block (and one for the
+reshuffle's rotations), the ``4 (nb + 1)`` state words drawn by SplitMix64 from one 64-bit
+seed of the caller's generator (Vigna's recommended seeding). Each block's work depends
+only on its own stream and its own particles, and every sum over blocks is taken in block
+order, so a run is **identical for any number of threads** (tested for 1 and 2), not only
+run to run.
+
+Parallelism: ``numba.prange`` over blocks (collisions, shuffles, chunk copies, sums); the
+number of threads is numba's (:func:`numba.set_num_threads`, set by
+:func:`dsmc.cooling.run_cooling`).
+
+Bound violations. A candidate with ``|e . v12| > g_max`` collides (probability 1) and is
+counted, as in the serial kernel; the factor 7 is raised to ``1.1 |e . v12|/v_T`` after the
+step in which it happened (the serial kernel raises it at once). With 7 ``v_T`` the
+probability is 2.6e-12 per candidate: none in any run here.
+
+References
+----------
+Seed paper Eqs. (35), (55); G. A. Bird (1994); D. Blackman and S. Vigna, ACM TOMS 47 (2021)
+(xoshiro256**, SplitMix64 seeding); Brilliantov & Pöschel (2004) (the Sonine ``a2``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from bouncelab.errors import ParameterError
+from dsmc.kernel import (
+    F_CAPPED,
+    F_GFAC,
+    F_MAXRATIO,
+    F_SCALE,
+    F_TAU,
+    I_ACC,
+    I_CAND,
+    I_VIOL,
+    collide_accepted,
+    next_double,
+    next_u64,
+)
+
+BLOCK_SIZE = 2**15  # particles per block: 384 kB of float32 (N, 3), inside a 2 MB L2 cache
+RESHUFFLE_EVERY = 0.5  # collisions per particle between reshuffles (module docstring)
+F_LEDGER, F_DRIFT, F_SINCE = 5, 6, 7  # extra fstate slots: energy ledger, max drift, coll. since
+N_FSTATE = 8
+_M32 = np.uint64(0xFFFFFFFF)
+_TWO_M31 = 2.0**-31
+_TWO_M32 = 2.0**-32
+
+
+def n_blocks(n_particles, block_size=BLOCK_SIZE):
+    """Number of blocks: ``ceil(N/block_size)``, at most ``sqrt(N)`` (chunks >= 1 particle)."""
+    nb = -(-int(n_particles) // int(block_size))
+    return max(1, min(nb, math.isqrt(int(n_particles))))
+
+
+def splitmix64_states(seed, n_streams):
+    """``(n_streams, 4)`` uint64 xoshiro256** states from SplitMix64 seeded with ``seed``."""
+    mask = (1 << 64) - 1
+    x = int(seed) & mask
+    out = np.empty(4 * n_streams, dtype=np.uint64)
+    for k in range(4 * n_streams):
+        x = (x + 0x9E3779B97F4A7C15) & mask
+        z = x
+        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & mask
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & mask
+        out[k] = z ^ (z >> 31)
+    st = out.reshape(n_streams, 4)
+    st[~st.any(axis=1), 0] = 1  # the all-zero state is a fixed point (probability 2^-256)
+    return st
+
+
+@njit(cache=True)
+def _index(r32, n):
+    """Multiply-shift map of a 32-bit number to [0, n) (Lemire 2019, no rejection)."""
+    return np.int64((r32 * np.uint64(n)) >> np.uint64(32))
+
+
+@njit(cache=True)
+def _block_candidates(
+    v, lo, n, n_cand, rs, gmax, vT, scale, kind, eps_c, beta, codes, params, res, b
+):
+    """``n_cand`` candidates among particles ``lo .. lo+n-1``; results into ``res[b]``."""
+    gmax2 = gmax * gmax
+    acc = 0
+    viol = 0
+    ratio_max = 0.0
+    dsum = 0.0
+    if n >= 2:
+        for _ in range(n_cand):
+            r64 = next_u64(rs)
+            i = lo + _index(r64 >> np.uint64(32), n)
+            j = lo + _index(r64 & _M32, n - 1)
+            if j >= i:
+                j += 1
+            gx = float(v[i, 0]) - float(v[j, 0])
+            gy = float(v[i, 1]) - float(v[j, 1])
+            gz = float(v[i, 2]) - float(v[j, 2])
+            g2 = gx * gx + gy * gy + gz * gz
+            # z = e . ghat uniform on [-1, 1] and the acceptance number from one 64-bit draw
+            # (32 bits each, offset by half a step: z is never exactly +-1 or 0)
+            r64 = next_u64(rs)
+            z = (float(r64 >> np.uint64(32)) + 0.5) * _TWO_M31 - 1.0
+            u = (float(r64 & _M32) + 0.5) * _TWO_M32
+            gn2 = g2 * z * z
+            if gn2 > gmax2:
+                viol += 1
+                ratio_max = max(ratio_max, math.sqrt(gn2) / vT)
+            else:
+                ug = u * gmax
+                if gn2 <= ug * ug:
+                    continue
+            acc += 1
+            dsum += collide_accepted(
+                v, i, j, gx, gy, gz, g2, z, rs, scale, kind, eps_c, beta, codes, params
+            )
+    res[b, 0] = acc
+    res[b, 1] = viol
+    res[b, 2] = ratio_max
+    res[b, 3] = dsum
+
+
+@njit(cache=True, parallel=True)
+def _sums(v, bounds, out):
+    """Per block ``sum |v|^2`` and ``sum |v|^4`` (float64) into ``out`` (nb, 2)."""
+    nb = bounds.shape[0] - 1
+    for b in prange(nb):
+        s2 = 0.0
+        s4 = 0.0
+        for p in range(bounds[b], bounds[b + 1]):
+            x = float(v[p, 0])
+            y = float(v[p, 1])
+            z = float(v[p, 2])
+            q = x * x + y * y + z * z
+            s2 += q
+            s4 += q * q
+        out[b, 0] = s2
+        out[b, 1] = s4
+
+
+@njit(cache=True, parallel=True)
+def _scale_all(v, bounds, f):
+    nb = bounds.shape[0] - 1
+    for b in prange(nb):
+        for p in range(bounds[b], bounds[b + 1]):
+            v[p, 0] = float(v[p, 0]) * f
+            v[p, 1] = float(v[p, 1]) * f
+            v[p, 2] = float(v[p, 2]) * f
+
+
+@njit(cache=True)
+def _chunk(lo, n, k, nb):
+    """Start and length of chunk ``k`` of ``nb`` of a block ``[lo, lo + n)``."""
+    a = (k * n) // nb
+    return lo + a, ((k + 1) * n) // nb - a
+
+
+@njit(cache=True, parallel=True)
+def _reshuffle(v, buf, bounds, new_bounds, rs, rot):
+    """Shuffle each block in place, then skew-transpose chunks from ``v`` into ``buf``."""
+    nb = bounds.shape[0] - 1
+    for a in prange(nb):  # Fisher-Yates within block a, its own stream
+        lo = bounds[a]
+        n = bounds[a + 1] - lo
+        st = rs[a]
+        for t in range(n - 1, 0, -1):
+            s = lo + _index(next_u64(st) >> np.uint64(32), t + 1)
+            p = lo + t
+            for c in range(3):
+                x = v[p, c]
+                v[p, c] = v[s, c]
+                v[s, c] = x
+    # new block q receives chunk k = (q - a - rot) mod nb of every old block a, in order of a
+    sizes = np.zeros(nb, dtype=np.int64)
+    for q in prange(nb):
+        tot = 0
+        for a in range(nb):
+            k = (q - a - rot) % nb
+            _, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], k, nb)
+            tot += m
+        sizes[q] = tot
+    new_bounds[0] = 0
+    for q in range(nb):
+        new_bounds[q + 1] = new_bounds[q] + sizes[q]
+    for q in prange(nb):
+        dst = new_bounds[q]
+        for a in range(nb):
+            k = (q - a - rot) % nb
+            src, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], k, nb)
+            for p in range(m):
+                buf[dst + p, 0] = v[src + p, 0]
+                buf[dst + p, 1] = v[src + p, 1]
+                buf[dst + p, 2] = v[src + p, 2]
+            dst += m
+
+
+@njit(cache=True, parallel=True)
+def _step(v, bounds, rs, K, N, gmax, vT, scale, kind, eps_c, beta, codes, params, res):
+    """One step: ``ceil(K B_b/N)`` candidates in every block, in parallel; returns their sum."""
+    nb = bounds.shape[0] - 1
+    ncand = np.empty(nb, dtype=np.int64)
+    for b in range(nb):
+        nbk = bounds[b + 1] - bounds[b]
+        ncand[b] = (K * nbk + N - 1) // N
+    for b in prange(nb):
+        _block_candidates(
+            v,
+            bounds[b],
+            bounds[b + 1] - bounds[b],
+            ncand[b],
+            rs[b],
+            gmax,
+            vT,
+            scale,
+            kind,
+            eps_c,
+            beta,
+            codes,
+            params,
+            res,
+            b,
+        )
+    return ncand.sum()
+
+
+@njit(cache=True)
+def _run_blocked(
+    v,
+    buf,
+    bounds,
+    new_bounds,
+    rs,
+    fstate,
+    icount,
+    tau_out,
+    stop_v2,
+    kind,
+    eps_c,
+    beta,
+    codes,
+    params,
+    n_sigma2,
+    rescale,
+    out_v2,
+    out_acc,
+    out_a2,
+    max_acc,
+    reshuffle_every,
+):
+    """Advance the gas through ``tau_out``; returns ``(filled, swapped)``.
+
+    As :func:`dsmc.kernel._run` (same ``fstate``/``icount`` slots, plus the ledger, the
+    maximal energy drift and the collisions since the last reshuffle); ``out_a2`` receives
+    the Sonine coefficient ``(3/5) <v^4>/<v^2>^2 - 1`` of the stored velocities. The state
+    ends in ``buf`` (and ``new_bounds``) if ``swapped`` is odd: the caller swaps them.
+    ``reshuffle_every <= 0``: never reshuffle.
+    """
+    N = v.shape[0]
+    nb = bounds.shape[0] - 1
+    tau = fstate[F_TAU]
+    scale = fstate[F_SCALE]
+    gfac = fstate[F_GFAC]
+    maxratio = fstate[F_MAXRATIO]
+    ledger = fstate[F_LEDGER]  # true sum |v|^2 (float64), exact changes only
+    drift = fstate[F_DRIFT]
+    since = fstate[F_SINCE]
+    n_cand = icount[I_CAND]
+    n_acc = icount[I_ACC]
+    n_viol = icount[I_VIOL]
+    res = np.zeros((nb, 4))
+    sums = np.zeros((nb, 2))
+    rs_g = rs[nb]
+    swapped = 0
+    filled = 0
+    acc_per_shuffle = 0.5 * reshuffle_every * N
+    for k in range(tau_out.shape[0]):
+        target = tau_out[k]
+        capped = False
+        while tau < target:
+            if n_acc >= max_acc:
+                capped = True
+                break
+            s2 = ledger / (scale * scale)  # stored units
+            vT = math.sqrt(2.0 * s2 / (3.0 * N))
+            gmax = gfac * vT
+            dt = 1.0 / (N * n_sigma2 * math.pi * gmax * scale)
+            # candidates for the collisions left before the next reshuffle (acceptance
+            # estimated from the run so far), at least N/4, at most up to the output
+            p_acc = n_acc / n_cand if n_acc > 0 else math.sqrt(2.0 / math.pi) / gfac
+            left = acc_per_shuffle - since if reshuffle_every > 0 else 0.5 * N
+            K = max(int(left / p_acc) + 1, N // 4 + 1)
+            need = (target - tau) / dt
+            if need < K:
+                K = int(need) + 1
+            done = _step(
+                v, bounds, rs, K, N, gmax, vT, scale, kind, eps_c, beta, codes, params, res
+            )
+            acc = 0
+            dsum = 0.0
+            for b in range(nb):  # block order: identical for any thread count
+                acc += np.int64(res[b, 0])
+                n_viol += np.int64(res[b, 1])
+                dsum += res[b, 3]
+                if res[b, 2] > 0.0:
+                    maxratio = max(maxratio, res[b, 2])
+                    gfac = max(gfac, 1.1 * res[b, 2])
+            n_acc += acc
+            n_cand += done
+            tau += done * dt
+            ledger += scale * scale * dsum
+            since += acc
+            if reshuffle_every > 0 and since >= acc_per_shuffle and nb > 1:
+                rot = np.int64(next_u64(rs_g) % np.uint64(nb))
+                _reshuffle(v, buf, bounds, new_bounds, rs, rot)
+                v, buf = buf, v
+                bounds, new_bounds = new_bounds, bounds
+                swapped += 1
+                since = 0.0
+        if capped:
+            fstate[F_CAPPED] = 1.0
+            break
+        _sums(v, bounds, sums)
+        s2 = 0.0
+        s4 = 0.0
+        for b in range(nb):
+            s2 += sums[b, 0]
+            s4 += sums[b, 1]
+        if ledger > 0.0:
+            drift = max(drift, abs(scale * scale * s2 / ledger - 1.0))
+        ledger = scale * scale * s2  # resynchronise: the stored gas is the state
+        out_v2[k] = ledger / (3.0 * N)
+        out_acc[k] = n_acc
+        out_a2[k] = 0.6 * N * s4 / (s2 * s2) - 1.0 if s2 > 0.0 else math.nan
+        filled = k + 1
+        f = math.sqrt(s2 / (3.0 * N))
+        if rescale and s2 > 0.0 and abs(f - 1.0) > 1e-4:  # else float32 would round it away
+            _scale_all(v, bounds, 1.0 / f)
+            _sums(v, bounds, sums)
+            s2_new = 0.0
+            for b in range(nb):
+                s2_new += sums[b, 0]
+            scale *= math.sqrt(s2 / s2_new)  # the factor actually applied, rounding included
+        if out_v2[k] <= stop_v2:
+            break
+    fstate[F_TAU] = tau
+    fstate[F_SCALE] = scale
+    fstate[F_GFAC] = gfac
+    fstate[F_MAXRATIO] = maxratio
+    fstate[F_LEDGER] = ledger
+    fstate[F_DRIFT] = drift
+    fstate[F_SINCE] = since
+    icount[I_CAND] = n_cand
+    icount[I_ACC] = n_acc
+    icount[I_VIOL] = n_viol
+    return filled, swapped
+
+
+@njit(cache=True, parallel=True)
+def touch_only(v, bounds, rs, n_cand):
+    """Machine limit: the candidates' random numbers and memory traffic, no physics.
+
+    Per candidate, as :func:`_block_candidates`: one 64-bit draw for the pair, two doubles
+    (``z``, acceptance), loads of both particles; for ~11 % (the acceptance) two more
+    doubles and a store of both particles. Returns a checksum (keeps the work alive).
+    """
+    nb = bounds.shape[0] - 1
+    chk = np.zeros(nb)
+    for b in prange(nb):
+        lo = bounds[b]
+        n = bounds[b + 1] - lo
+        st = rs[b]
+        m = (n_cand * n + v.shape[0] - 1) // v.shape[0]
+        acc = 0.0
+        for _ in range(m):
+            r64 = next_u64(st)
+            i = lo + _index(r64 >> np.uint64(32), n)
+            j = lo + _index(r64 & _M32, n - 1)
+            x = float(v[i, 0]) + float(v[j, 1]) + float(v[i, 2]) - float(v[j, 0])
+            z = next_double(st)
+            u = next_double(st)
+            acc += x * z
+            if u < 0.114:
+                w = next_double(st) + next_double(st)
+                v[i, 0] = v[i, 0] + 0.0 * w
+                v[j, 2] = v[j, 2] + 0.0 * w
+        chk[b] = acc
+    return chk.sum()
+
+
+class BlockedGas:
+    """State of a blocked run: float32 velocities, block bounds, streams and counters.
+
+    Parameters
+    ----------
+    v : ndarray, shape (N, 3)
+        Initial velocities (float64; stored as float32, the ledger starts from their exact
+        float64 energy).
+    seed : int
+        64-bit seed of the SplitMix64 seeding of the per-block streams.
+    gmax_factor : float
+        ``g_max = gmax_factor v_T``.
+    block_size : int
+        Target particles per block (:func:`n_blocks`).
+    reshuffle_every : float
+        Collisions per particle between reshuffles; ``0``: never (for tests only).
+    """
+
+    def __init__(
+        self,
+        v,
+        *,
+        seed,
+        gmax_factor,
+        T0_ledger=None,
+        threads=None,
+        block_size=BLOCK_SIZE,
+        reshuffle_every=RESHUFFLE_EVERY,
+    ):
+        N = v.shape[0]
+        self.v = np.ascontiguousarray(v, dtype=np.float32)
+        self.threads = numba.config.NUMBA_NUM_THREADS if threads is None else int(threads)
+        self.buf = np.empty_like(self.v)
+        nb = n_blocks(N, block_size)
+        self.bounds = (np.arange(nb + 1, dtype=np.int64) * N) // nb
+        self.new_bounds = np.empty_like(self.bounds)
+        self.rs = splitmix64_states(seed, nb + 1)
+        self.fstate = np.zeros(N_FSTATE)
+        self.fstate[F_SCALE] = 1.0
+        self.fstate[F_GFAC] = gmax_factor
+        # the ledger starts from the exact energy: given (m <v^2>/3 = T0) or of the float64 input
+        if T0_ledger is None:
+            self.fstate[F_LEDGER] = float(np.sum(np.asarray(v, dtype=np.float64) ** 2))
+        else:
+            self.fstate[F_LEDGER] = 3.0 * N * T0_ledger
+        self.icount = np.zeros(3, dtype=np.int64)
+        self.reshuffle_every = float(reshuffle_every)
+        self.reshuffles = 0
+        self.a2 = []
+
+    @property
+    def n_blocks(self):
+        return self.bounds.shape[0] - 1
+
+    @property
+    def nbytes(self):
+        """Bytes of the velocity arrays (state and reshuffle buffer)."""
+        return self.v.nbytes + self.buf.nbytes
+
+    def advance(self, tau_out, *, stop_v2, kernel_args, n_sigma2, rescale, max_acc):
+        """Run through ``tau_out``; returns ``(filled, out_v2, out_acc)`` (see ``_run``)."""
+        kind, eps_c, beta, codes, params = kernel_args
+        out_v2 = np.zeros(len(tau_out))
+        out_acc = np.zeros(len(tau_out), dtype=np.int64)
+        out_a2 = np.zeros(len(tau_out))
+        before = numba.get_num_threads()
+        numba.set_num_threads(self.threads)
+        try:
+            filled, swapped = _run_blocked(
+                self.v,
+                self.buf,
+                self.bounds,
+                self.new_bounds,
+                self.rs,
+                self.fstate,
+                self.icount,
+                np.asarray(tau_out, dtype=np.float64),
+                stop_v2,
+                kind,
+                eps_c,
+                beta,
+                codes,
+                params,
+                n_sigma2,
+                rescale,
+                out_v2,
+                out_acc,
+                out_a2,
+                max_acc,
+                self.reshuffle_every,
+            )
+        finally:
+            numba.set_num_threads(before)
+        if swapped % 2:
+            self.v, self.buf = self.buf, self.v
+            self.bounds, self.new_bounds = self.new_bounds, self.bounds
+        self.reshuffles += swapped
+        self.a2.extend(out_a2[:filled])
+        return filled, out_v2, out_acc
+
+    def velocities(self):
+        """True velocities (float64 copy, ``scale`` applied), shape (N, 3)."""
+        return self.v.astype(np.float64) * self.fstate[F_SCALE]
+
+
+def make_stepper(threads=None, block_size=None, reshuffle_every=None):
+    """Validate the blocked kernel's options; returns ``f(v, *, seed, gmax_factor, T0_ledger)``.
+
+    Raises
+    ------
+    ParameterError
+        ``threads`` not in ``1 .. numba.config.NUMBA_NUM_THREADS``, ``block_size < 16`` or
+        ``reshuffle_every < 0``.
+    """
+    n_max = numba.config.NUMBA_NUM_THREADS
+    if threads is not None:
+        if not isinstance(threads, (int, np.integer)) or not (1 <= threads <= n_max):
+            raise ParameterError(f"threads: must be an integer in 1..{n_max}, got {threads!r}")
+    bs = BLOCK_SIZE if block_size is None else block_size
+    if not isinstance(bs, (int, np.integer)) or bs < 16:
+        raise ParameterError(f"block_size: must be an integer >= 16, got {block_size!r}")
+    re_ = RESHUFFLE_EVERY if reshuffle_every is None else reshuffle_every
+    try:
+        re_ = float(re_)
+    except (TypeError, ValueError):
+        msg = f"reshuffle_every: must be a number, got {reshuffle_every!r}"
+        raise ParameterError(msg) from None
+    if not (math.isfinite(re_) and re_ >= 0):
+        raise ParameterError(f"reshuffle_every: must be finite and >= 0, got {re_!r}")
+
+    def stepper(v, *, seed, gmax_factor, T0_ledger=None):
+        return BlockedGas(
+            v,
+            seed=seed,
+            gmax_factor=gmax_factor,
+            T0_ledger=T0_ledger,
+            threads=threads,
+            block_size=int(bs),
+            reshuffle_every=re_,
+        )
+
+    return stepper
+
+
+def maxwellian32(n_particles, *, T0=1.0, m=1.0, rng, chunk=1 << 20):
+    """float32 velocities (N, 3) of a Maxwellian, zero mean, ``m <v^2>/3 = T0`` to float32.
+
+    As :func:`dsmc.cooling.maxwellian`, built in chunks of ``chunk`` particles so that
+    N = 1e8 needs no float64 copy (1.2 GB instead of 2.4 GB plus temporaries).
+    """
+    N = int(n_particles)
+    v = np.empty((N, 3), dtype=np.float32)
+    mean = np.zeros(3)
+    for a in range(0, N, chunk):
+        x = rng.standard_normal((min(chunk, N - a), 3))
+        mean += x.sum(axis=0)
+        v[a : a + len(x)] = x
+    mean /= N
+    s2 = 0.0
+    for a in range(0, N, chunk):
+        x = v[a : a + chunk].astype(np.float64) - mean
+        s2 += float(np.sum(x * x))
+        v[a : a + chunk] = x
+    f = math.sqrt(3.0 * N * T0 / m / s2)
+    for a in range(0, N, chunk):
+        v[a : a + chunk] = v[a : a + chunk].astype(np.float64) * f
+    return v
+
+
+def summary(gas):
+    """The ``extra`` entries of a blocked :class:`dsmc.cooling.CoolingRun`."""
+    return {
+        "a2": np.asarray(gas.a2),
+        "energy_drift_max": float(gas.fstate[F_DRIFT]),
+        "n_blocks": gas.n_blocks,
+        "threads": gas.threads,
+        "reshuffles": gas.reshuffles,
+        "reshuffle_every": gas.reshuffle_every,
+        "state_bytes": gas.nbytes,
+    }
