@@ -4,7 +4,8 @@ The physics is that of :mod:`dsmc.kernel` (candidate pair uniform, ``e`` uniform
 sphere, acceptance ``|e . v12|/g_max``, Eq. (35), the same time increment
 ``dtau = 1/(N n sigma^2 pi g_max)`` per candidate, rescaling to ``T = 1`` at every output;
 :func:`dsmc.kernel.collide_accepted` is the shared collision step; ``z`` and the
-acceptance number share one 64-bit draw, 32 bits each). What changes is *which* pairs
+acceptance number share one 64-bit draw, 32 bits each, the azimuth of ``e`` comes from
+Marsaglia's disk rejection instead of cos/sin). What changes is *which* pairs
 are candidates, and where the velocities live.
 
 Blocks. The particles are split into ``nb`` contiguous blocks of ``B ~ block_size`` particles
@@ -92,17 +93,16 @@ from dsmc.kernel import (
     I_ACC,
     I_CAND,
     I_VIOL,
+    _rotl,
     collide_accepted,
-    next_double,
     next_u64,
 )
 
 BLOCK_SIZE = 2**15  # particles per block: 384 kB of float32 (N, 3), inside a 2 MB L2 cache
-RESHUFFLE_EVERY = 0.5  # collisions per particle between reshuffles (module docstring)
+RESHUFFLE_EVERY = 1.0  # collisions per particle between reshuffles (module docstring)
 F_LEDGER, F_DRIFT, F_SINCE = 5, 6, 7  # extra fstate slots: energy ledger, max drift, coll. since
 N_FSTATE = 8
 _M32 = np.uint64(0xFFFFFFFF)
-_TWO_M31 = 2.0**-31
 _TWO_M32 = 2.0**-32
 
 
@@ -135,6 +135,32 @@ def _index(r32, n):
 
 
 @njit(cache=True)
+def _xo(s0, s1, s2, s3):
+    """xoshiro256** on a state held in locals: ``(output, s0, s1, s2, s3)`` (= next_u64)."""
+    result = _rotl(s1 * np.uint64(5), np.uint64(7)) * np.uint64(9)
+    t = s1 << np.uint64(17)
+    s2 ^= s0
+    s3 ^= s1
+    s1 ^= s2
+    s0 ^= s3
+    s2 ^= t
+    s3 = _rotl(s3, np.uint64(45))
+    return result, s0, s1, s2, s3
+
+
+@njit(cache=True)
+def _hi(r64):
+    """Upper 32 bits of ``r64`` as a uniform number in (0, 1)."""
+    return (float(r64 >> np.uint64(32)) + 0.5) * _TWO_M32
+
+
+@njit(cache=True)
+def _lo(r64):
+    """Lower 32 bits of ``r64`` as a uniform number in (0, 1)."""
+    return (float(r64 & _M32) + 0.5) * _TWO_M32
+
+
+@njit(cache=True)
 def _block_candidates(
     v, lo, n, n_cand, rs, gmax, vT, scale, kind, eps_c, beta, codes, params, res, b
 ):
@@ -144,9 +170,10 @@ def _block_candidates(
     viol = 0
     ratio_max = 0.0
     dsum = 0.0
+    s0, s1, s2, s3 = rs[0], rs[1], rs[2], rs[3]  # the stream in registers for the loop
     if n >= 2:
         for _ in range(n_cand):
-            r64 = next_u64(rs)
+            r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
             i = lo + _index(r64 >> np.uint64(32), n)
             j = lo + _index(r64 & _M32, n - 1)
             if j >= i:
@@ -156,10 +183,10 @@ def _block_candidates(
             gz = float(v[i, 2]) - float(v[j, 2])
             g2 = gx * gx + gy * gy + gz * gz
             # z = e . ghat uniform on [-1, 1] and the acceptance number from one 64-bit draw
-            # (32 bits each, offset by half a step: z is never exactly +-1 or 0)
-            r64 = next_u64(rs)
-            z = (float(r64 >> np.uint64(32)) + 0.5) * _TWO_M31 - 1.0
-            u = (float(r64 & _M32) + 0.5) * _TWO_M32
+            # (32 bits each, offset by half a step: never exactly 0 or 1)
+            r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
+            z = _hi(r64) * 2.0 - 1.0
+            u = _lo(r64)
             gn2 = g2 * z * z
             if gn2 > gmax2:
                 viol += 1
@@ -169,9 +196,39 @@ def _block_candidates(
                 if gn2 <= ug * ug:
                     continue
             acc += 1
+            # azimuth of e: (cos, sin) from a point uniform in the unit disk (Marsaglia's
+            # rejection, 4/pi draws on average, no trigonometry); then the COR number
+            while True:
+                r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
+                a = 2.0 * _hi(r64) - 1.0
+                c = 2.0 * _lo(r64) - 1.0
+                q = a * a + c * c
+                if q < 1.0:
+                    break
+            ueps = 0.5
+            if kind == 2:
+                r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
+                ueps = _hi(r64)
             dsum += collide_accepted(
-                v, i, j, gx, gy, gz, g2, z, rs, scale, kind, eps_c, beta, codes, params
+                v,
+                i,
+                j,
+                gx,
+                gy,
+                gz,
+                g2,
+                z,
+                (a * a - c * c) / q,
+                2.0 * a * c / q,
+                ueps,
+                scale,
+                kind,
+                eps_c,
+                beta,
+                codes,
+                params,
             )
+    rs[0], rs[1], rs[2], rs[3] = s0, s1, s2, s3
     res[b, 0] = acc
     res[b, 1] = viol
     res[b, 2] = ratio_max
@@ -221,13 +278,21 @@ def _reshuffle(v, buf, bounds, new_bounds, rs, rot):
         lo = bounds[a]
         n = bounds[a + 1] - lo
         st = rs[a]
+        s0, s1, s2, s3 = st[0], st[1], st[2], st[3]
+        r64 = np.uint64(0)
         for t in range(n - 1, 0, -1):
-            s = lo + _index(next_u64(st) >> np.uint64(32), t + 1)
+            if (n - 1 - t) % 2 == 0:  # two 32-bit indices per 64-bit draw
+                r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
+                r32 = r64 >> np.uint64(32)
+            else:
+                r32 = r64 & _M32
+            s = lo + _index(r32, t + 1)
             p = lo + t
             for c in range(3):
                 x = v[p, c]
                 v[p, c] = v[s, c]
                 v[s, c] = x
+        st[0], st[1], st[2], st[3] = s0, s1, s2, s3
     # new block q receives chunk k = (q - a - rot) mod nb of every old block a, in order of a
     sizes = np.zeros(nb, dtype=np.int64)
     for q in prange(nb):
@@ -417,9 +482,9 @@ def _run_blocked(
 def touch_only(v, bounds, rs, n_cand):
     """Machine limit: the candidates' random numbers and memory traffic, no physics.
 
-    Per candidate, as :func:`_block_candidates`: one 64-bit draw for the pair, two doubles
-    (``z``, acceptance), loads of both particles; for ~11 % (the acceptance) two more
-    doubles and a store of both particles. Returns a checksum (keeps the work alive).
+    Per candidate, as :func:`_block_candidates`: two 64-bit draws (pair; ``z`` and the
+    acceptance number), loads of both particles; for 11.4 % (the acceptance at 7 ``v_T``)
+    one more draw and a store of both particles. Returns a checksum (keeps the work alive).
     """
     nb = bounds.shape[0] - 1
     chk = np.zeros(nb)
@@ -427,20 +492,23 @@ def touch_only(v, bounds, rs, n_cand):
         lo = bounds[b]
         n = bounds[b + 1] - lo
         st = rs[b]
+        s0, s1, s2, s3 = st[0], st[1], st[2], st[3]
         m = (n_cand * n + v.shape[0] - 1) // v.shape[0]
         acc = 0.0
         for _ in range(m):
-            r64 = next_u64(st)
+            r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
             i = lo + _index(r64 >> np.uint64(32), n)
             j = lo + _index(r64 & _M32, n - 1)
             x = float(v[i, 0]) + float(v[j, 1]) + float(v[i, 2]) - float(v[j, 0])
-            z = next_double(st)
-            u = next_double(st)
+            r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
+            z = _hi(r64)
             acc += x * z
-            if u < 0.114:
-                w = next_double(st) + next_double(st)
-                v[i, 0] = v[i, 0] + 0.0 * w
-                v[j, 2] = v[j, 2] + 0.0 * w
+            if _lo(r64) < 0.114:
+                r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
+                w = _hi(r64) * 0.0
+                v[i, 0] = v[i, 0] + w
+                v[j, 2] = v[j, 2] + w
+        st[0], st[1], st[2], st[3] = s0, s1, s2, s3
         chk[b] = acc
     return chk.sum()
 

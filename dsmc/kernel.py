@@ -181,16 +181,40 @@ def try_pair(v, i, j, rs, gmax, gmax2, vT, scale, kind, eps_c, beta, codes, para
         ug = u * gmax
         if gn2 <= ug * ug:
             return 0, 0.0, 0.0
-    dsum = collide_accepted(v, i, j, gx, gy, gz, g2, z, rs, scale, kind, eps_c, beta, codes, params)
+    phi = _TWO_PI * next_double(rs)
+    ueps = next_double(rs) if kind == 2 else 0.5
+    dsum = collide_accepted(
+        v,
+        i,
+        j,
+        gx,
+        gy,
+        gz,
+        g2,
+        z,
+        math.cos(phi),
+        math.sin(phi),
+        ueps,
+        scale,
+        kind,
+        eps_c,
+        beta,
+        codes,
+        params,
+    )
     return status, ratio, dsum
 
 
 @njit(cache=True)
-def collide_accepted(v, i, j, gx, gy, gz, g2, z, rs, scale, kind, eps_c, beta, codes, params):
+def collide_accepted(
+    v, i, j, gx, gy, gz, g2, z, cphi, sphi, ueps, scale, kind, eps_c, beta, codes, params
+):
     """Collide an accepted pair: ``e`` uniform on the sphere with ``e . ghat = z``, Eq. (35).
 
-    ``(gx, gy, gz)`` is ``v_i - v_j`` (float64), ``g2`` its square; draws ``phi`` (and for the
-    stochastic law the COR number) from ``rs``. Returns the exact change of ``sum |v|^2``,
+    ``(gx, gy, gz)`` is ``v_i - v_j`` (float64), ``g2`` its square; ``(cphi, sphi)`` the cosine
+    and sine
+    of the azimuth of ``e`` about ``ghat`` (uniform), ``ueps`` a uniform number in (0, 1)
+    for the COR draw (stochastic law only). Returns the exact change of ``sum |v|^2``,
     ``-(1 - eps^2)/2 g_n^2`` (stored units). njit.
     """
     # accepted: build e uniform on the sphere with e . ghat = z
@@ -207,15 +231,13 @@ def collide_accepted(v, i, j, gx, gy, gz, g2, z, rs, scale, kind, eps_c, beta, c
     t2x = b
     t2y = sgn + hy * hy * a
     t2z = -hy
-    phi = _TWO_PI * next_double(rs)
     r = math.sqrt(max(0.0, 1.0 - z * z))
-    cp = r * math.cos(phi)
-    sp = r * math.sin(phi)
+    cp = r * cphi
+    sp = r * sphi
     ex = z * hx + cp * t1x + sp * t2x
     ey = z * hy + cp * t1y + sp * t2y
     ez = z * hz + cp * t1z + sp * t2z
     speed = abs(g * z) * scale
-    ueps = next_double(rs) if kind == 2 else 0.5
     eps = cor_value(kind, eps_c, beta, codes, params, speed, ueps)
     gn = collide(v, i, j, ex, ey, ez, eps)
     return -0.5 * (1.0 - eps * eps) * gn * gn
