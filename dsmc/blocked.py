@@ -178,9 +178,9 @@ def _block_candidates(
             j = lo + _index(r64 & _M32, n - 1)
             if j >= i:
                 j += 1
-            gx = float(v[i, 0]) - float(v[j, 0])
-            gy = float(v[i, 1]) - float(v[j, 1])
-            gz = float(v[i, 2]) - float(v[j, 2])
+            gx = np.float64(v[i, 0]) - np.float64(v[j, 0])
+            gy = np.float64(v[i, 1]) - np.float64(v[j, 1])
+            gz = np.float64(v[i, 2]) - np.float64(v[j, 2])
             g2 = gx * gx + gy * gy + gz * gz
             # z = e . ghat uniform on [-1, 1] and the acceptance number from one 64-bit draw
             # (32 bits each, offset by half a step: never exactly 0 or 1)
@@ -243,9 +243,9 @@ def _sums(v, bounds, out):
         s2 = 0.0
         s4 = 0.0
         for p in range(bounds[b], bounds[b + 1]):
-            x = float(v[p, 0])
-            y = float(v[p, 1])
-            z = float(v[p, 2])
+            x = np.float64(v[p, 0])
+            y = np.float64(v[p, 1])
+            z = np.float64(v[p, 2])
             q = x * x + y * y + z * z
             s2 += q
             s4 += q * q
@@ -258,9 +258,9 @@ def _scale_all(v, bounds, f):
     nb = bounds.shape[0] - 1
     for b in prange(nb):
         for p in range(bounds[b], bounds[b + 1]):
-            v[p, 0] = float(v[p, 0]) * f
-            v[p, 1] = float(v[p, 1]) * f
-            v[p, 2] = float(v[p, 2]) * f
+            v[p, 0] = np.float64(v[p, 0]) * f
+            v[p, 1] = np.float64(v[p, 1]) * f
+            v[p, 2] = np.float64(v[p, 2]) * f
 
 
 @njit(cache=True)
@@ -499,7 +499,12 @@ def touch_only(v, bounds, rs, n_cand):
             r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
             i = lo + _index(r64 >> np.uint64(32), n)
             j = lo + _index(r64 & _M32, n - 1)
-            x = float(v[i, 0]) + float(v[j, 1]) + float(v[i, 2]) - float(v[j, 0])
+            x = (
+                np.float64(v[i, 0])
+                + np.float64(v[j, 1])
+                + np.float64(v[i, 2])
+                - np.float64(v[j, 0])
+            )
             r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
             z = _hi(r64)
             acc += x * z
@@ -616,6 +621,11 @@ class BlockedGas:
     def velocities(self):
         """True velocities (float64 copy, ``scale`` applied), shape (N, 3)."""
         return self.v.astype(np.float64) * self.fstate[F_SCALE]
+
+
+def max_threads():
+    """Threads available to the blocked kernel (numba's, by default all cores)."""
+    return numba.config.NUMBA_NUM_THREADS
 
 
 def make_stepper(threads=None, block_size=None, reshuffle_every=None):

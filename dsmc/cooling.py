@@ -184,6 +184,8 @@ def run_cooling(
         raise ParameterError(f"n_particles: at most {n_max:.0e} (memory), got {n_particles!r}")
     if kernel == "blocked":
         stepper = blocked.make_stepper(threads, block_size, reshuffle_every)
+    elif threads not in (None, 1) or block_size is not None or reshuffle_every is not None:
+        raise ParameterError("threads, block_size, reshuffle_every: blocked kernel only")
     T0 = _positive("T0", T0)
     m = _positive("m", m)
     n_sigma2 = _positive("n_sigma2", n_sigma2)

@@ -130,9 +130,9 @@ def collide(v, i, j, ex, ey, ez, eps):
     The change of ``sum |v|^2`` is exactly ``-(1 - eps^2)/2 g_n^2`` (energy ``m/2`` times that).
     """
     gn = (
-        (float(v[i, 0]) - float(v[j, 0])) * ex
-        + (float(v[i, 1]) - float(v[j, 1])) * ey
-        + (float(v[i, 2]) - float(v[j, 2])) * ez
+        (np.float64(v[i, 0]) - np.float64(v[j, 0])) * ex
+        + (np.float64(v[i, 1]) - np.float64(v[j, 1])) * ey
+        + (np.float64(v[i, 2]) - np.float64(v[j, 2])) * ez
     )
     f = 0.5 * (1.0 + eps) * gn
     v[i, 0] -= f * ex
@@ -165,9 +165,9 @@ def try_pair(v, i, j, rs, gmax, gmax2, vT, scale, kind, eps_c, beta, codes, para
     violation (``|e . v12| > g_max``; ``ratio = |e . v12|/v_T``); ``dsum2`` is the exact
     change of ``sum |v|^2`` (``-(1 - eps^2)/2 g_n^2``), stored units. njit.
     """
-    gx = float(v[i, 0]) - float(v[j, 0])
-    gy = float(v[i, 1]) - float(v[j, 1])
-    gz = float(v[i, 2]) - float(v[j, 2])
+    gx = np.float64(v[i, 0]) - np.float64(v[j, 0])
+    gy = np.float64(v[i, 1]) - np.float64(v[j, 1])
+    gz = np.float64(v[i, 2]) - np.float64(v[j, 2])
     g2 = gx * gx + gy * gy + gz * gz
     z = 2.0 * next_double(rs) - 1.0
     gn2 = g2 * z * z

@@ -2,6 +2,7 @@
 
     bouncelab cool --cor constant:0.9 | viscoelastic[:BETA] | stochastic[:calib.json]
                    [--particles N] [--decades D | --until T] [--until-tau TAU] [--seed S]
+                   [--threads N] [--kernel blocked|serial]
                    --out T.csv [--plot fig.png] [--json]
 
 Writes ``T.csv`` (columns ``tau, T, collisions_per_particle, T_theory``) atomically, prints
@@ -69,6 +70,19 @@ def register(sub):
         help="fit the exponent over the last DECADES decades of T (default 2)",
     )
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument(
+        "--threads",
+        type=int,
+        metavar="N",
+        help="threads of the blocked kernel (default: all cores); results do not depend on N",
+    )
+    p.add_argument(
+        "--kernel",
+        choices=("blocked", "serial"),
+        default="blocked",
+        help="blocked: cache-sized blocks in parallel, float32 (default); serial: the "
+        "one-core float64 kernel",
+    )
     p.add_argument("--out", required=True, metavar="T.csv", help="CSV of T(tau) to write")
     p.add_argument("--plot", metavar="FIG.png", help="also write Fig. 12 (PNG, PDF, SVG)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
@@ -231,13 +245,15 @@ def summarise(run_, cor, *, window=2.0):
         bound_violation_fraction=run_.violation_fraction,
         gmax_factor_final=run_.gmax_factor_final,
         run_time_s=run_.run_time_s,
+        kernel=run_.extra.get("kernel", "serial"),
+        threads=run_.extra.get("threads", 1),
         max_rel_dev_from_theory=float(np.max(np.abs(run_.T / T_th - 1.0))),
     )
     return out, T_th
 
 
 def run(args):
-    from dsmc import cooling, figures
+    from dsmc import blocked, cooling, figures
 
     cor = parse_cor(args.cor)
     if args.particles is None or args.particles < 2:
@@ -250,6 +266,9 @@ def run(args):
         raise ParameterError(
             f"--until: must be a temperature in (0, 1) (T0 = 1), got {args.until:g}"
         )
+    n_cores = blocked.max_threads()
+    if args.threads is not None and not (1 <= args.threads <= n_cores):
+        raise ParameterError(f"--threads: must be in 1..{n_cores}, got {args.threads}")
     if not (args.window > 0):
         raise ParameterError(f"--window: must be > 0 decades, got {args.window:g}")
     rng = np.random.default_rng(args.seed)
@@ -260,6 +279,8 @@ def run(args):
         until=args.until,
         tau_max=args.until_tau,
         rng=rng,
+        kernel=args.kernel,
+        threads=args.threads,
     )
     summary, T_th = summarise(res, cor, window=args.window)
     summary["seed"] = args.seed
@@ -312,7 +333,8 @@ def run(args):
             f"  bound violations: {s['bound_violations']} of {s['candidates']} candidates "
             f"({s['bound_violation_fraction']:.2e})",
             f"  {s['accepted']} collisions in {s['run_time_s']:.2f} s = "
-            f"{s['accepted_per_s']:.3g} collisions/s ({s['candidates_per_s']:.3g} candidates/s)",
+            f"{s['accepted_per_s']:.3g} collisions/s ({s['candidates_per_s']:.3g} candidates/s; "
+            f"{s['kernel']} kernel, {s['threads']} thread(s))",
             f"  wrote {args.out}" + (f" and {args.plot}" if args.plot else ""),
         ]
         if s["capped"]:
