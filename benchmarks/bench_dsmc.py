@@ -1,118 +1,240 @@
-"""Benchmark of the DSMC kernel: speed against error, and the speed-up over plain NumPy.
+"""Benchmark of the DSMC kernels: speed per thread count, memory, and error against work.
 
-    python benchmarks/bench_dsmc.py [--quick]
+    python benchmarks/bench_dsmc.py [--quick | --full]
 
-For N = 1e4, 1e5, 1e6 (constant eps = 0.9 and the paper's stochastic COR) it prints
-accepted collisions per second, candidate pairs per second (per CPU second of this
-process, and per wall second: the machine is shared, so the CPU rate is the one-core
-figure), the memory of the particle arrays and the peak RSS, and the error of the fitted
-exponent (last two decades of T): ``k-k_inf`` against the asymptotic 2/(1+eta), ``k-k_win``
-against the same fit on the kinetic-theory curve over the same window (pure DSMC error).
-Then the vectorised NumPy DSMC of
-``dsmc/reference.py`` and the kernel run the same problem, and the ratio is printed.
-Targets (issue 6): >= 5e6 accepted collisions/s on one core for constant eps; stochastic
-within 2x of it. Runtime ~3 min on the shared 2-core machine.
+1. Speed (constant eps = 0.9; N = 1e4, 1e5, 1e6, 1e7, with --full also 1e8; --quick stops
+   at 1e6). Every kernel simulates the same span of tau (T falling by ``DECADES[N]``
+   decades) in the same run: the vectorised NumPy DSMC (``dsmc/reference.py``, N <= 1e6),
+   the serial numba kernel (``dsmc/kernel.py``, float64, N <= 1e7), the blocked kernel
+   (``dsmc/blocked.py``) on 1 and 2 threads, and the machine's limit for the blocked
+   kernel's work: ``blocked.touch_only`` draws the same random numbers and touches the
+   same memory without the physics (its candidate rate times the measured acceptance).
+   Columns: accepted collisions per wall second and per CPU second of the process, the
+   ratio to the serial kernel (wall), the velocity arrays' size and the traced peak
+   (tracemalloc) of the run. The machine is shared: compare ratios within a run.
+2. Physics of the blocking (eps = 0.5, N = 1e5, 4 decades): Haff's tau0 (with the Sonine
+   factor) and the late-time Sonine coefficient a2 for block sizes and reshuffle
+   intervals, beside the serial kernel (skipped by --quick).
+3. The exponent's error against collisions per particle: stochastic COR, blocked kernel,
+   N = 1e5 (and 1e6 with --full), one run to 6 decades, the exponent fitted over the last
+   two decades of the first 2, 4, 6 decades: ``k-k_inf`` against 50/29, ``k-k_win``
+   against the same fit on the kinetic-theory curve (the pure DSMC error).
+
+Targets (issue 15): >= 2e7 accepted collisions/s at N = 1e6 with 2 threads, >= 1e7 with 1.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import platform
 import resource
 import sys
 import time
+import tracemalloc
 
+import numba
 import numpy as np
 
-from dsmc import cooling, laws, reference, theory
+from dsmc import blocked, cooling, laws, reference, theory
 
-# N: decades of T simulated (enough collisions for a stable rate; >= 2 for the fit window)
-CASES = {10_000: 4.0, 100_000: 4.0, 1_000_000: 2.0}
+# N: decades of T per speed run (~36 collisions per particle per decade at eps = 0.9)
+DECADES = {10_000: 2.0, 100_000: 1.0, 1_000_000: 0.5, 10_000_000: 0.3, 100_000_000: 0.2}
+EPS = 0.9
 
 
-def _fit_error(res, cor):
-    """Fitted k minus the asymptotic k_theory, and minus the same fit on the theory curve."""
-    k_th = theory.exponent_theory(cor)
-    f = cooling.fit_cooling(res.tau, res.T, T0=1.0, window_decades=2.0)
-    T_th = theory.theory_temperature(res.tau, cor)
-    ft = cooling.fit_cooling(res.tau, T_th, T0=1.0, window_decades=2.0)
-    return f["k"] - k_th, f["k"] - ft["k"], f["k_err"]
+def _tau_end(decades):
+    """Haff time at which T has fallen by ``decades`` (T0/(1+tau/tau0)^2)."""
+    return theory.haff_tau0(EPS) * (10 ** (decades / 2) - 1)
+
+
+def _timed(fn):
+    tracemalloc.start()
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return out, wall, cpu, peak
+
+
+def speed_table(ns):
+    cor = laws.constant(EPS)
+    print(
+        f"{'N':>10} {'kernel':<13}{'acc':>11}{'acc/wall-s':>12}{'acc/cpu-s':>11}"
+        f"{'x serial':>9}{'state MB':>10}{'peak MB':>9}"
+    )
+    result = {}
+    for N in ns:
+        t_end = _tau_end(DECADES[N])
+        rows = []
+        if N <= 1_000_000:
+
+            def f_np(N=N, t_end=t_end):
+                return reference.numpy_cooling(
+                    cor, n_particles=N, tau_out=np.array([t_end]), rng=np.random.default_rng(1)
+                )
+
+            out, wall, cpu, peak = _timed(f_np)
+            rows.append(("numpy", out[2], wall, cpu, N * 24, peak))
+        if N <= 10_000_000:
+
+            def f_serial(N=N, t_end=t_end):
+                return cooling.run_cooling(
+                    cor, n_particles=N, decades=50, tau_max=t_end, rng=np.random.default_rng(2)
+                )
+
+            res, wall, cpu, peak = _timed(f_serial)
+            rows.append(("serial", res.accepted, wall, cpu, N * 24, peak))
+        acc_frac = None
+        for th in (1, 2):
+            if th > blocked.max_threads():
+                continue
+
+            def f_blocked(N=N, t_end=t_end, th=th):
+                return cooling.run_cooling(
+                    cor,
+                    n_particles=N,
+                    decades=50,
+                    tau_max=t_end,
+                    rng=np.random.default_rng(3),
+                    kernel="blocked",
+                    threads=th,
+                )
+
+            res, wall, cpu, peak = _timed(f_blocked)
+            acc_frac = res.accepted / res.candidates
+            rows.append((f"blocked-{th}", res.accepted, wall, cpu, res.extra["state_bytes"], peak))
+            nblk = res.extra["n_blocks"]
+        # the limit: random numbers and memory traffic of the same candidates, no physics
+        gas = blocked.BlockedGas(
+            blocked.maxwellian32(N, rng=np.random.default_rng(4)), seed=5, gmax_factor=7.0
+        )
+        n_cand = int(res.candidates)
+        blocked.touch_only(gas.v, gas.bounds, gas.rs, 1000)
+        for th in (1, 2):
+            if th > blocked.max_threads():
+                continue
+            before = numba.get_num_threads()
+            numba.set_num_threads(th)
+            t0, c0 = time.perf_counter(), time.process_time()
+            blocked.touch_only(gas.v, gas.bounds, gas.rs, n_cand)
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            numba.set_num_threads(before)
+            rows.append((f"limit-{th}", int(n_cand * acc_frac), wall, cpu, gas.nbytes, 0))
+        del gas
+        serial_rate = next((r[1] / r[2] for r in rows if r[0] == "serial"), math.nan)
+        for name, acc, wall, cpu, state, peak in rows:
+            rate = acc / wall
+            result[(N, name)] = rate
+            print(
+                f"{N:>10} {name:<13}{acc:>11.4g}{rate:>12.3g}{acc / cpu:>11.3g}"
+                f"{rate / serial_rate:>9.2f}{state / 1e6:>10.1f}{peak / 1e6:>9.1f}",
+                flush=True,
+            )
+        print(f"{'':>10} ({nblk} blocks, acceptance {acc_frac:.3f}, T fell {DECADES[N]:g} decades)")
+    return result
+
+
+def _a2_late(res, skip=10.0, n_batch=5):
+    x = res.extra["a2"][res.collisions_per_particle[1:] >= skip]
+    m = len(x) // n_batch
+    b = [x[k * m : (k + 1) * m].mean() for k in range(n_batch)]
+    return float(x.mean()), float(np.std(b, ddof=1) / math.sqrt(n_batch))
+
+
+def blocking_table():
+    eps, N = 0.5, 100_000
+    cor = laws.constant(eps)
+    print(
+        f"eps = {eps}, N = {N}, 4 decades; theory tau0 = {theory.haff_tau0(eps):.5g} "
+        f"(Sonine), a2 = {theory.sonine_a2(eps):.4f} (first Sonine approximation)"
+    )
+    print("kernel      block blocks reshuffle  tau0 dev       a2      +-")
+    cases = [("serial", None, None)] + [
+        ("blocked", b, m)
+        for b, m in ((2**15, 1.0), (4096, 0.25), (4096, 1.0), (4096, 4.0), (256, 1.0), (256, 0.0))
+    ]
+    for kern, bs, m in cases:
+        kw = (
+            {}
+            if kern == "serial"
+            else {"kernel": "blocked", "block_size": bs, "reshuffle_every": m}
+        )
+        res = cooling.run_cooling(
+            cor, n_particles=N, decades=4, rng=np.random.default_rng(11), **kw
+        )
+        lt = cooling.linear_tau0(
+            res.tau, res.T, T0=1.0, k=2, skip_collisions=5, cpp=res.collisions_per_particle
+        )
+        dev = lt / theory.haff_tau0(eps) - 1
+        if kern == "serial":
+            a2s, es = "(n/a)", ""
+            print(f"{kern:<10}{'':>7}{'':>7}{'':>10}{dev:>+10.4f}{a2s:>9}{es:>8}", flush=True)
+            continue
+        a2, err = _a2_late(res)
+        ms = "never" if m == 0 else f"{m:g}"
+        print(
+            f"{kern:<10}{bs:>7}{res.extra['n_blocks']:>7}{ms:>10}{dev:>+10.4f}{a2:>9.4f}{err:>8.4f}",
+            flush=True,
+        )
+
+
+def exponent_table(ns):
+    cor = laws.stochastic()
+    k_inf = theory.exponent_theory(cor)
+    print(f"stochastic COR (paper), blocked kernel; k_inf = {k_inf:.4f}")
+    print(f"{'N':>9}{'decades':>8}{'coll/part':>10}{'k':>8}{'k-k_inf':>9}{'k-k_win':>9}")
+    for N in ns:
+        res = cooling.run_cooling(
+            cor, n_particles=N, decades=6, rng=np.random.default_rng(7), kernel="blocked"
+        )
+        T_th = theory.theory_temperature(res.tau, cor)
+        for d in (2, 4, 6):
+            sel = res.T >= 10.0 ** (-d) * (1 - 1e-9)
+            tau, T, cpp = res.tau[sel], res.T[sel], res.collisions_per_particle[sel]
+            f = cooling.fit_cooling(tau, T, T0=1.0, window_decades=2.0)
+            ft = cooling.fit_cooling(tau, T_th[sel], T0=1.0, window_decades=2.0)
+            print(
+                f"{N:>9}{d:>8}{cpp[-1]:>10.1f}{f['k']:>8.4f}{f['k'] - k_inf:>+9.4f}"
+                f"{f['k'] - ft['k']:>+9.4f}",
+                flush=True,
+            )
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="N = 1e4 and 1e5 only")
+    g = ap.add_mutually_exclusive_group()
+    g.add_argument("--quick", action="store_true", help="N <= 1e6, speed table only")
+    g.add_argument("--full", action="store_true", help="also N = 1e8 (2.4 GB) and 1e6 exponents")
     args = ap.parse_args(argv)
-    cases = {n: d for n, d in CASES.items() if not (args.quick and n > 100_000)}
+    ns = [n for n in DECADES if n <= (1e6 if args.quick else 1e7) or args.full]
     print("DSMC (bench_dsmc.py)")
     print(
-        f"python {platform.python_version()}, {os.cpu_count()} cores, "
-        f"load average {os.getloadavg()[0]:.1f} at start, serial kernel (no threads)"
+        f"python {platform.python_version()}, numba {numba.__version__}, {os.cpu_count()} cores, "
+        f"{blocked.max_threads()} numba threads, load average {os.getloadavg()[0]:.1f} at start"
     )
     # warm-up: compile (or load the numba cache) outside the timings
-    for cor in (laws.constant(0.9), laws.stochastic()):
-        cooling.run_cooling(cor, n_particles=1000, decades=0.5, rng=np.random.default_rng(0))
-    print(
-        f"{'law':<11}{'N':>9}{'decades':>8}{'coll/part':>10}{'acc/cpu-s':>11}"
-        f"{'cand/cpu-s':>12}{'acc/wall-s':>11}{'mem MB':>8}{'k-k_inf':>9}{'k-k_win':>9}"
-        f"{'fit err':>9}"
-    )
-    rates = {}
-    for N, decades in cases.items():
-        for name, cor in (("constant", laws.constant(0.9)), ("stochastic", laws.stochastic())):
-            best = None
-            for rep in range(2 if N <= 100_000 else 1):  # best of 2: the machine is shared
-                res = cooling.run_cooling(
-                    cor, n_particles=N, decades=decades, rng=np.random.default_rng(100 + rep)
-                )
-                if best is None or res.accepted_per_cpu_s > best.accepted_per_cpu_s:
-                    best = res
-            dk, dkw, kerr = _fit_error(best, cor)
-            mem = N * 3 * 8 / 1e6
-            rates[(name, N)] = best.accepted_per_cpu_s
-            print(
-                f"{name:<11}{N:>9}{decades:>8.1f}{best.collisions_per_particle[-1]:>10.1f}"
-                f"{best.accepted_per_cpu_s:>11.3g}{best.candidates / best.cpu_time_s:>12.3g}"
-                f"{best.accepted_per_s:>11.3g}{mem:>8.1f}{dk:>+9.4f}{dkw:>+9.4f}{kerr:>9.4f}",
-                flush=True,
-            )
+    for kw in ({}, {"kernel": "blocked"}):
+        cooling.run_cooling(
+            laws.constant(EPS), n_particles=2000, decades=0.5, rng=np.random.default_rng(0), **kw
+        )
+    rates = speed_table(ns)
+    for th, target in ((1, 1e7), (2, 2e7)):
+        r = rates.get((1_000_000, f"blocked-{th}"), math.nan)
+        s = rates.get((1_000_000, "serial"), math.nan)
+        lim = rates.get((1_000_000, f"limit-{th}"), math.nan)
+        print(
+            f"N = 1e6, {th} thread(s): {r:.3g} accepted/s = {r / s:.2f}x serial, "
+            f"{r / lim:.2f} of the limit; target {target:.0e}: "
+            f"{'met' if r >= target else 'NOT met'}"
+        )
+    if not args.quick:
+        blocking_table()
+        exponent_table([100_000, 1_000_000] if args.full else [100_000])
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"peak RSS of the process: {rss:.0f} MB (velocities: 24 bytes per particle)")
-    for N in cases:
-        r = rates[("stochastic", N)] / rates[("constant", N)]
-        print(f"N = {N:>8}: stochastic/constant rate = {r:.2f} (target >= 0.5)")
-
-    # the same problem in plain vectorised NumPy and in the kernel
-    N = 100_000
-    cor = laws.constant(0.9)
-    tau_out = np.geomspace(0.05, 20.0, 20)  # T falls ~1 decade
-    t0 = time.process_time()
-    ta, T, acc, cand, viol = reference.numpy_cooling(
-        cor, n_particles=N, tau_out=tau_out, rng=np.random.default_rng(1)
-    )
-    t_np = time.process_time() - t0
-    res = cooling.run_cooling(
-        cor, n_particles=N, decades=3, tau_max=float(ta[-1]), rng=np.random.default_rng(2)
-    )
-    np_rate = acc / t_np
-    print(f"same problem (eps = 0.9, N = {N}, tau to {ta[-1]:.1f}, T -> {T[-1]:.3g}):")
-    print(f"  numpy reference: {acc} collisions in {t_np:.2f} cpu-s = {np_rate:.3g}/s")
-    print(
-        f"  numba kernel:    {res.accepted} collisions in {res.cpu_time_s:.2f} cpu-s = "
-        f"{res.accepted_per_cpu_s:.3g}/s"
-    )
-    print(
-        f"  speed-up kernel/numpy = {res.accepted_per_cpu_s / np_rate:.1f}x; "
-        f"T at the end: numpy {T[-1]:.4g}, kernel {res.T[-1]:.4g}, "
-        f"Haff {theory.haff_temperature(ta[-1], eps=0.9):.4g}"
-    )
-    target = rates[("constant", 100_000)]
-    print(
-        f"target >= 5e6 accepted/s (constant, N = 1e5): measured {target:.3g} -> "
-        f"{'met' if target >= 5e6 else 'NOT met'}"
-    )
-    print(f"load average at end {os.getloadavg()[0]:.1f}")
+    print(f"peak RSS of the process: {rss:.0f} MB; load average at end {os.getloadavg()[0]:.1f}")
     return 0
 
 

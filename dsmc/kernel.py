@@ -56,12 +56,10 @@ Numba cache: the kernels are compiled with ``cache=True``. Numba re-validates a 
 kernel against its own source file only, so after editing ``model/calibration.py`` or
 ``model/cor.py`` (the njit functions ``_run`` calls) delete ``dsmc/__pycache__/*.nb[ci]``.
 
-Parallelism: none. A random-pair DSMC writes to two random particles per collision; a
-parallel version needs per-thread cells (particles reshuffled between cells at every
-output) and so changes the algorithm. A throw-away experiment (2 cells under
-``numba.prange``, constant eps, N = 1e5) gave 4.4e6 against 3.7e6 collisions per wall
-second at a load average of 3.5 on the 2 shared cores, i.e. 1.2x for twice the cores: not
-worth the changed algorithm here, so no ``parallel=True`` (and no fallback switch needed).
+Parallelism: none here. :mod:`dsmc.blocked` is the parallel version (pairs within
+cache-sized blocks, reshuffled every collision per particle, float32 storage); it shares
+:func:`collide_accepted` and :func:`collide` with this kernel. This serial kernel stays the
+float64 reference and the fallback (``bouncelab cool --kernel serial``).
 
 References
 ----------

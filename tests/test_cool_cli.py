@@ -109,7 +109,9 @@ def test_viscoelastic_default_beta_and_reproducible(tmp_path, capsys):
     assert a["T_final"] == b["T_final"]
 
 
-def test_elastic_keeps_temperature(tmp_path, capsys):
+@pytest.mark.parametrize("kernel, tol", [("serial", 1e-12), ("blocked", 1e-6)])
+def test_elastic_keeps_temperature(kernel, tol, tmp_path, capsys):
+    # the blocked kernel stores float32 velocities: T is constant to float32 precision
     s = _run_json(
         [
             "cool",
@@ -119,13 +121,16 @@ def test_elastic_keeps_temperature(tmp_path, capsys):
             "2000",
             "--until-tau",
             "5",
+            "--kernel",
+            kernel,
             "--out",
             str(tmp_path / "T.csv"),
             "--json",
         ],
         capsys,
     )
-    assert abs(s["T_final"] - 1.0) < 1e-12 and s["k"] is None
+    assert abs(s["T_final"] - 1.0) < tol and s["k"] is None
+    assert s["kernel"] == kernel
 
 
 @pytest.mark.parametrize(
@@ -148,6 +153,8 @@ def test_elastic_keeps_temperature(tmp_path, capsys):
         (["--cor", "constant:0.9", "--decades", "0"], "decades"),
         (["--cor", "constant:0.9", "--until", "2"], "until"),
         (["--cor", "constant:0.9", "--window", "-1"], "window"),
+        (["--cor", "constant:0.9", "--threads", "0"], "--threads"),
+        (["--cor", "constant:0.9", "--threads", "999"], "--threads"),
     ],
 )
 def test_bad_input_one_line(extra, match, tmp_path, capsys):
