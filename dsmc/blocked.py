@@ -235,7 +235,6 @@ def _block_candidates(
     res[b, 3] = dsum
 
 
-@njit(cache=True, parallel=True)
 def _sums(v, bounds, out):
     """Per block ``sum |v|^2`` and ``sum |v|^4`` (float64) into ``out`` (nb, 2)."""
     nb = bounds.shape[0] - 1
@@ -253,7 +252,6 @@ def _sums(v, bounds, out):
         out[b, 1] = s4
 
 
-@njit(cache=True, parallel=True)
 def _scale_all(v, bounds, f):
     nb = bounds.shape[0] - 1
     for b in prange(nb):
@@ -317,7 +315,6 @@ def _reshuffle(v, buf, bounds, new_bounds, rs, rot):
             dst += m
 
 
-@njit(cache=True, parallel=True)
 def _step(v, bounds, rs, K, N, gmax, vT, scale, kind, eps_c, beta, codes, params, res):
     """One step: ``ceil(K B_b/N)`` candidates in every block, in parallel; returns their sum."""
     nb = bounds.shape[0] - 1
@@ -344,6 +341,20 @@ def _step(v, bounds, rs, K, N, gmax, vT, scale, kind, eps_c, beta, codes, params
             b,
         )
     return ncand.sum()
+
+
+# each parallel function also compiled serially, for one block (no thread launch per call)
+_sums_par, _sums_ser = njit(cache=True, parallel=True)(_sums), njit(cache=True)(_sums)
+_scale_par, _scale_ser = njit(cache=True, parallel=True)(_scale_all), njit(cache=True)(_scale_all)
+_step_par, _step_ser = njit(cache=True, parallel=True)(_step), njit(cache=True)(_step)
+
+
+@njit(cache=True)
+def _sums_any(v, bounds, out):
+    if bounds.shape[0] == 2:
+        _sums_ser(v, bounds, out)
+    else:
+        _sums_par(v, bounds, out)
 
 
 @njit(cache=True)
@@ -415,9 +426,14 @@ def _run_blocked(
             need = (target - tau) / dt
             if need < K:
                 K = int(need) + 1
-            done = _step(
-                v, bounds, rs, K, N, gmax, vT, scale, kind, eps_c, beta, codes, params, res
-            )
+            if nb == 1:
+                done = _step_ser(
+                    v, bounds, rs, K, N, gmax, vT, scale, kind, eps_c, beta, codes, params, res
+                )
+            else:
+                done = _step_par(
+                    v, bounds, rs, K, N, gmax, vT, scale, kind, eps_c, beta, codes, params, res
+                )
             acc = 0
             dsum = 0.0
             for b in range(nb):  # block order: identical for any thread count
@@ -442,7 +458,7 @@ def _run_blocked(
         if capped:
             fstate[F_CAPPED] = 1.0
             break
-        _sums(v, bounds, sums)
+        _sums_any(v, bounds, sums)
         s2 = 0.0
         s4 = 0.0
         for b in range(nb):
@@ -457,8 +473,11 @@ def _run_blocked(
         filled = k + 1
         f = math.sqrt(s2 / (3.0 * N))
         if rescale and s2 > 0.0 and abs(f - 1.0) > 1e-4:  # else float32 would round it away
-            _scale_all(v, bounds, 1.0 / f)
-            _sums(v, bounds, sums)
+            if nb == 1:
+                _scale_ser(v, bounds, 1.0 / f)
+            else:
+                _scale_par(v, bounds, 1.0 / f)
+            _sums_any(v, bounds, sums)
             s2_new = 0.0
             for b in range(nb):
                 s2_new += sums[b, 0]

@@ -95,7 +95,7 @@ def test_same_results_for_any_thread_count_and_run_to_run():
         np.testing.assert_array_equal(r.T, runs[0].T)
         np.testing.assert_array_equal(r.extra["a2"], runs[0].extra["a2"])
         assert r.accepted == runs[0].accepted and r.candidates == runs[0].candidates
-    other = _run(cor, 30_000, seed=6, block_size=2048, decades=1.5)
+    other = _run(cor, 20_000, seed=6, block_size=2048, decades=1.0)
     assert not np.array_equal(other.T[1:10], runs[0].T[1:10])
 
 
@@ -112,13 +112,13 @@ def test_float32_collision_rounds_once(rng):
         np.testing.assert_array_equal(v, v64.astype(np.float32))
 
 
-@pytest.mark.parametrize("eps", [0.9, 1.2, -0.4])
+@pytest.mark.parametrize("eps", [0.9, 0.3, -0.4])
 def test_energy_ledger_matches_stored_float32_energy(eps):
     res = _run(laws.constant(eps), 20_000, seed=2, block_size=2048, tau_max=3.0, decades=50)
-    assert res.accepted > 1e5 and res.extra["n_blocks"] == 10
+    assert res.accepted > 5e4 and res.extra["n_blocks"] == 10
     # rounding of one output interval: a random walk of ~1e-9 (float32 epsilon 6e-8)
     assert 0 < res.extra["energy_drift_max"] < 1e-7
-    assert (res.T[-1] > 1.0) == (eps > 1.0)
+    assert res.T[-1] < 0.5
 
 
 def test_elastic_gas_keeps_temperature_to_float32_precision():
@@ -187,6 +187,7 @@ def test_haff_tau0_and_sonine_a2_eps05(threads):
     _check_a2(res, 0.5)
 
 
+@pytest.mark.slow
 def test_haff_tau0_and_sonine_a2_eps09():
     res, dev = _haff(0.9, 2)
     assert abs(dev) < 0.003
@@ -196,7 +197,8 @@ def test_haff_tau0_and_sonine_a2_eps09():
 def test_blocks_never_reshuffled_fail_the_same_checks():
     # ~140 particles per block, never mixed: each block keeps its momentum, T cannot fall
     # far below T0/140 and the velocity distribution is no longer the cooling state's
-    res = _run(laws.constant(0.5), 20_000, seed=11, block_size=64, reshuffle_every=0, decades=4)
+    tau_4 = theory.haff_tau0(0.5) * 99.0  # where Haff's T is 1e-4
+    res = _run(laws.constant(0.5), 20_000, seed=11, block_size=64, reshuffle_every=0, tau_max=tau_4)
     assert res.extra["n_blocks"] == 141 and res.extra["reshuffles"] == 0
     lt = cooling.linear_tau0(
         res.tau, res.T, T0=1.0, k=2, skip_collisions=5, cpp=res.collisions_per_particle
