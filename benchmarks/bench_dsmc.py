@@ -162,8 +162,14 @@ def blocking_table():
             if kern == "serial"
             else {"kernel": "blocked", "block_size": bs, "reshuffle_every": m}
         )
+        # never reshuffled, T stalls near T0/B: stop at Haff's time of 4 decades as well
         res = cooling.run_cooling(
-            cor, n_particles=N, decades=4, rng=np.random.default_rng(11), **kw
+            cor,
+            n_particles=N,
+            decades=4,
+            tau_max=theory.haff_tau0(eps) * 99.0,
+            rng=np.random.default_rng(11),
+            **kw,
         )
         lt = cooling.linear_tau0(
             res.tau, res.T, T0=1.0, k=2, skip_collisions=5, cpp=res.collisions_per_particle
@@ -203,12 +209,44 @@ def exponent_table(ns):
             )
 
 
+def memory_run(N=100_000_000):
+    """One blocked run at N = 1e8 for ~0.5 collisions per particle: memory and rate."""
+    t_end = _tau_end(0.01)
+    t0 = time.perf_counter()
+    res = cooling.run_cooling(
+        laws.constant(EPS),
+        n_particles=N,
+        decades=50,
+        tau_max=t_end,
+        rng=np.random.default_rng(8),
+        kernel="blocked",
+    )
+    wall = time.perf_counter() - t0
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(
+        f"N = {N:.0e}: {res.accepted:.3g} collisions ({res.collisions_per_particle[-1]:.2f} per "
+        f"particle) in {wall:.1f} s wall incl. set-up, kernel {res.accepted_per_s:.3g}/s on "
+        f"{res.extra['threads']} threads, {res.extra['n_blocks']} blocks; velocity arrays "
+        f"{res.extra['state_bytes'] / 1e9:.2f} GB, peak RSS {rss / 1e3:.2f} GB",
+        flush=True,
+    )
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--quick", action="store_true", help="N <= 1e6, speed table only")
     g.add_argument("--full", action="store_true", help="also N = 1e8 (2.4 GB) and 1e6 exponents")
+    ap.add_argument(
+        "--part",
+        action="append",
+        choices=("speed", "blocking", "exponent", "memory"),
+        help="run only these parts (repeatable); memory: one N = 1e8 blocked run, RSS",
+    )
     args = ap.parse_args(argv)
+    parts = set(args.part or ["speed", "blocking", "exponent"])
+    if args.full:
+        parts.add("memory")
     ns = [n for n in DECADES if n <= (1e6 if args.quick else 1e7) or args.full]
     print("DSMC (bench_dsmc.py)")
     print(
@@ -220,8 +258,15 @@ def main(argv=None):
         cooling.run_cooling(
             laws.constant(EPS), n_particles=2000, decades=0.5, rng=np.random.default_rng(0), **kw
         )
-    rates = speed_table(ns)
+    if "memory" in parts:
+        memory_run()
+    if "speed" not in parts:
+        rates = {}
+    else:
+        rates = speed_table(ns)
     for th, target in ((1, 1e7), (2, 2e7)):
+        if not rates:
+            break
         r = rates.get((1_000_000, f"blocked-{th}"), math.nan)
         s = rates.get((1_000_000, "serial"), math.nan)
         lim = rates.get((1_000_000, f"limit-{th}"), math.nan)
@@ -230,8 +275,9 @@ def main(argv=None):
             f"{r / lim:.2f} of the limit; target {target:.0e}: "
             f"{'met' if r >= target else 'NOT met'}"
         )
-    if not args.quick:
+    if "blocking" in parts and not args.quick:
         blocking_table()
+    if "exponent" in parts and not args.quick:
         exponent_table([100_000, 1_000_000] if args.full else [100_000])
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"peak RSS of the process: {rss:.0f} MB; load average at end {os.getloadavg()[0]:.1f}")
