@@ -167,9 +167,10 @@ def _check_a2(res, eps):
     """a2 of the blocked run against the unblocked serial DSMC (3 sigma) and the theory.
 
     The first Sonine approximation a2(eps) is not exact: both kernels measure 0.048 at
-    eps = 0.5 (theory 0.0525) and -0.0161 at eps = 0.9 (theory -0.0146), as DSMC studies
-    of the homogeneous cooling state report (Montanero & Santos 2000; Brilliantov &
-    Poeschel 2006); against it the check is 12 %.
+    eps = 0.5 (theory 0.0525) and -0.0161 at eps = 0.9 (theory -0.0146). It neglects a3
+    and the nonlinear terms, which are of the same order as a2 (Brilliantov & Poeschel,
+    EPL 74, 424 (2006); simulations reviewed by Santos & Montanero, Granular Matter 11,
+    157 (2009)); against it the check is 12 %.
     """
     a2, err = _a2_late(res)
     a2_s, err_s = _serial_a2(eps, N_HAFF, seed=12)
