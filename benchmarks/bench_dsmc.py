@@ -210,8 +210,8 @@ def exponent_table(ns):
 
 
 def memory_run(N=100_000_000):
-    """One blocked run at N = 1e8 for ~0.5 collisions per particle: memory and rate."""
-    t_end = _tau_end(0.01)
+    """One blocked run at N = 1e8, ~1.8 collisions per particle (one reshuffle): memory, rate."""
+    t_end = _tau_end(0.05)
     t0 = time.perf_counter()
     res = cooling.run_cooling(
         laws.constant(EPS),
