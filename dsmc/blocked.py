@@ -18,22 +18,25 @@ its candidates come at the rate ``B_b n sigma^2 pi g_max`` and it gets
 global collision rate is the sum of the blocks' rates). All blocks use the same global
 ``g_max`` (re-estimated at every step from the energy ledger below).
 
-Reshuffling. Every ``reshuffle_every`` collisions per particle (default 0.5, i.e. after
-``N/4`` accepted collisions) the block membership is redrawn: (1) each block is shuffled in
+Reshuffling. Every ``reshuffle_every`` collisions per particle (default 1, i.e. after
+``N/2`` accepted collisions) the block membership is redrawn: (1) each block is shuffled in
 place (Fisher-Yates, in cache), (2) block ``a`` is cut into ``nb`` equal chunks and chunk
 ``k`` goes to new block ``(k + a + r) mod nb`` with a random rotation ``r`` (a skewed
 transpose, a sequential copy of chunks of ``B/nb`` particles). Two particles that shared a
 block share the next one with probability ``~1/nb``, as for a uniform permutation of all
-``N``. Why every 0.5 collisions per particle is enough: within a step a block is an isolated
+``N``. Why every collision per particle is enough: within a step a block is an isolated
 DSMC of ``B_b`` particles, so it differs from the whole gas only by effects of relative
 order ``1/B`` — its own momentum (a kinetic energy fraction ``~1/B`` that does not dissipate
 until the next reshuffle; the whole gas has the same for ``1/N`` forever), recollisions
 with a previous partner (probability ``~ M^2/B`` for ``M`` collisions per particle between
-reshuffles: 1e-5 for ``M = 0.5``, ``B = 2^15``) and the spread of block temperatures
+reshuffles: 3e-5 for ``M = 1``, ``B = 2^15``) and the spread of block temperatures
 (``<dT_b^2>/T^2 = 2/(3B)``, a cooling-rate shift of ``(3/8) 2/(3B) ~ 1e-5``). Without
 reshuffling they accumulate: each block keeps its momentum for ever, so ``T`` cannot fall
 below ``~T0/B`` — the tests run such a configuration and see Haff's law and ``a2`` fail.
-A reshuffle costs about as much as 0.1 collisions per particle (measured, benchmark).
+The benchmark's blocking table shows tau0 and a2 unchanged for ``M`` = 0.25, 1, 4 and
+blocks of 256-2^15. A reshuffle costs about 0.12 collisions per particle (N = 1e6, one
+thread: 9 ms against ~70 ms per collision per particle), ~12 % at the default interval;
+a shorter interval buys nothing measurable and costs in proportion.
 
 Storage. Velocities are float32, AoS ``(N, 3)`` (12 bytes per particle, one 16-byte
 read per particle of a pair), plus a second array of the same size for the reshuffle copy:
