@@ -2,6 +2,7 @@
 
     bouncelab cool --cor constant:0.9 | viscoelastic[:BETA] | stochastic[:calib.json]
                    [--particles N] [--decades D | --until T] [--until-tau TAU] [--seed S]
+                   [--threads N] [--kernel blocked|serial]
                    --out T.csv [--plot fig.png] [--json]
 
 Writes ``T.csv`` (columns ``tau, T, collisions_per_particle, T_theory``) atomically, prints
@@ -88,6 +89,19 @@ def register(sub):
         "--force",
         action="store_true",
         help=f"run even if the estimate exceeds {MAX_COLLISIONS:g} collisions",
+    )
+    p.add_argument(
+        "--threads",
+        type=int,
+        metavar="N",
+        help="threads of the blocked kernel (default: all cores); results do not depend on N",
+    )
+    p.add_argument(
+        "--kernel",
+        choices=("blocked", "serial"),
+        default="blocked",
+        help="blocked: cache-sized blocks in parallel, float32 (default); serial: the "
+        "one-core float64 kernel",
     )
     p.add_argument("--out", required=True, metavar="T.csv", help="CSV of T(tau) to write")
     p.add_argument("--plot", metavar="FIG.png", help="also write Fig. 12 (PNG, PDF, SVG)")
@@ -263,6 +277,8 @@ def summarise(run_, cor, *, window=2.0):
         bound_violation_fraction=run_.violation_fraction,
         gmax_factor_final=run_.gmax_factor_final,
         run_time_s=run_.run_time_s,
+        kernel=run_.extra.get("kernel", "serial"),
+        threads=run_.extra.get("threads", 1),
         max_rel_dev_from_theory=float(np.max(np.abs(run_.T / T_th - 1.0))),
     )
     return out, T_th
@@ -304,7 +320,7 @@ def _progress_bar(total_cpp):
 
 
 def run(args):
-    from dsmc import cooling
+    from dsmc import blocked, cooling
 
     if args.decades is not None and not (0 < args.decades <= cooling.MAX_DECADES):
         raise ParameterError(
@@ -326,17 +342,25 @@ def run(args):
     )
     if not (math.isfinite(args.window) and 0 < args.window <= 30):
         raise ParameterError(f"--window: must be > 0 decades (at most 30), got {args.window:g}")
-    if not 2 <= args.particles <= 50_000_000:
-        raise ParameterError(f"--particles: need 2..5e7 (memory), got {args.particles}")
+    n_max = 200_000_000 if args.kernel == "blocked" else 50_000_000
+    if not 2 <= args.particles <= n_max:
+        raise ParameterError(
+            f"--particles: need 2..{n_max:.0e} with --kernel {args.kernel} (memory), "
+            f"got {args.particles}"
+        )
+    n_cores = blocked.max_threads()
+    if args.threads is not None and not (1 <= args.threads <= n_cores):
+        raise ParameterError(f"--threads: must be in 1..{n_cores}, got {args.threads}")
     calib_file = args.cor.partition(":")[2] if args.cor.lower().startswith("stochastic") else ""
     plan = OutputPlan(inputs=[calib_file] if calib_file else [])
     plan.add(args.out, option="--out")
     plan.add(args.plot, option="--plot", formats="plot")
     plan.check()
     cor = parse_cor(args.cor, extrapolate=args.extrapolate)
+    per_particle = 24.0 if args.kernel == "blocked" else 48.0  # float32 + buffer / float64 x2
     V.check_memory(
-        6.0 * 8.0 * args.particles,
-        f"{args.particles} particles x 3 velocities",
+        per_particle * args.particles,
+        f"{args.particles} particles x 3 velocities ({per_particle:g} B each)",
         smaller="lower --particles",
     )
     T_stop = args.until if args.until is not None else 10.0 ** -(args.decades or 4.0)
@@ -374,6 +398,8 @@ def run(args):
             tau_max=args.until_tau,
             rng=rng,
             progress=progress,
+            kernel=args.kernel,
+            threads=args.threads,
         )
     finally:
         if bar is not None:
@@ -455,7 +481,8 @@ def _print_summary(summary, res, args):
             f"  bound violations: {s['bound_violations']} of {s['candidates']} candidates "
             f"({s['bound_violation_fraction']:.2e})",
             f"  {s['accepted']} collisions in {s['run_time_s']:.2f} s = "
-            f"{s['accepted_per_s']:.3g} collisions/s ({s['candidates_per_s']:.3g} candidates/s)",
+            f"{s['accepted_per_s']:.3g} collisions/s ({s['candidates_per_s']:.3g} candidates/s; "
+            f"{s['kernel']} kernel, {s['threads']} thread(s))",
             f"  wrote {args.out}" + (f" and {args.plot}" if args.plot else ""),
         ]
         if s["capped"]:
