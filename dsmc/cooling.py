@@ -20,7 +20,8 @@ import numpy as np
 from scipy import optimize
 
 from bouncelab.errors import FitError, ParameterError
-from dsmc import kernel, theory
+from dsmc import blocked, theory
+from dsmc import kernel as kernel_mod
 from model import calibration as cal
 
 GMAX_FACTOR = 7.0  # g_max = 7 v_T, seed paper Eq. (55)
@@ -166,6 +167,10 @@ def run_cooling(
     velocities=None,
     max_collisions_per_particle=MAX_COLLISIONS_PER_PARTICLE,
     progress=None,
+    kernel="serial",
+    threads=None,
+    block_size=None,
+    reshuffle_every=None,
 ):
     """DSMC of the homogeneous cooling state with COR law ``cor``.
 
@@ -199,6 +204,16 @@ def run_cooling(
         A KeyboardInterrupt (Ctrl-C, or SIGTERM turned into one by the CLI) between two
         output times ends the run there: the curve so far is returned with
         ``extra["interrupted"] = True``.
+    kernel : {"serial", "blocked"}
+        ``"serial"`` (default): :mod:`dsmc.kernel`, float64, one core, pairs from all N.
+        ``"blocked"``: :mod:`dsmc.blocked`, float32 storage, pairs within cache-sized blocks
+        reshuffled every ``reshuffle_every`` collisions per particle, blocks in parallel on
+        ``threads`` threads (default all cores); identical results for any thread count.
+        ``extra`` then holds ``a2`` (Sonine coefficient at each output after tau = 0),
+        ``energy_drift_max``, ``n_blocks``, ``threads``, ``reshuffles``, ``state_bytes``.
+    threads, block_size, reshuffle_every : optional
+        Blocked kernel only (defaults: all cores, ``dsmc.blocked.BLOCK_SIZE``,
+        ``dsmc.blocked.RESHUFFLE_EVERY``; ``reshuffle_every=0`` never reshuffles).
 
     Returns
     -------
@@ -212,8 +227,15 @@ def run_cooling(
     N = _positive("n_particles", n_particles, integer=True)
     if N < 2:
         raise ParameterError(f"n_particles: need at least 2 particles, got {n_particles!r}")
-    if N > 50_000_000:
-        raise ParameterError(f"n_particles: at most 5e7 (memory), got {n_particles!r}")
+    if kernel not in ("serial", "blocked"):
+        raise ParameterError(f"kernel: 'serial' or 'blocked', got {kernel!r}")
+    n_max = 50_000_000 if kernel == "serial" else 200_000_000  # 24 bytes/particle either way
+    if N > n_max:
+        raise ParameterError(f"n_particles: at most {n_max:.0e} (memory), got {n_particles!r}")
+    if kernel == "blocked":
+        stepper = blocked.make_stepper(threads, block_size, reshuffle_every)
+    elif threads not in (None, 1) or block_size is not None or reshuffle_every is not None:
+        raise ParameterError("threads, block_size, reshuffle_every: blocked kernel only")
     T0 = _positive("T0", T0)
     m = _positive("m", m)
     n_sigma2 = _positive("n_sigma2", n_sigma2)
@@ -239,7 +261,9 @@ def run_cooling(
         raise ParameterError("eps = 1 does not cool: give tau_max (CLI: --until-tau)")
     check_speed_range(cor, T0, T_stop, m)
 
-    if velocities is None:
+    if velocities is None and kernel == "blocked":
+        v = blocked.maxwellian32(N, T0=T0, m=m, rng=rng)
+    elif velocities is None:
         v = maxwellian(N, T0=T0, m=m, rng=rng)
     else:
         v = np.array(velocities, dtype=np.float64, order="C")
@@ -252,8 +276,13 @@ def run_cooling(
     kind, eps_c, beta, codes, params = cor.kernel_args()
     cap = _positive("max_collisions_per_particle", max_collisions_per_particle)
     max_acc = int(min(cap * N / 2.0, 2**62))
-    fstate = np.array([0.0, 1.0, gmax_factor, 0.0, 0.0])
-    icount = np.zeros(3, dtype=np.int64)
+    if kernel == "blocked":
+        T0_ledger = T0 / m if velocities is None else None  # else: the given v's energy
+        gas = stepper(v, seed=int(rs[0]), gmax_factor=gmax_factor, T0_ledger=T0_ledger)
+        fstate, icount, v = gas.fstate, gas.icount, None  # the float32 copy is the state
+    else:
+        fstate = np.array([0.0, 1.0, gmax_factor, 0.0, 0.0])
+        icount = np.zeros(3, dtype=np.int64)
 
     try:
         t_scale = theory.tau0_theory(cor, T0=T0, n_sigma2=n_sigma2, m=m) if not no_cooling else 1.0
@@ -271,17 +300,36 @@ def run_cooling(
     reached = False
     interrupted = False
     stop_v2 = -1.0 if no_cooling else T_stop / m
-    state = (v, rs, fstate, icount)  # the kernel's state, carried from call to call
-    law = (kind, eps_c, beta, codes, params, n_sigma2, rescale)
+    if kernel == "blocked":
+
+        def step(t_out, stop_v2):
+            return gas.advance(
+                np.array([t_out]),
+                stop_v2=stop_v2,
+                kernel_args=(kind, eps_c, beta, codes, params),
+                n_sigma2=n_sigma2,
+                rescale=rescale,
+                max_acc=max_acc,
+            )
+    else:
+        state = (v, rs, fstate, icount)  # the kernel's state, carried from call to call
+        law = (kind, eps_c, beta, codes, params, n_sigma2, rescale)
+
+        def step(t_out, stop_v2):
+            out_v2 = np.zeros(1)
+            out_acc = np.zeros(1, dtype=np.int64)
+            nf = kernel_mod._run(*state, np.array([t_out]), stop_v2, *law, out_v2, out_acc, max_acc)
+            return nf, out_v2, out_acc
+
     try:
         while True:
             chunk = 10.0 ** (lo + np.arange(ppd) / ppd)  # one decade of tau
             if tau_max is not None:
                 chunk = chunk[chunk < tau_max]
                 chunk = np.append(chunk, tau_max) if (len(chunk) < ppd) else chunk
-            done = _advance(chunk, state, stop_v2, law, max_acc, m, (taus, Ts, accs), progress)
+            done = _advance(chunk, step, fstate, N, stop_v2, m, (taus, Ts, accs), progress)
             if done:
-                reached = Ts[-1] <= T_stop and not fstate[kernel.F_CAPPED]
+                reached = Ts[-1] <= T_stop and not fstate[kernel_mod.F_CAPPED]
                 break
             if tau_max is not None and taus[-1] >= tau_max:
                 break
@@ -310,22 +358,24 @@ def run_cooling(
         reached_target=reached,
         cor_label=cor.label,
         cpu_time_s=cpu_time,
-        extra={"capped": bool(fstate[kernel.F_CAPPED]), "interrupted": interrupted},
+        extra={
+            "capped": bool(fstate[kernel_mod.F_CAPPED]),
+            "interrupted": interrupted,
+            "kernel": kernel,
+        }
+        | (blocked.summary(gas) if kernel == "blocked" else {}),
     )
 
 
-def _advance(chunk, state, stop_v2, law, max_acc, m, curve, progress):
+def _advance(chunk, step, fstate, N, stop_v2, m, curve, progress):
     """Advance the gas through the output times ``chunk``, one kernel call per time (so
-    that Ctrl-C and the progress bar act between them); appends to ``curve = (taus, Ts,
-    accs)``; True when the run ends (target reached or collision cap)."""
-    fstate = state[2]
-    N = state[0].shape[0]
+    that Ctrl-C and the progress bar act between them); ``step(t_out, stop_v2)`` runs the
+    kernel to ``t_out`` and returns ``(filled, out_v2, out_acc)``. Appends to
+    ``curve = (taus, Ts, accs)``; True when the run ends (target reached or collision cap)."""
     taus, Ts, accs = curve
-    out_v2 = np.zeros(1)
-    out_acc = np.zeros(1, dtype=np.int64)
     for t_out in chunk:
-        nf = kernel._run(*state, np.array([t_out]), stop_v2, *law, out_v2, out_acc, max_acc)
-        if fstate[kernel.F_CAPPED] or nf == 0:
+        nf, out_v2, out_acc = step(t_out, stop_v2)
+        if fstate[kernel_mod.F_CAPPED] or nf == 0:
             return True
         taus.append(float(t_out))
         Ts.append(m * float(out_v2[0]))
