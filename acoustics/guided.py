@@ -62,6 +62,7 @@ SCALES_S = (2.5e-4, 5e-4)  # the test sums e^2 over 0.25 ms (a sharp onset) or 0
 LAG_S = 2.5e-4  # ... starting up to 0.25 ms after the window (a soft onset is heard later)
 ONSET_PFA = 1e-3  # the first 0.25 ms this significant is where the pick is made
 WINDOW_SIGMA = 3.0  # half-width of the search window in units of the predicted scatter
+MAX_SKIP = 2  # bounces in a row not heard at all before the walk of a chain gives up
 
 
 def first_pass_pfa(trigger_ratio: np.ndarray, n_samples: int) -> np.ndarray:
@@ -134,6 +135,7 @@ def walk_chains(
     t = np.asarray(tau_s, dtype=float)
     lab = np.asarray(labels, dtype=np.int64)
     used = np.zeros(t.size, dtype=bool)
+    no_used = np.zeros(t.size, dtype=bool)
     found: list = []
     chains: list = []  # per chain: list of (time, ("d", index) | ("n", index into found))
     starts = []
@@ -157,15 +159,9 @@ def walk_chains(
             tp, half, flight, eps_hat = pr
             step = _next_member(t, used, tp, half)
             if step is None and search is not None:
-                hit = search(tp - half, tp + half, times[-1])
-                if hit is not None and hit["tau_s"] - times[-1] < resolve_s:
-                    hit = None  # the tail of the previous impact, not a new one
-                if hit is not None and any(
-                    abs(f["tau_s"] - hit["tau_s"]) < resolve_s for f in found[-50:]
-                ):
-                    hit = None  # found already (by the walk of an overlapping chain)
+                hit = _new_hit(search, tp, half, times[-1], resolve_s, found)
                 if hit is not None:
-                    near = _next_member(t, np.zeros_like(used), hit["tau_s"], resolve_s / 2)
+                    near = _next_member(t, no_used, hit["tau_s"], resolve_s / 2)
                     if near is None:
                         found.append(hit)
                         members.append((hit["tau_s"], ("n", len(found) - 1)))
@@ -173,13 +169,30 @@ def walk_chains(
                         continue
                     if not used[near]:  # the test re-found a first-pass detection
                         step = near
-            if step is None:
-                # a bounce not heard at all: the one after it, with a wider window
-                tp2 = times[-1] + flight * (1 + eps_hat)
-                step = _next_member(t, used, tp2, 2 * half)
+            skip, added = 0, False
+            later = [j for j in rest if not used[j] and t[j] > times[-1]]
+            while step is None and not added and skip < MAX_SKIP:
+                # a bounce not heard at all: the one after it, with a wider window, in
+                # the first pass's detections and then by the test (prev: the last heard)
+                skip += 1
+                tp2 = times[-1] + flight * sum(eps_hat**q for q in range(skip + 1))
+                half2 = (skip + 1) * half
+                step = _next_member(t, used, tp2, half2)
+                if step is None and later and t[later[0]] < tp2 - half2:
+                    break  # the tracker's chain goes on before this window
+                if step is None and search is not None:
+                    hit = _new_hit(search, tp2, half2, times[-1], resolve_s, found)
+                    near = None if hit is None else _next_member(t, no_used, hit["tau_s"], resolve_s / 2)
+                    if hit is not None and near is None:
+                        found.append(hit)
+                        members.append((hit["tau_s"], ("n", len(found) - 1)))
+                        times.extend(_unheard(times[-1], flight, eps_hat, hit["tau_s"]))
+                        times.append(hit["tau_s"])
+                        added = True
+            if added:
+                continue  # found by the test after the unheard bounces
             if step is None:
                 # the tracker's chain goes on where the prediction did not look
-                later = [j for j in rest if not used[j] and t[j] > times[-1]]
                 if not later:
                     break
                 step = later[0]
@@ -212,6 +225,16 @@ def walk_chains(
         rank[np.argsort(first, kind="stable")] = np.arange(uniq.size)
         all_lab[ok] = rank[np.searchsorted(uniq, all_lab[ok])]
     return all_lab, found
+
+
+def _new_hit(search, tp, half, prev_s, resolve_s, found) -> dict | None:
+    """``search`` in ``tp +- half`` after ``prev_s``; None for a hit that is not new."""
+    hit = search(tp - half, tp + half, prev_s)
+    if hit is None or hit["tau_s"] - prev_s < resolve_s:
+        return None  # nothing, or the tail of the previous impact, not a new one
+    if any(abs(f["tau_s"] - hit["tau_s"]) < resolve_s for f in found[-50:]):
+        return None  # found already (by the walk of an overlapping chain)
+    return hit
 
 
 def _unheard(t_last: float, flight: float, eps_hat: float, t_next: float) -> list:
