@@ -210,9 +210,30 @@ def test_walk_stops_below_resolution_and_at_nothing():
 
     out, found = guided.walk_chains(t, lab, search, resolve_s=2.5e-3)
     assert found == [] and (out == 0).all()
-    assert len(calls) == 1  # one window after the last impact; nothing there ends the walk
-    lo, hi = calls[0]
-    assert lo < 0.542 + 0.9 * 0.162 < hi
+    # the window after the last impact, then those of the MAX_SKIP bounces after it (the
+    # one predicted might not be heard at all); nothing in any of them ends the walk
+    assert len(calls) == 1 + guided.MAX_SKIP
+    f = 0.9 * 0.162
+    for k, (lo, hi) in enumerate(calls):
+        assert lo < 0.542 + sum(f * 0.9**q for q in range(k + 1)) < hi
+
+
+def test_walk_searches_across_two_unheard_bounces():
+    # a drop of eps 0.9 whose bounces 5 and 6 are not heard: the test finds bounce 7 in
+    # the window two unheard bounces on, and the walk goes on from there
+    d = 0.2 * 0.9 ** np.arange(12)
+    tau = np.concatenate([[0.0], np.cumsum(d)])
+    t = tau[:5]
+    lab = np.zeros(t.size, dtype=np.int64)
+
+    def search(lo, hi, prev):
+        inside = [v for v in tau[7:] if lo <= v <= hi]
+        return {"tau_s": inside[0]} if inside else None
+
+    out, found = guided.walk_chains(t, lab, search, resolve_s=2.5e-3)
+    got = np.array([f["tau_s"] for f in found])
+    np.testing.assert_allclose(got, tau[7:], atol=1e-12)
+    assert (out == 0).all()
 
 
 def test_chain_goes_on_across_a_bounce_not_heard_at_all(rng):
