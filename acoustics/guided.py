@@ -62,7 +62,9 @@ SCALES_S = (2.5e-4, 5e-4)  # the test sums e^2 over 0.25 ms (a sharp onset) or 0
 LAG_S = 2.5e-4  # ... starting up to 0.25 ms after the window (a soft onset is heard later)
 ONSET_PFA = 1e-3  # the first 0.25 ms this significant is where the pick is made
 WINDOW_SIGMA = 3.0  # half-width of the search window in units of the predicted scatter
-MAX_SKIP = 2  # bounces in a row not heard at all before the walk of a chain gives up
+LOW_BAND_HZ = 80.0  # second band of the test: impacts ringing below the 1 kHz high-pass
+MAX_SKIP = 1  # bounces in a row not heard at all before the walk of a chain gives up ...
+SKIP_PFA = 0.1  # ... across which a hit needs 0.1 guided_pfa, inside its window (it may have ended)
 
 
 def first_pass_pfa(trigger_ratio: np.ndarray, n_samples: int) -> np.ndarray:
@@ -182,6 +184,12 @@ def walk_chains(
                     break  # the tracker's chain goes on before this window
                 if step is None and search is not None:
                     hit = _new_hit(search, tp2, half2, times[-1], resolve_s, found)
+                    if hit is not None and (
+                        hit.get("pfa", 0.0) > SKIP_PFA * _pfa(search)
+                        or abs(hit["tau_s"] - tp2) > half2
+                        or _gap_eps(times, hit["tau_s"], eps_hat, skip) >= 1.0
+                    ):
+                        hit = None  # after a gap the drop may have ended: stronger evidence
                     near = None if hit is None else _next_member(t, no_used, hit["tau_s"], resolve_s / 2)
                     if hit is not None and near is None:
                         found.append(hit)
@@ -227,6 +235,18 @@ def walk_chains(
     return all_lab, found
 
 
+def _gap_eps(times: list, t_next: float, eps_hat: float, skip: int) -> float:
+    """Flight ratio the bounce after ``times[-1]`` had if ``skip`` unheard bounces of
+    ratio ``eps_hat`` lie before ``t_next``: at or above 1 the gap is not a drop's."""
+    f0 = (t_next - times[-1]) / sum(eps_hat**q for q in range(skip + 1))
+    return f0 / (times[-1] - times[-2])
+
+
+def _pfa(search) -> float:
+    """The false-alarm probability ``search`` accepts (1 for a plain callable)."""
+    return float(getattr(search, "pfa", 1.0))
+
+
 def _new_hit(search, tp, half, prev_s, resolve_s, found) -> dict | None:
     """``search`` in ``tp +- half`` after ``prev_s``; None for a hit that is not new."""
     hit = search(tp - half, tp + half, prev_s)
@@ -238,16 +258,25 @@ def _new_hit(search, tp, half, prev_s, resolve_s, found) -> dict | None:
 
 
 def _unheard(t_last: float, flight: float, eps_hat: float, t_next: float) -> list:
-    """Predicted times of the bounces not heard between ``t_last`` and ``t_next``.
+    """Times of the bounces not heard between ``t_last`` and ``t_next``.
 
-    The walk predicts from consecutive bounces: after a gap it goes on from these.
+    As many as the prediction (flights ``flight``, ``flight eps_hat``, ...) puts there,
+    their flights scaled by one factor so that they and the one to ``t_next`` keep the
+    ratio ``eps_hat`` and fill the gap: the walk predicts from consecutive bounces and
+    goes on from these.
     """
-    out = []
-    t_v, f = t_last + flight, flight
-    while t_v < t_next - 0.5 * f * eps_hat and len(out) < 50:
-        out.append(t_v)
+    k, t_v, f = 0, t_last + flight, flight
+    while t_v < t_next - 0.5 * f * eps_hat and k < 50:
+        k += 1
         f *= eps_hat
         t_v += f
+    if k == 0:
+        return []
+    f0 = (t_next - t_last) / sum(eps_hat**q for q in range(k + 1))
+    out, t_v = [], t_last
+    for q in range(k):
+        t_v += f0 * eps_hat**q
+        out.append(t_v)
     return out
 
 
@@ -297,7 +326,16 @@ class WindowSearch:
         False-alarm probability accepted per window.
     """
 
-    def __init__(self, det, read: Callable, n_samples: int, floor_at: Callable, pfa: float):
+    def __init__(
+        self,
+        det,
+        read: Callable,
+        n_samples: int,
+        floor_at: Callable,
+        pfa: float,
+        *,
+        low_band_Hz: float | None = LOW_BAND_HZ,
+    ):
         self.det = det
         self.read = read
         self.n = int(n_samples)
@@ -308,7 +346,12 @@ class WindowSearch:
         self.lag = int(round(LAG_S * fs))
         self.fit_len = max(4 * det.st.lpc_order, int(round(1e-2 * fs)))
         self.lpc_len = max(4 * det.st.lpc_order, int(round(det.st.lpc_window_s * fs)))
-        self.warm = int(round(max(0.02, 20.0 / det.st.highpass_Hz) * fs))
+        self.sos_low = None
+        f_lo = det.st.highpass_Hz
+        if low_band_Hz is not None and low_band_Hz < 0.5 * det.st.highpass_Hz:
+            self.sos_low = onset._highpass_sos(low_band_Hz, fs)
+            f_lo = low_band_Hz
+        self.warm = int(round(max(0.02, 20.0 / f_lo) * fs))
         self.post = int(round(max(det.st.fwd_s, det.st.amplitude_window_s) * fs)) + 8
         self.back = int(round(2e-3 * fs))
         self.gap = int(round(1e-3 * fs))
@@ -330,7 +373,17 @@ class WindowSearch:
         g1 = min(self.n, b + self.lag + self.m[-1] + self.post)
         x = np.ascontiguousarray(self.read(g0, g1), dtype=np.float64)
         y = signal.sosfilt(det.sos, x)
-        f0, a0, b0 = fit_lo - g0, a - g0, b - g0
+        hit = self._test(y, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
+        if hit is not None or self.sos_low is None:
+            return hit
+        # then the low band (impacts that ring below the high-pass): a second test at pfa
+        y_lo = signal.sosfilt(self.sos_low, x)
+        return self._test(y_lo, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
+
+    def _test(self, y, x, f0, a0, b0, prev0, g0) -> dict | None:
+        """The test on the band-passed ``y`` (raw ``x``); indices into both, ``g0``: offset."""
+        det = self.det
+        fs = det.fs_Hz
         gap = min(self.gap, (a0 - f0) // 3)  # fitted before it, the background is tested
         p = min(det.st.lpc_order, (a0 - gap - f0) // 4)
         if p < 2 or f0 < p:
@@ -340,7 +393,7 @@ class WindowSearch:
         if not ac[0] > 0:
             return None
         coef, _ = onset._levinson(ac, p)
-        e = signal.lfilter(np.concatenate(([1.0], -coef[1:])), 1.0, y[f0 - p : g1 - g0])[p:]
+        e = signal.lfilter(np.concatenate(([1.0], -coef[1:])), 1.0, y[f0 - p :])[p:]
         e2 = e * e  # e[k] is the error at y[f0 + k]
         # the background's error power: mean of the lowest 90 % of e^2 (robust to the
         # onset inside the window), over the fit, the gap, the window and what follows
@@ -377,7 +430,7 @@ class WindowSearch:
         floor = float(self.floor_at(na / fs + g0 / fs))
         clip = det.clip_level if det.clip_level is not None else det.clip_seen
         tt, err, amp0, flag = det.pick(
-            y, x, np.array([na]), np.array([prev - g0]), np.array([floor]), clip
+            y, x, np.array([na]), np.array([prev0]), np.array([floor]), clip
         )
         namp = int(round(det.st.amplitude_window_s * fs))
         amp, clipped = onset._peak_kernel(y, x, np.array([na], dtype=np.int64), namp, clip)

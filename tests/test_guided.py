@@ -218,21 +218,21 @@ def test_walk_stops_below_resolution_and_at_nothing():
         assert lo < 0.542 + sum(f * 0.9**q for q in range(k + 1)) < hi
 
 
-def test_walk_searches_across_two_unheard_bounces():
-    # a drop of eps 0.9 whose bounces 5 and 6 are not heard: the test finds bounce 7 in
-    # the window two unheard bounces on, and the walk goes on from there
+def test_walk_searches_across_an_unheard_bounce():
+    # a drop of eps 0.9 whose bounce 5 is not heard: the test finds bounce 6 in the
+    # window one unheard bounce on, and the walk goes on from there
     d = 0.2 * 0.9 ** np.arange(12)
     tau = np.concatenate([[0.0], np.cumsum(d)])
     t = tau[:5]
     lab = np.zeros(t.size, dtype=np.int64)
 
     def search(lo, hi, prev):
-        inside = [v for v in tau[7:] if lo <= v <= hi]
+        inside = [v for v in tau[6:] if lo <= v <= hi]
         return {"tau_s": inside[0]} if inside else None
 
     out, found = guided.walk_chains(t, lab, search, resolve_s=2.5e-3)
     got = np.array([f["tau_s"] for f in found])
-    np.testing.assert_allclose(got, tau[7:], atol=1e-12)
+    np.testing.assert_allclose(got, tau[6:], atol=1e-12)
     assert (out == 0).all()
 
 
