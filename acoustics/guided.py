@@ -32,13 +32,23 @@ picker (:meth:`acoustics.onset.BlockDetector.pick`), so its ``tau_err_s`` is mad
 same way as the first pass's. Everything is relative to the measured background: the
 result does not depend on the recording's level.
 
-The walk of a chain stops when the predicted flight is shorter than the detector
-resolves (``min_interval_s``) or when the window holds nothing at ``guided_pfa`` and no
-first-pass detection lies where the bounce after it is due (a bounce not heard at all:
-``tau_i + dtau_i (eps + eps^2)``, twice the window) or later in the tracker's chain.
-Detections that are not at a predicted time (clicks, speech, handling, bursts) are
-skipped: they never end a chain. Walking also joins the pieces of a drop that the
-tracker split at a missed impact.
+A window where the detector's band (``highpass_Hz``) holds nothing is tested again in a
+second band, high-passed at ``LOW_BAND_HZ`` (80 Hz: above mains hum, whose harmonics the
+AR model predicts), for impacts that ring below the 1 kHz high-pass (a basketball, a
+floor); each band is one test at ``guided_pfa``, so a window's false-alarm probability is
+at most twice it.
+
+When the window of the next bounce holds nothing, the bounce may not have been heard at
+all: the window of the bounce after it (``tau_i + dtau_i (eps + eps^2)``, twice as wide)
+is searched, in the first pass's detections and by the test (``MAX_SKIP`` = 1 such
+bounce). A hit there needs ``SKIP_PFA`` x ``guided_pfa`` (the drop may have ended), must
+lie inside its window, and the flights it implies must shrink (eps < 1); the unheard
+bounce is placed where the flight ratio ``eps_hat`` puts it in the gap. The walk of a
+chain stops when the predicted flight is shorter than the detector resolves
+(``min_interval_s``) or when neither window holds anything and no later first-pass
+detection is in the tracker's chain. Detections that are not at a predicted time
+(clicks, speech, handling, bursts) are skipped: they never end a chain. Walking also
+joins the pieces of a drop that the tracker split at a missed impact.
 """
 
 from __future__ import annotations
@@ -190,7 +200,11 @@ def walk_chains(
                         or _gap_eps(times, hit["tau_s"], eps_hat, skip) >= 1.0
                     ):
                         hit = None  # after a gap the drop may have ended: stronger evidence
-                    near = None if hit is None else _next_member(t, no_used, hit["tau_s"], resolve_s / 2)
+                    near = (
+                        None
+                        if hit is None
+                        else _next_member(t, no_used, hit["tau_s"], resolve_s / 2)
+                    )
                     if hit is not None and near is None:
                         found.append(hit)
                         members.append((hit["tau_s"], ("n", len(found) - 1)))

@@ -247,3 +247,20 @@ def test_chain_goes_on_across_a_bounce_not_heard_at_all(rng):
     assert tab["sequence"].nunique() == 1
     row = tab.iloc[np.argmin(np.abs(tab["tau_s"].to_numpy() - times[9]))]
     assert "missed?" in row["flag"]
+
+
+def test_guided_test_hears_an_impact_below_the_highpass_in_its_low_band(rng):
+    # a 400 Hz impact 20 dB above white noise (above 1 kHz it is ~30 dB weaker: below
+    # the noise there); the detector's 1 kHz band misses it, the 80 Hz band finds it
+    t = np.arange(int(0.4 * FS)) / FS
+    x = burst(t, 0.1, 0.5, f_Hz=3000.0, T_s=2e-3) + burst(t, 0.2, 0.1, f_Hz=400.0, T_s=0.02)
+    x += rng.normal(0.0, 0.01, t.size)
+    det = onset.BlockDetector(fs_Hz=FS)
+    det.process(x, 0, 0, x.size)
+
+    def search(**kw):
+        return guided.WindowSearch(det, lambda lo, hi: x[lo:hi], x.size, lambda s: 1e-4, 1e-3, **kw)
+
+    assert search(low_band_Hz=None)(0.199, 0.201, 0.1) is None
+    hit = search()(0.199, 0.201, 0.1)
+    assert hit is not None and abs(hit["tau_s"] - 0.2) < 5e-4 and hit["faint"]
