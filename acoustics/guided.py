@@ -365,7 +365,8 @@ class WindowSearch:
         if low_band_Hz is not None and low_band_Hz < 0.5 * det.st.highpass_Hz:
             self.sos_low = onset._highpass_sos(low_band_Hz, fs)
             f_lo = low_band_Hz
-        self.warm = int(round(max(0.02, 20.0 / f_lo) * fs))
+        self.warm = int(round(max(0.02, 20.0 / det.st.highpass_Hz) * fs))
+        self.warm_low = int(round(max(0.02, 20.0 / f_lo) * fs)) - self.warm
         self.post = int(round(max(det.st.fwd_s, det.st.amplitude_window_s) * fs)) + 8
         self.back = int(round(2e-3 * fs))
         self.gap = int(round(1e-3 * fs))
@@ -390,8 +391,11 @@ class WindowSearch:
         hit = self._test(y, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
         if hit is not None or self.sos_low is None:
             return hit
-        # then the low band (impacts that ring below the high-pass): a second test at pfa
-        y_lo = signal.sosfilt(self.sos_low, x)
+        # then the low band (impacts that ring below the high-pass): a second test at pfa,
+        # its filter warmed up on the longer stretch before that its lower cut-off needs
+        g0l = max(0, g0 - self.warm_low)
+        x_lo = np.concatenate([np.asarray(self.read(g0l, g0), dtype=np.float64), x])
+        y_lo = signal.sosfilt(self.sos_low, x_lo)[g0 - g0l :]
         return self._test(y_lo, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
 
     def _test(self, y, x, f0, a0, b0, prev0, g0) -> dict | None:
