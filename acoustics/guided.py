@@ -32,13 +32,23 @@ picker (:meth:`acoustics.onset.BlockDetector.pick`), so its ``tau_err_s`` is mad
 same way as the first pass's. Everything is relative to the measured background: the
 result does not depend on the recording's level.
 
-The walk of a chain stops when the predicted flight is shorter than the detector
-resolves (``min_interval_s``) or when the window holds nothing at ``guided_pfa`` and no
-first-pass detection lies where the bounce after it is due (a bounce not heard at all:
-``tau_i + dtau_i (eps + eps^2)``, twice the window) or later in the tracker's chain.
-Detections that are not at a predicted time (clicks, speech, handling, bursts) are
-skipped: they never end a chain. Walking also joins the pieces of a drop that the
-tracker split at a missed impact.
+A window where the detector's band (``highpass_Hz``) holds nothing is tested again in a
+second band, high-passed at ``LOW_BAND_HZ`` (80 Hz: above mains hum, whose harmonics the
+AR model predicts), for impacts that ring below the 1 kHz high-pass (a basketball, a
+floor); each band is one test at ``guided_pfa``, so a window's false-alarm probability is
+at most twice it.
+
+When the window of the next bounce holds nothing, the bounce may not have been heard at
+all: the window of the bounce after it (``tau_i + dtau_i (eps + eps^2)``, twice as wide)
+is searched, in the first pass's detections and by the test (``MAX_SKIP`` = 1 such
+bounce). A hit there needs ``SKIP_PFA`` x ``guided_pfa`` (the drop may have ended), must
+lie inside its window, and the flights it implies must shrink (eps < 1); the unheard
+bounce is placed where the flight ratio ``eps_hat`` puts it in the gap. The walk of a
+chain stops when the predicted flight is shorter than the detector resolves
+(``min_interval_s``) or when neither window holds anything and no later first-pass
+detection is in the tracker's chain. Detections that are not at a predicted time
+(clicks, speech, handling, bursts) are skipped: they never end a chain. Walking also
+joins the pieces of a drop that the tracker split at a missed impact.
 """
 
 from __future__ import annotations
@@ -62,6 +72,9 @@ SCALES_S = (2.5e-4, 5e-4)  # the test sums e^2 over 0.25 ms (a sharp onset) or 0
 LAG_S = 2.5e-4  # ... starting up to 0.25 ms after the window (a soft onset is heard later)
 ONSET_PFA = 1e-3  # the first 0.25 ms this significant is where the pick is made
 WINDOW_SIGMA = 3.0  # half-width of the search window in units of the predicted scatter
+LOW_BAND_HZ = 80.0  # second band of the test: impacts ringing below the 1 kHz high-pass
+MAX_SKIP = 1  # bounces in a row not heard at all before the walk of a chain gives up ...
+SKIP_PFA = 0.1  # ... across which a hit needs 0.1 guided_pfa, inside its window (it may have ended)
 
 
 def first_pass_pfa(trigger_ratio: np.ndarray, n_samples: int) -> np.ndarray:
@@ -134,6 +147,7 @@ def walk_chains(
     t = np.asarray(tau_s, dtype=float)
     lab = np.asarray(labels, dtype=np.int64)
     used = np.zeros(t.size, dtype=bool)
+    no_used = np.zeros(t.size, dtype=bool)
     found: list = []
     chains: list = []  # per chain: list of (time, ("d", index) | ("n", index into found))
     starts = []
@@ -157,15 +171,9 @@ def walk_chains(
             tp, half, flight, eps_hat = pr
             step = _next_member(t, used, tp, half)
             if step is None and search is not None:
-                hit = search(tp - half, tp + half, times[-1])
-                if hit is not None and hit["tau_s"] - times[-1] < resolve_s:
-                    hit = None  # the tail of the previous impact, not a new one
-                if hit is not None and any(
-                    abs(f["tau_s"] - hit["tau_s"]) < resolve_s for f in found[-50:]
-                ):
-                    hit = None  # found already (by the walk of an overlapping chain)
+                hit = _new_hit(search, tp, half, times[-1], resolve_s, found)
                 if hit is not None:
-                    near = _next_member(t, np.zeros_like(used), hit["tau_s"], resolve_s / 2)
+                    near = _next_member(t, no_used, hit["tau_s"], resolve_s / 2)
                     if near is None:
                         found.append(hit)
                         members.append((hit["tau_s"], ("n", len(found) - 1)))
@@ -173,13 +181,40 @@ def walk_chains(
                         continue
                     if not used[near]:  # the test re-found a first-pass detection
                         step = near
-            if step is None:
-                # a bounce not heard at all: the one after it, with a wider window
-                tp2 = times[-1] + flight * (1 + eps_hat)
-                step = _next_member(t, used, tp2, 2 * half)
+            skip, added = 0, False
+            later = [j for j in rest if not used[j] and t[j] > times[-1]]
+            while step is None and not added and skip < MAX_SKIP:
+                # a bounce not heard at all: the one after it, with a wider window, in
+                # the first pass's detections and then by the test (prev: the last heard)
+                skip += 1
+                tp2 = times[-1] + flight * sum(eps_hat**q for q in range(skip + 1))
+                half2 = (skip + 1) * half
+                step = _next_member(t, used, tp2, half2)
+                if step is None and later and t[later[0]] < tp2 - half2:
+                    break  # the tracker's chain goes on before this window
+                if step is None and search is not None:
+                    hit = _new_hit(search, tp2, half2, times[-1], resolve_s, found)
+                    if hit is not None and (
+                        hit.get("pfa", 0.0) > SKIP_PFA * _pfa(search)
+                        or abs(hit["tau_s"] - tp2) > half2
+                        or _gap_eps(times, hit["tau_s"], eps_hat, skip) >= 1.0
+                    ):
+                        hit = None  # after a gap the drop may have ended: stronger evidence
+                    near = (
+                        None
+                        if hit is None
+                        else _next_member(t, no_used, hit["tau_s"], resolve_s / 2)
+                    )
+                    if hit is not None and near is None:
+                        found.append(hit)
+                        members.append((hit["tau_s"], ("n", len(found) - 1)))
+                        times.extend(_unheard(times[-1], flight, eps_hat, hit["tau_s"]))
+                        times.append(hit["tau_s"])
+                        added = True
+            if added:
+                continue  # found by the test after the unheard bounces
             if step is None:
                 # the tracker's chain goes on where the prediction did not look
-                later = [j for j in rest if not used[j] and t[j] > times[-1]]
                 if not later:
                     break
                 step = later[0]
@@ -214,17 +249,48 @@ def walk_chains(
     return all_lab, found
 
 
-def _unheard(t_last: float, flight: float, eps_hat: float, t_next: float) -> list:
-    """Predicted times of the bounces not heard between ``t_last`` and ``t_next``.
+def _gap_eps(times: list, t_next: float, eps_hat: float, skip: int) -> float:
+    """Flight ratio the bounce after ``times[-1]`` had if ``skip`` unheard bounces of
+    ratio ``eps_hat`` lie before ``t_next``: at or above 1 the gap is not a drop's."""
+    f0 = (t_next - times[-1]) / sum(eps_hat**q for q in range(skip + 1))
+    return f0 / (times[-1] - times[-2])
 
-    The walk predicts from consecutive bounces: after a gap it goes on from these.
+
+def _pfa(search) -> float:
+    """The false-alarm probability ``search`` accepts (1 for a plain callable)."""
+    return float(getattr(search, "pfa", 1.0))
+
+
+def _new_hit(search, tp, half, prev_s, resolve_s, found) -> dict | None:
+    """``search`` in ``tp +- half`` after ``prev_s``; None for a hit that is not new."""
+    hit = search(tp - half, tp + half, prev_s)
+    if hit is None or hit["tau_s"] - prev_s < resolve_s:
+        return None  # nothing, or the tail of the previous impact, not a new one
+    if any(abs(f["tau_s"] - hit["tau_s"]) < resolve_s for f in found[-50:]):
+        return None  # found already (by the walk of an overlapping chain)
+    return hit
+
+
+def _unheard(t_last: float, flight: float, eps_hat: float, t_next: float) -> list:
+    """Times of the bounces not heard between ``t_last`` and ``t_next``.
+
+    As many as the prediction (flights ``flight``, ``flight eps_hat``, ...) puts there,
+    their flights scaled by one factor so that they and the one to ``t_next`` keep the
+    ratio ``eps_hat`` and fill the gap: the walk predicts from consecutive bounces and
+    goes on from these.
     """
-    out = []
-    t_v, f = t_last + flight, flight
-    while t_v < t_next - 0.5 * f * eps_hat and len(out) < 50:
-        out.append(t_v)
+    k, t_v, f = 0, t_last + flight, flight
+    while t_v < t_next - 0.5 * f * eps_hat and k < 50:
+        k += 1
         f *= eps_hat
         t_v += f
+    if k == 0:
+        return []
+    f0 = (t_next - t_last) / sum(eps_hat**q for q in range(k + 1))
+    out, t_v = [], t_last
+    for q in range(k):
+        t_v += f0 * eps_hat**q
+        out.append(t_v)
     return out
 
 
@@ -274,7 +340,16 @@ class WindowSearch:
         False-alarm probability accepted per window.
     """
 
-    def __init__(self, det, read: Callable, n_samples: int, floor_at: Callable, pfa: float):
+    def __init__(
+        self,
+        det,
+        read: Callable,
+        n_samples: int,
+        floor_at: Callable,
+        pfa: float,
+        *,
+        low_band_Hz: float | None = LOW_BAND_HZ,
+    ):
         self.det = det
         self.read = read
         self.n = int(n_samples)
@@ -285,7 +360,13 @@ class WindowSearch:
         self.lag = int(round(LAG_S * fs))
         self.fit_len = max(4 * det.st.lpc_order, int(round(1e-2 * fs)))
         self.lpc_len = max(4 * det.st.lpc_order, int(round(det.st.lpc_window_s * fs)))
+        self.sos_low = None
+        f_lo = det.st.highpass_Hz
+        if low_band_Hz is not None and low_band_Hz < 0.5 * det.st.highpass_Hz:
+            self.sos_low = onset._highpass_sos(low_band_Hz, fs)
+            f_lo = low_band_Hz
         self.warm = int(round(max(0.02, 20.0 / det.st.highpass_Hz) * fs))
+        self.warm_low = int(round(max(0.02, 20.0 / f_lo) * fs)) - self.warm
         self.post = int(round(max(det.st.fwd_s, det.st.amplitude_window_s) * fs)) + 8
         self.back = int(round(2e-3 * fs))
         self.gap = int(round(1e-3 * fs))
@@ -307,7 +388,20 @@ class WindowSearch:
         g1 = min(self.n, b + self.lag + self.m[-1] + self.post)
         x = np.ascontiguousarray(self.read(g0, g1), dtype=np.float64)
         y = signal.sosfilt(det.sos, x)
-        f0, a0, b0 = fit_lo - g0, a - g0, b - g0
+        hit = self._test(y, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
+        if hit is not None or self.sos_low is None:
+            return hit
+        # then the low band (impacts that ring below the high-pass): a second test at pfa,
+        # its filter warmed up on the longer stretch before that its lower cut-off needs
+        g0l = max(0, g0 - self.warm_low)
+        x_lo = np.concatenate([np.asarray(self.read(g0l, g0), dtype=np.float64), x])
+        y_lo = signal.sosfilt(self.sos_low, x_lo)[g0 - g0l :]
+        return self._test(y_lo, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
+
+    def _test(self, y, x, f0, a0, b0, prev0, g0) -> dict | None:
+        """The test on the band-passed ``y`` (raw ``x``); indices into both, ``g0``: offset."""
+        det = self.det
+        fs = det.fs_Hz
         gap = min(self.gap, (a0 - f0) // 3)  # fitted before it, the background is tested
         p = min(det.st.lpc_order, (a0 - gap - f0) // 4)
         if p < 2 or f0 < p:
@@ -317,7 +411,7 @@ class WindowSearch:
         if not ac[0] > 0:
             return None
         coef, _ = onset._levinson(ac, p)
-        e = signal.lfilter(np.concatenate(([1.0], -coef[1:])), 1.0, y[f0 - p : g1 - g0])[p:]
+        e = signal.lfilter(np.concatenate(([1.0], -coef[1:])), 1.0, y[f0 - p :])[p:]
         e2 = e * e  # e[k] is the error at y[f0 + k]
         # the background's error power: mean of the lowest 90 % of e^2 (robust to the
         # onset inside the window), over the fit, the gap, the window and what follows
@@ -354,7 +448,7 @@ class WindowSearch:
         floor = float(self.floor_at(na / fs + g0 / fs))
         clip = det.clip_level if det.clip_level is not None else det.clip_seen
         tt, err, amp0, flag = det.pick(
-            y, x, np.array([na]), np.array([prev - g0]), np.array([floor]), clip
+            y, x, np.array([na]), np.array([prev0]), np.array([floor]), clip
         )
         namp = int(round(det.st.amplitude_window_s * fs))
         amp, clipped = onset._peak_kernel(y, x, np.array([na], dtype=np.int64), namp, clip)

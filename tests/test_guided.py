@@ -210,9 +210,30 @@ def test_walk_stops_below_resolution_and_at_nothing():
 
     out, found = guided.walk_chains(t, lab, search, resolve_s=2.5e-3)
     assert found == [] and (out == 0).all()
-    assert len(calls) == 1  # one window after the last impact; nothing there ends the walk
-    lo, hi = calls[0]
-    assert lo < 0.542 + 0.9 * 0.162 < hi
+    # the window after the last impact, then those of the MAX_SKIP bounces after it (the
+    # one predicted might not be heard at all); nothing in any of them ends the walk
+    assert len(calls) == 1 + guided.MAX_SKIP
+    f = 0.9 * 0.162
+    for k, (lo, hi) in enumerate(calls):
+        assert lo < 0.542 + sum(f * 0.9**q for q in range(k + 1)) < hi
+
+
+def test_walk_searches_across_an_unheard_bounce():
+    # a drop of eps 0.9 whose bounce 5 is not heard: the test finds bounce 6 in the
+    # window one unheard bounce on, and the walk goes on from there
+    d = 0.2 * 0.9 ** np.arange(12)
+    tau = np.concatenate([[0.0], np.cumsum(d)])
+    t = tau[:5]
+    lab = np.zeros(t.size, dtype=np.int64)
+
+    def search(lo, hi, prev):
+        inside = [v for v in tau[6:] if lo <= v <= hi]
+        return {"tau_s": inside[0]} if inside else None
+
+    out, found = guided.walk_chains(t, lab, search, resolve_s=2.5e-3)
+    got = np.array([f["tau_s"] for f in found])
+    np.testing.assert_allclose(got, tau[6:], atol=1e-12)
+    assert (out == 0).all()
 
 
 def test_chain_goes_on_across_a_bounce_not_heard_at_all(rng):
@@ -226,3 +247,20 @@ def test_chain_goes_on_across_a_bounce_not_heard_at_all(rng):
     assert tab["sequence"].nunique() == 1
     row = tab.iloc[np.argmin(np.abs(tab["tau_s"].to_numpy() - times[9]))]
     assert "missed?" in row["flag"]
+
+
+def test_guided_test_hears_an_impact_below_the_highpass_in_its_low_band(rng):
+    # a 400 Hz impact 20 dB above white noise (above 1 kHz it is ~30 dB weaker: below
+    # the noise there); the detector's 1 kHz band misses it, the 80 Hz band finds it
+    t = np.arange(int(0.4 * FS)) / FS
+    x = burst(t, 0.1, 0.5, f_Hz=3000.0, T_s=2e-3) + burst(t, 0.2, 0.1, f_Hz=400.0, T_s=0.02)
+    x += rng.normal(0.0, 0.01, t.size)
+    det = onset.BlockDetector(fs_Hz=FS)
+    det.process(x, 0, 0, x.size)
+
+    def search(**kw):
+        return guided.WindowSearch(det, lambda lo, hi: x[lo:hi], x.size, lambda s: 1e-4, 1e-3, **kw)
+
+    assert search(low_band_Hz=None)(0.199, 0.201, 0.1) is None
+    hit = search()(0.199, 0.201, 0.1)
+    assert hit is not None and abs(hit["tau_s"] - 0.2) < 5e-4 and hit["faint"]
