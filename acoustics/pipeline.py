@@ -110,6 +110,7 @@ def finish_table(
     (column ``faint``) gets the flag ``faint``.
     ``labels``: sequence labels per impact (:func:`acoustics.guided.walk_chains`).
     """
+    impacts = uncertainty.with_shape_bias(impacts)  # per-impact onset-shape bias (issue 10)
     amp = impacts["amplitude"].to_numpy() if "amplitude" in impacts else None
     # numpy columns, one DataFrame at the end
     cols, rejected = sequence._impact_columns(

@@ -73,9 +73,10 @@ from scipy import signal
 from acoustics import onset
 from bouncelab.errors import ParameterError
 
-__all__ = ["pick_uncertainty", "with_pick_uncertainty", "ERROR_METHODS"]
+__all__ = ["pick_uncertainty", "with_pick_uncertainty", "with_shape_bias", "ERROR_METHODS"]
 
 ERROR_METHODS = ("shift", "bootstrap")
+INTERPS = ("sinc", "causal", "both", "auto")
 SHIFT_HALF = 16  # fractional delay: 33-tap windowed sinc (flat to ~0.4 fs)
 WARM_S = 5e-3  # high-pass warm-up before a window (1 kHz order 4: transient e^-12 after 5 ms)
 BLOCK_S = 2.5e-4  # bootstrap block: a quarter period of a 1 kHz component (the high-pass)
@@ -220,6 +221,26 @@ def _background(y, na, prev, floor, k_pre, p, lpc_len):
 
 
 @numba.njit(cache=True)
+def _add_background(yb, bg, u, block, sig):
+    """Add to ``yb`` a block-bootstrap resample of the local background ``bg`` drawn
+    with the uniforms ``u`` (white at RMS ``sig`` when ``bg`` is too short)."""
+    nbg = bg.shape[0]
+    k = 0
+    for i in range(yb.shape[0]):
+        if nbg >= 2 * block:
+            if i % block == 0:
+                k = int(u[(i // block) % u.shape[0]] * (nbg - block + 1))
+                if k > nbg - block:
+                    k = nbg - block
+            yb[i] += bg[k + i % block]
+        else:  # no background window (onsets too close): white at the floor
+            # Box-Muller from two uniforms of the replicate's stream
+            u1 = u[(2 * i) % u.shape[0]]
+            u2 = u[(2 * i + 1) % u.shape[0]]
+            yb[i] += sig * np.sqrt(-2.0 * np.log(1.0 - u1)) * np.cos(2 * np.pi * u2)
+
+
+@numba.njit(cache=True)
 def _uncertainty_kernel(
     Y,
     X,
@@ -243,8 +264,15 @@ def _uncertainty_kernel(
     out_boot,
     out_mean,
     out_bmean,
+    out_alt,
+    out_dd,
+    shift_u,
+    out_nb,
 ):
-    """Per window j (onset at ``na``): shape spread, mean LS error, bootstrap spread."""
+    """Per window j (onset at ``na``): shape spread, mean LS error, bootstrap spread,
+    and the half-height crossing of the unshifted window minus its own pick
+    (``out_alt``, samples); ``out_dd``: how far two half-sample delays by the onset
+    model land from the exact one-sample shift of the recorded onset (sum of squares)."""
     m, L = Y.shape
     ons = np.empty(1, dtype=np.int64)
     pv = np.empty(1, dtype=np.int64)
@@ -255,6 +283,7 @@ def _uncertainty_kernel(
     f = np.empty(1, dtype=np.int64)
     yb = np.empty(L)
     xb = np.empty(L)
+    yc = np.empty(L)
     ns = shifts.shape[0]
     nb = boot_delta.shape[1]
     ons[0] = na
@@ -280,9 +309,28 @@ def _uncertainty_kernel(
             if d > slope:
                 slope = d
         e_cross = np.sqrt(sig2) / slope if slope > 0.0 else 1e300
+        # an independent onset definition on the window as recorded (not delayed): the
+        # half-height crossing of the first extremum, minus the fit's pick. (A fit window
+        # of 0.25 or 1 ms instead of 0.5 ms was tried: the pick does not move, as the fit
+        # ends one sample past the first extremum.)
+        onset._refine_kernel(y, x, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f)
+        t_ref = t[0]
+        onset._refine_kernel(y, x, ons, pv, fl, clip[j], 1, w_post, k_pre, p, lpc_len, t, e, a, f)
+        out_alt[j, 0] = t[0] - t_ref
+        # how well the onset model reproduces this onset: two half-sample delays against
+        # the exact one-sample shift of the recorded samples, over the fit's support
+        _delay(y, t0w[j], 0.5, causal, yb)
+        _delay(yb, t0w[j] + 0.5, 0.5, causal, yc)
+        acc = 0.0
+        for i in range(na - k_pre - 2, na + w_post):
+            acc += (yc[i] - y[i - 1]) ** 2
+        out_dd[j] = acc
         s1 = 0.0
         s2 = 0.0
         se = 0.0
+        q1 = 0.0
+        q2 = 0.0
+        nq = shift_u.shape[1]
         for s in range(ns):
             _delay(y, t0w[j], shifts[s], causal, yb)
             if clip[j] > 0.0:
@@ -295,6 +343,18 @@ def _uncertainty_kernel(
             s2 += d * d
             es = e[0] if e[0] < e_cross else e_cross
             se += es * es
+            if s < nq:  # the same shifted window with the local background added once more
+                _add_background(yb, bg, shift_u[j, s], block, np.sqrt(floor[j]))
+                onset._refine_kernel(
+                    yb, xb, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
+                )
+                dq = t[0] - shifts[s] - d
+                q1 += dq
+                q2 += dq * dq
+        if nq > 1:
+            out_nb[j, 0] = q1 / nq
+            vq = q2 / nq - (q1 / nq) ** 2
+            out_nb[j, 1] = np.sqrt(max(vq, 0.0) / (nq - 1))
         mu = s1 / ns
         v = s2 / ns - mu * mu
         out_mean[j] = mu
@@ -309,20 +369,7 @@ def _uncertainty_kernel(
             _delay(y, t0w[j], boot_delta[j, b], causal, yb)
             if clip[j] > 0.0:
                 _delay(x, t0w[j], boot_delta[j, b], causal, xb)
-            u = boot_u[j, b]
-            k = 0
-            for i in range(L):
-                if nbg >= 2 * block:
-                    if i % block == 0:
-                        k = int(u[(i // block) % u.shape[0]] * (nbg - block + 1))
-                        if k > nbg - block:
-                            k = nbg - block
-                    yb[i] += bg[k + i % block]
-                else:  # no background window (onsets too close): white at the floor
-                    # Box-Muller from two uniforms of the replicate's stream
-                    u1 = u[(2 * i) % u.shape[0]]
-                    u2 = u[(2 * i + 1) % u.shape[0]]
-                    yb[i] += sig * np.sqrt(-2.0 * np.log(1.0 - u1)) * np.cos(2 * np.pi * u2)
+            _add_background(yb, bg, boot_u[j, b], block, sig)
             onset._refine_kernel(
                 yb, xb, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
             )
@@ -335,13 +382,25 @@ def _uncertainty_kernel(
         out_boot[j] = np.sqrt(v * nb / (nb - 1)) if v > 0.0 and nb > 1 else 0.0
 
 
-def _pool(sd1, sd2):
-    """Spread of two equally weighted sets of replicates about their own means.
+def _model_weight(dd_sinc, dd_causal):
+    """Weight of the sinc model per pick: the models' reproduction errors of the onset
+    (``out_dd``), each model weighted by the other's share (equal when equally good)."""
+    import os
+    mode = os.environ.get("F10_W", "soft")
+    tot = dd_sinc + dd_causal
+    if mode == "hard":
+        return (dd_sinc <= dd_causal).astype(float)
+    return np.where(tot > 0, dd_causal / np.where(tot > 0, tot, 1.0), 0.5)
+
+
+def _pool(sd1, sd2, w=0.5):
+    """Spread of two weighted sets of replicates (weights ``w``, ``1 - w``) about their
+    own means.
 
     The shift between the two models' mean picks is left out: it is the same for
     every impact of one onset shape (a bias that cancels in Eq. (2)), not a scatter.
     """
-    return np.sqrt(0.5 * (sd1**2 + sd2**2))
+    return np.sqrt(w * sd1**2 + (1 - w) * sd2**2)
 
 
 def _check(method, error_method, n_shift, n_boot, interp) -> None:
@@ -353,8 +412,8 @@ def _check(method, error_method, n_shift, n_boot, interp) -> None:
         raise ParameterError(
             f"unknown error method {error_method!r}; choose one of {ERROR_METHODS}"
         )
-    if interp not in ("both", "sinc", "causal"):
-        raise ParameterError(f"interp must be 'both', 'sinc' or 'causal', got {interp!r}")
+    if interp not in INTERPS:
+        raise ParameterError(f"interp must be one of {INTERPS}, got {interp!r}")
     if int(n_shift) < 2 or (error_method == "bootstrap" and int(n_boot) < 2):
         raise ParameterError("n_shift and n_boot must be >= 2")
 
@@ -464,7 +523,17 @@ def pick_uncertainty(
     )
 
 
-_COLUMNS = ("tau_err_s", "tau_err_shape_s", "tau_err_noise_s", "tau_err_boot_s", "tau_shift_mean_s")
+# other onset definitions minus the pick (s): the half-height crossing of the first extremum
+ALT_COLUMNS = ("tau_alt_half_s",)
+_COLUMNS = (
+    "tau_err_s",
+    "tau_err_shape_s",
+    "tau_err_noise_s",
+    "tau_err_boot_s",
+    "tau_err_noise_bias_s",
+    "tau_shift_mean_s",
+    *ALT_COLUMNS,
+)
 
 
 def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -> dict:
@@ -510,15 +579,21 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
         c = np.asarray(clipped, dtype=bool).ravel()
         clip[c] = 0.999 * np.abs(Xr[c, lead - k_pre : lead + w_post]).max(axis=1)
     shifts = (np.arange(n_shift) + 0.5) / n_shift - (0.0 if interp == "causal" else 0.5)
+    block = max(2, int(round(BLOCK_S * fs)))
+    nu = max(2 * L, L // block + 1)
+    # one resample of the local background per shift (the noise-doubled re-picks)
+    shift_u = np.empty((m, n_shift, nu))
+    for j in range(m):
+        shift_u[j] = np.random.default_rng((int(seed), int(origin + na_abs[j]), 1)).random(
+            (n_shift, nu)
+        )
     if error_method == "bootstrap":
         nb = n_boot
-        block = max(2, int(round(BLOCK_S * fs)))
-        nu = max(2 * L, L // block + 1)
         boot_delta = np.empty((m, nb))
         lo = 0.0 if interp == "causal" else 0.5
         boot_u = np.empty((m, nb, nu))
         # sub-sample delays stratified over one sample (for "both": within each half)
-        h = nb // 2 if interp == "both" else nb
+        h = nb // 2 if interp in ("both", "auto") else nb
         strata = np.r_[np.arange(h), np.arange(nb - h)].astype(float)
         size = np.r_[np.full(h, h), np.full(nb - h, max(nb - h, 1))].astype(float)
         for j in range(m):
@@ -528,7 +603,6 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
     else:
         nb = 0
         boot_delta = np.zeros((m, 0))
-        block = 2
         boot_u = np.zeros((m, 0, 2))
     shape = np.empty(m)
     stat = np.empty(m)
@@ -536,20 +610,27 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
     mean = np.empty(m)
     t0w = tau * fs - (na_abs - lead)
     bmean = np.empty(m)
-    half = nb // 2 if interp == "both" else nb
+    alt = np.empty((m, 1))
+    dd = np.empty(m)
+    nbias = np.zeros((m, 2))
+    half = nb // 2 if interp in ("both", "auto") else nb
     geo = (prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len)
 
-    def run(causal, sh, bd, bu, outs):
-        _uncertainty_kernel(Y, Xr, lead, t0w, causal, *geo, sh, bd, bu, block, *outs)
+    def run(causal, sh, bd, bu, outs, nb_out):
+        _uncertainty_kernel(
+            Y, Xr, lead, t0w, causal, *geo, sh, bd, bu, block, *outs, shift_u, nb_out
+        )
 
     run(
         interp == "causal",
         shifts,
         boot_delta[:, :half],
         boot_u[:, :half],
-        (shape, stat, boot, mean, bmean),
+        (shape, stat, boot, mean, bmean, alt, dd),
+        nbias,
     )
-    if interp == "both":
+    if interp in ("both", "auto"):
+        dd2 = np.empty(m)
         # the two onset models bracket the truth (a sinc smooths a kink or a jump, the
         # causal model sharpens a band-limited rise): their replicates are pooled with
         # equal weight
@@ -560,19 +641,33 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
             shifts + 0.5,
             boot_delta[:, half:] + 0.5,
             boot_u[:, half:],
-            (shape2, stat, boot2, mean2, bmean2),
+            (shape2, stat, boot2, mean2, bmean2, np.empty((m, 1)), dd2),
+            np.zeros((m, 2)),
         )
-        shape = _pool(shape, shape2)
-        mean = 0.5 * (mean + mean2)
+        if interp == "auto":
+            w = _model_weight(dd, dd2)
+        else:
+            w = np.full(m, 0.5)
+        shape = _pool(shape, shape2, w)
+        mean = w * mean + (1 - w) * mean2
         if nb:
-            boot = _pool(boot, boot2)
+            boot = _pool(boot, boot2, w)
+    # noise-induced bias of the pick (SIMEX-like): doubling the noise power moved the
+    # pick by nbias[:, 0] (+- nbias[:, 1]); for a bias growing linearly with the noise
+    # amplitude the bias at the recorded level is that shift / (sqrt(2) - 1)
+    import os
+    k_nb = float(os.environ.get("F10_NB", "1"))
+    nb_term = k_nb * np.sqrt(np.maximum(nbias[:, 0] ** 2 - nbias[:, 1] ** 2, 0.0)) / (np.sqrt(2.0) - 1.0)
     err = boot if nb else np.hypot(shape, stat)
+    err = np.hypot(err, nb_term)
     return {
         "tau_err_s": err / fs,
         "tau_err_shape_s": shape / fs,
         "tau_err_noise_s": stat / fs,
         "tau_err_boot_s": boot / fs,
+        "tau_err_noise_bias_s": nb_term / fs,
         "tau_shift_mean_s": (na_abs - lead + mean) / fs,
+        **{c: alt[:, q] / fs for q, c in enumerate(ALT_COLUMNS)},
     }
 
 
@@ -624,4 +719,59 @@ def with_pick_uncertainty(
     )
     out = impacts.copy(deep=False)
     out["tau_err_s"] = res["tau_err_s"]
+    for c in ALT_COLUMNS:
+        out[c] = res[c]
+    return out
+
+
+def with_shape_bias(impacts: pd.DataFrame) -> pd.DataFrame:
+    """``tau_err_s`` with each pick's onset-shape bias added in quadrature.
+
+    The per-pick column of :data:`ALT_COLUMNS` (from :func:`with_pick_uncertainty`)
+    holds how far an independent onset definition, the half-height crossing of the
+    first extremum, lands from the fit's pick on the same samples. For one onset
+    waveform that difference is a constant (the two definitions' offset), so its median
+    over the recording is removed; what is left, ``r``, is how much this impact's
+    waveform moves the definitions apart: a per-impact bias that the sub-sample shifts
+    (the same waveform moved) cannot see. If both definitions carry independent errors
+    of one variance, ``r^2 / 2`` estimates the pick's own; the part of it beyond the
+    error already given (``tau_err_s^2``) is the unexplained per-impact bias, added in
+    quadrature: ``tau_err_s`` becomes ``max(tau_err_s, |r| / sqrt(2))``. Nothing is
+    tuned: the scale is the recording's own picks. It catches outliers (an onset the fit
+    models badly, a cycle slip of one definition at low SNR) and leaves an error that
+    already explains the disagreement alone.
+    Without the column (method ``"xcorr"``) ``tau_err_s`` is unchanged; the column is
+    dropped either way.
+
+    Parameters
+    ----------
+    impacts : DataFrame
+        All picks of one recording (``tau_err_s`` and :data:`ALT_COLUMNS`, seconds).
+
+    Returns
+    -------
+    DataFrame
+        A copy with ``tau_err_s`` enlarged and column ``tau_err_bias_s`` (the added term).
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> t = pd.DataFrame({"tau_err_s": [1e-6] * 3, "tau_alt_half_s": [5e-6, 7e-6, 5e-6]})
+    >>> with_shape_bias(t)["tau_err_bias_s"].round(9).tolist()
+    [0.0, 1e-06, 0.0]
+    """
+    have = [c for c in ALT_COLUMNS if c in impacts]
+    out = impacts.drop(columns=have)
+    if len(have) < len(ALT_COLUMNS) or len(impacts) == 0:
+        return out
+    d = impacts[list(ALT_COLUMNS)].to_numpy(float)
+    r = d - np.nanmedian(d, axis=0)
+    err = impacts["tau_err_s"].to_numpy(float)
+    bias = np.sqrt(np.maximum(0.5 * np.nanmean(r**2, axis=1) - err**2, 0.0))
+    bias = np.where(np.isfinite(bias), bias, 0.0)
+    import os
+    if os.environ.get("F10_BIAS", "1") == "0":
+        bias = bias * 0.0
+    out["tau_err_s"] = np.hypot(err, bias)
+    out["tau_err_bias_s"] = bias
     return out

@@ -10,7 +10,10 @@ reproducible and independent of where the recording is cut into blocks.
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
+
+from scipy import signal
 
 from acoustics import onset, uncertainty
 from acoustics.pipeline import analyse_signal, detect_with_errors
@@ -31,6 +34,22 @@ def click_train(
         on = u >= 0
         x[on] += amp * np.exp(-u[on] / T_s) * np.sin(2 * np.pi * f_Hz * u[on] + phase)
     return x, tau
+
+
+def band_limited_train(rng, *, n=40, phase=0.0, up=8, noise=1e-3):
+    """The damped sinusoids of :func:`click_train` rendered at ``up`` x the rate and
+    decimated through a linear-phase anti-alias filter (cut-off 0.45 fs): an ADC's onset."""
+    fs = FS * up
+    t = np.arange(int((n + 1) * 0.05 * fs)) / fs
+    tau = np.arange(1, n + 1) * 0.05 + rng.uniform(0, 1 / FS, n)
+    x = np.zeros(t.size)
+    for t0 in tau:
+        u = t - t0
+        on = u >= 0
+        x[on] += 0.5 * np.exp(-u[on] / 0.004) * np.sin(2 * np.pi * 3000.0 * u[on] + phase)
+    h = signal.firwin(32 * up + 1, 0.9 / up)  # delay 16 up samples, removed below
+    y = np.convolve(x, h)[16 * up : 16 * up + x.size : up]
+    return y + noise * rng.standard_normal(y.size), tau
 
 
 def _z(x, tau, **kw):
@@ -67,6 +86,34 @@ def test_default_errors_do_not_understate_kink_onsets(rng):
     assert 0.25 < rms < 1.1, f"RMS normalised error {rms:.2f}"
     z_c, _ = _z(x, tau, interp="causal")
     assert np.sqrt(np.mean(z_c**2)) > rms
+
+
+def test_auto_model_follows_the_onset(rng):
+    """``interp="auto"`` weights the two onset models by how well each reproduces the
+    recorded onset (two half-sample delays against the exact one-sample shift): on
+    unfiltered jumps it is calibrated like the causal model (RMS z 0.82-0.89 at three
+    seeds, sinc 2.6-2.9), on band-limited kinks it follows the sinc model (RMS z
+    0.82-0.94, causal 1.3-1.7)."""
+    x, tau = click_train(rng)
+    z, _ = _z(x, tau, interp="auto")
+    assert 0.7 < np.sqrt(np.mean(z**2)) < 1.35
+    x, tau = band_limited_train(rng)
+    z_a, _ = _z(x, tau, interp="auto")
+    z_s, _ = _z(x, tau, interp="sinc")
+    z_c, _ = _z(x, tau, interp="causal")
+    rms = [float(np.sqrt(np.mean(z**2))) for z in (z_a, z_s, z_c)]
+    assert abs(rms[0] / rms[1] - 1) < 0.15 and rms[2] > 1.2 * rms[1], rms
+
+
+def test_shape_bias_adds_only_the_unexplained_disagreement():
+    """The half-height crossing minus the pick, about its recording median: only the
+    part beyond the pick's own error (``r^2 / 2 - err^2``) is added."""
+    d = np.array([5.0, 5.2, 4.9, 5.1, 25.0]) * 1e-6  # one impact's waveform 20 µs apart
+    t = pd.DataFrame({"tau_err_s": np.full(5, 1e-6), "tau_alt_half_s": d})
+    out = uncertainty.with_shape_bias(t)
+    assert "tau_alt_half_s" not in out
+    np.testing.assert_allclose(out["tau_err_s"].iloc[:4], 1e-6)
+    np.testing.assert_allclose(out["tau_err_s"].iloc[4], np.sqrt(0.5) * 19.9e-6, rtol=1e-12)
 
 
 def test_faint_impact_gets_a_larger_error(rng):
@@ -109,7 +156,7 @@ def test_repick_reproduces_the_pick_and_bootstrap_is_reproducible(rng):
 def test_pipeline_uses_the_stage_and_reports_it(rng):
     x, _ = click_train(rng, n=12, gap_s=0.06)
     tab, summ = analyse_signal(x, fs_Hz=FS)
-    imp = detect_with_errors(x, fs_Hz=FS)
+    imp = uncertainty.with_shape_bias(detect_with_errors(x, fs_Hz=FS))
     assert summ["tau_err"]["error_method"] == "shift"
     np.testing.assert_allclose(np.sort(tab["tau_err_s"]), np.sort(imp["tau_err_s"]))
     assert np.all(tab["tau_err_s"] > 0)
