@@ -401,7 +401,7 @@ def analyse_signal(
 def _error_summary(err_opts: dict) -> dict:
     """How ``tau_err_s`` was estimated (acoustics.uncertainty), for the JSON summary."""
     em = err_opts.get("error_method", "shift")
-    out = {"error_method": em, "interp": err_opts.get("interp", "sinc")}
+    out = {"error_method": em, "interp": err_opts.get("interp", "auto")}
     if em == "bootstrap":
         out.update(n_boot=err_opts.get("n_boot", 40), seed=err_opts.get("seed", 0))
     else:

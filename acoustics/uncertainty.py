@@ -21,14 +21,17 @@ How (one stage after detection, applied to any pick, purely local):
    onset falls between two samples: for an onset that rises within ~1 sample this
    dominates (µs at 48 kHz), and it is invisible in the least-squares error of one fit.
    How the window is delayed is a model of the analogue onset (``interp``):
-   ``"sinc"`` (default; 33-tap Blackman-windowed sinc) is exact for a band-limited
-   recording, i.e. anything recorded through an ADC's anti-alias filter; ``"causal"``
-   delays only the part after the pick (cubic Lagrange on those samples, never across
-   the onset; a kink or a jump as the samples say), the model of an onset rendered
-   without a band limit (the synthetic generators); ``"both"`` pools the two with equal
-   weight. Measured (tests/test_uncertainty.py, benchmarks/REPORT.md): on unfiltered
-   jumps "sinc" under-states the error 2.6-2.9x and "causal" is calibrated; on
-   unfiltered kinks "sinc" over-states it 2-3x and "causal" under-states it ~2x.
+   ``"sinc"`` (33-tap Blackman-windowed sinc) is exact for a band-limited recording,
+   i.e. anything recorded through an ADC's anti-alias filter; ``"causal"`` delays only
+   the part after the pick (cubic Lagrange on those samples, never across the onset; a
+   kink or a jump as the samples say), the model of an onset rendered without a band
+   limit (the synthetic generators); ``"both"`` pools the two with equal weight;
+   ``"auto"`` (default) pools them with weights measured on each onset: how far two
+   half-sample delays by each model land from the exact one-sample shift of the
+   recorded samples (each model weighted by the other's share of that misfit), so the
+   model the onset itself follows dominates. Measured (tests/test_uncertainty.py,
+   benchmarks/REPORT.md): on unfiltered jumps "sinc" under-states the error 2.6-2.9x,
+   "causal" and "auto" are calibrated; on band-limited onsets "auto" follows "sinc".
 3. **Noise error**, either the least-squares standard error of the onset fit (the
    Jacobian of the onset model with the locally measured noise level: the prediction
    error where a ring-down was removed, else the power of the 3 ms before the onset, or
@@ -43,10 +46,23 @@ How (one stage after detection, applied to any pick, purely local):
    total error (noise and shape in one). The bootstrap also sees non-linear failures
    (cycle slips at low SNR) that the least-squares error misses.
 
-Both parts use only the samples within a few ms of the pick: a faint impact (low local
-SNR, in a loud ring-down) gets a larger error without anything being tuned for it.
+4. **Noise-induced bias** (SIMEX-like): each shifted window is re-picked once more with
+   a resample of the local background added (twice the noise power); the mean move of
+   the pick, less its own standard error, divided by ``sqrt(2) - 1`` (a bias growing
+   linearly with the noise amplitude) is the bias of this pick at the recorded noise
+   level, added in quadrature: a slow onset emerging late from the noise, a cycle slip.
+5. **Per-impact shape bias** (:func:`with_shape_bias`, on the whole recording's
+   table): an independent onset definition, the half-height crossing of the first
+   extremum, minus the pick, about its recording median; where that disagreement
+   exceeds what ``tau_err_s`` already explains, the excess is added. A fit window of
+   0.25 or 1 ms instead of 0.5 ms was tried as another definition: the pick does not
+   move (the fit ends one sample past the first extremum).
 
-Why it should be calibrated: the two parts are the two ways the pick of a given onset
+All parts use only the samples within a few ms of the pick (and, for 5, the median of
+the recording): a faint impact (low local SNR, in a loud ring-down) gets a larger error
+without anything being tuned for it.
+
+Why it should be calibrated: the parts are the ways the pick of a given onset
 can differ from the picker's mean reference point, measured with the picker itself on
 the waveform itself; no constant is fitted to any recording. Whether it *is* calibrated
 is measured, not assumed (coverage of +-1 and +-2 sigma on synthetic recordings with
@@ -313,7 +329,9 @@ def _uncertainty_kernel(
         # half-height crossing of the first extremum, minus the fit's pick. (A fit window
         # of 0.25 or 1 ms instead of 0.5 ms was tried: the pick does not move, as the fit
         # ends one sample past the first extremum.)
-        onset._refine_kernel(y, x, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f)
+        onset._refine_kernel(
+            y, x, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
+        )
         t_ref = t[0]
         onset._refine_kernel(y, x, ons, pv, fl, clip[j], 1, w_post, k_pre, p, lpc_len, t, e, a, f)
         out_alt[j, 0] = t[0] - t_ref
@@ -383,13 +401,16 @@ def _uncertainty_kernel(
 
 
 def _model_weight(dd_sinc, dd_causal):
-    """Weight of the sinc model per pick: the models' reproduction errors of the onset
-    (``out_dd``), each model weighted by the other's share (equal when equally good)."""
-    import os
-    mode = os.environ.get("F10_W", "soft")
+    """Weight of the sinc onset model per pick (the causal model gets ``1 - w``).
+
+    ``dd_*`` is how far each model's two half-sample delays of the recorded onset land
+    from its exact one-sample shift (sum of squares over the fit's support): each model
+    is weighted by the other's share, so the one that reproduces this onset better
+    dominates and equally good models count equally. For a band-limited onset the sinc
+    delay is exact (``dd_sinc`` ~ 0, w ~ 1); for an onset with no band limit (a jump or a
+    kink sampled directly) the causal delay is.
+    """
     tot = dd_sinc + dd_causal
-    if mode == "hard":
-        return (dd_sinc <= dd_causal).astype(float)
     return np.where(tot > 0, dd_causal / np.where(tot > 0, tot, 1.0), 0.5)
 
 
@@ -431,7 +452,7 @@ def pick_uncertainty(
     error_method: str = "shift",
     n_shift: int = 4,
     n_boot: int = 40,
-    interp: str = "sinc",
+    interp: str = "auto",
     seed: int = 0,
     origin: int = 0,
 ) -> pd.DataFrame:
@@ -468,6 +489,8 @@ def pick_uncertainty(
     n_shift, n_boot : int
         Number of fractional delays (>= 2) and of bootstrap replicates (>= 2); ``n_boot``
         = 40 gives sigma to ~11 %.
+    interp : {"auto", "sinc", "causal", "both"}
+        Onset model of the sub-sample delays (module docstring, step 2).
     seed : int
         Seed of the bootstrap (unused by ``"shift"``). Each pick draws from its own
         stream, seeded by ``(seed, origin + its sample index)``, so results do not depend
@@ -480,8 +503,10 @@ def pick_uncertainty(
     DataFrame
         ``tau_err_s`` (the error to report), ``tau_err_shape_s`` (sub-sample-position
         part), ``tau_err_noise_s`` (least-squares noise part), ``tau_err_boot_s``
-        (bootstrap spread, NaN for ``"shift"``), ``tau_shift_mean_s`` (mean of the
-        shifted re-picks, a check that the re-pick reproduces the pick).
+        (bootstrap spread, NaN for ``"shift"``), ``tau_err_noise_bias_s`` (the
+        noise-induced bias, step 4), ``tau_shift_mean_s`` (mean of the shifted re-picks,
+        a check that the re-pick reproduces the pick), ``tau_alt_half_s`` (the half-height
+        crossing minus the pick, for :func:`with_shape_bias`).
 
     Raises
     ------
@@ -655,9 +680,8 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
     # noise-induced bias of the pick (SIMEX-like): doubling the noise power moved the
     # pick by nbias[:, 0] (+- nbias[:, 1]); for a bias growing linearly with the noise
     # amplitude the bias at the recorded level is that shift / (sqrt(2) - 1)
-    import os
-    k_nb = float(os.environ.get("F10_NB", "1"))
-    nb_term = k_nb * np.sqrt(np.maximum(nbias[:, 0] ** 2 - nbias[:, 1] ** 2, 0.0)) / (np.sqrt(2.0) - 1.0)
+    # (the shift's own standard error removed: no term where none is measured)
+    nb_term = np.sqrt(np.maximum(nbias[:, 0] ** 2 - nbias[:, 1] ** 2, 0.0)) / (np.sqrt(2.0) - 1.0)
     err = boot if nb else np.hypot(shape, stat)
     err = np.hypot(err, nb_term)
     return {
@@ -699,7 +723,7 @@ def with_pick_uncertainty(
             impacts["snr_dB"].to_numpy(float) / 10
         )
     clipped = impacts["clipped"].to_numpy(bool) if "clipped" in impacts else None
-    opts = {"error_method": "shift", "n_shift": 4, "n_boot": 40, "interp": "sinc", "seed": 0}
+    opts = {"error_method": "shift", "n_shift": 4, "n_boot": 40, "interp": "auto", "seed": 0}
     bad = sorted(set(error_opts) - set(opts))
     if bad:
         raise ParameterError(f"unknown error option(s) {bad}; known: {sorted(opts)}")
@@ -769,9 +793,6 @@ def with_shape_bias(impacts: pd.DataFrame) -> pd.DataFrame:
     err = impacts["tau_err_s"].to_numpy(float)
     bias = np.sqrt(np.maximum(0.5 * np.nanmean(r**2, axis=1) - err**2, 0.0))
     bias = np.where(np.isfinite(bias), bias, 0.0)
-    import os
-    if os.environ.get("F10_BIAS", "1") == "0":
-        bias = bias * 0.0
     out["tau_err_s"] = np.hypot(err, bias)
     out["tau_err_bias_s"] = bias
     return out

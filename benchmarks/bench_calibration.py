@@ -312,7 +312,9 @@ def main(argv=None):
     ap.add_argument("--speed", action="store_true", help="only the speed ratios")
     ap.add_argument("--error-method", default="shift")
     ap.add_argument("--n-boot", type=int, default=40)
-    ap.add_argument("--interp", default="sinc", help="onset model of the shifts: sinc|causal|both")
+    ap.add_argument(
+        "--interp", default="auto", help="onset model of the shifts: auto|sinc|causal|both"
+    )
     args = ap.parse_args(argv)
     args.error_opts = {
         "error_method": args.error_method,
