@@ -329,12 +329,15 @@ def _uncertainty_kernel(
         # half-height crossing of the first extremum, minus the fit's pick. (A fit window
         # of 0.25 or 1 ms instead of 0.5 ms was tried: the pick does not move, as the fit
         # ends one sample past the first extremum.)
-        onset._refine_kernel(
-            y, x, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
-        )
-        t_ref = t[0]
-        onset._refine_kernel(y, x, ons, pv, fl, clip[j], 1, w_post, k_pre, p, lpc_len, t, e, a, f)
-        out_alt[j, 0] = t[0] - t_ref
+        if out_alt.shape[1] > 0:  # (once per pick, not per onset model)
+            onset._refine_kernel(
+                y, x, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
+            )
+            t_ref = t[0]
+            onset._refine_kernel(
+                y, x, ons, pv, fl, clip[j], 1, w_post, k_pre, p, lpc_len, t, e, a, f
+            )
+            out_alt[j, 0] = t[0] - t_ref
         # how well the onset model reproduces this onset: two half-sample delays against
         # the exact one-sample shift of the recorded samples, over the fit's support
         _delay(y, t0w[j], 0.5, causal, yb)
@@ -641,10 +644,9 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
     half = nb // 2 if interp in ("both", "auto") else nb
     geo = (prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len)
 
-    def run(causal, sh, bd, bu, outs, nb_out):
-        _uncertainty_kernel(
-            Y, Xr, lead, t0w, causal, *geo, sh, bd, bu, block, *outs, shift_u, nb_out
-        )
+    def run(causal, sh, bd, bu, outs, nb_out, su=shift_u):
+        # the noise-doubled re-picks (su) run with the first onset model only
+        _uncertainty_kernel(Y, Xr, lead, t0w, causal, *geo, sh, bd, bu, block, *outs, su, nb_out)
 
     run(
         interp == "causal",
@@ -666,8 +668,9 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
             shifts + 0.5,
             boot_delta[:, half:] + 0.5,
             boot_u[:, half:],
-            (shape2, stat, boot2, mean2, bmean2, np.empty((m, 1)), dd2),
+            (shape2, stat, boot2, mean2, bmean2, np.empty((m, 0)), dd2),
             np.zeros((m, 2)),
+            shift_u[:, :0],
         )
         if interp == "auto":
             w = _model_weight(dd, dd2)
