@@ -48,9 +48,12 @@ How (one stage after detection, applied to any pick, purely local):
 
 4. **Noise-induced bias** (SIMEX-like): each shifted window is re-picked once more with
    a resample of the local background added (twice the noise power); the mean move of
-   the pick, less its own standard error, divided by ``sqrt(2) - 1`` (a bias growing
-   linearly with the noise amplitude) is the bias of this pick at the recorded noise
-   level, added in quadrature: a slow onset emerging late from the noise, a cycle slip.
+   the pick, less its own standard error, is the bias of this pick at the recorded
+   noise level (SIMEX with its linear extrapolant: a bias linear in the noise power,
+   extrapolated from 1x and 2x the power to none), added in quadrature: a slow onset
+   emerging late from the noise, a cycle slip. (A bias linear in the noise amplitude,
+   i.e. the move / (sqrt 2 - 1), was measured too: it over-states real recordings, the
+   propagated error exceeding the whole scatter of eps on the trampoline recording.)
 5. **Per-impact shape bias** (:func:`with_shape_bias`, on the whole recording's
    table): an independent onset definition, the half-height crossing of the first
    extremum, minus the pick, about its recording median; where that disagreement
@@ -75,6 +78,7 @@ location); that is a bias per impact, not a pick error.
 References
 ----------
 Seed paper Sec. 2.1 (errors of a few µs on tau are visible on 1 - eps).
+J. R. Cook and L. A. Stefanski, J. Am. Stat. Assoc. 89, 1314 (1994) (SIMEX).
 B. Efron and R. J. Tibshirani, *An Introduction to the Bootstrap* (Chapman & Hall, 1993),
 Ch. 6 (parametric bootstrap) and Sec. 8.6 (moving-block bootstrap).
 """
@@ -95,6 +99,9 @@ ERROR_METHODS = ("shift", "bootstrap")
 INTERPS = ("sinc", "causal", "both", "auto")
 SHIFT_HALF = 16  # fractional delay: 33-tap windowed sinc (flat to ~0.4 fs)
 WARM_S = 5e-3  # high-pass warm-up before a window (1 kHz order 4: transient e^-12 after 5 ms)
+# bias at the recorded noise / the pick's move when the noise power is doubled: 1 for a
+# bias linear in the noise power (SIMEX's linear extrapolant, Cook & Stefanski 1994)
+SIMEX_GAIN = 1.0
 BLOCK_S = 2.5e-4  # bootstrap block: a quarter period of a 1 kHz component (the high-pass)
 _PICKERS = {"aic": 0, "threshold": 1}
 
@@ -680,11 +687,11 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
         mean = w * mean + (1 - w) * mean2
         if nb:
             boot = _pool(boot, boot2, w)
-    # noise-induced bias of the pick (SIMEX-like): doubling the noise power moved the
-    # pick by nbias[:, 0] (+- nbias[:, 1]); for a bias growing linearly with the noise
-    # amplitude the bias at the recorded level is that shift / (sqrt(2) - 1)
-    # (the shift's own standard error removed: no term where none is measured)
-    nb_term = np.sqrt(np.maximum(nbias[:, 0] ** 2 - nbias[:, 1] ** 2, 0.0)) / (np.sqrt(2.0) - 1.0)
+    # noise-induced bias of the pick (SIMEX): doubling the noise power moved the pick by
+    # nbias[:, 0] (+- nbias[:, 1]); with the bias linear in the noise power (SIMEX's
+    # linear extrapolant) the bias at the recorded level, extrapolated to no noise, is
+    # that move (the move's own standard error removed: no term where none is measured)
+    nb_term = np.sqrt(np.maximum(nbias[:, 0] ** 2 - nbias[:, 1] ** 2, 0.0)) / SIMEX_GAIN
     err = boot if nb else np.hypot(shape, stat)
     err = np.hypot(err, nb_term)
     return {

@@ -127,8 +127,12 @@ def test_faint_impact_gets_a_larger_error(rng):
         err.append(uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=det["tau_s"].to_numpy()))
     ratio = np.median(err[1]["tau_err_noise_s"]) / np.median(err[0]["tau_err_noise_s"])
     assert 15 < ratio < 60, ratio
-    for e in err:  # the total holds the noise part
-        assert np.all(e["tau_err_s"] >= e["tau_err_noise_s"])
+    for e in err:  # the total holds the noise part and the noise-induced bias
+        both = np.hypot(e["tau_err_noise_s"], e["tau_err_noise_bias_s"])
+        assert np.all(e["tau_err_s"] >= both * (1 - 1e-12))
+    # the noise-induced bias (the move when the noise power is doubled) grows with the
+    # noise: the faint picks' median is larger
+    assert np.median(err[1]["tau_err_noise_bias_s"]) > np.median(err[0]["tau_err_noise_bias_s"])
 
 
 def test_repick_reproduces_the_pick_and_bootstrap_is_reproducible(rng):
