@@ -183,7 +183,9 @@ def test_block_processing_equals_whole_signal(tmp_path, rng):
             blk, _ = analyse_recording(p, block_s=block_s, method=method)
             assert len(blk) == len(whole) == times.size
             np.testing.assert_allclose(blk["tau_s"], whole["tau_s"], rtol=0, atol=1e-12)
-            np.testing.assert_allclose(blk["tau_err_s"], whole["tau_err_s"], rtol=1e-9)
+            # the error depends on the pick's sub-sample position (the causal onset model
+            # of interp="auto" delays from it), so it inherits the 1e-12 s of tau_s: 1e-14 s
+            np.testing.assert_allclose(blk["tau_err_s"], whole["tau_err_s"], rtol=1e-9, atol=1e-14)
 
 
 def test_read_limit_and_envelope(tmp_path, rng):
