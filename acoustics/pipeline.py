@@ -125,6 +125,7 @@ def finish_table(
     (column ``faint``) gets the flag ``faint``.
     ``labels``: sequence labels per impact (:func:`acoustics.guided.walk_chains`).
     """
+    impacts = uncertainty.with_shape_bias(impacts)  # per-impact onset-shape bias (issue 10)
     amp = impacts["amplitude"].to_numpy() if "amplitude" in impacts else None
     # numpy columns, one DataFrame at the end
     cols, rejected = sequence._impact_columns(
@@ -415,7 +416,7 @@ def analyse_signal(
 def _error_summary(err_opts: dict) -> dict:
     """How ``tau_err_s`` was estimated (acoustics.uncertainty), for the JSON summary."""
     em = err_opts.get("error_method", "shift")
-    out = {"error_method": em, "interp": err_opts.get("interp", "sinc")}
+    out = {"error_method": em, "interp": err_opts.get("interp", "auto")}
     if em == "bootstrap":
         out.update(n_boot=err_opts.get("n_boot", 40), seed=err_opts.get("seed", 0))
     else:

@@ -21,14 +21,17 @@ How (one stage after detection, applied to any pick, purely local):
    onset falls between two samples: for an onset that rises within ~1 sample this
    dominates (µs at 48 kHz), and it is invisible in the least-squares error of one fit.
    How the window is delayed is a model of the analogue onset (``interp``):
-   ``"sinc"`` (default; 33-tap Blackman-windowed sinc) is exact for a band-limited
-   recording, i.e. anything recorded through an ADC's anti-alias filter; ``"causal"``
-   delays only the part after the pick (cubic Lagrange on those samples, never across
-   the onset; a kink or a jump as the samples say), the model of an onset rendered
-   without a band limit (the synthetic generators); ``"both"`` pools the two with equal
-   weight. Measured (tests/test_uncertainty.py, benchmarks/REPORT.md): on unfiltered
-   jumps "sinc" under-states the error 2.6-2.9x and "causal" is calibrated; on
-   unfiltered kinks "sinc" over-states it 2-3x and "causal" under-states it ~2x.
+   ``"sinc"`` (33-tap Blackman-windowed sinc) is exact for a band-limited recording,
+   i.e. anything recorded through an ADC's anti-alias filter; ``"causal"`` delays only
+   the part after the pick (cubic Lagrange on those samples, never across the onset; a
+   kink or a jump as the samples say), the model of an onset rendered without a band
+   limit (the synthetic generators); ``"both"`` pools the two with equal weight;
+   ``"auto"`` (default) pools them with weights measured on each onset: how far two
+   half-sample delays by each model land from the exact one-sample shift of the
+   recorded samples (each model weighted by the other's share of that misfit), so the
+   model the onset itself follows dominates. Measured (tests/test_uncertainty.py,
+   benchmarks/REPORT.md): on unfiltered jumps "sinc" under-states the error 2.6-2.9x,
+   "causal" and "auto" are calibrated; on band-limited onsets "auto" follows "sinc".
 3. **Noise error**, either the least-squares standard error of the onset fit (the
    Jacobian of the onset model with the locally measured noise level: the prediction
    error where a ring-down was removed, else the power of the 3 ms before the onset, or
@@ -43,10 +46,26 @@ How (one stage after detection, applied to any pick, purely local):
    total error (noise and shape in one). The bootstrap also sees non-linear failures
    (cycle slips at low SNR) that the least-squares error misses.
 
-Both parts use only the samples within a few ms of the pick: a faint impact (low local
-SNR, in a loud ring-down) gets a larger error without anything being tuned for it.
+4. **Noise-induced bias** (SIMEX-like): each shifted window is re-picked once more with
+   a resample of the local background added (twice the noise power); the mean move of
+   the pick, less its own standard error, is the bias of this pick at the recorded
+   noise level (SIMEX with its linear extrapolant: a bias linear in the noise power,
+   extrapolated from 1x and 2x the power to none), added in quadrature: a slow onset
+   emerging late from the noise, a cycle slip. (A bias linear in the noise amplitude,
+   i.e. the move / (sqrt 2 - 1), was measured too: it over-states real recordings, the
+   propagated error exceeding the whole scatter of eps on the trampoline recording.)
+5. **Per-impact shape bias** (:func:`with_shape_bias`, on the whole recording's
+   table): an independent onset definition, the half-height crossing of the first
+   extremum, minus the pick, about its recording median; where that disagreement
+   exceeds what ``tau_err_s`` already explains, the excess is added. A fit window of
+   0.25 or 1 ms instead of 0.5 ms was tried as another definition: the pick does not
+   move (the fit ends one sample past the first extremum).
 
-Why it should be calibrated: the two parts are the two ways the pick of a given onset
+All parts use only the samples within a few ms of the pick (and, for 5, the median of
+the recording): a faint impact (low local SNR, in a loud ring-down) gets a larger error
+without anything being tuned for it.
+
+Why it should be calibrated: the parts are the ways the pick of a given onset
 can differ from the picker's mean reference point, measured with the picker itself on
 the waveform itself; no constant is fitted to any recording. Whether it *is* calibrated
 is measured, not assumed (coverage of +-1 and +-2 sigma on synthetic recordings with
@@ -59,6 +78,7 @@ location); that is a bias per impact, not a pick error.
 References
 ----------
 Seed paper Sec. 2.1 (errors of a few µs on tau are visible on 1 - eps).
+J. R. Cook and L. A. Stefanski, J. Am. Stat. Assoc. 89, 1314 (1994) (SIMEX).
 B. Efron and R. J. Tibshirani, *An Introduction to the Bootstrap* (Chapman & Hall, 1993),
 Ch. 6 (parametric bootstrap) and Sec. 8.6 (moving-block bootstrap).
 """
@@ -73,11 +93,15 @@ from scipy import signal
 from acoustics import onset
 from bouncelab.errors import ParameterError
 
-__all__ = ["pick_uncertainty", "with_pick_uncertainty", "ERROR_METHODS"]
+__all__ = ["pick_uncertainty", "with_pick_uncertainty", "with_shape_bias", "ERROR_METHODS"]
 
 ERROR_METHODS = ("shift", "bootstrap")
+INTERPS = ("sinc", "causal", "both", "auto")
 SHIFT_HALF = 16  # fractional delay: 33-tap windowed sinc (flat to ~0.4 fs)
 WARM_S = 5e-3  # high-pass warm-up before a window (1 kHz order 4: transient e^-12 after 5 ms)
+# bias at the recorded noise / the pick's move when the noise power is doubled: 1 for a
+# bias linear in the noise power (SIMEX's linear extrapolant, Cook & Stefanski 1994)
+SIMEX_GAIN = 1.0
 BLOCK_S = 2.5e-4  # bootstrap block: a quarter period of a 1 kHz component (the high-pass)
 _PICKERS = {"aic": 0, "threshold": 1}
 
@@ -220,6 +244,26 @@ def _background(y, na, prev, floor, k_pre, p, lpc_len):
 
 
 @numba.njit(cache=True)
+def _add_background(yb, bg, u, block, sig):
+    """Add to ``yb`` a block-bootstrap resample of the local background ``bg`` drawn
+    with the uniforms ``u`` (white at RMS ``sig`` when ``bg`` is too short)."""
+    nbg = bg.shape[0]
+    k = 0
+    for i in range(yb.shape[0]):
+        if nbg >= 2 * block:
+            if i % block == 0:
+                k = int(u[(i // block) % u.shape[0]] * (nbg - block + 1))
+                if k > nbg - block:
+                    k = nbg - block
+            yb[i] += bg[k + i % block]
+        else:  # no background window (onsets too close): white at the floor
+            # Box-Muller from two uniforms of the replicate's stream
+            u1 = u[(2 * i) % u.shape[0]]
+            u2 = u[(2 * i + 1) % u.shape[0]]
+            yb[i] += sig * np.sqrt(-2.0 * np.log(1.0 - u1)) * np.cos(2 * np.pi * u2)
+
+
+@numba.njit(cache=True)
 def _uncertainty_kernel(
     Y,
     X,
@@ -243,8 +287,15 @@ def _uncertainty_kernel(
     out_boot,
     out_mean,
     out_bmean,
+    out_alt,
+    out_dd,
+    shift_u,
+    out_nb,
 ):
-    """Per window j (onset at ``na``): shape spread, mean LS error, bootstrap spread."""
+    """Per window j (onset at ``na``): shape spread, mean LS error, bootstrap spread,
+    and the half-height crossing of the unshifted window minus its own pick
+    (``out_alt``, samples); ``out_dd``: how far two half-sample delays by the onset
+    model land from the exact one-sample shift of the recorded onset (sum of squares)."""
     m, L = Y.shape
     ons = np.empty(1, dtype=np.int64)
     pv = np.empty(1, dtype=np.int64)
@@ -255,6 +306,7 @@ def _uncertainty_kernel(
     f = np.empty(1, dtype=np.int64)
     yb = np.empty(L)
     xb = np.empty(L)
+    yc = np.empty(L)
     ns = shifts.shape[0]
     nb = boot_delta.shape[1]
     ons[0] = na
@@ -280,9 +332,33 @@ def _uncertainty_kernel(
             if d > slope:
                 slope = d
         e_cross = np.sqrt(sig2) / slope if slope > 0.0 else 1e300
+        # an independent onset definition on the window as recorded (not delayed): the
+        # half-height crossing of the first extremum, minus the fit's pick. (A fit window
+        # of 0.25 or 1 ms instead of 0.5 ms was tried: the pick does not move, as the fit
+        # ends one sample past the first extremum.)
+        if out_alt.shape[1] > 0:  # (once per pick, not per onset model)
+            onset._refine_kernel(
+                y, x, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
+            )
+            t_ref = t[0]
+            onset._refine_kernel(
+                y, x, ons, pv, fl, clip[j], 1, w_post, k_pre, p, lpc_len, t, e, a, f
+            )
+            out_alt[j, 0] = t[0] - t_ref
+        # how well the onset model reproduces this onset: two half-sample delays against
+        # the exact one-sample shift of the recorded samples, over the fit's support
+        _delay(y, t0w[j], 0.5, causal, yb)
+        _delay(yb, t0w[j] + 0.5, 0.5, causal, yc)
+        acc = 0.0
+        for i in range(na - k_pre - 2, na + w_post):
+            acc += (yc[i] - y[i - 1]) ** 2
+        out_dd[j] = acc
         s1 = 0.0
         s2 = 0.0
         se = 0.0
+        q1 = 0.0
+        q2 = 0.0
+        nq = shift_u.shape[1]
         for s in range(ns):
             _delay(y, t0w[j], shifts[s], causal, yb)
             if clip[j] > 0.0:
@@ -295,6 +371,18 @@ def _uncertainty_kernel(
             s2 += d * d
             es = e[0] if e[0] < e_cross else e_cross
             se += es * es
+            if s < nq:  # the same shifted window with the local background added once more
+                _add_background(yb, bg, shift_u[j, s], block, np.sqrt(floor[j]))
+                onset._refine_kernel(
+                    yb, xb, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
+                )
+                dq = t[0] - shifts[s] - d
+                q1 += dq
+                q2 += dq * dq
+        if nq > 1:
+            out_nb[j, 0] = q1 / nq
+            vq = q2 / nq - (q1 / nq) ** 2
+            out_nb[j, 1] = np.sqrt(max(vq, 0.0) / (nq - 1))
         mu = s1 / ns
         v = s2 / ns - mu * mu
         out_mean[j] = mu
@@ -309,20 +397,7 @@ def _uncertainty_kernel(
             _delay(y, t0w[j], boot_delta[j, b], causal, yb)
             if clip[j] > 0.0:
                 _delay(x, t0w[j], boot_delta[j, b], causal, xb)
-            u = boot_u[j, b]
-            k = 0
-            for i in range(L):
-                if nbg >= 2 * block:
-                    if i % block == 0:
-                        k = int(u[(i // block) % u.shape[0]] * (nbg - block + 1))
-                        if k > nbg - block:
-                            k = nbg - block
-                    yb[i] += bg[k + i % block]
-                else:  # no background window (onsets too close): white at the floor
-                    # Box-Muller from two uniforms of the replicate's stream
-                    u1 = u[(2 * i) % u.shape[0]]
-                    u2 = u[(2 * i + 1) % u.shape[0]]
-                    yb[i] += sig * np.sqrt(-2.0 * np.log(1.0 - u1)) * np.cos(2 * np.pi * u2)
+            _add_background(yb, bg, boot_u[j, b], block, sig)
             onset._refine_kernel(
                 yb, xb, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
             )
@@ -335,13 +410,28 @@ def _uncertainty_kernel(
         out_boot[j] = np.sqrt(v * nb / (nb - 1)) if v > 0.0 and nb > 1 else 0.0
 
 
-def _pool(sd1, sd2):
-    """Spread of two equally weighted sets of replicates about their own means.
+def _model_weight(dd_sinc, dd_causal):
+    """Weight of the sinc onset model per pick (the causal model gets ``1 - w``).
+
+    ``dd_*`` is how far each model's two half-sample delays of the recorded onset land
+    from its exact one-sample shift (sum of squares over the fit's support): each model
+    is weighted by the other's share, so the one that reproduces this onset better
+    dominates and equally good models count equally. For a band-limited onset the sinc
+    delay is exact (``dd_sinc`` ~ 0, w ~ 1); for an onset with no band limit (a jump or a
+    kink sampled directly) the causal delay is.
+    """
+    tot = dd_sinc + dd_causal
+    return np.where(tot > 0, dd_causal / np.where(tot > 0, tot, 1.0), 0.5)
+
+
+def _pool(sd1, sd2, w=0.5):
+    """Spread of two weighted sets of replicates (weights ``w``, ``1 - w``) about their
+    own means.
 
     The shift between the two models' mean picks is left out: it is the same for
     every impact of one onset shape (a bias that cancels in Eq. (2)), not a scatter.
     """
-    return np.sqrt(0.5 * (sd1**2 + sd2**2))
+    return np.sqrt(w * sd1**2 + (1 - w) * sd2**2)
 
 
 def _check(method, error_method, n_shift, n_boot, interp) -> None:
@@ -353,8 +443,8 @@ def _check(method, error_method, n_shift, n_boot, interp) -> None:
         raise ParameterError(
             f"unknown error method {error_method!r}; choose one of {ERROR_METHODS}"
         )
-    if interp not in ("both", "sinc", "causal"):
-        raise ParameterError(f"interp must be 'both', 'sinc' or 'causal', got {interp!r}")
+    if interp not in INTERPS:
+        raise ParameterError(f"interp must be one of {INTERPS}, got {interp!r}")
     if int(n_shift) < 2 or (error_method == "bootstrap" and int(n_boot) < 2):
         raise ParameterError("n_shift and n_boot must be >= 2")
 
@@ -372,7 +462,7 @@ def pick_uncertainty(
     error_method: str = "shift",
     n_shift: int = 4,
     n_boot: int = 40,
-    interp: str = "sinc",
+    interp: str = "auto",
     seed: int = 0,
     origin: int = 0,
 ) -> pd.DataFrame:
@@ -409,6 +499,8 @@ def pick_uncertainty(
     n_shift, n_boot : int
         Number of fractional delays (>= 2) and of bootstrap replicates (>= 2); ``n_boot``
         = 40 gives sigma to ~11 %.
+    interp : {"auto", "sinc", "causal", "both"}
+        Onset model of the sub-sample delays (module docstring, step 2).
     seed : int
         Seed of the bootstrap (unused by ``"shift"``). Each pick draws from its own
         stream, seeded by ``(seed, origin + its sample index)``, so results do not depend
@@ -421,8 +513,10 @@ def pick_uncertainty(
     DataFrame
         ``tau_err_s`` (the error to report), ``tau_err_shape_s`` (sub-sample-position
         part), ``tau_err_noise_s`` (least-squares noise part), ``tau_err_boot_s``
-        (bootstrap spread, NaN for ``"shift"``), ``tau_shift_mean_s`` (mean of the
-        shifted re-picks, a check that the re-pick reproduces the pick).
+        (bootstrap spread, NaN for ``"shift"``), ``tau_err_noise_bias_s`` (the
+        noise-induced bias, step 4), ``tau_shift_mean_s`` (mean of the shifted re-picks,
+        a check that the re-pick reproduces the pick), ``tau_alt_half_s`` (the half-height
+        crossing minus the pick, for :func:`with_shape_bias`).
 
     Raises
     ------
@@ -464,7 +558,17 @@ def pick_uncertainty(
     )
 
 
-_COLUMNS = ("tau_err_s", "tau_err_shape_s", "tau_err_noise_s", "tau_err_boot_s", "tau_shift_mean_s")
+# other onset definitions minus the pick (s): the half-height crossing of the first extremum
+ALT_COLUMNS = ("tau_alt_half_s",)
+_COLUMNS = (
+    "tau_err_s",
+    "tau_err_shape_s",
+    "tau_err_noise_s",
+    "tau_err_boot_s",
+    "tau_err_noise_bias_s",
+    "tau_shift_mean_s",
+    *ALT_COLUMNS,
+)
 
 
 def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -> dict:
@@ -510,15 +614,21 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
         c = np.asarray(clipped, dtype=bool).ravel()
         clip[c] = 0.999 * np.abs(Xr[c, lead - k_pre : lead + w_post]).max(axis=1)
     shifts = (np.arange(n_shift) + 0.5) / n_shift - (0.0 if interp == "causal" else 0.5)
+    block = max(2, int(round(BLOCK_S * fs)))
+    nu = max(2 * L, L // block + 1)
+    # one resample of the local background per shift (the noise-doubled re-picks)
+    shift_u = np.empty((m, n_shift, nu))
+    for j in range(m):
+        shift_u[j] = np.random.default_rng((int(seed), int(origin + na_abs[j]), 1)).random(
+            (n_shift, nu)
+        )
     if error_method == "bootstrap":
         nb = n_boot
-        block = max(2, int(round(BLOCK_S * fs)))
-        nu = max(2 * L, L // block + 1)
         boot_delta = np.empty((m, nb))
         lo = 0.0 if interp == "causal" else 0.5
         boot_u = np.empty((m, nb, nu))
         # sub-sample delays stratified over one sample (for "both": within each half)
-        h = nb // 2 if interp == "both" else nb
+        h = nb // 2 if interp in ("both", "auto") else nb
         strata = np.r_[np.arange(h), np.arange(nb - h)].astype(float)
         size = np.r_[np.full(h, h), np.full(nb - h, max(nb - h, 1))].astype(float)
         for j in range(m):
@@ -528,7 +638,6 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
     else:
         nb = 0
         boot_delta = np.zeros((m, 0))
-        block = 2
         boot_u = np.zeros((m, 0, 2))
     shape = np.empty(m)
     stat = np.empty(m)
@@ -536,20 +645,26 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
     mean = np.empty(m)
     t0w = tau * fs - (na_abs - lead)
     bmean = np.empty(m)
-    half = nb // 2 if interp == "both" else nb
+    alt = np.empty((m, 1))
+    dd = np.empty(m)
+    nbias = np.zeros((m, 2))
+    half = nb // 2 if interp in ("both", "auto") else nb
     geo = (prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len)
 
-    def run(causal, sh, bd, bu, outs):
-        _uncertainty_kernel(Y, Xr, lead, t0w, causal, *geo, sh, bd, bu, block, *outs)
+    def run(causal, sh, bd, bu, outs, nb_out, su=shift_u):
+        # the noise-doubled re-picks (su) run with the first onset model only
+        _uncertainty_kernel(Y, Xr, lead, t0w, causal, *geo, sh, bd, bu, block, *outs, su, nb_out)
 
     run(
         interp == "causal",
         shifts,
         boot_delta[:, :half],
         boot_u[:, :half],
-        (shape, stat, boot, mean, bmean),
+        (shape, stat, boot, mean, bmean, alt, dd),
+        nbias,
     )
-    if interp == "both":
+    if interp in ("both", "auto"):
+        dd2 = np.empty(m)
         # the two onset models bracket the truth (a sinc smooths a kink or a jump, the
         # causal model sharpens a band-limited rise): their replicates are pooled with
         # equal weight
@@ -560,19 +675,33 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
             shifts + 0.5,
             boot_delta[:, half:] + 0.5,
             boot_u[:, half:],
-            (shape2, stat, boot2, mean2, bmean2),
+            (shape2, stat, boot2, mean2, bmean2, np.empty((m, 0)), dd2),
+            np.zeros((m, 2)),
+            shift_u[:, :0],
         )
-        shape = _pool(shape, shape2)
-        mean = 0.5 * (mean + mean2)
+        if interp == "auto":
+            w = _model_weight(dd, dd2)
+        else:
+            w = np.full(m, 0.5)
+        shape = _pool(shape, shape2, w)
+        mean = w * mean + (1 - w) * mean2
         if nb:
-            boot = _pool(boot, boot2)
+            boot = _pool(boot, boot2, w)
+    # noise-induced bias of the pick (SIMEX): doubling the noise power moved the pick by
+    # nbias[:, 0] (+- nbias[:, 1]); with the bias linear in the noise power (SIMEX's
+    # linear extrapolant) the bias at the recorded level, extrapolated to no noise, is
+    # that move (the move's own standard error removed: no term where none is measured)
+    nb_term = np.sqrt(np.maximum(nbias[:, 0] ** 2 - nbias[:, 1] ** 2, 0.0)) / SIMEX_GAIN
     err = boot if nb else np.hypot(shape, stat)
+    err = np.hypot(err, nb_term)
     return {
         "tau_err_s": err / fs,
         "tau_err_shape_s": shape / fs,
         "tau_err_noise_s": stat / fs,
         "tau_err_boot_s": boot / fs,
+        "tau_err_noise_bias_s": nb_term / fs,
         "tau_shift_mean_s": (na_abs - lead + mean) / fs,
+        **{c: alt[:, q] / fs for q, c in enumerate(ALT_COLUMNS)},
     }
 
 
@@ -604,7 +733,7 @@ def with_pick_uncertainty(
             impacts["snr_dB"].to_numpy(float) / 10
         )
     clipped = impacts["clipped"].to_numpy(bool) if "clipped" in impacts else None
-    opts = {"error_method": "shift", "n_shift": 4, "n_boot": 40, "interp": "sinc", "seed": 0}
+    opts = {"error_method": "shift", "n_shift": 4, "n_boot": 40, "interp": "auto", "seed": 0}
     bad = sorted(set(error_opts) - set(opts))
     if bad:
         raise ParameterError(f"unknown error option(s) {bad}; known: {sorted(opts)}")
@@ -624,4 +753,56 @@ def with_pick_uncertainty(
     )
     out = impacts.copy(deep=False)
     out["tau_err_s"] = res["tau_err_s"]
+    for c in ALT_COLUMNS:
+        out[c] = res[c]
+    return out
+
+
+def with_shape_bias(impacts: pd.DataFrame) -> pd.DataFrame:
+    """``tau_err_s`` with each pick's onset-shape bias added in quadrature.
+
+    The per-pick column of :data:`ALT_COLUMNS` (from :func:`with_pick_uncertainty`)
+    holds how far an independent onset definition, the half-height crossing of the
+    first extremum, lands from the fit's pick on the same samples. For one onset
+    waveform that difference is a constant (the two definitions' offset), so its median
+    over the recording is removed; what is left, ``r``, is how much this impact's
+    waveform moves the definitions apart: a per-impact bias that the sub-sample shifts
+    (the same waveform moved) cannot see. If both definitions carry independent errors
+    of one variance, ``r^2 / 2`` estimates the pick's own; the part of it beyond the
+    error already given (``tau_err_s^2``) is the unexplained per-impact bias, added in
+    quadrature: ``tau_err_s`` becomes ``max(tau_err_s, |r| / sqrt(2))``. Nothing is
+    tuned: the scale is the recording's own picks. It catches outliers (an onset the fit
+    models badly, a cycle slip of one definition at low SNR) and leaves an error that
+    already explains the disagreement alone.
+    Without the column (method ``"xcorr"``) ``tau_err_s`` is unchanged; the column is
+    dropped either way.
+
+    Parameters
+    ----------
+    impacts : DataFrame
+        All picks of one recording (``tau_err_s`` and :data:`ALT_COLUMNS`, seconds).
+
+    Returns
+    -------
+    DataFrame
+        A copy with ``tau_err_s`` enlarged and column ``tau_err_bias_s`` (the added term).
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> t = pd.DataFrame({"tau_err_s": [1e-6] * 3, "tau_alt_half_s": [5e-6, 7e-6, 5e-6]})
+    >>> with_shape_bias(t)["tau_err_bias_s"].round(9).tolist()
+    [0.0, 1e-06, 0.0]
+    """
+    have = [c for c in ALT_COLUMNS if c in impacts]
+    out = impacts.drop(columns=have)
+    if len(have) < len(ALT_COLUMNS) or len(impacts) == 0:
+        return out
+    d = impacts[list(ALT_COLUMNS)].to_numpy(float)
+    r = d - np.nanmedian(d, axis=0)
+    err = impacts["tau_err_s"].to_numpy(float)
+    bias = np.sqrt(np.maximum(0.5 * np.nanmean(r**2, axis=1) - err**2, 0.0))
+    bias = np.where(np.isfinite(bias), bias, 0.0)
+    out["tau_err_s"] = np.hypot(err, bias)
+    out["tau_err_bias_s"] = bias
     return out
