@@ -82,7 +82,7 @@ def speed_table(ns):
 
             def f_serial(N=N, t_end=t_end):
                 return cooling.run_cooling(
-                    cor, n_particles=N, decades=50, tau_max=t_end, rng=np.random.default_rng(2)
+                    cor, n_particles=N, decades=30, tau_max=t_end, rng=np.random.default_rng(2)
                 )
 
             res, wall, cpu, peak = _timed(f_serial)
@@ -96,7 +96,7 @@ def speed_table(ns):
                 return cooling.run_cooling(
                     cor,
                     n_particles=N,
-                    decades=50,
+                    decades=30,
                     tau_max=t_end,
                     rng=np.random.default_rng(3),
                     kernel="blocked",
@@ -216,7 +216,7 @@ def memory_run(N=100_000_000):
     res = cooling.run_cooling(
         laws.constant(EPS),
         n_particles=N,
-        decades=50,
+        decades=30,
         tau_max=t_end,
         rng=np.random.default_rng(8),
         kernel="blocked",
