@@ -99,6 +99,7 @@ from dsmc.kernel import (
     _rotl,
     collide_accepted,
     next_u64,
+    remove_mean,
 )
 
 BLOCK_SIZE = 2**15  # particles per block: 384 kB of float32 (N, 3), inside a 2 MB L2 cache
@@ -461,6 +462,9 @@ def _run_blocked(
         if capped:
             fstate[F_CAPPED] = 1.0
             break
+        # the peculiar velocities: the mean drifts by float32 rounding (kernel.remove_mean);
+        # its energy leaves the ledger too, exactly
+        ledger -= scale * scale * remove_mean(v)
         _sums_any(v, bounds, sums)
         s2 = 0.0
         s4 = 0.0

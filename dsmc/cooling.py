@@ -26,9 +26,10 @@ from model import calibration as cal
 
 GMAX_FACTOR = 7.0  # g_max = 7 v_T, seed paper Eq. (55)
 POINTS_PER_DECADE = 20  # output times per decade of tau: 20 resolve the log-log slope
-# of T. Measured (issue 11): with constant:0.9 and N = 2000 the kernel's T stops falling
-# near 6e-33 while collisions go on, so 33 decades never end; 30 keeps a margin.
-MAX_DECADES = 30
+# of T. Decades of T a run may ask for: the kernels remove the mean velocity at every output
+# (kernel.remove_mean; before that, T stopped falling at ~6e-33 in float64 and ~1e-16 in
+# float32 storage, the energy of the rounding drift of the centre of mass).
+MAX_DECADES = 100
 MAX_COLLISIONS_PER_PARTICLE = 1e5  # safety stop: a gas that does not cool never ends
 
 

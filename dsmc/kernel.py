@@ -250,6 +250,35 @@ def _sum_sq(v):
 
 
 @njit(cache=True)
+def remove_mean(v):
+    """Subtract the mean velocity from ``v`` (N, 3) in place (float64 sums, any storage
+    type); returns ``N |<v>|^2``, the centre-of-mass part of ``sum |v|^2`` removed.
+
+    Collisions conserve momentum only to rounding, so the gas's mean velocity drifts by
+    ~machine epsilon times the thermal speed; its energy never decays, and without this
+    the temperature ``m <v^2>/3`` would stop falling at ~eps^2 T0 (measured: 6e-33 T0 in
+    float64, 1e-16 T0 in float32 storage). The granular temperature is that of the
+    peculiar velocities, so the kernels remove the mean at every output time.
+    """
+    N = v.shape[0]
+    mx = 0.0
+    my = 0.0
+    mz = 0.0
+    for i in range(N):
+        mx += np.float64(v[i, 0])
+        my += np.float64(v[i, 1])
+        mz += np.float64(v[i, 2])
+    mx /= N
+    my /= N
+    mz /= N
+    for i in range(N):
+        v[i, 0] = np.float64(v[i, 0]) - mx
+        v[i, 1] = np.float64(v[i, 1]) - my
+        v[i, 2] = np.float64(v[i, 2]) - mz
+    return N * (mx * mx + my * my + mz * mz)
+
+
+@njit(cache=True)
 def _run(
     v,
     rs,
@@ -335,6 +364,7 @@ def _run(
         if capped:
             fstate[F_CAPPED] = 1.0
             break
+        remove_mean(v)
         sum2 = _sum_sq(v)
         v2 = scale * scale * sum2 / (3.0 * N)
         out_v2[k] = v2

@@ -261,3 +261,21 @@ def test_full_size_blocked_haff_default_blocks():
         )
         assert lt == pytest.approx(theory.haff_tau0(eps), rel=0.003)
         _check_a2(res, eps)
+
+
+@pytest.mark.parametrize(("kernel", "decades"), [("blocked", 24.0), ("serial", 40.0)])
+def test_gas_cools_past_the_rounding_of_its_centre_of_mass(kernel, decades):
+    # momentum is conserved only to rounding: without removing the mean velocity T stopped
+    # falling at ~1e-16 (float32 storage) and ~6e-33 (float64); both are passed here
+    res = cooling.run_cooling(
+        laws.constant(0.5),
+        n_particles=2000,
+        decades=decades,
+        rng=np.random.default_rng(5),
+        kernel=kernel,
+    )
+    assert res.reached_target and res.T[-1] <= 10.0**-decades
+    # and it still cools as Haff's law (k = 2) over the last decades
+    tail = res.T < 10.0 ** -(decades - 4)
+    k = -np.polyfit(np.log(res.tau[tail]), np.log(res.T[tail]), 1)[0]
+    assert abs(k - 2.0) < 0.05

@@ -308,7 +308,7 @@ for name, text in BAD_CSV.items():
 C = ["cool", "--cor", "constant:0.5", "--particles", "200", "--decades", "1", "--out", "{d}/T.csv"]
 for opt, vals in {
     "--particles": ["1", "0", "-5", "abc", "nan", "1e12"],
-    "--decades": ["nan", "inf", "-1", "0", "abc", "33", "1e300"],
+    "--decades": ["nan", "inf", "-1", "0", "abc", "101", "1e300"],
     "--until": ["nan", "2", "0", "-1", "1e-300"],
     "--until-tau": ["nan", "-1", "0", "abc"],
     "--window": ["nan", "-1", "0", "1e300", "abc"],

@@ -324,8 +324,7 @@ def run(args):
 
     if args.decades is not None and not (0 < args.decades <= cooling.MAX_DECADES):
         raise ParameterError(
-            f"--decades: must be in (0, {cooling.MAX_DECADES}] (the DSMC's T stops falling near "
-            f"1e-32 in double precision), got {args.decades:g}"
+            f"--decades: must be in (0, {cooling.MAX_DECADES}], got {args.decades:g}"
         )
     if args.until is not None and not (10.0**-cooling.MAX_DECADES <= args.until < 1):
         raise ParameterError(
