@@ -1323,14 +1323,14 @@ def weak_mask(
     return weak
 
 
-def remove_clutter(impacts: pd.DataFrame, settings: DetectorSettings, *, return_removed=False):
+def remove_clutter(impacts: pd.DataFrame, settings: DetectorSettings):
     """Drop weak clutter (:func:`weak_mask`) from a detector table; ``(table, n_removed)``.
 
-    With ``return_removed=True`` the second item is the table of the removed detections
-    instead of their number (``bouncelab analyse --report`` shows them).
+    The returned table records ``attrs["n_clutter_removed"]`` and ``attrs["clutter_tau_s"]``
+    (the removed detections' times: ``bouncelab analyse --report`` shows them).
     """
     n0 = len(impacts)
-    removed = impacts.iloc[:0]
+    removed = np.zeros(0)
     if n0 and np.isfinite(settings.weak_dB):
         w = weak_mask(
             impacts["tau_s"].to_numpy(),
@@ -1339,9 +1339,10 @@ def remove_clutter(impacts: pd.DataFrame, settings: DetectorSettings, *, return_
             before_s=settings.weak_before_s,
             after_s=settings.weak_after_s,
         )
-        removed = impacts[w].reset_index(drop=True)
+        removed = impacts["tau_s"].to_numpy()[w]
         impacts = impacts[~w].reset_index(drop=True)
-    return impacts, (removed if return_removed else n0 - len(impacts))
+    impacts.attrs.update(n_clutter_removed=int(removed.size), clutter_tau_s=removed.tolist())
+    return impacts, n0 - len(impacts)
 
 
 def settings_from_options(**detector_opts) -> DetectorSettings:
@@ -1413,8 +1414,7 @@ def detect_impacts(
         raise ParameterError("give either settings or detector options, not both")
     det = BlockDetector(fs_Hz=fs_Hz, method=method, settings=settings)
     imp = det.finalize(det.process(x, 0, 0, x.size)) if x.size else _empty_table()
-    imp, clutter = remove_clutter(imp, det.st, return_removed=True)
-    imp.attrs.update(n_clutter_removed=len(clutter), clutter_tau_s=clutter["tau_s"].tolist())
+    imp, _ = remove_clutter(imp, det.st)
     return (imp, det) if return_detector else imp
 
 

@@ -97,8 +97,7 @@ def detect_with_errors(
         imp, x, fs_Hz=fs_Hz, method=method, settings=det.st, **error_opts
     )
     imp = det.finalize(imp)
-    imp, clutter = onset.remove_clutter(imp, det.st, return_removed=True)
-    imp.attrs.update(n_clutter_removed=len(clutter), clutter_tau_s=clutter["tau_s"].tolist())
+    imp, _ = onset.remove_clutter(imp, det.st)
     return (imp, det) if return_detector else imp
 
 
@@ -216,23 +215,26 @@ def _guided_pass(
     *,
     method: str = "aic",
     err_opts: dict | None = None,
-) -> tuple[pd.DataFrame, np.ndarray | None, int]:
+) -> tuple[pd.DataFrame, np.ndarray | None]:
     """First-pass impacts plus those of the guided walk (:mod:`acoustics.guided`).
 
-    Returns the impacts (sorted, with columns ``pfa`` and ``faint``), their sequence
-    labels (None: no walk, the tracker of :func:`finish_table` decides) and the number of
-    windows searched. The impacts the walk adds get ``tau_err_s`` from the same stage as
-    the first pass (:func:`acoustics.uncertainty.with_pick_uncertainty`), on a window of
-    the recording read around each of them (``read(lo, hi)`` returns samples lo..hi).
+    Returns the impacts (sorted, with columns ``pfa`` and ``faint``; the ``attrs`` of
+    ``imp`` kept, plus ``n_guided_windows``, the number of windows searched) and their
+    sequence labels (None: no walk, the tracker of :func:`finish_table` decides). The
+    impacts the walk adds get ``tau_err_s`` from the same stage as the first pass
+    (:func:`acoustics.uncertainty.with_pick_uncertainty`), on a window of the recording
+    read around each of them (``read(lo, hi)`` returns samples lo..hi).
     """
     st = det.st
+    attrs = dict(imp.attrs)  # pd.concat below drops attrs the new rows do not share
     imp = imp.copy()
     n_fwd = max(1, int(round(st.fwd_s * det.fs_Hz)))
     imp["pfa"] = guided.first_pass_pfa(imp["trigger_ratio"].to_numpy(), n_fwd)
     imp["faint"] = np.zeros(len(imp), dtype=bool)
     opts = _impact_options(**seq_opts)
     if not st.guided or opts["split"] != "track" or len(imp) < guided.MIN_CHAIN:
-        return imp, None, 0
+        imp.attrs = {**attrs, "n_guided_windows": 0}
+        return imp, None
     t = imp["tau_s"].to_numpy()
     amp = imp["amplitude"].to_numpy()
     labels = sequence.track_sequences(
@@ -255,7 +257,8 @@ def _guided_pass(
         order = np.argsort(imp["tau_s"].to_numpy(), kind="stable")
         imp = imp.iloc[order].reset_index(drop=True)
         lab = lab[order]
-    return imp, lab, search.n_windows
+    imp.attrs = {**attrs, "n_guided_windows": search.n_windows}
+    return imp, lab
 
 
 GUIDED_ERR_BEFORE_S = 0.05  # samples read before a guided pick for its error (> warm-up + 3 ms)
@@ -265,16 +268,15 @@ GUIDED_ERR_AFTER_S = 0.01  # and after it (> the 0.5 ms fit window)
 def _guided_errors(new, t_first, det, read, n_samples, method, err_opts) -> pd.DataFrame:
     """``tau_err_s`` of the guided walk's picks ``new``, one window of the file each."""
     fs = det.fs_Hz
+    every = np.sort(np.r_[t_first, new["tau_s"].to_numpy()])  # first-pass and guided picks
     rows = []
     for j in range(len(new)):
         row = new.iloc[[j]]
         tau = float(row["tau_s"].iloc[0])
         lo = max(0, int(np.floor((tau - GUIDED_ERR_BEFORE_S) * fs)))
         hi = min(n_samples, int(np.ceil((tau + GUIDED_ERR_AFTER_S) * fs)))
-        k = np.searchsorted(t_first, tau) - 1  # the previous first-pass pick
-        prev = [float(t_first[k])] if k >= 0 else []
-        prev += [float(v) for v in new["tau_s"].to_numpy() if v < tau]
-        before = max(prev) if prev else None
+        k = np.searchsorted(every, tau) - 1  # the previous pick, of either pass
+        before = float(every[k]) if k >= 0 else None
         x = np.asarray(read(lo, hi), dtype=np.float64)
         rows.append(
             uncertainty.with_pick_uncertainty(
@@ -385,10 +387,9 @@ def analyse_signal(
     imp, det = detect_with_errors(
         x, fs_Hz=fs_Hz, method=method, settings=settings, return_detector=True, **err_opts
     )
-    imp, labels, n_win = _guided_pass(
+    imp, labels = _guided_pass(
         imp, det, lambda lo, hi: x[lo:hi], x.size, seq_opts, method=method, err_opts=err_opts
     )
-    imp.attrs["n_guided_windows"] = n_win
     tab = finish_table(
         imp,
         labels=labels,
@@ -671,18 +672,13 @@ def finish_recording(
     imp = pd.concat(parts, ignore_index=True) if parts else onset._empty_table()
     imp = det.finalize(imp)
     imp = imp[imp["tau_s"].notna()].sort_values("tau_s", kind="stable").reset_index(drop=True)
-    imp, clutter = onset.remove_clutter(imp, settings, return_removed=True)
+    imp, _ = onset.remove_clutter(imp, settings)
     # the guided second pass runs on the whole recording after the blocks are merged: the
     # same result however the blocks were detected (serially or in segments)
     with io.SegmentReader(plan.path, plan.channel, info) as read:
-        imp, labels, n_win = _guided_pass(
+        imp, labels = _guided_pass(
             imp, det, read, n_total, plan.seq_opts, method=plan.method, err_opts=plan.err_opts
         )
-    imp.attrs.update(
-        n_clutter_removed=len(clutter),
-        clutter_tau_s=clutter["tau_s"].tolist(),
-        n_guided_windows=n_win,
-    )
     tab = finish_table(
         imp,
         labels=labels,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from test_onset import bouncing_times, burst, match
 
-from acoustics import guided, onset
+from acoustics import guided, onset, pipeline
 from acoustics.pipeline import analyse_signal
 
 FS = 48000.0
@@ -264,3 +264,15 @@ def test_guided_test_hears_an_impact_below_the_highpass_in_its_low_band(rng):
     assert search(low_band_Hz=None)(0.199, 0.201, 0.1) is None
     hit = search()(0.199, 0.201, 0.1)
     assert hit is not None and abs(hit["tau_s"] - 0.2) < 5e-4 and hit["faint"]
+
+
+def test_guided_pass_keeps_the_first_pass_attrs(rng):
+    # the clutter bookkeeping of the first pass survives the walk's added rows (pd.concat
+    # drops attrs the new rows do not share)
+    x, _, _ = _drop(rng, T_s=0.08, dyn_dB=30.0, snr_dB=40.0)
+    imp, det = pipeline.detect_with_errors(x, fs_Hz=FS, return_detector=True)
+    imp.attrs.update(n_clutter_removed=2, clutter_tau_s=[0.1, 0.2])
+    out, _ = pipeline._guided_pass(imp, det, lambda lo, hi: x[lo:hi], x.size, {})
+    assert out["faint"].any()  # the walk added rows
+    assert out.attrs["n_clutter_removed"] == 2 and out.attrs["clutter_tau_s"] == [0.1, 0.2]
+    assert out.attrs["n_guided_windows"] > 0
