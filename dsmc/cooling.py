@@ -26,9 +26,8 @@ from model import calibration as cal
 
 GMAX_FACTOR = 7.0  # g_max = 7 v_T, seed paper Eq. (55)
 POINTS_PER_DECADE = 20  # output times per decade of tau: 20 resolve the log-log slope
-# of T. Decades of T a run may ask for: the kernels remove the mean velocity at every output
-# (kernel.remove_mean; before that, T stopped falling at ~6e-33 in float64 and ~1e-16 in
-# float32 storage, the energy of the rounding drift of the centre of mass).
+# Decades of T a run may ask for; beyond ~300 T underflows double precision. Reachable
+# because the kernels remove the rounding drift of the mean velocity (kernel.remove_mean).
 MAX_DECADES = 100
 MAX_COLLISIONS_PER_PARTICLE = 1e5  # safety stop: a gas that does not cool never ends
 
