@@ -29,6 +29,9 @@ POINTS_PER_DECADE = 20  # output times per decade of tau: 20 resolve the log-log
 # Decades of T a run may ask for; beyond ~300 T underflows double precision. Reachable
 # because the kernels remove the rounding drift of the mean velocity (kernel.remove_mean).
 MAX_DECADES = 100
+# particles per kernel: float64 (N, 3) = 24 B each, 1.2 GB at 5e7; the blocked kernel's
+# float32 state and its reshuffle buffer are 24 B each too, 4.8 GB at 2e8
+MAX_PARTICLES = {"serial": 50_000_000, "blocked": 200_000_000}
 MAX_COLLISIONS_PER_PARTICLE = 1e5  # safety stop: a gas that does not cool never ends
 
 
@@ -229,9 +232,11 @@ def run_cooling(
         raise ParameterError(f"n_particles: need at least 2 particles, got {n_particles!r}")
     if kernel not in ("serial", "blocked"):
         raise ParameterError(f"kernel: 'serial' or 'blocked', got {kernel!r}")
-    n_max = 50_000_000 if kernel == "serial" else 200_000_000  # 24 bytes/particle either way
-    if N > n_max:
-        raise ParameterError(f"n_particles: at most {n_max:.0e} (memory), got {n_particles!r}")
+    if N > MAX_PARTICLES[kernel]:
+        raise ParameterError(
+            f"n_particles: at most {MAX_PARTICLES[kernel]:.0e} with kernel {kernel!r} (memory), "
+            f"got {n_particles!r}"
+        )
     if kernel == "blocked":
         stepper = blocked.make_stepper(threads, block_size, reshuffle_every)
     elif threads not in (None, 1) or block_size is not None or reshuffle_every is not None:

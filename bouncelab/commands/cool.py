@@ -341,7 +341,7 @@ def run(args):
     )
     if not (math.isfinite(args.window) and 0 < args.window <= 30):
         raise ParameterError(f"--window: must be > 0 decades (at most 30), got {args.window:g}")
-    n_max = 200_000_000 if args.kernel == "blocked" else 50_000_000
+    n_max = cooling.MAX_PARTICLES[args.kernel]
     if not 2 <= args.particles <= n_max:
         raise ParameterError(
             f"--particles: need 2..{n_max:.0e} with --kernel {args.kernel} (memory), "
