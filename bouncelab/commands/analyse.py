@@ -91,14 +91,16 @@ def add_speed_options(p) -> None:
     )
 
 
-def speed_variants(args) -> list:
-    """The drag maps with the mass or the radius at +1 sigma (``--ball-*-err``)."""
+def check_drag_errors(args) -> None:
+    """Check ``--ball-mass-err`` / ``--ball-radius-err``: each needs the drag model, is
+    >= 0, and the ball moved by it must pass :func:`speed_hooks`' checks too. The models
+    with the parameters at +1 sigma are built by :mod:`bouncelab.archive` (``_hooks``).
+    """
     errs = {k: getattr(args, f"ball_{k}_err", None) for k in ("mass", "radius")}
     if all(v is None for v in errs.values()):
-        return []
+        return
     if getattr(args, "ball_mass", None) is None or getattr(args, "ball_radius", None) is None:
         raise ParameterError("--ball-mass-err/--ball-radius-err need --ball-mass and --ball-radius")
-    out = []
     for k, e in errs.items():
         if e is None:
             continue
@@ -106,9 +108,7 @@ def speed_variants(args) -> list:
             raise ParameterError(f"--ball-{k}-err must be >= 0, got {e!r}")
         moved = argparse.Namespace(**vars(args))
         setattr(moved, f"ball_{k}", getattr(args, f"ball_{k}") + e)
-        speed, launch, _ = speed_hooks(moved)
-        out.append((speed, launch))
-    return out
+        speed_hooks(moved)
 
 
 def speed_hooks(args) -> tuple:
@@ -379,7 +379,7 @@ def run(args) -> int:
     if out.exists() and not out.is_dir():
         raise ParameterError(f"--out {out} exists and is not a folder")
     speed_hooks(args)  # checks the drag options
-    speed_variants(args)  # and their errors
+    check_drag_errors(args)  # and their errors
     settings = _settings(args)
     single = len(inputs) == 1
 
