@@ -64,7 +64,7 @@ import numpy as np
 import pandas as pd
 
 from acoustics.onset import DetectorSettings, settings_from_options
-from bouncelab.errors import FitError, ParameterError, SceneError
+from model.errors import FitError, ParameterError, SceneError
 
 #: Names of the error sources, in the order the seed paper lists them (Sec. 2.1).
 SOURCES = ("timing", "location", "air_drag", "wear", "roughness", "eccentricity")

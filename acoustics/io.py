@@ -29,7 +29,7 @@ import numpy as np
 import soundfile as sf
 from scipy import signal
 
-from bouncelab.errors import AudioError, ParameterError
+from model.errors import AudioError, ParameterError
 
 __all__ = [
     "Recording",

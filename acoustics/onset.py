@@ -80,7 +80,7 @@ import numpy as np
 import pandas as pd
 from scipy import ndimage, signal
 
-from bouncelab.errors import AudioError, ParameterError
+from model.errors import AudioError, ParameterError
 
 __all__ = [
     "DetectorSettings",

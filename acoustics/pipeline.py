@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 
 from acoustics import guided, io, onset, sequence, uncertainty
-from bouncelab.errors import AudioError, ParameterError
+from model.errors import AudioError, ParameterError
 
 __all__ = [
     "analyse_recording",

@@ -78,7 +78,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import erfinv
 
-from bouncelab.errors import ParameterError
+from model.errors import ParameterError
 
 __all__ = [
     "STEEL",

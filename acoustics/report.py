@@ -43,7 +43,7 @@ import pandas as pd
 
 from acoustics import onset
 from acoustics.figures import SUSPECT_FLAGS, _speed_window
-from bouncelab.errors import ParameterError
+from model.errors import ParameterError
 from model.stats import running_quantiles
 
 __all__ = ["report_html", "write_report", "index_html", "write_index", "impact_flags"]

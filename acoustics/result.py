@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from bouncelab.errors import ParameterError
+from model.errors import ParameterError
 
 __all__ = ["AnalysisResult", "analyse"]
 

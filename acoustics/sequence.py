@@ -70,7 +70,7 @@ import numba
 import numpy as np
 import pandas as pd
 
-from bouncelab.errors import ParameterError
+from model.errors import ParameterError
 
 __all__ = ["impact_table", "eps_and_error", "FLAGS"]
 

@@ -121,7 +121,7 @@ from scipy import signal
 
 from acoustics import plate as _plate
 from acoustics.sequence import eps_and_error
-from bouncelab.errors import ParameterError, SceneError
+from model.errors import ParameterError, SceneError
 
 __all__ = [
     "SynthSetup",

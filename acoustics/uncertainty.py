@@ -91,7 +91,7 @@ import pandas as pd
 from scipy import signal
 
 from acoustics import onset
-from bouncelab.errors import ParameterError
+from model.errors import ParameterError
 
 __all__ = ["pick_uncertainty", "with_pick_uncertainty", "with_shape_bias", "ERROR_METHODS"]
 

@@ -1,34 +1,25 @@
-"""Error types shared by all bouncelab packages.
+"""The error types, re-exported for the command-line tool and for users.
 
-Every error a user can cause derives from :class:`BounceLabError`; the command-line
-tool turns it into one line on stderr and a non-zero exit status.
+They are defined once, in :mod:`model.errors`, at the bottom of the dependency graph
+(the libraries raise them without importing the CLI package).
 """
 
+from model.errors import (
+    AudioError,
+    BounceLabError,
+    FitError,
+    OutputError,
+    ParameterError,
+    ResourceError,
+    SceneError,
+)
 
-class BounceLabError(Exception):
-    """Base class of all errors a user can cause (bad input, bad parameters)."""
-
-
-class ParameterError(BounceLabError, ValueError):
-    """A parameter is missing, of the wrong type or outside its physical range."""
-
-
-class AudioError(BounceLabError):
-    """A recording cannot be read or does not contain usable audio."""
-
-
-class SceneError(ParameterError):
-    """A scene file (TOML) is malformed: unknown key, wrong type, value out of range."""
-
-
-class FitError(BounceLabError):
-    """A statistical fit cannot be carried out on the data given."""
-
-
-class OutputError(BounceLabError):
-    """An output cannot be written where asked (collides with an input or another output,
-    parent not a writable folder, name too long, unknown format, disk full...)."""
-
-
-class ResourceError(BounceLabError):
-    """A run would need more memory, disk or time than is available or allowed."""
+__all__ = [
+    "AudioError",
+    "BounceLabError",
+    "FitError",
+    "OutputError",
+    "ParameterError",
+    "ResourceError",
+    "SceneError",
+]

@@ -86,7 +86,6 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from bouncelab.errors import ParameterError
 from dsmc.kernel import (
     F_CAPPED,
     F_GFAC,
@@ -101,6 +100,7 @@ from dsmc.kernel import (
     next_u64,
     remove_mean,
 )
+from model.errors import ParameterError
 
 BLOCK_SIZE = 2**15  # particles per block: 384 kB of float32 (N, 3), inside a 2 MB L2 cache
 RESHUFFLE_EVERY = 1.0  # collisions per particle between reshuffles (module docstring)

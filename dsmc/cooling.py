@@ -19,10 +19,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import optimize
 
-from bouncelab.errors import FitError, ParameterError
 from dsmc import blocked, theory
 from dsmc import kernel as kernel_mod
 from model import calibration as cal
+from model.errors import FitError, ParameterError
 
 GMAX_FACTOR = 7.0  # g_max = 7 v_T, seed paper Eq. (55)
 POINTS_PER_DECADE = 20  # output times per decade of tau: 20 resolve the log-log slope

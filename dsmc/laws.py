@@ -30,9 +30,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from bouncelab.errors import ParameterError
 from model import calibration as cal
 from model.cor import BETA_DEFAULT, C1_SERIES, eps_pade14
+from model.errors import ParameterError
 
 KIND_CODES = {"constant": 0, "viscoelastic": 1, "stochastic": 2}
 

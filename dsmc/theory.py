@@ -97,7 +97,7 @@ import math
 import numpy as np
 from scipy import integrate, interpolate, special
 
-from bouncelab.errors import ParameterError
+from model.errors import ParameterError
 
 _LN_STEP = 0.01  # grid step in ln T for the numeric theory: interpolation error << 1e-6
 

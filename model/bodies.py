@@ -54,7 +54,7 @@ import math
 
 import numpy as np
 
-from bouncelab.errors import ParameterError
+from model.errors import ParameterError
 
 
 def _positive(name, value):

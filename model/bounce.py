@@ -84,10 +84,10 @@ import math
 import numpy as np
 from numba import njit
 
-from bouncelab.errors import ParameterError
 from model.bodies import Dumbbell, RigidBody, Sphere
 from model.cor import pade14_scalar
 from model.drag import drag_acceleration
+from model.errors import ParameterError
 from model.impact import _impact_kernel, contact_law_code, impact_energy_change_kernel
 from model.rotation import (
     axis_rotation,

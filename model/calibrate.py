@@ -43,9 +43,9 @@ import warnings
 import numpy as np
 from scipy.optimize import OptimizeWarning, curve_fit
 
-from bouncelab.errors import FitError, ParameterError
 from model.calibration import SCHEMA, VERSION, validate_calibration
 from model.cor import eps_pade14
+from model.errors import FitError, ParameterError
 from model.stats import DV_DEFAULT_MPS, MIN_SAMPLES, fit_bins, sigma_r
 
 MIN_LAW_BINS = 3  # fewest bins a law is fitted to (the 2-parameter laws keep >= 1 dof)

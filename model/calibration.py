@@ -80,8 +80,8 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from bouncelab.errors import ParameterError
 from model.cor import eps_pade14, eps_pade36, pade14_scalar, pade36_scalar
+from model.errors import ParameterError
 
 SCHEMA = "bouncelab.calibration"
 VERSION = 1

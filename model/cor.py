@@ -46,7 +46,7 @@ import math
 import numpy as np
 from numba import njit
 
-from bouncelab.errors import ParameterError
+from model.errors import ParameterError
 
 BETA_DEFAULT = 0.0467  # s^(1/5) m^(-1/5): seed paper's fit of Eq. (9) to the steel-ball data
 C1_SERIES = 1.15345  # leading coefficient of the exact series, eps = 1 - C1 beta v^(1/5)

@@ -81,9 +81,9 @@ import math
 import numpy as np
 import pandas as pd
 
-from bouncelab.errors import ParameterError
 from model.cor import BETA_DEFAULT, eps_pade14
 from model.cor import _positive as _pos
+from model.errors import ParameterError
 from model.impact import LAW_FRICTIONLESS, LAW_ROUGH, contact_law_code
 
 

@@ -75,7 +75,7 @@ import math
 import numpy as np
 from numba import njit
 
-from bouncelab.errors import ParameterError
+from model.errors import ParameterError
 
 G_MPS2 = 9.81  # standard gravity used throughout bouncelab (matches Eq. (2) with g = 9.81)
 

@@ -99,7 +99,7 @@ import math
 import numpy as np
 from numba import njit
 
-from bouncelab.errors import ParameterError
+from model.errors import ParameterError
 
 LAW_PAPER, LAW_FRICTIONLESS, LAW_ROUGH = 0, 1, 2  # codes of the contact laws (module docstring)
 CONTACT_LAWS = ("paper", "frictionless", "rough")  # names, index = code

@@ -39,7 +39,7 @@ import math
 import numpy as np
 from numba import njit
 
-from bouncelab.errors import ParameterError
+from model.errors import ParameterError
 
 
 @njit(cache=True)

@@ -62,8 +62,8 @@ import math
 import numpy as np
 from numba import njit
 
-from bouncelab.errors import ParameterError
 from model.cor import _positive as _positive_float
+from model.errors import ParameterError
 
 POINTS_PER_CELL = 3.0  # target mean occupancy of a grid cell (fewer: more empty lookups)
 N_RADIUS_CLASSES = 16  # classes of a radius distribution: search slack rho_max/16 per class

@@ -66,7 +66,6 @@ import math
 import numpy as np
 from numba import njit
 
-from bouncelab.errors import ParameterError
 from model.bounce import (
     C_VNP,
     G_MPS2,
@@ -83,6 +82,7 @@ from model.bounce import (
     record_impact,
 )
 from model.cor import pade14_scalar
+from model.errors import ParameterError
 from model.impact import _impact_kernel, contact_law_code
 from model.rotation import axis_rotation
 from model.rough import ExplicitRoughSphere, StatisticalRoughSphere, _support_query

@@ -51,7 +51,6 @@ import math
 import numpy as np
 import pandas as pd
 
-from bouncelab.errors import ParameterError, SceneError
 from model.bodies import Dumbbell, Sphere
 from model.bounce import (
     C_ASP,
@@ -76,6 +75,7 @@ from model.bounce import (
     simulate_drops,
 )
 from model.cor import BETA_DEFAULT, beta_from_material
+from model.errors import ParameterError, SceneError
 from model.rough import ExplicitRoughSphere, StatisticalRoughSphere
 
 COLUMNS = (

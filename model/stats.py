@@ -52,8 +52,8 @@ import numpy as np
 import pandas as pd
 from numba import njit
 
-from bouncelab.errors import FitError, ParameterError
 from model.calibration import ald_cdf, ald_ppf_array
+from model.errors import FitError, ParameterError
 
 DV_DEFAULT_MPS = 0.01  # seed paper Eq. (10): window half-width delta V
 MIN_SAMPLES = 20  # below this a per-bin fit is flagged "few_samples"
