@@ -1,4 +1,4 @@
-"""Error budget of a bouncing-ball COR measurement (seed paper Sec. 2.1 and 2.3).
+"""Error budget of a simulated COR measurement, one error source at a time (seed paper Sec. 2.1).
 
 The seed paper lists six sources of error of the COR measured from the sound of a
 bouncing ball (Sec. 2.1): the uncertainty of the impact time picked from the sound,
@@ -7,11 +7,13 @@ and eccentricity. Its point is that an error that looks small against ε is larg
 against the inelasticity ``1 - ε``: σ = 5×10⁻³ is 20–50 % of ``1 - ε`` for a glass bead
 with L/R̃ = 0.02 (Sec. 2.3.2).
 
-:func:`error_budget` measures each source on its own by simulating the scene with only
-that source switched on (all others ideal: a perfect sphere, no drag, no wear, every
-impact at the same place, exact impact times) and analysing the result end to end,
-then with all the scene's sources on together. :func:`recording_budget` estimates the
-timing part of a *real* recording from the data alone and what is left for the ball.
+This module holds one analysis, the *scene* budget: :func:`error_budget` measures each
+source on its own by simulating the scene with only that source switched on (all others
+ideal: a perfect sphere, no drag, no wear, every impact at the same place, exact impact
+times) and analysing the result end to end, then with all the scene's sources on
+together. The budget of a *real* recording (what its timing explains, from the data
+alone) is :mod:`acoustics.recording_budget`; the Markdown and JSON reports of both are
+:mod:`acoustics.budget_report`; the figures :mod:`acoustics.figures_budget`.
 
 Definitions (every source, every V bin)
 ---------------------------------------
@@ -46,7 +48,7 @@ merged into the first one (its time, its pre-impact speed), as the detector does
 is cut at its first impact off the plate (the ball has rolled off). For ``timing`` the
 report also says how often the error lies within the detector's own propagated
 ``eps_err`` (68 % if its ``tau_err_s`` is a calibrated 1-sigma error): the check of what
-:func:`recording_budget` relies on for real recordings.
+:func:`acoustics.recording_budget.recording_budget` relies on for real recordings.
 
 References
 ----------
@@ -63,8 +65,9 @@ import time
 import numpy as np
 import pandas as pd
 
+from acoustics.budget_bins import MIN_PER_BIN, bin_count, checked_edges, log_edges
 from acoustics.onset import DetectorSettings, settings_from_options
-from model.errors import FitError, ParameterError, SceneError
+from model.errors import ParameterError, SceneError
 
 #: Names of the error sources, in the order the seed paper lists them (Sec. 2.1).
 SOURCES = ("timing", "location", "air_drag", "wear", "roughness", "eccentricity")
@@ -73,9 +76,7 @@ G_MPS2 = 9.81  # gravitational acceleration used by Eq. (2)
 # contacts closer than the detector's shortest resolved flight (2.5 ms) are one impact
 MERGE_S = DetectorSettings().min_interval_s
 MATCH_S = 0.5e-3  # 0.5 ms: a detected onset this close to a true arrival is that impact
-MIN_PER_BIN = 5  # fewer values than this in a V bin give NaN statistics
 N_BINS = 6  # default number of (logarithmic) V bins
-N_NEIGHBOURS = 10  # running median of a recording's eps: 10 nearest impacts in V
 
 # Sections that switch a mechanical error source on (absent section = not modelled).
 _OPTIONAL_PHYSICS = ("roughness", "eccentricity", "air", "wear")
@@ -219,10 +220,6 @@ def merge_close_contacts(impacts: pd.DataFrame, *, merge_s: float = MERGE_S) -> 
     return out.reset_index(drop=True)
 
 
-def _log_edges(lo: float, hi: float, n: int) -> np.ndarray:
-    return np.geomspace(lo, hi, n + 1)
-
-
 def default_V_edges(scene: dict, *, n_bins: int = N_BINS) -> np.ndarray:
     """Logarithmic V bins from ``[drop] v_min_mps`` to the first impact speed √(2 g h_max)."""
     drop = scene.get("drop") or {}
@@ -234,33 +231,16 @@ def default_V_edges(scene: dict, *, n_bins: int = N_BINS) -> np.ndarray:
             f"[drop] v_min_mps = {lo:g} m/s is not below the first impact speed "
             f"{hi:.3g} m/s of height_m: nothing to measure"
         )
-    return _log_edges(lo, hi * 1.0001, n_bins)
+    return log_edges(lo, hi * 1.0001, n_bins)
 
 
 def _valid_edges(V_bins, scene) -> np.ndarray:
     if V_bins is None:
         return default_V_edges(scene)
-    if isinstance(V_bins, int | np.integer) and not isinstance(V_bins, bool):
-        if not 1 <= V_bins <= 1000:
-            raise ParameterError(f"V_bins: number of bins must be in 1..1000, got {V_bins}")
-        return default_V_edges(scene, n_bins=int(V_bins))
-    try:
-        edges = np.asarray(V_bins, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(
-            f"V_bins: must be a bin count or a list of edges, got {V_bins!r}"
-        ) from None
-    if (
-        edges.ndim != 1
-        or edges.size < 2
-        or not np.all(np.isfinite(edges))
-        or np.any(np.diff(edges) <= 0)
-        or edges[0] < 0
-    ):
-        raise ParameterError(
-            f"V_bins: edges must be >= 0, finite and strictly increasing (m/s), got {V_bins!r}"
-        )
-    return edges
+    n_bins = bin_count(V_bins, max_bins=1000)
+    if n_bins is not None:
+        return default_V_edges(scene, n_bins=n_bins)
+    return checked_edges(V_bins)
 
 
 def bin_errors(V_mps, err, eps_ref, edges, *, min_per_bin: int = MIN_PER_BIN) -> dict:
@@ -657,423 +637,13 @@ def error_budget(
     return result
 
 
-# ------------------------------------------------------------------------- reports
-_JSON_KEYS = ("V_mps", "eps_bias", "eps_std", "rel_err_1m_eps", "seconds")
-
-
-def budget_json(result: dict) -> dict:
-    """The ``--json`` object: ``{"sources": {NAME: {V_mps, eps_bias, eps_std,
-    rel_err_1m_eps, seconds}}, "total": {...}}`` (exactly these keys)."""
-
-    def pick(part):
-        return {k: part[k] for k in _JSON_KEYS}
-
-    total = result.get("total")
-    return {
-        "sources": {name: pick(part) for name, part in result["sources"].items()},
-        "total": pick(total) if total is not None else None,
-    }
-
-
-def _fmt(x, spec=".2e") -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "–"
-    return format(x, spec)
-
-
-_MD_HEADER = (
-    "| source | V (m/s) | n | bias of ε | std of ε | rel. error of 1−ε | time (s) |\n"
-    "|---|---:|---:|---:|---:|---:|---:|\n"
+# Re-exports for this session only: bouncelab/commands/budget.py imports the recording
+# budget and the reports from here while it is being moved onto the Python API. New
+# code imports them from their own modules.
+from acoustics.budget_report import (  # noqa: E402, F401
+    budget_json,
+    budget_markdown,
+    recording_json,
+    recording_markdown,
 )
-
-
-def _md_rows(name: str, part: dict) -> str:
-    rows = []
-    for k, V in enumerate(part["V_mps"]):
-        sec = _fmt(part["seconds"], ".2f") if k == 0 else ""
-        rows.append(
-            f"| {name if k == 0 else ''} | {V:.3f} | {part['n'][k]} | "
-            f"{_fmt(part['eps_bias'][k], '+.2e')} | {_fmt(part['eps_std'][k])} | "
-            f"{_fmt(100 * part['rel_err_1m_eps'][k], '.3g')} % | {sec} |"
-        )
-    return "\n".join(rows) + "\n"
-
-
-def budget_markdown(result: dict, *, title: str = "Error budget") -> str:
-    """Markdown report of :func:`error_budget`: one row per source and V bin."""
-    out = [f"## {title}\n\n", _MD_HEADER]
-    for name, part in result["sources"].items():
-        out.append(_md_rows(name, part))
-    if result.get("total") is not None:
-        out.append(_md_rows("**total**", result["total"]))
-    out.append("\n")
-    if result["sources"]:
-        q = ", ".join(
-            f"{v:.3f}: {_fmt(s)}"
-            for v, s in zip(
-                next(iter(result["sources"].values()))["V_mps"],
-                result["quadrature_std"],
-                strict=True,
-            )
-        )
-        out.append(f"Quadrature sum of the single-source std's (V: std): {q}.\n\n")
-    notes = []
-    for name, part in [*result["sources"].items(), ("total", result.get("total"))]:
-        if part is None:
-            continue
-        info = part["info"]
-        bits = [f"{info['n_impacts']} simulated contacts"]
-        if info.get("n_merged"):
-            bits.append(f"{info['n_merged']} merged as double contacts")
-        if info.get("n_drops_off_plate"):
-            bits.append(f"{info['n_drops_off_plate']} drops cut where the bead left the plate")
-        if "n_missed" in info:
-            bits.append(
-                f"{info['n_missed']} missed / {info['n_spurious']} spurious detections "
-                f"at {info['fs_Hz']:.0f} Hz, onsets picked "
-                f"{info['onset_offset_median_s'] * 1e6:.1f} µs after the true arrival "
-                f"(median) with {info['onset_jitter_s'] * 1e6:.1f} µs std"
-            )
-            if "eps_err_coverage" in info:
-                bits.append(
-                    f"|error| ≤ the detector's eps_err for "
-                    f"{100 * info['eps_err_coverage']:.0f} % of ε (68 % if calibrated)"
-                )
-        if "travel_time_spread_s" in info:
-            bits.append(
-                f"travel times to the sensor range over {info['travel_time_spread_s'] * 1e6:.1f} µs"
-            )
-        if "eq1_eps_std" in info:
-            bits.append(
-                "std of Eq. (1) ε (velocities, as Figs. 6/9) per bin: "
-                + ", ".join(_fmt(x) for x in info["eq1_eps_std"])
-            )
-        secs = [f"{k[8:]} {v:.2f} s" for k, v in info.items() if k.startswith("seconds_")]
-        notes.append(f"- {name}: {', '.join(bits)}; {', '.join(secs)}.\n")
-    out.extend(notes)
-    out.append(
-        f"\nBias and std are of ε_meas − ε_ref per V bin (true pre-impact speed); ε_ref is "
-        f"Eq. (9) with the un-worn β = {result['beta']:.4g} (location: Eq. (2) on the impact "
-        "times; timing: Eq. (2) on the true arrival times). Rel. error of 1−ε = "
-        "√(bias² + std²) / (1 − ⟨ε_ref⟩).\n"
-    )
-    return "".join(out)
-
-
-# ------------------------------------------------------------- real recordings (item 6)
-def _robust_std(x) -> float:
-    """1.4826 × median absolute deviation: the std of the Gaussian bulk of ``x``."""
-    x = np.asarray(x, dtype=float)
-    return float(1.4826 * np.median(np.abs(x - np.median(x)))) if x.size else math.nan
-
-
-def _fit_power_law(V, eps):
-    """Fit ``ε = 1 − δ V^η`` (δ >= 0, 0 <= η <= 3); returns (δ, η, ε_fit(V) callable)."""
-    from scipy.optimize import least_squares
-
-    one_m = np.clip(1.0 - eps, 1e-6, None)
-    # start from the straight line in log-log (robust enough for a starting point)
-    A = np.vstack([np.ones_like(V), np.log(V)]).T
-    c, *_ = np.linalg.lstsq(A, np.log(one_m), rcond=None)
-    x0 = np.array([math.exp(c[0]), float(np.clip(c[1], 0.01, 3.0))])
-
-    def resid(p):
-        return (1.0 - p[0] * V ** p[1]) - eps
-
-    # 0 <= eta: the inelasticity of a viscoelastic ball grows with the impact speed
-    # (Eq. (9): 1 - eps ~ V^(1/5)); a negative eta would let a few low-speed outliers
-    # bend the law without bound at the low end
-    bounds = ([0.0, 0.0], [np.inf, 3.0])
-    fit = least_squares(resid, x0, bounds=bounds)
-    # refit with a soft-L1 loss on the scale of the bulk: a few wild ε (a second ball,
-    # a rattle) must not bend the law the others follow
-    scale = max(_robust_std(resid(fit.x)), 1e-9)
-    fit = least_squares(resid, fit.x, bounds=bounds, loss="soft_l1", f_scale=scale)
-    delta, eta = (float(v) for v in fit.x)
-    return delta, eta, (lambda v: 1.0 - delta * np.asarray(v, dtype=float) ** eta)
-
-
-# flags of acoustics.sequence that make a row's ε untrustworthy ("eps>1", "clipped" and
-# "end" are kept: ε > 1 is a legitimate measurement, "end" rows have no ε anyway)
-_BAD_FLAGS = frozenset(("missed?", "double?", "unresolved", "isolated", "short"))
-_BAD_FLIGHT = frozenset(("missed?", "double?"))  # the flight *before* the flagged impact
-
-
-def _trusted_rows(table: pd.DataFrame) -> np.ndarray:
-    """Rows whose ε uses no suspicious flight: own flag clean, next flight not suspicious."""
-    flags = [set(str(f).split(";")) if isinstance(f, str) else set() for f in table["flag"]]
-    own = np.array([not (f & _BAD_FLAGS) for f in flags], dtype=bool)
-    nxt_bad = np.array([bool(f & _BAD_FLIGHT) for f in flags[1:]] + [False], dtype=bool)
-    if "sequence" in table.columns:
-        seq = table["sequence"].to_numpy()
-        nxt_bad &= np.r_[seq[1:] == seq[:-1], False]
-    return own & ~nxt_bad
-
-
-def loo_running_median(V, eps, *, k: int = N_NEIGHBOURS) -> np.ndarray:
-    """Median of the ``k`` impacts nearest in V order to each impact, the impact left out.
-
-    Leaving the impact out makes its residual ``ε_i − m_i`` the sum of two independent
-    parts: for Gaussian scatter σ its variance is ``σ² (1 + π/(2k))`` (the median of k
-    values has variance ``π σ²/(2k)``), which :func:`recording_budget` divides out.
-    At the ends of the V range the window shifts inwards to keep k neighbours.
-    """
-    V = np.asarray(V, dtype=float)
-    eps = np.asarray(eps, dtype=float)
-    n = V.size
-    order = np.argsort(V, kind="stable")
-    e = eps[order]
-    out_sorted = np.empty(n)
-    h = k // 2
-    for j in range(n):
-        lo = min(max(j - h, 0), max(n - 1 - k, 0))
-        idx = [m for m in range(lo, min(lo + k + 1, n)) if m != j][:k]
-        out_sorted[j] = np.median(e[idx])
-    out = np.empty(n)
-    out[order] = out_sorted
-    return out
-
-
-def recording_budget(
-    table: pd.DataFrame, *, V_bins=4, min_per_bin: int = MIN_PER_BIN, smooth: str = "median"
-) -> dict:
-    """Timing part of the COR scatter of a real recording, estimated from the data alone.
-
-    Two numbers per V bin and overall:
-
-    * ``eps_pick_std``: the onset-pick uncertainty propagated to ε, the RMS of the
-      analysed table's ``eps_err`` column (from ``tau_err_s`` of the three impacts);
-    * ``eps_resid_std``: the RMS residual of ε about a smooth ε(V): by default
-      (``smooth="median"``) the leave-one-out running median of the ``N_NEIGHBOURS``
-      impacts nearest in V (:func:`loo_running_median`; no functional form assumed,
-      robust to outliers, variance corrected by ``1 + π/(2k)``), or
-      (``smooth="power"``) a fitted law ``ε(V) = 1 − δ V^η`` (least squares refitted with
-      a soft-L1 loss on the scale of the bulk; corrected for the two fitted parameters).
-      It holds the timing scatter *and* the ball's own. ``eps_resid_robust_std``
-      (1.4826 × MAD) is the same for the bulk of the data; when it is far below the RMS,
-      a few outliers dominate and the verdict says so.
-
-    Flagged rows whose ε uses a suspicious flight (``missed?``, ``double?`` on the impact
-    or on the next one, ``unresolved``, ``isolated``, ``short``) are left out; ``eps>1``
-    and ``clipped`` rows are kept (ε > 1 is a legitimate measurement).
-
-    What is left for the particle is the quadrature difference
-    ``particle_std = sqrt(eps_resid_std² − eps_pick_std²)``, with the uncertainty that
-    follows from the standard error ``eps_resid_std / sqrt(2 (n − 1))`` of a standard
-    deviation (Gaussian approximation; ALD-tailed data make it optimistic). When the
-    difference is not positive at two of its standard errors, the timing part explains
-    all of the scatter (``timing_explains_all``) and ``particle_upper`` (≈ 95 %) is the
-    bound left for the particle (if ``eps_pick_std`` exceeds the scatter significantly, the
-    propagated pick error over-estimates the timing error and the bound is the scatter's
-    own, ``eps_resid_std + 2 se``).
-
-    Parameters
-    ----------
-    table : pandas.DataFrame
-        Output of :func:`acoustics.pipeline.analyse_recording` (columns ``V_mps, eps,
-        eps_err`` and optionally ``flag``); flagged rows and rows without ε are ignored.
-    V_bins : int or array_like
-        Number of logarithmic bins over the measured V range, or edges (m/s).
-
-    Returns
-    -------
-    dict
-        ``V_mps``, ``n``, ``eps_pick_std``, ``eps_resid_std``, ``eps_resid_std_err``,
-        ``eps_resid_robust_std``, ``particle_std``, ``particle_std_err``, ``particle_upper``,
-        ``timing_explains_all``, ``rel_err_1m_eps_pick``, ``rel_err_1m_eps_resid`` (lists
-        per bin), ``overall`` (the same as scalars over all impacts), ``fit``
-        (``delta``, ``eta``), ``verdict`` (one sentence).
-
-    References
-    ----------
-    Seed paper Eq. (2), Sec. 2.1; ⟨ε⟩ = 1 − δ V^η as in the paper's calibration.
-    """
-    if not isinstance(table, pd.DataFrame):
-        raise ParameterError("table: must be a pandas DataFrame (the analysed impact table)")
-    missing = [c for c in ("V_mps", "eps", "eps_err") if c not in table.columns]
-    if missing:
-        raise ParameterError(
-            f"table: missing column(s) {', '.join(missing)} (give the output of bouncelab analyse)"
-        )
-    V = pd.to_numeric(table["V_mps"], errors="coerce").to_numpy(float)
-    eps = pd.to_numeric(table["eps"], errors="coerce").to_numpy(float)
-    eps_err = pd.to_numeric(table["eps_err"], errors="coerce").to_numpy(float)
-    ok = np.isfinite(V) & np.isfinite(eps) & np.isfinite(eps_err) & (V > 0) & (eps_err >= 0)
-    if "flag" in table.columns:
-        ok &= _trusted_rows(table)
-    V, eps, eps_err = V[ok], eps[ok], eps_err[ok]
-    n_all = V.size
-    if n_all < max(min_per_bin, 5):
-        raise FitError(
-            f"only {n_all} usable impacts with ε (unflagged, finite); need at least "
-            f"{max(min_per_bin, 5)} for a timing budget"
-        )
-    delta, eta, law = _fit_power_law(V, eps)
-    if smooth == "power":
-        smooth_eps = law(V)
-        dof = n_all / (n_all - 2.0)  # two fitted parameters
-    elif smooth == "median":
-        k = min(N_NEIGHBOURS, n_all - 1)
-        smooth_eps = loo_running_median(V, eps, k=k)
-        dof = 1.0 / (1.0 + math.pi / (2.0 * k))  # leave-one-out median residual
-    else:
-        raise ParameterError(f"smooth: must be 'median' or 'power', got {smooth!r}")
-    resid = eps - smooth_eps
-    if isinstance(V_bins, int | np.integer) and not isinstance(V_bins, bool):
-        if not 1 <= V_bins <= 100:
-            raise ParameterError(f"V_bins: number of bins must be in 1..100, got {V_bins}")
-        edges = _log_edges(V.min(), V.max() * 1.0001, int(V_bins))
-    else:
-        edges = _valid_edges(V_bins, {})
-
-    def summary(sel):
-        n = int(sel.sum())
-        nan = dict.fromkeys(
-            (
-                "eps_pick_std",
-                "eps_resid_std",
-                "eps_resid_std_err",
-                "eps_resid_robust_std",
-                "particle_std",
-                "particle_std_err",
-                "particle_upper",
-                "rel_err_1m_eps_pick",
-                "rel_err_1m_eps_resid",
-            ),
-            math.nan,
-        )
-        if n < min_per_bin:
-            return {"n": n, **nan, "timing_explains_all": None}
-        pick = float(np.sqrt(np.mean(eps_err[sel] ** 2)))
-        res = float(np.sqrt(np.mean(resid[sel] ** 2) * dof))
-        res_se = res / math.sqrt(2.0 * (n - 1))
-        diff = res**2 - pick**2
-        diff_se = 2.0 * res * res_se
-        explains = bool(diff < 2.0 * diff_se)
-        if diff > 0:
-            part = math.sqrt(diff)
-            part_se = diff_se / (2.0 * part)
-        else:
-            part, part_se = 0.0, math.nan
-        # ≈95 % bound on the particle's part; when the propagated pick error alone exceeds
-        # the observed scatter (eps_err over-estimates), only the scatter itself bounds it
-        hi = diff + 2.0 * diff_se
-        upper = math.sqrt(hi) if hi > 0 else res + 2.0 * res_se
-        one_m = float(np.mean(1.0 - smooth_eps[sel]))
-        return {
-            "n": n,
-            "eps_pick_std": pick,
-            "eps_resid_std": res,
-            "eps_resid_std_err": res_se,
-            "eps_resid_robust_std": _robust_std(resid[sel]),
-            "particle_std": part,
-            "particle_std_err": part_se,
-            "particle_upper": upper,
-            "timing_explains_all": explains,
-            "rel_err_1m_eps_pick": pick / one_m if one_m > 0 else math.nan,
-            "rel_err_1m_eps_resid": res / one_m if one_m > 0 else math.nan,
-        }
-
-    which = np.searchsorted(edges, V, side="right") - 1
-    per_bin = [summary(which == b) for b in range(len(edges) - 1)]
-    out = {"V_mps": [float(math.sqrt(edges[b] * edges[b + 1])) for b in range(len(edges) - 1)]}
-    for k in per_bin[0]:
-        out[k] = [p[k] for p in per_bin]
-    overall = summary(np.ones(n_all, dtype=bool))
-    out["overall"] = overall
-    out["fit"] = {
-        "form": "1 - delta*V**eta",
-        "delta": delta,
-        "eta": eta,
-        "V_range_mps": [float(V.min()), float(V.max())],
-    }
-    out["smooth"] = smooth
-    order = np.argsort(V)
-    out["smooth_curve"] = {"V_mps": V[order].tolist(), "eps": smooth_eps[order].tolist()}
-    out["n_used"] = n_all
-    out["n_rows"] = int(len(table))
-    ratio = overall["eps_pick_std"] / overall["eps_resid_std"] if overall["eps_resid_std"] else 0
-    if overall["timing_explains_all"]:
-        out["verdict"] = (
-            f"the onset-pick uncertainty (std {overall['eps_pick_std']:.2e}) explains all of the "
-            f"scatter of ε about the smooth law (std {overall['eps_resid_std']:.2e}): the "
-            f"particle's own scatter is below {overall['particle_upper']:.2e} (≈95 %)"
-        )
-    else:
-        out["verdict"] = (
-            f"timing explains {100 * ratio**2:.2g} % of the variance of ε about the smooth law "
-            f"(pick std {overall['eps_pick_std']:.2e} of residual std "
-            f"{overall['eps_resid_std']:.2e}); left for the particle: std "
-            f"{overall['particle_std']:.2e} ± {overall['particle_std_err']:.1e}"
-        )
-    rob = overall["eps_resid_robust_std"]
-    if rob < 0.5 * overall["eps_resid_std"]:
-        out["verdict"] += (
-            f"; the residual std is dominated by a few outliers (the bulk's "
-            f"robust std is {rob:.2e}: check the flagged and the extreme ε)"
-        )
-    return out
-
-
-def recording_json(rb: dict) -> dict:
-    """The ``--json`` object of ``budget --recording``: timing part, residual, particle."""
-    keys_t = ("V_mps", "n", "eps_pick_std", "rel_err_1m_eps_pick")
-    keys_r = (
-        "V_mps",
-        "n",
-        "eps_resid_std",
-        "eps_resid_std_err",
-        "eps_resid_robust_std",
-        "rel_err_1m_eps_resid",
-    )
-    keys_p = ("V_mps", "particle_std", "particle_std_err", "particle_upper", "timing_explains_all")
-    return {
-        "sources": {"timing": {k: rb[k] for k in keys_t}},
-        "residual": {k: rb[k] for k in keys_r},
-        "particle": {k: rb[k] for k in keys_p},
-        "overall": rb["overall"],
-        "fit": rb["fit"],
-        "verdict": rb["verdict"],
-    }
-
-
-def recording_markdown(rb: dict, *, title: str = "Timing budget of a recording") -> str:
-    """Markdown report of :func:`recording_budget`."""
-    f = rb["fit"]
-    out = [
-        f"## {title}\n\n",
-        f"{rb['n_used']} of {rb['n_rows']} impacts used (unflagged, with ε), V = "
-        f"{f['V_range_mps'][0]:.3f}–{f['V_range_mps'][1]:.3f} m/s. Residuals about "
-        + (
-            f"the leave-one-out running median of the {N_NEIGHBOURS} impacts nearest in V"
-            if rb.get("smooth") == "median"
-            else "the fitted law"
-        )
-        + f" (fitted law for reference: ε(V) = 1 − {f['delta']:.4g}·V^{f['eta']:.3g}).\n\n",
-        "| V (m/s) | n | pick std of ε (timing) | residual std of ε | robust residual std |"
-        " left for the particle | rel. error of 1−ε (timing) | timing explains all (2σ) |\n",
-        "|---:|---:|---:|---:|---:|---:|---:|:---:|\n",
-    ]
-
-    def row(label, p):
-        if p["timing_explains_all"] is None:
-            return f"| {label} | {p['n']} | – | – | – | – | – | – |\n"
-        part = (
-            f"< {_fmt(p['particle_upper'])}"
-            if p["timing_explains_all"]
-            else f"{_fmt(p['particle_std'])} ± {_fmt(p['particle_std_err'], '.1e')}"
-        )
-        return (
-            f"| {label} | {p['n']} | {_fmt(p['eps_pick_std'])} | "
-            f"{_fmt(p['eps_resid_std'])} ± {_fmt(p['eps_resid_std_err'], '.1e')} | "
-            f"{_fmt(p['eps_resid_robust_std'])} | {part} | "
-            f"{_fmt(100 * p['rel_err_1m_eps_pick'], '.3g')} % | "
-            f"{'yes' if p['timing_explains_all'] else 'no'} |\n"
-        )
-
-    keys = [k for k in rb if isinstance(rb[k], list) and k != "V_mps"]
-    for b, V in enumerate(rb["V_mps"]):
-        out.append(row(f"{V:.3f}", {k: rb[k][b] for k in keys}))
-    out.append(row("all", rb["overall"]))
-    out.append(f"\nVerdict: {rb['verdict']}.\n")
-    return "".join(out)
+from acoustics.recording_budget import recording_budget  # noqa: E402, F401

@@ -84,7 +84,7 @@ def recording_budget_figure(table, rb: dict, *, title: str | None = None) -> Fig
     table : pandas.DataFrame
         The analysed impact table the budget was computed from (``V_mps``, ``eps``).
     rb : dict
-        Output of :func:`acoustics.budget.recording_budget`.
+        Output of :func:`acoustics.recording_budget.recording_budget`.
     """
     fig = Figure(figsize=(10.5, 4.2), layout="constrained")
     ax_d, ax_s = fig.subplots(1, 2)

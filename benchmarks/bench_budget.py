@@ -16,8 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from acoustics.budget import budget_markdown, error_budget, recording_budget, recording_markdown
+from acoustics.budget import error_budget
+from acoustics.budget_report import budget_markdown, recording_markdown
 from acoustics.pipeline import analyse_recording
+from acoustics.recording_budget import recording_budget
 from bouncelab.scene import load_scene
 
 REPO = Path(__file__).resolve().parents[1]

@@ -12,8 +12,8 @@ share of |z| <= 1 (target 0.60-0.76), <= 2 (0.92-0.98) and the RMS of z (0.8-1.2
 
 Real recordings (``/work/shared/real/*.wav``): no truth, so a self-consistency check, the
 normalised residuals of eps about a smooth law of V (leave-one-out running median of the
-10 impacts nearest in V, acoustics.budget) divided by eps_err: where timing dominates the
-scatter their RMS is ~1 (> 1 where the ball itself scatters).
+10 impacts nearest in V, acoustics.recording_budget) divided by eps_err: where timing
+dominates the scatter their RMS is ~1 (> 1 where the ball itself scatters).
 
 Run: ``PYTHONPATH=. python benchmarks/bench_calibration.py [--quick] [--error-method ...]``
 """
@@ -199,7 +199,7 @@ def run_stress(args) -> list[dict]:
 
 def run_real(args) -> None:
     """Self-consistency on the real recordings: eps residuals about a smooth eps(V) / eps_err."""
-    from acoustics.budget import _trusted_rows, loo_running_median
+    from acoustics.recording_budget import loo_running_median, trusted_rows
 
     files = sorted(Path(args.real_dir).glob("*.wav"))
     print(
@@ -208,7 +208,7 @@ def run_real(args) -> None:
     )
     for f in files:
         table, _ = analyse_recording(f, **args.error_opts)
-        ok = _trusted_rows(table) & np.isfinite(table["eps"].to_numpy(float))
+        ok = trusted_rows(table) & np.isfinite(table["eps"].to_numpy(float))
         tab = table[ok]
         V, eps, err = (tab[c].to_numpy(float) for c in ("V_mps", "eps", "eps_err"))
         res = (eps - loo_running_median(V, eps)) / np.sqrt(1 + np.pi / 20)

@@ -1,4 +1,7 @@
-"""Error budget (acoustics/budget.py): arithmetic, definitions, physics claims, bad input."""
+"""Error budgets (acoustics/budget.py, recording_budget.py, budget_report.py).
+
+Arithmetic, definitions, physics claims, bad input.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +13,8 @@ import pandas as pd
 import pytest
 
 from acoustics import budget as B
+from acoustics import budget_report as report
+from acoustics import recording_budget as RB
 from bouncelab.errors import FitError, ParameterError, SceneError
 from bouncelab.scene import validate_scene
 
@@ -123,7 +128,7 @@ def test_json_schema_is_exact():
         "seconds": 0.1,
         "info": {},
     }
-    obj = B.budget_json({"sources": {"wear": part, "air_drag": part}, "total": part})
+    obj = report.budget_json({"sources": {"wear": part, "air_drag": part}, "total": part})
     assert set(obj) == {"sources", "total"}
     assert set(obj["sources"]) == {"wear", "air_drag"}
     for p in [*obj["sources"].values(), obj["total"]]:
@@ -147,7 +152,7 @@ def _recording_table(rng, *, n, sigma_t, sigma_p, delta=0.05, eta=0.16):
 
 
 def test_recording_budget_timing_explains_all(rng):
-    rb = B.recording_budget(_recording_table(rng, n=3000, sigma_t=1e-3, sigma_p=0.0))
+    rb = RB.recording_budget(_recording_table(rng, n=3000, sigma_t=1e-3, sigma_p=0.0))
     o = rb["overall"]
     assert o["timing_explains_all"] is True
     assert o["eps_pick_std"] == pytest.approx(1e-3, rel=1e-12)
@@ -158,7 +163,7 @@ def test_recording_budget_timing_explains_all(rng):
 
 
 def test_recording_budget_finds_the_particle_part(rng):
-    rb = B.recording_budget(_recording_table(rng, n=3000, sigma_t=1e-3, sigma_p=3e-3))
+    rb = RB.recording_budget(_recording_table(rng, n=3000, sigma_t=1e-3, sigma_p=3e-3))
     o = rb["overall"]
     assert o["timing_explains_all"] is False
     assert abs(o["particle_std"] - 3e-3) < 3 * o["particle_std_err"]
@@ -176,13 +181,13 @@ def test_recording_budget_ignores_flagged_and_missing_rows(rng):
     nan = tab.iloc[:5].copy()
     nan["eps"] = np.nan
     nan["sequence"] = 2
-    rb = B.recording_budget(pd.concat([tab, bad, nan], ignore_index=True))
+    rb = RB.recording_budget(pd.concat([tab, bad, nan], ignore_index=True))
     assert rb["n_used"] == 200 and rb["n_rows"] == 225
     assert rb["overall"]["eps_resid_std"] < 2e-3
     # a suspicious flight spoils both ε that use it: the impact before is dropped too
     tab.loc[50, "flag"] = "double?"
     tab.loc[120, "flag"] = "eps>1"  # legitimate measurement: kept
-    assert B.recording_budget(tab)["n_used"] == 198
+    assert RB.recording_budget(tab)["n_used"] == 198
 
 
 @pytest.mark.parametrize(
@@ -197,16 +202,16 @@ def test_recording_budget_ignores_flagged_and_missing_rows(rng):
 )
 def test_recording_budget_bad_input(table, err):
     with pytest.raises(err):
-        B.recording_budget(table)
+        RB.recording_budget(table)
 
 
 def test_recording_budget_good_input_beside_bad(rng):
-    rb = B.recording_budget(_recording_table(rng, n=40, sigma_t=1e-3, sigma_p=0.0), V_bins=2)
+    rb = RB.recording_budget(_recording_table(rng, n=40, sigma_t=1e-3, sigma_p=0.0), V_bins=2)
     assert len(rb["V_mps"]) == 2 and sum(rb["n"]) == 40
     with pytest.raises(ParameterError):
-        B.recording_budget(_recording_table(rng, n=40, sigma_t=1e-3, sigma_p=0.0), V_bins=0)
-    assert "Verdict" in B.recording_markdown(rb)
-    assert set(B.recording_json(rb)["sources"]) == {"timing"}
+        RB.recording_budget(_recording_table(rng, n=40, sigma_t=1e-3, sigma_p=0.0), V_bins=0)
+    assert "Verdict" in report.recording_markdown(rb)
+    assert set(report.recording_json(rb)["sources"]) == {"timing"}
 
 
 # --------------------------------------------------------------------- bad scenes
@@ -397,10 +402,10 @@ def test_only_declared_sources_and_reproducible_subsets():
     )
     ok = np.isfinite(tb) & np.isfinite(sb)
     np.testing.assert_allclose(tb[ok], sb[ok], rtol=0.05)
-    md = B.budget_markdown(full)
+    md = report.budget_markdown(full)
     assert "| air_drag |" in md and "| wear |" in md and "**total**" in md
     assert "eccentricity" not in md and "timing" not in md.split("\n\n")[1]
-    obj = B.budget_json(full)
+    obj = report.budget_json(full)
     assert set(obj["sources"]) == {"air_drag", "wear"}
     assert len(obj["total"]["V_mps"]) == len(full["V_edges_mps"]) - 1
 
@@ -530,9 +535,9 @@ def test_timing_is_orders_of_magnitude_below_eccentricity():
 
 def test_recording_budget_outliers_are_named_not_fitted(rng):
     tab = _recording_table(rng, n=400, sigma_t=1e-3, sigma_p=0.0)
-    clean = B.recording_budget(tab)
+    clean = RB.recording_budget(tab)
     tab.loc[::40, "eps"] += 0.3  # 10 wild values (another ball, a rattle)
-    rb = B.recording_budget(tab)
+    rb = RB.recording_budget(tab)
     assert rb["fit"]["delta"] == pytest.approx(clean["fit"]["delta"], rel=0.05)
     assert rb["fit"]["eta"] == pytest.approx(clean["fit"]["eta"], abs=0.02)
     o = rb["overall"]
@@ -550,25 +555,25 @@ def test_recording_budget_smooth_choices(rng):
     tab = pd.DataFrame(
         {"V_mps": V, "eps": trend + rng.normal(0, 1e-3, n), "eps_err": np.full(n, 1e-3)}
     )
-    med = B.recording_budget(tab)
+    med = RB.recording_budget(tab)
     assert med["smooth"] == "median"
     assert med["overall"]["eps_resid_std"] == pytest.approx(1e-3, rel=0.05)
     assert med["overall"]["timing_explains_all"] is True
-    pw = B.recording_budget(tab, smooth="power")
+    pw = RB.recording_budget(tab, smooth="power")
     assert pw["overall"]["eps_resid_std"] > 2e-3  # the trend leaks into the residual
     pure = _recording_table(rng, n=n, sigma_t=1e-3, sigma_p=0.0)
-    assert B.recording_budget(pure, smooth="power")["overall"]["eps_resid_std"] == pytest.approx(
+    assert RB.recording_budget(pure, smooth="power")["overall"]["eps_resid_std"] == pytest.approx(
         1e-3, rel=0.05
     )
     with pytest.raises(ParameterError):
-        B.recording_budget(tab, smooth="spline")
+        RB.recording_budget(tab, smooth="spline")
 
 
 def test_loo_running_median_leaves_the_point_out():
     V = np.arange(12.0)
     eps = np.zeros(12)
     eps[5] = 100.0
-    m = B.loo_running_median(V, eps, k=4)
+    m = RB.loo_running_median(V, eps, k=4)
     assert m[5] == 0.0  # its own value is not in its window
     assert np.all(m[[0, 11]] == 0.0)
 
@@ -577,7 +582,7 @@ def test_recording_budget_overestimated_pick_error(rng):
     """eps_err three times the real scatter: the bound falls back on the scatter itself."""
     tab = _recording_table(rng, n=1000, sigma_t=1e-3, sigma_p=0.0)
     tab["eps_err"] = 3e-3
-    o = B.recording_budget(tab)["overall"]
+    o = RB.recording_budget(tab)["overall"]
     assert o["timing_explains_all"] is True
     assert o["particle_upper"] == pytest.approx(o["eps_resid_std"] + 2 * o["eps_resid_std_err"])
 
@@ -592,7 +597,7 @@ def test_figures_return_figures(rng):
     assert isinstance(fig, Figure) and len(fig.axes) == 2
     assert all(ax.get_yscale() == "log" for ax in fig.axes)
     tab = _recording_table(rng, n=60, sigma_t=1e-3, sigma_p=1e-3)
-    fig2 = recording_budget_figure(tab, B.recording_budget(tab))
+    fig2 = recording_budget_figure(tab, RB.recording_budget(tab))
     assert isinstance(fig2, Figure) and fig2.axes[1].get_yscale() == "log"
 
 

@@ -105,8 +105,9 @@ def _run_recording(args) -> int:
         if getattr(args, opt) is not None:
             raise ParameterError(f"--{opt} applies to a scene, not to --recording")
 
-    from acoustics.budget import recording_budget, recording_json, recording_markdown
+    from acoustics.budget_report import recording_json, recording_markdown
     from acoustics.pipeline import analyse_recording
+    from acoustics.recording_budget import recording_budget
 
     plot_path = Path(args.plot) / f"{path.stem}_budget.png" if args.plot else None
     plan = _plan(args, [path], f"{path.stem}_budget.png")
@@ -149,7 +150,8 @@ def run(args) -> int:
     import numpy as np
     from tqdm import tqdm
 
-    from acoustics.budget import budget_json, budget_markdown, declared_sources, error_budget
+    from acoustics.budget import declared_sources, error_budget
+    from acoustics.budget_report import budget_json, budget_markdown
     from bouncelab.scene import load_scene
 
     scene_path = Path(args.scene)
