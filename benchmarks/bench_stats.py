@@ -15,7 +15,8 @@ from scipy import stats
 from model.calibrate import calibrate, sample_bouncing
 from model.calibration import paper_calibration
 from model.drag import drag_constants, drag_corrected_cor, launch_speed_from_flight_time
-from model.stats import fit_ald, fit_bins, running_quantiles, sigma_r
+from model.laplace import fit_ald
+from model.stats import fit_bins, running_quantiles, sigma_r
 
 
 def _t(f):

@@ -76,8 +76,9 @@ import math
 import numpy as np
 from numba import njit
 
-from model.calibration import ald_params, ald_ppf
+from model.calibration import ald_params
 from model.cor import pade14_scalar
+from model.laplace import ald_ppf
 
 _TWO_PI = 2.0 * math.pi
 # counters (int64 array): candidates, accepted collisions, bound violations

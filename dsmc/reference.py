@@ -23,6 +23,7 @@ import numpy as np
 from dsmc.cooling import GMAX_FACTOR, maxwellian
 from model import calibration as cal
 from model.cor import eps_pade14
+from model.laplace import ald_sample
 
 
 def _eps(cor, gn_abs, rng):
@@ -31,8 +32,8 @@ def _eps(cor, gn_abs, rng):
     if cor.kind == "viscoelastic":
         return eps_pade14(gn_abs, beta=cor.beta)
     p = cal.evaluate_calibration(cor.calibration, gn_abs)
-    return cal.ald_ppf_array(
-        rng.random(gn_abs.size), eps_max=p["eps_max"], sigma_m=p["sigma_m"], sigma_p=p["sigma_p"]
+    return ald_sample(
+        rng, gn_abs.size, eps_max=p["eps_max"], sigma_m=p["sigma_m"], sigma_p=p["sigma_p"]
     )
 
 

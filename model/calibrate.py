@@ -46,7 +46,8 @@ from scipy.optimize import OptimizeWarning, curve_fit
 from model.calibration import SCHEMA, VERSION, validate_calibration
 from model.cor import eps_pade14
 from model.errors import FitError, ParameterError
-from model.stats import DV_DEFAULT_MPS, MIN_SAMPLES, fit_bins, sigma_r
+from model.laplace import MIN_SAMPLES
+from model.stats import DV_DEFAULT_MPS, fit_bins, sigma_r
 
 MIN_LAW_BINS = 3  # fewest bins a law is fitted to (the 2-parameter laws keep >= 1 dof)
 BETA_START = 0.0467  # seed paper's beta: start value of the Padé fit
@@ -456,7 +457,8 @@ def sample_bouncing(calibration, *, n_sequences, rng, V0_range_mps=(1.33, 1.4), 
     ----------
     Seed paper Sec. 2.1, Sec. 3.3 (the same Monte Carlo of a bouncing ball), Eq. (54).
     """
-    from model.calibration import ald_ppf_array, evaluate_calibration
+    from model.calibration import evaluate_calibration
+    from model.laplace import ald_sample
 
     if not isinstance(rng, np.random.Generator):
         raise ParameterError("rng: a numpy.random.Generator is required")
@@ -473,8 +475,8 @@ def sample_bouncing(calibration, *, n_sequences, rng, V0_range_mps=(1.33, 1.4), 
             break
         v = V[alive]
         p = evaluate_calibration(calibration, v)
-        e = ald_ppf_array(
-            rng.random(v.size), eps_max=p["eps_max"], sigma_m=p["sigma_m"], sigma_p=p["sigma_p"]
+        e = ald_sample(
+            rng, v.size, eps_max=p["eps_max"], sigma_m=p["sigma_m"], sigma_p=p["sigma_p"]
         )
         Vs.append(v)
         es.append(e)

@@ -25,7 +25,8 @@ import math
 import numpy as np
 from matplotlib.figure import Figure
 
-from model.calibration import ald_pdf, ald_ppf_array, evaluate_calibration
+from model.calibration import evaluate_calibration
+from model.laplace import ald_pdf, ald_ppf_array
 
 DENSITY_ABOVE = 20_000  # more points than this: draw eps(V) as a 2-D histogram (log colour)
 

@@ -1,40 +1,13 @@
-"""Statistics of (V, eps) data: Eq. (10) scatter, running quantiles, asymmetric-Laplace fits.
+"""Statistics of (V, eps) data: Eq. (10) scatter, running quantiles, per-bin ALD fits.
 
 Windows (seed paper Eq. (10)): a statistic "at V" uses every data point with
 ``|V - V_i| < dV`` (strict), ``dV = 0.01`` m/s by default as in the paper.
 All window statistics sort the data by V once (O(n log n)) and sweep the windows
 with two pointers in a numba kernel, so 10^6 points take well under a second.
 
-Asymmetric Laplace maximum likelihood (derived here)
-----------------------------------------------------
-With the density of Eq. (47) in the parameters of :mod:`model.calibration`
-(mode ``eps_max = m``, widths ``sigma_m`` below and ``sigma_p`` above the mode), the
-log-likelihood of ``n`` samples is::
-
-    l = -n ln(sigma_m + sigma_p) - n B / sigma_p - n A / sigma_m,
-    A(m) = mean((m - x)_+),   B(m) = mean((x - m)_+).
-
-For fixed ``m`` the stationary point is ``sigma_m = sqrt(A) (sqrt(A) + sqrt(B))``,
-``sigma_p = sqrt(B) (sqrt(A) + sqrt(B))`` and the profile log-likelihood is
-``l(m) = -n (2 ln(sqrt(A) + sqrt(B)) + 1)``. ``A`` and ``B`` are piecewise linear in
-``m``, so ``sqrt(A) + sqrt(B)`` is concave between consecutive data points: its minimum
-over ``m`` is at a data point. Evaluating it at every sorted point with prefix sums
-gives the exact MLE in O(n log n) (O(n) on sorted data) -- no optimiser, no starting
-values, no convergence failures. The mode is restricted to points with ``A > 0`` and
-``B > 0`` (otherwise one width is 0 and the density degenerate); if the unrestricted
-minimum lies at a sample edge the fit is flagged ``mode_at_edge``.
-
-Mapping to :data:`scipy.stats.laplace_asymmetric` (same as
-:func:`model.calibration.to_scipy`): ``loc = eps_max``, ``kappa = sqrt(sigma_m/sigma_p)``,
-``scale = sqrt(sigma_m sigma_p)``; conversely ``sigma_p = scale/kappa`` and
-``sigma_m = scale kappa``.
-
-Bootstrap: nonparametric; each resample is turned into counts on the sorted sample (the
-weighted MLE on sorted data needs no re-sort), percentile confidence
-intervals and bootstrap standard errors. Goodness of fit per fit: the Kolmogorov-Smirnov
-statistic and its nominal p-value (optimistic, since the parameters are fitted to the same
-data), the Anderson-Darling statistic A^2 against the fitted CDF, and a binomial test of the
-counts beyond the fitted 1 % and 99 % quantiles (a tail check).
+Per-bin fits (:func:`fit_bins`): in each speed bin the exact maximum-likelihood fit of the
+asymmetric Laplace distribution of Eq. (47) (:func:`model.laplace.fit_ald`, derived
+there) with bootstrap errors, and the sample mean of eps with its standard error.
 
 References
 ----------
@@ -46,31 +19,24 @@ S. Kotz, T. J. Kozubowski, K. Podgórski, The Laplace Distribution and Generaliz
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 from numba import njit
 
-from model.calibration import ald_cdf, ald_ppf_array
 from model.errors import FitError, ParameterError
+from model.laplace import MIN_SAMPLES, ALDFit, fit_ald
 
 DV_DEFAULT_MPS = 0.01  # seed paper Eq. (10): window half-width delta V
-MIN_SAMPLES = 20  # below this a per-bin fit is flagged "few_samples"
-MIN_FIT_SAMPLES = 5  # below this no ALD fit is attempted (FitError)
-GOF_ALPHA = 1e-3  # KS or tail p-value below this flags a fit "poor_gof"
 
 __all__ = [
     "DV_DEFAULT_MPS",
-    "ALDFit",
     "speed_grid",
     "sigma_r",
     "running_quantiles",
-    "fit_ald",
     "fit_bins",
     "bin_edges",
-    "scipy_params",
-    "from_scipy_params",
 ]
 
 
@@ -297,288 +263,6 @@ def running_quantiles(V_mps, eps, *, dV_mps=DV_DEFAULT_MPS, V_grid=None, probs=(
 def _qname(p):
     pct = 100 * p
     return f"q{pct:02.0f}" if abs(pct - round(pct)) < 1e-9 else f"q{pct:g}"
-
-
-# ---------------------------------------------------------------------------- ALD MLE
-@njit(cache=True)
-def _ald_mle_sorted(x, w):
-    """Exact weighted ALD MLE on sorted ``x`` (weights ``w`` >= 0, integer counts or 1).
-
-    Returns ``(k, A, B, edge)``: the index of the mode, the weighted means of the
-    negative and positive parts about it, and 1 if the unrestricted minimum of
-    ``sqrt(A) + sqrt(B)`` lay at a point with A = 0 or B = 0. ``k = -1``: no admissible mode.
-    """
-    n = x.size
-    c = x[n // 2]  # centre: the prefix sums below then carry no large common offset
-    N = 0.0
-    X = 0.0
-    for i in range(n):
-        N += w[i]
-        X += w[i] * (x[i] - c)
-    Wk = 0.0  # sum of weights strictly before k
-    Xk = 0.0
-    best = np.inf
-    kbest = -1
-    best_any = np.inf
-    edge = 0
-    tol = 1e-12 * (abs(x[n - 1] - x[0]) + 1e-300)
-    for k in range(n):
-        wk = w[k]
-        xk = x[k] - c
-        if wk > 0:
-            A = (Wk * xk - Xk) / N
-            B = ((X - Xk - wk * xk) - (N - Wk - wk) * xk) / N
-            A = max(A, 0.0)
-            B = max(B, 0.0)
-            Q = math.sqrt(A) + math.sqrt(B)
-            interior = A > tol * 1e-3 and B > tol * 1e-3
-            if Q < best_any:
-                best_any = Q
-                edge = 0 if interior else 1
-            if interior and Q < best:
-                best = Q
-                kbest = k
-        Wk += wk
-        Xk += wk * xk
-    if kbest < 0:
-        return -1, 0.0, 0.0, edge
-    if edge == 1 and best <= best_any * (1.0 + 1e-12):
-        edge = 0
-    # exact A, B at the chosen mode (direct sums, no prefix-sum cancellation)
-    m = x[kbest]
-    A = 0.0
-    B = 0.0
-    for i in range(n):
-        d = x[i] - m
-        if d < 0:
-            A -= w[i] * d
-        else:
-            B += w[i] * d
-    return kbest, A / N, B / N, edge
-
-
-@njit(cache=True)
-def _bootstrap_kernel(x, idx):
-    """ALD MLE of each resample ``x[idx[b]]`` (x sorted): counts on the sorted sample, no sort."""
-    nb, n = idx.shape
-    out = np.full((nb, 3), np.nan)
-    counts = np.zeros(x.size)
-    for b in range(nb):
-        counts[:] = 0.0
-        for i in range(n):
-            counts[idx[b, i]] += 1.0
-        k, A, B, _ = _ald_mle_sorted(x, counts)
-        if k >= 0 and A > 0 and B > 0:
-            Q = math.sqrt(A) + math.sqrt(B)
-            out[b, 0] = x[k]
-            out[b, 1] = math.sqrt(A) * Q
-            out[b, 2] = math.sqrt(B) * Q
-    return out
-
-
-@dataclass
-class ALDFit:
-    """Maximum-likelihood fit of the asymmetric Laplace distribution, Eq. (47).
-
-    ``eps_max``, ``sigma_m``, ``sigma_p``: the MLE (never NaN; a fit that cannot be made
-    raises :class:`FitError` instead). ``se`` and ``ci``: bootstrap standard errors and
-    percentile confidence intervals per parameter (empty without bootstrap). ``flags``:
-    warnings that do not prevent the fit (``few_samples``, ``mode_at_edge``,
-    ``poor_gof``, ``ties``, ``bootstrap_failures``); ``status`` is ``"ok"`` when there
-    are none, else ``"flagged"``.
-    """
-
-    eps_max: float
-    sigma_m: float
-    sigma_p: float
-    n: int
-    loglik: float
-    flags: list[str] = field(default_factory=list)
-    se: dict[str, float] = field(default_factory=dict)
-    ci: dict[str, tuple[float, float]] = field(default_factory=dict)
-    ci_level: float = 0.95
-    n_boot: int = 0
-    ks_stat: float = math.nan
-    ks_pvalue: float = math.nan
-    ad_stat: float = math.nan
-    tail_pvalue: float = math.nan
-
-    @property
-    def status(self) -> str:
-        return "ok" if not self.flags else "flagged"
-
-    @property
-    def mean(self) -> float:
-        """Mean of the fitted ALD, Eq. (48): eps_max - sigma_m + sigma_p."""
-        return self.eps_max - self.sigma_m + self.sigma_p
-
-    @property
-    def std(self) -> float:
-        """Standard deviation of the fitted ALD, sqrt(sigma_m^2 + sigma_p^2)."""
-        return math.hypot(self.sigma_m, self.sigma_p)
-
-    def scipy_params(self) -> tuple[float, float, float]:
-        """``(kappa, loc, scale)`` of :data:`scipy.stats.laplace_asymmetric`."""
-        return scipy_params(eps_max=self.eps_max, sigma_m=self.sigma_m, sigma_p=self.sigma_p)
-
-    def as_dict(self) -> dict:
-        d = {
-            "eps_max": self.eps_max,
-            "sigma_m": self.sigma_m,
-            "sigma_p": self.sigma_p,
-            "n": self.n,
-            "loglik": self.loglik,
-            "status": self.status,
-            "flags": ";".join(self.flags),
-            "n_boot": self.n_boot,
-            "ks_stat": self.ks_stat,
-            "ks_pvalue": self.ks_pvalue,
-            "ad_stat": self.ad_stat,
-            "tail_pvalue": self.tail_pvalue,
-        }
-        for k in ("eps_max", "sigma_m", "sigma_p"):
-            d[f"{k}_se"] = self.se.get(k, math.nan)
-            lo, hi = self.ci.get(k, (math.nan, math.nan))
-            d[f"{k}_lo"], d[f"{k}_hi"] = lo, hi
-        return d
-
-
-def scipy_params(*, eps_max, sigma_m, sigma_p):
-    """``(kappa, loc, scale)`` of :data:`scipy.stats.laplace_asymmetric` for Eq. (47).
-
-    ``kappa = sqrt(sigma_m/sigma_p)``, ``loc = eps_max``, ``scale = sqrt(sigma_m sigma_p)``
-    (the mapping of :func:`model.calibration.to_scipy`).
-    """
-    return math.sqrt(sigma_m / sigma_p), float(eps_max), math.sqrt(sigma_m * sigma_p)
-
-
-def from_scipy_params(kappa, loc, scale):
-    """``(eps_max, sigma_m, sigma_p)`` from scipy's ``(kappa, loc, scale)``:
-    ``sigma_m = scale kappa``, ``sigma_p = scale / kappa``."""
-    return float(loc), float(scale * kappa), float(scale / kappa)
-
-
-def fit_ald(eps, *, n_boot=0, rng=None, ci_level=0.95, gof=True, min_samples=MIN_SAMPLES):
-    """Maximum-likelihood fit of the asymmetric Laplace distribution (Eq. (47)) to a sample.
-
-    Parameters
-    ----------
-    eps : array_like, shape (n,)
-        COR values (finite).
-    n_boot : int
-        Number of bootstrap resamples for standard errors and percentile CIs (0: none).
-    rng : numpy.random.Generator, optional
-        Required when ``n_boot > 0``.
-    ci_level : float
-        Confidence level of the percentile intervals.
-    gof : bool
-        Compute the goodness-of-fit figures (KS, Anderson-Darling, tail test).
-    min_samples : int
-        Fewer samples than this flag the fit ``few_samples``.
-
-    Returns
-    -------
-    ALDFit
-
-    Raises
-    ------
-    FitError
-        Fewer than 5 samples, all values (nearly) equal, or no mode with data on both
-        sides (e.g. all but one value tied).
-
-    References
-    ----------
-    Seed paper Eqs. (3), (47); Kotz, Kozubowski & Podgórski (2001), Sec. 3.5.
-    """
-    try:
-        x = np.sort(np.asarray(eps, dtype=float).ravel())
-    except (TypeError, ValueError):
-        raise FitError("eps: must be an array of numbers") from None
-    n = x.size
-    if n < MIN_FIT_SAMPLES:
-        raise FitError(f"ALD fit needs at least {MIN_FIT_SAMPLES} values, got {n}")
-    if not np.all(np.isfinite(x)):
-        raise FitError("ALD fit: eps contains NaN or inf; drop those values first")
-    if x[-1] - x[0] <= 1e-12 * max(abs(x[0]), abs(x[-1]), 1e-300):
-        raise FitError(f"ALD fit: all {n} values are equal ({x[0]:.6g}); no spread to fit")
-    k, A, B, edge = _ald_mle_sorted(x, np.ones(n))
-    if k < 0 or not (A > 0 and B > 0):
-        raise FitError(
-            f"ALD fit: no mode with data on both sides among the {n} values "
-            "(too many ties); need more distinct values"
-        )
-    Q = math.sqrt(A) + math.sqrt(B)
-    fit = ALDFit(
-        eps_max=float(x[k]),
-        sigma_m=math.sqrt(A) * Q,
-        sigma_p=math.sqrt(B) * Q,
-        n=n,
-        loglik=-n * (2.0 * math.log(Q) + 1.0),
-        ci_level=ci_level,
-    )
-    if n < min_samples:
-        fit.flags.append("few_samples")
-    if edge:
-        fit.flags.append("mode_at_edge")
-    if np.unique(x).size < 0.5 * n:
-        fit.flags.append("ties")
-    if n_boot:
-        _bootstrap(fit, x, int(n_boot), rng, ci_level)
-    if gof:
-        _gof(fit, x)
-    return fit
-
-
-def _bootstrap(fit, x, n_boot, rng, ci_level):
-    if not isinstance(rng, np.random.Generator):
-        raise ParameterError("rng: a numpy.random.Generator is required for the bootstrap")
-    if n_boot < 2:
-        raise ParameterError(f"n_boot: need >= 2 resamples, got {n_boot}")
-    if not 0 < ci_level < 1:
-        raise ParameterError(f"ci_level: must be in (0, 1), got {ci_level}")
-    n = x.size
-    res = np.empty((n_boot, 3))
-    chunk = max(1, int(1e7 // max(n, 1)))  # bound the (chunk, n) index matrix to ~80 MB
-    for s in range(0, n_boot, chunk):
-        nb = min(chunk, n_boot - s)
-        res[s : s + nb] = _bootstrap_kernel(x, rng.integers(0, n, size=(nb, n)))
-    ok = np.all(np.isfinite(res), axis=1)
-    nfail = int(n_boot - ok.sum())
-    if nfail:
-        fit.flags.append("bootstrap_failures")
-    fit.n_boot = int(ok.sum())
-    if fit.n_boot < 2:
-        return
-    res = res[ok]
-    a = 0.5 * (1.0 - ci_level)
-    for i, name in enumerate(("eps_max", "sigma_m", "sigma_p")):
-        col = res[:, i]
-        fit.se[name] = float(np.std(col, ddof=1))
-        lo, hi = np.quantile(col, [a, 1.0 - a])
-        fit.ci[name] = (float(lo), float(hi))
-
-
-def _gof(fit, x):
-    from scipy import stats
-
-    n = x.size
-    par = dict(eps_max=fit.eps_max, sigma_m=fit.sigma_m, sigma_p=fit.sigma_p)
-    F = np.clip(ald_cdf(x, **par), 1e-300, 1 - 1e-16)
-    i = np.arange(1, n + 1)
-    d_plus = np.max(i / n - F)
-    d_minus = np.max(F - (i - 1) / n)
-    D = float(max(d_plus, d_minus))
-    fit.ks_stat = D
-    fit.ks_pvalue = float(stats.kstwo.sf(D, n))
-    fit.ad_stat = float(-n - np.mean((2 * i - 1) * (np.log(F) + np.log1p(-F[::-1]))))
-    lo_q, hi_q = ald_ppf_array(np.array([0.01, 0.99]), **par)
-    n_lo = int(np.sum(x < lo_q))
-    n_hi = int(np.sum(x > hi_q))
-    p_lo = stats.binomtest(n_lo, n, 0.01).pvalue
-    p_hi = stats.binomtest(n_hi, n, 0.01).pvalue
-    fit.tail_pvalue = float(min(1.0, 2 * min(p_lo, p_hi)))  # Bonferroni over the two tails
-    if fit.ks_pvalue < GOF_ALPHA or fit.tail_pvalue < GOF_ALPHA:
-        fit.flags.append("poor_gof")
 
 
 # ---------------------------------------------------------------------------- per-bin fits

@@ -11,6 +11,7 @@ from scipy import stats
 
 from bouncelab.errors import ParameterError
 from model import calibration as cal
+from model import laplace
 from model.cor import eps_pade14
 
 
@@ -160,56 +161,59 @@ ALD_CASES = [(0.9, 0.02, 0.01), (0.95, 0.001, 0.03), (0.0, 1.0, 1.0), (1.2, 0.3,
 @pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # inside scipy
 @pytest.mark.parametrize("e, sm, sp", ALD_CASES)
 def test_ald_matches_scipy(e, sm, sp):
-    ref = cal.to_scipy(eps_max=e, sigma_m=sm, sigma_p=sp)
+    ref = laplace.to_scipy(eps_max=e, sigma_m=sm, sigma_p=sp)
     ref2 = stats.laplace_asymmetric(np.sqrt(sm / sp), loc=e, scale=np.sqrt(sm * sp))
     u = np.concatenate([np.linspace(1e-6, 1 - 1e-6, 1001), [1e-15, 1e-300, 1 - 1e-12]])
     t = ref.ppf(u)
     np.testing.assert_allclose(
-        cal.ald_ppf_array(u, eps_max=e, sigma_m=sm, sigma_p=sp),
+        laplace.ald_ppf_array(u, eps_max=e, sigma_m=sm, sigma_p=sp),
         t,
         rtol=0,
         atol=1e-12 * max(1.0, sm, sp) * 40,
     )
-    scalar = np.array([cal.ald_ppf(x, e, sm, sp) for x in u])
+    scalar = np.array([laplace.ald_ppf(x, e, sm, sp) for x in u])
     np.testing.assert_allclose(
-        scalar, cal.ald_ppf_array(u, eps_max=e, sigma_m=sm, sigma_p=sp), rtol=0, atol=1e-15 * 800
+        scalar,
+        laplace.ald_ppf_array(u, eps_max=e, sigma_m=sm, sigma_p=sp),
+        rtol=0,
+        atol=1e-15 * 800,
     )
     np.testing.assert_allclose(scalar[:1001], ref2.ppf(u[:1001]), rtol=0, atol=1e-12)
     x = np.linspace(e - 20 * sm, e + 20 * sp, 777)
     np.testing.assert_allclose(
-        cal.ald_pdf(x, eps_max=e, sigma_m=sm, sigma_p=sp), ref.pdf(x), rtol=1e-12, atol=1e-300
+        laplace.ald_pdf(x, eps_max=e, sigma_m=sm, sigma_p=sp), ref.pdf(x), rtol=1e-12, atol=1e-300
     )
     np.testing.assert_allclose(
-        cal.ald_cdf(x, eps_max=e, sigma_m=sm, sigma_p=sp), ref.cdf(x), rtol=1e-12, atol=1e-15
+        laplace.ald_cdf(x, eps_max=e, sigma_m=sm, sigma_p=sp), ref.cdf(x), rtol=1e-12, atol=1e-15
     )
-    m, v = cal.ald_moments(eps_max=e, sigma_m=sm, sigma_p=sp)
+    m, v = laplace.ald_moments(eps_max=e, sigma_m=sm, sigma_p=sp)
     assert m == pytest.approx(ref.mean(), abs=1e-12)
     assert v == pytest.approx(ref.var(), rel=1e-12)
     # ppf inverts cdf
-    np.testing.assert_allclose(cal.ald_cdf(t, eps_max=e, sigma_m=sm, sigma_p=sp), u, rtol=1e-9)
+    np.testing.assert_allclose(laplace.ald_cdf(t, eps_max=e, sigma_m=sm, sigma_p=sp), u, rtol=1e-9)
 
 
 def test_ppf_ends_are_finite():
     for u in (0.0, 5e-324, 1e-300, 1.0 - 2**-53, 1.0):
-        x = cal.ald_ppf(u, 0.9, 0.02, 0.01)
-        y = cal.ald_ppf_array(u, eps_max=0.9, sigma_m=0.02, sigma_p=0.01)
+        x = laplace.ald_ppf(u, 0.9, 0.02, 0.01)
+        y = laplace.ald_ppf_array(u, eps_max=0.9, sigma_m=0.02, sigma_p=0.01)
         assert np.isfinite(x) and np.isfinite(y) and x == pytest.approx(y, abs=1e-13)
-    assert cal.ald_ppf(0.0, 0.9, 0.02, 0.01) == pytest.approx(
+    assert laplace.ald_ppf(0.0, 0.9, 0.02, 0.01) == pytest.approx(
         0.9 + 0.02 * (np.log(5e-324) - np.log(2 / 3))
     )
-    assert cal.ald_ppf(1.0, 0.9, 0.02, 0.01) == pytest.approx(
+    assert laplace.ald_ppf(1.0, 0.9, 0.02, 0.01) == pytest.approx(
         0.9 - 0.01 * (np.log(2**-53) - np.log(1 / 3))
     )
     # degenerate widths in the kernel (a law extrapolated too far): no NaN
-    assert cal.ald_ppf(0.3, 0.9, 0.0, 0.01) >= 0.9
-    assert cal.ald_ppf(0.3, 0.9, 0.02, 0.0) <= 0.9
-    assert cal.ald_ppf(0.3, 0.9, 0.0, 0.0) == 0.9
+    assert laplace.ald_ppf(0.3, 0.9, 0.0, 0.01) >= 0.9
+    assert laplace.ald_ppf(0.3, 0.9, 0.02, 0.0) <= 0.9
+    assert laplace.ald_ppf(0.3, 0.9, 0.0, 0.0) == 0.9
 
 
 def test_sampling_by_ppf_is_the_ald(rng):
     e, sm, sp = 0.93, 0.015, 0.006
-    x = np.array([cal.ald_ppf(u, e, sm, sp) for u in rng.random(20000)])
-    res = stats.kstest(x, cal.to_scipy(eps_max=e, sigma_m=sm, sigma_p=sp).cdf)
+    x = np.array([laplace.ald_ppf(u, e, sm, sp) for u in rng.random(20000)])
+    res = stats.kstest(x, laplace.to_scipy(eps_max=e, sigma_m=sm, sigma_p=sp).cdf)
     assert res.pvalue > 1e-3
 
 
@@ -224,12 +228,12 @@ def test_sampling_by_ppf_is_the_ald(rng):
 )
 def test_ald_bad_parameters(kwargs, match):
     with pytest.raises(ParameterError, match=match):
-        cal.ald_pdf(0.5, **kwargs)
+        laplace.ald_pdf(0.5, **kwargs)
     with pytest.raises(ParameterError, match=match):
-        cal.ald_ppf_array(0.5, **kwargs)
+        laplace.ald_ppf_array(0.5, **kwargs)
 
 
 @pytest.mark.parametrize("u", [-0.1, 1.5, np.nan])
 def test_ppf_bad_u(u):
     with pytest.raises(ParameterError, match="u"):
-        cal.ald_ppf_array(u, eps_max=0.9, sigma_m=0.1, sigma_p=0.1)
+        laplace.ald_ppf_array(u, eps_max=0.9, sigma_m=0.1, sigma_p=0.1)

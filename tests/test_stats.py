@@ -15,16 +15,8 @@ import pytest
 from scipy import stats
 
 from bouncelab.errors import FitError, ParameterError
-from model.calibration import to_scipy
-from model.stats import (
-    fit_ald,
-    fit_bins,
-    from_scipy_params,
-    running_quantiles,
-    scipy_params,
-    sigma_r,
-    speed_grid,
-)
+from model.laplace import fit_ald, from_scipy_params, scipy_params, to_scipy
+from model.stats import fit_bins, running_quantiles, sigma_r, speed_grid
 
 LA = stats.laplace_asymmetric
 
