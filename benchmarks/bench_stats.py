@@ -12,8 +12,8 @@ import time
 import numpy as np
 from scipy import stats
 
-from model.calibrate import calibrate, sample_bouncing
-from model.calibration import paper_calibration
+from model.calibrate import calibrate
+from model.calibration import paper_calibration, sample_bouncing
 from model.drag import drag_constants, drag_corrected_cor, launch_speed_from_flight_time
 from model.laplace import fit_ald
 from model.stats import fit_bins, running_quantiles, sigma_r

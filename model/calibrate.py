@@ -1,4 +1,7 @@
-"""Calibration of the stochastic COR from (V, eps) data: per-bin ALD fits -> smooth laws.
+"""Fitting a calibration of the stochastic COR to (V, eps) data: per-bin ALD fits -> smooth laws.
+
+One idea, the fit; the calibration it produces (schema, law forms, evaluation, draws) is
+:mod:`model.calibration`.
 
 Pipeline (seed paper Sec. 2.1, Sec. 4.3.1):
 
@@ -43,8 +46,16 @@ import warnings
 import numpy as np
 from scipy.optimize import OptimizeWarning, curve_fit
 
-from model.calibration import SCHEMA, VERSION, validate_calibration
-from model.cor import eps_pade14
+from model.calibration import (
+    SCHEMA,
+    VERSION,
+    evaluate,
+    extrapolation_problems,
+    law_pade14,
+    law_power,
+    law_power_mean,
+    validate_calibration,
+)
 from model.errors import FitError, ParameterError
 from model.laplace import MIN_SAMPLES
 from model.stats import DV_DEFAULT_MPS, fit_bins, sigma_r
@@ -56,35 +67,8 @@ __all__ = [
     "fit_laws",
     "calibrate",
     "calibration_from_bins",
-    "sample_bouncing",
-    "law_value",
-    "law_pade14",
-    "law_power_mean",
-    "law_power",
+    "extrapolation_report",
 ]
-
-
-def law_pade14(V, beta):
-    """Eq. (9) as a fit model."""
-    return eps_pade14(V, beta=beta)
-
-
-def law_power_mean(V, delta, eta):
-    """``1 - delta V^eta`` (Eq. (49))."""
-    return 1.0 - delta * np.power(V, eta)
-
-
-def law_power(V, a, b):
-    """``a V^b``."""
-    return a * np.power(V, b)
-
-
-_LAWS = {"pade14": law_pade14, "power_mean": law_power_mean, "power": law_power}
-
-
-def law_value(law, V):
-    """Value of a fitted law dict (``pade14``, ``power_mean``, ``power``) at speeds V."""
-    return _LAWS[law["form"]](np.asarray(V, dtype=float), *law["params"].values())
 
 
 def _bin_averaged(law, nodes):
@@ -330,7 +314,7 @@ def calibration_from_bins(
     laws, info = fit_laws(use, V_nodes=nodes)
     lo, hi = float(use["V_lo"].min()), float(use["V_hi"].max())
     grid = np.linspace(lo, hi, 101)
-    vals = {k: law_value(laws[k], grid) for k in laws}
+    vals = {k: evaluate(laws[k], grid) for k in laws}
     eq48 = vals["mean"] - (vals["eps_max"] - vals["sigma_m"] + vals["sigma_p"])
     keep = [
         "V_lo",
@@ -387,8 +371,6 @@ def calibration_from_bins(
         cal = validate_calibration(cal)
     except ParameterError as exc:
         raise FitError(f"fitted calibration is not usable: {exc}") from None
-    from model.calibration import extrapolation_problems
-
     inside = np.geomspace(max(lo, 1e-12), hi, 200)
     probs = extrapolation_problems(cal, inside)
     if probs:
@@ -411,8 +393,6 @@ def extrapolation_report(calibration):
     Checked on 200 speeds from ``1e-9 V_lo`` up to ``V_lo`` (nine decades below the
     slowest fitted impact: a gas cooled by ~18 decades of T).
     """
-    from model.calibration import extrapolation_problems
-
     lo, hi = calibration["V_range_mps"]
     V = np.geomspace(max(lo, 1e-12) * 1e-9, max(lo, 1e-12), 200)
     probs = extrapolation_problems(calibration, V)
@@ -427,60 +407,3 @@ def extrapolation_report(calibration):
         "to_zero_ok": not warnings,
         "warnings": warnings,
     }
-
-
-def sample_bouncing(calibration, *, n_sequences, rng, V0_range_mps=(1.33, 1.4), V_min_mps=0.1):
-    """Paper-like (V, eps) data: bounce sequences whose eps are drawn from a calibration.
-
-    Each sequence starts at a speed uniform in ``V0_range_mps`` (the paper's experiment:
-    drops from 9-10 cm, Sec. 2.1) and bounces with ``V_{k+1} = |eps_k| V_k``, ``eps_k`` drawn
-    from the ALD of Eq. (47) at ``V_k`` by inversion (Eq. (54)), until ``V < V_min_mps``:
-    the speeds are spread like those of a bouncing-ball experiment (density ~ 1/V).
-
-    Parameters
-    ----------
-    calibration : dict
-        A validated calibration (e.g. :func:`model.calibration.paper_calibration`).
-    n_sequences : int
-        Number of drops.
-    rng : numpy.random.Generator
-    V0_range_mps : (float, float)
-        Range of the first impact speed, m/s.
-    V_min_mps : float
-        A sequence ends when its speed drops below this, m/s (> 0).
-
-    Returns
-    -------
-    V_mps, eps : ndarray, shape (n,)
-
-    References
-    ----------
-    Seed paper Sec. 2.1, Sec. 3.3 (the same Monte Carlo of a bouncing ball), Eq. (54).
-    """
-    from model.calibration import evaluate_calibration
-    from model.laplace import ald_sample
-
-    if not isinstance(rng, np.random.Generator):
-        raise ParameterError("rng: a numpy.random.Generator is required")
-    n = int(n_sequences)
-    lo, hi = (float(v) for v in V0_range_mps)
-    vmin = float(V_min_mps)
-    if n < 1 or not (0 < vmin < lo <= hi):
-        raise ParameterError("need n_sequences >= 1 and 0 < V_min_mps < V0_range_mps[0] <= [1]")
-    V = rng.uniform(lo, hi, n)
-    alive = np.ones(n, dtype=bool)
-    Vs, es = [], []
-    for _ in range(100_000):  # a sequence with <eps> < 1 ends; the cap guards eps >= 1 laws
-        if not alive.any():
-            break
-        v = V[alive]
-        p = evaluate_calibration(calibration, v)
-        e = ald_sample(
-            rng, v.size, eps_max=p["eps_max"], sigma_m=p["sigma_m"], sigma_p=p["sigma_p"]
-        )
-        Vs.append(v)
-        es.append(e)
-        v_next = v * np.abs(e)
-        V[alive] = v_next
-        alive[alive] = v_next >= vmin
-    return np.concatenate(Vs), np.concatenate(es)

@@ -1,4 +1,9 @@
-"""Calibration of the stochastic coefficient of restitution (seed paper Sec. 4.3.1).
+"""The calibrated stochastic COR: the law that says which ALD an impact at speed V draws from.
+
+One idea, the calibration as an object (seed paper Sec. 4.3.1): its file schema and
+validation, the law forms, their evaluation (numpy, and njit for the DSMC kernel), the
+seed paper's own calibration, and draws of bouncing data from a calibration. *Fitting* a
+calibration to measured (V, eps) data is :mod:`model.calibrate`.
 
 A *calibration* says, for every normal impact speed ``V``, which asymmetric Laplace
 distribution (ALD, seed paper Eq. (47)) the COR ``eps`` of one impact is drawn from.
@@ -56,6 +61,7 @@ from numba import njit
 
 from model.cor import eps_pade14, eps_pade36, pade14_scalar, pade36_scalar
 from model.errors import ParameterError
+from model.laplace import ald_sample
 
 SCHEMA = "bouncelab.calibration"
 VERSION = 1
@@ -458,20 +464,55 @@ def build_paper_calibration():
 # ----------------------------------------------------------------------------- evaluation
 
 
+def law_pade14(V, beta):
+    """The ``pade14`` law: Eq. (9), Padé [1/4] (:func:`model.cor.eps_pade14`).
+
+    Positional parameters, so that the fits of :mod:`model.calibrate` use it as the model.
+
+    Examples
+    --------
+    >>> float(law_pade14(0.0, 0.0467))
+    1.0
+    """
+    return eps_pade14(V, beta=beta)
+
+
+def law_power_mean(V, delta, eta):
+    """The ``power_mean`` law ``1 - delta V^eta`` (the paper's ``<eps>``, Eq. (49)).
+
+    Examples
+    --------
+    >>> round(float(law_power_mean(1.0, 0.05317, 0.16)), 12)
+    0.94683
+    """
+    return 1.0 - delta * np.power(V, eta)
+
+
+def law_power(V, a, b):
+    """The ``power`` law ``a V^b`` (a width; ``V = 0`` with ``b < 0`` gives inf silently).
+
+    Examples
+    --------
+    >>> float(law_power(4.0, 0.01, 0.5))
+    0.02
+    """
+    with np.errstate(divide="ignore"):
+        return a * np.power(V, b)
+
+
 def _law_numpy(law, V):
     form = law["form"]
     p = law["params"]
     if form == "constant":
         return np.full_like(V, p["value"])
     if form == "pade14":
-        return eps_pade14(V, beta=p["beta"])
+        return law_pade14(V, p["beta"])
     if form == "pade36":
         return eps_pade36(V, beta=p["beta"])
     if form in ("power_mean", "power") and "delta" in p:
-        return 1.0 - p["delta"] * V ** p["eta"]
+        return law_power_mean(V, p["delta"], p["eta"])
     if form == "power":
-        with np.errstate(divide="ignore"):
-            return p["a"] * V ** p["b"]
+        return law_power(V, p["a"], p["b"])
     raise ParameterError(
         f"law form {form!r} is derived from the other laws; "
         "use evaluate_calibration(calibration, V)"
@@ -592,3 +633,58 @@ def ald_params(codes, params, v):
         sm = _law_scalar(codes[1], params[1, 0], params[1, 1], v, lnv)
         sp = _law_scalar(codes[2], params[2, 0], params[2, 1], v, lnv)
     return e, sm, sp
+
+
+# ------------------------------------------------------------------------- sampling
+def sample_bouncing(calibration, *, n_sequences, rng, V0_range_mps=(1.33, 1.4), V_min_mps=0.1):
+    """Paper-like (V, eps) data: bounce sequences whose eps are drawn from a calibration.
+
+    Each sequence starts at a speed uniform in ``V0_range_mps`` (the paper's experiment:
+    drops from 9-10 cm, Sec. 2.1) and bounces with ``V_{k+1} = |eps_k| V_k``, ``eps_k`` drawn
+    from the ALD of Eq. (47) at ``V_k`` by inversion (Eq. (54)), until ``V < V_min_mps``:
+    the speeds are spread like those of a bouncing-ball experiment (density ~ 1/V).
+
+    Parameters
+    ----------
+    calibration : dict
+        A validated calibration (e.g. :func:`paper_calibration`).
+    n_sequences : int
+        Number of drops.
+    rng : numpy.random.Generator
+    V0_range_mps : (float, float)
+        Range of the first impact speed, m/s.
+    V_min_mps : float
+        A sequence ends when its speed drops below this, m/s (> 0).
+
+    Returns
+    -------
+    V_mps, eps : ndarray, shape (n,)
+
+    References
+    ----------
+    Seed paper Sec. 2.1, Sec. 3.3 (the same Monte Carlo of a bouncing ball), Eq. (54).
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise ParameterError("rng: a numpy.random.Generator is required")
+    n = int(n_sequences)
+    lo, hi = (float(v) for v in V0_range_mps)
+    vmin = float(V_min_mps)
+    if n < 1 or not (0 < vmin < lo <= hi):
+        raise ParameterError("need n_sequences >= 1 and 0 < V_min_mps < V0_range_mps[0] <= [1]")
+    V = rng.uniform(lo, hi, n)
+    alive = np.ones(n, dtype=bool)
+    Vs, es = [], []
+    for _ in range(100_000):  # a sequence with <eps> < 1 ends; the cap guards eps >= 1 laws
+        if not alive.any():
+            break
+        v = V[alive]
+        p = evaluate_calibration(calibration, v)
+        e = ald_sample(
+            rng, v.size, eps_max=p["eps_max"], sigma_m=p["sigma_m"], sigma_p=p["sigma_p"]
+        )
+        Vs.append(v)
+        es.append(e)
+        v_next = v * np.abs(e)
+        V[alive] = v_next
+        alive[alive] = v_next >= vmin
+    return np.concatenate(Vs), np.concatenate(es)

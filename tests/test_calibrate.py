@@ -14,20 +14,15 @@ import pytest
 
 from bouncelab.errors import FitError, ParameterError
 from bouncelab.outputs import write_json
-from model.calibrate import (
-    _bin_averaged,
-    calibrate,
-    fit_laws,
-    law_power_mean,
-    law_value,
-    sample_bouncing,
-)
+from model.calibrate import _bin_averaged, calibrate, fit_laws
 from model.calibration import (
     PAPER_BETA,
     PAPER_DELTA,
     PAPER_ETA,
+    law_power_mean,
     load_calibration,
     paper_calibration,
+    sample_bouncing,
     validate_calibration,
 )
 
@@ -102,13 +97,22 @@ def test_bin_average_removes_curvature_bias():
     assert got[0] - at_mean[0] > 5e-5
 
 
-def test_law_value_matches_calibration_evaluate():
+def test_evaluate_gives_the_paper_laws_in_closed_form():
+    """The laws the fits use as models (model.calibration.law_*) are those of the file."""
     from model.calibration import evaluate
+    from model.cor import eps_pade14
 
     V = np.linspace(0.1, 1.4, 7)
-    for law in paper_calibration()["laws"].values():
-        if law["form"] != "eq48":
-            np.testing.assert_allclose(law_value(law, V), evaluate(law, V), rtol=1e-14)
+    laws = paper_calibration()["laws"]
+    np.testing.assert_allclose(
+        evaluate(laws["mean"], V), 1.0 - PAPER_DELTA * V**PAPER_ETA, rtol=1e-14
+    )
+    np.testing.assert_allclose(
+        evaluate(laws["sigma_p"], V), 0.25 * PAPER_DELTA * V**PAPER_ETA, rtol=1e-14
+    )
+    np.testing.assert_allclose(
+        evaluate(laws["eps_max"], V), eps_pade14(V, beta=PAPER_BETA), rtol=1e-14
+    )
 
 
 def _table(V, **cols):

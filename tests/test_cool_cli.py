@@ -183,7 +183,8 @@ def test_bad_input_one_line(extra, match, tmp_path, capsys):
 def test_end_to_end_with_a_fitted_calibration(tmp_path, capsys):
     """paper-like data -> model.calibrate (what `bouncelab fit` writes) -> `bouncelab cool`."""
     from bouncelab.outputs import write_json
-    from model.calibrate import calibrate, sample_bouncing
+    from model.calibrate import calibrate
+    from model.calibration import sample_bouncing
 
     rng = np.random.default_rng(1)
     V, eps = sample_bouncing(cal.paper_calibration(), n_sequences=1000, rng=rng)[:2]

@@ -9,8 +9,7 @@ import pandas as pd
 import pytest
 
 from bouncelab.cli import main
-from model.calibrate import sample_bouncing
-from model.calibration import load_calibration, paper_calibration
+from model.calibration import load_calibration, paper_calibration, sample_bouncing
 
 
 @pytest.fixture(scope="module")
