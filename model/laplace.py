@@ -202,7 +202,7 @@ def ald_cdf(t, *, eps_max, sigma_m, sigma_p):
     Raises
     ------
     ParameterError
-        NaN in ``t``, non-finite ``eps_max``, widths not finite and > 0.
+        As :func:`ald_pdf` (bad ``t`` or parameters).
 
     References
     ----------

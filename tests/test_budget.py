@@ -214,6 +214,15 @@ def test_recording_budget_good_input_beside_bad(rng):
     assert set(report.recording_json(rb)["sources"]) == {"timing"}
 
 
+def test_recording_budget_default_bins_span_the_measured_speeds(rng):
+    """V_bins=None is the default: 4 logarithmic bins over the measured V range."""
+    tab = _recording_table(rng, n=200, sigma_t=1e-3, sigma_p=0.0)
+    rb = RB.recording_budget(tab, V_bins=None)
+    assert rb["V_mps"] == RB.recording_budget(tab)["V_mps"] and len(rb["V_mps"]) == 4
+    V = tab["V_mps"].to_numpy(float)
+    assert V.min() < rb["V_mps"][0] < rb["V_mps"][-1] < V.max() and sum(rb["n"]) == 200
+
+
 # --------------------------------------------------------------------- bad scenes
 @pytest.mark.parametrize(
     "kwargs, err",
