@@ -64,12 +64,12 @@ import numpy as np
 import pandas as pd
 
 from acoustics.onset import DetectorSettings, settings_from_options
+from model.constants import G_MPS2  # gravitational acceleration used by Eq. (2)
 from model.errors import FitError, ParameterError, SceneError
 
 #: Names of the error sources, in the order the seed paper lists them (Sec. 2.1).
 SOURCES = ("timing", "location", "air_drag", "wear", "roughness", "eccentricity")
 
-G_MPS2 = 9.81  # gravitational acceleration used by Eq. (2)
 # contacts closer than the detector's shortest resolved flight (2.5 ms) are one impact
 MERGE_S = DetectorSettings().min_interval_s
 MATCH_S = 0.5e-3  # 0.5 ms: a detected onset this close to a true arrival is that impact

@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from acoustics import guided, io, onset, sequence, uncertainty
+from model.constants import G_MPS2
 from model.errors import AudioError, ParameterError
 
 __all__ = [
@@ -104,7 +105,7 @@ def detect_with_errors(
 def finish_table(
     impacts: pd.DataFrame,
     *,
-    g_mps2: float = 9.81,
+    g_mps2: float = G_MPS2,
     resolve_s: float = 2.5e-3,
     speed_from_dtau=None,
     launch_speed_from_dtau=None,
@@ -343,7 +344,7 @@ def analyse_signal(
     *,
     fs_Hz: float,
     method: str = "aic",
-    g_mps2: float = 9.81,
+    g_mps2: float = G_MPS2,
     speed_from_dtau=None,
     launch_speed_from_dtau=None,
     speed_variants=(),
@@ -430,7 +431,7 @@ def analyse_recording(
     *,
     channel: int | None = None,
     method: str = "aic",
-    g_mps2: float = 9.81,
+    g_mps2: float = G_MPS2,
     block_s: float = 60.0,
     speed_from_dtau=None,
     launch_speed_from_dtau=None,
@@ -561,7 +562,7 @@ def plan_recording(
     *,
     channel: int | None = None,
     method: str = "aic",
-    g_mps2: float = 9.81,
+    g_mps2: float = G_MPS2,
     block_s: float = 60.0,
     allow_truncated: bool = False,
     **detector_opts,

@@ -70,6 +70,7 @@ import numba
 import numpy as np
 import pandas as pd
 
+from model.constants import G_MPS2
 from model.errors import ParameterError
 
 __all__ = ["impact_table", "eps_and_error", "FLAGS"]
@@ -88,7 +89,7 @@ def eps_and_error(
     *,
     speed_from_dtau=None,
     launch_speed_from_dtau=None,
-    g_mps2: float = 9.81,
+    g_mps2: float = G_MPS2,
 ):
     """Impact speed, COR and their errors of one sequence (Eq. (2)).
 
@@ -490,7 +491,7 @@ def impact_table(
     tau_err_s=None,
     *,
     amplitude=None,
-    g_mps2: float = 9.81,
+    g_mps2: float = G_MPS2,
     split: str = "track",
     eps_range: tuple[float, float] = (0.3, 1.5),
     split_factor: float = 3.0,

@@ -121,6 +121,7 @@ from scipy import signal
 
 from acoustics import plate as _plate
 from acoustics.sequence import eps_and_error
+from model.constants import G_MPS2  # gravity of Eq. (2) in the truth table
 from model.errors import ParameterError, SceneError
 
 __all__ = [
@@ -135,7 +136,6 @@ __all__ = [
     "G_MPS2",
 ]
 
-G_MPS2 = 9.81  # gravity used for Eq. (2) in the truth table (the analyse default)
 F_LIMIT = 0.45  # keep modes below 0.45 fs (a margin below Nyquist)
 DORMANT_FS = 1e-13  # a mode whose output falls below 1e-13 full scale is set to zero
 NOISE_CHUNK = 1 << 16  # noise is drawn in chunks of 65536 samples (block-size independent)

@@ -56,6 +56,7 @@ import numpy as np
 import pandas as pd
 
 from bouncelab.errors import BounceLabError, ParameterError
+from model.constants import G_MPS2
 
 __all__ = [
     "AUDIO_SUFFIXES",
@@ -264,7 +265,7 @@ def _hooks(settings: ArchiveSettings) -> tuple:
     """
     if settings.drag is None:
         return None, None, "Eq. (2), no drag", []
-    g = settings.options.get("g_mps2", 9.81)
+    g = settings.options.get("g_mps2", G_MPS2)
     speed, launch, desc = speed_maps(g_mps2=g, **settings.drag)
     errs = {k: v for k, v in (settings.drag_err or {}).items() if v is not None}
     variants = []

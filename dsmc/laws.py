@@ -31,7 +31,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from model import calibration as cal
-from model.cor import BETA_DEFAULT, C1_SERIES, eps_pade14
+from model.constants import C1_SERIES, PADE14_DEN, PAPER_BETA
+from model.cor import BETA_DEFAULT, eps_pade14
 from model.errors import ParameterError
 
 KIND_CODES = {"constant": 0, "viscoelastic": 1, "stochastic": 2}
@@ -137,7 +138,7 @@ def _one_minus(law, g):
         return p["delta"] * g ** p["eta"]
     if form == "pade14":
         x = np.sqrt(p["beta"]) * g**0.1
-        b1, b2, b3, b4 = 0.501086, 1.15345, 0.577977, 0.532178  # Eq. (9); c1 = b1
+        b1, b2, b3, b4 = PADE14_DEN[1:]  # Eq. (9); c1 = b1
         small = x <= 1.0  # below 1: the exact difference of numerator and denominator
         num = x * x * (b2 + x * (b3 + x * b4))
         out = num / (1.0 + x * b1 + num)
@@ -191,7 +192,7 @@ def viscoelastic(beta=BETA_DEFAULT):
         raise ParameterError(f"beta: must be a number, got {beta!r}") from None
     if not (math.isfinite(b) and 0.0 < b < 10.0):
         raise ParameterError(
-            f"beta: must be in (0, 10) s^(1/5) m^(-1/5) (paper: 0.0467), got {beta!r}"
+            f"beta: must be in (0, 10) s^(1/5) m^(-1/5) (paper: {PAPER_BETA}), got {beta!r}"
         )
     return CorModel("viscoelastic", beta=b)
 

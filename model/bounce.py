@@ -85,6 +85,7 @@ import numpy as np
 from numba import njit
 
 from model.bodies import Dumbbell, RigidBody, Sphere
+from model.constants import G_MPS2, PAPER_BETA
 from model.cor import pade14_scalar
 from model.drag import drag_acceleration
 from model.errors import ParameterError
@@ -97,7 +98,6 @@ from model.rotation import (
 )
 from model.rough import contact_kernel, statistical_contact_from_uniforms
 
-G_MPS2 = 9.81  # standard gravity used throughout bouncelab (seed paper Eq. (2))
 DRAG_DT_S = 5e-4  # RK4 step of flights with drag: flight times to ~1e-13 s (tested)
 MAX_ZERO_FLIGHTS = 1000  # consecutive zero-time impacts before a drop is declared stuck
 MAX_DRAG_STEPS = 10_000_000  # 10^4 s of flight: beyond this a drag flight is an error
@@ -642,7 +642,7 @@ def simulate_drops(
     rotations,
     omegas_radps,
     velocities_mps=None,
-    beta=0.0467,
+    beta=PAPER_BETA,
     beta_rate_per_impact=0.0,
     impacts_before=0,
     eps_t=1.0,

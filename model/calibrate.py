@@ -44,12 +44,13 @@ import numpy as np
 from scipy.optimize import OptimizeWarning, curve_fit
 
 from model.calibration import SCHEMA, VERSION, validate_calibration
+from model.constants import PAPER_BETA
 from model.cor import eps_pade14
 from model.errors import FitError, ParameterError
 from model.stats import DV_DEFAULT_MPS, MIN_SAMPLES, fit_bins, sigma_r
 
 MIN_LAW_BINS = 3  # fewest bins a law is fitted to (the 2-parameter laws keep >= 1 dof)
-BETA_START = 0.0467  # seed paper's beta: start value of the Padé fit
+BETA_START = PAPER_BETA  # seed paper's beta: start value of the Padé fit
 
 __all__ = [
     "fit_laws",

@@ -80,6 +80,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
+from model.constants import PAPER_BETA
 from model.cor import eps_pade14, eps_pade36, pade14_scalar, pade36_scalar
 from model.errors import ParameterError
 
@@ -96,7 +97,6 @@ _U_LO = float(np.nextafter(0.0, 1.0))  # smallest positive double: ppf(0) stays 
 _U_HI = float(np.nextafter(1.0, 0.0))  # 1 - 2^-53: ppf(1) stays finite
 
 # The paper's defaults (seed paper Sec. 4.2, Eq. (49), and Eq. (9) with beta of Sec. 2.2)
-PAPER_BETA = 0.0467  # s^(1/5) m^(-1/5): Eq. (9) fitted to the steel-ball data
 PAPER_DELTA = 0.05317  # <eps> = 1 - delta V^eta, Eq. (49)
 PAPER_ETA = 4.0 / 25.0
 # Our choice (not in the paper): sigma_p = PAPER_SIGMA_P_RATIO * (1 - <eps>), see
@@ -476,7 +476,7 @@ def build_paper_calibration():
         "V_range_mps": [0.0, 1.4],
         "source": {
             "reference": "Gunkelmann et al., seed paper, Eqs. (9), (47)-(49)",
-            "eps_max": "Eq. (9), Pade [1/4], beta = 0.0467",
+            "eps_max": f"Eq. (9), Pade [1/4], beta = {PAPER_BETA}",
             "mean": "<eps> = 1 - 0.05317 V^(4/25)",
             "sigma_p": "not in the paper: bouncelab's choice sigma_p = 0.25 (1 - <eps>)",
             "sigma_m": "Eq. (48): sigma_m = eps_max - <eps> + sigma_p",

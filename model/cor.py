@@ -46,17 +46,23 @@ import math
 import numpy as np
 from numba import njit
 
+from model.constants import C1_SERIES as C1_SERIES  # re-exported: model.cor.C1_SERIES
+from model.constants import (
+    PADE14_DEN,
+    PADE14_NUM,
+    PADE36_DEN,
+    PADE36_NUM,
+    PAPER_BETA,
+)
 from model.errors import ParameterError
 
-BETA_DEFAULT = 0.0467  # s^(1/5) m^(-1/5): seed paper's fit of Eq. (9) to the steel-ball data
-C1_SERIES = 1.15345  # leading coefficient of the exact series, eps = 1 - C1 beta v^(1/5)
+BETA_DEFAULT = PAPER_BETA  # the default of every ``beta`` argument (model.constants)
 
-# Padé [1/4], seed paper Eq. (9)
-_P14_C1 = 0.501086
-_P14_B = (0.501086, 1.15345, 0.577977, 0.532178)
-# Padé [3/6], Müller & Pöschel (2011)
-_P36_NUM = (1.0, 1.07232, 0.574198, 0.141552)
-_P36_DEN = (1.0, 1.07232, 1.72765, 1.37842, 1.19449, 0.467273, 0.235585)
+# the coefficients as scalars, for the njit kernels (model.constants)
+_C1 = PADE14_NUM[1]
+_B1, _B2, _B3, _B4 = PADE14_DEN[1:]
+_N1, _N2, _N3 = PADE36_NUM[1:]
+_D1, _D2, _D3, _D4, _D5, _D6 = PADE36_DEN[1:]
 
 
 @njit(cache=True)
@@ -66,11 +72,7 @@ def pade14_scalar(v, beta):
     Kernels trust their input: ``beta >= 0`` finite, ``v`` not NaN.
     """
     s = math.sqrt(beta) * abs(v) ** 0.1
-    c1 = 0.501086
-    b1 = 0.501086
-    b2 = 1.15345
-    b3 = 0.577977
-    b4 = 0.532178
+    c1, b1, b2, b3, b4 = _C1, _B1, _B2, _B3, _B4
     if s <= 1.0:
         return (1.0 + c1 * s) / (1.0 + s * (b1 + s * (b2 + s * (b3 + s * b4))))
     x = 1.0 / s  # divide numerator and denominator by s^4
@@ -82,15 +84,8 @@ def pade14_scalar(v, beta):
 def pade36_scalar(v, beta):
     """Padé [3/6] COR of Müller & Pöschel (2011) for one speed ``v`` (m/s); njit."""
     s = math.sqrt(beta) * abs(v) ** 0.1
-    n1 = 1.07232
-    n2 = 0.574198
-    n3 = 0.141552
-    d1 = 1.07232
-    d2 = 1.72765
-    d3 = 1.37842
-    d4 = 1.19449
-    d5 = 0.467273
-    d6 = 0.235585
+    n1, n2, n3 = _N1, _N2, _N3
+    d1, d2, d3, d4, d5, d6 = _D1, _D2, _D3, _D4, _D5, _D6
     if s <= 1.0:
         num = 1.0 + s * (n1 + s * (n2 + s * n3))
         den = 1.0 + s * (d1 + s * (d2 + s * (d3 + s * (d4 + s * (d5 + s * d6)))))
@@ -173,7 +168,7 @@ def eps_pade14(v_mps, *, beta=BETA_DEFAULT):
     Seed paper Eq. (9); P. Müller and T. Pöschel, Phys. Rev. E 84, 021302 (2011).
     """
     v, beta = _valid_speed_and_beta(v_mps, beta)
-    out = _pade_vectorised(np.atleast_1d(v), beta, (1.0, _P14_C1), (1.0, *_P14_B))
+    out = _pade_vectorised(np.atleast_1d(v), beta, PADE14_NUM, PADE14_DEN)
     return _finish(out.reshape(v.shape), v)
 
 
@@ -188,7 +183,7 @@ def eps_pade36(v_mps, *, beta=BETA_DEFAULT):
     P. Müller and T. Pöschel, Phys. Rev. E 84, 021302 (2011); seed paper Eq. (9).
     """
     v, beta = _valid_speed_and_beta(v_mps, beta)
-    out = _pade_vectorised(np.atleast_1d(v), beta, _P36_NUM, _P36_DEN)
+    out = _pade_vectorised(np.atleast_1d(v), beta, PADE36_NUM, PADE36_DEN)
     return _finish(out.reshape(v.shape), v)
 
 

@@ -75,9 +75,8 @@ import math
 import numpy as np
 from numba import njit
 
+from model.constants import G_MPS2
 from model.errors import ParameterError
-
-G_MPS2 = 9.81  # standard gravity used throughout bouncelab (matches Eq. (2) with g = 9.81)
 
 __all__ = [
     "drag_constants",

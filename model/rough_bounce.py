@@ -68,7 +68,6 @@ from numba import njit
 
 from model.bounce import (
     C_VNP,
-    G_MPS2,
     MAX_ZERO_FLIGHTS,
     NCOL,
     STATUS_CHAIN,
@@ -81,6 +80,7 @@ from model.bounce import (
     _number,
     record_impact,
 )
+from model.constants import G_MPS2, PAPER_BETA
 from model.cor import pade14_scalar
 from model.errors import ParameterError
 from model.impact import _impact_kernel, contact_law_code
@@ -392,7 +392,7 @@ def bounce_rough_drop(
     velocity_mps=(0.0, 0.0, 0.0),
     rot=None,
     omega_radps=(0.0, 0.0, 0.0),
-    beta=0.0467,
+    beta=PAPER_BETA,
     beta_rate_per_impact=0.0,
     impacts_before=0,
     eps_t=1.0,

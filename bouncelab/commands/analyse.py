@@ -33,6 +33,7 @@ from pathlib import Path
 
 from bouncelab import validate as V
 from bouncelab.errors import BounceLabError, ParameterError
+from model.constants import G_MPS2
 
 
 def add_speed_options(p) -> None:
@@ -209,9 +210,9 @@ def register(sub):
     p.add_argument(
         "--g",
         type=float,
-        default=9.81,
+        default=G_MPS2,
         metavar="MPS2",
-        help="gravitational acceleration in m/s^2 (default 9.81)",
+        help=f"gravitational acceleration in m/s^2 (default {G_MPS2})",
     )
     p.add_argument(
         "--split",
@@ -353,7 +354,7 @@ def _settings(args):
 
 # option -> (lo, hi, lo_open, why): physical bounds of the numbers analyse accepts
 OPTION_BOUNDS = {
-    "g": (0.0, 1e3, True, "m/s^2; Earth has 9.81"),
+    "g": (0.0, 1e3, True, f"m/s^2; Earth has {G_MPS2}"),
     "channel": (0, 1023, False, "a channel index from 0"),
     "highpass_Hz": (0.0, None, False, ""),
     "ratio_min": (0.0, None, True, ""),

@@ -29,6 +29,7 @@ import pandas as pd
 from bouncelab import validate as V
 from bouncelab.errors import FitError, ParameterError, ResourceError
 from bouncelab.outputs import OutputPlan, save_figure, to_json, write_csv
+from model.constants import PAPER_BETA
 
 # collisions per second assumed for the time estimate: the slowest law (stochastic) measured
 # 1.5e6-2.0e6/s on the 2-core development machine under load (N = 2e4..1e5, numba cache
@@ -48,7 +49,7 @@ def register(sub):
         "--cor",
         required=True,
         metavar="LAW",
-        help="constant:EPS (-1 < EPS <= 1) | viscoelastic[:BETA] (default 0.0467) | "
+        help=f"constant:EPS (-1 < EPS <= 1) | viscoelastic[:BETA] (default {PAPER_BETA}) | "
         "stochastic[:CALIBRATION.json] (default: the seed paper's)",
     )
     p.add_argument(
@@ -138,7 +139,7 @@ def parse_cor(spec, *, extrapolate="none"):
         if not (math.isfinite(beta) and 0 <= beta <= 1):
             raise ParameterError(
                 f"--cor viscoelastic:{arg}: beta must be in [0, 1] s^(1/5) m^(-1/5) "
-                "(a steel ball has 0.0467)"
+                f"(a steel ball has {PAPER_BETA})"
             )
         return laws.viscoelastic(beta)
     if kind == "stochastic":
