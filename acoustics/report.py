@@ -43,6 +43,7 @@ import pandas as pd
 
 from acoustics import onset
 from acoustics.figures import SUSPECT_FLAGS, _speed_window
+from model.atomic import atomic_path
 from model.errors import ParameterError
 from model.stats import running_quantiles
 
@@ -334,15 +335,9 @@ def report_html(
 
 def _write_text(path: str | os.PathLike, text: str) -> Path:
     """Write ``text`` to ``path`` atomically (a temporary file beside it, then a rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.part")
-    try:
+    with atomic_path(path) as tmp:
         tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
-    return path
+    return Path(path)
 
 
 def write_report(path: str | os.PathLike, table: pd.DataFrame, summary: dict, **kwargs) -> Path:

@@ -120,7 +120,9 @@ from numba import njit
 from scipy import signal
 
 from acoustics import plate as _plate
+from acoustics.scene import validate_measurement_sections
 from acoustics.sequence import eps_and_error
+from model.atomic import atomic_path, write_csv
 from model.constants import G_MPS2  # gravity of Eq. (2) in the truth table
 from model.errors import ParameterError, SceneError
 
@@ -189,7 +191,8 @@ def check_measurement_scene(scene: dict) -> SynthSetup:
     Parameters
     ----------
     scene : dict
-        From :func:`bouncelab.scene.load_scene` / :func:`~bouncelab.scene.validate_scene`.
+        Validated scene: the sections of :mod:`model.scene` and :mod:`acoustics.scene`
+        (``bouncelab.scene.load_scene`` reads and validates a scene file).
 
     Returns
     -------
@@ -202,14 +205,12 @@ def check_measurement_scene(scene: dict) -> SynthSetup:
         sensor or release point outside the plate; channels fewer than sensors; FLAC with
         a subtype FLAC cannot store; [drops] count against [drop] count.
     """
-    from bouncelab.scene import validate_scene
-
     if "ball" not in scene:
         raise SceneError(
             "[ball] section is required by synth (radius_m and mass_kg or "
             "density_kgpm3 set the impulse and the Hertz contact)"
         )
-    defaults = validate_scene({"plate": {}, "recording": {}, "drops": {}})
+    defaults = validate_measurement_sections({"plate": {}, "recording": {}, "drops": {}})
     pl = {**defaults["plate"], **scene.get("plate", {})}
     rec = {**defaults["recording"], **scene.get("recording", {})}
     drops = {**defaults["drops"], **scene.get("drops", {})}
@@ -961,8 +962,6 @@ def synthesise_scene(
     and before the next one). Returns a summary dict.
     """
     import soundfile as sf
-
-    from bouncelab.outputs import atomic_path, write_csv
 
     setup = check_measurement_scene(scene)
     rng = np.random.default_rng(rng)  # a Generator (used as is) or a seed

@@ -1,8 +1,9 @@
 """Atomic output files: a run that is interrupted leaves no half-written file.
 
-Every file bouncelab writes goes through :func:`atomic_path`: the content is written
-to a temporary file in the destination directory and moved into place with
-:func:`os.replace` only when it is complete.
+Every file bouncelab writes goes through :func:`atomic_path` (from :mod:`model.atomic`,
+shared with the libraries): the content is written to a temporary file in the
+destination directory and moved into place with :func:`os.replace` only when it is
+complete. An :class:`OutputPlan` moves all the outputs of a run into place together.
 """
 
 from __future__ import annotations
@@ -12,41 +13,14 @@ import json
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
-
-@contextlib.contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path beside ``path``; move it onto ``path`` on success.
-
-    On any exception (including KeyboardInterrupt) the temporary file is removed
-    and ``path`` is left as it was.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(
-        prefix=f".{path.name}.", suffix=".part" + path.suffix, dir=path.parent
-    )
-    os.close(fd)
-    tmp = Path(tmp)
-    try:
-        yield tmp
-        # mkstemp makes the file private (0600); give it the usual permissions
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            tmp.unlink()
-        raise
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+from model.atomic import atomic_path as atomic_path  # re-exported: bouncelab.outputs.atomic_path
+from model.atomic import current_umask
+from model.atomic import target as _target
+from model.atomic import write_csv as write_csv  # re-exported
 
 
 def _json_default(obj):
@@ -79,16 +53,6 @@ def to_json(obj, *, indent: int | None = 2) -> str:
     return json.dumps(_finite_or_none(obj), default=_json_default, indent=indent, allow_nan=False)
 
 
-@contextlib.contextmanager
-def _target(path, plan):
-    """The file to write ``path``'s content into: a temporary of ``plan`` or of its own."""
-    if plan is None:
-        with atomic_path(path) as tmp:
-            yield tmp
-    else:
-        yield plan.tmp(path)
-
-
 def write_json(obj, path: str | os.PathLike, *, plan: OutputPlan | None = None) -> None:
     """Write ``obj`` as JSON to ``path`` atomically (or into ``plan``'s temporary)."""
     text = to_json(obj) + "\n"
@@ -100,13 +64,6 @@ def write_text(text: str, path: str | os.PathLike, *, plan: OutputPlan | None = 
     """Write UTF-8 ``text`` to ``path`` atomically (or into ``plan``'s temporary)."""
     with _target(path, plan) as tmp:
         tmp.write_text(text, encoding="utf-8")
-
-
-def write_csv(df, path: str | os.PathLike, *, plan: OutputPlan | None = None, **kwargs) -> None:
-    """Write a pandas DataFrame as CSV to ``path`` atomically (no index column)."""
-    kwargs.setdefault("index", False)
-    with _target(path, plan) as tmp:
-        df.to_csv(tmp, **kwargs)
 
 
 def save_figure(fig, path: str | os.PathLike, *, plan: OutputPlan | None = None, **kwargs) -> None:
@@ -305,7 +262,7 @@ class OutputPlan:
 
     def commit(self) -> None:
         """Move every written temporary onto its name (outputs never written are skipped)."""
-        mode = 0o666 & ~_umask()
+        mode = 0o666 & ~current_umask()
         for tmp in self._tmp.values():
             os.chmod(tmp, mode)
         for path, tmp in list(self._tmp.items()):

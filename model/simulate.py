@@ -219,8 +219,10 @@ def simulate_scene(scene: dict, *, rng, progress=None) -> pd.DataFrame:
     Parameters
     ----------
     scene : dict
-        From :func:`bouncelab.scene.load_scene` / ``validate_scene`` (sections ball,
-        material, roughness, eccentricity, air, drop, wear; absent = not modelled).
+        Validated by :func:`model.scene.validate_model_scene` (or read from a file by
+        ``bouncelab.scene.load_scene``): sections ball, material, roughness,
+        eccentricity, air, drop, wear (:data:`model.scene.SECTIONS`; absent = not
+        modelled).
     rng : numpy.random.Generator or int
         Source of all randomness (release states, rough contacts).
     progress : callable, optional
