@@ -577,7 +577,7 @@ def plan_recording(
         raise AudioError(
             f"{info.path}: truncated WAV: the header declares {cut[0]} bytes of samples, the "
             f"file holds {cut[1]} ({100 * cut[1] / cut[0]:.1f} %); analyse the part present "
-            "with --allow-truncated"
+            "with `allow_truncated=True`"
         )
     det_opts, seq_opts, err_opts = _split_opts(dict(detector_opts))
     settings = onset.settings_from_options(**det_opts)

@@ -56,6 +56,7 @@ import numpy as np
 import pandas as pd
 
 from bouncelab.errors import BounceLabError, ParameterError
+from bouncelab.messages import environment_error, flag_words
 from model.constants import G_MPS2
 
 __all__ = [
@@ -432,13 +433,11 @@ def analyse_task(task: dict) -> dict:
         table, summary = _analyse_whole(task)
         return _write_outputs(task, table, summary, h, time.perf_counter() - t0)
     except BounceLabError as exc:
-        return {"status": "failed", "error": str(exc)}
+        return {"status": "failed", "error": flag_words(str(exc), "analyse")}
     except RecursionError as exc:
         return {"status": "failed", "error": f"{task['path']}: {type(exc).__name__}"}
     except Exception as exc:
         # the environment (disk full, permission, out of memory) fails this file only
-        from bouncelab.cli import environment_error
-
         env = environment_error(exc)
         if env is None:
             raise

@@ -24,6 +24,7 @@ import sys
 
 from bouncelab import __version__
 from bouncelab.errors import BounceLabError
+from bouncelab.messages import environment_error, flag_words, one_line
 
 COMMANDS = ("analyse", "simulate", "synth", "fit", "budget", "cool")
 
@@ -54,24 +55,6 @@ def _sigterm(signum, frame):
     raise KeyboardInterrupt
 
 
-def one_line(exc) -> str:
-    """The message of ``exc`` on one line (a multi-line message joined with "; ")."""
-    return "; ".join(part.strip() for part in str(exc).splitlines() if part.strip())
-
-
-def environment_error(exc: BaseException) -> str | None:
-    """One line for an error of the environment (OSError, libsndfile, memory), else None."""
-    if isinstance(exc, MemoryError):
-        return "out of memory; make the run smaller"
-    if isinstance(exc, OSError):
-        where = exc.filename if exc.filename is not None else ""
-        why = exc.strerror or str(exc) or type(exc).__name__
-        return f"{where}: {why}" if where else why
-    if type(exc).__name__ in ("LibsndfileError", "SoundFileRuntimeError", "SoundFileError"):
-        return f"audio file system error ({exc}); check free disk space and permissions"
-    return None
-
-
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the console script; returns the exit status."""
     parser = build_parser()
@@ -91,7 +74,9 @@ def _dispatch(args) -> int:
     try:
         return int(args.func(args) or 0)
     except BounceLabError as exc:
-        print(f"bouncelab {args.command}: error: {one_line(exc)}", file=sys.stderr)
+        # the library speaks of its parameters; the command shows them as its flags
+        message = flag_words(one_line(exc), args.command)
+        print(f"bouncelab {args.command}: error: {message}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"bouncelab {args.command}: interrupted", file=sys.stderr)

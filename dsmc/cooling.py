@@ -263,7 +263,7 @@ def run_cooling(
         tau_max = _positive("tau_max", tau_max)
     no_cooling = cor.kind == "constant" and abs(cor.eps) == 1.0
     if no_cooling and tau_max is None:
-        raise ParameterError("eps = 1 does not cool: give tau_max (CLI: --until-tau)")
+        raise ParameterError("eps = 1 does not cool: give `tau_max`")
     check_speed_range(cor, T0, T_stop, m)
 
     if velocities is None and kernel == "blocked":

@@ -174,7 +174,7 @@ def fit_laws(table, *, V_nodes=None):
     if len(table) < MIN_LAW_BINS:
         raise FitError(
             f"smooth laws need at least {MIN_LAW_BINS} fitted speed bins, got "
-            f"{len(table)}; use fewer/wider bins (--bins) or more data"
+            f"{len(table)}; use fewer/wider bins (`bins`) or more data"
         )
     V = table["V_mean"].to_numpy(float)
     if np.any(V <= 0):
@@ -325,7 +325,7 @@ def calibration_from_bins(
         raise FitError(
             f"only {len(use)} of {len(res.edges) - 1} speed bins have a fit with >= "
             f"{min_samples} points (points per bin: {sorted(counts)}); the smooth laws need "
-            f"{MIN_LAW_BINS}: use other bins (--bins), a lower --min-samples, or more data"
+            f"{MIN_LAW_BINS}: use other bins (`bins`), a lower `min_samples`, or more data"
         )
     laws, info = fit_laws(use, V_nodes=nodes)
     lo, hi = float(use["V_lo"].min()), float(use["V_hi"].max())
@@ -418,7 +418,8 @@ def extrapolation_report(calibration):
     probs = extrapolation_problems(calibration, V)
     warnings = [
         f"laws.{law}: {what} at V = {v:.3g} m/s, below the fitted range {lo:.3g}..{hi:.3g} "
-        "m/s; `bouncelab cool` refuses such speeds unless --extrapolate clamp"
+        "m/s; `dsmc.cooling.run_cooling` refuses such speeds unless "
+        '`extrapolation.mode="clamp"`'
         for law, what, v in probs
     ]
     return {

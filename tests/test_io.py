@@ -149,7 +149,7 @@ def test_truncated_file_is_an_error_unless_allowed(tmp_path, rng):
     cut.write_bytes(raw[: 44 + 2 * int(1.0 * FS)])  # 1 s of samples
     declared, present = io.wav_truncation(cut)
     assert present == 2 * int(1.0 * FS) and declared == 2 * x.size
-    with pytest.raises(AudioError, match="truncated WAV.*--allow-truncated"):
+    with pytest.raises(AudioError, match="truncated WAV.*`allow_truncated=True`"):
         analyse_recording(cut)
     tab, summ = analyse_recording(cut, allow_truncated=True)
     assert any("truncated WAV" in n for n in summ["notes"])

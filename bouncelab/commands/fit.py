@@ -22,6 +22,7 @@ import numpy as np
 
 from bouncelab import validate as Val
 from bouncelab.errors import FitError, ParameterError
+from bouncelab.messages import flag_words
 
 BENIGN_FLAGS = frozenset({"eps>1"})  # analyse's informational flags: the row is a good measurement
 
@@ -224,6 +225,9 @@ def run(args):
     cal = calibration_from_bins(
         binfits, V, e, dV=args.dV, n_boot=args.n_boot, min_samples=args.min_samples, source=source
     )
+    ext = cal.get("extrapolation", {})
+    if "warnings" in ext:  # the library's words -> the words of the commands
+        ext["warnings"] = [flag_words(w, "fit") for w in ext["warnings"]]
     with plan:
         write_json(cal, args.out, plan=plan)
         if args.table:
