@@ -85,7 +85,7 @@ import numpy as np
 from numba import njit
 
 from model.bodies import Dumbbell, RigidBody, Sphere
-from model.constants import G_MPS2, PAPER_BETA
+from model.constants import G_MPS2, MAX_IMPACTS, PAPER_BETA, V_MIN_MPS
 from model.cor import pade14_scalar
 from model.drag import drag_acceleration
 from model.errors import ParameterError
@@ -650,8 +650,8 @@ def simulate_drops(
     g_mps2=G_MPS2,
     k1_per_s=0.0,
     k2_per_m=0.0,
-    v_min_mps=0.1,
-    max_impacts=10_000,
+    v_min_mps=V_MIN_MPS,
+    max_impacts=MAX_IMPACTS,
     drag_dt_s=DRAG_DT_S,
     roughness=None,
     rng=None,

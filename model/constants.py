@@ -18,6 +18,9 @@ At the bottom of the house with :mod:`model.errors`: it imports nothing, and
 * :data:`C1_SERIES`: the leading coefficient of the exact series, ``eps = 1 - C1 beta
   v^(1/5) + ...``; for the Padé [1/4] it is ``b2`` (the linear coefficients of numerator
   and denominator cancel; derived in :mod:`model.cor`).
+* :data:`V_MIN_MPS`, :data:`MAX_IMPACTS`: when a simulated drop ends (the defaults of
+  :func:`model.bounce.simulate_drops`, :func:`model.rough_bounce.bounce_rough_drop` and
+  the ``[drop]`` scene section of :mod:`model.scene`). Not from the paper.
 
 References
 ----------
@@ -35,6 +38,8 @@ __all__ = [
     "PADE36_NUM",
     "PADE36_DEN",
     "C1_SERIES",
+    "V_MIN_MPS",
+    "MAX_IMPACTS",
 ]
 
 G_MPS2 = 9.81  # m/s^2: standard gravity of Eq. (2), the analyse default
@@ -48,3 +53,7 @@ PADE36_NUM = (1.0, 1.07232, 0.574198, 0.141552)
 PADE36_DEN = (1.0, 1.07232, 1.72765, 1.37842, 1.19449, 0.467273, 0.235585)
 
 C1_SERIES = PADE14_DEN[2]  # 1.15345: eps = 1 - C1 beta v^(1/5) + O(v^(3/10))
+
+# When a simulated drop ends (bouncelab's choices, not the paper's)
+V_MIN_MPS = 0.1  # m/s: a rebound slower than this ends the drop (a 0.5 mm hop)
+MAX_IMPACTS = 10_000  # impacts of one drop at most

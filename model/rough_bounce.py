@@ -80,7 +80,7 @@ from model.bounce import (
     _number,
     record_impact,
 )
-from model.constants import G_MPS2, PAPER_BETA
+from model.constants import G_MPS2, MAX_IMPACTS, PAPER_BETA, V_MIN_MPS
 from model.cor import pade14_scalar
 from model.errors import ParameterError
 from model.impact import _impact_kernel, contact_law_code
@@ -398,8 +398,8 @@ def bounce_rough_drop(
     eps_t=1.0,
     contact="paper",
     g_mps2=G_MPS2,
-    v_min_mps=0.1,
-    max_impacts=10_000,
+    v_min_mps=V_MIN_MPS,
+    max_impacts=MAX_IMPACTS,
     rng=None,
 ):
     """Simulate one drop of a rough (or perfect) sphere until it stops bouncing.

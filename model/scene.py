@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from model.constants import MAX_IMPACTS, V_MIN_MPS
 from model.errors import SceneError
 from model.schema import Key, positive, validate_sections
 
@@ -81,8 +82,12 @@ SECTIONS: dict[str, dict[str, Key]] = {
             doc="release gap lowest point - plate, or [lo, hi] (uniform)",
         ),
         "count": Key("int", 1, lo=1, hi=1e7, doc="number of drops"),
-        "v_min_mps": Key("float", 0.1, lo=0.0, lo_open=True, doc="stop below this rebound speed"),
-        "max_impacts": Key("int", 10000, lo=1, hi=1e8, doc="stop a drop after this many impacts"),
+        "v_min_mps": Key(
+            "float", V_MIN_MPS, lo=0.0, lo_open=True, doc="stop below this rebound speed"
+        ),
+        "max_impacts": Key(
+            "int", MAX_IMPACTS, lo=1, hi=1e8, doc="stop a drop after this many impacts"
+        ),
         "horizontal_spread_m": Key(
             "float", 0.0, lo=0.0, hi=10.0, doc="release points uniform in a disc of this radius"
         ),
