@@ -9,7 +9,7 @@ Two ways in:
   any length is processed in bounded memory (a 2-hour 96 kHz file is 691 M samples:
   5.5 GB as float64 at once, ~100 MB per block here).
 
-Every soundfile/libsndfile failure becomes an :class:`~bouncelab.errors.AudioError`
+Every soundfile/libsndfile failure becomes an :class:`~model.errors.AudioError`
 whose one-line message names the file and what is wrong. Samples are returned in the
 file's full scale (±1.0 for PCM); NaN or infinite samples (possible in float files)
 are an error.
