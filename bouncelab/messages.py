@@ -23,7 +23,7 @@ FLAGS: dict[str, dict[str, str]] = {
     "analyse": {
         "allow_truncated=True": "--allow-truncated",  # acoustics.pipeline
     },
-    "fit": {
+    "fit": {  # the flag --extrapolate is cool's
         "bins": "--bins",  # model.calibrate
         "min_samples": "--min-samples",
         # the calibration's extrapolation warnings speak of the cooling run
@@ -32,7 +32,6 @@ FLAGS: dict[str, dict[str, str]] = {
     },
     "cool": {
         "tau_max": "--until-tau",  # dsmc.cooling
-        'extrapolation.mode="clamp"': "--extrapolate clamp",
     },
 }
 
