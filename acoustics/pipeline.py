@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from acoustics import guided, io, onset, sequence, uncertainty
+from model.constants import G_MPS2
 from model.errors import AudioError, ParameterError
 
 __all__ = [
@@ -104,7 +105,7 @@ def detect_with_errors(
 def finish_table(
     impacts: pd.DataFrame,
     *,
-    g_mps2: float = 9.81,
+    g_mps2: float = G_MPS2,
     resolve_s: float = 2.5e-3,
     speed_from_dtau=None,
     launch_speed_from_dtau=None,
@@ -343,7 +344,7 @@ def analyse_signal(
     *,
     fs_Hz: float,
     method: str = "aic",
-    g_mps2: float = 9.81,
+    g_mps2: float = G_MPS2,
     speed_from_dtau=None,
     launch_speed_from_dtau=None,
     speed_variants=(),
@@ -430,7 +431,7 @@ def analyse_recording(
     *,
     channel: int | None = None,
     method: str = "aic",
-    g_mps2: float = 9.81,
+    g_mps2: float = G_MPS2,
     block_s: float = 60.0,
     speed_from_dtau=None,
     launch_speed_from_dtau=None,
@@ -561,7 +562,7 @@ def plan_recording(
     *,
     channel: int | None = None,
     method: str = "aic",
-    g_mps2: float = 9.81,
+    g_mps2: float = G_MPS2,
     block_s: float = 60.0,
     allow_truncated: bool = False,
     **detector_opts,
@@ -576,7 +577,7 @@ def plan_recording(
         raise AudioError(
             f"{info.path}: truncated WAV: the header declares {cut[0]} bytes of samples, the "
             f"file holds {cut[1]} ({100 * cut[1] / cut[0]:.1f} %); analyse the part present "
-            "with --allow-truncated"
+            "with `allow_truncated=True`"
         )
     det_opts, seq_opts, err_opts = _split_opts(dict(detector_opts))
     settings = onset.settings_from_options(**det_opts)

@@ -120,7 +120,10 @@ from numba import njit
 from scipy import signal
 
 from acoustics import plate as _plate
+from acoustics.scene import validate_measurement_sections
 from acoustics.sequence import eps_and_error
+from model.atomic import atomic_path, write_csv
+from model.constants import G_MPS2  # gravity of Eq. (2) in the truth table
 from model.errors import ParameterError, SceneError
 
 __all__ = [
@@ -135,7 +138,6 @@ __all__ = [
     "G_MPS2",
 ]
 
-G_MPS2 = 9.81  # gravity used for Eq. (2) in the truth table (the analyse default)
 F_LIMIT = 0.45  # keep modes below 0.45 fs (a margin below Nyquist)
 DORMANT_FS = 1e-13  # a mode whose output falls below 1e-13 full scale is set to zero
 NOISE_CHUNK = 1 << 16  # noise is drawn in chunks of 65536 samples (block-size independent)
@@ -189,7 +191,8 @@ def check_measurement_scene(scene: dict) -> SynthSetup:
     Parameters
     ----------
     scene : dict
-        From :func:`bouncelab.scene.load_scene` / :func:`~bouncelab.scene.validate_scene`.
+        Validated scene: the sections of :mod:`model.scene` and :mod:`acoustics.scene`
+        (``bouncelab.scene.load_scene`` reads and validates a scene file).
 
     Returns
     -------
@@ -202,14 +205,12 @@ def check_measurement_scene(scene: dict) -> SynthSetup:
         sensor or release point outside the plate; channels fewer than sensors; FLAC with
         a subtype FLAC cannot store; [drops] count against [drop] count.
     """
-    from bouncelab.scene import validate_scene
-
     if "ball" not in scene:
         raise SceneError(
             "[ball] section is required by synth (radius_m and mass_kg or "
             "density_kgpm3 set the impulse and the Hertz contact)"
         )
-    defaults = validate_scene({"plate": {}, "recording": {}, "drops": {}})
+    defaults = validate_measurement_sections({"plate": {}, "recording": {}, "drops": {}})
     pl = {**defaults["plate"], **scene.get("plate", {})}
     rec = {**defaults["recording"], **scene.get("recording", {})}
     drops = {**defaults["drops"], **scene.get("drops", {})}
@@ -961,8 +962,6 @@ def synthesise_scene(
     and before the next one). Returns a summary dict.
     """
     import soundfile as sf
-
-    from bouncelab.outputs import atomic_path, write_csv
 
     setup = check_measurement_scene(scene)
     rng = np.random.default_rng(rng)  # a Generator (used as is) or a seed

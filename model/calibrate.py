@@ -56,12 +56,13 @@ from model.calibration import (
     law_power_mean,
     validate_calibration,
 )
+from model.constants import PAPER_BETA
 from model.errors import FitError, ParameterError
 from model.laplace import MIN_SAMPLES
 from model.stats import DV_DEFAULT_MPS, fit_bins, sigma_r
 
 MIN_LAW_BINS = 3  # fewest bins a law is fitted to (the 2-parameter laws keep >= 1 dof)
-BETA_START = 0.0467  # seed paper's beta: start value of the Padé fit
+BETA_START = PAPER_BETA  # seed paper's beta: start value of the Padé fit
 
 __all__ = [
     "fit_laws",
@@ -158,7 +159,7 @@ def fit_laws(table, *, V_nodes=None):
     if len(table) < MIN_LAW_BINS:
         raise FitError(
             f"smooth laws need at least {MIN_LAW_BINS} fitted speed bins, got "
-            f"{len(table)}; use fewer/wider bins (--bins) or more data"
+            f"{len(table)}; use fewer/wider bins (`bins`) or more data"
         )
     V = table["V_mean"].to_numpy(float)
     if np.any(V <= 0):
@@ -309,7 +310,7 @@ def calibration_from_bins(
         raise FitError(
             f"only {len(use)} of {len(res.edges) - 1} speed bins have a fit with >= "
             f"{min_samples} points (points per bin: {sorted(counts)}); the smooth laws need "
-            f"{MIN_LAW_BINS}: use other bins (--bins), a lower --min-samples, or more data"
+            f"{MIN_LAW_BINS}: use other bins (`bins`), a lower `min_samples`, or more data"
         )
     laws, info = fit_laws(use, V_nodes=nodes)
     lo, hi = float(use["V_lo"].min()), float(use["V_hi"].max())
@@ -398,7 +399,8 @@ def extrapolation_report(calibration):
     probs = extrapolation_problems(calibration, V)
     warnings = [
         f"laws.{law}: {what} at V = {v:.3g} m/s, below the fitted range {lo:.3g}..{hi:.3g} "
-        "m/s; `bouncelab cool` refuses such speeds unless --extrapolate clamp"
+        "m/s; `dsmc.cooling.run_cooling` refuses such speeds unless "
+        '`extrapolation.mode="clamp"`'
         for law, what, v in probs
     ]
     return {

@@ -68,7 +68,6 @@ from numba import njit
 
 from model.bounce import (
     C_VNP,
-    G_MPS2,
     MAX_ZERO_FLIGHTS,
     NCOL,
     STATUS_CHAIN,
@@ -81,6 +80,7 @@ from model.bounce import (
     _number,
     record_impact,
 )
+from model.constants import G_MPS2, MAX_IMPACTS, PAPER_BETA, V_MIN_MPS
 from model.cor import pade14_scalar
 from model.errors import ParameterError
 from model.impact import _impact_kernel, contact_law_code
@@ -392,14 +392,14 @@ def bounce_rough_drop(
     velocity_mps=(0.0, 0.0, 0.0),
     rot=None,
     omega_radps=(0.0, 0.0, 0.0),
-    beta=0.0467,
+    beta=PAPER_BETA,
     beta_rate_per_impact=0.0,
     impacts_before=0,
     eps_t=1.0,
     contact="paper",
     g_mps2=G_MPS2,
-    v_min_mps=0.1,
-    max_impacts=10_000,
+    v_min_mps=V_MIN_MPS,
+    max_impacts=MAX_IMPACTS,
     rng=None,
 ):
     """Simulate one drop of a rough (or perfect) sphere until it stops bouncing.
