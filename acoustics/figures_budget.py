@@ -32,7 +32,7 @@ def _positive(values):
 
 
 def budget_figure(result: dict, *, title: str | None = None) -> Figure:
-    """Each source's std and |bias| of ε (left) and rel. error of 1 − ε (right) vs V, log y.
+    """Each source's std and abs(bias) of ε (left) and rel. error of 1 − ε (right) vs V, log y.
 
     Parameters
     ----------

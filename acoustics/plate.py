@@ -55,7 +55,7 @@ the impulse: int F dt = P = m (V + V') = m V (1 + eps), so
 F_max = pi P / (t_c I), I = int_0^pi sin^(3/2) u du = sqrt(pi) Gamma(5/4) / Gamma(7/4)
 = 1.74804. The small change of t_c by the inelasticity is neglected.
 
-*Scaling with impact speed.* The mode amplitude is |b_k| P |S(lambda_k t_c)| with the
+*Scaling with impact speed.* The mode amplitude is abs(b_k) P abs(S(lambda_k t_c)) with the
 normalised pulse spectrum S(z) = int_0^1 s(x) exp(-z x) dx / int_0^1 s(x) dx,
 s = sin(pi x)^(3/2). For omega t_c << 1, S -> 1 and the amplitude is proportional to
 P = M V (1 + eps): exponent 1 in V (energy exponent 2) at constant eps, up to
@@ -150,7 +150,7 @@ class PlateModes:
 
         The sensor strain from mode k after a unit impulse at time 0 is
         Im[b_k exp(lambda_k t)] (module docstring, *Mode response*). ``coherent``:
-        return |b_k| (every mode starts in phase; the ``coherent`` wave field of
+        return abs(b_k) (every mode starts in phase; the ``coherent`` wave field of
         :mod:`acoustics.synth`), else the signed modal coefficients.
         """
         x = np.atleast_1d(np.asarray(x_m, dtype=float))[:, None]

@@ -58,14 +58,14 @@ bit for bit, as it was. ``"coherent"`` is a phenomenological model of what a pie
 a plate records (a sharp direct arrival followed by a long reverberant ring-down): the
 direct wave arrives at ``tau = t_impact + d / c`` and from then on the sensor rings in
 the plate's modes, every mode starting in phase at the arrival, with the amplitude
-|phi_k(x0) phi_k(xs)| x (the mode's response to the Hertz pulse), i.e. b_k is replaced
-by |b_k| (:meth:`acoustics.plate.PlateModes.response_per_impulse` ``coherent=True``;
+abs(phi_k(x0) phi_k(xs)) x (the mode's response to the Hertz pulse), i.e. b_k is replaced
+by abs(b_k) (:meth:`acoustics.plate.PlateModes.response_per_impulse` ``coherent=True``;
 explicit ``mode_amplitudes`` likewise by their magnitudes). Everything else is the same
-closed form: each mode Im[|b_k| exp(lambda_k u) G_k(u)], u = t - tau, evaluated at the
+closed form: each mode Im[abs(b_k) exp(lambda_k u) G_k(u)], u = t - tau, evaluated at the
 exact sample times, modes below 0.45 fs only, the Hertz pulse shaping the rise (t^(7/2)
 inside the contact; the modes add coherently, so the first extremum comes within ~t_c +
 1 / (2 f_max) of tau). *Kept:* the travel delay d / c (the onset is at tau exactly, to
-the fraction of a sample), location-dependent mode amplitudes |phi(x0) phi(xs)| (the
+the fraction of a sample), location-dependent mode amplitudes abs(phi(x0) phi(xs)) (the
 spectrum and loudness change as the ball moves; an impact near a nodal line of a mode
 does not excite it), the Hertz pulse (duration t_c(V), amplitude proportional to the
 impulse, higher modes gaining with V as t_c ~ V^(-1/5)), modal frequencies and decay
@@ -527,7 +527,7 @@ def truth_table(scheduled: pd.DataFrame, setup: SynthSetup, *, g_mps2: float = G
     ``tau_s`` is the true arrival time at sensor 0; per drop ``dtau_s = tau_i - tau_{i-1}``,
     ``V_mps = (g/2) dtau_s`` and ``eps = dtau_{i+1} / dtau_i`` (seed paper Eq. (2)), i.e.
     what a perfect detector would report; ``eps_true = Vpost/V`` and ``V_true_mps`` are
-    from the simulated velocities. ``amplitude`` is gain * sqrt(sum_k |b_k G_k|^2), the
+    from the simulated velocities. ``amplitude`` is gain * sqrt(sum_k abs(b_k G_k)^2), the
     RMS over modes of the initial mode amplitudes at sensor 0 (full scale).
     """
     df = scheduled

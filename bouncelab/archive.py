@@ -587,7 +587,7 @@ def _part_path(out: Path, key: str) -> Path:
 # -------------------------------------------------------------------------- long files
 @dataclasses.dataclass
 class Segment:
-    """Detections of blocks ``first .. stop-1`` of one recording (:func:`detect_segment`).
+    """Detections of blocks ``first`` to ``stop - 1`` of one recording (:func:`detect_segment`).
 
     ``start_state``: the detector state the segment started from (after the warm-up
     block ``first - 1``); ``parts[i]``, ``states[i]``, ``n_end[i]``, ``last[i]``: the
@@ -627,7 +627,7 @@ def _same(a, b) -> bool:
 
 
 def detect_segment(plan, first: int, stop: int) -> Segment:
-    """Detect blocks ``first .. stop-1`` of ``plan`` with a fresh detector.
+    """Detect blocks ``first`` to ``stop - 1`` of ``plan`` with a fresh detector.
 
     For ``first > 0`` the detector is first run on block ``first - 1`` (a warm-up whose
     impacts are dropped) so that its state at block ``first`` is, in all but rare cases,

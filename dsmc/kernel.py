@@ -207,7 +207,7 @@ def try_pair(v, i, j, rs, gmax, gmax2, vT, scale, kind, eps_c, beta, codes, para
 def collide_accepted(
     v, i, j, gx, gy, gz, g2, z, cphi, sphi, ueps, scale, kind, eps_c, beta, codes, params
 ):
-    """Collide an accepted pair: ``e`` uniform on the sphere with ``e . ghat = z``, Eq. (35).
+    """Collide an accepted pair: ``e`` uniform on the sphere with ``e·ghat = z``, Eq. (35).
 
     ``(gx, gy, gz)`` is ``v_i - v_j`` (float64), ``g2`` its square; ``(cphi, sphi)`` the cosine
     and sine

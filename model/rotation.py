@@ -13,7 +13,7 @@ axis ``e3 = R e_z`` and ``L3 = L . e3`` (constant too), the angular velocity is
 
 so ``de3/dt = Omega x e3 = (L / I_perp) x e3``: the symmetry axis precesses about the
 fixed direction of ``L`` at the rate ``|L| / I_perp`` on a cone of constant opening.
-The whole orientation is
+The whole orientation is ::
 
     R(t) = Rot(L_hat, |L| t / I_perp)  R(0)  Rot(e_z, w_s t),
 

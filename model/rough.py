@@ -32,7 +32,7 @@ sorted list of occupied cell keys is searched by bisection, O(log N)). Points ar
 stored sorted by (class, cell), so the asperity index is the position in that order.
 The query visits the cells of a class in Chebyshev rings ``m = 0, 1, 2, ...`` around
 the cell of ``d``. A point in a cell at ring distance ``>= m + 1`` differs from ``d`` by
-at least ``m h`` in one coordinate, so ``|u - d| >= m h`` and
+at least ``m h`` in one coordinate, so ``|u - d| >= m h`` and ::
 
     s <= R (1 - (m h)^2 / 2) + rho_hi(class)        (u.d = 1 - |u - d|^2 / 2).
 

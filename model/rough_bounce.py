@@ -18,7 +18,7 @@ The gap between the body and the plate is ``f(t) = z(t) - S(t)``, ``S`` the supp
 value of the body along the downward direction (model/rough.py), bounded by
 ``R <= S <= R + rho_max``. Hence no contact is possible while ``z > R + rho_max``
 (that part of a flight is skipped analytically), and a contact has surely happened
-when ``z = R`` (time ``t_hi``). ``S`` is Lipschitz in time:
+when ``z = R`` (time ``t_hi``). ``S`` is Lipschitz in time::
 
     |dS/dt| <= |Omega| sqrt(4 R rho_max)
 

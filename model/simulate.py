@@ -2,20 +2,20 @@
 
 What is modelled follows the sections present in the scene (absent = not modelled):
 
-=================  ==========================================================
-sections           particle and engine
-=================  ==========================================================
-(none optional)    perfect sphere, event-driven (model/bounce.py); closed-form
-                   ballistic flights
-``[roughness]``    rough sphere (model/rough.py: explicit asperities or the
-                   statistical contact model, ``model`` key)
-``[eccentricity]`` dumbbell of two spheres of radius ``[ball] radius_m`` at
-                   centre distance ``L_over_R * radius_m`` (model/bodies.py)
-``[air]``          air drag ``a = g - k1 v - k2|v| v`` (model/drag.py) in the
-                   flights, RK4 (sphere and dumbbell)
-``[wear]``         ``beta_n = beta0 (1 + beta_rate_per_impact n)``, ``n`` the
-                   impacts so far in the run (over all drops)
-=================  ==========================================================
+==================  ==========================================================
+sections            particle and engine
+==================  ==========================================================
+(none optional)     perfect sphere, event-driven (model/bounce.py); closed-form
+                    ballistic flights
+``[roughness]``     rough sphere (model/rough.py: explicit asperities or the
+                    statistical contact model, ``model`` key)
+``[eccentricity]``  dumbbell of two spheres of radius ``[ball] radius_m`` at
+                    centre distance ``L_over_R * radius_m`` (model/bodies.py)
+``[air]``           air drag ``a = g - k1 v - k2 abs(v) v`` (model/drag.py) in the
+                    flights, RK4 (sphere and dumbbell)
+``[wear]``          ``beta_n = beta0 (1 + beta_rate_per_impact n)``, ``n`` the
+                    impacts so far in the run (over all drops)
+==================  ==========================================================
 
 ``[roughness]`` together with ``[eccentricity]``: a dumbbell whose two spheres are rough.
 Flights and contact times are those of the smooth dumbbell; at each impact the contact
