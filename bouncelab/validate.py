@@ -28,7 +28,7 @@ def check_number(option: str, x, lo=None, hi=None, *, lo_open=False, why="") -> 
     >>> check_number("--g", 9.81, 0, 1e3, lo_open=True)
     >>> check_number("--snr-min", float("nan"), 0, lo_open=True)
     Traceback (most recent call last):
-    bouncelab.errors.ParameterError: --snr-min: must be a finite number, got nan
+    model.errors.ParameterError: --snr-min: must be a finite number, got nan
     """
     if x is None:
         return

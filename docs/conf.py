@@ -52,3 +52,17 @@ numpydoc_xref_param_type = False
 EXCLUDED_MODULES = [
 ]
 autosummary_context = {"excluded_modules": EXCLUDED_MODULES}
+
+# TEMPORARY (issue 16): docs/tutorial.md is written on another branch. Until it is merged,
+# a clone without it still builds: the `tutorial` entry is dropped from the toctrees.
+# Remove this hook once docs/tutorial.md is in the repository.
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def _drop_missing_tutorial(app, docname, source):
+    if not os.path.exists(os.path.join(HERE, "tutorial.md")):
+        source[0] = source[0].replace("\ntutorial\n", "\n").replace("[tutorial](tutorial.md)", "tutorial")
+
+
+def setup(app):
+    app.connect("source-read", _drop_missing_tutorial)

@@ -17,7 +17,7 @@ import os
 from docutils import nodes
 from docutils.parsers.rst import Directive
 
-WIDTH = 96  # usage lines wrapped as on a 96-column terminal, whatever the build machine's
+WIDTH = 80  # usage lines wrapped as on an 80-column terminal, whatever the build machine's
 
 
 def _subcommands(parser: argparse.ArgumentParser) -> list[tuple[str, str, argparse.ArgumentParser]]:
@@ -42,6 +42,12 @@ def _help(parser: argparse.ArgumentParser, action: argparse.Action) -> str:
     if not action.help:
         return ""
     return " ".join(parser._get_formatter()._expand_help(action).split())
+
+
+def _literal(text: str) -> nodes.literal_block:
+    block = nodes.literal_block(text=text)
+    block["language"] = "text"  # a usage line, not code: no highlighting
+    return block
 
 
 def _section(document, title: str, ident: str) -> nodes.section:
@@ -91,7 +97,7 @@ class BouncelabCli(Directive):
             parser = build_parser()
             document = self.state.document
             result: list[nodes.Node] = []
-            top = nodes.literal_block(text=parser.format_usage().strip())
+            top = _literal(parser.format_usage().strip())
             result.append(top)
             for name, summary, sub in _subcommands(parser):
                 section = _section(document, f"bouncelab {name}", f"cli-{name}")
@@ -99,7 +105,7 @@ class BouncelabCli(Directive):
                     section += nodes.paragraph(text=summary)
                 if sub.description and sub.description != summary:
                     section += nodes.paragraph(text=" ".join(sub.description.split()))
-                section += nodes.literal_block(text=sub.format_usage().strip())
+                section += _literal(sub.format_usage().strip())
                 section.extend(_options(sub))
                 if sub.epilog:
                     section += nodes.paragraph(text=" ".join(sub.epilog.split()))
