@@ -105,3 +105,25 @@ def test_doctests(module_name, monkeypatch):
     failed, attempted = doctest.testmod(module, optionflags=flags, report=True)
     assert attempted > 0, f"{module_name}: '>>>' in the source but no doctest found"
     assert failed == 0, f"{module_name}: {failed} of {attempted} doctest examples failed (output above)"
+
+
+def test_every_option_is_in_its_guide():
+    """Every ``--option`` of every subcommand is explained on that command's guide page."""
+    import argparse
+
+    from bouncelab.cli import build_parser
+
+    parser = build_parser()
+    (subparsers,) = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+    missing = {}
+    for name, sub in subparsers.choices.items():
+        guide = (REPO / "docs" / "guide" / f"{name}.md").read_text(encoding="utf-8")
+        absent = [
+            opt
+            for action in sub._actions
+            for opt in action.option_strings
+            if opt.startswith("--") and opt != "--help" and opt not in guide
+        ]
+        if absent:
+            missing[f"docs/guide/{name}.md"] = absent
+    assert not missing, f"options not explained in their guide page: {missing}"
