@@ -1,7 +1,8 @@
 """Sphinx configuration of the bouncelab manual.
 
-Build: ``pip install -e ".[docs]"`` and ``sphinx-build -W --keep-going -b html docs docs/_build/html``
-(warnings are errors; ``tests/test_docs.py`` runs exactly this).
+Build: ``pip install -e ".[docs]"`` and
+``sphinx-build -W --keep-going -b html docs docs/_build/html`` (warnings are errors;
+``tests/test_docs.py`` runs exactly this).
 """
 
 import os
@@ -49,8 +50,7 @@ numpydoc_xref_param_type = False
 # TEMPORARY (issue 16, part 4): modules that other branches are moving today. Their
 # docstrings give warnings, and warnings are errors; the lead empties this list after
 # merging and fixes what the build then reports (see the docs branch's report).
-EXCLUDED_MODULES = [
-]
+EXCLUDED_MODULES: list[str] = []  # e.g. "acoustics.onset"
 autosummary_context = {"excluded_modules": EXCLUDED_MODULES}
 
 # TEMPORARY (issue 16): docs/tutorial.md is written on another branch. Until it is merged,
@@ -61,7 +61,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 def _drop_missing_tutorial(app, docname, source):
     if not os.path.exists(os.path.join(HERE, "tutorial.md")):
-        source[0] = source[0].replace("\ntutorial\n", "\n").replace("[tutorial](tutorial.md)", "tutorial")
+        text = source[0].replace("\ntutorial\n", "\n")
+        source[0] = text.replace("[tutorial](tutorial.md)", "tutorial")
 
 
 def setup(app):

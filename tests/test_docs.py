@@ -32,13 +32,18 @@ DOCS_EXTRA = ("sphinx", "numpydoc", "myst_parser")
 def test_docs_build(tmp_path):
     missing = [name for name in DOCS_EXTRA if importlib.util.find_spec(name) is None]
     if missing:
-        pytest.skip(f"the docs extra is not installed ({', '.join(missing)}): pip install -e '.[docs]'")
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")]))
+        names = ", ".join(missing)
+        pytest.skip(f"the docs extra is not installed ({names}): pip install -e '.[docs]'")
+    path = os.pathsep.join([str(REPO), os.environ.get("PYTHONPATH", "")])
+    env = dict(os.environ, PYTHONPATH=path)
     env["MPLBACKEND"] = "Agg"
     out = tmp_path / "html"
-    cmd = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html", "docs", str(out)]
+    cmd = [sys.executable, "-m", "sphinx", "-W", "--keep-going", "-q", "-b", "html"]
+    cmd += ["docs", str(out)]
     proc = subprocess.run(cmd, cwd=REPO, env=env, capture_output=True, text=True, timeout=1200)
-    assert proc.returncode == 0, f"sphinx-build failed:\n{proc.stdout[-4000:]}\n{proc.stderr[-8000:]}"
+    assert proc.returncode == 0, (
+        f"sphinx-build failed:\n{proc.stdout[-4000:]}\n{proc.stderr[-8000:]}"
+    )
     for page in ("index", "install", "quickstart", "cli", "api", "physics", "accuracy", "speed"):
         assert (out / f"{page}.html").is_file(), page
     cli = (out / "cli.html").read_text(encoding="utf-8")
@@ -53,7 +58,9 @@ def _readme() -> str:
 
 def test_readme_is_short():
     n = len(_readme().splitlines())
-    assert n <= README_MAX_LINES, f"README.md has {n} lines (at most {README_MAX_LINES}): the manual is docs/"
+    assert n <= README_MAX_LINES, (
+        f"README.md has {n} lines (at most {README_MAX_LINES}): move text to docs/"
+    )
 
 
 _LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)(?:\s+\"[^\"]*\")?\)|<img[^>]*\bsrc=\"([^\"]+)\"")
@@ -71,7 +78,10 @@ def _relative_links(text: str) -> list[str]:
 
 
 def test_relative_links_parser():
-    text = "[a](docs/x.md) [b](https://e.org) [c](#here) ![d](docs/_static/f.png) [e](y.md#s)\n```\n[f](nope.md)\n```"
+    text = (
+        "[a](docs/x.md) [b](https://e.org) [c](#here) ![d](docs/_static/f.png) [e](y.md#s)"
+        "\n```\n[f](nope.md)\n```"
+    )
     assert _relative_links(text) == ["docs/x.md", "docs/_static/f.png", "y.md"]
 
 
@@ -104,7 +114,7 @@ def test_doctests(module_name, monkeypatch):
     flags = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
     failed, attempted = doctest.testmod(module, optionflags=flags, report=True)
     assert attempted > 0, f"{module_name}: '>>>' in the source but no doctest found"
-    assert failed == 0, f"{module_name}: {failed} of {attempted} doctest examples failed (output above)"
+    assert failed == 0, f"{module_name}: {failed} of {attempted} examples failed (output above)"
 
 
 def test_every_option_is_in_its_guide():
