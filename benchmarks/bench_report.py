@@ -87,7 +87,7 @@ def main() -> None:
             f"page size {size / 1e6:.2f} MB ({size / max(1, len(table)) / 1e3:.2f} kB per impact)"
         )
         x, fs = sf.read(rec, start=0, stop=int(2 * 48000), dtype="float64")
-        from acoustics.onset import highpass
+        from acoustics.characteristic import highpass
 
         j = int(table["tau_s"][0] * fs)
         win = x[j - 96 : j + 97]

@@ -1,7 +1,11 @@
 """Warm-up imported by the forkserver of :mod:`bouncelab.archive`'s local process pool.
 
 Importing this module runs the analysis once on a short synthetic bouncing ball, so that
-the numba kernels are loaded (from numba's cache, or compiled) in the forkserver; every
+the numba kernels are loaded (from numba's cache, or compiled) in the forkserver: those of
+the detection stages (:mod:`acoustics.characteristic`, :mod:`acoustics.linear_prediction`,
+:mod:`acoustics.trigger`, :mod:`acoustics.changepoint`, :mod:`acoustics.refine`) and of
+:mod:`acoustics.uncertainty`, all reached through :func:`acoustics.pipeline.analyse_signal`
+(:func:`_warm` checks that the stage modules are the ones loaded); every
 worker forked from it starts with them ready instead of loading them itself (seconds
 per worker). It also caps the thread pools of the numerical libraries at one thread per
 worker (unless set by the user): the pool already uses every core, more threads would
@@ -29,6 +33,12 @@ def _warm() -> None:
         u = np.clip(t - t0, 0.0, None)
         x += np.where(t > t0, 0.5 * np.exp(-u / 4e-3) * np.sin(2 * np.pi * 3000.0 * u), 0.0)
     analyse_signal(x, fs_Hz=fs)
+    from acoustics import changepoint, characteristic, refine, trigger
+
+    # the detector's kernels, where they live (a kernel moved elsewhere fails here, loudly
+    # in tests/test_stages.py, silently in the pool)
+    assert characteristic._hp_energy_kernel.signatures and trigger._trigger_kernel.signatures
+    assert changepoint._aic_kernel.signatures and refine._refine_kernel.signatures
     import pyarrow
 
     pyarrow.set_cpu_count(1)  # the part tables are small

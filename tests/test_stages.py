@@ -560,7 +560,7 @@ def test_window_statistic_matches_naive(rng):
     y_hit = y + _impact(n, 3000.3, 0.02)
     det = onset.BlockDetector(fs_Hz=FS)
     for sig, hit in ((y, False), (y_hit, True)):
-        search = guided.WindowSearch(det, lambda lo, hi: sig[lo:hi], n, lambda s: 1e-6, 1e-3)
+        search = guided.WindowSearch(det, lambda lo, hi, v=sig: v[lo:hi], n, lambda s: 1e-6, 1e-3)
         f0, a0, b0 = 1400, 2950, 3050
         search._test(sig, sig, f0, a0, b0, 300, 0)
         p, s_max, m, pfa = search.dbg
@@ -572,3 +572,21 @@ def test_window_statistic_matches_naive(rng):
         assert pfa == pytest.approx(ref[3], rel=1e-6, abs=1e-300)
         assert (pfa < 1e-3) == hit
     assert special.chdtrc(1, 0.0) == 1.0  # (scipy's chi^2 tail used by both)
+
+
+def test_warm_up_loads_the_stage_kernels():
+    """bouncelab._warm (the process pool's forkserver) loads every kernel the detector
+    calls from Python (the kernels those call are compiled into them)."""
+    from bouncelab import _warm
+
+    _warm._warm()  # raises if a kernel it checks was not compiled or loaded
+    for kernel in (
+        characteristic._hp_energy_kernel,
+        characteristic._prediction_error_kernel,
+        trigger._trigger_kernel,
+        trigger._residual_trigger_kernel,
+        changepoint._aic_kernel,
+        refine._refine_kernel,
+        refine._peak_kernel,
+    ):
+        assert kernel.signatures, kernel
