@@ -73,7 +73,7 @@ def aic_pick(y: np.ndarray, lo: int = 0, hi: int | None = None) -> int:
 
 
 def onset_model_fit(r: np.ndarray, s0: int, s1: int, t0: float, *, variance: bool = False):
-    """Least-squares fit of the onset model with its change point at ``t0``.
+    """Fit the onset model with its change point at ``t0`` by least squares.
 
     Fits ``m(n) = H(u) (c1 u + c2 u^2)``, ``u = n - t0`` (``H``: 1 for ``u > 0``, else 0)
     to ``r[s0..s1]`` (both ends included) by solving the 2 x 2 normal equations (only

@@ -621,6 +621,8 @@ def detect_impacts(
     return_detector : bool
         Also return the :class:`BlockDetector` (its picker and state, for the guided
         pass of :mod:`acoustics.guided`).
+    **detector_opts
+        Fields of :class:`DetectorSettings` (instead of ``settings``).
 
     Returns
     -------
@@ -632,7 +634,8 @@ def detect_impacts(
         ``amplitude_window_s`` = 2 ms later or to the next onset, whichever comes first;
         file full scale), ``snr_dB`` (amplitude^2 over the local noise power),
         ``onset_amplitude`` (largest residual in the refinement's window),
-        ``trigger_ratio``, ``clipped``, ``tail_removed``, ``pick_failed``.
+        ``trigger_ratio``, ``clipped``, ``tail_removed``, ``pick_failed``,
+        ``xcorr_skipped`` (method "xcorr": not re-timed, shifted by the median offset).
         ``attrs["n_clutter_removed"]`` counts the detections dropped as weak clutter
         (:func:`weak_mask`), ``attrs["clutter_tau_s"]`` lists their times.
 

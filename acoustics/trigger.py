@@ -187,8 +187,12 @@ def gate_tail(cand, cpow, rc, rr, rw, rback, rpow, tail_hops):
 
     Returns
     -------
-    rc, rr, rw : ndarray
-        The kept residual candidates.
+    rc : ndarray of int64, shape (k,)
+        The kept residual candidates' hops.
+    rr : ndarray, shape (k,)
+        Their ratios.
+    rw : ndarray of int64, shape (k,)
+        Their onset samples.
 
     Examples
     --------
@@ -231,6 +235,7 @@ def suppress_close(hops: np.ndarray, power: np.ndarray, *, min_gap: int) -> np.n
     Returns
     -------
     keep : ndarray of bool, shape (m,)
+        True for the candidates kept.
 
     Examples
     --------

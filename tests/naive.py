@@ -332,9 +332,9 @@ def refine_onset(y, x, na, prev, floor, clip, method, w_post, k_pre, p, lpc_len)
         ipk = max(ipk, i0)
     if method == 1:
         level = 0.5 * sgn * r[ipk]
-        ic = ipk
-        while ic > 0 and sgn * r[ic - 1] >= level:
-            ic -= 1
+        # the run of samples at or above half height that ends at the extremum starts at ic
+        below = [i for i in range(ipk) if sgn * r[i] < level]
+        ic = below[-1] + 1 if below else 0
         if ic == 0:
             return float(g0), 1.0, amax, flag | 4
         v0, v1 = sgn * r[ic - 1], sgn * r[ic]
