@@ -73,7 +73,6 @@ __all__ = [
     "write_table",
     "read_impacts",
     "drops_table",
-    "speed_maps",
     "plan_outputs",
     "check_outputs",
     "write_index",
@@ -196,7 +195,8 @@ class ArchiveSettings:
 
     ``options`` are the keyword arguments of :func:`acoustics.pipeline.analyse_recording`
     (channel, method, g_mps2, split, detector and error options, allow_truncated);
-    ``drag`` the keyword arguments of :func:`speed_maps` or None (Eq. (2) without drag);
+    ``drag`` the keyword arguments of :func:`acoustics.speed.speed_maps` or None (Eq. (2)
+    without drag);
     ``drag_err`` the 1-sigma errors of its ``mass_kg`` and/or ``radius_m``, propagated to
     ``V_err_mps`` and ``eps_err`` (``speed_variants`` of the pipeline); ``plot`` also
     writes ``<key>.png``, ``report`` ``<key>.html`` (:mod:`acoustics.report`) and, for
@@ -225,59 +225,15 @@ class ArchiveSettings:
         return hashlib.blake2b(text.encode(), digest_size=16).hexdigest()
 
 
-def speed_maps(
-    *,
-    mass_kg: float,
-    radius_m: float,
-    g_mps2: float,
-    air_density_kgpm3: float | None = None,
-    viscosity_Pas: float | None = None,
-    drag_coefficient: float | None = None,
-) -> tuple[Callable, Callable, str]:
-    """``(speed_from_dtau, launch_speed_from_dtau, description)`` of a flight with drag.
-
-    The exact vertical flight with linear + quadratic air drag
-    (:func:`model.drag.flight_speed_maps`); air properties default to those of
-    :func:`model.drag.drag_constants`.
-    """
-    from model.drag import drag_constants, flight_speed_maps
-
-    kw = {
-        "air_density_kgpm3": air_density_kgpm3,
-        "viscosity_Pas": viscosity_Pas,
-        "drag_coefficient": drag_coefficient,
-    }
-    kw = {k: v for k, v in kw.items() if v is not None}
-    k1, k2 = drag_constants(mass_kg=mass_kg, radius_m=radius_m, **kw)
-    speed, launch = flight_speed_maps(k1=k1, k2=k2, g=g_mps2)
-    desc = (
-        f"flight with air drag (model/drag.py): mass {mass_kg:g} kg, radius {radius_m:g} m, "
-        f"k1 = {k1:.6g} 1/s, k2 = {k2:.6g} 1/m"
-    )
-    return speed, launch, desc
-
-
 def _hooks(settings: ArchiveSettings) -> tuple:
-    """``(speed, launch, description, variants)``: the speed model of ``settings``.
-
-    ``variants``: the model with each parameter of ``drag_err`` at +1 sigma.
+    """``(speed, launch, description, variants)``: the speed model of ``settings``
+    (:meth:`acoustics.speed.SpeedModel.hooks`; ``variants``: the model with each
+    parameter of ``drag_err`` at +1 sigma).
     """
-    if settings.drag is None:
-        return None, None, "Eq. (2), no drag", []
-    g = settings.options.get("g_mps2", 9.81)
-    speed, launch, desc = speed_maps(g_mps2=g, **settings.drag)
-    errs = {k: v for k, v in (settings.drag_err or {}).items() if v is not None}
-    variants = []
-    for k, e in errs.items():
-        moved = {**settings.drag, k: settings.drag[k] + e}
-        variants.append(speed_maps(g_mps2=g, **moved)[:2])
-    if errs:
-        desc += (
-            f"; V_err_mps and eps_err include the drag parameters' errors (mass "
-            f"+-{errs.get('mass_kg', 0):g} kg, radius +-{errs.get('radius_m', 0):g} m, "
-            "first order; common to all impacts)"
-        )
-    return speed, launch, desc, variants
+    from acoustics.speed import SpeedModel
+
+    model = SpeedModel.from_drag(settings.drag, settings.drag_err)
+    return tuple(model.hooks(g_mps2=settings.options.get("g_mps2", 9.81)))
 
 
 # -------------------------------------------------------------------------------- manifest

@@ -14,20 +14,16 @@ are only read. Batches (:mod:`bouncelab.archive`) run in parallel (``--jobs``, o
 cluster with ``--scheduler``), resume after an interruption (``manifest.sqlite``) and end
 with one table of all recordings, ``impacts.parquet``.
 
-Hook for drag-corrected speeds: :func:`add_speed_options` adds
-``--ball-mass KG --ball-radius M [--air-density] [--air-viscosity] [--drag-coefficient]``
-to the parser and :func:`speed_hooks` turns the parsed options into the pair
-``(speed_from_dtau, launch_speed_from_dtau)`` of callables (``dtau_s -> speed in m/s``:
-the impact speed at the end of a flight and the launch speed at its start) that
-:func:`acoustics.sequence.impact_table` uses for ``V_mps`` and ``eps`` (errors
-propagated through them); ``(None, None)`` is the drag-free Eq. (2). The summary
-records ``speed_model``.
+Drag-corrected speeds: :func:`add_speed_options` adds
+``--ball-mass KG --ball-radius M [--air-density] [--air-viscosity] [--drag-coefficient]
+[--ball-mass-err] [--ball-radius-err]`` to the parser and :func:`speed_model` turns them
+into an :class:`acoustics.speed.SpeedModel` (checked, messages naming the options), whose
+callables :func:`acoustics.sequence.impact_table` uses for ``V_mps`` and ``eps``; the
+summary records ``speed_model``. The Python API is :func:`bouncelab.analyse`.
 """
 
 from __future__ import annotations
 
-import argparse
-import math
 import sys
 from pathlib import Path
 
@@ -91,57 +87,33 @@ def add_speed_options(p) -> None:
     )
 
 
-def check_drag_errors(args) -> None:
-    """Check ``--ball-mass-err`` / ``--ball-radius-err``: each needs the drag model, is
-    >= 0, and the ball moved by it must pass :func:`speed_hooks`' checks too. The models
-    with the parameters at +1 sigma are built by :mod:`bouncelab.archive` (``_hooks``).
-    """
-    errs = {k: getattr(args, f"ball_{k}_err", None) for k in ("mass", "radius")}
-    if all(v is None for v in errs.values()):
-        return
-    if getattr(args, "ball_mass", None) is None or getattr(args, "ball_radius", None) is None:
-        raise ParameterError("--ball-mass-err/--ball-radius-err need --ball-mass and --ball-radius")
-    for k, e in errs.items():
-        if e is None:
-            continue
-        if not (math.isfinite(e) and e >= 0):
-            raise ParameterError(f"--ball-{k}-err must be >= 0, got {e!r}")
-        moved = argparse.Namespace(**vars(args))
-        setattr(moved, f"ball_{k}", getattr(args, f"ball_{k}") + e)
-        speed_hooks(moved)
+#: field of :class:`acoustics.speed.SpeedModel` -> its option (messages name the options)
+SPEED_FLAGS = {
+    "ball_mass_kg": "--ball-mass",
+    "ball_radius_m": "--ball-radius",
+    "air_density_kgpm3": "--air-density",
+    "air_viscosity_Pas": "--air-viscosity",
+    "drag_coefficient": "--drag-coefficient",
+    "ball_mass_err_kg": "--ball-mass-err",
+    "ball_radius_err_m": "--ball-radius-err",
+}
 
 
-def speed_hooks(args) -> tuple:
-    """``(speed_from_dtau, launch_speed_from_dtau, description)`` from the parsed options.
+def speed_model(args):
+    """The :class:`acoustics.speed.SpeedModel` of the parsed options, checked."""
+    from acoustics.speed import SpeedModel
 
-    Default: ``(None, None, "Eq. (2), no drag")``. With ``--ball-mass`` and
-    ``--ball-radius``: the exact vertical flight with linear + quadratic drag
-    (:func:`model.drag.flight_speed_maps`).
-    """
-    mass = getattr(args, "ball_mass", None)
-    radius = getattr(args, "ball_radius", None)
-    air = {k: getattr(args, k, None) for k in ("air_density", "air_viscosity", "drag_coefficient")}
-    if mass is None and radius is None:
-        given = [f"--{k.replace('_', '-')}" for k, v in air.items() if v is not None]
-        if given:
-            raise ParameterError(f"{', '.join(given)} need --ball-mass and --ball-radius")
-        return None, None, "Eq. (2), no drag"
-    if mass is None or radius is None:
-        raise ParameterError("the drag correction needs both --ball-mass KG and --ball-radius M")
-    from bouncelab.archive import speed_maps
-    from model.drag import check_ball_density
-
-    kw = {
-        "air_density_kgpm3": air["air_density"],
-        "viscosity_Pas": air["air_viscosity"],
-        "drag_coefficient": air["drag_coefficient"],
-    }
-    hooks = speed_maps(mass_kg=mass, radius_m=radius, g_mps2=args.g, **kw)
-    try:
-        check_ball_density(mass_kg=mass, radius_m=radius)
-    except ParameterError as exc:
-        raise ParameterError(f"--ball-mass {mass:g} --ball-radius {radius:g}: {exc}") from None
-    return hooks
+    model = SpeedModel(
+        ball_mass_kg=getattr(args, "ball_mass", None),
+        ball_radius_m=getattr(args, "ball_radius", None),
+        air_density_kgpm3=getattr(args, "air_density", None),
+        air_viscosity_Pas=getattr(args, "air_viscosity", None),
+        drag_coefficient=getattr(args, "drag_coefficient", None),
+        ball_mass_err_kg=getattr(args, "ball_mass_err", None),
+        ball_radius_err_m=getattr(args, "ball_radius_err", None),
+    )
+    model.check(g_mps2=args.g, names=SPEED_FLAGS)
+    return model
 
 
 def register(sub):
@@ -324,19 +296,9 @@ def _settings(args):
     from acoustics.onset import settings_from_options
     from bouncelab.archive import ArchiveSettings
 
+    speed = speed_model(args)
     det = _detector_options(args)
     settings_from_options(**det)  # bad detector options: one error before any file
-    drag = drag_err = None
-    if getattr(args, "ball_mass", None) is not None:
-        drag = {
-            "mass_kg": args.ball_mass,
-            "radius_m": args.ball_radius,
-            "air_density_kgpm3": args.air_density,
-            "viscosity_Pas": args.air_viscosity,
-            "drag_coefficient": args.drag_coefficient,
-        }
-        errs = {"mass_kg": args.ball_mass_err, "radius_m": args.ball_radius_err}
-        drag_err = {k: v for k, v in errs.items() if v is not None} or None
     options = {
         "channel": args.channel,
         "method": args.method,
@@ -347,7 +309,11 @@ def _settings(args):
         **_error_options(args),
     }
     return ArchiveSettings(
-        options=options, drag=drag, drag_err=drag_err, plot=args.plot, report=args.report
+        options=options,
+        drag=speed.drag_kwargs(),
+        drag_err=speed.error_kwargs(),
+        plot=args.plot,
+        report=args.report,
     )
 
 
@@ -378,9 +344,7 @@ def run(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise ParameterError(f"--out {out} exists and is not a folder")
-    speed_hooks(args)  # checks the drag options
-    check_drag_errors(args)  # and their errors
-    settings = _settings(args)
+    settings = _settings(args)  # checks the detector and drag options
     single = len(inputs) == 1
 
     def report(key, rec):
