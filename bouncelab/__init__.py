@@ -20,11 +20,21 @@ __version__ = "0.1.0"
 #: line here for each new public name (functions, result and settings types).
 _EXPORTS = {
     "analyse": "analyse",
+    "AnalysisResult": "analyse",
+    "DetectorSettings": "analyse",
+    "SpeedModel": "analyse",
+    "TimingErrors": "analyse",
     "simulate": "simulate",
+    "SimulationResult": "simulate",
     "synth": "synth",
+    "SynthResult": "synth",
     "fit": "fit",
+    "FitResult": "fit",
     "budget": "budget",
+    "BudgetResult": "budget",
     "cool": "cool",
+    "CoolingResult": "cool",
+    "CoolingSettings": "cool",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -23,11 +23,8 @@ from __future__ import annotations
 import math
 import sys
 
-import numpy as np
-import pandas as pd
-
 from bouncelab import validate as V
-from bouncelab.errors import FitError, ParameterError, ResourceError
+from bouncelab.errors import ResourceError
 from bouncelab.outputs import OutputPlan, save_figure, to_json, write_csv
 
 # collisions per second assumed for the time estimate: the slowest law (stochastic) measured
@@ -109,194 +106,18 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def parse_cor(spec, *, extrapolate="none"):
-    """``constant:EPS``, ``viscoelastic[:BETA]`` or ``stochastic[:FILE]`` -> CorModel."""
-    from dsmc import laws
-    from model.calibration import load_calibration, paper_calibration
-
-    if not isinstance(spec, str) or not spec.strip():
-        raise ParameterError("--cor: give constant:EPS, viscoelastic[:BETA] or stochastic[:FILE]")
-    kind, _, arg = spec.strip().partition(":")
-    kind = kind.lower()
-    if kind == "constant":
-        if not arg:
-            raise ParameterError("--cor constant needs a value, e.g. constant:0.9")
-        try:
-            eps = float(arg)
-        except ValueError:
-            raise ParameterError(f"--cor constant:{arg}: {arg!r} is not a number") from None
-        if not math.isfinite(eps):
-            raise ParameterError(f"--cor constant:{arg}: must be finite")
-        return laws.constant(eps)
-    if kind == "viscoelastic":
-        if not arg:
-            return laws.viscoelastic()
-        try:
-            beta = float(arg)
-        except ValueError:
-            raise ParameterError(f"--cor viscoelastic:{arg}: {arg!r} is not a number") from None
-        if not (math.isfinite(beta) and 0 <= beta <= 1):
-            raise ParameterError(
-                f"--cor viscoelastic:{arg}: beta must be in [0, 1] s^(1/5) m^(-1/5) "
-                "(a steel ball has 0.0467)"
-            )
-        return laws.viscoelastic(beta)
-    if kind == "stochastic":
-        calib = paper_calibration() if not arg else load_calibration(arg)
-        if arg:
-            calib["source"].setdefault("file", arg)
-        if extrapolate == "clamp":
-            calib["extrapolation"]["mode"] = "clamp"
-        return laws.stochastic(calib)
-    raise ParameterError(
-        f"--cor: unknown law {kind!r}; use constant:EPS, viscoelastic[:BETA] or stochastic[:FILE]"
-    )
-
-
-def summarise(run_, cor, *, window=2.0):
-    """Fits and theory for a :class:`dsmc.cooling.CoolingRun` (the numbers ``cool`` reports)."""
-    from dsmc import cooling, theory
-
-    T0 = run_.T0
-    out = {"cor": cor.label, "n_particles": run_.n_particles}
-    notes = []
-    try:
-        T_th = theory.theory_temperature(run_.tau, cor, T0=T0, n_sigma2=run_.n_sigma2, m=run_.m)
-    except ParameterError as exc:
-        T_th = np.full_like(run_.T, np.nan)
-        notes.append(f"no theory curve: {exc}")
-    cools = not (cor.kind == "constant" and abs(cor.eps) == 1.0)
-    k_th = tau0_th = k_ald = math.nan
-    if not cools:
-        k_th, tau0_th, k_ald = 0.0, math.inf, 0.0
-    else:
-        try:
-            k_th = theory.exponent_theory(cor)
-            tau0_th = theory.tau0_theory(cor, T0=T0, n_sigma2=run_.n_sigma2, m=run_.m)
-        except ParameterError as exc:
-            notes.append(str(exc))
-        try:
-            k_ald = theory.exponent_theory(cor, from_ald=True)
-        except ParameterError as exc:
-            notes.append(str(exc))
-    out["k_theory"] = k_th
-    # propagated from the calibration's standard error of eta (mean law), if it has one
-    out["k_theory_err"] = 0.0
-    if cor.kind == "stochastic":
-        mean = cor.calibration["laws"]["mean"]
-        e_eta = mean.get("errors", {}).get("eta")
-        clamped = cor.calibration.get("extrapolation", {}).get("mode") == "clamp"
-        if "eta" in mean["params"] and e_eta is not None and not clamped:
-            out["k_theory_err"] = 2.0 * e_eta / (1.0 + mean["params"]["eta"]) ** 2
-    out["k_theory_ald"] = k_ald  # asymptotic limit of the sampled ALD (may differ, see laws)
-    out["tau0_theory"] = tau0_th
-    keys = (
-        "k",
-        "k_err",
-        "tau0",
-        "tau0_err",
-        "tau0_fixed_k",
-        "tau0_fixed_k_err",
-        "k_theory_window",
-        "tau0_theory_window",
-        "tau0_fixed_k_theory_window",
-    )
-    out.update(dict.fromkeys(keys, math.nan))
-    out["fit_window_T"] = None
-    out["fit_note"] = ""
-    if cools:
-        try:
-            f = cooling.fit_cooling(run_.tau, run_.T, T0=T0, window_decades=window)
-            out.update(
-                k=f["k"],
-                k_err=f["k_err"],
-                tau0=f["tau0"],
-                tau0_err=f["tau0_err"],
-                fit_window_T=f["T_window"],
-            )
-            out["fit_note"] = (
-                f"T0/(1+tau/tau0)^k fitted over the last {window:g} decades of T "
-                f"({f['n_points']} points), T0 fixed"
-            )
-            if not math.isfinite(k_th) or not np.all(np.isfinite(T_th)):
-                raise FitError("; ".join(notes))
-            fk = cooling.fit_cooling(run_.tau, run_.T, T0=T0, window_decades=window, k=k_th)
-            ft = cooling.fit_cooling(run_.tau, T_th, T0=T0, window_decades=window)
-            ftk = cooling.fit_cooling(run_.tau, T_th, T0=T0, window_decades=window, k=k_th)
-            out.update(
-                k=f["k"],
-                k_err=f["k_err"],
-                tau0=f["tau0"],
-                tau0_err=f["tau0_err"],
-                tau0_fixed_k=fk["tau0"],
-                tau0_fixed_k_err=fk["tau0_err"],
-                k_theory_window=ft["k"],
-                tau0_theory_window=ft["tau0"],
-                tau0_fixed_k_theory_window=ftk["tau0"],
-                fit_window_T=f["T_window"],
-            )
-            if abs(ft["k"] - k_th) > 0.02:
-                notes.append(
-                    f"the theory curve's exponent over this window ({ft['k']:.4f}) is "
-                    f"not yet the asymptotic {k_th:.4f}: compare k with k_theory_window"
-                )
-        except FitError as exc:
-            notes.append(str(exc))
-    if cor.kind == "stochastic":
-        # typical normal relative speed <|g_n|> = sqrt(2/pi) v_T = sqrt(4T/(pi m)), start and end
-        g_hi = math.sqrt(4.0 * T0 / (math.pi * run_.m))
-        g_lo = math.sqrt(4.0 * float(run_.T[-1]) / (math.pi * run_.m))
-        lo, hi = cor.calibration["V_range_mps"]
-        out["typical_gn_range"] = [g_lo, g_hi]
-        if g_lo < lo or g_hi > hi:
-            how = (
-                "clamped to the range's end values (--extrapolate clamp)"
-                if cor.calibration.get("extrapolation", {}).get("mode") == "clamp"
-                else "extrapolated"
-            )
-            notes.append(
-                f"typical normal speeds {g_lo:.3g}..{g_hi:.3g} leave the calibrated range "
-                f"V = {lo:g}..{hi:g} m/s: the laws are {how}"
-            )
-    if notes:
-        out["fit_note"] = "; ".join([out["fit_note"], *notes]).strip("; ")
-    out.update(
-        T_final=float(run_.T[-1]),
-        tau_final=float(run_.tau[-1]),
-        decades_reached=float(math.log10(T0 / run_.T[-1])) if run_.T[-1] > 0 else math.inf,
-        reached_target=bool(run_.reached_target),
-        capped=bool(run_.extra.get("capped")),
-        collisions_per_particle=float(run_.collisions_per_particle[-1]),
-        accepted=run_.accepted,
-        candidates=run_.candidates,
-        accepted_per_s=run_.accepted_per_s,
-        candidates_per_s=run_.candidates_per_s,
-        accepted_per_cpu_s=run_.accepted_per_cpu_s,
-        cpu_time_s=run_.cpu_time_s,
-        bound_violations=run_.bound_violations,
-        bound_violation_fraction=run_.violation_fraction,
-        gmax_factor_final=run_.gmax_factor_final,
-        run_time_s=run_.run_time_s,
-        kernel=run_.extra.get("kernel", "serial"),
-        threads=run_.extra.get("threads", 1),
-        max_rel_dev_from_theory=float(np.max(np.abs(run_.T / T_th - 1.0))),
-    )
-    return out, T_th
-
-
-def _estimate(cor, args):
-    """``(collisions per particle, total collisions)`` the run needs (Maxwellian estimate)."""
-    from dsmc import cooling
-
-    if args.until is not None:
-        T_stop = args.until
-    else:
-        T_stop = 10.0 ** (-(4.0 if args.decades is None else args.decades))
-    cpp = cooling.collisions_needed(cor, T0=1.0, T_stop=T_stop)
-    if args.until_tau is not None and not math.isfinite(cpp):
-        # bounded by time: collision rate of the initial gas 4 sqrt(pi) n sigma^2 sqrt(T0/m)
-        cpp = 4.0 * math.sqrt(math.pi) * args.until_tau
-    return cpp, 0.5 * cpp * args.particles
+#: parameter of the library (dsmc.compare, bouncelab.cool) -> the option naming it here
+FLAGS = {
+    "cor": "--cor",
+    "extrapolate": "--extrapolate",
+    "n_particles": "--particles",
+    "decades": "--decades",
+    "until_T": "--until",
+    "until_tau": "--until-tau",
+    "window_decades": "--window",
+    "kernel": "--kernel",
+    "threads": "--threads",
+}
 
 
 def _progress_bar(total_cpp):
@@ -320,17 +141,19 @@ def _progress_bar(total_cpp):
 
 
 def run(args):
-    from dsmc import blocked, cooling
+    from bouncelab._api.cool import cool
+    from dsmc.compare import CoolingSettings, check_run, cor_law
 
-    if args.decades is not None and not (0 < args.decades <= cooling.MAX_DECADES):
-        raise ParameterError(
-            f"--decades: must be in (0, {cooling.MAX_DECADES}], got {args.decades:g}"
-        )
-    if args.until is not None and not (10.0**-cooling.MAX_DECADES <= args.until < 1):
-        raise ParameterError(
-            f"--until: must be a temperature in [1e-{cooling.MAX_DECADES}, 1) (T0 = 1), "
-            f"got {args.until:g}"
-        )
+    settings = CoolingSettings(
+        n_particles=args.particles,
+        decades=args.decades,
+        until_T=args.until,
+        until_tau=args.until_tau,
+        window_decades=args.window,
+        kernel=args.kernel,
+        threads=args.threads,
+    )
+    settings.check_stop(names=FLAGS)
     V.check_options(
         args,
         {
@@ -339,42 +162,20 @@ def run(args):
             **V.SEED_BOUNDS,
         },
     )
-    if not (math.isfinite(args.window) and 0 < args.window <= 30):
-        raise ParameterError(f"--window: must be > 0 decades (at most 30), got {args.window:g}")
-    n_max = cooling.MAX_PARTICLES[args.kernel]
-    if not 2 <= args.particles <= n_max:
-        raise ParameterError(
-            f"--particles: need 2..{n_max:.0e} with --kernel {args.kernel} (memory), "
-            f"got {args.particles}"
-        )
-    n_cores = blocked.max_threads()
-    if args.threads is not None and not (1 <= args.threads <= n_cores):
-        raise ParameterError(f"--threads: must be in 1..{n_cores}, got {args.threads}")
+    settings.check(names=FLAGS)
     calib_file = args.cor.partition(":")[2] if args.cor.lower().startswith("stochastic") else ""
     plan = OutputPlan(inputs=[calib_file] if calib_file else [])
     plan.add(args.out, option="--out")
     plan.add(args.plot, option="--plot", formats="plot")
     plan.check()
-    cor = parse_cor(args.cor, extrapolate=args.extrapolate)
+    cor = cor_law(args.cor, extrapolate=args.extrapolate, names=FLAGS)
     per_particle = 24.0 if args.kernel == "blocked" else 48.0  # float32 + buffer / float64 x2
     V.check_memory(
         per_particle * args.particles,
         f"{args.particles} particles x 3 velocities ({per_particle:g} B each)",
         smaller="lower --particles",
     )
-    T_stop = args.until if args.until is not None else 10.0 ** -(args.decades or 4.0)
-    try:
-        cooling.check_speed_range(cor, 1.0, T_stop, 1.0)
-    except ParameterError as exc:
-        raise ParameterError(
-            f"--cor {args.cor}: {exc} [options: --extrapolate clamp, or --decades/--until]"
-        ) from None
-    cpp, total = _estimate(cor, args)
-    if not math.isfinite(total):
-        raise ResourceError(
-            f"{cor.label}: the gas does not cool down to the target temperature (<1 - eps^2> "
-            "<= 0 on the way); give --until-tau to bound the run"
-        )
+    cpp, total = check_run(cor, settings, spec=args.cor, names=FLAGS)
     eta_s = total / RATE_COLLISIONS_PER_S
     estimate = (
         f"estimate {cpp:.3g} collisions per particle, {total:.3g} collisions "
@@ -386,42 +187,35 @@ def run(args):
             "--particles or --decades, or give --force"
         )
     print(f"bouncelab cool: {estimate}", file=sys.stderr)
-    rng = np.random.default_rng(args.seed)
     bar, progress = _progress_bar(cpp)
     try:
-        res = cooling.run_cooling(
+        result = cool(
             cor,
-            n_particles=args.particles,
+            particles=args.particles,
             decades=args.decades,
-            until=args.until,
-            tau_max=args.until_tau,
-            rng=rng,
-            progress=progress,
-            kernel=args.kernel,
+            until_T=args.until,
+            until_tau=args.until_tau,
+            window_decades=args.window,
+            seed=args.seed,
             threads=args.threads,
+            kernel=args.kernel,
+            progress=progress,
         )
     finally:
         if bar is not None:
             bar.close()
+    res, summary, df = result.run, result.summary, result.curve
     interrupted = res.extra.get("interrupted", False)
-    if interrupted and len(res.T) < 2:
-        raise KeyboardInterrupt
-    summary, T_th = summarise(res, cor, window=args.window)
-    summary["seed"] = args.seed
-    summary["out"] = args.out
-    df = pd.DataFrame(
-        {
-            "tau": res.tau,
-            "T": res.T,
-            "collisions_per_particle": res.collisions_per_particle,
-            "T_theory": T_th,
-        }
+    # the library's notes name parameters; this tool's options name them here
+    summary["fit_note"] = summary["fit_note"].replace(
+        "(extrapolate clamp)", "(--extrapolate clamp)"
     )
+    summary["out"] = args.out
     V.check_finite_table(df[["tau", "T", "collisions_per_particle"]], what="the cooling curve")
     with plan:
         write_csv(df, args.out, plan=plan, float_format="%.10g")
         if args.plot:
-            _plot(res, summary, T_th, cor, args, plan)
+            save_figure(result.plot(), args.plot, plan=plan)
     if args.plot:
         summary["plot"] = args.plot
     _print_summary(summary, res, args)
@@ -433,22 +227,6 @@ def run(args):
         )
         return 130
     return 0
-
-
-def _plot(res, summary, T_th, cor, args, plan):
-    from dsmc import figures
-
-    fig = figures.cooling_figure(
-        res.tau,
-        res.T,
-        T_theory=T_th,
-        T0=res.T0,
-        k_fit=None if math.isnan(summary["k"]) else summary["k"],
-        tau0_fit=None if math.isnan(summary["tau0"]) else summary["tau0"],
-        label=f"DSMC, N = {res.n_particles}",
-        title=cor.label,
-    )
-    save_figure(fig, args.plot, plan=plan)
 
 
 def _print_summary(summary, res, args):
