@@ -21,9 +21,16 @@ from pathlib import Path
 import numpy as np
 
 from bouncelab import validate as Val
-from bouncelab.errors import FitError, ParameterError
+from bouncelab.errors import ParameterError
 
-BENIGN_FLAGS = frozenset({"eps>1"})  # analyse's informational flags: the row is a good measurement
+#: parameter of :func:`bouncelab.fit` -> the option naming it here
+FLAGS = {
+    "dV_mps": "--dV",
+    "n_boot": "--n-boot",
+    "min_samples": "--min-samples",
+    "bins": "--bins",
+    "keep_flagged": "--keep-flagged",
+}
 
 
 def register(sub):
@@ -100,95 +107,12 @@ def _parse_bins(text):
     return edges
 
 
-def _read_csv(p):
-    import pandas as pd
-
-    try:
-        return pd.read_csv(p, comment="#")
-    except pd.errors.EmptyDataError:
-        raise ParameterError(f"{p}: empty file (need a header with V_mps, eps)") from None
-    except (pd.errors.ParserError, UnicodeDecodeError, OSError) as exc:
-        raise ParameterError(f"{p}: not a readable CSV table ({exc})") from None
-
-
-def read_tables(paths, *, keep_flagged=False):
-    """Read and clean (V, eps) tables; returns ``(V, eps, report)``.
-
-    ``report`` is one dict per file: ``path, rows, flagged, nan, nonpositive_V, used``.
-    Raises :class:`ParameterError` for an unreadable file or missing columns and
-    :class:`FitError` when no usable row is left.
-    """
-    import pandas as pd
-
-    Vs, es, report = [], [], []
-    for path in paths:
-        p = Path(path)
-        if not p.is_file():
-            raise ParameterError(f"{p}: no such file")
-        if p.suffix.lower() == ".parquet":  # impacts.parquet of `analyse` on an archive
-            from bouncelab.archive import read_impacts
-
-            df = read_impacts(p)
-        else:
-            df = _read_csv(p)
-        missing = [c for c in ("V_mps", "eps") if c not in df.columns]
-        if missing:
-            raise ParameterError(
-                f"{p}: missing column(s) {missing}; found {list(df.columns)} "
-                "(need V_mps and eps, as written by analyse or simulate)"
-            )
-        rows = len(df)
-        flagged = np.zeros(rows, dtype=bool)
-        if "flag" in df.columns and not keep_flagged:
-            flags = df["flag"].fillna("").astype(str)
-            flagged = np.array(
-                [bool({f for f in s.split(";") if f.strip()} - BENIGN_FLAGS) for s in flags],
-                dtype=bool,
-            )
-        V = pd.to_numeric(df["V_mps"], errors="coerce").to_numpy(float)
-        e = pd.to_numeric(df["eps"], errors="coerce").to_numpy(float)
-        nan = ~(np.isfinite(V) & np.isfinite(e)) & ~flagged
-        nonpos = ~flagged & ~nan & ~(V > 0)
-        use = ~(flagged | nan | nonpos)
-        report.append(
-            {
-                "path": str(p),
-                "rows": rows,
-                "flagged": int(flagged.sum()),
-                "nan": int(nan.sum()),
-                "nonpositive_V": int(nonpos.sum()),
-                "used": int(use.sum()),
-            }
-        )
-        Vs.append(V[use])
-        es.append(e[use])
-    V = np.concatenate(Vs) if Vs else np.empty(0)
-    e = np.concatenate(es) if es else np.empty(0)
-    if V.size == 0:
-        tot = {k: sum(r[k] for r in report) for k in ("rows", "flagged", "nan")}
-        hint = " (use --keep-flagged to keep flagged rows)" if tot["flagged"] else ""
-        raise FitError(
-            f"no usable (V, eps) rows: {tot['rows']} rows, {tot['flagged']} flagged, "
-            f"{tot['nan']} NaN{hint}"
-        )
-    return V, e, report
-
-
-PLOT_NAMES = ("eps_vs_V.png", "histograms.png", "sigma_r.png", "laws.png", "gof.png")
-
-
 def run(args):
+    from bouncelab._api.fit import PLOT_NAMES, check_fit_options, fit_pairs, read_tables
     from bouncelab.outputs import OutputPlan, save_figure, write_csv, write_json
-    from model.calibrate import calibration_from_bins
-    from model.stats import fit_bins, running_quantiles, sigma_r
 
-    if not (np.isfinite(args.dV) and args.dV > 0):
-        raise ParameterError(f"--dV: must be > 0 (m/s), got {args.dV}")
+    check_fit_options(dV_mps=args.dV, n_boot=args.n_boot, min_samples=args.min_samples, names=FLAGS)
     Val.check_options(args, Val.SEED_BOUNDS)
-    if args.n_boot < 20:
-        raise ParameterError(f"--n-boot: need >= 20 resamples for usable errors, got {args.n_boot}")
-    if args.min_samples < 5:
-        raise ParameterError(f"--min-samples: must be >= 5, got {args.min_samples}")
     bins = _parse_bins(args.bins)
     plan = OutputPlan(inputs=args.data)
     plan.add(args.out, option="--out")
@@ -196,51 +120,38 @@ def run(args):
     for name in PLOT_NAMES if args.plot else ():
         plan.add(Path(args.plot) / name, option="--plot", formats="plot")
     plan.check()
-    V, e, report = read_tables(args.data, keep_flagged=args.keep_flagged)
+    V, e, report = read_tables(args.data, keep_flagged=args.keep_flagged, names=FLAGS)
     # the bootstrap of a bin holds n_boot resamples of its points at once (x ~3 copies)
     Val.check_memory(
         3.0 * 8.0 * args.n_boot * V.size,
         f"{args.n_boot} bootstrap resamples x {V.size} points x 8 B",
         smaller="lower --n-boot",
     )
-    if args.n_boot > 1_000_000:
-        raise ParameterError(
-            f"--n-boot: at most 1e6 resamples (more do not sharpen an error), got {args.n_boot}"
-        )
     for r in report:
         print(
             f"{r['path']}: {r['rows']} rows, {r['flagged']} flagged rows skipped, "
             f"{r['nan']} NaN dropped, {r['nonpositive_V']} with V <= 0 dropped, "
             f"{r['used']} used"
         )
-    rng = np.random.default_rng(args.seed)
-    source = {
-        "files": report,
-        "seed": args.seed,
-        "keep_flagged": bool(args.keep_flagged),
-        "command": "bouncelab fit",
-    }
-    binfits = fit_bins(V, e, bins=bins, n_boot=args.n_boot, rng=rng, min_samples=args.min_samples)
-    cal = calibration_from_bins(
-        binfits, V, e, dV=args.dV, n_boot=args.n_boot, min_samples=args.min_samples, source=source
+    res = fit_pairs(
+        V,
+        e,
+        report=report,
+        bins=bins,
+        dV_mps=args.dV,
+        n_boot=args.n_boot,
+        min_samples=args.min_samples,
+        seed=args.seed,
+        keep_flagged=args.keep_flagged,
     )
+    cal = res.calibration
     with plan:
         write_json(cal, args.out, plan=plan)
         if args.table:
-            write_csv(binfits.table, args.table, plan=plan)
+            write_csv(res.bins.table, args.table, plan=plan)
         if args.plot:
-            from model import figures_stats as fs
-
             d = Path(args.plot)
-            q = running_quantiles(V, e, dV_mps=args.dV)
-            s = sigma_r(V, e, dV_mps=args.dV)
-            figs = {
-                "eps_vs_V.png": fs.eps_vs_speed_figure(V, e, q),
-                "histograms.png": fs.bin_histograms_figure(V, e, binfits),
-                "sigma_r.png": fs.sigma_r_figure(s, binfits=binfits, dV_mps=args.dV),
-                "laws.png": fs.laws_figure(binfits, cal),
-                "gof.png": fs.gof_figure(V, e, binfits),
-            }
+            figs = res.figures()
             for name, fig in figs.items():
                 save_figure(fig, d / name, plan=plan)
     _print_summary(cal)
