@@ -22,7 +22,7 @@ from test_onset import bouncing_signal
 
 from acoustics import onset, report
 from acoustics.pipeline import analyse_signal
-from acoustics.result import AnalysisResult, analyse
+from bouncelab import AnalysisResult, analyse
 from bouncelab.cli import main
 from bouncelab.errors import ParameterError
 
@@ -221,13 +221,15 @@ def test_cli_report_and_index(drop, tmp_path):
 def test_result_object_report_and_plot(drop, tmp_path):
     x = drop[0]
     res = analyse(x, fs_Hz=FS)
-    assert isinstance(res, AnalysisResult) and len(res.table) == len(drop[1])
-    assert res.report(tmp_path / "mem.html").exists()
+    assert isinstance(res, AnalysisResult) and len(res.impacts) == len(drop[1])
+    res.save(tmp_path, stem="mem", report=True)
+    assert (tmp_path / "mem.html").exists()
     wav = tmp_path / "d.wav"
     sf.write(wav, x, int(FS), subtype="PCM_24")
     res_f = analyse(wav)
-    page = res_f.report(tmp_path / "file.html").read_text()
-    assert len(payload(page)["order"]) == len(res_f.table)
+    res_f.save(tmp_path, stem="file", report=True)
+    page = (tmp_path / "file.html").read_text()
+    assert len(payload(page)["order"]) == len(res_f.impacts)
     assert res_f.plot().axes and res.plot().axes
     with pytest.raises(ParameterError):
         analyse(x)

@@ -29,9 +29,12 @@ def scene_arg(scene, *, name: str = "scene") -> dict:
         raise ParameterError(
             f"{name}: give a scene file (path) or a dict of sections, got {type(scene).__name__}"
         )
-    # a validated scene holds None for the optional keys it does not set: drop them
+    # a validated scene holds None for the optional keys it does not set and tuples for
+    # lists: turn it back into TOML tables, so that validating it again is the identity
     raw = {
-        s: {k: v for k, v in t.items() if v is not None} if isinstance(t, dict) else t
+        s: {k: list(v) if isinstance(v, tuple) else v for k, v in t.items() if v is not None}
+        if isinstance(t, dict)
+        else t
         for s, t in copy.deepcopy(scene).items()
     }
     return validate_scene(raw)

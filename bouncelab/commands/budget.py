@@ -14,11 +14,10 @@ object instead, ``--plot DIR`` writes the figure.
 from __future__ import annotations
 
 import sys
-import time
 from pathlib import Path
 
 from bouncelab import validate as V
-from bouncelab.errors import ParameterError, SceneError
+from bouncelab.errors import ParameterError
 
 
 def register(sub):
@@ -59,19 +58,6 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def _scene_with_drops(scene: dict, drops: int | None) -> dict:
-    if drops is None:
-        return scene
-    if not 1 <= drops <= 10_000_000:
-        raise ParameterError(f"--drops: must be in 1..1e7, got {drops}")
-    if "drop" not in scene:
-        raise SceneError("--drops needs a [drop] section in the scene")
-    scene["drop"]["count"] = drops
-    if scene.get("drops", {}).get("count") is not None:
-        scene["drops"]["count"] = drops
-    return scene
-
-
 def _plan(args, inputs, plot_name):
     """The run's outputs (``--report``, ``--plot DIR/<stem>_budget.png``), checked now."""
     from bouncelab.outputs import OutputPlan
@@ -105,33 +91,20 @@ def _run_recording(args) -> int:
         if getattr(args, opt) is not None:
             raise ParameterError(f"--{opt} applies to a scene, not to --recording")
 
-    from acoustics.budget import recording_budget, recording_json, recording_markdown
-    from acoustics.pipeline import analyse_recording
+    from bouncelab._api.budget import budget
 
     plot_path = Path(args.plot) / f"{path.stem}_budget.png" if args.plot else None
     plan = _plan(args, [path], f"{path.stem}_budget.png")
-    t0 = time.perf_counter()
-    if path.suffix.lower() == ".parquet":  # the table of `bouncelab analyse` on an archive
-        from bouncelab.archive import drops_table
-
-        if args.channel is not None:
-            raise ParameterError("--channel applies to a recording, not to impacts.parquet")
-        table = drops_table(path)
-    else:
-        table, _summary = analyse_recording(path, channel=args.channel)
-    t1 = time.perf_counter()
-    rb = recording_budget(table, **({"V_bins": args.bins} if args.bins else {}))
-    t2 = time.perf_counter()
-    md = recording_markdown(rb, title=f"Timing budget of {path.name}")
-    md += f"\nRun time: analyse {t1 - t0:.2f} s, budget {t2 - t1:.3f} s.\n"
-    obj = recording_json(rb)
+    if path.suffix.lower() == ".parquet" and args.channel is not None:
+        raise ParameterError("--channel applies to a recording, not to impacts.parquet")
+    res = budget(recording=path, channel=args.channel, bins=args.bins)
+    t = res.seconds
+    md = res.markdown()
+    md += f"\nRun time: analyse {t['analyse']:.2f} s, budget {t['budget']:.3f} s.\n"
+    obj = res.summary
     obj["recording"] = str(path)
-    obj["seconds"] = {"analyse": t1 - t0, "budget": t2 - t1}
-    fig = None
-    if args.plot:
-        from acoustics.figures_budget import recording_budget_figure
-
-        fig = recording_budget_figure(table, rb, title=path.name)
+    obj["seconds"] = t
+    fig = res.plot(title=path.name) if args.plot else None
     _emit(args, md, obj, plan, fig, plot_path)
     return 0
 
@@ -146,16 +119,16 @@ def run(args) -> int:
     if args.channel is not None:
         raise ParameterError("--channel applies to --recording, not to a scene")
 
-    import numpy as np
     from tqdm import tqdm
 
-    from acoustics.budget import budget_json, budget_markdown, declared_sources, error_budget
+    from acoustics.budget import declared_sources
+    from bouncelab._api.budget import budget, scene_with_drops
     from bouncelab.scene import load_scene
 
     scene_path = Path(args.scene)
     plot_path = Path(args.plot) / f"{scene_path.stem}_budget.png" if args.plot else None
     plan = _plan(args, [scene_path], f"{scene_path.stem}_budget.png")
-    scene = _scene_with_drops(load_scene(scene_path), args.drops)
+    scene = scene_with_drops(load_scene(scene_path), args.drops, name="--drops")
     V.check_simulation_size(scene, drops_option="--drops")
     sources = None
     if args.sources is not None:
@@ -170,19 +143,15 @@ def run(args) -> int:
             bar.set_postfix_str(name)
             bar.update(1)
 
-        result = error_budget(
+        res = budget(
             scene,
-            rng=np.random.default_rng(args.seed),
+            seed=args.seed,
             sources=sources,
-            V_bins=args.bins,
+            bins=args.bins,
             total=not args.no_total,
             progress=progress,
         )
-    md = budget_markdown(result, title=f"Error budget of {scene_path.name} (seed {args.seed})")
-    fig = None
-    if args.plot:
-        from acoustics.figures_budget import budget_figure
-
-        fig = budget_figure(result, title=scene_path.name)
-    _emit(args, md, budget_json(result), plan, fig, plot_path)
+    md = res.markdown(title=f"Error budget of {scene_path.name} (seed {args.seed})")
+    fig = res.plot(title=scene_path.name) if args.plot else None
+    _emit(args, md, res.summary, plan, fig, plot_path)
     return 0

@@ -55,9 +55,10 @@ def _progress(total, quiet):
 
 
 def run(args) -> int:
+    from bouncelab._api.simulate import simulate
     from bouncelab.outputs import OutputPlan, write_csv
     from bouncelab.scene import load_scene
-    from model.simulate import COLUMNS, simulate_scene
+    from model.simulate import COLUMNS
 
     V.check_options(args, V.SEED_BOUNDS)
     scene = load_scene(args.scene)
@@ -69,26 +70,16 @@ def run(args) -> int:
     for name in plot_names:
         plan.add(Path(args.plot) / name, option="--plot", formats="plot")
     plan.check()
-    V.check_simulation_size(scene)
     t0 = time.monotonic()
-    df = simulate_scene(
-        scene,
-        rng=np.random.default_rng(args.seed),
-        progress=_progress(scene["drop"]["count"], args.quiet),
-    )
+    result = simulate(scene, seed=args.seed, progress=_progress(scene["drop"]["count"], args.quiet))
+    df = result.impacts
     elapsed = time.monotonic() - t0
     V.check_finite_table(df[list(COLUMNS)], what="the simulated impact table")
     with plan:
         write_csv(df[list(COLUMNS)], out, plan=plan)
         if args.plot:
-            paths = write_plots(df, scene, Path(args.plot), plan=plan)
-    kind = (
-        "dumbbell"
-        if "eccentricity" in scene
-        else "rough sphere"
-        if "roughness" in scene
-        else "sphere"
-    )
+            paths = write_plots(result, Path(args.plot), plan=plan)
+    kind = result.kind
     eps = df["eps"].to_numpy()
     fin = np.isfinite(eps)
     print(
@@ -124,56 +115,17 @@ def _plot_names(scene) -> list[str]:
     return names + (["fig11_eps_histograms.png"] if "roughness" in scene else [])
 
 
-def _fig11(df, scene, figures):
-    """Fig. 11 for a rough sphere: eps histograms beside the analytic p_eps.
-
-    Eq. (27) needs one component Omega_x of the pre-impact spin in axes turned so that
-    Omega_x = -Omega_y (seed paper Sec. 3.2); for a simulated spin (Omega_x, Omega_y) in the
-    plate's axes that is |Omega_xy| / sqrt(2), given as the column ``Omega_x_eq27_radps``.
-    """
-    rough, ball = scene["roughness"], scene["ball"]
-    radius_m = ball["radius_m"]
-    df = df.assign(
-        Omega_x_eq27_radps=np.hypot(df["Omega_x_radps"], df["Omega_y_radps"]) / np.sqrt(2.0)
-    )
-    return figures.fig11_eps_histograms(
-        df,
-        lam_per_m2=rough["n_asperities"] / (4.0 * np.pi * radius_m**2),
-        radius_m=radius_m,
-        asperity_radius_m=rough["asperity_radius_m"],
-        beta=df["beta"].iloc[0] if "beta" in df and len(df) else figures.BETA_DEFAULT,
-        omega_x_column="Omega_x_eq27_radps",
-        contact=ball.get("contact", "paper"),
-    )
-
-
-def write_plots(df, scene, outdir: Path, *, plan=None):
-    """Write the figures of the particle type into ``outdir``; returns the paths.
-
-    With ``plan`` (a :class:`bouncelab.outputs.OutputPlan` holding them) the figures go
-    to its temporaries and appear with the plan's other outputs.
+def write_plots(result, outdir: Path, *, plan=None):
+    """Write the figures of a :class:`bouncelab.SimulationResult` into ``outdir``; returns
+    the paths. With ``plan`` (a :class:`bouncelab.outputs.OutputPlan` holding them) the
+    figures go to its temporaries and appear with the plan's other outputs.
     """
     from bouncelab.outputs import save_figure
-    from model import figures
 
     if plan is None:
         outdir.mkdir(parents=True, exist_ok=True)
-    if "eccentricity" in scene:
-        q = scene["eccentricity"]["L_over_R"]
-        figs = {
-            "fig8_eps_vs_V.png": figures.fig8_eps_vs_V(df, L_over_R=q),
-            "fig9_sigma_r.png": figures.fig9_sigma_r({q: df}),
-        }
-    else:
-        what = "rough sphere" if "roughness" in scene else "sphere"
-        figs = {
-            "fig5_eps_vs_V.png": figures.fig5_eps_vs_V(df, title=f"ε against V, {what}"),
-            "fig6_sigma_r.png": figures.fig6_sigma_r(df, title=f"σ_r(V), {what}"),
-        }
-        if "roughness" in scene:
-            figs["fig11_eps_histograms.png"] = _fig11(df, scene, figures)
     paths = []
-    for name, fig in figs.items():
+    for name, fig in result.figures().items():
         path = outdir / name
         save_figure(fig, path, plan=plan)
         paths.append(path)

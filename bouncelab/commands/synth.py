@@ -7,7 +7,8 @@ sensor(s) under the plate record (:mod:`acoustics.synth`) and writes the recordi
 (WAV or FLAC as ``[recording] format`` says) and, with ``--truth``, the truth table:
 the columns of ``bouncelab analyse`` (sequence, i, tau_s, dtau_s, V_mps, eps) from the
 true arrival times, plus t_impact_s, x_m, y_m, eps_true, V_true_mps, ... Both files are
-written atomically. The same scene and seed give the same bytes.
+written atomically. The same scene and seed give the same bytes (as
+:func:`bouncelab.synth`, which holds the recording in memory; this command streams it).
 """
 
 from __future__ import annotations
@@ -17,12 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from bouncelab import validate as V
-from bouncelab.errors import ParameterError, ResourceError
+from bouncelab.errors import ParameterError
 
 _SUFFIX = {".wav": "WAV", ".flac": "FLAC"}
-_BYTES = {"PCM_16": 2, "PCM_24": 3, "PCM_32": 4, "FLOAT": 4}  # per sample and channel
-WAV_MAX_BYTES = 2**32 - 1  # RIFF sizes are 32-bit: a WAV holds at most 4 GiB
-MAX_DURATION_S = 24 * 3600.0  # a day of recording: longer is a mistake in [drops] or pause_s
 
 
 def register(sub):
@@ -46,21 +44,10 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-def _recording_size(impacts, scene) -> tuple[float, float]:
-    """``(duration_s, bytes)`` of the recording of ``impacts``, before it is rendered."""
-    from acoustics.synth import check_measurement_scene
-
-    setup = check_measurement_scene(scene)
-    dr = setup.drops
-    span = impacts.groupby("sequence")["t_s"].max().to_numpy() if len(impacts) else np.zeros(0)
-    pauses = dr["pause_s"] * max(len(span) - 1, 0)
-    duration = dr["lead_in_s"] + float(np.sum(span)) + pauses + dr["tail_s"] + 0.01
-    return duration, duration * setup.fs_Hz * setup.n_channels * _BYTES[setup.subtype]
-
-
 def run(args) -> int:
     from acoustics.synth import simulation_scene, synthesise_scene
-    from bouncelab.outputs import OutputPlan, _human
+    from bouncelab._api.synth import recording_size
+    from bouncelab.outputs import OutputPlan
     from bouncelab.scene import load_scene
     from model.simulate import simulate_scene
 
@@ -83,17 +70,7 @@ def run(args) -> int:
     V.check_simulation_size(sim)
     rng = np.random.default_rng(args.seed)
     impacts = simulate_scene(sim, rng=rng)  # the stream synthesise_scene would draw
-    duration, nbytes = _recording_size(impacts, scene)
-    if duration > MAX_DURATION_S:
-        raise ResourceError(
-            f"the recording would last {duration / 3600:.3g} h (limit {MAX_DURATION_S / 3600:g} h, "
-            "a mistake in [drops] count, pause_s or [drop] count?)"
-        )
-    if fmt == "WAV" and nbytes > WAV_MAX_BYTES:
-        raise ResourceError(
-            f"the recording would be ~{_human(nbytes)}, more than a WAV file can hold "
-            '(4 GiB); use [recording] format = "FLAC" or fewer drops'
-        )
+    _duration, nbytes = recording_size(impacts, scene)  # refused if too large
     plan.spec(out)["size"] = int(nbytes)
     plan.check()  # free disk for the estimated size
     with plan:
