@@ -12,9 +12,49 @@ The names are loaded on first use, so that ``import bouncelab`` (and the command
 tool's start-up) stays fast.
 """
 
+import importlib.util
+import sys
 from importlib import import_module
+from pathlib import Path
 
 __version__ = "0.1.0"
+
+#: the libraries bouncelab is made of, installed beside this package
+LIBRARIES = ("model", "acoustics", "dsmc")
+
+
+def _check_libraries() -> None:
+    """Refuse a ``model.py`` (``acoustics.py``, ``dsmc.py``, or such a package) that shadows
+    one of bouncelab's libraries, with one ImportError naming the file and what to do.
+
+    Each library must be found (already imported, or by the import system without
+    importing it) in the folder that holds this package: a file of the same name earlier
+    on ``sys.path`` (a notebook's working folder comes first) would otherwise be imported
+    inside bouncelab and break it with an unrelated error far from the cause.
+    """
+    home = Path(__file__).resolve().parent.parent
+    for name in LIBRARIES:
+        module = sys.modules.get(name)
+        spec = getattr(module, "__spec__", None) if module is not None else None
+        if spec is None:
+            spec = importlib.util.find_spec(name)
+        origin = getattr(spec, "origin", None) if spec is not None else None
+        if origin is None:
+            raise ImportError(
+                f"bouncelab: its library {name!r} is missing (expected {home / name}); "
+                "reinstall bouncelab"
+            )
+        found = Path(origin).resolve()
+        where = found.parent.parent if found.name == "__init__.py" else found.parent
+        if where != home:
+            raise ImportError(
+                f"bouncelab: {found} shadows bouncelab's library {name!r} (expected "
+                f"{home / name}); rename that file (or folder), or work in another folder, "
+                f"so that `import {name}` finds bouncelab's"
+            )
+
+
+_check_libraries()
 
 #: every public API name -> the module ``bouncelab._api.<module>`` that defines it. Add a
 #: line here for each new public name (functions, result and settings types).

@@ -122,7 +122,15 @@ def read_tables(data, *, keep_flagged: bool = False, names: Mapping[str, str] | 
         No usable row left.
     """
     n = _namer(names)
-    items = [data] if isinstance(data, (str, os.PathLike, pd.DataFrame)) else list(data)
+    if isinstance(data, (str, os.PathLike, pd.DataFrame)):
+        items = [data]
+    elif isinstance(data, (list, tuple)):
+        items = list(data)
+    else:
+        raise ParameterError(
+            "data: give a table (DataFrame), a CSV/parquet path or a list of them, got "
+            f"{type(data).__name__}"
+        )
     Vs, es, report = [], [], []
     for k, item in enumerate(items):
         df, where = _table(item, k)
