@@ -430,16 +430,11 @@ def compare_with_theory(
             ft = cooling.fit_cooling(run_.tau, T_th, T0=T0, window_decades=window)
             ftk = cooling.fit_cooling(run_.tau, T_th, T0=T0, window_decades=window, k=k_th)
             out.update(
-                k=f["k"],
-                k_err=f["k_err"],
-                tau0=f["tau0"],
-                tau0_err=f["tau0_err"],
                 tau0_fixed_k=fk["tau0"],
                 tau0_fixed_k_err=fk["tau0_err"],
                 k_theory_window=ft["k"],
                 tau0_theory_window=ft["tau0"],
                 tau0_fixed_k_theory_window=ftk["tau0"],
-                fit_window_T=f["T_window"],
             )
             if abs(ft["k"] - k_th) > 0.02:
                 notes.append(
