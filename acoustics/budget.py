@@ -635,15 +635,3 @@ def error_budget(
     else:
         result["quadrature_std"] = [math.nan] * (len(edges) - 1)
     return result
-
-
-# Re-exports for this session only: bouncelab/commands/budget.py imports the recording
-# budget and the reports from here while it is being moved onto the Python API. New
-# code imports them from their own modules.
-from acoustics.budget_report import (  # noqa: E402, F401
-    budget_json,
-    budget_markdown,
-    recording_json,
-    recording_markdown,
-)
-from acoustics.recording_budget import recording_budget  # noqa: E402, F401

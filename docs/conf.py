@@ -6,6 +6,7 @@ Build: ``pip install -e ".[docs]"`` and
 """
 
 import os
+import shutil
 import sys
 
 ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), ".."))
@@ -47,23 +48,7 @@ numpydoc_show_class_members = False
 numpydoc_class_members_toctree = False
 numpydoc_xref_param_type = False
 
-# TEMPORARY (issue 16, part 4): modules that other branches are moving today. Their
-# docstrings give warnings, and warnings are errors; the lead empties this list after
-# merging and fixes what the build then reports (see the docs branch's report).
-EXCLUDED_MODULES: list[str] = []  # e.g. "acoustics.onset"
-autosummary_context = {"excluded_modules": EXCLUDED_MODULES}
-
-# TEMPORARY (issue 16): docs/tutorial.md is written on another branch. Until it is merged,
-# a clone without it still builds: the `tutorial` entry is dropped from the toctrees.
-# Remove this hook once docs/tutorial.md is in the repository.
+# autosummary writes one stub per module into docs/generated/; remove the previous build's
+# stubs first, so that a module renamed or split since then leaves no stale page behind.
 HERE = os.path.dirname(os.path.abspath(__file__))
-
-
-def _drop_missing_tutorial(app, docname, source):
-    if not os.path.exists(os.path.join(HERE, "tutorial.md")):
-        text = source[0].replace("\ntutorial\n", "\n")
-        source[0] = text.replace("[tutorial](tutorial.md)", "tutorial")
-
-
-def setup(app):
-    app.connect("source-read", _drop_missing_tutorial)
+shutil.rmtree(os.path.join(HERE, "generated"), ignore_errors=True)

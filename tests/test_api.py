@@ -24,6 +24,7 @@ import pytest
 
 import bouncelab
 from bouncelab.cli import main
+from bouncelab.messages import flag_words
 from model.errors import BounceLabError, ParameterError
 
 REPO = Path(__file__).resolve().parents[1]
@@ -188,7 +189,12 @@ def test_fit_is_the_cli(tmp_path, capsys):
         capsys,
     )
     res = bouncelab.fit(truths, bins=4, min_samples=10, seed=1)
-    assert _json(res.calibration) == _stable(json.loads(out.read_text()))
+    # the API's extrapolation warnings name its parameters, the CLI's file names its flags
+    cal = json.loads(json.dumps(res.calibration))
+    ext = cal.get("extrapolation", {})
+    ext["warnings"] = [flag_words(w, "fit") for w in ext.get("warnings", [])]
+    assert ext["warnings"], "this fit extrapolates: its warnings are part of the comparison"
+    assert _json(cal) == _stable(json.loads(out.read_text()))
     _same_table(res.bins.table, table)
     # tables in memory give the same laws (the files' report names them "table k")
     frames = [pd.read_csv(p) for p in truths]

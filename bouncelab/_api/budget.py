@@ -59,13 +59,13 @@ class BudgetResult:
     def summary(self) -> dict:
         """The JSON object of ``bouncelab budget --json`` (for a recording without the
         ``recording`` and ``seconds`` fields of the command)."""
-        from acoustics.budget import budget_json, recording_json
+        from acoustics.budget_report import budget_json, recording_json
 
         return budget_json(self.result) if self.kind == "scene" else recording_json(self.result)
 
     def markdown(self, *, title: str | None = None) -> str:
         """The Markdown report of ``bouncelab budget`` (default title :attr:`title`)."""
-        from acoustics.budget import budget_markdown, recording_markdown
+        from acoustics.budget_report import budget_markdown, recording_markdown
 
         render = budget_markdown if self.kind == "scene" else recording_markdown
         return render(self.result, title=title or self.title)
@@ -195,7 +195,7 @@ def budget(
 
 
 def _recording(path: Path, *, channel, bins) -> BudgetResult:
-    from acoustics.budget import recording_budget
+    from acoustics.recording_budget import recording_budget
     from acoustics.pipeline import analyse_recording
 
     t0 = time.perf_counter()

@@ -305,7 +305,7 @@ def fit(
     >>> import numpy as np, pandas as pd
     >>> import bouncelab
     >>> from scipy.stats import laplace_asymmetric
-    >>> from model.stats import scipy_params
+    >>> from model.laplace import scipy_params
     >>> rng = np.random.default_rng(0)
     >>> V = np.repeat([0.3, 0.5, 0.7, 0.9], 100)
     >>> kappa, _, scale = scipy_params(eps_max=0.9, sigma_m=0.02, sigma_p=0.01)
