@@ -266,31 +266,29 @@ GUIDED_ERR_AFTER_S = 0.01  # and after it (> the 0.5 ms fit window)
 
 
 def _guided_errors(new, t_first, det, read, n_samples, method, err_opts) -> pd.DataFrame:
-    """``tau_err_s`` of the guided walk's picks ``new``, one window of the file each."""
+    """``tau_err_s`` of the guided walk's picks ``new``, all in one call of the error stage.
+
+    Each pick sees the recording from ``GUIDED_ERR_BEFORE_S`` before it to
+    ``GUIDED_ERR_AFTER_S`` after it (:func:`acoustics.uncertainty.with_pick_uncertainty_read`),
+    its predictor window limited by the previous pick of either pass.
+    """
     fs = det.fs_Hz
-    every = np.sort(np.r_[t_first, new["tau_s"].to_numpy()])  # first-pass and guided picks
-    rows = []
-    for j in range(len(new)):
-        row = new.iloc[[j]]
-        tau = float(row["tau_s"].iloc[0])
-        lo = max(0, int(np.floor((tau - GUIDED_ERR_BEFORE_S) * fs)))
-        hi = min(n_samples, int(np.ceil((tau + GUIDED_ERR_AFTER_S) * fs)))
-        k = np.searchsorted(every, tau) - 1  # the previous pick, of either pass
-        before = float(every[k]) if k >= 0 else None
-        x = np.asarray(read(lo, hi), dtype=np.float64)
-        rows.append(
-            uncertainty.with_pick_uncertainty(
-                row,
-                x,
-                fs_Hz=fs,
-                method=method,
-                settings=det.st,
-                start=lo,
-                before_s=before,
-                **err_opts,
-            )
-        )
-    return pd.concat(rows, ignore_index=True) if rows else new
+    tau = new["tau_s"].to_numpy(float)
+    every = np.sort(np.r_[t_first, tau])  # first-pass and guided picks
+    lo = np.maximum(0, np.floor((tau - GUIDED_ERR_BEFORE_S) * fs)).astype(np.int64)
+    hi = np.minimum(n_samples, np.ceil((tau + GUIDED_ERR_AFTER_S) * fs)).astype(np.int64)
+    k = np.searchsorted(every, tau) - 1  # the previous pick, of either pass
+    before = np.where(k >= 0, every[np.maximum(k, 0)], np.nan)
+    return uncertainty.with_pick_uncertainty_read(
+        new.reset_index(drop=True),
+        read,
+        fs_Hz=fs,
+        bounds=(lo, hi),
+        before_s=before,
+        method=method,
+        settings=det.st,
+        **err_opts,
+    )
 
 
 def _summary(

@@ -93,7 +93,13 @@ from scipy import signal
 from acoustics import onset
 from model.errors import ParameterError
 
-__all__ = ["pick_uncertainty", "with_pick_uncertainty", "with_shape_bias", "ERROR_METHODS"]
+__all__ = [
+    "pick_uncertainty",
+    "with_pick_uncertainty",
+    "with_pick_uncertainty_read",
+    "with_shape_bias",
+    "ERROR_METHODS",
+]
 
 ERROR_METHODS = ("shift", "bootstrap")
 INTERPS = ("sinc", "causal", "both", "auto")
@@ -571,14 +577,10 @@ _COLUMNS = (
 )
 
 
-def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -> dict:
-    """:func:`pick_uncertainty` on checked input, as a dict of columns (no pandas)."""
-    method, error_method, interp, seed = (
-        opts[k] for k in ("method", "error_method", "interp", "seed")
-    )
-    n_shift, n_boot = int(opts["n_shift"]), int(opts["n_boot"])
-    m = tau.size
-    # the picker's geometry (as BlockDetector.process)
+def _geometry(st, fs: float) -> dict:
+    """The picker's geometry (as BlockDetector.process) and the window around each pick:
+    ``lead`` samples before the onset sample, ``after`` after it, ``warm`` of high-pass
+    warm-up before the window (``L = lead + after``)."""
     w_post = max(4, int(round(st.fwd_s * fs)))
     k_pre = max(3, int(round(2e-5 * fs)))
     p = st.lpc_order
@@ -586,18 +588,44 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
     lead = lpc_len + k_pre + 2 + p + SHIFT_HALF + 4
     after = w_post + SHIFT_HALF + 4
     warm = int(round(WARM_S * fs))
-    L = lead + after
+    return dict(
+        w_post=w_post, k_pre=k_pre, p=p, lpc_len=lpc_len, lead=lead, warm=warm, L=lead + after
+    )
+
+
+def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -> dict:
+    """:func:`pick_uncertainty` on checked input, as a dict of columns (no pandas)."""
+    g = _geometry(st, fs)
+    lead, warm, L = g["lead"], g["warm"], g["L"]
+    m = tau.size
     na_abs = np.floor(tau * fs).astype(np.int64)
     # windows of the raw signal, zero outside it (the detector's filter starts from rest)
     idx = (na_abs - lead - warm)[:, None] + np.arange(warm + L)[None, :]
     inside = (idx >= 0) & (idx < x.size)
     Xw = np.where(inside, x[np.clip(idx, 0, max(x.size - 1, 0))], 0.0)
-    sos = onset._highpass_sos(st.highpass_Hz, fs)
-    Y = np.ascontiguousarray(signal.sosfilt(sos, Xw, axis=1)[:, warm:])
-    Xr = np.ascontiguousarray(Xw[:, warm:])
     prev_abs = np.empty(m, dtype=np.int64)
     prev_abs[1:] = np.floor(tau[:-1] * fs).astype(np.int64)
     prev_abs[0] = -(10**15) if before_s is None else int(np.floor(before_s * fs))
+    origins = np.full(m, int(origin), dtype=np.int64)
+    return _window_errors(
+        Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clipped, opts, g
+    )
+
+
+def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clipped, opts, geom):
+    """The error stage on the raw windows ``Xw`` (one row per pick: ``warm + L`` samples
+    from ``na_abs - lead - warm``); ``tau``, ``na_abs``, ``prev_abs`` on each row's axis,
+    whose first sample is ``origins`` in the recording (the picks' random streams)."""
+    method, error_method, interp, seed = (
+        opts[k] for k in ("method", "error_method", "interp", "seed")
+    )
+    n_shift, n_boot = int(opts["n_shift"]), int(opts["n_boot"])
+    m = tau.size
+    w_post, k_pre, p, lpc_len = (geom[k] for k in ("w_post", "k_pre", "p", "lpc_len"))
+    lead, warm, L = geom["lead"], geom["warm"], geom["L"]
+    sos = onset._highpass_sos(st.highpass_Hz, fs)
+    Y = np.ascontiguousarray(signal.sosfilt(sos, Xw, axis=1)[:, warm:])
+    Xr = np.ascontiguousarray(Xw[:, warm:])
     prev = np.maximum(prev_abs - (na_abs - lead), -(10**9))
     if noise_power is None:
         fr = Y[:, : lead - k_pre] ** 2
@@ -619,7 +647,7 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
     # one resample of the local background per shift (the noise-doubled re-picks)
     shift_u = np.empty((m, n_shift, nu))
     for j in range(m):
-        shift_u[j] = np.random.default_rng((int(seed), int(origin + na_abs[j]), 1)).random(
+        shift_u[j] = np.random.default_rng((int(seed), int(origins[j] + na_abs[j]), 1)).random(
             (n_shift, nu)
         )
     if error_method == "bootstrap":
@@ -632,7 +660,7 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
         strata = np.r_[np.arange(h), np.arange(nb - h)].astype(float)
         size = np.r_[np.full(h, h), np.full(nb - h, max(nb - h, 1))].astype(float)
         for j in range(m):
-            g = np.random.default_rng((int(seed), int(origin + na_abs[j])))
+            g = np.random.default_rng((int(seed), int(origins[j] + na_abs[j])))
             boot_delta[j] = (strata + g.random(nb)) / size - lo
             boot_u[j] = g.random((nb, nu))
     else:
@@ -727,18 +755,9 @@ def with_pick_uncertainty(
         return impacts
     fs = float(fs_Hz)
     tau = impacts["tau_s"].to_numpy(float) - start / fs
-    noise = None
-    if "amplitude" in impacts and "snr_dB" in impacts:
-        noise = impacts["amplitude"].to_numpy(float) ** 2 / 10 ** (
-            impacts["snr_dB"].to_numpy(float) / 10
-        )
+    noise = _noise_power(impacts)
     clipped = impacts["clipped"].to_numpy(bool) if "clipped" in impacts else None
-    opts = {"error_method": "shift", "n_shift": 4, "n_boot": 40, "interp": "auto", "seed": 0}
-    bad = sorted(set(error_opts) - set(opts))
-    if bad:
-        raise ParameterError(f"unknown error option(s) {bad}; known: {sorted(opts)}")
-    opts.update(error_opts)
-    _check(method, opts["error_method"], opts["n_shift"], opts["n_boot"], opts["interp"])
+    opts = _error_options(method, error_opts)
     st = (settings or onset.DetectorSettings()).validate(fs)
     res = _pick_errors(
         np.asarray(x, dtype=np.float64),
@@ -749,13 +768,108 @@ def with_pick_uncertainty(
         clipped,
         None if before_s is None else before_s - start / fs,
         start,
-        {"method": method, **opts},
+        opts,
     )
+    return _with_columns(impacts, res)
+
+
+def _error_options(method: str, error_opts: dict) -> dict:
+    """The error options with their defaults, checked."""
+    opts = {"error_method": "shift", "n_shift": 4, "n_boot": 40, "interp": "auto", "seed": 0}
+    bad = sorted(set(error_opts) - set(opts))
+    if bad:
+        raise ParameterError(f"unknown error option(s) {bad}; known: {sorted(opts)}")
+    opts.update(error_opts)
+    _check(method, opts["error_method"], opts["n_shift"], opts["n_boot"], opts["interp"])
+    return {"method": method, **opts}
+
+
+def _noise_power(impacts: pd.DataFrame) -> np.ndarray | None:
+    """The detector's noise floor at each pick, from its ``amplitude`` and ``snr_dB``."""
+    if "amplitude" in impacts and "snr_dB" in impacts:
+        return impacts["amplitude"].to_numpy(float) ** 2 / 10 ** (
+            impacts["snr_dB"].to_numpy(float) / 10
+        )
+    return None
+
+
+def _with_columns(impacts: pd.DataFrame, res: dict) -> pd.DataFrame:
     out = impacts.copy(deep=False)
     out["tau_err_s"] = res["tau_err_s"]
     for c in ALT_COLUMNS:
         out[c] = res[c]
     return out
+
+
+def with_pick_uncertainty_read(
+    impacts: pd.DataFrame,
+    read,
+    *,
+    fs_Hz: float,
+    bounds: tuple[np.ndarray, np.ndarray],
+    before_s: np.ndarray,
+    method: str = "aic",
+    settings: onset.DetectorSettings | None = None,
+    **error_opts,
+) -> pd.DataFrame:
+    """:func:`with_pick_uncertainty` for picks scattered over a long recording, in one call.
+
+    Each pick ``j`` sees only the samples ``[bounds[0][j], bounds[1][j])`` of the
+    recording (zero outside them, as :func:`with_pick_uncertainty` on a block read at
+    ``start = bounds[0][j]``; its times are referenced to that sample), read with
+    ``read(lo, hi)`` (only the window its error stage needs, a few ms); ``before_s[j]``
+    is the time of the pick before it (NaN: none). The result equals one
+    :func:`with_pick_uncertainty` call per pick on its block, without the per-call cost
+    (one filter, one kernel call for all picks).
+
+    Parameters
+    ----------
+    impacts : DataFrame
+        Detector rows (``tau_s`` in s on the recording's axis, ``amplitude``, ``snr_dB``,
+        ``clipped``), in any order.
+    read : callable
+        ``read(lo, hi)`` -> raw samples ``[lo, hi)`` of the analysed channel.
+    fs_Hz : float
+        Sample rate, Hz.
+    bounds : (ndarray of int, ndarray of int), shape (m,) each
+        First and end sample of the part of the recording each pick may see.
+    before_s : ndarray, shape (m,)
+        Time of the previous pick, s (NaN: none).
+    method, settings, **error_opts
+        As :func:`with_pick_uncertainty`.
+
+    Returns
+    -------
+    DataFrame
+        ``impacts`` with ``tau_err_s`` and :data:`ALT_COLUMNS` set.
+    """
+    if method == "xcorr" or len(impacts) == 0:
+        return impacts
+    fs = float(fs_Hz)
+    opts = _error_options(method, error_opts)
+    st = (settings or onset.DetectorSettings()).validate(fs)
+    geom = _geometry(st, fs)
+    lead, warm, L = geom["lead"], geom["warm"], geom["L"]
+    lo = np.asarray(bounds[0], dtype=np.int64)
+    hi = np.asarray(bounds[1], dtype=np.int64)
+    tau = impacts["tau_s"].to_numpy(float) - lo / fs
+    na = np.floor(tau * fs).astype(np.int64)
+    before = np.asarray(before_s, dtype=float) - lo / fs
+    prev_abs = np.where(
+        np.isfinite(before), np.floor(np.nan_to_num(before) * fs), -(10**15)
+    ).astype(np.int64)
+    Xw = np.zeros((tau.size, warm + L))
+    for j in range(tau.size):
+        a = lo[j] + na[j] - lead - warm  # the window's first sample in the recording
+        ra, rb = max(a, lo[j]), min(a + warm + L, hi[j])
+        if rb > ra:
+            seg = np.asarray(read(ra, rb), dtype=np.float64)
+            Xw[j, ra - a : ra - a + seg.size] = seg
+    clipped = impacts["clipped"].to_numpy(bool) if "clipped" in impacts else None
+    res = _window_errors(
+        Xw, fs, tau, na, prev_abs, lo, st, _noise_power(impacts), clipped, opts, geom
+    )
+    return _with_columns(impacts, res)
 
 
 def with_shape_bias(impacts: pd.DataFrame) -> pd.DataFrame:

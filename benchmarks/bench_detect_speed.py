@@ -1,0 +1,132 @@
+"""Speed of ``analyse`` with errors on, as a ratio to decoding alone (issues 9 and 10).
+
+Run: ``PYTHONPATH=. python benchmarks/bench_detect_speed.py [--repeats 5] [--profile]``.
+
+The recording is the stress generator's (``benchmarks/stress_gen.py``, seed 1, 3 drops,
+48 kHz mono PCM_16 WAV) tiled to 60 s, as in ``bench_detect_stress.py``; the sample
+recording ``sample_data/rough_steel.wav`` tiled to 60 s is timed too. Each repeat times
+decoding (``soundfile.read``) and then ``analyse_recording`` (default options: guided
+search and ``tau_err_s`` on) back to back; the best of the repeats of each is kept and
+their ratio printed beside the multiples of real time. The machine is shared (wall
+clock swings 2-4x with the load): the ratio of one run is the figure to compare.
+``--profile`` prints the cumulative time of the stages (cProfile) of one run on the
+stress file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import os
+import pstats
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import soundfile as sf
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import stress_gen  # noqa: E402
+
+from acoustics import pipeline  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+STAGES = (
+    "detect_blocks",
+    "process",
+    "with_pick_uncertainty",
+    "_guided_pass",
+    "walk_chains",
+    "__call__",
+    "_guided_errors",
+    "finish_table",
+    "track_sequences",
+)
+
+
+def _tiled(x: np.ndarray, n: int) -> np.ndarray:
+    return np.tile(x, int(np.ceil(n / x.size)))[:n]
+
+
+def write_files(folder: Path, dur_s: float = 60.0, fs: int = 48000) -> dict:
+    """The 60 s files timed: the stress recording and the sample recording, tiled."""
+    rec = stress_gen.make_stress_recording(
+        1, fs_Hz=float(fs), n_channels=1, subtype="PCM_16", container="WAV", n_drops=3
+    )
+    out = {}
+    x = _tiled(rec.x, int(dur_s * fs))
+    out["stress seed 1"] = folder / "stress.wav"
+    sf.write(out["stress seed 1"], np.round(x * 32768).astype(np.int16), fs, subtype="PCM_16")
+    y, fs_y = sf.read(ROOT / "sample_data" / "rough_steel.wav", dtype="int16")
+    out["rough_steel"] = folder / "rough_steel.wav"
+    sf.write(out["rough_steel"], _tiled(y, int(dur_s * fs_y)), fs_y, subtype="PCM_16")
+    return out
+
+
+def time_file(path: Path, repeats: int) -> dict:
+    info = sf.info(path)
+    dur = info.frames / info.samplerate
+    tab, summ = pipeline.analyse_recording(path)  # warm-up (numba caches, imports)
+    t_dec, t_ana = [], []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        sf.read(path, dtype="float64")
+        t_dec.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        pipeline.analyse_recording(path)
+        t_ana.append(time.perf_counter() - t0)
+    d, a = min(t_dec), min(t_ana)
+    return {
+        "duration_s": dur,
+        "fs_Hz": info.samplerate,
+        "impacts": len(tab),
+        "faint": summ["n_faint"],
+        "windows": summ["n_guided_windows"],
+        "decode_x_rt": dur / d,
+        "analyse_x_rt": dur / a,
+        "ratio": a / d,
+    }
+
+
+def profile(path: Path, n_lines: int = 12) -> None:
+    pr = cProfile.Profile()
+    pr.enable()
+    pipeline.analyse_recording(path)
+    pr.disable()
+    st = pstats.Stats(pr)
+    total = sum(v[3] for k, v in st.stats.items() if k[2] == "analyse_recording")
+    print(f"profile of one analyse_recording ({path.name}): {total:.3f} s")
+    for k, v in sorted(st.stats.items(), key=lambda kv: -kv[1][3]):
+        if k[2] in STAGES and "acoustics" in k[0]:
+            print(f"  {Path(k[0]).name}:{k[2]:24s} calls {v[1]:6d}  cumulative {v[3]:.3f} s")
+    pstats.Stats(pr).sort_stats("tottime").print_stats(n_lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--profile", action="store_true")
+    a = ap.parse_args(argv)
+    with tempfile.TemporaryDirectory() as tmp:
+        files = write_files(Path(tmp))
+        print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; best of {a.repeats}")
+        print(
+            f"{'file':16s} {'fs kHz':>6s} {'impacts':>7s} {'faint':>5s} {'windows':>7s} "
+            f"{'decode xRT':>10s} {'analyse xRT':>11s} {'analyse/decode':>14s}"
+        )
+        for name, path in files.items():
+            r = time_file(path, a.repeats)
+            print(
+                f"{name:16s} {r['fs_Hz'] / 1e3:6.1f} {r['impacts']:7d} {r['faint']:5d} "
+                f"{r['windows']:7d} {r['decode_x_rt']:10.0f} {r['analyse_x_rt']:11.0f} "
+                f"{r['ratio']:14.1f}"
+            )
+        if a.profile:
+            profile(files["stress seed 1"])
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
