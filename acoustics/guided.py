@@ -411,7 +411,9 @@ class WindowSearch:
         if not ac[0] > 0:
             return None
         coef, _ = onset._levinson(ac, p)
-        e = signal.lfilter(np.concatenate(([1.0], -coef[1:])), 1.0, y[f0 - p :])[p:]
+        # the prediction error (FIR: lfilter's own path for a = 1, without its overhead)
+        yy = y[f0 - p :]
+        e = np.convolve(np.concatenate(([1.0], -coef[1:])), yy)[p : yy.size]
         e2 = e * e  # e[k] is the error at y[f0 + k]
         # the background's error power: mean of the lowest 90 % of e^2 (robust to the
         # onset inside the window), over the fit, the gap, the window and what follows

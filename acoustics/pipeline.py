@@ -261,6 +261,39 @@ def _guided_pass(
     return imp, lab
 
 
+class _ChunkedReader:
+    """``read(lo, hi)`` from aligned chunks of ``chunk`` frames, the last ``keep`` kept.
+
+    The guided pass reads a few hundred short, overlapping, mostly increasing windows;
+    each chunk is decoded once instead of once per window (memory: ``keep * chunk``
+    samples, whatever the recording's length).
+    """
+
+    def __init__(self, read, n_samples: int, *, chunk: int = 1 << 16, keep: int = 8):
+        self._read, self.n, self.chunk, self.keep = read, int(n_samples), int(chunk), int(keep)
+        self._cache: dict[int, np.ndarray] = {}
+
+    def _get(self, k: int) -> np.ndarray:
+        c = self._cache.pop(k, None)
+        if c is None:
+            lo = k * self.chunk
+            c = np.asarray(self._read(lo, min(self.n, lo + self.chunk)), dtype=np.float64)
+            while len(self._cache) >= self.keep:
+                self._cache.pop(next(iter(self._cache)))  # the least recently used
+        self._cache[k] = c
+        return c
+
+    def __call__(self, lo: int, hi: int) -> np.ndarray:
+        lo, hi = max(0, int(lo)), min(self.n, int(hi))
+        if hi <= lo:
+            return np.zeros(0)
+        k0, k1 = lo // self.chunk, (hi - 1) // self.chunk
+        if k0 == k1:
+            return self._get(k0)[lo - k0 * self.chunk : hi - k0 * self.chunk].copy()
+        x = np.concatenate([self._get(k) for k in range(k0, k1 + 1)])
+        return x[lo - k0 * self.chunk : hi - k0 * self.chunk]
+
+
 GUIDED_ERR_BEFORE_S = 0.05  # samples read before a guided pick for its error (> warm-up + 3 ms)
 GUIDED_ERR_AFTER_S = 0.01  # and after it (> the 0.5 ms fit window)
 
@@ -528,12 +561,14 @@ class RecordingPlan:
         return max(1, -(-(self.info.n_frames - self.overlap) // self.block))
 
     @property
+    def exact_reads(self) -> bool:
+        """Uncompressed or lossless samples: any segment reads the same values however
+        the file is cut (a lossy codec's decoding may depend on where it starts)."""
+        return self.info.subtype.startswith(("PCM", "FLOAT", "DOUBLE", "ULAW", "ALAW"))
+
+    @property
     def splittable(self) -> bool:
-        return (
-            self.cut is None
-            and self.method != "xcorr"
-            and self.info.subtype.startswith(("PCM", "FLOAT", "DOUBLE", "ULAW", "ALAW"))
-        )
+        return self.cut is None and self.method != "xcorr" and self.exact_reads
 
     def detector(self) -> RecordingDetector:
         """A fresh detector for the blocks of this recording."""
@@ -673,7 +708,9 @@ def finish_recording(
     imp, _ = onset.remove_clutter(imp, settings)
     # the guided second pass runs on the whole recording after the blocks are merged: the
     # same result however the blocks were detected (serially or in segments)
-    with io.SegmentReader(plan.path, plan.channel, info) as read:
+    with io.SegmentReader(plan.path, plan.channel, info) as seg_read:
+        # lossless samples are the same however they are read: read them in chunks once
+        read = _ChunkedReader(seg_read, n_total) if plan.exact_reads else seg_read
         imp, labels = _guided_pass(
             imp, det, read, n_total, plan.seq_opts, method=plan.method, err_opts=plan.err_opts
         )

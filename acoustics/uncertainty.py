@@ -607,9 +607,7 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
     prev_abs[1:] = np.floor(tau[:-1] * fs).astype(np.int64)
     prev_abs[0] = -(10**15) if before_s is None else int(np.floor(before_s * fs))
     origins = np.full(m, int(origin), dtype=np.int64)
-    return _window_errors(
-        Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clipped, opts, g
-    )
+    return _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clipped, opts, g)
 
 
 def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clipped, opts, geom):

@@ -111,7 +111,8 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         files = write_files(Path(tmp))
-        print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; best of {a.repeats}")
+        load = os.getloadavg()[0]
+        print(f"load average {load:.1f} on {os.cpu_count()} cores; best of {a.repeats}")
         print(
             f"{'file':16s} {'fs kHz':>6s} {'impacts':>7s} {'faint':>5s} {'windows':>7s} "
             f"{'decode xRT':>10s} {'analyse xRT':>11s} {'analyse/decode':>14s}"
