@@ -74,6 +74,8 @@ ONSET_PFA = 1e-3  # the first 0.25 ms this significant is where the pick is made
 WINDOW_SIGMA = 3.0  # half-width of the search window in units of the predicted scatter
 LOW_BAND_HZ = 80.0  # second band of the test: impacts ringing below the 1 kHz high-pass
 MAX_SKIP = 1  # bounces in a row not heard at all before the walk of a chain gives up ...
+N_ONSET_REPLICATES = 8  # re-picks of a guided onset at twice the background power (its error)
+ONSET_SEED = 9  # their random streams: (ONSET_SEED, the pick's sample index)
 SKIP_PFA = 0.1  # ... across which a hit needs 0.1 guided_pfa, inside its window (it may have ended)
 
 
@@ -439,14 +441,8 @@ class WindowSearch:
         # detection whose error power alone is significant (one test at ONSET_PFA) marks
         # the first departure (not the loudest part of the impact); the AIC change point of
         # the error around it is the pick
-        m0 = self.m[0]
-        lo = max(k0 - m0, 0)
-        s0 = c[lo + m0 : k0 + kb + m + 1] - c[lo : k0 + kb + m - m0 + 1]
-        over = np.flatnonzero(s0 > self.thr0)
-        first = lo + (int(over[0]) if over.size else kb)
-        lo = max(first - m0, 0)
-        hi = min(first + 2 * m0, e.size)
-        na = int(onset._aic_kernel(e, lo, hi)) + f0 if hi - lo > 8 else first + f0
+        na = self._onset(e, c, k0, kb, m) + f0
+        coarse = self._onset_error(e, e2[: a0 - gap - f0], s2, k0, kb, m, na - f0, na + g0)
         floor = float(self.floor_at(na / fs + g0 / fs))
         clip = det.clip_level if det.clip_level is not None else det.clip_seen
         tt, err, amp0, flag = det.pick(
@@ -468,4 +464,48 @@ class WindowSearch:
             "xcorr_skipped": det.method == "xcorr",
             "pfa": pfa,
             "faint": True,
+            "tau_err_onset_s": coarse / fs,
         }
+
+    def _onset(self, e, c, k0, kb, m) -> int:
+        """Sample-level pick (index into ``e``) from the cumulative ``c`` of ``e^2 / s^2``."""
+        m0 = self.m[0]
+        lo = max(k0 - m0, 0)
+        s0 = c[lo + m0 : k0 + kb + m + 1] - c[lo : k0 + kb + m - m0 + 1]
+        over = np.flatnonzero(s0 > self.thr0)
+        first = lo + (int(over[0]) if over.size else kb)
+        lo = max(first - m0, 0)
+        hi = min(first + 2 * m0, e.size)
+        return int(onset._aic_kernel(e, lo, hi)) if hi - lo > 8 else first
+
+    def _onset_error(self, e, bg2, s2, k0, kb, m, k_pick, key) -> float:
+        """Error of the sample-level pick (samples) measured on this onset (SIMEX).
+
+        The onset stage (:meth:`_onset`) is re-run ``N_ONSET_REPLICATES`` times on the
+        prediction error with a block-bootstrap resample of the background's own error
+        (the fit stretch before the window, ``bg2`` = its ``e^2``) added, i.e. at twice
+        the background power, with the threshold at that power. The mean move of the
+        pick, less its standard error, is the noise-induced bias of this pick at the
+        recorded level (SIMEX, linear extrapolant, as in :mod:`acoustics.uncertainty`):
+        a faint onset emerges from the background later than it starts. Half the
+        replicates' variance (their noise power is doubled) is the pick's scatter. Both
+        are added in quadrature. Seeded by ``key`` (the pick's sample in the recording).
+        """
+        nbg = bg2.size
+        blk = self.m[0]
+        if nbg < 2 * blk:
+            return 0.0
+        bg = e[:nbg]
+        rng = np.random.default_rng((ONSET_SEED, int(key)))
+        nblk = -(-e.size // blk)
+        moves = np.empty(N_ONSET_REPLICATES)
+        for r in range(N_ONSET_REPLICATES):
+            starts = rng.integers(0, nbg - blk + 1, nblk)
+            extra = bg[(starts[:, None] + np.arange(blk)[None, :]).ravel()[: e.size]]
+            eb = e + extra
+            cb = np.concatenate([[0.0], np.cumsum(eb * eb / (2.0 * s2))])
+            moves[r] = self._onset(eb, cb, k0, kb, m) - k_pick
+        mu = float(moves.mean())
+        var = float(moves.var(ddof=1))
+        bias2 = max(mu * mu - var / N_ONSET_REPLICATES, 0.0)
+        return math.sqrt(bias2 + 0.5 * var)

@@ -253,6 +253,8 @@ def _guided_pass(
         if det.method == "xcorr" and det._xcorr_diffs:
             new["tau_s"] += float(np.median(det._xcorr_diffs)) / det.fs_Hz
         new = _guided_errors(new, t, det, read, n_samples, method, err_opts or {})
+        # the guided onset stage's own error (acoustics.guided.WindowSearch._onset_error)
+        new["tau_err_s"] = np.hypot(new["tau_err_s"], new["tau_err_onset_s"])
         imp = pd.concat([imp, new[imp.columns]], ignore_index=True)
         order = np.argsort(imp["tau_s"].to_numpy(), kind="stable")
         imp = imp.iloc[order].reset_index(drop=True)

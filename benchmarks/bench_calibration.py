@@ -81,6 +81,8 @@ def z_scores(table: pd.DataFrame, truth: pd.DataFrame) -> dict:
         "z_tau": np.zeros(0),
         "z_eps": np.zeros(0),
         "snr_tau": np.zeros(0),
+        "faint_tau": np.zeros(0, dtype=bool),
+        "dt_tau_us": np.zeros(0),
         "tau_err_med_us": np.nan,
     }
     if len(table) == 0 or t_tru.size == 0:
@@ -95,6 +97,8 @@ def z_scores(table: pd.DataFrame, truth: pd.DataFrame) -> dict:
     med = np.median(off[ok])
     z_tau = ((off - med) / table["tau_err_s"].to_numpy()[j])[ok]
     snr_tau = truth["local_snr_dB"].to_numpy()[ok] if "local_snr_dB" in truth else None
+    faint = table["flag"].astype(str).str.contains("faint").to_numpy()[j][ok]
+    dt_us = 1e6 * (off - med)[ok]  # pick - truth - the recording's median offset
     seq_t = truth["sequence"].to_numpy()
     seq_d = table["sequence"].to_numpy()
     eps_ok = np.zeros(t_tru.size, dtype=bool)
@@ -115,6 +119,8 @@ def z_scores(table: pd.DataFrame, truth: pd.DataFrame) -> dict:
         "offset_us": 1e6 * med,
         "z_tau": z_tau,
         "snr_tau": snr_tau,
+        "faint_tau": faint,
+        "dt_tau_us": dt_us,
         "z_eps": z_eps,
         "tau_err_med_us": 1e6 * float(np.median(table["tau_err_s"].to_numpy()[j][ok])),
     }
@@ -182,6 +188,8 @@ def run_stress(args) -> list[dict]:
                 "z_tau": r["z_tau"],
                 "z_eps": r["z_eps"],
                 "snr_tau": r["snr_tau"],
+                "faint_tau": r["faint_tau"],
+                "dt_tau_us": r["dt_tau_us"],
                 "x_real_time": len(x) / rec.fs_Hz / el,
                 "median_snr": float(np.median(snr)),
             }
@@ -350,6 +358,22 @@ def main(argv=None):
             sel = (snr >= lo) & (snr < hi)
             c = stats(zt[sel])
             print(f"| {lo:g}-{hi:g} | {c[3]} | {c[0]:.2f} | {c[1]:.2f} | {c[2]:.2f} |")
+        faint = np.concatenate([r["faint_tau"] for r in st])
+        dt = np.concatenate([r["dt_tau_us"] for r in st])
+        print(
+            "\n| picks | n tau | tau ±1σ | tau ±2σ | tau RMS z | mean z | median pick - truth µs "
+            "(less the recording's median) | median tau_err µs |"
+        )
+        print("|---|---|---|---|---|---|---|---|")
+        for name, sel in (("faint (guided)", faint), ("first pass", ~faint)):
+            c = stats(zt[sel])
+            mz = float(np.mean(zt[sel])) if sel.any() else np.nan
+            med_dt = float(np.median(dt[sel])) if sel.any() else np.nan
+            err = dt[sel] / np.where(zt[sel] != 0, zt[sel], np.nan)
+            print(
+                f"| {name} | {c[3]} | {c[0]:.2f} | {c[1]:.2f} | {c[2]:.2f} | {mz:+.2f} | "
+                f"{med_dt:+.1f} | {np.nanmedian(err):.2f} |"
+            )
     if Path(args.real_dir).is_dir():
         run_real(args)
     return df
