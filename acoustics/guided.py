@@ -443,6 +443,13 @@ class WindowSearch:
         # the error around it is the pick
         na = self._onset(e, c, k0, kb, m) + f0
         coarse = self._onset_error(e, e2[: a0 - gap - f0], s2, k0, kb, m, na - f0, na + g0)
+        # an independent picker: the AIC change point of the signal itself (not of its
+        # prediction error) over the 1 ms before the pick to 0.5 ms after it
+        w1 = 4 * self.m[0]
+        ly, hy = max(na - w1, f0), min(na + 2 * self.m[0], y.size)
+        if hy - ly > 8:
+            dy = int(onset._aic_kernel(y, ly, hy)) - na
+            coarse = math.hypot(coarse, dy / math.sqrt(2.0))
         floor = float(self.floor_at(na / fs + g0 / fs))
         clip = det.clip_level if det.clip_level is not None else det.clip_seen
         tt, err, amp0, flag = det.pick(

@@ -142,9 +142,11 @@ def run_real(real: Path) -> pd.DataFrame:
 
 
 def table(df: pd.DataFrame, levels=(1e-2, 1e-3, 1e-4, 1e-6, 1e-9)) -> str:
-    out = ["| pfa <= | flagged | true doubles flagged | precision | recall | "
-           "flagged, reverb files | flagged, dry files | precision dry |",
-           "|---|---|---|---|---|---|---|---|"]
+    out = [
+        "| pfa <= | flagged | true doubles flagged | precision | recall | "
+        "flagged, reverb files | flagged, dry files | precision dry |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
     nd = int(df["double"].sum())
     for a in levels:
         f = df["pfa"] <= a
@@ -178,8 +180,10 @@ def main(argv=None) -> int:
     if a.real.exists():
         r = run_real(a.real)
         for lev in (1e-3, 1e-4, 1e-6):
-            print(f"real recordings: {int((r['pfa'] <= lev).sum())} of {len(r)} impacts "
-                  f"flagged at pfa <= {lev:g}")
+            print(
+                f"real recordings: {int((r['pfa'] <= lev).sum())} of {len(r)} impacts "
+                f"flagged at pfa <= {lev:g}"
+            )
     return 0
 
 

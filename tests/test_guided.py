@@ -276,3 +276,40 @@ def test_guided_pass_keeps_the_first_pass_attrs(rng):
     assert out["faint"].any()  # the walk added rows
     assert out.attrs["n_clutter_removed"] == 2 and out.attrs["clutter_tau_s"] == [0.1, 0.2]
     assert out.attrs["n_guided_windows"] > 0
+
+
+def _one_onset(rng, snr_dB):
+    """A 3 kHz impact at 0.3 s in white noise ``snr_dB`` below its peak (then the window
+    search is run on it directly)."""
+    t0 = 0.3 + rng.uniform(0, 1 / FS)
+    n = int(0.5 * FS)
+    t = np.arange(n) / FS
+    x = burst(t, t0, 1.0, f_Hz=3000.0, T_s=4e-3) + rng.normal(0, 10 ** (-snr_dB / 20), n)
+    _, det = pipeline.detect_with_errors(x, fs_Hz=FS, return_detector=True)
+    search = guided.WindowSearch(det, lambda lo, hi: x[lo:hi], n, lambda _t: 0.0, 1e-3)
+    return search(t0 - 2e-3, t0 + 2e-3, 0.2), t0
+
+
+def test_guided_onset_error_grows_as_the_onset_fades(rng):
+    # the onset stage's own error (SIMEX re-picks at twice the background power): under
+    # a sample for a clear onset, and larger for one 10 dB above the noise
+    errs = {}
+    for snr in (50.0, 10.0):
+        hit, t0 = _one_onset(rng, snr)
+        assert hit is not None and abs(hit["tau_s"] - t0) < 1e-3
+        errs[snr] = hit["tau_err_onset_s"]
+    assert errs[50.0] < 1 / FS < errs[10.0], errs
+    again, _ = _one_onset(np.random.default_rng(5), 10.0)
+    first, _ = _one_onset(np.random.default_rng(5), 10.0)
+    assert again["tau_err_onset_s"] == first["tau_err_onset_s"]  # seeded by the pick
+
+
+def test_chunked_reader_reads_the_same_samples():
+    x = np.random.default_rng(3).standard_normal(10_000)
+    read = pipeline._ChunkedReader(lambda lo, hi: x[lo:hi], x.size, chunk=256, keep=3)
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        lo = int(rng.integers(-50, x.size))
+        hi = lo + int(rng.integers(0, 1500))
+        assert np.array_equal(read(lo, hi), x[max(lo, 0) : min(hi, x.size)])
+    assert len(read._cache) <= 3

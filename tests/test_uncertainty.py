@@ -188,3 +188,37 @@ def test_bad_options_are_named(rng, kw, msg):
 def test_no_picks_is_an_empty_table():
     out = uncertainty.pick_uncertainty(np.zeros(1000), fs_Hz=FS, tau_s=np.zeros(0))
     assert len(out) == 0 and "tau_err_s" in out
+
+
+def test_errors_of_scattered_picks_in_one_call_equal_one_call_per_pick(rng):
+    # with_pick_uncertainty_read (the guided picks, one call) against one
+    # with_pick_uncertainty per pick on its own block: the same numbers, bit for bit
+    fs = 48000.0
+    n = int(1.0 * fs)
+    t = np.arange(n) / fs
+    x = 1e-3 * rng.standard_normal(n)
+    taus = np.array([0.004, 0.2, 0.41, 0.6, 0.9985]) + rng.uniform(0, 1 / fs, 5)
+    for t0 in taus:
+        u = np.clip(t - t0, 0, None)
+        x += np.exp(-u / 0.01) * np.sin(2 * np.pi * 3000 * u) * (t > t0)
+    imp = pd.DataFrame(
+        {"tau_s": taus, "amplitude": 1.0, "snr_dB": 55.0, "clipped": [False, True] + [False] * 3}
+    )
+    lo = np.maximum(0, np.floor((taus - 0.05) * fs)).astype(np.int64)
+    hi = np.minimum(n, np.ceil((taus + 0.01) * fs)).astype(np.int64)
+    before = np.r_[np.nan, taus[:-1]]
+    st = onset.DetectorSettings()
+    one = uncertainty.with_pick_uncertainty_read(
+        imp, lambda a, b: x[a:b], fs_Hz=fs, bounds=(lo, hi), before_s=before, settings=st
+    )
+    for j in range(taus.size):
+        ref = uncertainty.with_pick_uncertainty(
+            imp.iloc[[j]],
+            x[lo[j] : hi[j]],
+            fs_Hz=fs,
+            settings=st,
+            start=int(lo[j]),
+            before_s=None if j == 0 else taus[j - 1],
+        )
+        for c in ("tau_err_s", *uncertainty.ALT_COLUMNS):
+            assert one[c].iloc[j] == ref[c].iloc[0], (j, c)
