@@ -32,6 +32,21 @@ picker (:meth:`acoustics.onset.BlockDetector.pick`), so its ``tau_err_s`` is mad
 same way as the first pass's. Everything is relative to the measured background: the
 result does not depend on the recording's level.
 
+A guided impact is faint by construction, and its sample-level pick (the first
+significant 0.25 ms, then the AIC change point of ``e``) is where it *emerges* from the
+background, which for a faint or soft onset is later than where it starts. That error
+is measured on each onset (``tau_err_onset_s``, added in quadrature to ``tau_err_s`` by
+:mod:`acoustics.pipeline`): the pick's move when the onset stage is re-run at twice the
+background power (``N_ONSET_REPLICATES`` block-bootstrap resamples of the fit stretch's
+own prediction error added; SIMEX with the linear extrapolant, the move less its
+standard error is the bias, half the replicates' variance the scatter), and the
+disagreement with an independent picker on the same samples (the AIC change point of
+the band-passed signal itself from 1 ms before the pick to 0.5 ms after it; half its
+square, as two pickers with errors of one variance). Nothing in it is fitted to a
+recording. Measured on the stress generator (``benchmarks/bench_calibration.py``,
+20 files, 498 guided picks): coverage of +-1 / +-2 sigma 0.47 / 0.61 and RMS z 10.6
+without it, 0.75 / 0.95 and 1.31 with it.
+
 A window where the detector's band (``highpass_Hz``) holds nothing is tested again in a
 second band, high-passed at ``LOW_BAND_HZ`` (80 Hz: above mains hum, whose harmonics the
 AR model predicts), for impacts that ring below the 1 kHz high-pass (a basketball, a
@@ -442,7 +457,7 @@ class WindowSearch:
         # the first departure (not the loudest part of the impact); the AIC change point of
         # the error around it is the pick
         na = self._onset(e, c, k0, kb, m) + f0
-        coarse = self._onset_error(e, e2[: a0 - gap - f0], s2, k0, kb, m, na - f0, na + g0)
+        coarse = self._onset_error(e, a0 - gap - f0, s2, k0, kb, m, na - f0, na + g0)
         # an independent picker: the AIC change point of the signal itself (not of its
         # prediction error) over the 1 ms before the pick to 0.5 ms after it
         w1 = 4 * self.m[0]
@@ -485,12 +500,12 @@ class WindowSearch:
         hi = min(first + 2 * m0, e.size)
         return int(onset._aic_kernel(e, lo, hi)) if hi - lo > 8 else first
 
-    def _onset_error(self, e, bg2, s2, k0, kb, m, k_pick, key) -> float:
+    def _onset_error(self, e, nbg, s2, k0, kb, m, k_pick, key) -> float:
         """Error of the sample-level pick (samples) measured on this onset (SIMEX).
 
         The onset stage (:meth:`_onset`) is re-run ``N_ONSET_REPLICATES`` times on the
         prediction error with a block-bootstrap resample of the background's own error
-        (the fit stretch before the window, ``bg2`` = its ``e^2``) added, i.e. at twice
+        (``e[:nbg]``, the fit stretch before the window) added, i.e. at twice
         the background power, with the threshold at that power. The mean move of the
         pick, less its standard error, is the noise-induced bias of this pick at the
         recorded level (SIMEX, linear extrapolant, as in :mod:`acoustics.uncertainty`):
@@ -498,7 +513,6 @@ class WindowSearch:
         replicates' variance (their noise power is doubled) is the pick's scatter. Both
         are added in quadrature. Seeded by ``key`` (the pick's sample in the recording).
         """
-        nbg = bg2.size
         blk = self.m[0]
         if nbg < 2 * blk:
             return 0.0

@@ -50,15 +50,20 @@ def _tiled(x: np.ndarray, n: int) -> np.ndarray:
     return np.tile(x, int(np.ceil(n / x.size)))[:n]
 
 
-def write_files(folder: Path, dur_s: float = 60.0, fs: int = 48000) -> dict:
-    """The 60 s files timed: the stress recording and the sample recording, tiled."""
+def write_stress(folder: Path, dur_s: float = 60.0, fs: int = 48000) -> Path:
+    """The stress recording (seed 1, 3 drops, mono PCM_16 WAV) tiled to ``dur_s``."""
     rec = stress_gen.make_stress_recording(
         1, fs_Hz=float(fs), n_channels=1, subtype="PCM_16", container="WAV", n_drops=3
     )
-    out = {}
+    path = folder / "stress.wav"
     x = _tiled(rec.x, int(dur_s * fs))
-    out["stress seed 1"] = folder / "stress.wav"
-    sf.write(out["stress seed 1"], np.round(x * 32768).astype(np.int16), fs, subtype="PCM_16")
+    sf.write(path, np.round(x * 32768).astype(np.int16), fs, subtype="PCM_16")
+    return path
+
+
+def write_files(folder: Path, dur_s: float = 60.0, fs: int = 48000) -> dict:
+    """The 60 s files timed: the stress recording and the sample recording, tiled."""
+    out = {"stress seed 1": write_stress(folder, dur_s, fs)}
     y, fs_y = sf.read(ROOT / "sample_data" / "rough_steel.wav", dtype="int16")
     out["rough_steel"] = folder / "rough_steel.wav"
     sf.write(out["rough_steel"], _tiled(y, int(dur_s * fs_y)), fs_y, subtype="PCM_16")
@@ -66,6 +71,7 @@ def write_files(folder: Path, dur_s: float = 60.0, fs: int = 48000) -> dict:
 
 
 def time_file(path: Path, repeats: int) -> dict:
+    """Best of ``repeats`` of decoding alone and of ``analyse_recording``, back to back."""
     info = sf.info(path)
     dur = info.frames / info.samplerate
     tab, summ = pipeline.analyse_recording(path)  # warm-up (numba caches, imports)
@@ -84,6 +90,8 @@ def time_file(path: Path, repeats: int) -> dict:
         "impacts": len(tab),
         "faint": summ["n_faint"],
         "windows": summ["n_guided_windows"],
+        "decode_s": d,
+        "analyse_s": a,
         "decode_x_rt": dur / d,
         "analyse_x_rt": dur / a,
         "ratio": a / d,

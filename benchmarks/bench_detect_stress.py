@@ -207,32 +207,12 @@ def _precursors_to_bounces(found, ref, tol):
 
 # ---------------------------------------------------------------- speed
 def bench_speed(dur_s: float = 60.0, fs: int = 48000, repeats: int = 3):
-    rec = stress_gen.make_stress_recording(
-        1, fs_Hz=float(fs), n_channels=1, subtype="PCM_16", container="WAV", n_drops=3
-    )
-    reps = int(np.ceil(dur_s * fs / rec.x.size))
-    x = np.tile(rec.x, reps)[: int(dur_s * fs)]
+    """analyse and decoding alone on the tiled stress recording (bench_detect_speed.py)."""
+    from benchmarks import bench_detect_speed
+
     with tempfile.TemporaryDirectory() as tmp:
-        path = Path(tmp) / "speed.wav"
-        sf.write(path, np.round(x * 32768).astype(np.int16), fs, subtype="PCM_16")
-        pipeline.analyse_recording(path)  # warm-up (numba caches, imports)
-        t_dec, t_ana = [], []
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            sf.read(path, dtype="float64")
-            t_dec.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
-            pipeline.analyse_recording(path)
-            t_ana.append(time.perf_counter() - t0)
-    d, a = min(t_dec), min(t_ana)
-    return {
-        "duration_s": dur_s,
-        "decode_s": d,
-        "analyse_s": a,
-        "decode_x_rt": dur_s / d,
-        "analyse_x_rt": dur_s / a,
-        "ratio": a / d,
-    }
+        path = bench_detect_speed.write_stress(Path(tmp), dur_s, fs)
+        return bench_detect_speed.time_file(path, repeats)
 
 
 # ---------------------------------------------------------------- tables
