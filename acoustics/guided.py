@@ -34,18 +34,21 @@ result does not depend on the recording's level.
 
 A guided impact is faint by construction, and its sample-level pick (the first
 significant 0.25 ms, then the AIC change point of ``e``) is where it *emerges* from the
-background, which for a faint or soft onset is later than where it starts. That error
-is measured on each onset (``tau_err_onset_s``, added in quadrature to ``tau_err_s`` by
-:mod:`acoustics.pipeline`): the pick's move when the onset stage is re-run at twice the
-background power (``N_ONSET_REPLICATES`` block-bootstrap resamples of the fit stretch's
-own prediction error added; SIMEX with the linear extrapolant, the move less its
-standard error is the bias, half the replicates' variance the scatter), and the
+background, which for a faint or soft onset is later than where it starts. With
+``onset_error`` that error is measured on each onset (``tau_err_onset_s``): the pick's
+move when the onset stage is re-run at twice the background power
+(``N_ONSET_REPLICATES`` block-bootstrap resamples of the fit stretch's own prediction
+error added; SIMEX with the linear extrapolant: the move less its standard error is the
+bias, half the replicates' variance the scatter); and ``tau_alt_onset_s``, the
 disagreement with an independent picker on the same samples (the AIC change point of
-the band-passed signal itself from 1 ms before the pick to 0.5 ms after it; half its
-square, as two pickers with errors of one variance). Nothing in it is fitted to a
-recording. Measured on the stress generator (``benchmarks/bench_calibration.py``,
-20 files, 498 guided picks): coverage of +-1 / +-2 sigma 0.47 / 0.61 and RMS z 10.6
-without it, 0.75 / 0.95 and 1.31 with it.
+the band-passed signal itself from 1 ms before the pick to 0.5 ms after it).
+:mod:`acoustics.pipeline` adds both to ``tau_err_s`` when asked (analyse option
+``faint_onset_error``, off by default). Nothing in it is fitted to a recording.
+Measured (benchmarks/REPORT.md, issue 10): on the stress generator (20 files, 498
+guided picks) coverage of +-1 / +-2 sigma and RMS z go from 0.47 / 0.61 / 10.6 to
+0.72 / 0.83 / 2.50; on the real recordings the faint picks' RMS z about a smooth eps(V)
+goes from 4.8 / 1.7 / 10.9 to 0.63 / 0.65 / 2.2 (below 1 on two files: over-stated
+there, where the ball's own scatter should make it >= 1), hence off by default.
 
 A window where the detector's band (``highpass_Hz``) holds nothing is tested again in a
 second band, high-passed at ``LOW_BAND_HZ`` (80 Hz: above mains hum, whose harmonics the
@@ -355,6 +358,11 @@ class WindowSearch:
         ``floor_at(tau_s)`` -> noise power per sample near ``tau_s`` (the first pass's).
     pfa : float
         False-alarm probability accepted per window.
+    low_band_Hz : float or None
+        High-pass of the second band tested (None: none).
+    onset_error : bool
+        Measure each hit's onset-stage error (``tau_err_onset_s``, ``tau_alt_onset_s``;
+        module docstring); NaN if false.
     """
 
     def __init__(
@@ -366,12 +374,14 @@ class WindowSearch:
         pfa: float,
         *,
         low_band_Hz: float | None = LOW_BAND_HZ,
+        onset_error: bool = True,
     ):
         self.det = det
         self.read = read
         self.n = int(n_samples)
         self.floor_at = floor_at
         self.pfa = float(pfa)
+        self.onset_error = bool(onset_error)
         fs = det.fs_Hz
         self.m = tuple(max(4, int(round(w * fs))) for w in SCALES_S)
         self.lag = int(round(LAG_S * fs))
@@ -457,14 +467,16 @@ class WindowSearch:
         # the first departure (not the loudest part of the impact); the AIC change point of
         # the error around it is the pick
         na = self._onset(e, c, k0, kb, m) + f0
-        coarse = self._onset_error(e, a0 - gap - f0, s2, k0, kb, m, na - f0, na + g0)
+        coarse = (
+            self._onset_error(e, a0 - gap - f0, s2, k0, kb, m, na - f0, na + g0)
+            if self.onset_error
+            else np.nan
+        )
         # an independent picker: the AIC change point of the signal itself (not of its
         # prediction error) over the 1 ms before the pick to 0.5 ms after it
         w1 = 4 * self.m[0]
         ly, hy = max(na - w1, f0), min(na + 2 * self.m[0], y.size)
-        if hy - ly > 8:
-            dy = int(onset._aic_kernel(y, ly, hy)) - na
-            coarse = math.hypot(coarse, dy / math.sqrt(2.0))
+        dy = float(onset._aic_kernel(y, ly, hy)) - na if hy - ly > 8 else 0.0
         floor = float(self.floor_at(na / fs + g0 / fs))
         clip = det.clip_level if det.clip_level is not None else det.clip_seen
         tt, err, amp0, flag = det.pick(
@@ -487,6 +499,7 @@ class WindowSearch:
             "pfa": pfa,
             "faint": True,
             "tau_err_onset_s": coarse / fs,
+            "tau_alt_onset_s": dy / fs,
         }
 
     def _onset(self, e, c, k0, kb, m) -> int:

@@ -55,7 +55,7 @@ TABLE_COLUMNS = [
     "flag",
 ]
 
-_ERROR_OPTS = ("error_method", "n_shift", "n_boot", "interp", "seed")
+_ERROR_OPTS = ("error_method", "n_shift", "n_boot", "interp", "seed", "faint_onset_error")
 _SEQUENCE_OPTS = (
     "split",
     "eps_range",
@@ -64,6 +64,11 @@ _SEQUENCE_OPTS = (
     "missed_factor",
     "double_factor",
 )
+
+
+def _stage_opts(err_opts: dict) -> dict:
+    """The options of :func:`acoustics.uncertainty.with_pick_uncertainty` among ``err_opts``."""
+    return {k: v for k, v in err_opts.items() if k != "faint_onset_error"}
 
 
 def _split_opts(opts: dict) -> tuple[dict, dict, dict]:
@@ -246,15 +251,19 @@ def _guided_pass(
         j = int(np.clip(np.searchsorted(t, tau_s), 1, t.size - 1))
         return float(floor[j - 1] if tau_s - t[j - 1] < t[j] - tau_s else floor[j])
 
-    search = guided.WindowSearch(det, read, n_samples, floor_at, st.guided_pfa)
+    onset_err = bool((err_opts or {}).get("faint_onset_error", False))
+    search = guided.WindowSearch(
+        det, read, n_samples, floor_at, st.guided_pfa, onset_error=onset_err
+    )
     lab, found = guided.walk_chains(t, labels, search, resolve_s=st.min_interval_s)
     if found:
         new = pd.DataFrame(found)
         if det.method == "xcorr" and det._xcorr_diffs:
             new["tau_s"] += float(np.median(det._xcorr_diffs)) / det.fs_Hz
-        new = _guided_errors(new, t, det, read, n_samples, method, err_opts or {})
-        # the guided onset stage's own error (acoustics.guided.WindowSearch._onset_error)
-        new["tau_err_s"] = np.hypot(new["tau_err_s"], new["tau_err_onset_s"])
+        err_opts = err_opts or {}
+        new = _guided_errors(new, t, det, read, n_samples, method, _stage_opts(err_opts))
+        if err_opts.get("faint_onset_error", False):
+            new["tau_err_s"] = _with_onset_error(new)
         imp = pd.concat([imp, new[imp.columns]], ignore_index=True)
         order = np.argsort(imp["tau_s"].to_numpy(), kind="stable")
         imp = imp.iloc[order].reset_index(drop=True)
@@ -294,6 +303,20 @@ class _ChunkedReader:
             return self._get(k0)[lo - k0 * self.chunk : hi - k0 * self.chunk].copy()
         x = np.concatenate([self._get(k) for k in range(k0, k1 + 1)])
         return x[lo - k0 * self.chunk : hi - k0 * self.chunk]
+
+
+def _with_onset_error(new: pd.DataFrame) -> np.ndarray:
+    """``tau_err_s`` of the guided picks with their onset stage's own error added.
+
+    ``tau_err_onset_s`` (SIMEX re-picks, :class:`acoustics.guided.WindowSearch`) and the
+    disagreement ``tau_alt_onset_s`` with an independent picker about its median over
+    the recording's guided picks (the two definitions' constant offset removed, as
+    :func:`acoustics.uncertainty.with_shape_bias` does): half its square, as two
+    pickers with errors of one variance, added in quadrature.
+    """
+    r = new["tau_alt_onset_s"].to_numpy(float)
+    r = r - np.median(r)
+    return np.sqrt(new["tau_err_s"] ** 2 + new["tau_err_onset_s"] ** 2 + 0.5 * r**2)
 
 
 GUIDED_ERR_BEFORE_S = 0.05  # samples read before a guided pick for its error (> warm-up + 3 ms)
@@ -402,7 +425,11 @@ def analyse_signal(
         :class:`acoustics.onset.DetectorSettings` fields, the sequence options
         ``split_factor``, ``max_flight_s``, ``missed_factor``, ``double_factor``, and the
         error options ``error_method``, ``n_shift``, ``n_boot``, ``seed`` of
-        :func:`acoustics.uncertainty.pick_uncertainty`.
+        :func:`acoustics.uncertainty.pick_uncertainty`, and ``faint_onset_error``
+        (default False): add to the guided (``faint``) picks' ``tau_err_s`` their onset
+        stage's own error (:func:`_with_onset_error`; measured in benchmarks/REPORT.md,
+        issue 10: calibrates them better on the stress generator, over-states them
+        ~1.6x on two of the three real recordings).
 
     Returns
     -------
@@ -418,7 +445,12 @@ def analyse_signal(
     if x.ndim == 1 and x.size:
         settings = _adapt(settings, x, fs_Hz)
     imp, det = detect_with_errors(
-        x, fs_Hz=fs_Hz, method=method, settings=settings, return_detector=True, **err_opts
+        x,
+        fs_Hz=fs_Hz,
+        method=method,
+        settings=settings,
+        return_detector=True,
+        **_stage_opts(err_opts),
     )
     imp, labels = _guided_pass(
         imp, det, lambda lo, hi: x[lo:hi], x.size, seq_opts, method=method, err_opts=err_opts
@@ -455,6 +487,8 @@ def _error_summary(err_opts: dict) -> dict:
         out.update(n_boot=err_opts.get("n_boot", 40), seed=err_opts.get("seed", 0))
     else:
         out.update(n_shift=err_opts.get("n_shift", 4))
+    if err_opts.get("faint_onset_error", False):
+        out["faint_onset_error"] = True
     return out
 
 
@@ -678,7 +712,7 @@ def detect_blocks(plan: RecordingPlan, det: RecordingDetector, first: int = 0, s
             settings=det.st,
             start=start,
             before_s=det.last_pick_s,
-            **plan.err_opts,
+            **_stage_opts(plan.err_opts),
         )
         if len(part):
             det.last_pick_s = float(part["tau_s"].iloc[-1])

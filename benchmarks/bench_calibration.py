@@ -221,12 +221,18 @@ def run_real(args) -> None:
         V, eps, err = (tab[c].to_numpy(float) for c in ("V_mps", "eps", "eps_err"))
         res = (eps - loo_running_median(V, eps)) / np.sqrt(1 + np.pi / 20)
         z = res / err
-        mad = 1.4826 * np.median(np.abs(z - np.median(z)))
-        print(
-            f"| {f.name} | {z.size} | {np.median(err):.2e} | {np.sqrt(np.mean(z**2)):.2f} | "
-            f"{mad:.2f} | {np.mean(np.abs(z) <= 1):.2f} | {np.mean(np.abs(z) <= 2):.2f} |",
-            flush=True,
-        )
+        faint = tab["flag"].str.contains("faint").to_numpy()
+        for name, sel in ((f.name, np.ones(z.size, bool)), ("  faint only", faint)):
+            zs = z[sel]
+            if not zs.size:
+                continue
+            mad = 1.4826 * np.median(np.abs(zs - np.median(zs)))
+            print(
+                f"| {name} | {zs.size} | {np.median(err[sel]):.2e} | "
+                f"{np.sqrt(np.mean(zs**2)):.2f} | {mad:.2f} | {np.mean(np.abs(zs) <= 1):.2f} | "
+                f"{np.mean(np.abs(zs) <= 2):.2f} |",
+                flush=True,
+            )
 
 
 def run_speed(repeats: int = 5) -> None:
@@ -323,12 +329,19 @@ def main(argv=None):
     ap.add_argument(
         "--interp", default="auto", help="onset model of the shifts: auto|sinc|causal|both"
     )
+    ap.add_argument(
+        "--faint-onset-error",
+        action="store_true",
+        help="add the guided picks' onset-stage error (analyse option faint_onset_error)",
+    )
     args = ap.parse_args(argv)
     args.error_opts = {
         "error_method": args.error_method,
         "n_boot": args.n_boot,
         "interp": args.interp,
     }
+    if args.faint_onset_error:
+        args.error_opts["faint_onset_error"] = True
     if args.speed:
         run_speed()
         return None
