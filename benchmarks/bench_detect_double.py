@@ -162,6 +162,25 @@ def table(df: pd.DataFrame, levels=(1e-2, 1e-3, 1e-4, 1e-6, 1e-9)) -> str:
     return "\n".join(out)
 
 
+def snr_lines(df: pd.DataFrame) -> list[str]:
+    """Precision and recall of the flag at high local SNR, and how well it finds the gap."""
+    out = []
+    for lo, a in ((20, 1e-3), (30, 1e-6)):
+        s = df[df["snr_dB"] >= lo]
+        f = s["pfa"] <= a
+        tp = int((f & s["double"]).sum())
+        nd = int(s["double"].sum())
+        out.append(
+            f"local SNR>={lo} dB, pfa<={a:g}: impacts {len(s)} doubles {nd} flagged "
+            f"{int(f.sum())} true {tp} precision {tp / max(f.sum(), 1):.2f} "
+            f"recall {tp / max(nd, 1):.2f}"
+        )
+    t = df[df["double"] & (df["pfa"] <= 1e-3)]
+    gap = 1e6 * float(np.median(np.abs(t["gap_s"] - t["ddt_s"]))) if len(t) else np.nan
+    out.append(f"flagged true doubles: median |gap - true gap| {gap:.1f} us")
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--files", type=int, default=40)
@@ -177,6 +196,7 @@ def main(argv=None) -> int:
     nd = int(df["double"].sum())
     print(f"{len(df)} matched impacts in {df['file'].nunique()} files, {nd} true doubles")
     print(table(df))
+    print("\n".join(snr_lines(df)))
     if a.real.exists():
         r = run_real(a.real)
         for lev in (1e-3, 1e-4, 1e-6):
