@@ -313,3 +313,16 @@ def test_chunked_reader_reads_the_same_samples():
         hi = lo + int(rng.integers(0, 1500))
         assert np.array_equal(read(lo, hi), x[max(lo, 0) : min(hi, x.size)])
     assert len(read._cache) <= 3
+
+
+def test_faint_onset_error_option_enlarges_only_the_guided_picks_errors(rng):
+    x, times = _four_mode_drop(rng, weak={8: 10 ** (-15 / 20)})
+    base, s0 = analyse_signal(x, fs_Hz=FS)
+    more, s1 = analyse_signal(x, fs_Hz=FS, faint_onset_error=True)
+    assert np.array_equal(base["tau_s"], more["tau_s"])
+    faint = base["flag"].str.contains("faint").to_numpy()
+    assert faint.any()
+    e0, e1 = base["tau_err_s"].to_numpy(), more["tau_err_s"].to_numpy()
+    assert np.array_equal(e0[~faint], e1[~faint])
+    assert (e1[faint] >= e0[faint]).all() and (e1[faint] > e0[faint]).any()
+    assert s1["tau_err"]["faint_onset_error"] and "faint_onset_error" not in s0["tau_err"]
