@@ -32,6 +32,24 @@ picker (:meth:`acoustics.onset.BlockDetector.pick`), so its ``tau_err_s`` is mad
 same way as the first pass's. Everything is relative to the measured background: the
 result does not depend on the recording's level.
 
+A guided impact is faint by construction, and its sample-level pick (the first
+significant 0.25 ms, then the AIC change point of ``e``) is where it *emerges* from the
+background, which for a faint or soft onset is later than where it starts. With
+``onset_error`` that error is measured on each onset (``tau_err_onset_s``): the pick's
+move when the onset stage is re-run at twice the background power
+(``N_ONSET_REPLICATES`` block-bootstrap resamples of the fit stretch's own prediction
+error added; SIMEX with the linear extrapolant: the move less its standard error is the
+bias, half the replicates' variance the scatter); and ``tau_alt_onset_s``, the
+disagreement with an independent picker on the same samples (the AIC change point of
+the band-passed signal itself from 1 ms before the pick to 0.5 ms after it).
+:mod:`acoustics.pipeline` adds both to ``tau_err_s`` when asked (analyse option
+``faint_onset_error``, off by default). Nothing in it is fitted to a recording.
+Measured (benchmarks/REPORT.md, issue 10): on the stress generator (20 files, 498
+guided picks) coverage of +-1 / +-2 sigma and RMS z go from 0.47 / 0.61 / 10.6 to
+0.72 / 0.83 / 2.50; on the real recordings the faint picks' RMS z about a smooth eps(V)
+goes from 4.8 / 1.7 / 10.9 to 0.63 / 0.65 / 2.2 (below 1 on two files: over-stated
+there, where the ball's own scatter should make it >= 1), hence off by default.
+
 A window where the detector's band (``highpass_Hz``) holds nothing is tested again in a
 second band, high-passed at ``LOW_BAND_HZ`` (80 Hz: above mains hum, whose harmonics the
 AR model predicts), for impacts that ring below the 1 kHz high-pass (a basketball, a
@@ -74,6 +92,8 @@ ONSET_PFA = 1e-3  # the first 0.25 ms this significant is where the pick is made
 WINDOW_SIGMA = 3.0  # half-width of the search window in units of the predicted scatter
 LOW_BAND_HZ = 80.0  # second band of the test: impacts ringing below the 1 kHz high-pass
 MAX_SKIP = 1  # bounces in a row not heard at all before the walk of a chain gives up ...
+N_ONSET_REPLICATES = 8  # re-picks of a guided onset at twice the background power (its error)
+ONSET_SEED = 9  # their random streams: (ONSET_SEED, the pick's sample index)
 SKIP_PFA = 0.1  # ... across which a hit needs 0.1 guided_pfa, inside its window (it may have ended)
 
 
@@ -338,6 +358,11 @@ class WindowSearch:
         ``floor_at(tau_s)`` -> noise power per sample near ``tau_s`` (the first pass's).
     pfa : float
         False-alarm probability accepted per window.
+    low_band_Hz : float or None
+        High-pass of the second band tested (None: none).
+    onset_error : bool
+        Measure each hit's onset-stage error (``tau_err_onset_s``, ``tau_alt_onset_s``;
+        module docstring); NaN if false.
     """
 
     def __init__(
@@ -349,12 +374,14 @@ class WindowSearch:
         pfa: float,
         *,
         low_band_Hz: float | None = LOW_BAND_HZ,
+        onset_error: bool = True,
     ):
         self.det = det
         self.read = read
         self.n = int(n_samples)
         self.floor_at = floor_at
         self.pfa = float(pfa)
+        self.onset_error = bool(onset_error)
         fs = det.fs_Hz
         self.m = tuple(max(4, int(round(w * fs))) for w in SCALES_S)
         self.lag = int(round(LAG_S * fs))
@@ -411,7 +438,9 @@ class WindowSearch:
         if not ac[0] > 0:
             return None
         coef, _ = onset._levinson(ac, p)
-        e = signal.lfilter(np.concatenate(([1.0], -coef[1:])), 1.0, y[f0 - p :])[p:]
+        # the prediction error (FIR: lfilter's own path for a = 1, without its overhead)
+        yy = y[f0 - p :]
+        e = np.convolve(np.concatenate(([1.0], -coef[1:])), yy)[p : yy.size]
         e2 = e * e  # e[k] is the error at y[f0 + k]
         # the background's error power: mean of the lowest 90 % of e^2 (robust to the
         # onset inside the window), over the fit, the gap, the window and what follows
@@ -437,14 +466,17 @@ class WindowSearch:
         # detection whose error power alone is significant (one test at ONSET_PFA) marks
         # the first departure (not the loudest part of the impact); the AIC change point of
         # the error around it is the pick
-        m0 = self.m[0]
-        lo = max(k0 - m0, 0)
-        s0 = c[lo + m0 : k0 + kb + m + 1] - c[lo : k0 + kb + m - m0 + 1]
-        over = np.flatnonzero(s0 > self.thr0)
-        first = lo + (int(over[0]) if over.size else kb)
-        lo = max(first - m0, 0)
-        hi = min(first + 2 * m0, e.size)
-        na = int(onset._aic_kernel(e, lo, hi)) + f0 if hi - lo > 8 else first + f0
+        na = self._onset(e, c, k0, kb, m) + f0
+        coarse = (
+            self._onset_error(e, a0 - gap - f0, s2, k0, kb, m, na - f0, na + g0)
+            if self.onset_error
+            else np.nan
+        )
+        # an independent picker: the AIC change point of the signal itself (not of its
+        # prediction error) over the 1 ms before the pick to 0.5 ms after it
+        w1 = 4 * self.m[0]
+        ly, hy = max(na - w1, f0), min(na + 2 * self.m[0], y.size)
+        dy = float(onset._aic_kernel(y, ly, hy)) - na if hy - ly > 8 else 0.0
         floor = float(self.floor_at(na / fs + g0 / fs))
         clip = det.clip_level if det.clip_level is not None else det.clip_seen
         tt, err, amp0, flag = det.pick(
@@ -466,4 +498,48 @@ class WindowSearch:
             "xcorr_skipped": det.method == "xcorr",
             "pfa": pfa,
             "faint": True,
+            "tau_err_onset_s": coarse / fs,
+            "tau_alt_onset_s": dy / fs,
         }
+
+    def _onset(self, e, c, k0, kb, m) -> int:
+        """Sample-level pick (index into ``e``) from the cumulative ``c`` of ``e^2 / s^2``."""
+        m0 = self.m[0]
+        lo = max(k0 - m0, 0)
+        s0 = c[lo + m0 : k0 + kb + m + 1] - c[lo : k0 + kb + m - m0 + 1]
+        over = np.flatnonzero(s0 > self.thr0)
+        first = lo + (int(over[0]) if over.size else kb)
+        lo = max(first - m0, 0)
+        hi = min(first + 2 * m0, e.size)
+        return int(onset._aic_kernel(e, lo, hi)) if hi - lo > 8 else first
+
+    def _onset_error(self, e, nbg, s2, k0, kb, m, k_pick, key) -> float:
+        """Error of the sample-level pick (samples) measured on this onset (SIMEX).
+
+        The onset stage (:meth:`_onset`) is re-run ``N_ONSET_REPLICATES`` times on the
+        prediction error with a block-bootstrap resample of the background's own error
+        (``e[:nbg]``, the fit stretch before the window) added, i.e. at twice
+        the background power, with the threshold at that power. The mean move of the
+        pick, less its standard error, is the noise-induced bias of this pick at the
+        recorded level (SIMEX, linear extrapolant, as in :mod:`acoustics.uncertainty`):
+        a faint onset emerges from the background later than it starts. Half the
+        replicates' variance (their noise power is doubled) is the pick's scatter. Both
+        are added in quadrature. Seeded by ``key`` (the pick's sample in the recording).
+        """
+        blk = self.m[0]
+        if nbg < 2 * blk:
+            return 0.0
+        bg = e[:nbg]
+        rng = np.random.default_rng((ONSET_SEED, int(key)))
+        nblk = -(-e.size // blk)
+        moves = np.empty(N_ONSET_REPLICATES)
+        for r in range(N_ONSET_REPLICATES):
+            starts = rng.integers(0, nbg - blk + 1, nblk)
+            extra = bg[(starts[:, None] + np.arange(blk)[None, :]).ravel()[: e.size]]
+            eb = e + extra
+            cb = np.concatenate([[0.0], np.cumsum(eb * eb / (2.0 * s2))])
+            moves[r] = self._onset(eb, cb, k0, kb, m) - k_pick
+        mu = float(moves.mean())
+        var = float(moves.var(ddof=1))
+        bias2 = max(mu * mu - var / N_ONSET_REPLICATES, 0.0)
+        return math.sqrt(bias2 + 0.5 * var)

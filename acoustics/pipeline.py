@@ -56,7 +56,7 @@ TABLE_COLUMNS = [
     "flag",
 ]
 
-_ERROR_OPTS = ("error_method", "n_shift", "n_boot", "interp", "seed")
+_ERROR_OPTS = ("error_method", "n_shift", "n_boot", "interp", "seed", "faint_onset_error")
 _SEQUENCE_OPTS = (
     "split",
     "eps_range",
@@ -65,6 +65,11 @@ _SEQUENCE_OPTS = (
     "missed_factor",
     "double_factor",
 )
+
+
+def _stage_opts(err_opts: dict) -> dict:
+    """The options of :func:`acoustics.uncertainty.with_pick_uncertainty` among ``err_opts``."""
+    return {k: v for k, v in err_opts.items() if k != "faint_onset_error"}
 
 
 def _split_opts(opts: dict) -> tuple[dict, dict, dict]:
@@ -247,13 +252,19 @@ def _guided_pass(
         j = int(np.clip(np.searchsorted(t, tau_s), 1, t.size - 1))
         return float(floor[j - 1] if tau_s - t[j - 1] < t[j] - tau_s else floor[j])
 
-    search = guided.WindowSearch(det, read, n_samples, floor_at, st.guided_pfa)
+    onset_err = bool((err_opts or {}).get("faint_onset_error", False))
+    search = guided.WindowSearch(
+        det, read, n_samples, floor_at, st.guided_pfa, onset_error=onset_err
+    )
     lab, found = guided.walk_chains(t, labels, search, resolve_s=st.min_interval_s)
     if found:
         new = pd.DataFrame(found)
         if det.method == "xcorr" and det._xcorr_diffs:
             new["tau_s"] += float(np.median(det._xcorr_diffs)) / det.fs_Hz
-        new = _guided_errors(new, t, det, read, n_samples, method, err_opts or {})
+        err_opts = err_opts or {}
+        new = _guided_errors(new, t, det, read, n_samples, method, _stage_opts(err_opts))
+        if err_opts.get("faint_onset_error", False):
+            new["tau_err_s"] = _with_onset_error(new)
         imp = pd.concat([imp, new[imp.columns]], ignore_index=True)
         order = np.argsort(imp["tau_s"].to_numpy(), kind="stable")
         imp = imp.iloc[order].reset_index(drop=True)
@@ -262,36 +273,81 @@ def _guided_pass(
     return imp, lab
 
 
+class _ChunkedReader:
+    """``read(lo, hi)`` from aligned chunks of ``chunk`` frames, the last ``keep`` kept.
+
+    The guided pass reads a few hundred short, overlapping, mostly increasing windows;
+    each chunk is decoded once instead of once per window (memory: ``keep * chunk``
+    samples, whatever the recording's length).
+    """
+
+    def __init__(self, read, n_samples: int, *, chunk: int = 1 << 16, keep: int = 8):
+        self._read, self.n, self.chunk, self.keep = read, int(n_samples), int(chunk), int(keep)
+        self._cache: dict[int, np.ndarray] = {}
+
+    def _get(self, k: int) -> np.ndarray:
+        c = self._cache.pop(k, None)
+        if c is None:
+            lo = k * self.chunk
+            c = np.asarray(self._read(lo, min(self.n, lo + self.chunk)), dtype=np.float64)
+            while len(self._cache) >= self.keep:
+                self._cache.pop(next(iter(self._cache)))  # the least recently used
+        self._cache[k] = c
+        return c
+
+    def __call__(self, lo: int, hi: int) -> np.ndarray:
+        lo, hi = max(0, int(lo)), min(self.n, int(hi))
+        if hi <= lo:
+            return np.zeros(0)
+        k0, k1 = lo // self.chunk, (hi - 1) // self.chunk
+        if k0 == k1:
+            return self._get(k0)[lo - k0 * self.chunk : hi - k0 * self.chunk].copy()
+        x = np.concatenate([self._get(k) for k in range(k0, k1 + 1)])
+        return x[lo - k0 * self.chunk : hi - k0 * self.chunk]
+
+
+def _with_onset_error(new: pd.DataFrame) -> np.ndarray:
+    """``tau_err_s`` of the guided picks with their onset stage's own error added.
+
+    ``tau_err_onset_s`` (SIMEX re-picks, :class:`acoustics.guided.WindowSearch`) and the
+    disagreement ``tau_alt_onset_s`` with an independent picker about its median over
+    the recording's guided picks (the two definitions' constant offset removed, as
+    :func:`acoustics.uncertainty.with_shape_bias` does): half its square, as two
+    pickers with errors of one variance, added in quadrature.
+    """
+    r = new["tau_alt_onset_s"].to_numpy(float)
+    r = r - np.median(r)
+    return np.sqrt(new["tau_err_s"] ** 2 + new["tau_err_onset_s"] ** 2 + 0.5 * r**2)
+
+
 GUIDED_ERR_BEFORE_S = 0.05  # samples read before a guided pick for its error (> warm-up + 3 ms)
 GUIDED_ERR_AFTER_S = 0.01  # and after it (> the 0.5 ms fit window)
 
 
 def _guided_errors(new, t_first, det, read, n_samples, method, err_opts) -> pd.DataFrame:
-    """``tau_err_s`` of the guided walk's picks ``new``, one window of the file each."""
+    """``tau_err_s`` of the guided walk's picks ``new``, all in one call of the error stage.
+
+    Each pick sees the recording from ``GUIDED_ERR_BEFORE_S`` before it to
+    ``GUIDED_ERR_AFTER_S`` after it (:func:`acoustics.uncertainty.with_pick_uncertainty_read`),
+    its predictor window limited by the previous pick of either pass.
+    """
     fs = det.fs_Hz
-    every = np.sort(np.r_[t_first, new["tau_s"].to_numpy()])  # first-pass and guided picks
-    rows = []
-    for j in range(len(new)):
-        row = new.iloc[[j]]
-        tau = float(row["tau_s"].iloc[0])
-        lo = max(0, int(np.floor((tau - GUIDED_ERR_BEFORE_S) * fs)))
-        hi = min(n_samples, int(np.ceil((tau + GUIDED_ERR_AFTER_S) * fs)))
-        k = np.searchsorted(every, tau) - 1  # the previous pick, of either pass
-        before = float(every[k]) if k >= 0 else None
-        x = np.asarray(read(lo, hi), dtype=np.float64)
-        rows.append(
-            uncertainty.with_pick_uncertainty(
-                row,
-                x,
-                fs_Hz=fs,
-                method=method,
-                settings=det.st,
-                start=lo,
-                before_s=before,
-                **err_opts,
-            )
-        )
-    return pd.concat(rows, ignore_index=True) if rows else new
+    tau = new["tau_s"].to_numpy(float)
+    every = np.sort(np.r_[t_first, tau])  # first-pass and guided picks
+    lo = np.maximum(0, np.floor((tau - GUIDED_ERR_BEFORE_S) * fs)).astype(np.int64)
+    hi = np.minimum(n_samples, np.ceil((tau + GUIDED_ERR_AFTER_S) * fs)).astype(np.int64)
+    k = np.searchsorted(every, tau) - 1  # the previous pick, of either pass
+    before = np.where(k >= 0, every[np.maximum(k, 0)], np.nan)
+    return uncertainty.with_pick_uncertainty_read(
+        new.reset_index(drop=True),
+        read,
+        fs_Hz=fs,
+        bounds=(lo, hi),
+        before_s=before,
+        method=method,
+        settings=det.st,
+        **err_opts,
+    )
 
 
 def _summary(
@@ -370,7 +426,11 @@ def analyse_signal(
         :class:`acoustics.onset.DetectorSettings` fields, the sequence options
         ``split_factor``, ``max_flight_s``, ``missed_factor``, ``double_factor``, and the
         error options ``error_method``, ``n_shift``, ``n_boot``, ``seed`` of
-        :func:`acoustics.uncertainty.pick_uncertainty`.
+        :func:`acoustics.uncertainty.pick_uncertainty`, and ``faint_onset_error``
+        (default False): add to the guided (``faint``) picks' ``tau_err_s`` their onset
+        stage's own error (:func:`_with_onset_error`; measured in benchmarks/REPORT.md,
+        issue 10: calibrates them better on the stress generator, over-states them
+        ~1.6x on two of the three real recordings).
 
     Returns
     -------
@@ -386,7 +446,12 @@ def analyse_signal(
     if x.ndim == 1 and x.size:
         settings = _adapt(settings, x, fs_Hz)
     imp, det = detect_with_errors(
-        x, fs_Hz=fs_Hz, method=method, settings=settings, return_detector=True, **err_opts
+        x,
+        fs_Hz=fs_Hz,
+        method=method,
+        settings=settings,
+        return_detector=True,
+        **_stage_opts(err_opts),
     )
     imp, labels = _guided_pass(
         imp, det, lambda lo, hi: x[lo:hi], x.size, seq_opts, method=method, err_opts=err_opts
@@ -423,6 +488,8 @@ def _error_summary(err_opts: dict) -> dict:
         out.update(n_boot=err_opts.get("n_boot", 40), seed=err_opts.get("seed", 0))
     else:
         out.update(n_shift=err_opts.get("n_shift", 4))
+    if err_opts.get("faint_onset_error", False):
+        out["faint_onset_error"] = True
     return out
 
 
@@ -531,12 +598,14 @@ class RecordingPlan:
         return max(1, -(-(self.info.n_frames - self.overlap) // self.block))
 
     @property
+    def exact_reads(self) -> bool:
+        """Uncompressed or lossless samples: any segment reads the same values however
+        the file is cut (a lossy codec's decoding may depend on where it starts)."""
+        return self.info.subtype.startswith(("PCM", "FLOAT", "DOUBLE", "ULAW", "ALAW"))
+
+    @property
     def splittable(self) -> bool:
-        return (
-            self.cut is None
-            and self.method != "xcorr"
-            and self.info.subtype.startswith(("PCM", "FLOAT", "DOUBLE", "ULAW", "ALAW"))
-        )
+        return self.cut is None and self.method != "xcorr" and self.exact_reads
 
     def detector(self) -> RecordingDetector:
         """A fresh detector for the blocks of this recording."""
@@ -644,7 +713,7 @@ def detect_blocks(plan: RecordingPlan, det: RecordingDetector, first: int = 0, s
             settings=det.st,
             start=start,
             before_s=det.last_pick_s,
-            **plan.err_opts,
+            **_stage_opts(plan.err_opts),
         )
         if len(part):
             det.last_pick_s = float(part["tau_s"].iloc[-1])
@@ -676,7 +745,9 @@ def finish_recording(
     imp, _ = onset.remove_clutter(imp, settings)
     # the guided second pass runs on the whole recording after the blocks are merged: the
     # same result however the blocks were detected (serially or in segments)
-    with io.SegmentReader(plan.path, plan.channel, info) as read:
+    with io.SegmentReader(plan.path, plan.channel, info) as seg_read:
+        # lossless samples are the same however they are read: read them in chunks once
+        read = _ChunkedReader(seg_read, n_total) if plan.exact_reads else seg_read
         imp, labels = _guided_pass(
             imp, det, read, n_total, plan.seq_opts, method=plan.method, err_opts=plan.err_opts
         )
