@@ -34,6 +34,12 @@ class TimingErrors:
         (:mod:`acoustics.uncertainty`).
     n_boot : int
         Bootstrap replicates per impact (2..10000; 40 give sigma to ~11 %).
+    faint_onset_error : bool
+        Add to the ``tau_err_s`` of guided (``faint``) picks the onset stage's own measured
+        error (SIMEX re-picks with doubled background plus an independent picker's
+        disagreement, :class:`acoustics.guided.WindowSearch`). Off by default: on the
+        stress set it brings the faint picks' +-1 sigma coverage from 0.47 to 0.72, but it
+        over-states the faint picks of two real recordings by ~1.6x.
 
     Examples
     --------
@@ -43,6 +49,7 @@ class TimingErrors:
 
     error_method: str = "shift"
     n_boot: int = 40  # 40 replicates: the standard deviation to ~11 % (1/sqrt(2(n-1)))
+    faint_onset_error: bool = False
 
     def check(self) -> None:
         """Raise ParameterError (naming the field) for a value out of range."""
@@ -52,10 +59,17 @@ class TimingErrors:
             raise ParameterError(f"n_boot: must be an integer, got {self.n_boot!r}")
         if not 2 <= self.n_boot <= 10_000:
             raise ParameterError(f"n_boot: must be in 2..10000, got {self.n_boot}")
+        if not isinstance(self.faint_onset_error, (bool, np.bool_)):
+            raise ParameterError(
+                f"faint_onset_error: must be True or False, got {self.faint_onset_error!r}"
+            )
 
     def options(self) -> dict:
         """The keyword options of :func:`acoustics.pipeline.analyse_recording`."""
-        return {"error_method": self.error_method, "n_boot": self.n_boot}
+        opts = {"error_method": self.error_method, "n_boot": self.n_boot}
+        if self.faint_onset_error:  # only when on: the settings of a default run are unchanged
+            opts["faint_onset_error"] = True
+        return opts
 
 
 @dataclasses.dataclass

@@ -230,6 +230,12 @@ def register(sub):
         "'bootstrap' re-picks with resampled local background (acoustics/uncertainty.py)",
     )
     d.add_argument(
+        "--faint-onset-error",
+        action="store_true",
+        help="add the guided (faint) picks' measured onset error to their tau_err_s "
+        "(off by default: calibrated on the stress set only, over-states real recordings)",
+    )
+    d.add_argument(
         "--n-boot",
         type=int,
         default=40,
@@ -286,10 +292,13 @@ def _detector_options(args) -> dict:
 
 def _error_options(args) -> dict:
     """Options of the timing-error stage (acoustics/uncertainty.py)."""
-    return {
+    opts = {
         "error_method": getattr(args, "error_method", "shift"),
         "n_boot": getattr(args, "n_boot", 40),
     }
+    if getattr(args, "faint_onset_error", False):  # only when on: default settings unchanged
+        opts["faint_onset_error"] = True
+    return opts
 
 
 def _settings(args):
