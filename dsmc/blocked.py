@@ -98,7 +98,6 @@ from dsmc.kernel import (
     _rotl,
     collide_accepted,
     next_u64,
-    remove_mean,
 )
 from model.errors import ParameterError
 
@@ -239,30 +238,61 @@ def _block_candidates(
     res[b, 3] = dsum
 
 
-def _sums(v, bounds, out):
-    """Per block ``sum |v|^2`` and ``sum |v|^4`` (float64) into ``out`` (nb, 2)."""
-    nb = bounds.shape[0] - 1
-    for b in prange(nb):
-        s2 = 0.0
-        s4 = 0.0
-        for p in range(bounds[b], bounds[b + 1]):
-            x = np.float64(v[p, 0])
-            y = np.float64(v[p, 1])
-            z = np.float64(v[p, 2])
-            q = x * x + y * y + z * z
-            s2 += q
-            s4 += q * q
-        out[b, 0] = s2
-        out[b, 1] = s4
+@njit(cache=True)
+def _block_moments(v, lo, hi, out, b):
+    """Block ``b`` (particles ``lo .. hi-1``): ``sum v`` (3 components) and ``sum |v|^2``
+    (float64) into ``out[b, :4]``."""
+    sx = 0.0
+    sy = 0.0
+    sz = 0.0
+    s2 = 0.0
+    for p in range(lo, hi):
+        x = np.float64(v[p, 0])
+        y = np.float64(v[p, 1])
+        z = np.float64(v[p, 2])
+        sx += x
+        sy += y
+        sz += z
+        s2 += x * x + y * y + z * z
+    out[b, 0] = sx
+    out[b, 1] = sy
+    out[b, 2] = sz
+    out[b, 3] = s2
 
 
-def _scale_all(v, bounds, f):
-    nb = bounds.shape[0] - 1
-    for b in prange(nb):
-        for p in range(bounds[b], bounds[b + 1]):
-            v[p, 0] = np.float64(v[p, 0]) * f
-            v[p, 1] = np.float64(v[p, 1]) * f
-            v[p, 2] = np.float64(v[p, 2]) * f
+@njit(cache=True)
+def _block_shift_scale(v, lo, hi, mx, my, mz, f, out, b):
+    """``v <- (v - m) f`` on particles ``lo .. hi-1`` (float64, rounded once on store); the
+    new stored ``sum |v|^2`` and ``sum |v|^4`` into ``out[b, :2]``."""
+    s2 = 0.0
+    s4 = 0.0
+    for p in range(lo, hi):
+        x = (np.float64(v[p, 0]) - mx) * f
+        y = (np.float64(v[p, 1]) - my) * f
+        z = (np.float64(v[p, 2]) - mz) * f
+        v[p, 0] = x
+        v[p, 1] = y
+        v[p, 2] = z
+        x = np.float64(v[p, 0])
+        y = np.float64(v[p, 1])
+        z = np.float64(v[p, 2])
+        q = x * x + y * y + z * z
+        s2 += q
+        s4 += q * q
+    out[b, 0] = s2
+    out[b, 1] = s4
+
+
+@njit(cache=True, parallel=True)
+def _moments_par(v, bounds, out):
+    for b in prange(bounds.shape[0] - 1):
+        _block_moments(v, bounds[b], bounds[b + 1], out, b)
+
+
+@njit(cache=True, parallel=True)
+def _shift_scale_par(v, bounds, mx, my, mz, f, out):
+    for b in prange(bounds.shape[0] - 1):
+        _block_shift_scale(v, bounds[b], bounds[b + 1], mx, my, mz, f, out, b)
 
 
 @njit(cache=True)
@@ -319,14 +349,10 @@ def _reshuffle(v, buf, bounds, new_bounds, rs, rot):
             dst += m
 
 
-def _step(v, bounds, rs, K, N, gmax, vT, scale, kind, eps_c, beta, codes, params, res):
-    """One step: ``ceil(K B_b/N)`` candidates in every block, in parallel; returns their sum."""
-    nb = bounds.shape[0] - 1
-    ncand = np.empty(nb, dtype=np.int64)
-    for b in range(nb):
-        nbk = bounds[b + 1] - bounds[b]
-        ncand[b] = (K * nbk + N - 1) // N
-    for b in prange(nb):
+@njit(cache=True, parallel=True)
+def _blocks_par(v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes, params, res):
+    """:func:`_block_candidates` on every block, in parallel (numba ``prange``)."""
+    for b in prange(bounds.shape[0] - 1):
         _block_candidates(
             v,
             bounds[b],
@@ -344,21 +370,13 @@ def _step(v, bounds, rs, K, N, gmax, vT, scale, kind, eps_c, beta, codes, params
             res,
             b,
         )
-    return ncand.sum()
 
 
-# each parallel function also compiled serially, for one block (no thread launch per call)
-_sums_par, _sums_ser = njit(cache=True, parallel=True)(_sums), njit(cache=True)(_sums)
-_scale_par, _scale_ser = njit(cache=True, parallel=True)(_scale_all), njit(cache=True)(_scale_all)
-_step_par, _step_ser = njit(cache=True, parallel=True)(_step), njit(cache=True)(_step)
-
-
-@njit(cache=True)
-def _sums_any(v, bounds, out):
-    if bounds.shape[0] == 2:
-        _sums_ser(v, bounds, out)
-    else:
-        _sums_par(v, bounds, out)
+# Numba's cache keys a compiled function by its module, name and line, not by its flags:
+# two dispatchers of one Python function (one parallel=True, one not) share a cache entry
+# and the second loads the first's machine code. The blocked kernel once lost its
+# parallelism that way (serial code run for both). Every parallel function here is
+# therefore its own Python function, and a single block calls the block function directly.
 
 
 @njit(cache=True)
@@ -406,6 +424,8 @@ def _run_blocked(
     n_acc = icount[I_ACC]
     n_viol = icount[I_VIOL]
     res = np.zeros((nb, 4))
+    ncand = np.empty(nb, dtype=np.int64)
+    mom = np.zeros((nb, 4))
     sums = np.zeros((nb, 2))
     rs_g = rs[nb]
     swapped = 0
@@ -430,14 +450,18 @@ def _run_blocked(
             need = (target - tau) / dt
             if need < K:
                 K = int(need) + 1
+            for b in range(nb):  # ceil(K B_b / N) candidates in block b
+                ncand[b] = (K * (bounds[b + 1] - bounds[b]) + N - 1) // N
             if nb == 1:
-                done = _step_ser(
-                    v, bounds, rs, K, N, gmax, vT, scale, kind, eps_c, beta, codes, params, res
-                )
+                _block_candidates(
+                    v, 0, N, ncand[0], rs[0], gmax, vT, scale, kind, eps_c, beta, codes,
+                    params, res, 0,
+                )  # fmt: skip
             else:
-                done = _step_par(
-                    v, bounds, rs, K, N, gmax, vT, scale, kind, eps_c, beta, codes, params, res
+                _blocks_par(
+                    v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes, params, res
                 )
+            done = ncand.sum()
             acc = 0
             dsum = 0.0
             for b in range(nb):  # block order: identical for any thread count
@@ -462,32 +486,50 @@ def _run_blocked(
         if capped:
             fstate[F_CAPPED] = 1.0
             break
-        # the peculiar velocities: the mean drifts by float32 rounding (kernel.remove_mean);
-        # its energy leaves the ledger too, exactly
-        ledger -= scale * scale * remove_mean(v)
-        _sums_any(v, bounds, sums)
+        # output: two passes over the gas, blocks in parallel, sums in block order.
+        # (1) the mean velocity and sum |v|^2; the mean drifts by float32 rounding
+        # (kernel.remove_mean) and is removed with its energy, from the ledger too, exactly
+        if nb == 1:
+            _block_moments(v, 0, N, mom, 0)
+        else:
+            _moments_par(v, bounds, mom)
+        sx = 0.0
+        sy = 0.0
+        sz = 0.0
         s2 = 0.0
-        s4 = 0.0
         for b in range(nb):
-            s2 += sums[b, 0]
-            s4 += sums[b, 1]
+            sx += mom[b, 0]
+            sy += mom[b, 1]
+            sz += mom[b, 2]
+            s2 += mom[b, 3]
+        mx = sx / N
+        my = sy / N
+        mz = sz / N
+        e_cm = N * (mx * mx + my * my + mz * mz)
+        ledger -= scale * scale * e_cm
+        s2 -= e_cm  # sum |v - <v>|^2, float64, before the store rounds it
         if ledger > 0.0:
             drift = max(drift, abs(scale * scale * s2 / ledger - 1.0))
         ledger = scale * scale * s2  # resynchronise: the stored gas is the state
         out_v2[k] = ledger / (3.0 * N)
         out_acc[k] = n_acc
-        out_a2[k] = 0.6 * N * s4 / (s2 * s2) - 1.0 if s2 > 0.0 else math.nan
         filled = k + 1
-        f = math.sqrt(s2 / (3.0 * N))
-        if rescale and s2 > 0.0 and abs(f - 1.0) > 1e-4:  # else float32 would round it away
-            if nb == 1:
-                _scale_ser(v, bounds, 1.0 / f)
-            else:
-                _scale_par(v, bounds, 1.0 / f)
-            _sums_any(v, bounds, sums)
-            s2_new = 0.0
-            for b in range(nb):
-                s2_new += sums[b, 0]
+        # (2) v <- (v - <v>)/f, rescaled to T = 1 (f = 1 if not, or if float32 would round
+        # the factor away); sum |v|^2 and |v|^4 of the stored result
+        f = math.sqrt(s2 / (3.0 * N)) if s2 > 0.0 else 1.0
+        if not rescale or abs(f - 1.0) <= 1e-4:
+            f = 1.0
+        if nb == 1:
+            _block_shift_scale(v, 0, N, mx, my, mz, 1.0 / f, sums, 0)
+        else:
+            _shift_scale_par(v, bounds, mx, my, mz, 1.0 / f, sums)
+        s2_new = 0.0
+        s4 = 0.0
+        for b in range(nb):
+            s2_new += sums[b, 0]
+            s4 += sums[b, 1]
+        out_a2[k] = 0.6 * N * s4 / (s2_new * s2_new) - 1.0 if s2_new > 0.0 else math.nan
+        if s2_new > 0.0:
             scale *= math.sqrt(s2 / s2_new)  # the factor actually applied, rounding included
         if out_v2[k] <= stop_v2:
             break
