@@ -103,8 +103,10 @@ from model.errors import ParameterError
 
 BLOCK_SIZE = 2**15  # particles per block: 384 kB of float32 (N, 3), inside a 2 MB L2 cache
 RESHUFFLE_EVERY = 1.0  # collisions per particle between reshuffles (module docstring)
-F_LEDGER, F_DRIFT, F_SINCE = 5, 6, 7  # extra fstate slots: energy ledger, max drift, coll. since
-N_FSTATE = 8
+# extra fstate slots: energy ledger, max drift, collisions since the last reshuffle, and the
+# mean velocity (stored units) that the next output removes
+F_LEDGER, F_DRIFT, F_SINCE, F_MX, F_MY, F_MZ = 5, 6, 7, 8, 9, 10
+N_FSTATE = 11
 _M32 = np.uint64(0xFFFFFFFF)
 _TWO_M32 = 2.0**-32
 
@@ -239,60 +241,54 @@ def _block_candidates(
 
 
 @njit(cache=True)
-def _block_moments(v, lo, hi, out, b):
-    """Block ``b`` (particles ``lo .. hi-1``): ``sum v`` (3 components) and ``sum |v|^2``
-    (float64) into ``out[b, :4]``."""
-    sx = 0.0
-    sy = 0.0
-    sz = 0.0
-    s2 = 0.0
+def _block_output(v, lo, hi, mx, my, mz, f, out, b):
+    """The output pass on particles ``lo .. hi-1``: ``v <- (v - m) f`` (float64, rounded once
+    on store). Into ``out[b]``: ``sum v``, ``sum |v|^2`` before (3 + 1 entries) and ``sum v``,
+    ``sum |v|^2``, ``sum |v|^4`` of the stored result (3 + 2), all float64."""
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    a2 = 0.0
+    bx = 0.0
+    by = 0.0
+    bz = 0.0
+    b2 = 0.0
+    b4 = 0.0
     for p in range(lo, hi):
         x = np.float64(v[p, 0])
         y = np.float64(v[p, 1])
         z = np.float64(v[p, 2])
-        sx += x
-        sy += y
-        sz += z
-        s2 += x * x + y * y + z * z
-    out[b, 0] = sx
-    out[b, 1] = sy
-    out[b, 2] = sz
-    out[b, 3] = s2
-
-
-@njit(cache=True)
-def _block_shift_scale(v, lo, hi, mx, my, mz, f, out, b):
-    """``v <- (v - m) f`` on particles ``lo .. hi-1`` (float64, rounded once on store); the
-    new stored ``sum |v|^2`` and ``sum |v|^4`` into ``out[b, :2]``."""
-    s2 = 0.0
-    s4 = 0.0
-    for p in range(lo, hi):
-        x = (np.float64(v[p, 0]) - mx) * f
-        y = (np.float64(v[p, 1]) - my) * f
-        z = (np.float64(v[p, 2]) - mz) * f
-        v[p, 0] = x
-        v[p, 1] = y
-        v[p, 2] = z
+        ax += x
+        ay += y
+        az += z
+        a2 += x * x + y * y + z * z
+        v[p, 0] = (x - mx) * f
+        v[p, 1] = (y - my) * f
+        v[p, 2] = (z - mz) * f
         x = np.float64(v[p, 0])
         y = np.float64(v[p, 1])
         z = np.float64(v[p, 2])
+        bx += x
+        by += y
+        bz += z
         q = x * x + y * y + z * z
-        s2 += q
-        s4 += q * q
-    out[b, 0] = s2
-    out[b, 1] = s4
+        b2 += q
+        b4 += q * q
+    out[b, 0] = ax
+    out[b, 1] = ay
+    out[b, 2] = az
+    out[b, 3] = a2
+    out[b, 4] = bx
+    out[b, 5] = by
+    out[b, 6] = bz
+    out[b, 7] = b2
+    out[b, 8] = b4
 
 
 @njit(cache=True, parallel=True)
-def _moments_par(v, bounds, out):
+def _output_par(v, bounds, mx, my, mz, f, out):
     for b in prange(bounds.shape[0] - 1):
-        _block_moments(v, bounds[b], bounds[b + 1], out, b)
-
-
-@njit(cache=True, parallel=True)
-def _shift_scale_par(v, bounds, mx, my, mz, f, out):
-    for b in prange(bounds.shape[0] - 1):
-        _block_shift_scale(v, bounds[b], bounds[b + 1], mx, my, mz, f, out, b)
+        _block_output(v, bounds[b], bounds[b + 1], mx, my, mz, f, out, b)
 
 
 @njit(cache=True)
@@ -425,8 +421,8 @@ def _run_blocked(
     n_viol = icount[I_VIOL]
     res = np.zeros((nb, 4))
     ncand = np.empty(nb, dtype=np.int64)
-    mom = np.zeros((nb, 4))
-    sums = np.zeros((nb, 2))
+    mom = np.zeros((nb, 9))
+    mx, my, mz = fstate[F_MX], fstate[F_MY], fstate[F_MZ]  # mean left by the last output
     rs_g = rs[nb]
     swapped = 0
     filled = 0
@@ -486,51 +482,39 @@ def _run_blocked(
         if capped:
             fstate[F_CAPPED] = 1.0
             break
-        # output: two passes over the gas, blocks in parallel, sums in block order.
-        # (1) the mean velocity and sum |v|^2; the mean drifts by float32 rounding
-        # (kernel.remove_mean) and is removed with its energy, from the ledger too, exactly
-        if nb == 1:
-            _block_moments(v, 0, N, mom, 0)
-        else:
-            _moments_par(v, bounds, mom)
-        sx = 0.0
-        sy = 0.0
-        sz = 0.0
-        s2 = 0.0
-        for b in range(nb):
-            sx += mom[b, 0]
-            sy += mom[b, 1]
-            sz += mom[b, 2]
-            s2 += mom[b, 3]
-        mx = sx / N
-        my = sy / N
-        mz = sz / N
-        e_cm = N * (mx * mx + my * my + mz * mz)
-        ledger -= scale * scale * e_cm
-        s2 -= e_cm  # sum |v - <v>|^2, float64, before the store rounds it
-        if ledger > 0.0:
-            drift = max(drift, abs(scale * scale * s2 / ledger - 1.0))
-        ledger = scale * scale * s2  # resynchronise: the stored gas is the state
-        out_v2[k] = ledger / (3.0 * N)
-        out_acc[k] = n_acc
-        filled = k + 1
-        # (2) v <- (v - <v>)/f, rescaled to T = 1 (f = 1 if not, or if float32 would round
-        # the factor away); sum |v|^2 and |v|^4 of the stored result
-        f = math.sqrt(s2 / (3.0 * N)) if s2 > 0.0 else 1.0
-        if not rescale or abs(f - 1.0) <= 1e-4:
+        # output: one pass over the gas (blocks in parallel, sums in block order) that
+        # removes the mean velocity m left by the previous output and rescales to T ~ 1
+        # (factor 1/f from the ledger), and sums v and |v|^2 before and after
+        f = math.sqrt(ledger / (scale * scale * 3.0 * N)) if ledger > 0.0 else 1.0
+        if not rescale or abs(f - 1.0) <= 1e-4:  # else float32 would round the factor away
             f = 1.0
         if nb == 1:
-            _block_shift_scale(v, 0, N, mx, my, mz, 1.0 / f, sums, 0)
+            _block_output(v, 0, N, mx, my, mz, 1.0 / f, mom, 0)
         else:
-            _shift_scale_par(v, bounds, mx, my, mz, 1.0 / f, sums)
-        s2_new = 0.0
-        s4 = 0.0
+            _output_par(v, bounds, mx, my, mz, 1.0 / f, mom)
+        tot = np.zeros(9)
         for b in range(nb):
-            s2_new += sums[b, 0]
-            s4 += sums[b, 1]
-        out_a2[k] = 0.6 * N * s4 / (s2_new * s2_new) - 1.0 if s2_new > 0.0 else math.nan
+            tot += mom[b]
+        # before: the mean drifts by float32 rounding (kernel.remove_mean); its energy
+        # leaves the ledger, exactly; T is that of the peculiar velocities
+        e_cm = (tot[0] ** 2 + tot[1] ** 2 + tot[2] ** 2) / N
+        ledger -= scale * scale * e_cm
+        s2 = tot[3] - e_cm  # sum |v - <v>|^2 of the stored gas
+        if ledger > 0.0:
+            drift = max(drift, abs(scale * scale * s2 / ledger - 1.0))
+        out_v2[k] = scale * scale * s2 / (3.0 * N)
+        out_acc[k] = n_acc
+        filled = k + 1
+        # after: the mean left by this pass's rounding (and by its stale m) is removed by
+        # the next output; the true peculiar energy is kept exactly by the factor applied
+        mx = tot[4] / N
+        my = tot[5] / N
+        mz = tot[6] / N
+        s2_new = tot[7] - N * (mx * mx + my * my + mz * mz)
+        out_a2[k] = 0.6 * N * tot[8] / (tot[7] * tot[7]) - 1.0 if tot[7] > 0.0 else math.nan
         if s2_new > 0.0:
             scale *= math.sqrt(s2 / s2_new)  # the factor actually applied, rounding included
+        ledger = scale * scale * tot[7]  # resynchronise: the stored gas is the state
         if out_v2[k] <= stop_v2:
             break
     fstate[F_TAU] = tau
@@ -540,6 +524,9 @@ def _run_blocked(
     fstate[F_LEDGER] = ledger
     fstate[F_DRIFT] = drift
     fstate[F_SINCE] = since
+    fstate[F_MX] = mx
+    fstate[F_MY] = my
+    fstate[F_MZ] = mz
     icount[I_CAND] = n_cand
     icount[I_ACC] = n_acc
     icount[I_VIOL] = n_viol
@@ -631,6 +618,8 @@ class BlockedGas:
             self.fstate[F_LEDGER] = float(np.sum(np.asarray(v, dtype=np.float64) ** 2))
         else:
             self.fstate[F_LEDGER] = 3.0 * N * T0_ledger
+        # the mean the first output removes (later outputs: the one the previous left)
+        self.fstate[F_MX : F_MZ + 1] = self.v.mean(axis=0, dtype=np.float64)
         self.icount = np.zeros(3, dtype=np.int64)
         self.reshuffle_every = float(reshuffle_every)
         self.reshuffles = 0
