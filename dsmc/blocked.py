@@ -171,6 +171,7 @@ def _block_candidates(
 ):
     """``n_cand`` candidates among particles ``lo .. lo+n-1``; results into ``res[b]``."""
     gmax2 = gmax * gmax
+    gmax32 = np.float32(gmax)
     acc = 0
     viol = 0
     ratio_max = 0.0
@@ -181,25 +182,31 @@ def _block_candidates(
             r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
             i = lo + _index(r64 >> np.uint64(32), n)
             j = lo + _index(r64 & _M32, n - 1)
-            if j >= i:
-                j += 1
-            gx = np.float64(v[i, 0]) - np.float64(v[j, 0])
-            gy = np.float64(v[i, 1]) - np.float64(v[j, 1])
-            gz = np.float64(v[i, 2]) - np.float64(v[j, 2])
-            g2 = gx * gx + gy * gy + gz * gz
+            j += np.int64(j >= i)
+            # the acceptance test in float32 (its relative error 1e-7 is immaterial for a
+            # probability); an accepted pair is recomputed in float64 below
+            hx = v[i, 0] - v[j, 0]
+            hy = v[i, 1] - v[j, 1]
+            hz = v[i, 2] - v[j, 2]
+            h2 = hx * hx + hy * hy + hz * hz
             # z = e . ghat uniform on [-1, 1] and the acceptance number from one 64-bit draw
             # (32 bits each, offset by half a step: never exactly 0 or 1)
             r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
             z = _hi(r64) * 2.0 - 1.0
             u = _lo(r64)
+            z32 = np.float32(z)
+            ug32 = np.float32(u) * gmax32
+            gn32 = h2 * z32 * z32
+            if gn32 <= ug32 * ug32:
+                continue
+            gx = np.float64(v[i, 0]) - np.float64(v[j, 0])
+            gy = np.float64(v[i, 1]) - np.float64(v[j, 1])
+            gz = np.float64(v[i, 2]) - np.float64(v[j, 2])
+            g2 = gx * gx + gy * gy + gz * gz
             gn2 = g2 * z * z
             if gn2 > gmax2:
                 viol += 1
                 ratio_max = max(ratio_max, math.sqrt(gn2) / vT)
-            else:
-                ug = u * gmax
-                if gn2 <= ug * ug:
-                    continue
             acc += 1
             # azimuth of e: (cos, sin) from a point uniform in the unit disk (Marsaglia's
             # rejection, 4/pi draws on average, no trigonometry); then the COR number
@@ -262,12 +269,15 @@ def _block_output(v, lo, hi, mx, my, mz, f, out, b):
         ay += y
         az += z
         a2 += x * x + y * y + z * z
-        v[p, 0] = (x - mx) * f
-        v[p, 1] = (y - my) * f
-        v[p, 2] = (z - mz) * f
-        x = np.float64(v[p, 0])
-        y = np.float64(v[p, 1])
-        z = np.float64(v[p, 2])
+        x32 = np.float32((x - mx) * f)  # rounded once, kept in registers (no reload)
+        y32 = np.float32((y - my) * f)
+        z32 = np.float32((z - mz) * f)
+        v[p, 0] = x32
+        v[p, 1] = y32
+        v[p, 2] = z32
+        x = np.float64(x32)
+        y = np.float64(y32)
+        z = np.float64(z32)
         bx += x
         by += y
         bz += z
