@@ -9,9 +9,15 @@
    (``dsmc/blocked.py``) on 1 and 2 threads, and the machine's limit for the blocked
    kernel's work: ``blocked.touch_only`` draws the same random numbers and touches the
    same memory without the physics (its candidate rate times the measured acceptance).
-   Columns: accepted collisions per wall second and per CPU second of the process, the
-   ratio to the serial kernel (wall), the velocity arrays' size and the traced peak
-   (tracemalloc) of the run. The machine is shared: compare ratios within a run.
+   Columns: accepted collisions per wall second and per CPU second of the process (all
+   threads), CPU nanoseconds per accepted collision, the ratios to the serial kernel and to
+   the limit on the same thread count (both per CPU second, which a shared machine
+   disturbs least), the parallel efficiency ``cpu/(threads * wall)`` (1: every thread busy
+   all the time), the velocity arrays' size and the traced peak (tracemalloc) of the run.
+   The machine may be shared: compare ratios within a run.
+1b. Phases at N = 1e6 (``--part phases``, in every mode): CPU and wall time of one
+   collision per particle in the block kernel (N/2 collisions, ``blocked._blocks_par``),
+   one output pass and one reshuffle, per thread count: where a run's time goes (Amdahl).
 2. Physics of the blocking (eps = 0.5, N = 1e5, 4 decades): Haff's tau0 (with the Sonine
    factor) and the late-time Sonine coefficient a2 for block sizes and reshuffle
    intervals, beside the serial kernel (skipped by --quick).
@@ -40,6 +46,7 @@ import numpy as np
 from dsmc import blocked, cooling, laws, reference, theory
 
 # N: decades of T per speed run (~36 collisions per particle per decade at eps = 0.9)
+THREADS = sorted({1, min(2, blocked.max_threads())})
 DECADES = {10_000: 2.0, 100_000: 1.0, 1_000_000: 0.5, 10_000_000: 0.3, 100_000_000: 0.2}
 EPS = 0.9
 
@@ -62,8 +69,8 @@ def _timed(fn):
 def speed_table(ns):
     cor = laws.constant(EPS)
     print(
-        f"{'N':>10} {'kernel':<13}{'acc':>11}{'acc/wall-s':>12}{'acc/cpu-s':>11}"
-        f"{'x serial':>9}{'state MB':>10}{'peak MB':>9}"
+        f"{'N':>10} {'kernel':<11}{'acc':>11}{'acc/wall-s':>11}{'acc/cpu-s':>10}{'cpu-ns/acc':>11}"
+        f"{'x serial':>9}{'x limit':>8}{'par.eff':>8}{'state MB':>9}{'peak MB':>8}"
     )
     result = {}
     for N in ns:
@@ -77,7 +84,7 @@ def speed_table(ns):
                 )
 
             out, wall, cpu, peak = _timed(f_np)
-            rows.append(("numpy", out[2], wall, cpu, N * 24, peak))
+            rows.append(("numpy", 1, out[2], wall, cpu, N * 24, peak))
         if N <= 10_000_000:
 
             def f_serial(N=N, t_end=t_end):
@@ -86,11 +93,9 @@ def speed_table(ns):
                 )
 
             res, wall, cpu, peak = _timed(f_serial)
-            rows.append(("serial", res.accepted, wall, cpu, N * 24, peak))
+            rows.append(("serial", 1, res.accepted, wall, cpu, N * 24, peak))
         acc_frac = None
-        for th in (1, 2):
-            if th > blocked.max_threads():
-                continue
+        for th in THREADS:
 
             def f_blocked(N=N, t_end=t_end, th=th):
                 return cooling.run_cooling(
@@ -105,7 +110,9 @@ def speed_table(ns):
 
             res, wall, cpu, peak = _timed(f_blocked)
             acc_frac = res.accepted / res.candidates
-            rows.append((f"blocked-{th}", res.accepted, wall, cpu, res.extra["state_bytes"], peak))
+            rows.append(
+                (f"blocked-{th}", th, res.accepted, wall, cpu, res.extra["state_bytes"], peak)
+            )
             nblk = res.extra["n_blocks"]
         # the limit: random numbers and memory traffic of the same candidates, no physics
         gas = blocked.BlockedGas(
@@ -113,28 +120,87 @@ def speed_table(ns):
         )
         n_cand = int(res.candidates)
         blocked.touch_only(gas.v, gas.bounds, gas.rs, 1000)
-        for th in (1, 2):
-            if th > blocked.max_threads():
-                continue
-            before = numba.get_num_threads()
-            numba.set_num_threads(th)
-            t0, c0 = time.perf_counter(), time.process_time()
-            blocked.touch_only(gas.v, gas.bounds, gas.rs, n_cand)
-            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-            numba.set_num_threads(before)
-            rows.append((f"limit-{th}", int(n_cand * acc_frac), wall, cpu, gas.nbytes, 0))
+        for th in THREADS:
+            with _threads(th):
+                t0, c0 = time.perf_counter(), time.process_time()
+                blocked.touch_only(gas.v, gas.bounds, gas.rs, n_cand)
+                wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            rows.append((f"limit-{th}", th, int(n_cand * acc_frac), wall, cpu, gas.nbytes, 0))
         del gas
-        serial_rate = next((r[1] / r[2] for r in rows if r[0] == "serial"), math.nan)
-        for name, acc, wall, cpu, state, peak in rows:
-            rate = acc / wall
-            result[(N, name)] = rate
+        by = {r[0]: r for r in rows}
+        serial_cpu = by["serial"][2] / by["serial"][4] if "serial" in by else math.nan
+        for name, th, acc, wall, cpu, state, peak in rows:
+            lim = by.get(f"limit-{th}")
+            x_lim = (
+                (acc / cpu) / (lim[2] / lim[4]) if lim and name.startswith("blocked") else math.nan
+            )
+            result[(N, name)] = (acc / wall, acc / cpu, cpu / (th * wall))
             print(
-                f"{N:>10} {name:<13}{acc:>11.4g}{rate:>12.3g}{acc / cpu:>11.3g}"
-                f"{rate / serial_rate:>9.2f}{state / 1e6:>10.1f}{peak / 1e6:>9.1f}",
+                f"{N:>10} {name:<11}{acc:>11.4g}{acc / wall:>11.3g}{acc / cpu:>10.3g}"
+                f"{1e9 * cpu / acc:>11.1f}{(acc / cpu) / serial_cpu:>9.2f}{x_lim:>8.2f}"
+                f"{cpu / (th * wall):>8.2f}{state / 1e6:>9.1f}{peak / 1e6:>8.1f}",
                 flush=True,
             )
         print(f"{'':>10} ({nblk} blocks, acceptance {acc_frac:.3f}, T fell {DECADES[N]:g} decades)")
     return result
+
+
+class _threads:
+    """Context: numba's thread count set to ``n`` inside, restored after."""
+
+    def __init__(self, n):
+        self.n = n
+
+    def __enter__(self):
+        self.before = numba.get_num_threads()
+        numba.set_num_threads(self.n)
+
+    def __exit__(self, *exc):
+        numba.set_num_threads(self.before)
+
+
+def phase_table(N=1_000_000, reps=5):
+    """CPU and wall time of the parts of a blocked run at N (best of ``reps`` each)."""
+    gas = blocked.BlockedGas(
+        blocked.maxwellian32(N, rng=np.random.default_rng(4)), seed=5, gmax_factor=7.0
+    )
+    nb = gas.n_blocks
+    kind, eps_c, beta, codes, params = laws.constant(EPS).kernel_args()
+    vT = math.sqrt(2.0 / 3.0)  # T = 1
+    res = np.zeros((nb, 4))
+    mom = np.zeros((nb, 9))
+    # candidates for N/2 accepted collisions (acceptance sqrt(2/pi)/7 = 0.114)
+    ncand = np.full(nb, int(0.5 * N / 0.114 / nb) + 1, dtype=np.int64)
+
+    def collide():
+        blocked._blocks_par(
+            gas.v, gas.bounds, gas.rs, ncand, 7.0 * vT, vT, 1.0, kind, eps_c, beta, codes,
+            params, res,
+        )  # fmt: skip
+        return res[:, 0].sum()
+
+    def output():
+        blocked._output_par(gas.v, gas.bounds, 0.0, 0.0, 0.0, 1.0, mom)
+
+    def reshuffle():
+        blocked._reshuffle(gas.v, gas.buf, gas.bounds, gas.new_bounds, gas.rs, 1)
+
+    parts = (("1 coll/particle", collide), ("output pass", output), ("reshuffle", reshuffle))
+    print(f"phases of a blocked run, N = {N:.0e} ({nb} blocks), best of {reps}:")
+    print(f"{'threads':>7} {'part':<16}{'wall ms':>9}{'cpu ms':>9}{'par.eff':>8}{'acc/cpu-s':>11}")
+    for th in THREADS:
+        with _threads(th):
+            for name, fn in parts:
+                fn()  # compile / warm the caches
+                best = (math.inf, math.inf, 0)
+                for _ in range(reps):
+                    t0, c0 = time.perf_counter(), time.process_time()
+                    acc = fn()
+                    w, c = time.perf_counter() - t0, time.process_time() - c0
+                    best = min(best, (w, c, acc or 0))
+                w, c, acc = best
+                rate = f"{acc / c:>11.3g}" if acc else f"{'':>11}"
+                print(f"{th:>7} {name:<16}{w * 1e3:>9.2f}{c * 1e3:>9.2f}{c / (th * w):>8.2f}{rate}")
 
 
 def _a2_late(res, skip=10.0, n_batch=5):
@@ -235,16 +301,18 @@ def memory_run(N=100_000_000):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     g = ap.add_mutually_exclusive_group()
-    g.add_argument("--quick", action="store_true", help="N <= 1e6, speed table only")
+    g.add_argument(
+        "--quick", action="store_true", help="N <= 1e6, speed and phase tables only (< 3 min)"
+    )
     g.add_argument("--full", action="store_true", help="also N = 1e8 (2.4 GB) and 1e6 exponents")
     ap.add_argument(
         "--part",
         action="append",
-        choices=("speed", "blocking", "exponent", "memory"),
+        choices=("speed", "phases", "blocking", "exponent", "memory"),
         help="run only these parts (repeatable); memory: one N = 1e8 blocked run, RSS",
     )
     args = ap.parse_args(argv)
-    parts = set(args.part or ["speed", "blocking", "exponent"])
+    parts = set(args.part or ["speed", "phases", "blocking", "exponent"])
     if args.full:
         parts.add("memory")
     ns = [n for n in DECADES if n <= (1e6 if args.quick else 1e7) or args.full]
@@ -265,16 +333,18 @@ def main(argv=None):
     else:
         rates = speed_table(ns)
     for th, target in ((1, 1e7), (2, 2e7)):
-        if not rates:
-            break
-        r = rates.get((1_000_000, f"blocked-{th}"), math.nan)
-        s = rates.get((1_000_000, "serial"), math.nan)
-        lim = rates.get((1_000_000, f"limit-{th}"), math.nan)
+        if (1_000_000, f"blocked-{th}") not in rates:
+            continue
+        w, c, eff = rates[(1_000_000, f"blocked-{th}")]
+        s = rates.get((1_000_000, "serial"), (math.nan,) * 3)[1]
+        lim = rates.get((1_000_000, f"limit-{th}"), (math.nan,) * 3)[1]
         print(
-            f"N = 1e6, {th} thread(s): {r:.3g} accepted/s = {r / s:.2f}x serial, "
-            f"{r / lim:.2f} of the limit; target {target:.0e}: "
-            f"{'met' if r >= target else 'NOT met'}"
+            f"N = 1e6, {th} thread(s): {w:.3g} accepted/s wall, {c:.3g} per CPU second "
+            f"(parallel efficiency {eff:.2f}) = {c / s:.2f}x serial, {c / lim:.2f} of the limit "
+            f"(per CPU s); target {target:.0e}/s: {'met' if w >= target else 'NOT met'} (wall)"
         )
+    if "phases" in parts:
+        phase_table()
     if "blocking" in parts and not args.quick:
         blocking_table()
     if "exponent" in parts and not args.quick:
