@@ -99,6 +99,34 @@ def test_same_results_for_any_thread_count_and_run_to_run():
     assert not np.array_equal(other.T[1:10], runs[0].T[1:10])
 
 
+def test_every_parallel_kernel_is_its_own_python_function():
+    # numba's cache keys machine code by module, function name and line, not by the
+    # parallel flag: two dispatchers of one Python function (parallel=True and not) load
+    # each other's code, and the prange loops ran on one thread (issue 15)
+    disp = [f for f in vars(blocked).values() if isinstance(f, numba.core.registry.CPUDispatcher)]
+    names = [(f.py_func.__module__, f.py_func.__qualname__) for f in disp]
+    assert len(names) == len(set(names))
+    par = {f.py_func.__name__ for f in disp if f.targetoptions.get("parallel")}
+    assert {"_blocks_par", "_output_par", "_reshuffle", "touch_only"} <= par
+
+
+def test_output_pass_removes_the_mean_and_rescales_exactly(rng):
+    # the output pass on float32 storage: v <- (v - m) f rounded once per component, and
+    # the sums before and after are those of the stored values (float64)
+    v = (rng.standard_normal((3000, 3)) * 2.0 + 0.3).astype(np.float32)
+    bounds = np.array([0, 1000, 3000])
+    out = np.zeros((2, 9))
+    v64 = v.astype(np.float64)
+    m = v64.mean(axis=0)
+    blocked._output_par(v, bounds, m[0], m[1], m[2], 0.5, out)
+    np.testing.assert_array_equal(v, ((v64 - m) * 0.5).astype(np.float32))
+    for b in range(2):
+        a, w = v64[bounds[b] : bounds[b + 1]], v[bounds[b] : bounds[b + 1]].astype(np.float64)
+        q = np.sum(w * w, axis=1)
+        ref = [*a.sum(axis=0), np.sum(a * a), *w.sum(axis=0), q.sum(), np.sum(q * q)]
+        np.testing.assert_allclose(out[b], ref, rtol=1e-12, atol=1e-9)
+
+
 def test_float32_collision_rounds_once(rng):
     # Eq. (35) on float32 storage: the float64 result rounded once per component
     for eps in (0.9, -0.4, 1.3):
