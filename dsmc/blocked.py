@@ -34,24 +34,34 @@ reshuffles: 3e-5 for ``M = 1``, ``B = 2^15``) and the spread of block temperatur
 reshuffling they accumulate: each block keeps its momentum for ever, so ``T`` cannot fall
 below ``~T0/B`` — the tests run such a configuration and see Haff's law and ``a2`` fail.
 The benchmark's blocking table shows tau0 and a2 unchanged for ``M`` = 0.25, 1, 4 and
-blocks of 256-2^15. A reshuffle costs about 0.12 collisions per particle (N = 1e6, one
-thread: 9 ms against ~70 ms per collision per particle), ~12 % at the default interval;
-a shorter interval buys nothing measurable and costs in proportion.
+blocks of 256-2^15. A reshuffle costs about 0.11 collisions per particle (N = 1e6, one
+thread, CPU time: 8 ms against ~70 ms per collision per particle; ``bench_dsmc.py --part
+phases``), ~11 % at the default interval; a shorter interval buys nothing measurable and
+costs in proportion.
 
 Storage. Velocities are float32, AoS ``(N, 3)`` (12 bytes per particle, one 16-byte
 read per particle of a pair), plus a second array of the same size for the reshuffle copy:
-24 bytes per particle, 2.4 GB at N = 1e8. Every collision is computed in float64 from the
-stored values and rounded once on store (relative 6e-8 per component, unbiased). The
+24 bytes per particle, 2.4 GB at N = 1e8. The acceptance test of a candidate is made in
+float32 (differences of the stored values, ``z`` and the acceptance number rounded to
+float32: a relative error ~1e-7 of a probability, immaterial; a pair with ``|e . v12|``
+within 1e-7 of its threshold is decided either way). Every accepted collision is computed
+in float64 from the stored values and rounded once on store (relative 6e-8 per
+component, unbiased). The
 energy is kept in a float64 *ledger*: the exact change ``-(1 - eps^2)(m/4) g_n^2`` of every
-collision, summed from the last output on. At every output the sum of the stored energies
-is recomputed (float64 sums), its relative difference from the ledger is recorded
+collision, summed from the last output on. At every output one pass over the gas
+(:func:`_block_output`, blocks in parallel) removes the mean velocity left by the previous
+output, rescales to ``T ~ 1`` (factor from the ledger) and sums ``v`` and ``|v|^2`` before,
+``v``, ``|v|^2`` and ``|v|^4`` after (float64): the energy of the peculiar velocities at the
+output time is exact, its relative difference from the ledger is recorded
 (``extra["energy_drift_max"]``: the rounding of one output interval, a random walk of
 ~1e-9, tested < 1e-7) and the ledger restarts from it; the reported ``T`` is the stored
 one, as in the serial kernel. (A ledger never resynchronised would not do: the rounding
 errors are absolute, do not dissipate, and grow relative to ``T`` as ``T`` falls.) float32
 is safe over any number of decades because the velocities are rescaled to ``T = 1`` at
-every output (the factor actually applied, measured from the sums before and after, is
-kept in float64) and because the dissipation per collision, ``(1 - eps^2)/2 g_n^2``, is
+every output (the factor actually applied, measured from the peculiar energies before
+and after, is kept in float64: the true peculiar energy is unchanged by the pass, rounding
+included; the mean the pass's own rounding leaves, ~1e-11 v_T, goes at the next output)
+and because the dissipation per collision, ``(1 - eps^2)/2 g_n^2``, is
 >= 1e-3 of ``g_n^2`` for every law here, far above the 6e-8 rounding (``eps = 1``: ``T``
 stays constant to float32 precision, not to 1e-12). The velocity statistics (``a2``)
 come from the stored velocities.
@@ -63,9 +73,13 @@ only on its own stream and its own particles, and every sum over blocks is taken
 order, so a run is **identical for any number of threads** (tested for 1 and 2), not only
 run to run.
 
-Parallelism: ``numba.prange`` over blocks (collisions, shuffles, chunk copies, sums); the
-number of threads is numba's (:func:`numba.set_num_threads`, set by
-:func:`dsmc.cooling.run_cooling`).
+Parallelism: ``numba.prange`` over blocks (collisions, shuffles, chunk copies, the output
+pass); the number of threads is numba's (:func:`numba.set_num_threads`, set by
+:func:`BlockedGas.advance`); a gas of one block calls the block functions directly. Every
+``parallel=True`` function is its own Python function: numba's cache keys compiled code by
+module, name and line, not by the flags, so a serial and a parallel dispatcher of one
+function share a cache entry and one runs the other's code (this had made the kernel
+serial on every thread count; tests/test_blocked.py checks the functions are distinct).
 
 Bound violations. A candidate with ``|e . v12| > g_max`` collides (probability 1) and is
 counted, as in the serial kernel; the factor 7 is raised to ``1.1 |e . v12|/v_T`` after the
