@@ -103,7 +103,9 @@ def test_every_parallel_kernel_is_its_own_python_function():
     # numba's cache keys machine code by module, function name and line, not by the
     # parallel flag: two dispatchers of one Python function (parallel=True and not) load
     # each other's code, and the prange loops ran on one thread (issue 15)
-    disp = [f for f in vars(blocked).values() if isinstance(f, numba.core.registry.CPUDispatcher)]
+    disp = [
+        f for f in vars(blocked).values() if hasattr(f, "py_func") and hasattr(f, "targetoptions")
+    ]
     names = [(f.py_func.__module__, f.py_func.__qualname__) for f in disp]
     assert len(names) == len(set(names))
     par = {f.py_func.__name__ for f in disp if f.targetoptions.get("parallel")}
