@@ -14,7 +14,9 @@
    the limit on the same thread count (both per CPU second, which a shared machine
    disturbs least), the parallel efficiency ``cpu/(threads * wall)`` (1: every thread busy
    all the time), the velocity arrays' size and the traced peak (tracemalloc) of the run.
-   The machine may be shared: compare ratios within a run.
+   The machine may be shared: compare ratios within a run. OpenMP's idle threads spin
+   (and count CPU time) between parallel regions; ``OMP_WAIT_POLICY=passive`` makes them
+   sleep, so that CPU time is work only (numba's default ``omp`` threading layer).
 1b. Phases at N = 1e6 (``--part phases``, in every mode): CPU and wall time of one
    collision per particle in the block kernel (N/2 collisions, ``blocked._blocks_par``),
    one output pass and one reshuffle, per thread count: where a run's time goes (Amdahl).
@@ -343,6 +345,9 @@ def main(argv=None):
             f"(parallel efficiency {eff:.2f}) = {c / s:.2f}x serial, {c / lim:.2f} of the limit "
             f"(per CPU s); target {target:.0e}/s: {'met' if w >= target else 'NOT met'} (wall)"
         )
+    if (1_000_000, "blocked-2") in rates:
+        w1, w2 = rates[(1_000_000, "blocked-1")][0], rates[(1_000_000, "blocked-2")][0]
+        print(f"N = 1e6, wall-clock speed-up of 2 threads over 1: {w2 / w1:.2f}")
     if "phases" in parts:
         phase_table()
     if "blocking" in parts and not args.quick:
