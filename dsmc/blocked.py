@@ -426,7 +426,8 @@ def _run_blocked(
     """Advance the gas through ``tau_out``; returns ``(filled, swapped)``.
 
     As :func:`dsmc.kernel._run` (same ``fstate``/``icount`` slots, plus the ledger, the
-    maximal energy drift and the collisions since the last reshuffle); ``out_a2`` receives
+    maximal energy drift, the collisions since the last reshuffle and the mean velocity the
+    next output removes); ``out_a2`` receives
     the Sonine coefficient ``(3/5) <v^4>/<v^2>^2 - 1`` of the stored velocities. The state
     ends in ``buf`` (and ``new_bounds``) if ``swapped`` is odd: the caller swaps them.
     ``reshuffle_every <= 0``: never reshuffle.
