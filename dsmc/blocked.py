@@ -34,24 +34,34 @@ reshuffles: 3e-5 for ``M = 1``, ``B = 2^15``) and the spread of block temperatur
 reshuffling they accumulate: each block keeps its momentum for ever, so ``T`` cannot fall
 below ``~T0/B`` — the tests run such a configuration and see Haff's law and ``a2`` fail.
 The benchmark's blocking table shows tau0 and a2 unchanged for ``M`` = 0.25, 1, 4 and
-blocks of 256-2^15. A reshuffle costs about 0.12 collisions per particle (N = 1e6, one
-thread: 9 ms against ~70 ms per collision per particle), ~12 % at the default interval;
-a shorter interval buys nothing measurable and costs in proportion.
+blocks of 256-2^15. A reshuffle costs about 0.11 collisions per particle (N = 1e6, one
+thread, CPU time: 8 ms against ~70 ms per collision per particle; ``bench_dsmc.py --part
+phases``), ~11 % at the default interval; a shorter interval buys nothing measurable and
+costs in proportion.
 
 Storage. Velocities are float32, AoS ``(N, 3)`` (12 bytes per particle, one 16-byte
 read per particle of a pair), plus a second array of the same size for the reshuffle copy:
-24 bytes per particle, 2.4 GB at N = 1e8. Every collision is computed in float64 from the
-stored values and rounded once on store (relative 6e-8 per component, unbiased). The
+24 bytes per particle, 2.4 GB at N = 1e8. The acceptance test of a candidate is made in
+float32 (differences of the stored values, ``z`` and the acceptance number rounded to
+float32: a relative error ~1e-7 of a probability, immaterial; a pair with ``|e . v12|``
+within 1e-7 of its threshold is decided either way). Every accepted collision is computed
+in float64 from the stored values and rounded once on store (relative 6e-8 per
+component, unbiased). The
 energy is kept in a float64 *ledger*: the exact change ``-(1 - eps^2)(m/4) g_n^2`` of every
-collision, summed from the last output on. At every output the sum of the stored energies
-is recomputed (float64 sums), its relative difference from the ledger is recorded
+collision, summed from the last output on. At every output one pass over the gas
+(:func:`_block_output`, blocks in parallel) removes the mean velocity left by the previous
+output, rescales to ``T ~ 1`` (factor from the ledger) and sums ``v`` and ``|v|^2`` before,
+``v``, ``|v|^2`` and ``|v|^4`` after (float64): the energy of the peculiar velocities at the
+output time is exact, its relative difference from the ledger is recorded
 (``extra["energy_drift_max"]``: the rounding of one output interval, a random walk of
 ~1e-9, tested < 1e-7) and the ledger restarts from it; the reported ``T`` is the stored
 one, as in the serial kernel. (A ledger never resynchronised would not do: the rounding
 errors are absolute, do not dissipate, and grow relative to ``T`` as ``T`` falls.) float32
 is safe over any number of decades because the velocities are rescaled to ``T = 1`` at
-every output (the factor actually applied, measured from the sums before and after, is
-kept in float64) and because the dissipation per collision, ``(1 - eps^2)/2 g_n^2``, is
+every output (the factor actually applied, measured from the peculiar energies before
+and after, is kept in float64: the true peculiar energy is unchanged by the pass, rounding
+included; the mean the pass's own rounding leaves, ~1e-11 v_T, goes at the next output)
+and because the dissipation per collision, ``(1 - eps^2)/2 g_n^2``, is
 >= 1e-3 of ``g_n^2`` for every law here, far above the 6e-8 rounding (``eps = 1``: ``T``
 stays constant to float32 precision, not to 1e-12). The velocity statistics (``a2``)
 come from the stored velocities.
@@ -63,9 +73,13 @@ only on its own stream and its own particles, and every sum over blocks is taken
 order, so a run is **identical for any number of threads** (tested for 1 and 2), not only
 run to run.
 
-Parallelism: ``numba.prange`` over blocks (collisions, shuffles, chunk copies, sums); the
-number of threads is numba's (:func:`numba.set_num_threads`, set by
-:func:`dsmc.cooling.run_cooling`).
+Parallelism: ``numba.prange`` over blocks (collisions, shuffles, chunk copies, the output
+pass); the number of threads is numba's (:func:`numba.set_num_threads`, set by
+:func:`BlockedGas.advance`); a gas of one block calls the block functions directly. Every
+``parallel=True`` function is its own Python function: numba's cache keys compiled code by
+module, name and line, not by the flags, so a serial and a parallel dispatcher of one
+function share a cache entry and one runs the other's code (this had made the kernel
+serial on every thread count; tests/test_blocked.py checks the functions are distinct).
 
 Bound violations. A candidate with ``|e . v12| > g_max`` collides (probability 1) and is
 counted, as in the serial kernel; the factor 7 is raised to ``1.1 |e . v12|/v_T`` after the
@@ -98,14 +112,15 @@ from dsmc.kernel import (
     _rotl,
     collide_accepted,
     next_u64,
-    remove_mean,
 )
 from model.errors import ParameterError
 
 BLOCK_SIZE = 2**15  # particles per block: 384 kB of float32 (N, 3), inside a 2 MB L2 cache
 RESHUFFLE_EVERY = 1.0  # collisions per particle between reshuffles (module docstring)
-F_LEDGER, F_DRIFT, F_SINCE = 5, 6, 7  # extra fstate slots: energy ledger, max drift, coll. since
-N_FSTATE = 8
+# extra fstate slots: energy ledger, max drift, collisions since the last reshuffle, and the
+# mean velocity (stored units) that the next output removes
+F_LEDGER, F_DRIFT, F_SINCE, F_MX, F_MY, F_MZ = 5, 6, 7, 8, 9, 10
+N_FSTATE = 11
 _M32 = np.uint64(0xFFFFFFFF)
 _TWO_M32 = 2.0**-32
 
@@ -170,6 +185,7 @@ def _block_candidates(
 ):
     """``n_cand`` candidates among particles ``lo .. lo+n-1``; results into ``res[b]``."""
     gmax2 = gmax * gmax
+    gmax32 = np.float32(gmax)
     acc = 0
     viol = 0
     ratio_max = 0.0
@@ -180,25 +196,31 @@ def _block_candidates(
             r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
             i = lo + _index(r64 >> np.uint64(32), n)
             j = lo + _index(r64 & _M32, n - 1)
-            if j >= i:
-                j += 1
-            gx = np.float64(v[i, 0]) - np.float64(v[j, 0])
-            gy = np.float64(v[i, 1]) - np.float64(v[j, 1])
-            gz = np.float64(v[i, 2]) - np.float64(v[j, 2])
-            g2 = gx * gx + gy * gy + gz * gz
+            j += np.int64(j >= i)
+            # the acceptance test in float32 (its relative error 1e-7 is immaterial for a
+            # probability); an accepted pair is recomputed in float64 below
+            hx = v[i, 0] - v[j, 0]
+            hy = v[i, 1] - v[j, 1]
+            hz = v[i, 2] - v[j, 2]
+            h2 = hx * hx + hy * hy + hz * hz
             # z = e . ghat uniform on [-1, 1] and the acceptance number from one 64-bit draw
             # (32 bits each, offset by half a step: never exactly 0 or 1)
             r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
             z = _hi(r64) * 2.0 - 1.0
             u = _lo(r64)
+            z32 = np.float32(z)
+            ug32 = np.float32(u) * gmax32
+            gn32 = h2 * z32 * z32
+            if gn32 <= ug32 * ug32:
+                continue
+            gx = np.float64(v[i, 0]) - np.float64(v[j, 0])
+            gy = np.float64(v[i, 1]) - np.float64(v[j, 1])
+            gz = np.float64(v[i, 2]) - np.float64(v[j, 2])
+            g2 = gx * gx + gy * gy + gz * gz
             gn2 = g2 * z * z
             if gn2 > gmax2:
                 viol += 1
                 ratio_max = max(ratio_max, math.sqrt(gn2) / vT)
-            else:
-                ug = u * gmax
-                if gn2 <= ug * ug:
-                    continue
             acc += 1
             # azimuth of e: (cos, sin) from a point uniform in the unit disk (Marsaglia's
             # rejection, 4/pi draws on average, no trigonometry); then the COR number
@@ -239,30 +261,58 @@ def _block_candidates(
     res[b, 3] = dsum
 
 
-def _sums(v, bounds, out):
-    """Per block ``sum |v|^2`` and ``sum |v|^4`` (float64) into ``out`` (nb, 2)."""
-    nb = bounds.shape[0] - 1
-    for b in prange(nb):
-        s2 = 0.0
-        s4 = 0.0
-        for p in range(bounds[b], bounds[b + 1]):
-            x = np.float64(v[p, 0])
-            y = np.float64(v[p, 1])
-            z = np.float64(v[p, 2])
-            q = x * x + y * y + z * z
-            s2 += q
-            s4 += q * q
-        out[b, 0] = s2
-        out[b, 1] = s4
+@njit(cache=True)
+def _block_output(v, lo, hi, mx, my, mz, f, out, b):
+    """The output pass on particles ``lo .. hi-1``: ``v <- (v - m) f`` (float64, rounded once
+    on store). Into ``out[b]``: ``sum v``, ``sum |v|^2`` before (3 + 1 entries) and ``sum v``,
+    ``sum |v|^2``, ``sum |v|^4`` of the stored result (3 + 2), all float64."""
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    a2 = 0.0
+    bx = 0.0
+    by = 0.0
+    bz = 0.0
+    b2 = 0.0
+    b4 = 0.0
+    for p in range(lo, hi):
+        x = np.float64(v[p, 0])
+        y = np.float64(v[p, 1])
+        z = np.float64(v[p, 2])
+        ax += x
+        ay += y
+        az += z
+        a2 += x * x + y * y + z * z
+        x32 = np.float32((x - mx) * f)  # rounded once, kept in registers (no reload)
+        y32 = np.float32((y - my) * f)
+        z32 = np.float32((z - mz) * f)
+        v[p, 0] = x32
+        v[p, 1] = y32
+        v[p, 2] = z32
+        x = np.float64(x32)
+        y = np.float64(y32)
+        z = np.float64(z32)
+        bx += x
+        by += y
+        bz += z
+        q = x * x + y * y + z * z
+        b2 += q
+        b4 += q * q
+    out[b, 0] = ax
+    out[b, 1] = ay
+    out[b, 2] = az
+    out[b, 3] = a2
+    out[b, 4] = bx
+    out[b, 5] = by
+    out[b, 6] = bz
+    out[b, 7] = b2
+    out[b, 8] = b4
 
 
-def _scale_all(v, bounds, f):
-    nb = bounds.shape[0] - 1
-    for b in prange(nb):
-        for p in range(bounds[b], bounds[b + 1]):
-            v[p, 0] = np.float64(v[p, 0]) * f
-            v[p, 1] = np.float64(v[p, 1]) * f
-            v[p, 2] = np.float64(v[p, 2]) * f
+@njit(cache=True, parallel=True)
+def _output_par(v, bounds, mx, my, mz, f, out):
+    for b in prange(bounds.shape[0] - 1):
+        _block_output(v, bounds[b], bounds[b + 1], mx, my, mz, f, out, b)
 
 
 @njit(cache=True)
@@ -319,14 +369,10 @@ def _reshuffle(v, buf, bounds, new_bounds, rs, rot):
             dst += m
 
 
-def _step(v, bounds, rs, K, N, gmax, vT, scale, kind, eps_c, beta, codes, params, res):
-    """One step: ``ceil(K B_b/N)`` candidates in every block, in parallel; returns their sum."""
-    nb = bounds.shape[0] - 1
-    ncand = np.empty(nb, dtype=np.int64)
-    for b in range(nb):
-        nbk = bounds[b + 1] - bounds[b]
-        ncand[b] = (K * nbk + N - 1) // N
-    for b in prange(nb):
+@njit(cache=True, parallel=True)
+def _blocks_par(v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes, params, res):
+    """:func:`_block_candidates` on every block, in parallel (numba ``prange``)."""
+    for b in prange(bounds.shape[0] - 1):
         _block_candidates(
             v,
             bounds[b],
@@ -344,21 +390,13 @@ def _step(v, bounds, rs, K, N, gmax, vT, scale, kind, eps_c, beta, codes, params
             res,
             b,
         )
-    return ncand.sum()
 
 
-# each parallel function also compiled serially, for one block (no thread launch per call)
-_sums_par, _sums_ser = njit(cache=True, parallel=True)(_sums), njit(cache=True)(_sums)
-_scale_par, _scale_ser = njit(cache=True, parallel=True)(_scale_all), njit(cache=True)(_scale_all)
-_step_par, _step_ser = njit(cache=True, parallel=True)(_step), njit(cache=True)(_step)
-
-
-@njit(cache=True)
-def _sums_any(v, bounds, out):
-    if bounds.shape[0] == 2:
-        _sums_ser(v, bounds, out)
-    else:
-        _sums_par(v, bounds, out)
+# Numba's cache keys a compiled function by its module, name and line, not by its flags:
+# two dispatchers of one Python function (one parallel=True, one not) share a cache entry
+# and the second loads the first's machine code. The blocked kernel once lost its
+# parallelism that way (serial code run for both). Every parallel function here is
+# therefore its own Python function, and a single block calls the block function directly.
 
 
 @njit(cache=True)
@@ -388,7 +426,8 @@ def _run_blocked(
     """Advance the gas through ``tau_out``; returns ``(filled, swapped)``.
 
     As :func:`dsmc.kernel._run` (same ``fstate``/``icount`` slots, plus the ledger, the
-    maximal energy drift and the collisions since the last reshuffle); ``out_a2`` receives
+    maximal energy drift, the collisions since the last reshuffle and the mean velocity the
+    next output removes); ``out_a2`` receives
     the Sonine coefficient ``(3/5) <v^4>/<v^2>^2 - 1`` of the stored velocities. The state
     ends in ``buf`` (and ``new_bounds``) if ``swapped`` is odd: the caller swaps them.
     ``reshuffle_every <= 0``: never reshuffle.
@@ -406,7 +445,9 @@ def _run_blocked(
     n_acc = icount[I_ACC]
     n_viol = icount[I_VIOL]
     res = np.zeros((nb, 4))
-    sums = np.zeros((nb, 2))
+    ncand = np.empty(nb, dtype=np.int64)
+    mom = np.zeros((nb, 9))
+    mx, my, mz = fstate[F_MX], fstate[F_MY], fstate[F_MZ]  # mean left by the last output
     rs_g = rs[nb]
     swapped = 0
     filled = 0
@@ -430,14 +471,18 @@ def _run_blocked(
             need = (target - tau) / dt
             if need < K:
                 K = int(need) + 1
+            for b in range(nb):  # ceil(K B_b / N) candidates in block b
+                ncand[b] = (K * (bounds[b + 1] - bounds[b]) + N - 1) // N
             if nb == 1:
-                done = _step_ser(
-                    v, bounds, rs, K, N, gmax, vT, scale, kind, eps_c, beta, codes, params, res
-                )
+                _block_candidates(
+                    v, 0, N, ncand[0], rs[0], gmax, vT, scale, kind, eps_c, beta, codes,
+                    params, res, 0,
+                )  # fmt: skip
             else:
-                done = _step_par(
-                    v, bounds, rs, K, N, gmax, vT, scale, kind, eps_c, beta, codes, params, res
+                _blocks_par(
+                    v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes, params, res
                 )
+            done = ncand.sum()
             acc = 0
             dsum = 0.0
             for b in range(nb):  # block order: identical for any thread count
@@ -462,33 +507,39 @@ def _run_blocked(
         if capped:
             fstate[F_CAPPED] = 1.0
             break
-        # the peculiar velocities: the mean drifts by float32 rounding (kernel.remove_mean);
-        # its energy leaves the ledger too, exactly
-        ledger -= scale * scale * remove_mean(v)
-        _sums_any(v, bounds, sums)
-        s2 = 0.0
-        s4 = 0.0
+        # output: one pass over the gas (blocks in parallel, sums in block order) that
+        # removes the mean velocity m left by the previous output and rescales to T ~ 1
+        # (factor 1/f from the ledger), and sums v and |v|^2 before and after
+        f = math.sqrt(ledger / (scale * scale * 3.0 * N)) if ledger > 0.0 else 1.0
+        if not rescale or abs(f - 1.0) <= 1e-4:  # else float32 would round the factor away
+            f = 1.0
+        if nb == 1:
+            _block_output(v, 0, N, mx, my, mz, 1.0 / f, mom, 0)
+        else:
+            _output_par(v, bounds, mx, my, mz, 1.0 / f, mom)
+        tot = np.zeros(9)
         for b in range(nb):
-            s2 += sums[b, 0]
-            s4 += sums[b, 1]
+            tot += mom[b]
+        # before: the mean drifts by float32 rounding (kernel.remove_mean); its energy
+        # leaves the ledger, exactly; T is that of the peculiar velocities
+        e_cm = (tot[0] ** 2 + tot[1] ** 2 + tot[2] ** 2) / N
+        ledger -= scale * scale * e_cm
+        s2 = tot[3] - e_cm  # sum |v - <v>|^2 of the stored gas
         if ledger > 0.0:
             drift = max(drift, abs(scale * scale * s2 / ledger - 1.0))
-        ledger = scale * scale * s2  # resynchronise: the stored gas is the state
-        out_v2[k] = ledger / (3.0 * N)
+        out_v2[k] = scale * scale * s2 / (3.0 * N)
         out_acc[k] = n_acc
-        out_a2[k] = 0.6 * N * s4 / (s2 * s2) - 1.0 if s2 > 0.0 else math.nan
         filled = k + 1
-        f = math.sqrt(s2 / (3.0 * N))
-        if rescale and s2 > 0.0 and abs(f - 1.0) > 1e-4:  # else float32 would round it away
-            if nb == 1:
-                _scale_ser(v, bounds, 1.0 / f)
-            else:
-                _scale_par(v, bounds, 1.0 / f)
-            _sums_any(v, bounds, sums)
-            s2_new = 0.0
-            for b in range(nb):
-                s2_new += sums[b, 0]
+        # after: the mean left by this pass's rounding (and by its stale m) is removed by
+        # the next output; the true peculiar energy is kept exactly by the factor applied
+        mx = tot[4] / N
+        my = tot[5] / N
+        mz = tot[6] / N
+        s2_new = tot[7] - N * (mx * mx + my * my + mz * mz)
+        out_a2[k] = 0.6 * N * tot[8] / (tot[7] * tot[7]) - 1.0 if tot[7] > 0.0 else math.nan
+        if s2_new > 0.0:
             scale *= math.sqrt(s2 / s2_new)  # the factor actually applied, rounding included
+        ledger = scale * scale * tot[7]  # resynchronise: the stored gas is the state
         if out_v2[k] <= stop_v2:
             break
     fstate[F_TAU] = tau
@@ -498,6 +549,9 @@ def _run_blocked(
     fstate[F_LEDGER] = ledger
     fstate[F_DRIFT] = drift
     fstate[F_SINCE] = since
+    fstate[F_MX] = mx
+    fstate[F_MY] = my
+    fstate[F_MZ] = mz
     icount[I_CAND] = n_cand
     icount[I_ACC] = n_acc
     icount[I_VIOL] = n_viol
@@ -589,6 +643,8 @@ class BlockedGas:
             self.fstate[F_LEDGER] = float(np.sum(np.asarray(v, dtype=np.float64) ** 2))
         else:
             self.fstate[F_LEDGER] = 3.0 * N * T0_ledger
+        # the mean the first output removes (later outputs: the one the previous left)
+        self.fstate[F_MX : F_MZ + 1] = self.v.mean(axis=0, dtype=np.float64)
         self.icount = np.zeros(3, dtype=np.int64)
         self.reshuffle_every = float(reshuffle_every)
         self.reshuffles = 0
