@@ -212,19 +212,37 @@ class ArchiveSettings:
     drag_err: dict | None = None
 
     def digest(self) -> str:
-        """Hash of the settings: a rerun with other settings redoes every recording."""
+        """Hash of the analysis settings: a rerun with other settings redoes every recording.
+
+        Output choices (``plot``, ``report``) are not part of it: adding ``--report`` or
+        ``--plot`` to a finished archive writes the missing pages and figures from the
+        stored results (:func:`render_outputs`) instead of analysing again. They stay in
+        the hashed text, fixed at False, so that manifests written before keep their hash.
+        """
+        return self._digest(plot=False, report=False)
+
+    def digests(self) -> set[str]:
+        """Every settings hash that means this analysis: :meth:`digest` and the hashes that
+        manifests written before this change recorded with ``plot``/``report`` set."""
+        return {self._digest(plot=p, report=r) for p in (False, True) for r in (False, True)}
+
+    def _digest(self, *, plot: bool, report: bool) -> str:
         text = json.dumps(
             {
                 "options": self.options,
                 "drag": self.drag,
                 "drag_err": self.drag_err,
-                "plot": self.plot,
-                "report": self.report,
+                "plot": plot,
+                "report": report,
                 "v": 1,
             },
             sort_keys=True,
         )
         return hashlib.blake2b(text.encode(), digest_size=16).hexdigest()
+
+    def views(self, key: str) -> list[str]:
+        """Output files (relative to ``out``) of the output choices for recording ``key``."""
+        return ([f"{key}.png"] if self.plot else []) + ([f"{key}.html"] if self.report else [])
 
 
 def _hooks(settings: ArchiveSettings) -> tuple:
@@ -345,21 +363,35 @@ def _stat(path: Path) -> tuple[int, int]:
     return st.st_size, st.st_mtime_ns
 
 
-def _is_current(row: dict | None, path: Path, out: Path, settings_digest: str) -> bool:
-    """Done with these settings, its outputs still there, and the same bytes?
+def _missing_outputs(
+    row: dict | None, path: Path, out: Path, settings: ArchiveSettings
+) -> list[str] | None:
+    """What a rerun must do for one recording.
+
+    None: analyse it (never done, failed, other analysis settings, changed bytes, or an
+    output of the analysis -- CSV, JSON, table part -- gone). Otherwise the outputs the
+    run asks for (``settings.views``: PNG, HTML) that this analysis did not write or that
+    are gone, to be written from the stored results (:func:`render_outputs`); an empty
+    list: skip it. A file on disk that the manifest does not list for this analysis (a
+    page left from an earlier analysis) counts as missing.
 
     Same size and ``mtime_ns`` count as the same bytes (as make and rsync do); same size
     and another mtime (a copy, a touch) are compared by content hash.
     """
-    if row is None or row["status"] != "done" or row["settings"] != settings_digest:
-        return False
-    outputs = [*json.loads(row["outputs"] or "[]"), _part_path(Path(), row["key"])]
-    if not all((out / o).is_file() for o in outputs):
-        return False
+    if row is None or row["status"] != "done" or row["settings"] not in settings.digests():
+        return None
+    listed = set(json.loads(row["outputs"] or "[]"))
+    base = [f"{row['key']}.csv", f"{row['key']}.json"]
+    if not (all(b in listed and (out / b).is_file() for b in base)):
+        return None
+    if not (out / _part_path(Path(), row["key"])).is_file():
+        return None
     size, mtime = _stat(path)
     if size != row["size"]:
-        return False
-    return mtime == row["mtime_ns"] or file_hash(path) == row["hash"]
+        return None
+    if mtime != row["mtime_ns"] and file_hash(path) != row["hash"]:
+        return None
+    return [v for v in settings.views(row["key"]) if v not in listed or not (out / v).is_file()]
 
 
 # ----------------------------------------------------------------------------------- tasks
@@ -367,7 +399,8 @@ def analyse_task(task: dict) -> dict:
     """Run one task in a worker: a whole recording, or one segment of a long one.
 
     ``task`` is plain data (it travels to a worker process or a Dask worker):
-    ``kind`` (``"file"``, ``"segment"`` or ``"finish"``: :func:`finish_segments`),
+    ``kind`` (``"file"``, ``"segment"``, ``"finish"``: :func:`finish_segments`, or
+    ``"render"``: :func:`render_outputs`),
     ``path``, ``out`` (folder), ``key``,
     ``settings`` (an :class:`ArchiveSettings`); a segment also has ``blocks``
     ``(first, stop)``. A file task writes ``<key>.csv``, ``<key>.json``
@@ -384,6 +417,8 @@ def analyse_task(task: dict) -> dict:
             return {"status": "done", "segment": seg, "hash": h}
         if task["kind"] == "finish":
             return finish_segments(task)
+        if task["kind"] == "render":
+            return render_outputs(task)
         t0 = time.perf_counter()
         h = _hash_or_none(task["path"])  # before reading: the hash is of what was analysed
         table, summary = _analyse_whole(task)
@@ -497,7 +532,7 @@ def check_outputs(inputs: list[tuple[Path, str]], out, settings: ArchiveSettings
 def _write_outputs(task: dict, table: pd.DataFrame, summary: dict, h: str, elapsed: float) -> dict:
     """Per-recording outputs (:func:`plan_outputs`), moved into place together."""
     from bouncelab import validate
-    from bouncelab.outputs import save_figure, write_csv, write_json, write_text
+    from bouncelab.outputs import write_csv, write_json
 
     out, key, settings = Path(task["out"]), task["key"], task["settings"]
     path = Path(task["path"])
@@ -505,17 +540,7 @@ def _write_outputs(task: dict, table: pd.DataFrame, summary: dict, h: str, elaps
     plan = plan_outputs(path, key, out, settings)
     with plan:
         write_csv(table, out / f"{key}.csv", plan=plan, na_rep="", float_format="%.10g")
-        if settings.plot:
-            from acoustics import io
-            from acoustics.figures import analysis_figure
-
-            wave = io.read_envelope(path, channel=summary["channel"])
-            fig = analysis_figure(table, waveform=wave, title=f"{path.name}: {len(table)} impacts")
-            save_figure(fig, out / f"{key}.png", plan=plan)
-        if settings.report:
-            from acoustics.report import report_html
-
-            write_text(report_html(table, summary, recording=path), out / f"{key}.html", plan=plan)
+        _write_views(plan, out, key, path, table, summary, settings.views(key))
         _plain(table).to_parquet(plan.tmp(_part_path(out, key)), index=False)
         write_json(summary, out / f"{key}.json", plan=plan)
     outputs = [q.relative_to(out).as_posix() for q, _ in plan.outputs if q.parent.name != PARTS_DIR]
@@ -526,6 +551,57 @@ def _write_outputs(task: dict, table: pd.DataFrame, summary: dict, h: str, elaps
         "hash": h,
         "elapsed_s": elapsed,
     }
+
+
+def _write_views(plan, out: Path, key: str, path: Path, table, summary: dict, views) -> None:
+    """Write the figure (``<key>.png``) and/or the report page (``<key>.html``) named in
+    ``views`` into ``plan``; both read the recording (waveform, snippets), not detect."""
+    from bouncelab.outputs import save_figure, write_text
+
+    if f"{key}.png" in views:
+        from acoustics import io
+        from acoustics.figures import analysis_figure
+
+        wave = io.read_envelope(path, channel=summary["channel"])
+        fig = analysis_figure(table, waveform=wave, title=f"{path.name}: {len(table)} impacts")
+        save_figure(fig, out / f"{key}.png", plan=plan)
+    if f"{key}.html" in views:
+        from acoustics.report import report_html
+
+        write_text(report_html(table, summary, recording=path), out / f"{key}.html", plan=plan)
+
+
+def render_outputs(task: dict) -> dict:
+    """A ``"render"`` task: write a done recording's missing PNG/HTML from its stored results.
+
+    The recording was analysed with the same settings and is unchanged
+    (:func:`_missing_outputs`); its impact table is read from the full-precision table
+    part and its summary from ``<key>.json``, so nothing is detected again -- only the
+    recording's samples are read for the waveform and the per-impact snippets. ``task``
+    has ``path, out, key, settings`` and ``missing`` (file names relative to ``out``).
+
+    Returns
+    -------
+    dict
+        ``{"status": "rendered", "outputs": missing, "summary": ...}``; the caller adds
+        ``missing`` to the recording's outputs in the manifest and keeps the rest of its
+        row (the analysis' time and figures).
+    """
+    from bouncelab.outputs import OutputPlan
+
+    out, key, missing = Path(task["out"]), task["key"], task["missing"]
+    path = Path(task["path"])
+    table = pd.read_parquet(_part_path(out, key))
+    summary = json.loads((out / f"{key}.json").read_text())
+    plan = OutputPlan(inputs=[path])
+    for name in missing:
+        if name.endswith(".png"):
+            plan.add(out / name, option="--plot", formats="plot")
+        else:
+            plan.add(out / name, option="--report")
+    with plan:
+        _write_views(plan, out, key, path, table, summary, missing)
+    return {"status": "rendered", "outputs": list(missing), "summary": summary}
 
 
 def _plain(table: pd.DataFrame) -> pd.DataFrame:
@@ -902,12 +978,11 @@ def analyse_archive(
                 paths, keys, out, settings, manifest, jobs, scheduler, split_s, progress, on_result
             )
             # every recording done into this folder with these settings: inputs first
-            digest = settings.digest()
             done = [
                 r["key"]
                 for r in manifest.rows()
                 if r["status"] == "done"
-                and r["settings"] == digest
+                and r["settings"] in settings.digests()
                 and _part_path(out, r["key"]).is_file()
             ]
             order = {k: j for j, k in enumerate(keys)}
@@ -992,32 +1067,48 @@ def _sweep_temporaries(out: Path) -> None:
 def _run(paths, keys, out, settings, manifest, jobs, scheduler, split_s, progress, on_result):
     digest = settings.digest()
     todo, n_skipped = [], 0
+    renders: list[dict] = []  # done before: only the missing PNG/HTML to write
+    rows: dict[str, dict] = {}
     summaries: dict[int, dict] = {}
     fresh: list[int] = []  # recordings analysed in this run
     skipped: set[int] = set()  # done before, unchanged
     for i, (path, key) in enumerate(zip(paths, keys, strict=True)):
         try:
-            skip = _is_current(manifest.get(key), path, out, digest)
+            rows[key] = manifest.get(key)
+            missing = _missing_outputs(rows[key], path, out, settings)
             stat = _stat(path)
         except OSError:
-            skip, stat = False, (None, None)
-        if skip:
-            n_skipped += 1
-            skipped.add(i)
-            with contextlib.suppress(OSError, ValueError):
-                summaries[i] = json.loads((out / f"{key}.json").read_text())
-        else:
+            missing, stat = None, (None, None)
+        if missing is None:
             todo.append((i, path, key, stat))
+            continue
+        n_skipped += 1
+        skipped.add(i)
+        with contextlib.suppress(OSError, ValueError):
+            summaries[i] = json.loads((out / f"{key}.json").read_text())
+        if missing:
+            renders.append(
+                {
+                    "kind": "render",
+                    "path": str(path),
+                    "out": str(out),
+                    "key": key,
+                    "settings": settings,
+                    "index": i,
+                    "missing": missing,
+                }
+            )
     if scheduler:
         ex = _Dask(scheduler)
     else:  # nothing to do, or one file that runs whole: no pool to start
-        one = len(todo) == 1 and _duration_s(todo[0][1]) <= split_s
-        ex = _Local((jobs or default_jobs()) if todo and not one else 1)
+        one = len(todo) + len(renders) == 1 and (renders or _duration_s(todo[0][1]) <= split_s)
+        ex = _Local((jobs or default_jobs()) if (todo or renders) and not one else 1)
     res = {
         "n_files": len(paths),
         "n_done": 0,
         "n_failed": 0,
         "n_skipped": n_skipped,
+        "n_rendered": 0,
         "n_impacts": 0,
         "audio_s": 0.0,
         "jobs": ex.jobs,
@@ -1026,7 +1117,8 @@ def _run(paths, keys, out, settings, manifest, jobs, scheduler, split_s, progres
     try:
         stats = {key: st for _, _, key, st in todo}
         tasks, sizes = _plan_tasks(todo, out, settings, split_s if ex.jobs > 1 else np.inf)
-        bar = _progress_bar(sum(sizes.values()), len(todo), progress)
+        tasks += renders  # last: analyses first, the pages of finished ones after
+        bar = _progress_bar(sum(sizes.values()), len(todo) + len(renders), progress)
         assembler = _Assembler(tasks)
         for tid, t in enumerate(tasks):
             ex.submit(tid, t)
@@ -1035,6 +1127,11 @@ def _run(paths, keys, out, settings, manifest, jobs, scheduler, split_s, progres
                 if rec.get("kind") == "finish":  # all segments in: merge them on a worker
                     assembler.tasks.append(rec)
                     ex.submit(len(assembler.tasks) - 1, rec, first=True)
+                    continue
+                if key not in stats:  # a render task: the analysis stays as recorded
+                    _record_render(manifest, rows[key], rec, digest, res, j, path, skipped)
+                    if on_result is not None:
+                        on_result(key, rec)
                     continue
                 row = {
                     "key": key,
@@ -1088,6 +1185,22 @@ def _run(paths, keys, out, settings, manifest, jobs, scheduler, split_s, progres
         for i, (path, key) in enumerate(zip(paths, keys, strict=True))
     ]
     return res
+
+
+def _record_render(manifest, row, rec, digest, res, j, path, skipped) -> None:
+    """Book a render task's result: its outputs added to the recording's manifest row (the
+    analysis' time and figures kept); a failure makes the recording failed in this run's
+    counts (the analysis stays done in the manifest)."""
+    if rec["status"] != "rendered":
+        res["n_skipped"] -= 1
+        skipped.discard(j)
+        res["n_failed"] += 1
+        res["failed"].append((str(path), rec["error"]))
+        return
+    listed = json.loads(row["outputs"] or "[]")
+    outputs = listed + [o for o in rec["outputs"] if o not in listed]
+    manifest.record({**row, "settings": digest, "outputs": json.dumps(outputs)})
+    res["n_rendered"] += 1
 
 
 def _progress_bar(total_h: float, n_files: int, show: bool):

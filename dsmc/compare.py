@@ -389,10 +389,13 @@ def compare_with_theory(
     out["k_theory"] = k_th
     # propagated from the calibration's standard error of eta (mean law), if it has one
     out["k_theory_err"] = 0.0
+    # the calibration's laws held at the range's end values (--extrapolate clamp)?
+    clamped = (
+        cor.kind == "stochastic" and cor.calibration.get("extrapolation", {}).get("mode") == "clamp"
+    )
     if cor.kind == "stochastic":
         mean = cor.calibration["laws"]["mean"]
         e_eta = mean.get("errors", {}).get("eta")
-        clamped = cor.calibration.get("extrapolation", {}).get("mode") == "clamp"
         if "eta" in mean["params"] and e_eta is not None and not clamped:
             out["k_theory_err"] = 2.0 * e_eta / (1.0 + mean["params"]["eta"]) ** 2
     out["k_theory_ald"] = k_ald  # asymptotic limit of the sampled ALD (may differ, see laws)
@@ -453,7 +456,7 @@ def compare_with_theory(
         if g_lo < lo or g_hi > hi:
             how = (
                 f"clamped to the range's end values ({n('extrapolate')} clamp)"
-                if cor.calibration.get("extrapolation", {}).get("mode") == "clamp"
+                if clamped
                 else "extrapolated"
             )
             notes.append(

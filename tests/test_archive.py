@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -396,3 +397,68 @@ def test_scheduler_unreachable_is_one_line(arch, tmp_path, capsys):
             ]
         )
     assert code == 2 and "cannot connect" in capsys.readouterr().err
+
+
+def _timeless(page: Path) -> str:
+    return re.sub(r'"(elapsed_s|x_real_time)":[-+.0-9e]+', "", page.read_text())
+
+
+def test_report_and_plot_added_to_a_finished_archive_analyse_nothing_again(
+    arch, tmp_path, capsys, monkeypatch
+):
+    """--report (then --plot) on a finished archive: the pages come from the stored results.
+    No recording is detected again (the pipeline is not called; the manifest's analysis
+    times, the CSV and JSON bytes stay), the pages equal those of a fresh --report run and
+    the summary line says what was done."""
+    import acoustics.pipeline
+
+    src = tmp_path / "a"
+    for k in ("day0/r0", "day0/r1", "day1/r0"):
+        (src / k).parent.mkdir(parents=True, exist_ok=True)
+        (src / f"{k}.wav").write_bytes((arch / f"{k}.wav").read_bytes())
+    out, fresh = tmp_path / "o", tmp_path / "fresh"
+    argv = ["analyse", str(src), "--jobs", "1"]
+    assert main([*argv, "--out", str(out)]) == 0
+    assert main([*argv, "--out", str(fresh), "--report"]) == 0
+    capsys.readouterr()
+    before = {r["key"]: r for r in archive.Manifest(out / "manifest.sqlite").rows()}
+    kept = {p: p.read_bytes() for p in out.rglob("*") if p.suffix in (".csv", ".json")}
+    calls = []
+    real = acoustics.pipeline.analyse_recording
+
+    def counting(*a, **kw):
+        calls.append(a)
+        return real(*a, **kw)
+
+    monkeypatch.setattr(acoustics.pipeline, "analyse_recording", counting)
+    assert main([*argv, "--out", str(out), "--report"]) == 0
+    err = capsys.readouterr().err
+    assert calls == []  # nothing detected again
+    assert "3 files: 0 ok, 0 failed, 3 skipped (done before) of which 3 given" in err
+    after = {r["key"]: r for r in archive.Manifest(out / "manifest.sqlite").rows()}
+    for k, r in before.items():
+        assert after[k]["finished"] == r["finished"] and after[k]["elapsed_s"] == r["elapsed_s"]
+        assert f"{k}.html" in json.loads(after[k]["outputs"])
+        page, ref = (_timeless(out / f"{k}.html"), _timeless(fresh / f"{k}.html"))
+        assert page == ref  # but for the two runs' times
+    assert all(p.read_bytes() == b for p, b in kept.items())
+    assert 'href="day1/r0.html"' in (out / "index.html").read_text()
+    # again: nothing left to write; then --plot: the figures only, still no detection
+    assert main([*argv, "--out", str(out), "--report"]) == 0
+    assert "3 skipped (done before);" in capsys.readouterr().err
+    (out / "day0/r1.html").unlink()
+    assert main([*argv, "--out", str(out), "--report", "--plot"]) == 0
+    assert "of which 3 given" in capsys.readouterr().err
+    assert calls == [] and all((out / f"{k}.png").is_file() for k in before)
+    assert (out / "day0/r1.html").is_file()
+    # a page not listed for this analysis (left from an earlier one) is written anew
+    r = after["day0/r0"]
+    m = archive.Manifest(out / "manifest.sqlite")
+    m.record({**r, "outputs": json.dumps(["day0/r0.csv", "day0/r0.json"])})
+    m.close()
+    (out / "day0/r0.html").write_text("stale")
+    assert main([*argv, "--out", str(out), "--report"]) == 0
+    assert calls == [] and (out / "day0/r0.html").read_text() != "stale"
+    # other analysis settings still redo every recording
+    assert main([*argv, "--out", str(out), "--report", "--snr-min", "9"]) == 0
+    assert len(calls) == 3

@@ -276,3 +276,22 @@ def test_extrapolation_is_reported(tmp_path, capsys):
         capsys,
     )
     assert "extrapolated" in s["fit_note"]  # <|g_n|> ~ 0.036 at T = 1e-3
+
+
+def test_clamp_mode_sets_the_note_and_the_exponent_error_together(tmp_path, capsys):
+    """The calibration's clamp mode, read once in dsmc.compare.compare_with_theory, drives
+    both the note (clamped, not extrapolated) and k_theory_err (eta's error does not carry
+    to a gas whose laws are held constant below the range)."""
+    d = cal.build_paper_calibration()
+    d["V_range_mps"] = [0.1, 1.4]
+    d["laws"]["mean"]["errors"] = {"eta": 0.01}
+    p = tmp_path / "c.json"
+    p.write_text(json.dumps(d))
+    argv = ["cool", "--cor", f"stochastic:{p}", "--particles", "2000", "--decades", "3"]
+    argv += ["--out", str(tmp_path / "T.csv"), "--json"]
+    s = _run_json(argv, capsys)
+    assert "the laws are extrapolated" in s["fit_note"] and "clamp" not in s["fit_note"]
+    assert s["k_theory_err"] == pytest.approx(2 * 0.01 / 1.16**2, rel=1e-12)
+    s = _run_json([*argv, "--extrapolate", "clamp"], capsys)
+    assert "clamped to the range's end values (--extrapolate clamp)" in s["fit_note"]
+    assert "extrapolated" not in s["fit_note"] and s["k_theory_err"] == 0.0

@@ -9,13 +9,19 @@ Interruptions (SIGINT, SIGTERM) run in a subprocess.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import json
 import os
+import pty
+import re
 import shutil
 import signal
+import struct
 import subprocess
 import sys
+import termios
+import threading
 import time
 from pathlib import Path
 
@@ -532,33 +538,102 @@ def _spawn(argv, cwd):
     )
 
 
+class _Terminal:
+    """A pty for a child's stderr, drained all the time by a thread (the child never waits
+    on a full terminal buffer: it runs at its own pace)."""
+
+    def __init__(self):
+        self.master, self.slave = pty.openpty()
+        fcntl.ioctl(self.slave, termios.TIOCSWINSZ, struct.pack("HHHH", 24, 160, 0, 0))
+        self.chunks: list[str] = []
+        self.thread = threading.Thread(target=self._drain, daemon=True)
+
+    def _drain(self):
+        while True:
+            try:
+                data = os.read(self.master, 65536)
+            except OSError:  # EIO: the child closed the terminal
+                return
+            if not data:
+                return
+            self.chunks.append(data.decode(errors="replace"))
+
+    def start(self):
+        os.close(self.slave)  # the child holds it now
+        self.thread.start()
+
+    def text(self) -> str:
+        return "".join(self.chunks)
+
+    def wait_for(self, proc, pattern: re.Pattern, timeout_s: float) -> str:
+        """The text so far once ``pattern`` is in it; fails if the child ends first."""
+        t_end = time.monotonic() + timeout_s
+        while time.monotonic() < t_end:
+            text = self.text()
+            if pattern.search(text):
+                return text
+            if proc.poll() is not None:
+                break
+            time.sleep(0.05)
+        pytest.fail(f"no {pattern.pattern!r} on the terminal (exit {proc.poll()}): {text[-500:]!r}")
+
+    def close(self):
+        self.thread.join(timeout=10.0)
+        os.close(self.master)
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_interrupted_cool_writes_the_curve_so_far(sig, tmp_path):
+    """A run that cannot finish before the signal (12 decades at eps = 0.999 and 20000
+    particles: ~4e8 collisions, minutes) is interrupted once its progress bar shows it
+    cooling: exit 130, the curve so far (every output time the bar showed, tau strictly
+    increasing, T falling but above the target), the summary and a line saying so, no
+    temporaries. stderr is a terminal (a pty) so that the progress bar is drawn."""
+    decades = 12
     out = tmp_path / "T.csv"
-    proc = _spawn(
-        [
-            "cool",
-            "--cor",
-            "constant:0.999",
-            "--particles",
-            "20000",
-            "--decades",
-            "6",
-            "--force",
-            "--out",
-            str(out),
-        ],
-        tmp_path,
+    argv = ["cool", "--cor", "constant:0.999", "--particles", "20000", "--decades", str(decades)]
+    argv += ["--force", "--seed", "2", "--out", str(out), "--json"]
+    term = _Terminal()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "bouncelab", *argv],
+        cwd=tmp_path,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=term.slave,
+        text=True,
     )
-    time.sleep(6.0)
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=120)
-    assert "Traceback" not in err and "internal error" not in err, err
-    assert proc.returncode == 130, err
-    assert not [p for p in tmp_path.iterdir() if ".part" in p.name]
-    if out.exists():  # interrupted during the run: the curve so far, said so
-        assert "curve so far" in err
-        assert len(pd.read_csv(out)) >= 2
+    term.start()
+    try:
+        # running: the bar has shown T falling (a cold numba cache compiles first)
+        text = term.wait_for(proc, re.compile(r"T = 0\.9[0-8]"), 240.0)
+        proc.send_signal(sig)
+        stdout, _ = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        term.close()
+    last = list(re.finditer(r"T = ([-+.0-9e]+), tau = ([-+.0-9e]+)", text))[-1]
+    text = term.text()
+    assert "Traceback" not in text and "internal error" not in text, text[-2000:]
+    assert proc.returncode == 130, text[-2000:]  # bouncelab.cli: 130 = interrupted
+    said = re.search(r"interrupted at T = ([-+.0-9e]+): wrote the curve so far to (\S+)", text)
+    assert said and said.group(2) == str(out), text[-2000:]
+    df = pd.read_csv(out)
+    assert list(df.columns) == ["tau", "T", "collisions_per_particle", "T_theory"]
+    tau, T, cpp = (df[c].to_numpy() for c in ("tau", "T", "collisions_per_particle"))
+    assert np.all(np.isfinite(df.to_numpy())) and tau[0] == 0.0 and T[0] == 1.0
+    assert np.all(np.diff(tau) > 0) and np.all(np.diff(cpp) >= 0) and np.all(T > 0)
+    assert tau[-1] >= float(last.group(2)) * (1 - 1e-3)  # every time the bar showed
+    assert 10.0**-decades < T[-1] < 0.99  # cooled, but stopped before the target
+    assert float(said.group(1)) == pytest.approx(T[-1], rel=1e-3)
+    summary = json.loads(stdout)
+    assert summary["reached_target"] is False
+    assert summary["T_final"] == pytest.approx(T[-1], rel=1e-9)
+    assert summary["decades_reached"] < decades
+    left = [p.name for p in tmp_path.iterdir()]
+    assert left == ["T.csv"], left  # no temporaries (.T.csv.*.part*)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])

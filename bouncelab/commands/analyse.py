@@ -358,6 +358,15 @@ def run(args) -> int:
     single = len(inputs) == 1
 
     def report(key, rec):
+        if rec["status"] == "rendered":  # done before: only its PNG/HTML written now
+            if single:
+                print(
+                    f"bouncelab analyse: {rec['summary']['path']}: done before with these "
+                    f"settings; wrote {', '.join(rec['outputs'])} from the stored results "
+                    "(not analysed again)",
+                    file=sys.stderr,
+                )
+            return
         if rec["status"] != "done":
             if not single:
                 print(f"bouncelab analyse: error: {one_line(rec['error'])}", file=sys.stderr)
@@ -403,6 +412,11 @@ def _summary_line(res: dict) -> str:
         f"bouncelab analyse: {res['n_files']} files: {res['n_done']} ok, {res['n_failed']} "
         f"failed, {res['n_skipped']} skipped (done before)"
     )
+    if res.get("n_rendered"):
+        head += (
+            f" of which {res['n_rendered']} given their --report/--plot outputs from the stored "
+            "results (not analysed again)"
+        )
     if xrt:
         head += (
             f"; {res['n_impacts']} impacts in {res['audio_s'] / 3600:.3f} h of audio in "
