@@ -106,8 +106,8 @@ def _audio_error(path, exc: Exception) -> AudioError:
 def probe(path: str | os.PathLike) -> AudioInfo:
     """Read the header of ``path``; raise :class:`AudioError` for anything unusable.
 
-    Checks: the file exists and is a regular file, is not empty, libsndfile can parse
-    it, it has at least one frame, and its sample rate is at least 8 kHz.
+    Checks: the file exists and is a regular file, is not empty, may be read (permission),
+    libsndfile can parse it, it has at least one frame, and its sample rate is at least 8 kHz.
     """
     path = Path(path)
     if not path.exists():
@@ -116,6 +116,12 @@ def probe(path: str | os.PathLike) -> AudioInfo:
         raise AudioError(f"{path}: not a regular file")
     if path.stat().st_size == 0:
         raise AudioError(f"{path}: empty file (0 bytes)")
+    try:  # libsndfile says only "System error." for a file it may not open
+        with open(path, "rb"):
+            pass
+    except OSError as exc:
+        why = (exc.strerror or type(exc).__name__).lower()
+        raise AudioError(f"{path}: cannot read the file ({why})") from None
     try:
         info = sf.info(str(path))
     except Exception as exc:  # soundfile raises LibsndfileError/RuntimeError/TypeError

@@ -9,7 +9,9 @@ Interruptions (SIGINT, SIGTERM) run in a subprocess.
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
+import functools
 import hashlib
 import json
 import os
@@ -648,6 +650,156 @@ def test_interrupted_synth_leaves_nothing(sig, tmp_path):
     assert proc.returncode in (0, 130), err
     left = sorted(p.name for p in tmp_path.iterdir())
     assert left in (["r.wav", "s.toml"], ["s.toml"]), left
+
+
+# ------------------------------------------------------------------ permissions
+# Root ignores mode bits, so as root the CLI runs as the unprivileged user 65534 (nobody),
+# through setpriv or runuser; not as root, mode bits (chmod) deny the access to ourselves.
+NOBODY = 65534
+_IMPORTS = "import bouncelab, numba, numpy, pandas, scipy, soundfile, matplotlib, tqdm"
+
+
+def _drop_privileges() -> list[str] | None:
+    """The command prefix that runs a program as user/group 65534, or None if none here."""
+    if shutil.which("setpriv"):
+        return ["setpriv", f"--reuid={NOBODY}", f"--regid={NOBODY}", "--clear-groups"]
+    if shutil.which("runuser"):
+        return ["runuser", "-u", "nobody", "--"]
+    return None
+
+
+@functools.cache
+def _unprivileged_python(prefix: tuple[str, ...]) -> tuple[str, str]:
+    """``(python, PYTHONPATH)`` of a Python the unprivileged user can run (with the
+    command ``prefix``) that imports bouncelab and its dependencies; else skip, saying why.
+
+    This interpreter first; if its files are not the user's to read (a venv made from
+    an interpreter under /root), the system's python3 of the same version with this
+    interpreter's site-packages on PYTHONPATH (same minor version: the same ABI).
+    """
+    tried = []
+    # this process's package folders (a venv's, or those on its PYTHONPATH), not its stdlib
+    sites = [p for p in sys.path if Path(p).name in ("site-packages", "dist-packages")]
+    path = os.pathsep.join([str(ROOT), *dict.fromkeys(sites)])
+    version = f"{sys.version_info[0]}.{sys.version_info[1]}"
+    check = f"import sys; assert sys.version_info[:2] == {tuple(sys.version_info[:2])}; {_IMPORTS}"
+    candidates = [sys.executable]
+    candidates += [p for p in (f"/usr/bin/python{version}", "/usr/bin/python3") if Path(p).exists()]
+    env = {"PATH": "/usr/bin:/bin", "HOME": "/tmp", "PYTHONDONTWRITEBYTECODE": "1"}
+    for python in dict.fromkeys(candidates):
+        r = subprocess.run(
+            [*prefix, python, "-c", check],
+            env={**env, "PYTHONPATH": path},
+            cwd="/tmp",
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        if r.returncode == 0:
+            return python, path
+        tried.append(f"{python}: {(r.stderr.strip().splitlines() or ['?'])[-1]}")
+    why = "; ".join(tried)
+    pytest.skip(f"no Python that the unprivileged user can run imports bouncelab: {why}")
+
+
+@pytest.fixture
+def unprivileged(base):
+    """A folder in /tmp that the unprivileged user can enter, and how to run the CLI there.
+
+    ``w``: a folder the user may write; ``ro``: one it may not; readable copies of the
+    inputs (rec.wav, synth.toml, c.json) and unreadable ones (secret.*). Yields
+    ``(folder, argv start of the CLI, env)``.
+    """
+    import tempfile
+
+    d = Path(tempfile.mkdtemp(prefix="bouncelab-perm-", dir="/tmp"))
+    os.chmod(d, 0o755)  # mkdtemp's 0700 would keep the user out
+    root = os.geteuid() == 0
+    try:
+        for sub in ("w", "ro", "cache"):
+            (d / sub).mkdir()
+        for name, secret in (("rec.wav", "secret.wav"), ("synth.toml", "secret.toml")):
+            shutil.copy(base / name, d / name)
+            shutil.copy(base / name, d / secret)
+        (d / "c.json").write_text(json.dumps(_calibration()))
+        shutil.copy(d / "c.json", d / "secret.json")
+        for p in d.iterdir():
+            os.chmod(p, 0o644 if p.is_file() else 0o755)
+        if root:
+            prefix = _drop_privileges()
+            if prefix is None:
+                pytest.skip("running as root and neither setpriv nor runuser is installed")
+            for sub in ("w", "cache"):
+                os.chown(d / sub, NOBODY, NOBODY)  # ro stays root's, 0755
+            for p in d.glob("secret.*"):
+                os.chmod(p, 0o600)  # root's
+        else:
+            prefix = []
+            os.chmod(d / "ro", 0o555)
+            for p in d.glob("secret.*"):
+                os.chmod(p, 0o000)
+        env = {
+            "PATH": os.environ.get("PATH", "/usr/bin:/bin"),
+            "HOME": str(d / "cache"),
+            "LANG": "C.UTF-8",
+            "PYTHONDONTWRITEBYTECODE": "1",
+            "NUMBA_CACHE_DIR": str(d / "cache" / "numba"),
+            "MPLCONFIGDIR": str(d / "cache" / "mpl"),
+        }
+        python, env["PYTHONPATH"] = _unprivileged_python(tuple(prefix))
+        yield d, [*prefix, python, "-m", "bouncelab"], env
+    finally:
+        for p in (d / "ro", *d.glob("secret.*")):
+            with contextlib.suppress(OSError):
+                os.chmod(p, 0o755 if p.is_dir() else 0o644)
+        shutil.rmtree(d, ignore_errors=True)
+
+
+COOL_SMALL = ["--particles", "500", "--decades", "1"]
+PERMISSION_CASES = [
+    # (id, argv, the path the message names)
+    ("analyse-out-folder", ["analyse", "rec.wav", "--out", "ro"], "ro"),
+    ("analyse-out-subfolder", ["analyse", "rec.wav", "--out", "ro/res"], "ro"),
+    ("analyse-input", ["analyse", "secret.wav", "--out", "w/res"], "secret.wav"),
+    ("synth-out-folder", ["synth", "synth.toml", "--out", "ro/r.wav"], "ro"),
+    ("synth-input", ["synth", "secret.toml", "--out", "w/r.wav"], "secret.toml"),
+    ("cool-out-folder", ["cool", "--cor", "constant:0.9", *COOL_SMALL, "--out", "ro/T.csv"], "ro"),
+    (
+        "cool-input",
+        ["cool", "--cor", "stochastic:secret.json", *COOL_SMALL, "--out", "w/T.csv"],
+        "secret.json",
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    ("argv", "named"), [c[1:] for c in PERMISSION_CASES], ids=[c[0] for c in PERMISSION_CASES]
+)
+def test_permission_denied_is_one_line_and_writes_nothing(argv, named, unprivileged):
+    """An output folder the user may not write, an input it may not read: exit 2, one line
+    naming the path and "permission denied", no output, no temporary, inputs unchanged."""
+    d, cli, env = unprivileged
+    before = _listing(d)
+    r = subprocess.run([*cli, *argv], cwd=d, env=env, capture_output=True, text=True, timeout=300)
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert r.returncode == 2, r.stderr
+    assert len(lines) == 1 and lines[0].startswith(f"bouncelab {argv[0]}: error: "), lines
+    assert named in lines[0] and "permission denied" in lines[0].lower(), lines[0]
+    assert "internal error" not in r.stderr and "Traceback" not in r.stderr
+    assert _listing(d) == before  # nothing written, nothing left, inputs unchanged
+
+
+def _listing(d: Path) -> dict:
+    """Every file and folder under ``d`` (hidden ones too) with its content hash; the
+    caches of the unprivileged Python (numba, matplotlib) left out."""
+    got = {}
+    for p in sorted(d.rglob("*")):
+        rel = p.relative_to(d)
+        if rel.parts[0] == "cache":
+            continue
+        is_file = p.is_file() and os.access(p, os.R_OK)
+        got[str(rel)] = hashlib.sha256(p.read_bytes()).hexdigest() if is_file else p.is_dir()
+    return got
 
 
 # ------------------------------------------------------------------ property-based tests
