@@ -8,7 +8,9 @@
    size, ``mtime_ns``, content hash (SHA-256 of the bytes), the hash of the analysis
    settings, the status (``done``/``failed``), the error and the outputs. A rerun skips a
    recording that is done with the same settings and unchanged (same size and mtime, or
-   same content hash) and redoes the rest. A recording is marked done only after its
+   same content hash) and redoes the rest. The output choices (``plot``, ``report``) are
+   not analysis settings: a done recording that lacks the PNG/HTML asked for now gets them
+   from its stored results (:func:`render_outputs`), without detecting again. A recording is marked done only after its
    outputs are in place (each written atomically), so an interrupted run -- Ctrl-C,
    ``kill -9``, power cut -- loses nothing that had finished.
 3. Tasks (:func:`analyse_task`: one whole recording, or one segment of the blocks of a
@@ -68,6 +70,7 @@ __all__ = [
     "detect_segment",
     "merge_segments",
     "finish_segments",
+    "render_outputs",
     "manifest_counts",
     "default_jobs",
     "expand_inputs",

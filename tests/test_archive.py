@@ -462,3 +462,13 @@ def test_report_and_plot_added_to_a_finished_archive_analyse_nothing_again(
     # other analysis settings still redo every recording
     assert main([*argv, "--out", str(out), "--report", "--snr-min", "9"]) == 0
     assert len(calls) == 3
+
+
+def test_report_added_to_one_finished_recording_says_so(arch, tmp_path, capsys):
+    rec, out = arch / "day0" / "r0.wav", tmp_path / "o"
+    assert main(["analyse", str(rec), "--out", str(out)]) == 0
+    capsys.readouterr()
+    assert main(["analyse", str(rec), "--out", str(out), "--report"]) == 0
+    err = capsys.readouterr().err
+    assert "done before with these settings; wrote r0.html from the stored results" in err
+    assert "<canvas" in (out / "r0.html").read_text()
