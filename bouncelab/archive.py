@@ -10,9 +10,10 @@
    recording that is done with the same settings and unchanged (same size and mtime, or
    same content hash) and redoes the rest. The output choices (``plot``, ``report``) are
    not analysis settings: a done recording that lacks the PNG/HTML asked for now gets them
-   from its stored results (:func:`render_outputs`), without detecting again. A recording is marked done only after its
-   outputs are in place (each written atomically), so an interrupted run -- Ctrl-C,
-   ``kill -9``, power cut -- loses nothing that had finished.
+   from its stored results (:func:`render_outputs`), without detecting again. A
+   recording is marked done only after its outputs are in place (each written
+   atomically), so an interrupted run -- Ctrl-C, ``kill -9``, power cut -- loses nothing
+   that had finished.
 3. Tasks (:func:`analyse_task`: one whole recording, or one segment of the blocks of a
    long recording, see below) run in a process pool (:mod:`concurrent.futures`, start
    method ``forkserver`` where available, else ``spawn``: a forked numba/threads state is
