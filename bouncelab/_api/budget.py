@@ -195,8 +195,8 @@ def budget(
 
 
 def _recording(path: Path, *, channel, bins) -> BudgetResult:
-    from acoustics.recording_budget import recording_budget
     from acoustics.pipeline import analyse_recording
+    from acoustics.recording_budget import recording_budget
 
     t0 = time.perf_counter()
     if path.suffix.lower() == ".parquet":  # the table of `bouncelab analyse` on an archive
