@@ -177,16 +177,13 @@ class SpeedModel:
         errs = {"mass_kg": self.ball_mass_err_kg, "radius_m": self.ball_radius_err_m}
         return {k: v for k, v in errs.items() if v is not None} or None
 
-    def check(self, *, g_mps2: float = G_MPS2, names: Mapping[str, str] | None = None) -> None:
+    def check(self, *, g_mps2: float = G_MPS2) -> None:
         """Check the model's parameters; nothing is built.
 
         Parameters
         ----------
         g_mps2 : float
             Gravitational acceleration in m/s^2.
-        names : mapping, optional
-            How messages call each field (the command-line tool passes its option names);
-            default the field names.
 
         Raises
         ------
@@ -195,39 +192,34 @@ class SpeedModel:
             alone, a value out of range, or a ball whose mean density points to a unit
             mistake (:func:`model.drag.check_ball_density`).
         """
-        n = _namer(names)
         mass, radius = self.ball_mass_kg, self.ball_radius_m
         if mass is None and radius is None:
-            given = [n(k) for k in _AIR if getattr(self, k) is not None]
+            given = [f"`{k}`" for k in _AIR if getattr(self, k) is not None]
             if given:
-                raise ParameterError(
-                    f"{', '.join(given)} need {n('ball_mass_kg')} and {n('ball_radius_m')}"
-                )
+                raise ParameterError(f"{', '.join(given)} need `ball_mass_kg` and `ball_radius_m`")
         elif mass is None or radius is None:
             raise ParameterError(
-                f"the drag correction needs both {n('ball_mass_kg', ' KG')} and "
-                f"{n('ball_radius_m', ' M')}"
+                "the drag correction needs both `ball_mass_kg` and `ball_radius_m`"
             )
         else:
-            self._check_ball(mass, radius, g_mps2, n)
+            self._check_ball(mass, radius, g_mps2)
         errs = {"mass": self.ball_mass_err_kg, "radius": self.ball_radius_err_m}
         if all(v is None for v in errs.values()):
             return
         if not self.drag:
             raise ParameterError(
-                f"{n('ball_mass_err_kg')}/{n('ball_radius_err_m')} need "
-                f"{n('ball_mass_kg')} and {n('ball_radius_m')}"
+                "`ball_mass_err_kg`/`ball_radius_err_m` need `ball_mass_kg` and `ball_radius_m`"
             )
         for k, e in errs.items():
             if e is None:
                 continue
             unit = "kg" if k == "mass" else "m"
             if not (math.isfinite(e) and e >= 0):
-                raise ParameterError(f"{n(f'ball_{k}_err_{unit}')} must be >= 0, got {e!r}")
+                raise ParameterError(f"`ball_{k}_err_{unit}` must be >= 0, got {e!r}")
             moved = {"mass": mass, "radius": radius, k: getattr(self, f"ball_{k}_{unit}") + e}
-            self._check_ball(moved["mass"], moved["radius"], g_mps2, n)
+            self._check_ball(moved["mass"], moved["radius"], g_mps2)
 
-    def _check_ball(self, mass, radius, g_mps2, n) -> None:
+    def _check_ball(self, mass, radius, g_mps2) -> None:
         from model.drag import check_ball_density
 
         speed_maps(g_mps2=g_mps2, **{**self.drag_kwargs(), "mass_kg": mass, "radius_m": radius})
@@ -235,7 +227,7 @@ class SpeedModel:
             check_ball_density(mass_kg=mass, radius_m=radius)
         except ParameterError as exc:
             raise ParameterError(
-                f"{n('ball_mass_kg')} {mass:g} {n('ball_radius_m')} {radius:g}: {exc}"
+                f"`ball_mass_kg` {mass:g} `ball_radius_m` {radius:g}: {exc}"
             ) from None
 
     def hooks(self, *, g_mps2: float) -> SpeedHooks:
@@ -266,12 +258,3 @@ class SpeedModel:
                 "first order; common to all impacts)"
             )
         return SpeedHooks(speed, launch, desc, variants)
-
-
-def _namer(names: Mapping[str, str] | None) -> Callable[..., str]:
-    """``n(field, metavar="")``: the name of a field in a message."""
-
-    def n(field: str, metavar: str = "") -> str:
-        return names[field] + metavar if names and field in names else field
-
-    return n

@@ -22,16 +22,37 @@ __all__ = ["FLAGS", "flag_words", "one_line", "environment_error"]
 FLAGS: dict[str, dict[str, str]] = {
     "analyse": {
         "allow_truncated=True": "--allow-truncated",  # acoustics.pipeline
+        # acoustics.speed.SpeedModel
+        "ball_mass_kg": "--ball-mass",
+        "ball_radius_m": "--ball-radius",
+        "air_density_kgpm3": "--air-density",
+        "air_viscosity_Pas": "--air-viscosity",
+        "drag_coefficient": "--drag-coefficient",
+        "ball_mass_err_kg": "--ball-mass-err",
+        "ball_radius_err_m": "--ball-radius-err",
     },
     "fit": {  # the flag --extrapolate is cool's
-        "bins": "--bins",  # model.calibrate
+        "bins": "--bins",  # model.calibrate, bouncelab._api.fit
         "min_samples": "--min-samples",
+        "dV_mps": "--dV",
+        "n_boot": "--n-boot",
+        "keep_flagged": "--keep-flagged",
         # the calibration's extrapolation warnings speak of the cooling run
         "dsmc.cooling.run_cooling": "`bouncelab cool`",
         'extrapolation.mode="clamp"': "--extrapolate clamp",
     },
     "cool": {
         "tau_max": "--until-tau",  # dsmc.cooling
+        # dsmc.compare
+        "cor": "--cor",
+        "extrapolate": "--extrapolate",
+        "n_particles": "--particles",
+        "decades": "--decades",
+        "until_T": "--until",
+        "until_tau": "--until-tau",
+        "window_decades": "--window",
+        "kernel": "--kernel",
+        "threads": "--threads",
     },
 }
 

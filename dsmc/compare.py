@@ -14,8 +14,9 @@ The comparison ``bouncelab cool`` reports, reachable from Python:
   the same fits to the numeric kinetic-theory curve (:mod:`dsmc.theory`), and returns the
   summary and the theory curve; :func:`cooling_table` is the curve as a table.
 
-Messages name the parameters; a ``names`` mapping (the command-line tool passes its
-option names) renames them. Units: ``m = 1``, ``n sigma^2 = 1``, ``T0 = 1``.
+Messages name the parameters in backticks, as Python writes them; the command-line tool
+shows them as its flags (:func:`bouncelab.messages.flag_words`).
+Units: ``m = 1``, ``n sigma^2 = 1``, ``T0 = 1``.
 
 References
 ----------
@@ -26,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping
 
 import numpy as np
 import pandas as pd
@@ -47,14 +47,7 @@ DECADES_DEFAULT = 4.0  # a run without a stop cools by four decades of T (the pa
 MAX_WINDOW_DECADES = 30.0  # a fit window of more decades than any run reaches is a mistake
 
 
-def _namer(names: Mapping[str, str] | None):
-    def n(field: str) -> str:
-        return names[field] if names and field in names else field
-
-    return n
-
-
-def cor_law(spec, *, extrapolate: str = "none", names: Mapping[str, str] | None = None):
+def cor_law(spec, *, extrapolate: str = "none"):
     """The COR law of a specification.
 
     Parameters
@@ -67,8 +60,6 @@ def cor_law(spec, *, extrapolate: str = "none", names: Mapping[str, str] | None 
     extrapolate : {"none", "clamp"}
         Stochastic law outside its calibrated speed range: used as fitted ("none") or
         held at the value at the nearer end of the range ("clamp").
-    names : mapping, optional
-        How messages name ``cor`` (the command-line tool passes ``{"cor": "--cor"}``).
 
     Returns
     -------
@@ -87,31 +78,28 @@ def cor_law(spec, *, extrapolate: str = "none", names: Mapping[str, str] | None 
     >>> cor_law("viscoelastic:2")  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    model.errors.ParameterError: cor viscoelastic:2: beta must be in [0, 1] ...
+    model.errors.ParameterError: `cor` viscoelastic:2: beta must be in [0, 1] ...
     """
     from dsmc import laws
     from model.calibration import load_calibration, paper_calibration
 
-    n = _namer(names)
     if isinstance(spec, laws.CorModel):
         return spec
     if extrapolate not in ("none", "clamp"):
-        raise ParameterError(f"{n('extrapolate')}: 'none' or 'clamp', got {extrapolate!r}")
+        raise ParameterError(f"`extrapolate`: 'none' or 'clamp', got {extrapolate!r}")
     if not isinstance(spec, str) or not spec.strip():
-        raise ParameterError(
-            f"{n('cor')}: give constant:EPS, viscoelastic[:BETA] or stochastic[:FILE]"
-        )
+        raise ParameterError("`cor`: give constant:EPS, viscoelastic[:BETA] or stochastic[:FILE]")
     kind, _, arg = spec.strip().partition(":")
     kind = kind.lower()
     if kind == "constant":
         if not arg:
-            raise ParameterError(f"{n('cor')} constant needs a value, e.g. constant:0.9")
+            raise ParameterError("`cor` constant needs a value, e.g. constant:0.9")
         try:
             eps = float(arg)
         except ValueError:
-            raise ParameterError(f"{n('cor')} constant:{arg}: {arg!r} is not a number") from None
+            raise ParameterError(f"`cor` constant:{arg}: {arg!r} is not a number") from None
         if not math.isfinite(eps):
-            raise ParameterError(f"{n('cor')} constant:{arg}: must be finite")
+            raise ParameterError(f"`cor` constant:{arg}: must be finite")
         return laws.constant(eps)
     if kind == "viscoelastic":
         if not arg:
@@ -119,12 +107,10 @@ def cor_law(spec, *, extrapolate: str = "none", names: Mapping[str, str] | None 
         try:
             beta = float(arg)
         except ValueError:
-            raise ParameterError(
-                f"{n('cor')} viscoelastic:{arg}: {arg!r} is not a number"
-            ) from None
+            raise ParameterError(f"`cor` viscoelastic:{arg}: {arg!r} is not a number") from None
         if not (math.isfinite(beta) and 0 <= beta <= 1):
             raise ParameterError(
-                f"{n('cor')} viscoelastic:{arg}: beta must be in [0, 1] s^(1/5) m^(-1/5) "
+                f"`cor` viscoelastic:{arg}: beta must be in [0, 1] s^(1/5) m^(-1/5) "
                 f"(a steel ball has {PAPER_BETA})"
             )
         return laws.viscoelastic(beta)
@@ -136,8 +122,7 @@ def cor_law(spec, *, extrapolate: str = "none", names: Mapping[str, str] | None 
             calib["extrapolation"]["mode"] = "clamp"
         return laws.stochastic(calib)
     raise ParameterError(
-        f"{n('cor')}: unknown law {kind!r}; use constant:EPS, viscoelastic[:BETA] or "
-        "stochastic[:FILE]"
+        f"`cor`: unknown law {kind!r}; use constant:EPS, viscoelastic[:BETA] or stochastic[:FILE]"
     )
 
 
@@ -169,7 +154,7 @@ class CoolingSettings:
     >>> CoolingSettings(n_particles=1).check()
     Traceback (most recent call last):
     ...
-    model.errors.ParameterError: n_particles: need 2..2e+08 with kernel blocked (memory), got 1
+    model.errors.ParameterError: `n_particles`: need 2..2e+08 with `kernel` blocked (memory), got 1
     """
 
     n_particles: int = 100_000
@@ -187,27 +172,25 @@ class CoolingSettings:
             return self.until_T
         return 10.0 ** -(DECADES_DEFAULT if self.decades is None else self.decades)
 
-    def check_stop(self, *, names: Mapping[str, str] | None = None) -> None:
+    def check_stop(self) -> None:
         """Refuse a stop (``decades``, ``until_T``, ``until_tau``) out of range."""
         from dsmc import cooling
 
-        n = _namer(names)
         top = cooling.MAX_DECADES
         if self.decades is not None and self.until_T is not None:
-            raise ParameterError(f"give {n('decades')} or {n('until_T')}, not both")
+            raise ParameterError("give `decades` or `until_T`, not both")
         if self.decades is not None and not (0 < self.decades <= top):
-            raise ParameterError(f"{n('decades')}: must be in (0, {top}], got {self.decades:g}")
+            raise ParameterError(f"`decades`: must be in (0, {top}], got {self.decades:g}")
         if self.until_T is not None and not (10.0**-top <= self.until_T < 1):
             raise ParameterError(
-                f"{n('until_T')}: must be a temperature in [1e-{top}, 1) (T0 = 1), "
-                f"got {self.until_T:g}"
+                f"`until_T`: must be a temperature in [1e-{top}, 1) (T0 = 1), got {self.until_T:g}"
             )
         if self.until_tau is not None and not (
             math.isfinite(self.until_tau) and self.until_tau > 0
         ):
-            raise ParameterError(f"{n('until_tau')}: must be > 0, got {self.until_tau:g}")
+            raise ParameterError(f"`until_tau`: must be > 0, got {self.until_tau:g}")
 
-    def check(self, *, names: Mapping[str, str] | None = None) -> None:
+    def check(self) -> None:
         """Refuse options out of range (:meth:`check_stop` first), naming the parameter.
 
         Raises
@@ -216,27 +199,25 @@ class CoolingSettings:
         """
         from dsmc import blocked, cooling
 
-        n = _namer(names)
-        self.check_stop(names=names)
+        self.check_stop()
         w = self.window_decades
         if not (math.isfinite(w) and 0 < w <= MAX_WINDOW_DECADES):
             raise ParameterError(
-                f"{n('window_decades')}: must be > 0 decades (at most "
-                f"{MAX_WINDOW_DECADES:g}), got {w:g}"
+                f"`window_decades`: must be > 0 decades (at most {MAX_WINDOW_DECADES:g}), got {w:g}"
             )
         if self.kernel not in cooling.MAX_PARTICLES:
             raise ParameterError(
-                f"{n('kernel')}: one of {sorted(cooling.MAX_PARTICLES)}, got {self.kernel!r}"
+                f"`kernel`: one of {sorted(cooling.MAX_PARTICLES)}, got {self.kernel!r}"
             )
         n_max = cooling.MAX_PARTICLES[self.kernel]
         if not 2 <= self.n_particles <= n_max:
             raise ParameterError(
-                f"{n('n_particles')}: need 2..{n_max:.0e} with {n('kernel')} {self.kernel} "
+                f"`n_particles`: need 2..{n_max:.0e} with `kernel` {self.kernel} "
                 f"(memory), got {self.n_particles}"
             )
         n_cores = blocked.max_threads()
         if self.threads is not None and not (1 <= self.threads <= n_cores):
-            raise ParameterError(f"{n('threads')}: must be in 1..{n_cores}, got {self.threads}")
+            raise ParameterError(f"`threads`: must be in 1..{n_cores}, got {self.threads}")
 
 
 def work_estimate(cor, settings: CoolingSettings) -> tuple[float, float]:
@@ -267,9 +248,7 @@ def work_estimate(cor, settings: CoolingSettings) -> tuple[float, float]:
     return cpp, 0.5 * cpp * settings.n_particles
 
 
-def check_run(
-    cor, settings: CoolingSettings, *, spec=None, names: Mapping[str, str] | None = None
-) -> tuple[float, float]:
+def check_run(cor, settings: CoolingSettings, *, spec=None) -> tuple[float, float]:
     """Refuse a run that cannot give a result; returns :func:`work_estimate`.
 
     Parameters
@@ -278,8 +257,6 @@ def check_run(
     settings : CoolingSettings
     spec : str, optional
         The specification the law came from, for messages (default its label).
-    names : mapping, optional
-        How messages name the parameters.
 
     Raises
     ------
@@ -292,19 +269,18 @@ def check_run(
     """
     from dsmc import cooling
 
-    n = _namer(names)
     try:
         cooling.check_speed_range(cor, 1.0, settings.T_stop, 1.0)
     except ParameterError as exc:
         raise ParameterError(
-            f"{n('cor')} {cor.label if spec is None else spec}: {exc} [options: "
-            f"{n('extrapolate')} clamp, or {n('decades')}/{n('until_T')}]"
+            f"`cor` {cor.label if spec is None else spec}: {exc} [options: "
+            f"`extrapolate` clamp, or `decades`/`until_T`]"
         ) from None
     cpp, total = work_estimate(cor, settings)
     if not math.isfinite(total):
         raise ResourceError(
             f"{cor.label}: the gas does not cool down to the target temperature (<1 - eps^2> "
-            f"<= 0 on the way); give {n('until_tau')} to bound the run"
+            f"<= 0 on the way); give `until_tau` to bound the run"
         )
     return cpp, total
 
@@ -321,9 +297,7 @@ def cooling_table(run, T_theory) -> pd.DataFrame:
     )
 
 
-def compare_with_theory(
-    run, cor, *, window_decades: float = 2.0, names: Mapping[str, str] | None = None
-) -> tuple[dict, np.ndarray]:
+def compare_with_theory(run, cor, *, window_decades: float = 2.0) -> tuple[dict, np.ndarray]:
     """Fits of a cooling run and of kinetic theory over the same window.
 
     ``k`` (with ``tau0``) is fitted as ``T0/(1 + tau/tau0)^k`` over the last
@@ -342,8 +316,6 @@ def compare_with_theory(
         Its COR law.
     window_decades : float
         Decades of T at the end of the run that the fits use.
-    names : mapping, optional
-        How the notes name parameters (``extrapolate``).
 
     Returns
     -------
@@ -360,7 +332,6 @@ def compare_with_theory(
     """
     from dsmc import cooling, theory
 
-    n = _namer(names)
     window = window_decades
     run_ = run
 
@@ -455,7 +426,7 @@ def compare_with_theory(
         out["typical_gn_range"] = [g_lo, g_hi]
         if g_lo < lo or g_hi > hi:
             how = (
-                f"clamped to the range's end values ({n('extrapolate')} clamp)"
+                "clamped to the range's end values (`extrapolate` clamp)"
                 if clamped
                 else "extrapolated"
             )
@@ -463,8 +434,11 @@ def compare_with_theory(
                 f"typical normal speeds {g_lo:.3g}..{g_hi:.3g} leave the calibrated range "
                 f"V = {lo:g}..{hi:g} m/s: the laws are {how}"
             )
-    if notes:
-        out["fit_note"] = "; ".join([out["fit_note"], *notes]).strip("; ")
+    if notes:  # each reason once (theory, exponent and fit can fail for the same one)
+        parts = []
+        for note in notes:
+            parts += [p for p in note.split("; ") if p and p not in parts]
+        out["fit_note"] = "; ".join([out["fit_note"], *parts]).strip("; ")
     out.update(
         T_final=float(run_.T[-1]),
         tau_final=float(run_.tau[-1]),

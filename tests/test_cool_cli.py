@@ -295,3 +295,13 @@ def test_clamp_mode_sets_the_note_and_the_exponent_error_together(tmp_path, caps
     s = _run_json([*argv, "--extrapolate", "clamp"], capsys)
     assert "clamped to the range's end values (--extrapolate clamp)" in s["fit_note"]
     assert "extrapolated" not in s["fit_note"] and s["k_theory_err"] == 0.0
+
+
+def test_a_reason_is_noted_once(tmp_path):
+    """Theory, exponent and fit fail for the same reason: the note says it once."""
+    from bouncelab import cool
+
+    res = cool("stochastic", particles=500, decades=1.0, seed=1, extrapolate="clamp")
+    parts = res.summary["fit_note"].split("; ")
+    assert len(parts) == len(set(parts)), res.summary["fit_note"]
+    assert any("clamped gas does not cool" in p for p in parts)

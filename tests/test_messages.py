@@ -16,7 +16,7 @@ from bouncelab.cli import main
 from bouncelab.messages import FLAGS, flag_words
 
 ROOT = Path(__file__).resolve().parents[1]
-FLAG = re.compile(r"(?<![\w-])--[a-z][a-z0-9-]*")
+FLAG = re.compile(r"(?<![\w-])--[a-zA-Z][a-zA-Z0-9-]*")
 
 
 def _string_constants(tree):

@@ -11,6 +11,7 @@ import pandas as pd
 
 from bouncelab._api._common import check_seed
 from dsmc.compare import CoolingSettings
+from model.errors import ParameterError
 
 __all__ = ["CoolingResult", "CoolingSettings", "cool"]
 
@@ -65,6 +66,14 @@ class CoolingResult:
         from bouncelab.outputs import write_csv
 
         write_csv(self.curve, path, float_format="%.10g")
+
+
+def _in_api_words(check, *args, **kwargs):
+    """Call ``check``; its messages name ``CoolingSettings.n_particles`` as ``particles``."""
+    try:
+        return check(*args, **kwargs)
+    except ParameterError as exc:
+        raise ParameterError(str(exc).replace("`n_particles`", "`particles`")) from None
 
 
 def cool(
@@ -151,12 +160,11 @@ def cool(
     >>> bouncelab.cool("constant:0.9", particles=1)
     Traceback (most recent call last):
     ...
-    model.errors.ParameterError: particles: need 2..2e+08 with kernel blocked (memory), got 1
+    model.errors.ParameterError: `particles`: need 2..2e+08 with `kernel` blocked (memory), got 1
     """
     from dsmc import cooling
     from dsmc.compare import check_run, compare_with_theory, cooling_table, cor_law
 
-    names = {"n_particles": "particles"}
     settings = CoolingSettings(
         n_particles=particles,
         decades=decades,
@@ -166,10 +174,10 @@ def cool(
         kernel=kernel,
         threads=threads,
     )
-    settings.check(names=names)
+    _in_api_words(settings.check)
     seed = check_seed(seed)
     law = cor_law(cor, extrapolate=extrapolate)
-    check_run(law, settings, spec=cor if isinstance(cor, str) else None, names=names)
+    _in_api_words(check_run, law, settings, spec=cor if isinstance(cor, str) else None)
     run = cooling.run_cooling(
         law,
         n_particles=particles,

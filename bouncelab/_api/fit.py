@@ -5,7 +5,6 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -25,46 +24,36 @@ MAX_BINS = 10_000
 PLOT_NAMES = ("eps_vs_V.png", "histograms.png", "sigma_r.png", "laws.png", "gof.png")
 
 
-def _namer(names):
-    return lambda f: names[f] if names and f in names else f
-
-
-def check_fit_options(
-    *, dV_mps, n_boot, min_samples, bins=12, names: Mapping[str, str] | None = None
-) -> None:
-    """Refuse fit options out of range, naming the parameter (``names`` renames them).
+def check_fit_options(*, dV_mps, n_boot, min_samples, bins=12) -> None:
+    """Refuse fit options out of range, naming the parameter.
 
     Raises
     ------
     ParameterError
     """
-    n = _namer(names)
     if not (isinstance(dV_mps, (int, float, np.number)) and math.isfinite(dV_mps) and dV_mps > 0):
-        raise ParameterError(f"{n('dV_mps')}: must be > 0 (m/s), got {dV_mps}")
+        raise ParameterError(f"`dV_mps`: must be > 0 (m/s), got {dV_mps}")
     if n_boot < MIN_BOOT:
         raise ParameterError(
-            f"{n('n_boot')}: need >= {MIN_BOOT} resamples for usable errors, got {n_boot}"
+            f"`n_boot`: need >= {MIN_BOOT} resamples for usable errors, got {n_boot}"
         )
     if n_boot > MAX_BOOT:
         raise ParameterError(
-            f"{n('n_boot')}: at most 1e6 resamples (more do not sharpen an error), got {n_boot}"
+            f"`n_boot`: at most 1e6 resamples (more do not sharpen an error), got {n_boot}"
         )
     if min_samples < MIN_SAMPLES:
-        raise ParameterError(f"{n('min_samples')}: must be >= {MIN_SAMPLES}, got {min_samples}")
+        raise ParameterError(f"`min_samples`: must be >= {MIN_SAMPLES}, got {min_samples}")
     if isinstance(bins, (int, np.integer)) and not isinstance(bins, bool):
         if not 1 <= bins <= MAX_BINS:
-            raise ParameterError(
-                f"{n('bins')}: the number of bins must be in 1..{MAX_BINS}, got {bins}"
-            )
+            raise ParameterError(f"`bins`: the number of bins must be in 1..{MAX_BINS}, got {bins}")
         return
     edges = np.asarray(bins, dtype=float) if not isinstance(bins, str) else np.zeros(0)
     if edges.ndim != 1 or edges.size < 2 or not np.all(np.isfinite(edges)):
         raise ParameterError(
-            f"{n('bins')}: need a count or at least two finite, increasing edges in m/s, "
-            f"got {bins!r}"
+            f"`bins`: need a count or at least two finite, increasing edges in m/s, got {bins!r}"
         )
     if np.any(np.diff(edges) <= 0):
-        raise ParameterError(f"{n('bins')}: edges must be increasing speeds in m/s, got {bins!r}")
+        raise ParameterError(f"`bins`: edges must be increasing speeds in m/s, got {bins!r}")
 
 
 def _read_csv(p):
@@ -93,7 +82,7 @@ def _table(item, k: int) -> tuple[pd.DataFrame, str]:
     return _read_csv(p), str(p)
 
 
-def read_tables(data, *, keep_flagged: bool = False, names: Mapping[str, str] | None = None):
+def read_tables(data, *, keep_flagged: bool = False):
     """Read and clean (V, eps) tables; returns ``(V_mps, eps, report)``.
 
     Rows dropped: those whose ``flag`` names a measurement problem (anything but the
@@ -121,7 +110,6 @@ def read_tables(data, *, keep_flagged: bool = False, names: Mapping[str, str] | 
     FitError
         No usable row left.
     """
-    n = _namer(names)
     if isinstance(data, (str, os.PathLike, pd.DataFrame)):
         items = [data]
     elif isinstance(data, (list, tuple)):
@@ -169,7 +157,7 @@ def read_tables(data, *, keep_flagged: bool = False, names: Mapping[str, str] | 
     e = np.concatenate(es) if es else np.empty(0)
     if V.size == 0:
         tot = {k: sum(r[k] for r in report) for k in ("rows", "flagged", "nan")}
-        hint = f" (use {n('keep_flagged')} to keep flagged rows)" if tot["flagged"] else ""
+        hint = " (use `keep_flagged` to keep flagged rows)" if tot["flagged"] else ""
         raise FitError(
             f"no usable (V, eps) rows: {tot['rows']} rows, {tot['flagged']} flagged, "
             f"{tot['nan']} NaN{hint}"
@@ -318,7 +306,7 @@ def fit(
     >>> bouncelab.fit(pd.DataFrame({"V_mps": V, "eps": eps}), n_boot=3)
     Traceback (most recent call last):
     ...
-    model.errors.ParameterError: n_boot: need >= 20 resamples for usable errors, got 3
+    model.errors.ParameterError: `n_boot`: need >= 20 resamples for usable errors, got 3
     """
     check_fit_options(dV_mps=dV_mps, n_boot=n_boot, min_samples=min_samples, bins=bins)
     seed = check_seed(seed)

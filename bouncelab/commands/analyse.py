@@ -88,18 +88,6 @@ def add_speed_options(p) -> None:
     )
 
 
-#: field of :class:`acoustics.speed.SpeedModel` -> its option (messages name the options)
-SPEED_FLAGS = {
-    "ball_mass_kg": "--ball-mass",
-    "ball_radius_m": "--ball-radius",
-    "air_density_kgpm3": "--air-density",
-    "air_viscosity_Pas": "--air-viscosity",
-    "drag_coefficient": "--drag-coefficient",
-    "ball_mass_err_kg": "--ball-mass-err",
-    "ball_radius_err_m": "--ball-radius-err",
-}
-
-
 def speed_model(args):
     """The :class:`acoustics.speed.SpeedModel` of the parsed options, checked."""
     from acoustics.speed import SpeedModel
@@ -113,7 +101,7 @@ def speed_model(args):
         ball_mass_err_kg=getattr(args, "ball_mass_err", None),
         ball_radius_err_m=getattr(args, "ball_radius_err", None),
     )
-    model.check(g_mps2=args.g, names=SPEED_FLAGS)
+    model.check(g_mps2=args.g)
     return model
 
 

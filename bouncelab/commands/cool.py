@@ -25,6 +25,7 @@ import sys
 
 from bouncelab import validate as V
 from bouncelab.errors import ResourceError
+from bouncelab.messages import flag_words
 from bouncelab.outputs import OutputPlan, save_figure, to_json, write_csv
 from model.constants import PAPER_BETA
 
@@ -107,20 +108,6 @@ def register(sub):
     p.set_defaults(func=run)
 
 
-#: parameter of the library (dsmc.compare, bouncelab.cool) -> the option naming it here
-FLAGS = {
-    "cor": "--cor",
-    "extrapolate": "--extrapolate",
-    "n_particles": "--particles",
-    "decades": "--decades",
-    "until_T": "--until",
-    "until_tau": "--until-tau",
-    "window_decades": "--window",
-    "kernel": "--kernel",
-    "threads": "--threads",
-}
-
-
 def _progress_bar(total_cpp):
     from tqdm import tqdm
 
@@ -154,7 +141,7 @@ def run(args):
         kernel=args.kernel,
         threads=args.threads,
     )
-    settings.check_stop(names=FLAGS)
+    settings.check_stop()
     V.check_options(
         args,
         {
@@ -163,20 +150,20 @@ def run(args):
             **V.SEED_BOUNDS,
         },
     )
-    settings.check(names=FLAGS)
+    settings.check()
     calib_file = args.cor.partition(":")[2] if args.cor.lower().startswith("stochastic") else ""
     plan = OutputPlan(inputs=[calib_file] if calib_file else [])
     plan.add(args.out, option="--out")
     plan.add(args.plot, option="--plot", formats="plot")
     plan.check()
-    cor = cor_law(args.cor, extrapolate=args.extrapolate, names=FLAGS)
+    cor = cor_law(args.cor, extrapolate=args.extrapolate)
     per_particle = 24.0 if args.kernel == "blocked" else 48.0  # float32 + buffer / float64 x2
     V.check_memory(
         per_particle * args.particles,
         f"{args.particles} particles x 3 velocities ({per_particle:g} B each)",
         smaller="lower --particles",
     )
-    cpp, total = check_run(cor, settings, spec=args.cor, names=FLAGS)
+    cpp, total = check_run(cor, settings, spec=args.cor)
     eta_s = total / RATE_COLLISIONS_PER_S
     estimate = (
         f"estimate {cpp:.3g} collisions per particle, {total:.3g} collisions "
@@ -208,9 +195,7 @@ def run(args):
     res, summary, df = result.run, result.summary, result.curve
     interrupted = res.extra.get("interrupted", False)
     # the library's notes name parameters; this tool's options name them here
-    summary["fit_note"] = summary["fit_note"].replace(
-        "(extrapolate clamp)", "(--extrapolate clamp)"
-    )
+    summary["fit_note"] = flag_words(summary["fit_note"], "cool")
     summary["out"] = args.out
     V.check_finite_table(df[["tau", "T", "collisions_per_particle"]], what="the cooling curve")
     with plan:

@@ -24,15 +24,6 @@ from bouncelab import validate as Val
 from bouncelab.errors import ParameterError
 from bouncelab.messages import flag_words
 
-#: parameter of :func:`bouncelab.fit` -> the option naming it here
-FLAGS = {
-    "dV_mps": "--dV",
-    "n_boot": "--n-boot",
-    "min_samples": "--min-samples",
-    "bins": "--bins",
-    "keep_flagged": "--keep-flagged",
-}
-
 
 def register(sub):
     p = sub.add_parser(
@@ -112,7 +103,7 @@ def run(args):
     from bouncelab._api.fit import PLOT_NAMES, check_fit_options, fit_pairs, read_tables
     from bouncelab.outputs import OutputPlan, save_figure, write_csv, write_json
 
-    check_fit_options(dV_mps=args.dV, n_boot=args.n_boot, min_samples=args.min_samples, names=FLAGS)
+    check_fit_options(dV_mps=args.dV, n_boot=args.n_boot, min_samples=args.min_samples)
     Val.check_options(args, Val.SEED_BOUNDS)
     bins = _parse_bins(args.bins)
     plan = OutputPlan(inputs=args.data)
@@ -121,7 +112,7 @@ def run(args):
     for name in PLOT_NAMES if args.plot else ():
         plan.add(Path(args.plot) / name, option="--plot", formats="plot")
     plan.check()
-    V, e, report = read_tables(args.data, keep_flagged=args.keep_flagged, names=FLAGS)
+    V, e, report = read_tables(args.data, keep_flagged=args.keep_flagged)
     # the bootstrap of a bin holds n_boot resamples of its points at once (x ~3 copies)
     Val.check_memory(
         3.0 * 8.0 * args.n_boot * V.size,
