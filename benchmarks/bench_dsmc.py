@@ -168,26 +168,43 @@ def phase_table(N=1_000_000, reps=5):
     )
     nb = gas.n_blocks
     kind, eps_c, beta, codes, params = laws.constant(EPS).kernel_args()
-    vT = math.sqrt(2.0 / 3.0)  # T = 1
+    # v_T = sqrt(2 T/m) as in the kernel (T = 1): acceptance sqrt(2/pi)/7 = 0.114
+    vT = math.sqrt(2.0)
+    v0 = gas.v.copy()
     res = np.zeros((nb, 4))
     mom = np.zeros((nb, 9))
-    # candidates for N/2 accepted collisions (acceptance sqrt(2/pi)/7 = 0.114)
+    # candidates for N/2 accepted collisions
     ncand = np.full(nb, int(0.5 * N / 0.114 / nb) + 1, dtype=np.int64)
 
-    def collide():
+    def collide(shuffle=False):
         blocked._blocks_par(
             gas.v, gas.bounds, gas.rs, ncand, 7.0 * vT, vT, 1.0, kind, eps_c, beta, codes,
-            params, res,
+            params, res, shuffle,
         )  # fmt: skip
         return res[:, 0].sum()
 
     def output():
         blocked._output_par(gas.v, gas.bounds, 0.0, 0.0, 0.0, 1.0, mom)
 
-    def reshuffle():
-        blocked._reshuffle(gas.v, gas.buf, gas.bounds, gas.new_bounds, gas.rs, 1)
+    def transpose():
+        blocked._transpose_par(gas.v, gas.buf, gas.bounds, gas.new_bounds, 1)
 
-    parts = (("1 coll/particle", collide), ("output pass", output), ("reshuffle", reshuffle))
+    def out_transpose():
+        blocked._output_transpose_par(
+            gas.v, gas.buf, gas.bounds, gas.new_bounds, 1, 0.0, 0.0, 0.0, 1.0, mom
+        )
+
+    def shuffle_cold():
+        blocked._shuffle_par(gas.v, gas.bounds, gas.rs)
+
+    parts = (
+        ("1 coll/particle", collide),
+        ("  + shuffle", lambda: collide(True)),
+        ("shuffle alone", shuffle_cold),
+        ("transpose", transpose),
+        ("output pass", output),
+        ("output+transp.", out_transpose),
+    )
     print(f"phases of a blocked run, N = {N:.0e} ({nb} blocks), best of {reps}:")
     print(f"{'threads':>7} {'part':<16}{'wall ms':>9}{'cpu ms':>9}{'par.eff':>8}{'acc/cpu-s':>11}")
     for th in THREADS:
@@ -196,6 +213,7 @@ def phase_table(N=1_000_000, reps=5):
                 fn()  # compile / warm the caches
                 best = (math.inf, math.inf, 0)
                 for _ in range(reps):
+                    gas.v[:] = v0
                     t0, c0 = time.perf_counter(), time.process_time()
                     acc = fn()
                     w, c = time.perf_counter() - t0, time.process_time() - c0

@@ -180,10 +180,34 @@ def _lo(r64):
 
 
 @njit(cache=True)
+def _fisher_yates(v, lo, n, s0, s1, s2, s3):
+    """Shuffle rows ``lo .. lo+n-1`` of ``v`` in place (two 32-bit indices per 64-bit
+    draw); the xoshiro256** state in and out as locals."""
+    r64 = np.uint64(0)
+    for t in range(n - 1, 0, -1):
+        if (n - 1 - t) % 2 == 0:
+            r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
+            r32 = r64 >> np.uint64(32)
+        else:
+            r32 = r64 & _M32
+        s = lo + _index(r32, t + 1)
+        p = lo + t
+        for c in range(3):
+            x = v[p, c]
+            v[p, c] = v[s, c]
+            v[s, c] = x
+    return s0, s1, s2, s3
+
+
+@njit(cache=True)
 def _block_candidates(
-    v, lo, n, n_cand, rs, gmax, vT, scale, kind, eps_c, beta, codes, params, res, b
+    v, lo, n, n_cand, rs, gmax, vT, scale, kind, eps_c, beta, codes, params, res, b, shuffle
 ):
-    """``n_cand`` candidates among particles ``lo .. lo+n-1``; results into ``res[b]``."""
+    """``n_cand`` candidates among particles ``lo .. lo+n-1``; results into ``res[b]``.
+
+    ``shuffle``: then shuffle the block in place (:func:`_fisher_yates`, the block's own
+    stream continued), the first half of a reshuffle, while the block is still in cache.
+    """
     gmax2 = gmax * gmax
     gmax32 = np.float32(gmax)
     acc = 0
@@ -254,6 +278,8 @@ def _block_candidates(
                 codes,
                 params,
             )
+    if shuffle:
+        s0, s1, s2, s3 = _fisher_yates(v, lo, n, s0, s1, s2, s3)
     rs[0], rs[1], rs[2], rs[3] = s0, s1, s2, s3
     res[b, 0] = acc
     res[b, 1] = viol
@@ -262,10 +288,11 @@ def _block_candidates(
 
 
 @njit(cache=True)
-def _block_output(v, lo, hi, mx, my, mz, f, out, b):
-    """The output pass on particles ``lo .. hi-1``: ``v <- (v - m) f`` (float64, rounded once
-    on store). Into ``out[b]``: ``sum v``, ``sum |v|^2`` before (3 + 1 entries) and ``sum v``,
-    ``sum |v|^2``, ``sum |v|^4`` of the stored result (3 + 2), all float64."""
+def _output_rows(v, dst, src, to, m, mx, my, mz, f, out, b):
+    """The output pass on rows ``src .. src+m-1`` of ``v``: ``(v - m) f`` (float64, rounded
+    once on store) into rows ``to ..`` of ``dst`` (``dst`` may be ``v``, ``to = src``: in
+    place). Adds to ``out[b]``: ``sum v``, ``sum |v|^2`` before (3 + 1 entries) and
+    ``sum v``, ``sum |v|^2``, ``sum |v|^4`` of the stored result (3 + 2), all float64."""
     ax = 0.0
     ay = 0.0
     az = 0.0
@@ -275,10 +302,10 @@ def _block_output(v, lo, hi, mx, my, mz, f, out, b):
     bz = 0.0
     b2 = 0.0
     b4 = 0.0
-    for p in range(lo, hi):
-        x = np.float64(v[p, 0])
-        y = np.float64(v[p, 1])
-        z = np.float64(v[p, 2])
+    for p in range(m):
+        x = np.float64(v[src + p, 0])
+        y = np.float64(v[src + p, 1])
+        z = np.float64(v[src + p, 2])
         ax += x
         ay += y
         az += z
@@ -286,9 +313,9 @@ def _block_output(v, lo, hi, mx, my, mz, f, out, b):
         x32 = np.float32((x - mx) * f)  # rounded once, kept in registers (no reload)
         y32 = np.float32((y - my) * f)
         z32 = np.float32((z - mz) * f)
-        v[p, 0] = x32
-        v[p, 1] = y32
-        v[p, 2] = z32
+        dst[to + p, 0] = x32
+        dst[to + p, 1] = y32
+        dst[to + p, 2] = z32
         x = np.float64(x32)
         y = np.float64(y32)
         z = np.float64(z32)
@@ -298,21 +325,23 @@ def _block_output(v, lo, hi, mx, my, mz, f, out, b):
         q = x * x + y * y + z * z
         b2 += q
         b4 += q * q
-    out[b, 0] = ax
-    out[b, 1] = ay
-    out[b, 2] = az
-    out[b, 3] = a2
-    out[b, 4] = bx
-    out[b, 5] = by
-    out[b, 6] = bz
-    out[b, 7] = b2
-    out[b, 8] = b4
+    out[b, 0] += ax
+    out[b, 1] += ay
+    out[b, 2] += az
+    out[b, 3] += a2
+    out[b, 4] += bx
+    out[b, 5] += by
+    out[b, 6] += bz
+    out[b, 7] += b2
+    out[b, 8] += b4
 
 
 @njit(cache=True, parallel=True)
 def _output_par(v, bounds, mx, my, mz, f, out):
+    """The output pass in place, block ``b``'s sums into ``out[b]`` (:func:`_output_rows`)."""
     for b in prange(bounds.shape[0] - 1):
-        _block_output(v, bounds[b], bounds[b + 1], mx, my, mz, f, out, b)
+        out[b, :] = 0.0
+        _output_rows(v, v, bounds[b], bounds[b], bounds[b + 1] - bounds[b], mx, my, mz, f, out, b)
 
 
 @njit(cache=True)
@@ -322,46 +351,41 @@ def _chunk(lo, n, k, nb):
     return lo + a, ((k + 1) * n) // nb - a
 
 
-@njit(cache=True, parallel=True)
-def _reshuffle(v, buf, bounds, new_bounds, rs, rot):
-    """Shuffle each block in place, then skew-transpose chunks from ``v`` into ``buf``."""
+@njit(cache=True)
+def _new_bounds(bounds, new_bounds, rot):
+    """Bounds of the new blocks: block ``q`` receives chunk ``(q - a - rot) mod nb`` of
+    every old block ``a``, in order of ``a``."""
     nb = bounds.shape[0] - 1
-    for a in prange(nb):  # Fisher-Yates within block a, its own stream
-        lo = bounds[a]
-        n = bounds[a + 1] - lo
-        st = rs[a]
-        s0, s1, s2, s3 = st[0], st[1], st[2], st[3]
-        r64 = np.uint64(0)
-        for t in range(n - 1, 0, -1):
-            if (n - 1 - t) % 2 == 0:  # two 32-bit indices per 64-bit draw
-                r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
-                r32 = r64 >> np.uint64(32)
-            else:
-                r32 = r64 & _M32
-            s = lo + _index(r32, t + 1)
-            p = lo + t
-            for c in range(3):
-                x = v[p, c]
-                v[p, c] = v[s, c]
-                v[s, c] = x
-        st[0], st[1], st[2], st[3] = s0, s1, s2, s3
-    # new block q receives chunk k = (q - a - rot) mod nb of every old block a, in order of a
-    sizes = np.zeros(nb, dtype=np.int64)
-    for q in prange(nb):
-        tot = 0
-        for a in range(nb):
-            k = (q - a - rot) % nb
-            _, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], k, nb)
-            tot += m
-        sizes[q] = tot
     new_bounds[0] = 0
     for q in range(nb):
-        new_bounds[q + 1] = new_bounds[q] + sizes[q]
+        tot = 0
+        for a in range(nb):
+            _, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], (q - a - rot) % nb, nb)
+            tot += m
+        new_bounds[q + 1] = new_bounds[q] + tot
+
+
+@njit(cache=True, parallel=True)
+def _shuffle_par(v, bounds, rs):
+    """Fisher-Yates within every block, each with its own stream (what
+    :func:`_block_candidates` does with ``shuffle=True``, without the candidates)."""
+    for a in prange(bounds.shape[0] - 1):
+        st = rs[a]
+        lo = bounds[a]
+        st[0], st[1], st[2], st[3] = _fisher_yates(
+            v, lo, bounds[a + 1] - lo, st[0], st[1], st[2], st[3]
+        )
+
+
+@njit(cache=True, parallel=True)
+def _transpose_par(v, buf, bounds, new_bounds, rot):
+    """Second half of a reshuffle: the skewed transpose of chunks from ``v`` into ``buf``."""
+    nb = bounds.shape[0] - 1
+    _new_bounds(bounds, new_bounds, rot)
     for q in prange(nb):
         dst = new_bounds[q]
         for a in range(nb):
-            k = (q - a - rot) % nb
-            src, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], k, nb)
+            src, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], (q - a - rot) % nb, nb)
             for p in range(m):
                 buf[dst + p, 0] = v[src + p, 0]
                 buf[dst + p, 1] = v[src + p, 1]
@@ -370,7 +394,25 @@ def _reshuffle(v, buf, bounds, new_bounds, rs, rot):
 
 
 @njit(cache=True, parallel=True)
-def _blocks_par(v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes, params, res):
+def _output_transpose_par(v, buf, bounds, new_bounds, rot, mx, my, mz, f, out):
+    """The output pass fused with the transpose: chunks of ``v`` go through
+    :func:`_output_rows` into their places in ``buf``; new block ``q``'s sums into
+    ``out[q]`` (chunks in order of the old block)."""
+    nb = bounds.shape[0] - 1
+    _new_bounds(bounds, new_bounds, rot)
+    for q in prange(nb):
+        out[q, :] = 0.0
+        dst = new_bounds[q]
+        for a in range(nb):
+            src, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], (q - a - rot) % nb, nb)
+            _output_rows(v, buf, src, dst, m, mx, my, mz, f, out, q)
+            dst += m
+
+
+@njit(cache=True, parallel=True)
+def _blocks_par(
+    v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes, params, res, shuffle
+):
     """:func:`_block_candidates` on every block, in parallel (numba ``prange``)."""
     for b in prange(bounds.shape[0] - 1):
         _block_candidates(
@@ -389,6 +431,7 @@ def _blocks_par(v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes,
             params,
             res,
             b,
+            shuffle,
         )
 
 
@@ -452,9 +495,11 @@ def _run_blocked(
     swapped = 0
     filled = 0
     acc_per_shuffle = 0.5 * reshuffle_every * N
+    can_shuffle = reshuffle_every > 0 and nb > 1
     for k in range(tau_out.shape[0]):
         target = tau_out[k]
         capped = False
+        at_output = False  # this output's pass also completes a reshuffle
         while tau < target:
             if n_acc >= max_acc:
                 capped = True
@@ -466,22 +511,30 @@ def _run_blocked(
             # candidates for the collisions left before the next reshuffle (acceptance
             # estimated from the run so far), at least N/4, at most up to the output
             p_acc = n_acc / n_cand if n_acc > 0 else math.sqrt(2.0 / math.pi) / gfac
-            left = acc_per_shuffle - since if reshuffle_every > 0 else 0.5 * N
+            left = acc_per_shuffle - since if can_shuffle else 0.5 * N
             K = max(int(left / p_acc) + 1, N // 4 + 1)
             need = (target - tau) / dt
+            # the step is sized to end at the reshuffle, which its blocks begin (shuffled
+            # in place while in cache) ...
+            shuffle = can_shuffle
             if need < K:
+                # ... unless the output comes first: the output pass then completes the
+                # reshuffle if at least half the interval will have passed (else later)
                 K = int(need) + 1
+                shuffle = can_shuffle and since + K * p_acc >= 0.5 * acc_per_shuffle
+                at_output = shuffle
             for b in range(nb):  # ceil(K B_b / N) candidates in block b
                 ncand[b] = (K * (bounds[b + 1] - bounds[b]) + N - 1) // N
             if nb == 1:
                 _block_candidates(
                     v, 0, N, ncand[0], rs[0], gmax, vT, scale, kind, eps_c, beta, codes,
-                    params, res, 0,
+                    params, res, 0, False,
                 )  # fmt: skip
             else:
                 _blocks_par(
-                    v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes, params, res
-                )
+                    v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes, params,
+                    res, shuffle,
+                )  # fmt: skip
             done = ncand.sum()
             acc = 0
             dsum = 0.0
@@ -497,9 +550,9 @@ def _run_blocked(
             tau += done * dt
             ledger += scale * scale * dsum
             since += acc
-            if reshuffle_every > 0 and since >= acc_per_shuffle and nb > 1:
+            if shuffle and not at_output:  # the chunks to their new blocks
                 rot = np.int64(next_u64(rs_g) % np.uint64(nb))
-                _reshuffle(v, buf, bounds, new_bounds, rs, rot)
+                _transpose_par(v, buf, bounds, new_bounds, rot)
                 v, buf = buf, v
                 bounds, new_bounds = new_bounds, bounds
                 swapped += 1
@@ -514,7 +567,15 @@ def _run_blocked(
         if not rescale or abs(f - 1.0) <= 1e-4:  # else float32 would round the factor away
             f = 1.0
         if nb == 1:
-            _block_output(v, 0, N, mx, my, mz, 1.0 / f, mom, 0)
+            mom[0, :] = 0.0
+            _output_rows(v, v, 0, 0, N, mx, my, mz, 1.0 / f, mom, 0)
+        elif at_output:  # fused with the reshuffle's transpose: one pass instead of two
+            rot = np.int64(next_u64(rs_g) % np.uint64(nb))
+            _output_transpose_par(v, buf, bounds, new_bounds, rot, mx, my, mz, 1.0 / f, mom)
+            v, buf = buf, v
+            bounds, new_bounds = new_bounds, bounds
+            swapped += 1
+            since = 0.0
         else:
             _output_par(v, bounds, mx, my, mz, 1.0 / f, mom)
         tot = np.zeros(9)

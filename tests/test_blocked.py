@@ -68,7 +68,8 @@ def test_reshuffle_is_a_permutation_that_mixes_blocks():
     buf = np.empty_like(v)
     new_bounds = np.empty_like(bounds)
     rs = blocked.splitmix64_states(3, nb + 1)
-    blocked._reshuffle(v, buf, bounds, new_bounds, rs, 5)
+    blocked._shuffle_par(v, bounds, rs)  # in the kernel: at the end of the blocks' step
+    blocked._transpose_par(v, buf, bounds, new_bounds, 5)
     lab = buf[:, 0].astype(np.int64)
     assert np.array_equal(np.sort(lab), np.arange(N))  # nothing lost or duplicated
     assert np.array_equal(buf[:, 1], (lab % 7).astype(np.float32))  # rows move whole
@@ -109,7 +110,49 @@ def test_every_parallel_kernel_is_its_own_python_function():
     names = [(f.py_func.__module__, f.py_func.__qualname__) for f in disp]
     assert len(names) == len(set(names))
     par = {f.py_func.__name__ for f in disp if f.targetoptions.get("parallel")}
-    assert {"_blocks_par", "_output_par", "_reshuffle", "touch_only"} <= par
+    assert {
+        "_blocks_par",
+        "_output_par",
+        "_shuffle_par",
+        "_transpose_par",
+        "_output_transpose_par",
+        "touch_only",
+    } <= par
+
+
+def test_fused_reshuffle_equals_the_separate_passes(rng):
+    # the in-block shuffle at the end of a step = the step, then the shuffle (same
+    # streams); the output pass fused with the transpose = the output, then the transpose
+    N, nb = 20_000, 10
+    v0 = rng.standard_normal((N, 3)).astype(np.float32)
+    bounds = (np.arange(nb + 1) * N) // nb
+    ncand = np.full(nb, 3000, dtype=np.int64)
+    kind, eps_c, beta, codes, params = laws.constant(0.7).kernel_args()
+    vT = np.sqrt(2.0)
+    out = []
+    for fused in (True, False):
+        v = v0.copy()
+        rs = blocked.splitmix64_states(9, nb)
+        res = np.zeros((nb, 4))
+        args = (bounds, rs, ncand, 7 * vT, vT, 1.0, kind, eps_c, beta, codes, params, res)
+        blocked._blocks_par(v, *args, fused)
+        if not fused:
+            blocked._shuffle_par(v, bounds, rs)
+        out.append((v, rs, res))
+    for a, b in zip(*out):
+        np.testing.assert_array_equal(a, b)
+    v = out[0][0]
+    m = v.astype(np.float64).mean(axis=0)
+    nbd1, nbd2 = np.empty_like(bounds), np.empty_like(bounds)
+    buf1, buf2 = np.empty_like(v), np.empty_like(v)
+    mom1, mom2 = np.zeros((nb, 9)), np.zeros((nb, 9))
+    blocked._output_transpose_par(v, buf1, bounds, nbd1, 3, m[0], m[1], m[2], 0.8, mom1)
+    w = v.copy()
+    blocked._output_par(w, bounds, m[0], m[1], m[2], 0.8, mom2)
+    blocked._transpose_par(w, buf2, bounds, nbd2, 3)
+    np.testing.assert_array_equal(buf1, buf2)
+    np.testing.assert_array_equal(nbd1, nbd2)
+    np.testing.assert_allclose(mom1.sum(axis=0), mom2.sum(axis=0), rtol=1e-12, atol=1e-9)
 
 
 def test_output_pass_removes_the_mean_and_rescales_exactly(rng):
