@@ -17,9 +17,15 @@
    The machine may be shared: compare ratios within a run. OpenMP's idle threads spin
    (and count CPU time) between parallel regions; ``OMP_WAIT_POLICY=passive`` makes them
    sleep, so that CPU time is work only (numba's default ``omp`` threading layer).
+1a. A production-like run (``--part cool``, in every mode): N = 1e6, `bouncelab cool`'s
+   output schedule for 4 decades of T (eps = 0.9: ~150 collisions per particle, 100
+   outputs), blocked kernel on 1 and 2 threads, its rate beside the short run's.
 1b. Phases at N = 1e6 (``--part phases``, in every mode): CPU and wall time of one
    collision per particle in the block kernel (N/2 collisions, ``blocked._blocks_par``),
-   one output pass and one reshuffle, per thread count: where a run's time goes (Amdahl).
+   the same followed by the in-block shuffle (a reshuffle's first half, done in cache),
+   that shuffle alone on a cold gas (as before round 2), the transpose (its second half),
+   one output pass, and the output pass fused with the transpose; per thread count:
+   where a run's time goes (Amdahl).
 2. Physics of the blocking (eps = 0.5, N = 1e5, 4 decades): Haff's tau0 (with the Sonine
    factor) and the late-time Sonine coefficient a2 for block sizes and reshuffle
    intervals, beside the serial kernel (skipped by --quick).
@@ -145,6 +151,39 @@ def speed_table(ns):
             )
         print(f"{'':>10} ({nblk} blocks, acceptance {acc_frac:.3f}, T fell {DECADES[N]:g} decades)")
     return result
+
+
+def cool_table(N=1_000_000, decades=4.0):
+    """The blocked kernel on the output schedule of ``bouncelab cool --particles N --decades
+    4`` (20 outputs per decade of tau from 1e-3 tau0, to T0/10^4; constant eps = 0.9 here):
+    a production run, far more collisions per output than the speed table's short runs."""
+    cor = laws.constant(EPS)
+    print(f"production-like run: N = {N:.0e}, {decades:g} decades, `cool`'s output schedule")
+    print(
+        f"{'threads':>7}{'outputs':>8}{'coll/part':>10}{'reshuffles':>11}{'acc':>11}"
+        f"{'acc/wall-s':>11}{'acc/cpu-s':>10}{'cpu-ns/acc':>11}{'par.eff':>8}"
+    )
+    rates = {}
+    for th in THREADS:
+        res, wall, cpu, _ = _timed(
+            lambda th=th: cooling.run_cooling(
+                cor,
+                n_particles=N,
+                decades=decades,
+                rng=np.random.default_rng(3),
+                kernel="blocked",
+                threads=th,
+            )
+        )
+        acc = res.accepted
+        rates[th] = (acc / wall, acc / cpu, cpu / (th * wall))
+        print(
+            f"{th:>7}{len(res.T) - 1:>8}{res.collisions_per_particle[-1]:>10.1f}"
+            f"{res.extra['reshuffles']:>11}{acc:>11.4g}{acc / wall:>11.3g}{acc / cpu:>10.3g}"
+            f"{1e9 * cpu / acc:>11.1f}{cpu / (th * wall):>8.2f}",
+            flush=True,
+        )
+    return rates
 
 
 class _threads:
@@ -328,11 +367,11 @@ def main(argv=None):
     ap.add_argument(
         "--part",
         action="append",
-        choices=("speed", "phases", "blocking", "exponent", "memory"),
+        choices=("speed", "cool", "phases", "blocking", "exponent", "memory"),
         help="run only these parts (repeatable); memory: one N = 1e8 blocked run, RSS",
     )
     args = ap.parse_args(argv)
-    parts = set(args.part or ["speed", "phases", "blocking", "exponent"])
+    parts = set(args.part or ["speed", "cool", "phases", "blocking", "exponent"])
     if args.full:
         parts.add("memory")
     ns = [n for n in DECADES if n <= (1e6 if args.quick else 1e7) or args.full]
@@ -366,6 +405,21 @@ def main(argv=None):
     if (1_000_000, "blocked-2") in rates:
         w1, w2 = rates[(1_000_000, "blocked-1")][0], rates[(1_000_000, "blocked-2")][0]
         print(f"N = 1e6, wall-clock speed-up of 2 threads over 1: {w2 / w1:.2f}")
+    if "cool" in parts:
+        cool = cool_table()
+        for th, target in ((1, 1e7), (2, 2e7)):
+            w, c, eff = cool[th]
+            short = rates.get((1_000_000, f"blocked-{th}"), (math.nan,) * 3)
+            print(
+                f"production-like, {th} thread(s): {w:.3g} accepted/s wall, {c:.3g} per CPU "
+                f"second = {c / short[1]:.2f}x the short run's (per CPU s); target "
+                f"{target:.0e}/s: {'met' if w >= target else 'NOT met'} (wall)"
+            )
+        if len(cool) == 2:
+            print(
+                f"production-like, wall-clock speed-up of 2 threads over 1: "
+                f"{cool[2][0] / cool[1][0]:.2f}"
+            )
     if "phases" in parts:
         phase_table()
     if "blocking" in parts and not args.quick:

@@ -139,7 +139,7 @@ def test_fused_reshuffle_equals_the_separate_passes(rng):
         if not fused:
             blocked._shuffle_par(v, bounds, rs)
         out.append((v, rs, res))
-    for a, b in zip(*out):
+    for a, b in zip(*out, strict=True):
         np.testing.assert_array_equal(a, b)
     v = out[0][0]
     m = v.astype(np.float64).mean(axis=0)
