@@ -200,6 +200,25 @@ class _threads:
         numba.set_num_threads(self.before)
 
 
+def _task_cpu():
+    """CPU seconds (user + system) of every thread of this process, ``{tid: s}`` (Linux
+    ``/proc/self/task``; empty elsewhere). Resolution one clock tick (10 ms): sum over reps."""
+    out = {}
+    tick = os.sysconf("SC_CLK_TCK")
+    try:
+        tids = os.listdir("/proc/self/task")
+    except OSError:
+        return out
+    for t in tids:
+        try:
+            with open(f"/proc/self/task/{t}/stat") as fh:
+                f = fh.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        out[t] = (int(f[11]) + int(f[12])) / tick
+    return out
+
+
 def phase_table(N=1_000_000, reps=5):
     """CPU and wall time of the parts of a blocked run at N (best of ``reps`` each)."""
     gas = blocked.BlockedGas(
@@ -245,21 +264,36 @@ def phase_table(N=1_000_000, reps=5):
         ("output+transp.", out_transpose),
     )
     print(f"phases of a blocked run, N = {N:.0e} ({nb} blocks), best of {reps}:")
-    print(f"{'threads':>7} {'part':<16}{'wall ms':>9}{'cpu ms':>9}{'par.eff':>8}{'acc/cpu-s':>11}")
+    # per-thread ms: CPU time of each busy thread per repetition, mean over the reps (from
+    # /proc/self/task, so time another process takes from a core is not in it)
+    print(
+        f"{'threads':>7} {'part':<16}{'wall ms':>9}{'cpu ms':>9}{'par.eff':>8}{'acc/cpu-s':>11}"
+        "  per-thread ms"
+    )
     for th in THREADS:
         with _threads(th):
             for name, fn in parts:
                 fn()  # compile / warm the caches
                 best = (math.inf, math.inf, 0)
+                per_thread = {}
                 for _ in range(reps):
                     gas.v[:] = v0
+                    a = _task_cpu()
                     t0, c0 = time.perf_counter(), time.process_time()
                     acc = fn()
                     w, c = time.perf_counter() - t0, time.process_time() - c0
+                    b = _task_cpu()
+                    for t in b:
+                        per_thread[t] = per_thread.get(t, 0.0) + b[t] - a.get(t, 0.0)
                     best = min(best, (w, c, acc or 0))
                 w, c, acc = best
                 rate = f"{acc / c:>11.3g}" if acc else f"{'':>11}"
-                print(f"{th:>7} {name:<16}{w * 1e3:>9.2f}{c * 1e3:>9.2f}{c / (th * w):>8.2f}{rate}")
+                busy = sorted((x for x in per_thread.values() if x > 0), reverse=True)
+                pt = " ".join(f"{1e3 * x / reps:.0f}" for x in busy)
+                print(
+                    f"{th:>7} {name:<16}{w * 1e3:>9.2f}{c * 1e3:>9.2f}{c / (th * w):>8.2f}{rate}"
+                    f"  {pt}"
+                )
 
 
 def _a2_late(res, skip=10.0, n_batch=5):
