@@ -18,11 +18,18 @@ its candidates come at the rate ``B_b n sigma^2 pi g_max`` and it gets
 global collision rate is the sum of the blocks' rates). All blocks use the same global
 ``g_max`` (re-estimated at every step from the energy ledger below).
 
-Reshuffling. Every ``reshuffle_every`` collisions per particle (default 1, i.e. after
-``N/2`` accepted collisions) the block membership is redrawn: (1) each block is shuffled in
-place (Fisher-Yates, in cache), (2) block ``a`` is cut into ``nb`` equal chunks and chunk
+Reshuffling. At least every ``reshuffle_every`` collisions per particle (default 1, i.e.
+after ``N/2`` accepted collisions) the block membership is redrawn: (1) each block is
+shuffled in place (Fisher-Yates), (2) block ``a`` is cut into ``nb`` equal chunks and chunk
 ``k`` goes to new block ``(k + a + r) mod nb`` with a random rotation ``r`` (a skewed
-transpose, a sequential copy of chunks of ``B/nb`` particles). Two particles that shared a
+transpose, a sequential copy of chunks of ``B/nb`` particles). The step before a reshuffle
+is sized to end at it, and each block does (1) at the end of its candidates, while it is in
+cache, with its own stream continued (:func:`_block_candidates`; done afterwards on the
+whole gas it cost 5-7 ms at N = 1e6, a random pass over memory). When the output time
+comes first and at least half the interval will have passed by then, the reshuffle is made
+at that output, and (2) is fused with the output pass (:func:`_output_transpose_par`: one
+pass instead of two); the intervals are then between ``reshuffle_every/2`` and
+``reshuffle_every``, never longer. Two particles that shared a
 block share the next one with probability ``~1/nb``, as for a uniform permutation of all
 ``N``. Why every collision per particle is enough: within a step a block is an isolated
 DSMC of ``B_b`` particles, so it differs from the whole gas only by effects of relative
@@ -34,10 +41,10 @@ reshuffles: 3e-5 for ``M = 1``, ``B = 2^15``) and the spread of block temperatur
 reshuffling they accumulate: each block keeps its momentum for ever, so ``T`` cannot fall
 below ``~T0/B`` — the tests run such a configuration and see Haff's law and ``a2`` fail.
 The benchmark's blocking table shows tau0 and a2 unchanged for ``M`` = 0.25, 1, 4 and
-blocks of 256-2^15. A reshuffle costs about 0.11 collisions per particle (N = 1e6, one
-thread, CPU time: 8 ms against ~70 ms per collision per particle; ``bench_dsmc.py --part
-phases``), ~11 % at the default interval; a shorter interval buys nothing measurable and
-costs in proportion.
+blocks of 256-2^15. A reshuffle now costs the transpose, 2-3 ms of CPU at N = 1e6 (about
+0.04 collisions per particle: ~60 ms each), or nothing beyond the output pass when fused
+with it, plus the in-cache shuffle (within the noise of the collision step on the shared
+machine); ``bench_dsmc.py --part phases``.
 
 Storage. Velocities are float32, AoS ``(N, 3)`` (12 bytes per particle, one 16-byte
 read per particle of a pair), plus a second array of the same size for the reshuffle copy:
@@ -49,7 +56,7 @@ in float64 from the stored values and rounded once on store (relative 6e-8 per
 component, unbiased). The
 energy is kept in a float64 *ledger*: the exact change ``-(1 - eps^2)(m/4) g_n^2`` of every
 collision, summed from the last output on. At every output one pass over the gas
-(:func:`_block_output`, blocks in parallel) removes the mean velocity left by the previous
+(:func:`_output_rows`, blocks in parallel, in place or into the reshuffle buffer) removes the mean velocity left by the previous
 output, rescales to ``T ~ 1`` (factor from the ledger) and sums ``v`` and ``|v|^2`` before,
 ``v``, ``|v|^2`` and ``|v|^4`` after (float64): the energy of the peculiar velocities at the
 output time is exact, its relative difference from the ledger is recorded
@@ -73,7 +80,7 @@ only on its own stream and its own particles, and every sum over blocks is taken
 order, so a run is **identical for any number of threads** (tested for 1 and 2), not only
 run to run.
 
-Parallelism: ``numba.prange`` over blocks (collisions, shuffles, chunk copies, the output
+Parallelism: ``numba.prange`` over blocks (collisions and shuffles, chunk copies, the output
 pass); the number of threads is numba's (:func:`numba.set_num_threads`, set by
 :func:`BlockedGas.advance`); a gas of one block calls the block functions directly. Every
 ``parallel=True`` function is its own Python function: numba's cache keys compiled code by
