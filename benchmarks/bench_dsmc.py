@@ -226,13 +226,13 @@ def phase_table(N=1_000_000, reps=5):
     )
     nb = gas.n_blocks
     kind, eps_c, beta, codes, params = laws.constant(EPS).kernel_args()
-    # v_T = sqrt(2 T/m) as in the kernel (T = 1): acceptance sqrt(2/pi)/7 = 0.114
+    # v_T = sqrt(2 T/m) as in the kernel (T = 1): acceptance sqrt(8/pi)/7 = 0.228
     vT = math.sqrt(2.0)
     v0 = gas.v.copy()
     res = np.zeros((nb, 4))
     mom = np.zeros((nb, 9))
     # candidates for N/2 accepted collisions
-    ncand = np.full(nb, int(0.5 * N / 0.114 / nb) + 1, dtype=np.int64)
+    ncand = np.full(nb, int(0.5 * N / 0.228 / nb) + 1, dtype=np.int64)
 
     def collide(shuffle=False):
         blocked._blocks_par(

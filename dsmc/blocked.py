@@ -228,30 +228,28 @@ def _block_candidates(
             i = lo + _index(r64 >> np.uint64(32), n)
             j = lo + _index(r64 & _M32, n - 1)
             j += np.int64(j >= i)
-            # the acceptance test in float32 (its relative error 1e-7 is immaterial for a
-            # probability); an accepted pair is recomputed in float64 below
+            # the acceptance test |v12| > u g_max in float32 (its relative error 1e-7 is
+            # immaterial for a probability); an accepted pair is recomputed in float64 below
             hx = v[i, 0] - v[j, 0]
             hy = v[i, 1] - v[j, 1]
             hz = v[i, 2] - v[j, 2]
             h2 = hx * hx + hy * hy + hz * hz
-            # z = e . ghat uniform on [-1, 1] and the acceptance number from one 64-bit draw
-            # (32 bits each, offset by half a step: never exactly 0 or 1)
+            # the acceptance number and w (z = e . ghat below) from one 64-bit draw (32 bits
+            # each, offset by half a step: never exactly 0 or 1)
             r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
-            z = _hi(r64) * 2.0 - 1.0
-            u = _lo(r64)
-            z32 = np.float32(z)
-            ug32 = np.float32(u) * gmax32
-            gn32 = h2 * z32 * z32
-            if gn32 <= ug32 * ug32:
+            ug32 = np.float32(_lo(r64)) * gmax32
+            if h2 <= ug32 * ug32:
                 continue
+            # z with density |z|/1 on [-1, 1]: sign of w, |z| = sqrt(|w|), w uniform
+            w = _hi(r64) * 2.0 - 1.0
+            z = math.copysign(math.sqrt(abs(w)), w)
             gx = np.float64(v[i, 0]) - np.float64(v[j, 0])
             gy = np.float64(v[i, 1]) - np.float64(v[j, 1])
             gz = np.float64(v[i, 2]) - np.float64(v[j, 2])
             g2 = gx * gx + gy * gy + gz * gz
-            gn2 = g2 * z * z
-            if gn2 > gmax2:
+            if g2 > gmax2:
                 viol += 1
-                ratio_max = max(ratio_max, math.sqrt(gn2) / vT)
+                ratio_max = max(ratio_max, math.sqrt(g2) / vT)
             acc += 1
             # azimuth of e: (cos, sin) from a point uniform in the unit disk (Marsaglia's
             # rejection, 4/pi draws on average, no trigonometry); then the COR number
@@ -514,10 +512,11 @@ def _run_blocked(
             s2 = ledger / (scale * scale)  # stored units
             vT = math.sqrt(2.0 * s2 / (3.0 * N))
             gmax = gfac * vT
-            dt = 1.0 / (N * n_sigma2 * math.pi * gmax * scale)
+            # per candidate (acceptance |v12|/g_max, twice Eq. (35)'s mean |e . v12|/g_max)
+            dt = 2.0 / (N * n_sigma2 * math.pi * gmax * scale)
             # candidates for the collisions left before the next reshuffle (acceptance
             # estimated from the run so far), at least N/4, at most up to the output
-            p_acc = n_acc / n_cand if n_acc > 0 else math.sqrt(2.0 / math.pi) / gfac
+            p_acc = n_acc / n_cand if n_acc > 0 else math.sqrt(8.0 / math.pi) / gfac
             left = acc_per_shuffle - since if can_shuffle else 0.5 * N
             K = max(int(left / p_acc) + 1, N // 4 + 1)
             need = (target - tau) / dt
@@ -631,7 +630,7 @@ def touch_only(v, bounds, rs, n_cand):
     """Machine limit: the candidates' random numbers and memory traffic, no physics.
 
     Per candidate, as :func:`_block_candidates`: two 64-bit draws (pair; ``z`` and the
-    acceptance number), loads of both particles; for 11.4 % (the acceptance at 7 ``v_T``)
+    acceptance number), loads of both particles; for 22.8 % (the acceptance at 7 ``v_T``)
     one more draw and a store of both particles. Returns a checksum (keeps the work alive).
     """
     nb = bounds.shape[0] - 1
@@ -656,7 +655,7 @@ def touch_only(v, bounds, rs, n_cand):
             r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
             z = _hi(r64)
             acc += x * z
-            if _lo(r64) < 0.114:
+            if _lo(r64) < 0.228:
                 r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
                 w = _hi(r64) * 0.0
                 v[i, 0] = v[i, 0] + w
