@@ -1,12 +1,19 @@
 r"""Blocked, parallel DSMC of the homogeneous cooling state for 1e6-1e8 particles.
 
-The physics is that of :mod:`dsmc.kernel` (candidate pair uniform, ``e`` uniform on the
-sphere, acceptance ``|e . v12|/g_max``, Eq. (35), the same time increment
-``dtau = 1/(N n sigma^2 pi g_max)`` per candidate, rescaling to ``T = 1`` at every output;
-:func:`dsmc.kernel.collide_accepted` is the shared collision step; ``z`` and the
-acceptance number share one 64-bit draw, 32 bits each, the azimuth of ``e`` comes from
-Marsaglia's disk rejection instead of cos/sin). What changes is *which* pairs
-are candidates, and where the velocities live.
+The physics is that of :mod:`dsmc.kernel` (Eq. (35): an accepted collision of pair ``ij``
+with unit vector ``e`` has the joint density ``|e . v12|`` over pairs and the sphere;
+rescaling to ``T = 1`` at every output; :func:`dsmc.kernel.collide_accepted` is the shared
+collision step; the azimuth of ``e`` comes from Marsaglia's disk rejection instead of
+cos/sin). What changes is *which* pairs are candidates, where the velocities live, and how
+the density ``|e . v12| = |v12| |z|`` (``z = e . ghat``) is sampled: the serial kernel draws
+``z`` uniform on [-1, 1] and accepts with probability ``|v12| |z| / g_max``; this one
+accepts with probability ``|v12| / g_max`` and then draws ``z`` with density ``|z|`` on
+[-1, 1] (``z = sign(w) sqrt(|w|)``, ``w`` uniform; the acceptance number and ``w`` share
+one 64-bit draw, 32 bits each). The joint law of ``(pair, e)`` is the same, the acceptance
+doubles (``<|v12|>/g_max = sqrt(8/pi)/7 = 0.228`` against ``<|v12||z|>/g_max = 0.114``) and
+so does the time increment per candidate, ``dtau = 2/(N n sigma^2 pi g_max)``: the
+collision rate and Haff's prefactor are unchanged, with half the candidates (measured: 23 %
+less CPU per accepted collision, 142 -> 109 ns in one run on the shared machine).
 
 Blocks. The particles are split into ``nb`` contiguous blocks of ``B ~ block_size`` particles
 (default 2^15: 384 kB of float32 velocities, inside the 2 MB L2 cache of a core). For a
@@ -46,32 +53,30 @@ blocks of 256-2^15. A reshuffle now costs the transpose, 2-3 ms of CPU at N = 1e
 with it, plus the in-cache shuffle (within the noise of the collision step on the shared
 machine); ``bench_dsmc.py --part phases``.
 
-Storage. Velocities are float32, AoS ``(N, 3)`` (12 bytes per particle, one 16-byte
-read per particle of a pair), plus a second array of the same size for the reshuffle copy:
-24 bytes per particle, 2.4 GB at N = 1e8. The acceptance test of a candidate is made in
-float32 (differences of the stored values, ``z`` and the acceptance number rounded to
-float32: a relative error ~1e-7 of a probability, immaterial; a pair with ``|e . v12|``
-within 1e-7 of its threshold is decided either way). Every accepted collision is computed
-in float64 from the stored values and rounded once on store (relative 6e-8 per
-component, unbiased). The
-energy is kept in a float64 *ledger*: the exact change ``-(1 - eps^2)(m/4) g_n^2`` of every
-collision, summed from the last output on. At every output one pass over the gas
-(:func:`_output_rows`, blocks in parallel, in place or into the reshuffle buffer) removes the mean velocity left by the previous
-output, rescales to ``T ~ 1`` (factor from the ledger) and sums ``v`` and ``|v|^2`` before,
-``v``, ``|v|^2`` and ``|v|^4`` after (float64): the energy of the peculiar velocities at the
-output time is exact, its relative difference from the ledger is recorded
-(``extra["energy_drift_max"]``: the rounding of one output interval, a random walk of
-~1e-9, tested < 1e-7) and the ledger restarts from it; the reported ``T`` is the stored
-one, as in the serial kernel. (A ledger never resynchronised would not do: the rounding
-errors are absolute, do not dissipate, and grow relative to ``T`` as ``T`` falls.) float32
-is safe over any number of decades because the velocities are rescaled to ``T = 1`` at
-every output (the factor actually applied, measured from the peculiar energies before
-and after, is kept in float64: the true peculiar energy is unchanged by the pass, rounding
-included; the mean the pass's own rounding leaves, ~1e-11 v_T, goes at the next output)
-and because the dissipation per collision, ``(1 - eps^2)/2 g_n^2``, is
->= 1e-3 of ``g_n^2`` for every law here, far above the 6e-8 rounding (``eps = 1``: ``T``
-stays constant to float32 precision, not to 1e-12). The velocity statistics (``a2``)
-come from the stored velocities.
+Storage. Velocities are float32, AoS ``(N, 3)`` (12 bytes per particle, one 16-byte read per
+particle of a pair), plus a second array of the same size for the reshuffle copy: 24 bytes
+per particle, 2.4 GB at N = 1e8. The acceptance test of a candidate is made in float32
+(differences of the stored values, the acceptance number rounded to float32: a relative
+error ~1e-7 of a probability, immaterial; a pair with ``|v12|`` within 1e-7 of its threshold
+is decided either way). Every accepted collision is computed in float64 from the stored
+values and rounded once on store (relative 6e-8 per component, unbiased). The energy is kept
+in a float64 *ledger*: the exact change ``-(1 - eps^2)(m/4) g_n^2`` of every collision,
+summed from the last output on. At every output one pass over the gas (:func:`_output_rows`,
+blocks in parallel, in place or into the reshuffle buffer) removes the mean velocity left by
+the previous output, rescales to ``T ~ 1`` (factor from the ledger) and sums ``v`` and
+``|v|^2`` before, ``v``, ``|v|^2`` and ``|v|^4`` after (float64): the energy of the peculiar
+velocities at the output time is exact, its relative difference from the ledger is recorded
+(``extra["energy_drift_max"]``: the rounding of one output interval, a random walk of ~1e-9,
+tested < 1e-7) and the ledger restarts from it; the reported ``T`` is the stored one, as in
+the serial kernel. (A ledger never resynchronised would not do: the rounding errors are
+absolute, do not dissipate, and grow relative to ``T`` as ``T`` falls.) float32 is safe over
+any number of decades because the velocities are rescaled to ``T = 1`` at every output (the
+factor actually applied, measured from the peculiar energies before and after, is kept in
+float64: the true peculiar energy is unchanged by the pass, rounding included; the mean the
+pass's own rounding leaves, ~1e-11 v_T, goes at the next output) and because the dissipation
+per collision, ``(1 - eps^2)/2 g_n^2``, is >= 1e-3 of ``g_n^2`` for every law here, far
+above the 6e-8 rounding (``eps = 1``: ``T`` stays constant to float32 precision, not to
+1e-12). The velocity statistics (``a2``) come from the stored velocities.
 
 Random numbers and reproducibility. One xoshiro256** stream per block (and one for the
 reshuffle's rotations), the ``4 (nb + 1)`` state words drawn by SplitMix64 from one 64-bit
@@ -88,10 +93,13 @@ module, name and line, not by the flags, so a serial and a parallel dispatcher o
 function share a cache entry and one runs the other's code (this had made the kernel
 serial on every thread count; tests/test_blocked.py checks the functions are distinct).
 
-Bound violations. A candidate with ``|e . v12| > g_max`` collides (probability 1) and is
-counted, as in the serial kernel; the factor 7 is raised to ``1.1 |e . v12|/v_T`` after the
-step in which it happened (the serial kernel raises it at once). With 7 ``v_T`` the
-probability is 2.6e-12 per candidate: none in any run here.
+Bound violations. ``g_max = 7 v_T`` bounds ``|v12|`` here (``|e . v12|`` in the serial
+kernel). A candidate with ``|v12| > g_max`` collides (probability 1) and is counted, as in
+the serial kernel; the factor 7 is raised to ``1.1 |v12|/v_T`` after the step in which it
+happened (the serial kernel raises it at once); ``max_gn_over_vT`` of the run is then the
+largest ``|v12|/v_T``. With 7 ``v_T`` the probability is 1.3e-10 per candidate (``|v12|/v_T``
+is chi-distributed with 3 degrees of freedom; 2.6e-12 for ``|e . v12|``): ~0.04 expected in
+an N = 1e6 run of 4 decades (3e8 candidates), none in any run here.
 
 References
 ----------
@@ -629,8 +637,8 @@ def _run_blocked(
 def touch_only(v, bounds, rs, n_cand):
     """Machine limit: the candidates' random numbers and memory traffic, no physics.
 
-    Per candidate, as :func:`_block_candidates`: two 64-bit draws (pair; ``z`` and the
-    acceptance number), loads of both particles; for 22.8 % (the acceptance at 7 ``v_T``)
+    Per candidate, as :func:`_block_candidates`: two 64-bit draws (pair; the acceptance
+    number and ``z``), loads of both particles; for 22.8 % (the acceptance at 7 ``v_T``)
     one more draw and a store of both particles. Returns a checksum (keeps the work alive).
     """
     nb = bounds.shape[0] - 1
