@@ -17,9 +17,15 @@
    The machine may be shared: compare ratios within a run. OpenMP's idle threads spin
    (and count CPU time) between parallel regions; ``OMP_WAIT_POLICY=passive`` makes them
    sleep, so that CPU time is work only (numba's default ``omp`` threading layer).
+1a. A production-like run (``--part cool``, in every mode): N = 1e6, `bouncelab cool`'s
+   output schedule for 4 decades of T (eps = 0.9: ~150 collisions per particle, 100
+   outputs), blocked kernel on 1 and 2 threads, its rate beside the short run's.
 1b. Phases at N = 1e6 (``--part phases``, in every mode): CPU and wall time of one
    collision per particle in the block kernel (N/2 collisions, ``blocked._blocks_par``),
-   one output pass and one reshuffle, per thread count: where a run's time goes (Amdahl).
+   the same followed by the in-block shuffle (a reshuffle's first half, done in cache),
+   that shuffle alone on a cold gas (as before round 2), the transpose (its second half),
+   one output pass, and the output pass fused with the transpose; per thread count:
+   where a run's time goes (Amdahl).
 2. Physics of the blocking (eps = 0.5, N = 1e5, 4 decades): Haff's tau0 (with the Sonine
    factor) and the late-time Sonine coefficient a2 for block sizes and reshuffle
    intervals, beside the serial kernel (skipped by --quick).
@@ -147,6 +153,39 @@ def speed_table(ns):
     return result
 
 
+def cool_table(N=1_000_000, decades=4.0):
+    """The blocked kernel on the output schedule of ``bouncelab cool --particles N --decades
+    4`` (20 outputs per decade of tau from 1e-3 tau0, to T0/10^4; constant eps = 0.9 here):
+    a production run, far more collisions per output than the speed table's short runs."""
+    cor = laws.constant(EPS)
+    print(f"production-like run: N = {N:.0e}, {decades:g} decades, `cool`'s output schedule")
+    print(
+        f"{'threads':>7}{'outputs':>8}{'coll/part':>10}{'reshuffles':>11}{'acc':>11}"
+        f"{'acc/wall-s':>11}{'acc/cpu-s':>10}{'cpu-ns/acc':>11}{'par.eff':>8}"
+    )
+    rates = {}
+    for th in THREADS:
+        res, wall, cpu, _ = _timed(
+            lambda th=th: cooling.run_cooling(
+                cor,
+                n_particles=N,
+                decades=decades,
+                rng=np.random.default_rng(3),
+                kernel="blocked",
+                threads=th,
+            )
+        )
+        acc = res.accepted
+        rates[th] = (acc / wall, acc / cpu, cpu / (th * wall))
+        print(
+            f"{th:>7}{len(res.T) - 1:>8}{res.collisions_per_particle[-1]:>10.1f}"
+            f"{res.extra['reshuffles']:>11}{acc:>11.4g}{acc / wall:>11.3g}{acc / cpu:>10.3g}"
+            f"{1e9 * cpu / acc:>11.1f}{cpu / (th * wall):>8.2f}",
+            flush=True,
+        )
+    return rates
+
+
 class _threads:
     """Context: numba's thread count set to ``n`` inside, restored after."""
 
@@ -161,6 +200,25 @@ class _threads:
         numba.set_num_threads(self.before)
 
 
+def _task_cpu():
+    """CPU seconds (user + system) of every thread of this process, ``{tid: s}`` (Linux
+    ``/proc/self/task``; empty elsewhere). Resolution one clock tick (10 ms): sum over reps."""
+    out = {}
+    tick = os.sysconf("SC_CLK_TCK")
+    try:
+        tids = os.listdir("/proc/self/task")
+    except OSError:
+        return out
+    for t in tids:
+        try:
+            with open(f"/proc/self/task/{t}/stat") as fh:
+                f = fh.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        out[t] = (int(f[11]) + int(f[12])) / tick
+    return out
+
+
 def phase_table(N=1_000_000, reps=5):
     """CPU and wall time of the parts of a blocked run at N (best of ``reps`` each)."""
     gas = blocked.BlockedGas(
@@ -168,41 +226,74 @@ def phase_table(N=1_000_000, reps=5):
     )
     nb = gas.n_blocks
     kind, eps_c, beta, codes, params = laws.constant(EPS).kernel_args()
-    vT = math.sqrt(2.0 / 3.0)  # T = 1
+    # v_T = sqrt(2 T/m) as in the kernel (T = 1): acceptance sqrt(8/pi)/7 = 0.228
+    vT = math.sqrt(2.0)
+    v0 = gas.v.copy()
     res = np.zeros((nb, 4))
     mom = np.zeros((nb, 9))
-    # candidates for N/2 accepted collisions (acceptance sqrt(2/pi)/7 = 0.114)
-    ncand = np.full(nb, int(0.5 * N / 0.114 / nb) + 1, dtype=np.int64)
+    # candidates for N/2 accepted collisions
+    ncand = np.full(nb, int(0.5 * N / 0.228 / nb) + 1, dtype=np.int64)
 
-    def collide():
+    def collide(shuffle=False):
         blocked._blocks_par(
             gas.v, gas.bounds, gas.rs, ncand, 7.0 * vT, vT, 1.0, kind, eps_c, beta, codes,
-            params, res,
+            params, res, shuffle,
         )  # fmt: skip
         return res[:, 0].sum()
 
     def output():
         blocked._output_par(gas.v, gas.bounds, 0.0, 0.0, 0.0, 1.0, mom)
 
-    def reshuffle():
-        blocked._reshuffle(gas.v, gas.buf, gas.bounds, gas.new_bounds, gas.rs, 1)
+    def transpose():
+        blocked._transpose_par(gas.v, gas.buf, gas.bounds, gas.new_bounds, 1)
 
-    parts = (("1 coll/particle", collide), ("output pass", output), ("reshuffle", reshuffle))
+    def out_transpose():
+        blocked._output_transpose_par(
+            gas.v, gas.buf, gas.bounds, gas.new_bounds, 1, 0.0, 0.0, 0.0, 1.0, mom
+        )
+
+    def shuffle_cold():
+        blocked._shuffle_par(gas.v, gas.bounds, gas.rs)
+
+    parts = (
+        ("1 coll/particle", collide),
+        ("  + shuffle", lambda: collide(True)),
+        ("shuffle alone", shuffle_cold),
+        ("transpose", transpose),
+        ("output pass", output),
+        ("output+transp.", out_transpose),
+    )
     print(f"phases of a blocked run, N = {N:.0e} ({nb} blocks), best of {reps}:")
-    print(f"{'threads':>7} {'part':<16}{'wall ms':>9}{'cpu ms':>9}{'par.eff':>8}{'acc/cpu-s':>11}")
+    # per-thread ms: CPU time of each busy thread per repetition, mean over the reps (from
+    # /proc/self/task, so time another process takes from a core is not in it)
+    print(
+        f"{'threads':>7} {'part':<16}{'wall ms':>9}{'cpu ms':>9}{'par.eff':>8}{'acc/cpu-s':>11}"
+        "  per-thread ms"
+    )
     for th in THREADS:
         with _threads(th):
             for name, fn in parts:
                 fn()  # compile / warm the caches
                 best = (math.inf, math.inf, 0)
+                per_thread = {}
                 for _ in range(reps):
+                    gas.v[:] = v0
+                    a = _task_cpu()
                     t0, c0 = time.perf_counter(), time.process_time()
                     acc = fn()
                     w, c = time.perf_counter() - t0, time.process_time() - c0
+                    b = _task_cpu()
+                    for t in b:
+                        per_thread[t] = per_thread.get(t, 0.0) + b[t] - a.get(t, 0.0)
                     best = min(best, (w, c, acc or 0))
                 w, c, acc = best
                 rate = f"{acc / c:>11.3g}" if acc else f"{'':>11}"
-                print(f"{th:>7} {name:<16}{w * 1e3:>9.2f}{c * 1e3:>9.2f}{c / (th * w):>8.2f}{rate}")
+                busy = sorted((x for x in per_thread.values() if x > 0), reverse=True)
+                pt = " ".join(f"{1e3 * x / reps:.0f}" for x in busy)
+                print(
+                    f"{th:>7} {name:<16}{w * 1e3:>9.2f}{c * 1e3:>9.2f}{c / (th * w):>8.2f}{rate}"
+                    f"  {pt}"
+                )
 
 
 def _a2_late(res, skip=10.0, n_batch=5):
@@ -310,11 +401,11 @@ def main(argv=None):
     ap.add_argument(
         "--part",
         action="append",
-        choices=("speed", "phases", "blocking", "exponent", "memory"),
+        choices=("speed", "cool", "phases", "blocking", "exponent", "memory"),
         help="run only these parts (repeatable); memory: one N = 1e8 blocked run, RSS",
     )
     args = ap.parse_args(argv)
-    parts = set(args.part or ["speed", "phases", "blocking", "exponent"])
+    parts = set(args.part or ["speed", "cool", "phases", "blocking", "exponent"])
     if args.full:
         parts.add("memory")
     ns = [n for n in DECADES if n <= (1e6 if args.quick else 1e7) or args.full]
@@ -348,6 +439,21 @@ def main(argv=None):
     if (1_000_000, "blocked-2") in rates:
         w1, w2 = rates[(1_000_000, "blocked-1")][0], rates[(1_000_000, "blocked-2")][0]
         print(f"N = 1e6, wall-clock speed-up of 2 threads over 1: {w2 / w1:.2f}")
+    if "cool" in parts:
+        cool = cool_table()
+        for th, target in ((1, 1e7), (2, 2e7)):
+            w, c, eff = cool[th]
+            short = rates.get((1_000_000, f"blocked-{th}"), (math.nan,) * 3)
+            print(
+                f"production-like, {th} thread(s): {w:.3g} accepted/s wall, {c:.3g} per CPU "
+                f"second = {c / short[1]:.2f}x the short run's (per CPU s); target "
+                f"{target:.0e}/s: {'met' if w >= target else 'NOT met'} (wall)"
+            )
+        if len(cool) == 2:
+            print(
+                f"production-like, wall-clock speed-up of 2 threads over 1: "
+                f"{cool[2][0] / cool[1][0]:.2f}"
+            )
     if "phases" in parts:
         phase_table()
     if "blocking" in parts and not args.quick:

@@ -1,12 +1,19 @@
 r"""Blocked, parallel DSMC of the homogeneous cooling state for 1e6-1e8 particles.
 
-The physics is that of :mod:`dsmc.kernel` (candidate pair uniform, ``e`` uniform on the
-sphere, acceptance ``|e . v12|/g_max``, Eq. (35), the same time increment
-``dtau = 1/(N n sigma^2 pi g_max)`` per candidate, rescaling to ``T = 1`` at every output;
-:func:`dsmc.kernel.collide_accepted` is the shared collision step; ``z`` and the
-acceptance number share one 64-bit draw, 32 bits each, the azimuth of ``e`` comes from
-Marsaglia's disk rejection instead of cos/sin). What changes is *which* pairs
-are candidates, and where the velocities live.
+The physics is that of :mod:`dsmc.kernel` (Eq. (35): an accepted collision of pair ``ij``
+with unit vector ``e`` has the joint density ``|e . v12|`` over pairs and the sphere;
+rescaling to ``T = 1`` at every output; :func:`dsmc.kernel.collide_accepted` is the shared
+collision step; the azimuth of ``e`` comes from Marsaglia's disk rejection instead of
+cos/sin). What changes is *which* pairs are candidates, where the velocities live, and how
+the density ``|e . v12| = |v12| |z|`` (``z = e . ghat``) is sampled: the serial kernel draws
+``z`` uniform on [-1, 1] and accepts with probability ``|v12| |z| / g_max``; this one
+accepts with probability ``|v12| / g_max`` and then draws ``z`` with density ``|z|`` on
+[-1, 1] (``z = sign(w) sqrt(|w|)``, ``w`` uniform; the acceptance number and ``w`` share
+one 64-bit draw, 32 bits each). The joint law of ``(pair, e)`` is the same, the acceptance
+doubles (``<|v12|>/g_max = sqrt(8/pi)/7 = 0.228`` against ``<|v12||z|>/g_max = 0.114``) and
+so does the time increment per candidate, ``dtau = 2/(N n sigma^2 pi g_max)``: the
+collision rate and Haff's prefactor are unchanged, with half the candidates (measured: 23 %
+less CPU per accepted collision, 142 -> 109 ns in one run on the shared machine).
 
 Blocks. The particles are split into ``nb`` contiguous blocks of ``B ~ block_size`` particles
 (default 2^15: 384 kB of float32 velocities, inside the 2 MB L2 cache of a core). For a
@@ -18,11 +25,18 @@ its candidates come at the rate ``B_b n sigma^2 pi g_max`` and it gets
 global collision rate is the sum of the blocks' rates). All blocks use the same global
 ``g_max`` (re-estimated at every step from the energy ledger below).
 
-Reshuffling. Every ``reshuffle_every`` collisions per particle (default 1, i.e. after
-``N/2`` accepted collisions) the block membership is redrawn: (1) each block is shuffled in
-place (Fisher-Yates, in cache), (2) block ``a`` is cut into ``nb`` equal chunks and chunk
+Reshuffling. At least every ``reshuffle_every`` collisions per particle (default 1, i.e.
+after ``N/2`` accepted collisions) the block membership is redrawn: (1) each block is
+shuffled in place (Fisher-Yates), (2) block ``a`` is cut into ``nb`` equal chunks and chunk
 ``k`` goes to new block ``(k + a + r) mod nb`` with a random rotation ``r`` (a skewed
-transpose, a sequential copy of chunks of ``B/nb`` particles). Two particles that shared a
+transpose, a sequential copy of chunks of ``B/nb`` particles). The step before a reshuffle
+is sized to end at it, and each block does (1) at the end of its candidates, while it is in
+cache, with its own stream continued (:func:`_block_candidates`; done afterwards on the
+whole gas it cost 5-7 ms at N = 1e6, a random pass over memory). When the output time
+comes first and at least half the interval will have passed by then, the reshuffle is made
+at that output, and (2) is fused with the output pass (:func:`_output_transpose_par`: one
+pass instead of two); the intervals are then between ``reshuffle_every/2`` and
+``reshuffle_every``, never longer. Two particles that shared a
 block share the next one with probability ``~1/nb``, as for a uniform permutation of all
 ``N``. Why every collision per particle is enough: within a step a block is an isolated
 DSMC of ``B_b`` particles, so it differs from the whole gas only by effects of relative
@@ -34,37 +48,35 @@ reshuffles: 3e-5 for ``M = 1``, ``B = 2^15``) and the spread of block temperatur
 reshuffling they accumulate: each block keeps its momentum for ever, so ``T`` cannot fall
 below ``~T0/B`` — the tests run such a configuration and see Haff's law and ``a2`` fail.
 The benchmark's blocking table shows tau0 and a2 unchanged for ``M`` = 0.25, 1, 4 and
-blocks of 256-2^15. A reshuffle costs about 0.11 collisions per particle (N = 1e6, one
-thread, CPU time: 8 ms against ~70 ms per collision per particle; ``bench_dsmc.py --part
-phases``), ~11 % at the default interval; a shorter interval buys nothing measurable and
-costs in proportion.
+blocks of 256-2^15. A reshuffle now costs the transpose, 2-3 ms of CPU at N = 1e6 (about
+0.04 collisions per particle: ~60 ms each), or nothing beyond the output pass when fused
+with it, plus the in-cache shuffle (within the noise of the collision step on the shared
+machine); ``bench_dsmc.py --part phases``.
 
-Storage. Velocities are float32, AoS ``(N, 3)`` (12 bytes per particle, one 16-byte
-read per particle of a pair), plus a second array of the same size for the reshuffle copy:
-24 bytes per particle, 2.4 GB at N = 1e8. The acceptance test of a candidate is made in
-float32 (differences of the stored values, ``z`` and the acceptance number rounded to
-float32: a relative error ~1e-7 of a probability, immaterial; a pair with ``|e . v12|``
-within 1e-7 of its threshold is decided either way). Every accepted collision is computed
-in float64 from the stored values and rounded once on store (relative 6e-8 per
-component, unbiased). The
-energy is kept in a float64 *ledger*: the exact change ``-(1 - eps^2)(m/4) g_n^2`` of every
-collision, summed from the last output on. At every output one pass over the gas
-(:func:`_block_output`, blocks in parallel) removes the mean velocity left by the previous
-output, rescales to ``T ~ 1`` (factor from the ledger) and sums ``v`` and ``|v|^2`` before,
-``v``, ``|v|^2`` and ``|v|^4`` after (float64): the energy of the peculiar velocities at the
-output time is exact, its relative difference from the ledger is recorded
-(``extra["energy_drift_max"]``: the rounding of one output interval, a random walk of
-~1e-9, tested < 1e-7) and the ledger restarts from it; the reported ``T`` is the stored
-one, as in the serial kernel. (A ledger never resynchronised would not do: the rounding
-errors are absolute, do not dissipate, and grow relative to ``T`` as ``T`` falls.) float32
-is safe over any number of decades because the velocities are rescaled to ``T = 1`` at
-every output (the factor actually applied, measured from the peculiar energies before
-and after, is kept in float64: the true peculiar energy is unchanged by the pass, rounding
-included; the mean the pass's own rounding leaves, ~1e-11 v_T, goes at the next output)
-and because the dissipation per collision, ``(1 - eps^2)/2 g_n^2``, is
->= 1e-3 of ``g_n^2`` for every law here, far above the 6e-8 rounding (``eps = 1``: ``T``
-stays constant to float32 precision, not to 1e-12). The velocity statistics (``a2``)
-come from the stored velocities.
+Storage. Velocities are float32, AoS ``(N, 3)`` (12 bytes per particle, one 16-byte read per
+particle of a pair), plus a second array of the same size for the reshuffle copy: 24 bytes
+per particle, 2.4 GB at N = 1e8. The acceptance test of a candidate is made in float32
+(differences of the stored values, the acceptance number rounded to float32: a relative
+error ~1e-7 of a probability, immaterial; a pair with ``|v12|`` within 1e-7 of its threshold
+is decided either way). Every accepted collision is computed in float64 from the stored
+values and rounded once on store (relative 6e-8 per component, unbiased). The energy is kept
+in a float64 *ledger*: the exact change ``-(1 - eps^2)(m/4) g_n^2`` of every collision,
+summed from the last output on. At every output one pass over the gas (:func:`_output_rows`,
+blocks in parallel, in place or into the reshuffle buffer) removes the mean velocity left by
+the previous output, rescales to ``T ~ 1`` (factor from the ledger) and sums ``v`` and
+``|v|^2`` before, ``v``, ``|v|^2`` and ``|v|^4`` after (float64): the energy of the peculiar
+velocities at the output time is exact, its relative difference from the ledger is recorded
+(``extra["energy_drift_max"]``: the rounding of one output interval, a random walk of ~1e-9,
+tested < 1e-7) and the ledger restarts from it; the reported ``T`` is the stored one, as in
+the serial kernel. (A ledger never resynchronised would not do: the rounding errors are
+absolute, do not dissipate, and grow relative to ``T`` as ``T`` falls.) float32 is safe over
+any number of decades because the velocities are rescaled to ``T = 1`` at every output (the
+factor actually applied, measured from the peculiar energies before and after, is kept in
+float64: the true peculiar energy is unchanged by the pass, rounding included; the mean the
+pass's own rounding leaves, ~1e-11 v_T, goes at the next output) and because the dissipation
+per collision, ``(1 - eps^2)/2 g_n^2``, is >= 1e-3 of ``g_n^2`` for every law here, far
+above the 6e-8 rounding (``eps = 1``: ``T`` stays constant to float32 precision, not to
+1e-12). The velocity statistics (``a2``) come from the stored velocities.
 
 Random numbers and reproducibility. One xoshiro256** stream per block (and one for the
 reshuffle's rotations), the ``4 (nb + 1)`` state words drawn by SplitMix64 from one 64-bit
@@ -73,7 +85,7 @@ only on its own stream and its own particles, and every sum over blocks is taken
 order, so a run is **identical for any number of threads** (tested for 1 and 2), not only
 run to run.
 
-Parallelism: ``numba.prange`` over blocks (collisions, shuffles, chunk copies, the output
+Parallelism: ``numba.prange`` over blocks (collisions and shuffles, chunk copies, the output
 pass); the number of threads is numba's (:func:`numba.set_num_threads`, set by
 :func:`BlockedGas.advance`); a gas of one block calls the block functions directly. Every
 ``parallel=True`` function is its own Python function: numba's cache keys compiled code by
@@ -81,10 +93,13 @@ module, name and line, not by the flags, so a serial and a parallel dispatcher o
 function share a cache entry and one runs the other's code (this had made the kernel
 serial on every thread count; tests/test_blocked.py checks the functions are distinct).
 
-Bound violations. A candidate with ``|e . v12| > g_max`` collides (probability 1) and is
-counted, as in the serial kernel; the factor 7 is raised to ``1.1 |e . v12|/v_T`` after the
-step in which it happened (the serial kernel raises it at once). With 7 ``v_T`` the
-probability is 2.6e-12 per candidate: none in any run here.
+Bound violations. ``g_max = 7 v_T`` bounds ``|v12|`` here (``|e . v12|`` in the serial
+kernel). A candidate with ``|v12| > g_max`` collides (probability 1) and is counted, as in
+the serial kernel; the factor 7 is raised to ``1.1 |v12|/v_T`` after the step in which it
+happened (the serial kernel raises it at once); ``max_gn_over_vT`` of the run is then the
+largest ``|v12|/v_T``. With 7 ``v_T`` the probability is 1.3e-10 per candidate (``|v12|/v_T``
+is chi-distributed with 3 degrees of freedom; 2.6e-12 for ``|e . v12|``): ~0.04 expected in
+an N = 1e6 run of 4 decades (3e8 candidates), none in any run here.
 
 References
 ----------
@@ -180,10 +195,34 @@ def _lo(r64):
 
 
 @njit(cache=True)
+def _fisher_yates(v, lo, n, s0, s1, s2, s3):
+    """Shuffle rows ``lo .. lo+n-1`` of ``v`` in place (two 32-bit indices per 64-bit
+    draw); the xoshiro256** state in and out as locals."""
+    r64 = np.uint64(0)
+    for t in range(n - 1, 0, -1):
+        if (n - 1 - t) % 2 == 0:
+            r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
+            r32 = r64 >> np.uint64(32)
+        else:
+            r32 = r64 & _M32
+        s = lo + _index(r32, t + 1)
+        p = lo + t
+        for c in range(3):
+            x = v[p, c]
+            v[p, c] = v[s, c]
+            v[s, c] = x
+    return s0, s1, s2, s3
+
+
+@njit(cache=True)
 def _block_candidates(
-    v, lo, n, n_cand, rs, gmax, vT, scale, kind, eps_c, beta, codes, params, res, b
+    v, lo, n, n_cand, rs, gmax, vT, scale, kind, eps_c, beta, codes, params, res, b, shuffle
 ):
-    """``n_cand`` candidates among particles ``lo .. lo+n-1``; results into ``res[b]``."""
+    """``n_cand`` candidates among particles ``lo .. lo+n-1``; results into ``res[b]``.
+
+    ``shuffle``: then shuffle the block in place (:func:`_fisher_yates`, the block's own
+    stream continued), the first half of a reshuffle, while the block is still in cache.
+    """
     gmax2 = gmax * gmax
     gmax32 = np.float32(gmax)
     acc = 0
@@ -197,30 +236,28 @@ def _block_candidates(
             i = lo + _index(r64 >> np.uint64(32), n)
             j = lo + _index(r64 & _M32, n - 1)
             j += np.int64(j >= i)
-            # the acceptance test in float32 (its relative error 1e-7 is immaterial for a
-            # probability); an accepted pair is recomputed in float64 below
+            # the acceptance test |v12| > u g_max in float32 (its relative error 1e-7 is
+            # immaterial for a probability); an accepted pair is recomputed in float64 below
             hx = v[i, 0] - v[j, 0]
             hy = v[i, 1] - v[j, 1]
             hz = v[i, 2] - v[j, 2]
             h2 = hx * hx + hy * hy + hz * hz
-            # z = e . ghat uniform on [-1, 1] and the acceptance number from one 64-bit draw
-            # (32 bits each, offset by half a step: never exactly 0 or 1)
+            # the acceptance number and w (z = e . ghat below) from one 64-bit draw (32 bits
+            # each, offset by half a step: never exactly 0 or 1)
             r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
-            z = _hi(r64) * 2.0 - 1.0
-            u = _lo(r64)
-            z32 = np.float32(z)
-            ug32 = np.float32(u) * gmax32
-            gn32 = h2 * z32 * z32
-            if gn32 <= ug32 * ug32:
+            ug32 = np.float32(_lo(r64)) * gmax32
+            if h2 <= ug32 * ug32:
                 continue
+            # z with density |z|/1 on [-1, 1]: sign of w, |z| = sqrt(|w|), w uniform
+            w = _hi(r64) * 2.0 - 1.0
+            z = math.copysign(math.sqrt(abs(w)), w)
             gx = np.float64(v[i, 0]) - np.float64(v[j, 0])
             gy = np.float64(v[i, 1]) - np.float64(v[j, 1])
             gz = np.float64(v[i, 2]) - np.float64(v[j, 2])
             g2 = gx * gx + gy * gy + gz * gz
-            gn2 = g2 * z * z
-            if gn2 > gmax2:
+            if g2 > gmax2:
                 viol += 1
-                ratio_max = max(ratio_max, math.sqrt(gn2) / vT)
+                ratio_max = max(ratio_max, math.sqrt(g2) / vT)
             acc += 1
             # azimuth of e: (cos, sin) from a point uniform in the unit disk (Marsaglia's
             # rejection, 4/pi draws on average, no trigonometry); then the COR number
@@ -254,6 +291,8 @@ def _block_candidates(
                 codes,
                 params,
             )
+    if shuffle:
+        s0, s1, s2, s3 = _fisher_yates(v, lo, n, s0, s1, s2, s3)
     rs[0], rs[1], rs[2], rs[3] = s0, s1, s2, s3
     res[b, 0] = acc
     res[b, 1] = viol
@@ -262,10 +301,11 @@ def _block_candidates(
 
 
 @njit(cache=True)
-def _block_output(v, lo, hi, mx, my, mz, f, out, b):
-    """The output pass on particles ``lo .. hi-1``: ``v <- (v - m) f`` (float64, rounded once
-    on store). Into ``out[b]``: ``sum v``, ``sum |v|^2`` before (3 + 1 entries) and ``sum v``,
-    ``sum |v|^2``, ``sum |v|^4`` of the stored result (3 + 2), all float64."""
+def _output_rows(v, dst, src, to, m, mx, my, mz, f, out, b):
+    """The output pass on rows ``src .. src+m-1`` of ``v``: ``(v - m) f`` (float64, rounded
+    once on store) into rows ``to ..`` of ``dst`` (``dst`` may be ``v``, ``to = src``: in
+    place). Adds to ``out[b]``: ``sum v``, ``sum |v|^2`` before (3 + 1 entries) and
+    ``sum v``, ``sum |v|^2``, ``sum |v|^4`` of the stored result (3 + 2), all float64."""
     ax = 0.0
     ay = 0.0
     az = 0.0
@@ -275,10 +315,10 @@ def _block_output(v, lo, hi, mx, my, mz, f, out, b):
     bz = 0.0
     b2 = 0.0
     b4 = 0.0
-    for p in range(lo, hi):
-        x = np.float64(v[p, 0])
-        y = np.float64(v[p, 1])
-        z = np.float64(v[p, 2])
+    for p in range(m):
+        x = np.float64(v[src + p, 0])
+        y = np.float64(v[src + p, 1])
+        z = np.float64(v[src + p, 2])
         ax += x
         ay += y
         az += z
@@ -286,9 +326,9 @@ def _block_output(v, lo, hi, mx, my, mz, f, out, b):
         x32 = np.float32((x - mx) * f)  # rounded once, kept in registers (no reload)
         y32 = np.float32((y - my) * f)
         z32 = np.float32((z - mz) * f)
-        v[p, 0] = x32
-        v[p, 1] = y32
-        v[p, 2] = z32
+        dst[to + p, 0] = x32
+        dst[to + p, 1] = y32
+        dst[to + p, 2] = z32
         x = np.float64(x32)
         y = np.float64(y32)
         z = np.float64(z32)
@@ -298,21 +338,23 @@ def _block_output(v, lo, hi, mx, my, mz, f, out, b):
         q = x * x + y * y + z * z
         b2 += q
         b4 += q * q
-    out[b, 0] = ax
-    out[b, 1] = ay
-    out[b, 2] = az
-    out[b, 3] = a2
-    out[b, 4] = bx
-    out[b, 5] = by
-    out[b, 6] = bz
-    out[b, 7] = b2
-    out[b, 8] = b4
+    out[b, 0] += ax
+    out[b, 1] += ay
+    out[b, 2] += az
+    out[b, 3] += a2
+    out[b, 4] += bx
+    out[b, 5] += by
+    out[b, 6] += bz
+    out[b, 7] += b2
+    out[b, 8] += b4
 
 
 @njit(cache=True, parallel=True)
 def _output_par(v, bounds, mx, my, mz, f, out):
+    """The output pass in place, block ``b``'s sums into ``out[b]`` (:func:`_output_rows`)."""
     for b in prange(bounds.shape[0] - 1):
-        _block_output(v, bounds[b], bounds[b + 1], mx, my, mz, f, out, b)
+        out[b, :] = 0.0
+        _output_rows(v, v, bounds[b], bounds[b], bounds[b + 1] - bounds[b], mx, my, mz, f, out, b)
 
 
 @njit(cache=True)
@@ -322,46 +364,41 @@ def _chunk(lo, n, k, nb):
     return lo + a, ((k + 1) * n) // nb - a
 
 
-@njit(cache=True, parallel=True)
-def _reshuffle(v, buf, bounds, new_bounds, rs, rot):
-    """Shuffle each block in place, then skew-transpose chunks from ``v`` into ``buf``."""
+@njit(cache=True)
+def _new_bounds(bounds, new_bounds, rot):
+    """Bounds of the new blocks: block ``q`` receives chunk ``(q - a - rot) mod nb`` of
+    every old block ``a``, in order of ``a``."""
     nb = bounds.shape[0] - 1
-    for a in prange(nb):  # Fisher-Yates within block a, its own stream
-        lo = bounds[a]
-        n = bounds[a + 1] - lo
-        st = rs[a]
-        s0, s1, s2, s3 = st[0], st[1], st[2], st[3]
-        r64 = np.uint64(0)
-        for t in range(n - 1, 0, -1):
-            if (n - 1 - t) % 2 == 0:  # two 32-bit indices per 64-bit draw
-                r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
-                r32 = r64 >> np.uint64(32)
-            else:
-                r32 = r64 & _M32
-            s = lo + _index(r32, t + 1)
-            p = lo + t
-            for c in range(3):
-                x = v[p, c]
-                v[p, c] = v[s, c]
-                v[s, c] = x
-        st[0], st[1], st[2], st[3] = s0, s1, s2, s3
-    # new block q receives chunk k = (q - a - rot) mod nb of every old block a, in order of a
-    sizes = np.zeros(nb, dtype=np.int64)
-    for q in prange(nb):
-        tot = 0
-        for a in range(nb):
-            k = (q - a - rot) % nb
-            _, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], k, nb)
-            tot += m
-        sizes[q] = tot
     new_bounds[0] = 0
     for q in range(nb):
-        new_bounds[q + 1] = new_bounds[q] + sizes[q]
+        tot = 0
+        for a in range(nb):
+            _, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], (q - a - rot) % nb, nb)
+            tot += m
+        new_bounds[q + 1] = new_bounds[q] + tot
+
+
+@njit(cache=True, parallel=True)
+def _shuffle_par(v, bounds, rs):
+    """Fisher-Yates within every block, each with its own stream (what
+    :func:`_block_candidates` does with ``shuffle=True``, without the candidates)."""
+    for a in prange(bounds.shape[0] - 1):
+        st = rs[a]
+        lo = bounds[a]
+        st[0], st[1], st[2], st[3] = _fisher_yates(
+            v, lo, bounds[a + 1] - lo, st[0], st[1], st[2], st[3]
+        )
+
+
+@njit(cache=True, parallel=True)
+def _transpose_par(v, buf, bounds, new_bounds, rot):
+    """Second half of a reshuffle: the skewed transpose of chunks from ``v`` into ``buf``."""
+    nb = bounds.shape[0] - 1
+    _new_bounds(bounds, new_bounds, rot)
     for q in prange(nb):
         dst = new_bounds[q]
         for a in range(nb):
-            k = (q - a - rot) % nb
-            src, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], k, nb)
+            src, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], (q - a - rot) % nb, nb)
             for p in range(m):
                 buf[dst + p, 0] = v[src + p, 0]
                 buf[dst + p, 1] = v[src + p, 1]
@@ -370,7 +407,25 @@ def _reshuffle(v, buf, bounds, new_bounds, rs, rot):
 
 
 @njit(cache=True, parallel=True)
-def _blocks_par(v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes, params, res):
+def _output_transpose_par(v, buf, bounds, new_bounds, rot, mx, my, mz, f, out):
+    """The output pass fused with the transpose: chunks of ``v`` go through
+    :func:`_output_rows` into their places in ``buf``; new block ``q``'s sums into
+    ``out[q]`` (chunks in order of the old block)."""
+    nb = bounds.shape[0] - 1
+    _new_bounds(bounds, new_bounds, rot)
+    for q in prange(nb):
+        out[q, :] = 0.0
+        dst = new_bounds[q]
+        for a in range(nb):
+            src, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], (q - a - rot) % nb, nb)
+            _output_rows(v, buf, src, dst, m, mx, my, mz, f, out, q)
+            dst += m
+
+
+@njit(cache=True, parallel=True)
+def _blocks_par(
+    v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes, params, res, shuffle
+):
     """:func:`_block_candidates` on every block, in parallel (numba ``prange``)."""
     for b in prange(bounds.shape[0] - 1):
         _block_candidates(
@@ -389,6 +444,7 @@ def _blocks_par(v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes,
             params,
             res,
             b,
+            shuffle,
         )
 
 
@@ -452,9 +508,11 @@ def _run_blocked(
     swapped = 0
     filled = 0
     acc_per_shuffle = 0.5 * reshuffle_every * N
+    can_shuffle = reshuffle_every > 0 and nb > 1
     for k in range(tau_out.shape[0]):
         target = tau_out[k]
         capped = False
+        at_output = False  # this output's pass also completes a reshuffle
         while tau < target:
             if n_acc >= max_acc:
                 capped = True
@@ -462,26 +520,35 @@ def _run_blocked(
             s2 = ledger / (scale * scale)  # stored units
             vT = math.sqrt(2.0 * s2 / (3.0 * N))
             gmax = gfac * vT
-            dt = 1.0 / (N * n_sigma2 * math.pi * gmax * scale)
+            # per candidate (acceptance |v12|/g_max, twice Eq. (35)'s mean |e . v12|/g_max)
+            dt = 2.0 / (N * n_sigma2 * math.pi * gmax * scale)
             # candidates for the collisions left before the next reshuffle (acceptance
             # estimated from the run so far), at least N/4, at most up to the output
-            p_acc = n_acc / n_cand if n_acc > 0 else math.sqrt(2.0 / math.pi) / gfac
-            left = acc_per_shuffle - since if reshuffle_every > 0 else 0.5 * N
+            p_acc = n_acc / n_cand if n_acc > 0 else math.sqrt(8.0 / math.pi) / gfac
+            left = acc_per_shuffle - since if can_shuffle else 0.5 * N
             K = max(int(left / p_acc) + 1, N // 4 + 1)
             need = (target - tau) / dt
+            # the step is sized to end at the reshuffle, which its blocks begin (shuffled
+            # in place while in cache) ...
+            shuffle = can_shuffle
             if need < K:
+                # ... unless the output comes first: the output pass then completes the
+                # reshuffle if at least half the interval will have passed (else later)
                 K = int(need) + 1
+                shuffle = can_shuffle and since + K * p_acc >= 0.5 * acc_per_shuffle
+                at_output = shuffle
             for b in range(nb):  # ceil(K B_b / N) candidates in block b
                 ncand[b] = (K * (bounds[b + 1] - bounds[b]) + N - 1) // N
             if nb == 1:
                 _block_candidates(
                     v, 0, N, ncand[0], rs[0], gmax, vT, scale, kind, eps_c, beta, codes,
-                    params, res, 0,
+                    params, res, 0, False,
                 )  # fmt: skip
             else:
                 _blocks_par(
-                    v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes, params, res
-                )
+                    v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes, params,
+                    res, shuffle,
+                )  # fmt: skip
             done = ncand.sum()
             acc = 0
             dsum = 0.0
@@ -497,9 +564,9 @@ def _run_blocked(
             tau += done * dt
             ledger += scale * scale * dsum
             since += acc
-            if reshuffle_every > 0 and since >= acc_per_shuffle and nb > 1:
+            if shuffle and not at_output:  # the chunks to their new blocks
                 rot = np.int64(next_u64(rs_g) % np.uint64(nb))
-                _reshuffle(v, buf, bounds, new_bounds, rs, rot)
+                _transpose_par(v, buf, bounds, new_bounds, rot)
                 v, buf = buf, v
                 bounds, new_bounds = new_bounds, bounds
                 swapped += 1
@@ -514,7 +581,15 @@ def _run_blocked(
         if not rescale or abs(f - 1.0) <= 1e-4:  # else float32 would round the factor away
             f = 1.0
         if nb == 1:
-            _block_output(v, 0, N, mx, my, mz, 1.0 / f, mom, 0)
+            mom[0, :] = 0.0
+            _output_rows(v, v, 0, 0, N, mx, my, mz, 1.0 / f, mom, 0)
+        elif at_output:  # fused with the reshuffle's transpose: one pass instead of two
+            rot = np.int64(next_u64(rs_g) % np.uint64(nb))
+            _output_transpose_par(v, buf, bounds, new_bounds, rot, mx, my, mz, 1.0 / f, mom)
+            v, buf = buf, v
+            bounds, new_bounds = new_bounds, bounds
+            swapped += 1
+            since = 0.0
         else:
             _output_par(v, bounds, mx, my, mz, 1.0 / f, mom)
         tot = np.zeros(9)
@@ -562,8 +637,8 @@ def _run_blocked(
 def touch_only(v, bounds, rs, n_cand):
     """Machine limit: the candidates' random numbers and memory traffic, no physics.
 
-    Per candidate, as :func:`_block_candidates`: two 64-bit draws (pair; ``z`` and the
-    acceptance number), loads of both particles; for 11.4 % (the acceptance at 7 ``v_T``)
+    Per candidate, as :func:`_block_candidates`: two 64-bit draws (pair; the acceptance
+    number and ``z``), loads of both particles; for 22.8 % (the acceptance at 7 ``v_T``)
     one more draw and a store of both particles. Returns a checksum (keeps the work alive).
     """
     nb = bounds.shape[0] - 1
@@ -588,7 +663,7 @@ def touch_only(v, bounds, rs, n_cand):
             r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
             z = _hi(r64)
             acc += x * z
-            if _lo(r64) < 0.114:
+            if _lo(r64) < 0.228:
                 r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
                 w = _hi(r64) * 0.0
                 v[i, 0] = v[i, 0] + w
