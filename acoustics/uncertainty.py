@@ -88,7 +88,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 import pandas as pd
-from scipy import signal
+from scipy import signal, stats
 
 from acoustics import onset
 from model.errors import ParameterError
@@ -110,6 +110,7 @@ WARM_S = 5e-3  # high-pass warm-up before a window (1 kHz order 4: transient e^-
 SIMEX_GAIN = 1.0
 BLOCK_S = 2.5e-4  # bootstrap block: a quarter period of a 1 kHz component (the high-pass)
 _PICKERS = {"aic": 0, "threshold": 1}
+PRECURSOR_PFA = 1e-3  # false-alarm probability of the precursor test per pick
 
 
 @numba.njit(cache=True)
@@ -250,6 +251,31 @@ def _background(y, na, prev, floor, k_pre, p, lpc_len):
 
 
 @numba.njit(cache=True)
+def _precursor_ratio(y, na, prev, k_pre, n_pre, lpc_len):
+    """Power of ``y`` in the ``n_pre`` samples before the pick (to ``k_pre`` before the
+    onset sample ``na``) over its power in the ``lpc_len`` samples before those (after
+    the previous pick): > 1 where something arrives before the fitted onset."""
+    a = na - n_pre
+    b = na - k_pre
+    lo = a - lpc_len
+    if lo < prev + 4:
+        lo = prev + 4
+    if lo < 0:
+        lo = 0
+    if a - lo < 8 or b - a < 4:
+        return 0.0
+    pb = 0.0
+    for i in range(lo, a):
+        pb += y[i] * y[i]
+    pp = 0.0
+    for i in range(a, b):
+        pp += y[i] * y[i]
+    pb /= a - lo
+    pp /= b - a
+    return pp / pb if pb > 0.0 else 0.0
+
+
+@numba.njit(cache=True)
 def _add_background(yb, bg, u, block, sig):
     """Add to ``yb`` a block-bootstrap resample of the local background ``bg`` drawn
     with the uniforms ``u`` (white at RMS ``sig`` when ``bg`` is too short)."""
@@ -330,6 +356,10 @@ def _uncertainty_kernel(
                 acc += bg[i] * bg[i]
             if acc / nbg > sig2:
                 sig2 = acc / nbg
+        if out_alt.shape[1] > 2:
+            # power in the 1 ms before the fitted onset against the 3 ms before that
+            out_alt[j, 2] = _precursor_ratio(y, na, prev[j], k_pre, 2 * w_post, lpc_len)
+            out_alt[j, 3] = 2 * w_post - k_pre
         # noise error of a one-sample crossing of the steepest rise near the pick: the
         # bound where the fit has fewer samples on the rise than parameters
         slope = 0.0
@@ -365,8 +395,15 @@ def _uncertainty_kernel(
         q1 = 0.0
         q2 = 0.0
         nq = shift_u.shape[1]
+        aic_sum = 0.0
         for s in range(ns):
             _delay(y, t0w[j], shifts[s], causal, yb)
+            if out_alt.shape[1] > 1:
+                # Maeda's AIC change point of the shifted window, 1 ms before the pick to
+                # the fit window's end (a sample-level picker that sees a weak arrival
+                # the onset fit passes over); dithered by the shifts to sub-sample
+                a_k = onset._aic_kernel(yb, na - 2 * w_post, na + w_post)
+                aic_sum += a_k - 0.5 - shifts[s]
             if clip[j] > 0.0:
                 _delay(x, t0w[j], shifts[s], causal, xb)
             onset._refine_kernel(
@@ -389,6 +426,8 @@ def _uncertainty_kernel(
             out_nb[j, 0] = q1 / nq
             vq = q2 / nq - (q1 / nq) ** 2
             out_nb[j, 1] = np.sqrt(max(vq, 0.0) / (nq - 1))
+        if out_alt.shape[1] > 1:
+            out_alt[j, 1] = aic_sum / ns - t0w[j]
         mu = s1 / ns
         v = s2 / ns - mu * mu
         out_mean[j] = mu
@@ -414,6 +453,15 @@ def _uncertainty_kernel(
         v = s2 / nb - mu * mu
         out_bmean[j] = mu
         out_boot[j] = np.sqrt(v * nb / (nb - 1)) if v > 0.0 and nb > 1 else 0.0
+
+
+def _precursor_threshold(n_pre: np.ndarray) -> np.ndarray:
+    """Power ratio a noise-only window of ``n_pre`` samples exceeds with probability
+    ``PRECURSOR_PFA`` (chi-square with ``n_pre`` degrees of freedom over its mean: white
+    background); infinite for an empty window."""
+    n = np.asarray(n_pre, dtype=float)
+    with np.errstate(all="ignore"):
+        return np.where(n >= 2, stats.chi2.isf(PRECURSOR_PFA, np.maximum(n, 1)) / n, np.inf)
 
 
 def _model_weight(dd_sinc, dd_causal):
@@ -565,7 +613,7 @@ def pick_uncertainty(
 
 
 # other onset definitions minus the pick (s): the half-height crossing of the first extremum
-ALT_COLUMNS = ("tau_alt_half_s",)
+ALT_COLUMNS = ("tau_alt_half_s", "tau_alt_aic_s")
 _COLUMNS = (
     "tau_err_s",
     "tau_err_shape_s",
@@ -671,7 +719,7 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
     mean = np.empty(m)
     t0w = tau * fs - (na_abs - lead)
     bmean = np.empty(m)
-    alt = np.empty((m, 1))
+    alt = np.empty((m, len(ALT_COLUMNS) + 2))  # + the precursor's power ratio, length
     dd = np.empty(m)
     nbias = np.zeros((m, 2))
     half = nb // 2 if interp in ("both", "auto") else nb
@@ -727,7 +775,11 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
         "tau_err_boot_s": boot / fs,
         "tau_err_noise_bias_s": nb_term / fs,
         "tau_shift_mean_s": (na_abs - lead + mean) / fs,
-        **{c: alt[:, q] / fs for q, c in enumerate(ALT_COLUMNS)},
+        "tau_alt_half_s": alt[:, 0] / fs,
+        # the AIC change point only where a precursor arrives before the fitted onset
+        "tau_alt_aic_s": np.where(
+            alt[:, 2] > _precursor_threshold(alt[:, 3]), alt[:, 1] / fs, np.nan
+        ),
     }
 
 
@@ -911,9 +963,15 @@ def with_shape_bias(impacts: pd.DataFrame) -> pd.DataFrame:
     if len(have) < len(ALT_COLUMNS) or len(impacts) == 0:
         return out
     d = impacts[list(ALT_COLUMNS)].to_numpy(float)
-    r = d - np.nanmedian(d, axis=0)
+    with np.errstate(all="ignore"):
+        r = d - np.nanmedian(d, axis=0)
+    r = np.where(np.isfinite(r), r, 0.0)
     err = impacts["tau_err_s"].to_numpy(float)
-    bias = np.sqrt(np.maximum(0.5 * np.nanmean(r**2, axis=1) - err**2, 0.0))
+    # the half-height crossing: an error of its own as large as the pick's (r^2 / 2); the
+    # AIC change point, where a precursor precedes the fitted onset: at the arrival, so
+    # its disagreement is the pick's own error (r^2)
+    b2 = np.maximum(0.5 * r[:, 0] ** 2, r[:, 1] ** 2)
+    bias = np.sqrt(np.maximum(b2 - err**2, 0.0))
     bias = np.where(np.isfinite(bias), bias, 0.0)
     out["tau_err_s"] = np.hypot(err, bias)
     out["tau_err_bias_s"] = bias
