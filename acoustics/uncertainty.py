@@ -357,6 +357,11 @@ def _uncertainty_kernel(
             if acc / nbg > sig2:
                 sig2 = acc / nbg
         if out_alt.shape[1] > 2:
+            # Maeda's AIC change point of the window as recorded, 1 ms before the pick to
+            # the fit window's end: a sample-level picker that sees a weak arrival the
+            # onset fit passes over (the change between samples a_k - 1 and a_k; not on
+            # the shifted copies: a sinc delay rings before an unfiltered onset)
+            out_alt[j, 1] = onset._aic_kernel(y, na - 2 * w_post, na + w_post) - 0.5 - t0w[j]
             # power in the 1 ms before the fitted onset against the 3 ms before that
             out_alt[j, 2] = _precursor_ratio(y, na, prev[j], k_pre, 2 * w_post, lpc_len)
             out_alt[j, 3] = 2 * w_post - k_pre
@@ -395,15 +400,8 @@ def _uncertainty_kernel(
         q1 = 0.0
         q2 = 0.0
         nq = shift_u.shape[1]
-        aic_sum = 0.0
         for s in range(ns):
             _delay(y, t0w[j], shifts[s], causal, yb)
-            if out_alt.shape[1] > 1:
-                # Maeda's AIC change point of the shifted window, 1 ms before the pick to
-                # the fit window's end (a sample-level picker that sees a weak arrival
-                # the onset fit passes over); dithered by the shifts to sub-sample
-                a_k = onset._aic_kernel(yb, na - 2 * w_post, na + w_post)
-                aic_sum += a_k - 0.5 - shifts[s]
             if clip[j] > 0.0:
                 _delay(x, t0w[j], shifts[s], causal, xb)
             onset._refine_kernel(
@@ -426,8 +424,6 @@ def _uncertainty_kernel(
             out_nb[j, 0] = q1 / nq
             vq = q2 / nq - (q1 / nq) ** 2
             out_nb[j, 1] = np.sqrt(max(vq, 0.0) / (nq - 1))
-        if out_alt.shape[1] > 1:
-            out_alt[j, 1] = aic_sum / ns - t0w[j]
         mu = s1 / ns
         v = s2 / ns - mu * mu
         out_mean[j] = mu
@@ -614,6 +610,7 @@ def pick_uncertainty(
 
 # other onset definitions minus the pick (s): the half-height crossing of the first extremum
 ALT_COLUMNS = ("tau_alt_half_s", "tau_alt_aic_s")
+_ALT_EXTRA = ("tau_alt_aic_res_s",)  # the AIC pick's resolution (s)
 _COLUMNS = (
     "tau_err_s",
     "tau_err_shape_s",
@@ -622,6 +619,7 @@ _COLUMNS = (
     "tau_err_noise_bias_s",
     "tau_shift_mean_s",
     *ALT_COLUMNS,
+    *_ALT_EXTRA,
 )
 
 
@@ -780,6 +778,8 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
         "tau_alt_aic_s": np.where(
             alt[:, 2] > _precursor_threshold(alt[:, 3]), alt[:, 1] / fs, np.nan
         ),
+        # the AIC index's resolution: a uniform error over one sample
+        "tau_alt_aic_res_s": np.full(m, 1.0 / (fs * np.sqrt(12.0))),
     }
 
 
@@ -846,7 +846,7 @@ def _noise_power(impacts: pd.DataFrame) -> np.ndarray | None:
 def _with_columns(impacts: pd.DataFrame, res: dict) -> pd.DataFrame:
     out = impacts.copy(deep=False)
     out["tau_err_s"] = res["tau_err_s"]
-    for c in ALT_COLUMNS:
+    for c in ALT_COLUMNS + _ALT_EXTRA:
         out[c] = res[c]
     return out
 
@@ -959,7 +959,7 @@ def with_shape_bias(impacts: pd.DataFrame) -> pd.DataFrame:
     [0.0, 1e-06, 0.0]
     """
     have = [c for c in ALT_COLUMNS if c in impacts]
-    out = impacts.drop(columns=have)
+    out = impacts.drop(columns=have + [c for c in _ALT_EXTRA if c in impacts])
     if len(have) < len(ALT_COLUMNS) or len(impacts) == 0:
         return out
     d = impacts[list(ALT_COLUMNS)].to_numpy(float)
@@ -967,10 +967,11 @@ def with_shape_bias(impacts: pd.DataFrame) -> pd.DataFrame:
         r = d - np.nanmedian(d, axis=0)
     r = np.where(np.isfinite(r), r, 0.0)
     err = impacts["tau_err_s"].to_numpy(float)
+    q2 = impacts[_ALT_EXTRA[0]].to_numpy(float) ** 2 if _ALT_EXTRA[0] in impacts else 0.0
     # the half-height crossing: an error of its own as large as the pick's (r^2 / 2); the
     # AIC change point, where a precursor precedes the fitted onset: at the arrival, so
     # its disagreement is the pick's own error (r^2)
-    b2 = np.maximum(0.5 * r[:, 0] ** 2, r[:, 1] ** 2)
+    b2 = np.maximum(0.5 * r[:, 0] ** 2, r[:, 1] ** 2 - q2)
     bias = np.sqrt(np.maximum(b2 - err**2, 0.0))
     bias = np.where(np.isfinite(bias), bias, 0.0)
     out["tau_err_s"] = np.hypot(err, bias)
