@@ -251,12 +251,13 @@ def _background(y, na, prev, floor, k_pre, p, lpc_len):
 
 
 @numba.njit(cache=True)
-def _precursor_ratio(y, na, prev, k_pre, n_pre, lpc_len):
-    """Power of ``y`` in the ``n_pre`` samples before the pick (to ``k_pre`` before the
-    onset sample ``na``) over its power in the ``lpc_len`` samples before those (after
-    the previous pick): > 1 where something arrives before the fitted onset."""
+def _precursor_ratio(y, na, prev, n_pre, lpc_len):
+    """Power of ``y`` in the ``n_pre`` samples before the fitted onset (the samples
+    before ``na``, the last sample at or before it) over its power in the ``lpc_len``
+    samples before those (after the previous pick): > 1 where something arrives before
+    the fitted onset."""
     a = na - n_pre
-    b = na - k_pre
+    b = na
     lo = a - lpc_len
     if lo < prev + 4:
         lo = prev + 4
@@ -363,8 +364,8 @@ def _uncertainty_kernel(
             # the shifted copies: a sinc delay rings before an unfiltered onset)
             out_alt[j, 1] = onset._aic_kernel(y, na - 2 * w_post, na + w_post) - 0.5 - t0w[j]
             # power in the 1 ms before the fitted onset against the 3 ms before that
-            out_alt[j, 2] = _precursor_ratio(y, na, prev[j], k_pre, 2 * w_post, lpc_len)
-            out_alt[j, 3] = 2 * w_post - k_pre
+            out_alt[j, 2] = _precursor_ratio(y, na, prev[j], 2 * w_post, lpc_len)
+            out_alt[j, 3] = 2 * w_post
         # noise error of a one-sample crossing of the steepest rise near the pick: the
         # bound where the fit has fewer samples on the rise than parameters
         slope = 0.0
@@ -960,18 +961,24 @@ def with_shape_bias(impacts: pd.DataFrame) -> pd.DataFrame:
     """
     have = [c for c in ALT_COLUMNS if c in impacts]
     out = impacts.drop(columns=have + [c for c in _ALT_EXTRA if c in impacts])
-    if len(have) < len(ALT_COLUMNS) or len(impacts) == 0:
+    if not have or len(impacts) == 0:
         return out
-    d = impacts[list(ALT_COLUMNS)].to_numpy(float)
-    with np.errstate(all="ignore"):
-        r = d - np.nanmedian(d, axis=0)
-    r = np.where(np.isfinite(r), r, 0.0)
     err = impacts["tau_err_s"].to_numpy(float)
+
+    def dev(c):  # one definition minus the pick, about its recording median (0: none)
+        if c not in impacts:
+            return np.zeros(err.size)
+        d = impacts[c].to_numpy(float)
+        with np.errstate(all="ignore"):
+            r = d - np.nanmedian(d) if np.isfinite(d).any() else d
+        return np.where(np.isfinite(r), r, 0.0)
+
+    r_half, r_aic = dev(ALT_COLUMNS[0]), dev(ALT_COLUMNS[1])
     q2 = impacts[_ALT_EXTRA[0]].to_numpy(float) ** 2 if _ALT_EXTRA[0] in impacts else 0.0
     # the half-height crossing: an error of its own as large as the pick's (r^2 / 2); the
-    # AIC change point, where a precursor precedes the fitted onset: at the arrival, so
-    # its disagreement is the pick's own error (r^2)
-    b2 = np.maximum(0.5 * r[:, 0] ** 2, r[:, 1] ** 2 - q2)
+    # AIC change point, where a precursor precedes the fitted onset, is at the arrival:
+    # its disagreement, less its one-sample resolution, is the pick's own error
+    b2 = np.maximum(0.5 * r_half**2, r_aic**2 - q2)
     bias = np.sqrt(np.maximum(b2 - err**2, 0.0))
     bias = np.where(np.isfinite(bias), bias, 0.0)
     out["tau_err_s"] = np.hypot(err, bias)

@@ -115,6 +115,51 @@ def test_shape_bias_adds_only_the_unexplained_disagreement():
     np.testing.assert_allclose(out["tau_err_s"].iloc[4], np.sqrt(0.5) * 19.9e-6, rtol=1e-12)
 
 
+def precursor_train(rng, *, n=40, noise=1e-4, gap_s=0.05):
+    """Impacts whose weak first arrival (an 11 kHz oscillation at 5 % of the peak, from
+    the true time) precedes the main lobe (the 3 kHz damped sinusoid) by a lag that
+    changes from one impact to the next (100-250 µs, as the synthetic ``modal`` field)."""
+    t = np.arange(int((n + 1) * gap_s * FS)) / FS
+    tau = np.arange(1, n + 1) * gap_s + rng.uniform(0, 1 / FS, n)
+    lag = rng.uniform(100e-6, 250e-6, n)
+    x = noise * rng.standard_normal(t.size)
+    for t0, dl in zip(tau, lag):
+        u = t - t0
+        on = (u >= 0) & (u < dl)
+        x[on] += 0.025 * np.sin(2 * np.pi * 11000.0 * u[on])
+        v = u - dl
+        on = v >= 0
+        x[on] += 0.5 * np.exp(-v[on] / 0.004) * np.sin(2 * np.pi * 3000.0 * v[on] + np.pi / 3)
+    return x, tau
+
+
+def test_precursor_before_the_fitted_onset_enters_the_error(rng):
+    """The fit picks the main lobe, whose lag behind the arrival moves per impact (std
+    ~43 µs), far beyond the sub-sample error (~5 µs); the AIC change point sees the
+    precursor, and its disagreement makes the error cover the scatter; on sharp onsets
+    without a precursor the test does not fire and nothing is added."""
+    x, tau = precursor_train(rng)
+    det = onset.detect_impacts(x, fs_Hz=FS)
+    t = det["tau_s"].to_numpy()
+    assert t.size == tau.size
+    u = uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=t)
+    # the precursor is seen (where it is not, the fit itself picked the precursor or the
+    # test missed it: a pick without the term, which can leave a large z)
+    assert np.isfinite(u["tau_alt_aic_s"]).mean() > 0.8
+    err = uncertainty.with_shape_bias(u)["tau_err_s"].to_numpy()
+    off = t - tau
+    z0 = (off - np.median(off)) / u["tau_err_s"].to_numpy()
+    z = (off - np.median(off)) / err
+    assert np.sqrt(np.mean(z0**2)) > 4 and np.mean(np.abs(z0) <= 2) < 0.5  # without it
+    assert np.mean(np.abs(z) <= 2) > 0.85
+    assert 0.5 < np.median(np.abs(z)) < 1.2  # 0.67 for a normal z
+    # sharp onsets (the click train, no precursor): the test fires on few picks
+    x, _ = click_train(rng, noise=1e-4)
+    t = onset.detect_impacts(x, fs_Hz=FS)["tau_s"].to_numpy()
+    u = uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=t)
+    assert np.isfinite(u["tau_alt_aic_s"]).mean() < 0.1
+
+
 def test_faint_impact_gets_a_larger_error(rng):
     """The same impacts 30 dB weaker in the same noise: a ~30x larger noise part (the
     sub-sample shape part, ~6 µs for these jumps at 48 kHz, does not depend on the level)."""
@@ -221,4 +266,5 @@ def test_errors_of_scattered_picks_in_one_call_equal_one_call_per_pick(rng):
             before_s=None if j == 0 else taus[j - 1],
         )
         for c in ("tau_err_s", *uncertainty.ALT_COLUMNS):
-            assert one[c].iloc[j] == ref[c].iloc[0], (j, c)
+            a, b = one[c].iloc[j], ref[c].iloc[0]
+            assert a == b or (np.isnan(a) and np.isnan(b)), (j, c)
