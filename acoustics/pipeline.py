@@ -56,7 +56,10 @@ TABLE_COLUMNS = [
     "flag",
 ]
 
-_ERROR_OPTS = ("error_method", "n_shift", "n_boot", "interp", "seed", "faint_onset_error")
+_ERROR_OPTS = (
+    *("error_method", "n_shift", "n_boot", "interp", "seed", "faint_onset_error"),
+    "precursor_error",
+)
 _SEQUENCE_OPTS = (
     "split",
     "eps_range",
@@ -490,6 +493,8 @@ def _error_summary(err_opts: dict) -> dict:
         out.update(n_shift=err_opts.get("n_shift", 4))
     if err_opts.get("faint_onset_error", False):
         out["faint_onset_error"] = True
+    if err_opts.get("precursor_error", False):
+        out["precursor_error"] = True
     return out
 
 

@@ -516,6 +516,7 @@ def pick_uncertainty(
     interp: str = "auto",
     seed: int = 0,
     origin: int = 0,
+    precursor_error: bool = False,
 ) -> pd.DataFrame:
     """1-sigma timing error of each pick, measured on the signal around it.
 
@@ -558,6 +559,9 @@ def pick_uncertainty(
         on how the recording is cut into blocks.
     origin : int
         Index of ``x[0]`` in the recording (a block's start).
+    precursor_error : bool
+        Also measure the AIC change point where a precursor precedes the fitted onset
+        (module docstring, step 5; default False: measured to over-state a real recording).
 
     Returns
     -------
@@ -567,7 +571,10 @@ def pick_uncertainty(
         (bootstrap spread, NaN for ``"shift"``), ``tau_err_noise_bias_s`` (the
         noise-induced bias, step 4), ``tau_shift_mean_s`` (mean of the shifted re-picks,
         a check that the re-pick reproduces the pick), ``tau_alt_half_s`` (the half-height
-        crossing minus the pick, for :func:`with_shape_bias`).
+        crossing minus the pick, for :func:`with_shape_bias`), ``tau_alt_aic_s`` (the AIC
+        change point minus the pick where a precursor is detected, else NaN; all NaN
+        without ``precursor_error``), ``tau_alt_aic_res_s`` (that change point's
+        one-sample resolution, 1 / (fs sqrt 12)).
 
     Raises
     ------
@@ -603,6 +610,7 @@ def pick_uncertainty(
         n_boot=n_boot,
         interp=interp,
         seed=seed,
+        precursor_error=bool(precursor_error),
     )
     return pd.DataFrame(
         _pick_errors(x, float(fs_Hz), tau, st, noise_power, clipped, before_s, origin, opts)
@@ -718,7 +726,9 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
     mean = np.empty(m)
     t0w = tau * fs - (na_abs - lead)
     bmean = np.empty(m)
-    alt = np.empty((m, len(ALT_COLUMNS) + 2))  # + the precursor's power ratio, length
+    # the half-height crossing; with precursor_error the AIC change point, the precursor's
+    # power ratio and its window's length (the kernel measures what fits in ``alt``)
+    alt = np.full((m, len(ALT_COLUMNS) + 2 if opts.get("precursor_error") else 1), np.nan)
     dd = np.empty(m)
     nbias = np.zeros((m, 2))
     half = nb // 2 if interp in ("both", "auto") else nb
@@ -776,8 +786,10 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
         "tau_shift_mean_s": (na_abs - lead + mean) / fs,
         "tau_alt_half_s": alt[:, 0] / fs,
         # the AIC change point only where a precursor arrives before the fitted onset
-        "tau_alt_aic_s": np.where(
-            alt[:, 2] > _precursor_threshold(alt[:, 3]), alt[:, 1] / fs, np.nan
+        "tau_alt_aic_s": (
+            np.where(alt[:, 2] > _precursor_threshold(alt[:, 3]), alt[:, 1] / fs, np.nan)
+            if alt.shape[1] > 2
+            else np.full(m, np.nan)
         ),
         # the AIC index's resolution: a uniform error over one sample
         "tau_alt_aic_res_s": np.full(m, 1.0 / (fs * np.sqrt(12.0))),
@@ -826,12 +838,21 @@ def with_pick_uncertainty(
 
 def _error_options(method: str, error_opts: dict) -> dict:
     """The error options with their defaults, checked."""
-    opts = {"error_method": "shift", "n_shift": 4, "n_boot": 40, "interp": "auto", "seed": 0}
+    opts = {
+        "error_method": "shift",
+        "n_shift": 4,
+        "n_boot": 40,
+        "interp": "auto",
+        "seed": 0,
+        "precursor_error": False,
+    }
     bad = sorted(set(error_opts) - set(opts))
     if bad:
         raise ParameterError(f"unknown error option(s) {bad}; known: {sorted(opts)}")
     opts.update(error_opts)
     _check(method, opts["error_method"], opts["n_shift"], opts["n_boot"], opts["interp"])
+    if not isinstance(opts["precursor_error"], (bool, np.bool_)):
+        raise ParameterError(f"precursor_error must be True or False, got {opts['precursor_error']!r}")
     return {"method": method, **opts}
 
 

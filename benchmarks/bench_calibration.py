@@ -15,7 +15,11 @@ normalised residuals of eps about a smooth law of V (leave-one-out running media
 10 impacts nearest in V, acoustics.recording_budget) divided by eps_err: where timing
 dominates the scatter their RMS is ~1 (> 1 where the ball itself scatters).
 
-Run: ``PYTHONPATH=. python benchmarks/bench_calibration.py [--quick] [--error-method ...]``
+``--diagnose``: per synthetic scene, the pick errors against ``tau_err_s``'s terms, the
+impact's amplitude, V, distance and SNR, their correlation from one impact of a drop to
+the next, and the AIC change point's disagreement (issue 10, round 2).
+
+Run: ``PYTHONPATH=. python benchmarks/bench_calibration.py [--diagnose] [--error-method ...]``
 """
 
 from __future__ import annotations
@@ -162,6 +166,95 @@ def run_synthetic(args, tmp: Path) -> list[dict]:
                     rows.append(row)
                     print(_line(row), flush=True)
     return rows
+
+
+DIAG_HEADER = (
+    "| scene | fs kHz | field | SNR dB | n | dt RMS µs | dt robust std µs | share abs(dt) > 5 "
+    "robust std | median tau_err µs (before the shape-bias term) | median shape / LS / "
+    "noise-bias µs | corr(dt, amplitude) | corr(dt, V) | corr(dt, distance) | corr(dt, SNR) | "
+    "lag-1 corr of dt in a drop | var(2nd diff of dt) / (6 var dt) | share with precursor | "
+    "RMS (AIC - pick, about median) µs | corr(dt, AIC - pick) |\n"
+    + "|---" * 19
+    + "|"
+)
+
+
+def diagnose(table: pd.DataFrame, truth: pd.DataFrame, x: np.ndarray, fs_Hz: float) -> str:
+    """One row of the diagnosis of the pick errors ``dt`` (pick - truth - the recording's
+    median offset) against ``tau_err_s``'s terms (acoustics.uncertainty.pick_uncertainty
+    re-run on the detected picks) and the truth's amplitude, V, distance, local SNR."""
+    from acoustics import uncertainty
+
+    t_tru, t_det = truth["tau_s"].to_numpy(), table["tau_s"].to_numpy()
+    d = np.abs(t_det[:, None] - t_tru[None, :])
+    j = d.argmin(axis=0)
+    ok = d[j, np.arange(t_tru.size)] <= MATCH_S
+    off = t_det[j] - t_tru
+    dt = (off - np.median(off[ok]))[ok] * 1e6
+    pu = uncertainty.pick_uncertainty(
+        x,
+        fs_Hz=fs_Hz,
+        tau_s=t_det,
+        noise_power=uncertainty._noise_power(table),
+        precursor_error=True,
+    ).iloc[j[ok]]
+    tr = truth[ok]
+    mad = 1.4826 * np.median(np.abs(dt - np.median(dt)))
+    a, b, dd = [], [], []
+    for _, g in pd.DataFrame({"s": tr["sequence"].to_numpy(), "dt": dt}).groupby("s"):
+        v = g["dt"].to_numpy()
+        a += list(v[:-1])
+        b += list(v[1:])
+        dd += list(v[2:] - 2 * v[1:-1] + v[:-2])
+    aic = pu["tau_alt_aic_s"].to_numpy()
+    pre = np.isfinite(aic)
+    r = 1e6 * (aic - np.nanmedian(aic)) if pre.any() else aic
+
+    def corr(u, v):
+        return float(np.corrcoef(u, v)[0, 1]) if len(u) > 2 else np.nan
+
+    us = 1e6
+    cols = [
+        str(len(dt)),
+        np.sqrt(np.mean(dt**2)),
+        mad,
+        np.mean(np.abs(dt) > 5 * mad),
+        us * np.median(pu["tau_err_s"]),
+        f"{us * np.median(pu['tau_err_shape_s']):.2f} / {us * np.median(pu['tau_err_noise_s']):.2f}"
+        f" / {us * np.median(pu['tau_err_noise_bias_s']):.2f}",
+        corr(dt, tr["amplitude"]),
+        corr(dt, tr["V_true_mps"]),
+        corr(dt, tr["distance_m"]),
+        corr(dt, table["snr_dB"].to_numpy()[j[ok]]),
+        corr(a, b),
+        np.var(dd) / (6 * np.var(dt)) if dd else np.nan,
+        pre.mean(),
+        np.sqrt(np.mean(r[pre] ** 2)) if pre.any() else np.nan,
+        corr(dt[pre], r[pre]) if pre.sum() > 2 else np.nan,
+    ]
+    return " | ".join(c if isinstance(c, str) else f"{c:.2f}" for c in cols)
+
+
+def run_diagnose(args, tmp: Path) -> None:
+    """The diagnosis table (``--diagnose``): per scene, what the pick errors are."""
+    print(DIAG_HEADER)
+    for name in args.scenes:
+        for fs in args.rates:
+            for field in args.fields:
+                for snr in args.snr:
+                    scene, impacts = scene_variant(name, fs, field, snr, args.drops, args.seed)
+                    wav, csv = tmp / "rec.wav", tmp / "truth.csv"
+                    synthesise_scene(
+                        scene,
+                        rng=np.random.default_rng(args.seed),
+                        out_path=wav,
+                        truth_path=csv,
+                        impacts=impacts,
+                    )
+                    table, _ = analyse_recording(wav, **args.error_opts)
+                    x, _ = sf.read(str(wav), always_2d=True)
+                    row = diagnose(table, pd.read_csv(csv), x[:, 0], fs)
+                    print(f"| {name} | {fs / 1000:g} | {field} | {snr:.0f} | {row} |", flush=True)
 
 
 def run_stress(args) -> list[dict]:
@@ -324,6 +417,9 @@ def main(argv=None):
     ap.add_argument("--real-dir", default="/work/shared/real")
     ap.add_argument("--no-synth", action="store_true")
     ap.add_argument("--speed", action="store_true", help="only the speed ratios")
+    ap.add_argument(
+        "--diagnose", action="store_true", help="only the diagnosis of the pick errors"
+    )
     ap.add_argument("--error-method", default="shift")
     ap.add_argument("--n-boot", type=int, default=40)
     ap.add_argument(
@@ -334,6 +430,11 @@ def main(argv=None):
         action="store_true",
         help="add the guided picks' onset-stage error (analyse option faint_onset_error)",
     )
+    ap.add_argument(
+        "--precursor-error",
+        action="store_true",
+        help="add the AIC precursor term (analyse option precursor_error, issue 10 round 2)",
+    )
     args = ap.parse_args(argv)
     args.error_opts = {
         "error_method": args.error_method,
@@ -342,8 +443,14 @@ def main(argv=None):
     }
     if args.faint_onset_error:
         args.error_opts["faint_onset_error"] = True
+    if args.precursor_error:
+        args.error_opts["precursor_error"] = True
     if args.speed:
         run_speed()
+        return None
+    if args.diagnose:
+        with tempfile.TemporaryDirectory() as d:
+            run_diagnose(args, Path(d))
         return None
     print(HEADER)
     df = pd.DataFrame()

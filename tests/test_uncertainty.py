@@ -142,7 +142,8 @@ def test_precursor_before_the_fitted_onset_enters_the_error(rng):
     det = onset.detect_impacts(x, fs_Hz=FS)
     t = det["tau_s"].to_numpy()
     assert t.size == tau.size
-    u = uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=t)
+    assert np.isnan(uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=t)["tau_alt_aic_s"]).all()
+    u = uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=t, precursor_error=True)
     # the precursor is seen (where it is not, the fit itself picked the precursor or the
     # test missed it: a pick without the term, which can leave a large z)
     assert np.isfinite(u["tau_alt_aic_s"]).mean() > 0.8
@@ -156,7 +157,7 @@ def test_precursor_before_the_fitted_onset_enters_the_error(rng):
     # sharp onsets (the click train, no precursor): the test fires on few picks
     x, _ = click_train(rng, noise=1e-4)
     t = onset.detect_impacts(x, fs_Hz=FS)["tau_s"].to_numpy()
-    u = uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=t)
+    u = uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=t, precursor_error=True)
     assert np.isfinite(u["tau_alt_aic_s"]).mean() < 0.1
 
 
