@@ -60,6 +60,26 @@ How (one stage after detection, applied to any pick, purely local):
    exceeds what ``tau_err_s`` already explains, the excess is added. A fit window of
    0.25 or 1 ms instead of 0.5 ms was tried as another definition: the pick does not
    move (the fit ends one sample past the first extremum).
+   *Precursor* (``precursor_error=True``, off by default): where the signal in the 1 ms
+   before the fitted onset is significantly above the 3 ms before it (power ratio beyond
+   the chi-square quantile at ``PRECURSOR_PFA``, white background), something arrives
+   before the onset the fit took: a weak first arrival ahead of the main lobe, as in the
+   ``modal`` wave field of ``acoustics.synth``, where that lag moves with the impact
+   position. There the sample-level AIC change point (Maeda) of the window, 1 ms before
+   the pick to the fit window's end, sits at the first arrival, so its disagreement with
+   the pick about the recording median, less its one-sample resolution (1/12 sample^2),
+   estimates the pick's own per-impact error in full (not halved: the AIC's own scatter
+   is small beside the lag). Why it should be calibrated: the disagreement *is* the
+   moving lag, measured on each impact (rough_steel and robot_multidrop modal scenes at
+   35-50 dB: correlation -0.66 to -0.99 with the true pick error, RMS equal to it within
+   10-70 %). Where it is not: on eccentric_glass's modal scenes the AIC disagreement
+   (36-80 µs RMS) is not the pick's error (17-31 µs, correlation > -0.2); a
+   precursor that the AIC catches on some impacts and not on others (the real trampoline
+   recording: AIC either within 10 µs of the pick or 30-100 µs before it, while the
+   flight times say the picks are consistent), so it is opt-in; and the lag is a slow
+   drift along a drop (correlated from one impact to the next), which cancels in ε, so
+   ε's error, propagated as independent, is then over-stated (benchmarks/REPORT.md,
+   "Issue 10, round 2").
 
 All parts use only the samples within a few ms of the pick (and, for 5, the median of
 the recording): a faint impact (low local SNR, in a loud ring-down) gets a larger error
@@ -70,10 +90,11 @@ can differ from the picker's mean reference point, measured with the picker itse
 the waveform itself; no constant is fitted to any recording. Whether it *is* calibrated
 is measured, not assumed (coverage of +-1 and +-2 sigma on synthetic recordings with
 known arrival times: ``benchmarks/bench_calibration.py``, ``tests/test_uncertainty.py``).
-What it cannot see: a change of the onset waveform from one impact to the next that
-moves the picker's reference point (e.g. the ``modal`` wave field of ``acoustics.synth``,
-whose first lobes come 150-250 µs after the arrival at a lag that moves with the impact
-location); that is a bias per impact, not a pick error.
+What it cannot see by default: a change of the onset waveform from one impact to the
+next that moves the picker's reference point (e.g. the ``modal`` wave field of
+``acoustics.synth``, whose first lobes come 150-250 µs after the arrival at a lag that
+moves with the impact location); ``precursor_error`` measures it where the first arrival
+stands out of the noise (not below ~35 dB SNR on those scenes).
 
 References
 ----------
@@ -957,7 +978,11 @@ def with_shape_bias(impacts: pd.DataFrame) -> pd.DataFrame:
     of one variance, ``r^2 / 2`` estimates the pick's own; the part of it beyond the
     error already given (``tau_err_s^2``) is the unexplained per-impact bias, added in
     quadrature: ``tau_err_s`` becomes ``max(tau_err_s, |r| / sqrt(2))``. Nothing is
-    tuned: the scale is the recording's own picks. It catches outliers (an onset the fit
+    tuned: the scale is the recording's own picks. With the column ``tau_alt_aic_s``
+    (``precursor_error``: the AIC change point where a precursor precedes the fitted
+    onset, NaN elsewhere) its disagreement ``r_aic`` about its median counts in full,
+    less the AIC's one-sample resolution ``tau_alt_aic_res_s``: the larger of ``r^2 / 2``
+    and ``r_aic^2 - res^2`` is the per-impact bias variance (module docstring, step 5). It catches outliers (an onset the fit
     models badly, a cycle slip of one definition at low SNR) and leaves an error that
     already explains the disagreement alone.
     Without the column (method ``"xcorr"``) ``tau_err_s`` is unchanged; the column is
