@@ -71,8 +71,7 @@ How (one stage after detection, applied to any pick, purely local):
    estimates the pick's own per-impact error in full (not halved: the AIC's own scatter
    is small beside the lag). Why it should be calibrated: the disagreement *is* the
    moving lag, measured on each impact (rough_steel and robot_multidrop modal scenes at
-   35-50 dB: correlation -0.66 to -0.99 with the true pick error, RMS equal to it within
-   10-70 %). Where it is not: on eccentric_glass's modal scenes the AIC disagreement
+   35-50 dB: correlation -0.66 to -0.99 with the true pick error, RMS 0.8-1.9 times it). Where it is not: on eccentric_glass's modal scenes the AIC disagreement
    (36-80 µs RMS) is not the pick's error (17-31 µs, correlation > -0.2); a
    precursor that the AIC catches on some impacts and not on others (the real trampoline
    recording: AIC either within 10 µs of the pick or 30-100 µs before it, while the
