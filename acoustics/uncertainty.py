@@ -71,8 +71,9 @@ How (one stage after detection, applied to any pick, purely local):
    estimates the pick's own per-impact error in full (not halved: the AIC's own scatter
    is small beside the lag). Why it should be calibrated: the disagreement *is* the
    moving lag, measured on each impact (rough_steel and robot_multidrop modal scenes at
-   35-50 dB: correlation -0.66 to -0.99 with the true pick error, RMS 0.8-1.9 times it). Where it is not: on eccentric_glass's modal scenes the AIC disagreement
-   (36-80 µs RMS) is not the pick's error (17-31 µs, correlation > -0.2); a
+   35-50 dB: correlation -0.66 to -0.99 with the true pick error, RMS 0.8-1.9 times
+   it). Where it is not: on eccentric_glass's modal scenes the AIC disagreement (36-80
+   µs RMS) is not the pick's error (17-31 µs, correlation > -0.2); a
    precursor that the AIC catches on some impacts and not on others (the real trampoline
    recording: AIC either within 10 µs of the pick or 30-100 µs before it, while the
    flight times say the picks are consistent), so it is opt-in; and the lag is a slow
@@ -872,7 +873,9 @@ def _error_options(method: str, error_opts: dict) -> dict:
     opts.update(error_opts)
     _check(method, opts["error_method"], opts["n_shift"], opts["n_boot"], opts["interp"])
     if not isinstance(opts["precursor_error"], (bool, np.bool_)):
-        raise ParameterError(f"precursor_error must be True or False, got {opts['precursor_error']!r}")
+        raise ParameterError(
+            f"precursor_error must be True or False, got {opts['precursor_error']!r}"
+        )
     return {"method": method, **opts}
 
 
@@ -981,9 +984,9 @@ def with_shape_bias(impacts: pd.DataFrame) -> pd.DataFrame:
     (``precursor_error``: the AIC change point where a precursor precedes the fitted
     onset, NaN elsewhere) its disagreement ``r_aic`` about its median counts in full,
     less the AIC's one-sample resolution ``tau_alt_aic_res_s``: the larger of ``r^2 / 2``
-    and ``r_aic^2 - res^2`` is the per-impact bias variance (module docstring, step 5). It catches outliers (an onset the fit
-    models badly, a cycle slip of one definition at low SNR) and leaves an error that
-    already explains the disagreement alone.
+    and ``r_aic^2 - res^2`` is the per-impact bias variance (module docstring, step 5).
+    It catches outliers (an onset the fit models badly, a cycle slip of one definition at
+    low SNR) and leaves an error that already explains the disagreement alone.
     Without the column (method ``"xcorr"``) ``tau_err_s`` is unchanged; the column is
     dropped either way.
 

@@ -173,9 +173,7 @@ DIAG_HEADER = (
     "robust std | median tau_err µs (before the shape-bias term) | median shape / LS / "
     "noise-bias µs | corr(dt, amplitude) | corr(dt, V) | corr(dt, distance) | corr(dt, SNR) | "
     "lag-1 corr of dt in a drop | var(2nd diff of dt) / (6 var dt) | share with precursor | "
-    "RMS (AIC - pick, about median) µs | corr(dt, AIC - pick) |\n"
-    + "|---" * 19
-    + "|"
+    "RMS (AIC - pick, about median) µs | corr(dt, AIC - pick) |\n" + "|---" * 19 + "|"
 )
 
 
@@ -417,9 +415,7 @@ def main(argv=None):
     ap.add_argument("--real-dir", default="/work/shared/real")
     ap.add_argument("--no-synth", action="store_true")
     ap.add_argument("--speed", action="store_true", help="only the speed ratios")
-    ap.add_argument(
-        "--diagnose", action="store_true", help="only the diagnosis of the pick errors"
-    )
+    ap.add_argument("--diagnose", action="store_true", help="only the diagnosis of the pick errors")
     ap.add_argument("--error-method", default="shift")
     ap.add_argument("--n-boot", type=int, default=40)
     ap.add_argument(

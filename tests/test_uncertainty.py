@@ -123,7 +123,7 @@ def precursor_train(rng, *, n=40, noise=1e-4, gap_s=0.05):
     tau = np.arange(1, n + 1) * gap_s + rng.uniform(0, 1 / FS, n)
     lag = rng.uniform(100e-6, 250e-6, n)
     x = noise * rng.standard_normal(t.size)
-    for t0, dl in zip(tau, lag):
+    for t0, dl in zip(tau, lag, strict=True):
         u = t - t0
         on = (u >= 0) & (u < dl)
         x[on] += 0.025 * np.sin(2 * np.pi * 11000.0 * u[on])
@@ -229,6 +229,12 @@ def test_bad_options_are_named(rng, kw, msg):
     else:
         with pytest.raises(ParameterError, match=msg):
             uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=tau, **kw)
+
+
+def test_precursor_error_must_be_a_bool(rng):
+    x, _ = click_train(rng, n=2)
+    with pytest.raises(ParameterError, match="precursor_error"):
+        analyse_signal(x, fs_Hz=FS, precursor_error="yes")
 
 
 def test_no_picks_is_an_empty_table():
