@@ -100,6 +100,7 @@ References
 ----------
 Seed paper Sec. 2.1 (errors of a few µs on tau are visible on 1 - eps).
 J. R. Cook and L. A. Stefanski, J. Am. Stat. Assoc. 89, 1314 (1994) (SIMEX).
+N. Maeda, Zisin 38, 365 (1985) (the AIC change point of the precursor term).
 B. Efron and R. J. Tibshirani, *An Introduction to the Bootstrap* (Chapman & Hall, 1993),
 Ch. 6 (parametric bootstrap) and Sec. 8.6 (moving-block bootstrap).
 """
