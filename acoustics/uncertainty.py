@@ -60,6 +60,26 @@ How (one stage after detection, applied to any pick, purely local):
    exceeds what ``tau_err_s`` already explains, the excess is added. A fit window of
    0.25 or 1 ms instead of 0.5 ms was tried as another definition: the pick does not
    move (the fit ends one sample past the first extremum).
+   *Precursor* (``precursor_error=True``, off by default): where the signal in the 1 ms
+   before the fitted onset is significantly above the 3 ms before it (power ratio beyond
+   the chi-square quantile at ``PRECURSOR_PFA``, white background), something arrives
+   before the onset the fit took: a weak first arrival ahead of the main lobe, as in the
+   ``modal`` wave field of ``acoustics.synth``, where that lag moves with the impact
+   position. There the sample-level AIC change point (Maeda) of the window, 1 ms before
+   the pick to the fit window's end, sits at the first arrival, so its disagreement with
+   the pick about the recording median, less its one-sample resolution (1/12 sample^2),
+   estimates the pick's own per-impact error in full (not halved: the AIC's own scatter
+   is small beside the lag). Why it should be calibrated: the disagreement *is* the
+   moving lag, measured on each impact (rough_steel and robot_multidrop modal scenes at
+   35-50 dB: correlation -0.66 to -0.99 with the true pick error, RMS 0.8-1.9 times
+   it). Where it is not: on eccentric_glass's modal scenes the AIC disagreement (36-80
+   µs RMS) is not the pick's error (17-31 µs, correlation > -0.2); a
+   precursor that the AIC catches on some impacts and not on others (the real trampoline
+   recording: AIC either within 10 µs of the pick or 30-100 µs before it, while the
+   flight times say the picks are consistent), so it is opt-in; and the lag is a slow
+   drift along a drop (correlated from one impact to the next), which cancels in ε, so
+   ε's error, propagated as independent, is then over-stated (benchmarks/REPORT.md,
+   "Issue 10, round 2").
 
 All parts use only the samples within a few ms of the pick (and, for 5, the median of
 the recording): a faint impact (low local SNR, in a loud ring-down) gets a larger error
@@ -70,15 +90,17 @@ can differ from the picker's mean reference point, measured with the picker itse
 the waveform itself; no constant is fitted to any recording. Whether it *is* calibrated
 is measured, not assumed (coverage of +-1 and +-2 sigma on synthetic recordings with
 known arrival times: ``benchmarks/bench_calibration.py``, ``tests/test_uncertainty.py``).
-What it cannot see: a change of the onset waveform from one impact to the next that
-moves the picker's reference point (e.g. the ``modal`` wave field of ``acoustics.synth``,
-whose first lobes come 150-250 µs after the arrival at a lag that moves with the impact
-location); that is a bias per impact, not a pick error.
+What it cannot see by default: a change of the onset waveform from one impact to the
+next that moves the picker's reference point (e.g. the ``modal`` wave field of
+``acoustics.synth``, whose first lobes come 150-250 µs after the arrival at a lag that
+moves with the impact location); ``precursor_error`` measures it where the first arrival
+stands out of the noise (not below ~35 dB SNR on those scenes).
 
 References
 ----------
 Seed paper Sec. 2.1 (errors of a few µs on tau are visible on 1 - eps).
 J. R. Cook and L. A. Stefanski, J. Am. Stat. Assoc. 89, 1314 (1994) (SIMEX).
+N. Maeda, Zisin 38, 365 (1985) (the AIC change point of the precursor term).
 B. Efron and R. J. Tibshirani, *An Introduction to the Bootstrap* (Chapman & Hall, 1993),
 Ch. 6 (parametric bootstrap) and Sec. 8.6 (moving-block bootstrap).
 """
@@ -88,7 +110,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 import pandas as pd
-from scipy import signal
+from scipy import signal, stats
 
 from acoustics import onset
 from model.errors import ParameterError
@@ -110,6 +132,7 @@ WARM_S = 5e-3  # high-pass warm-up before a window (1 kHz order 4: transient e^-
 SIMEX_GAIN = 1.0
 BLOCK_S = 2.5e-4  # bootstrap block: a quarter period of a 1 kHz component (the high-pass)
 _PICKERS = {"aic": 0, "threshold": 1}
+PRECURSOR_PFA = 1e-3  # false-alarm probability of the precursor test per pick
 
 
 @numba.njit(cache=True)
@@ -250,6 +273,32 @@ def _background(y, na, prev, floor, k_pre, p, lpc_len):
 
 
 @numba.njit(cache=True)
+def _precursor_ratio(y, na, prev, n_pre, lpc_len):
+    """Power of ``y`` in the ``n_pre`` samples before the fitted onset (the samples
+    before ``na``, the last sample at or before it) over its power in the ``lpc_len``
+    samples before those (after the previous pick): > 1 where something arrives before
+    the fitted onset."""
+    a = na - n_pre
+    b = na
+    lo = a - lpc_len
+    if lo < prev + 4:
+        lo = prev + 4
+    if lo < 0:
+        lo = 0
+    if a - lo < 8 or b - a < 4:
+        return 0.0
+    pb = 0.0
+    for i in range(lo, a):
+        pb += y[i] * y[i]
+    pp = 0.0
+    for i in range(a, b):
+        pp += y[i] * y[i]
+    pb /= a - lo
+    pp /= b - a
+    return pp / pb if pb > 0.0 else 0.0
+
+
+@numba.njit(cache=True)
 def _add_background(yb, bg, u, block, sig):
     """Add to ``yb`` a block-bootstrap resample of the local background ``bg`` drawn
     with the uniforms ``u`` (white at RMS ``sig`` when ``bg`` is too short)."""
@@ -330,6 +379,15 @@ def _uncertainty_kernel(
                 acc += bg[i] * bg[i]
             if acc / nbg > sig2:
                 sig2 = acc / nbg
+        if out_alt.shape[1] > 2:
+            # Maeda's AIC change point of the window as recorded, 1 ms before the pick to
+            # the fit window's end: a sample-level picker that sees a weak arrival the
+            # onset fit passes over (the change between samples a_k - 1 and a_k; not on
+            # the shifted copies: a sinc delay rings before an unfiltered onset)
+            out_alt[j, 1] = onset._aic_kernel(y, na - 2 * w_post, na + w_post) - 0.5 - t0w[j]
+            # power in the 1 ms before the fitted onset against the 3 ms before that
+            out_alt[j, 2] = _precursor_ratio(y, na, prev[j], 2 * w_post, lpc_len)
+            out_alt[j, 3] = 2 * w_post
         # noise error of a one-sample crossing of the steepest rise near the pick: the
         # bound where the fit has fewer samples on the rise than parameters
         slope = 0.0
@@ -416,6 +474,15 @@ def _uncertainty_kernel(
         out_boot[j] = np.sqrt(v * nb / (nb - 1)) if v > 0.0 and nb > 1 else 0.0
 
 
+def _precursor_threshold(n_pre: np.ndarray) -> np.ndarray:
+    """Power ratio a noise-only window of ``n_pre`` samples exceeds with probability
+    ``PRECURSOR_PFA`` (chi-square with ``n_pre`` degrees of freedom over its mean: white
+    background); infinite for an empty window."""
+    n = np.asarray(n_pre, dtype=float)
+    with np.errstate(all="ignore"):
+        return np.where(n >= 2, stats.chi2.isf(PRECURSOR_PFA, np.maximum(n, 1)) / n, np.inf)
+
+
 def _model_weight(dd_sinc, dd_causal):
     """Weight of the sinc onset model per pick (the causal model gets ``1 - w``).
 
@@ -471,6 +538,7 @@ def pick_uncertainty(
     interp: str = "auto",
     seed: int = 0,
     origin: int = 0,
+    precursor_error: bool = False,
 ) -> pd.DataFrame:
     """1-sigma timing error of each pick, measured on the signal around it.
 
@@ -513,6 +581,9 @@ def pick_uncertainty(
         on how the recording is cut into blocks.
     origin : int
         Index of ``x[0]`` in the recording (a block's start).
+    precursor_error : bool
+        Also measure the AIC change point where a precursor precedes the fitted onset
+        (module docstring, step 5; default False: measured to over-state a real recording).
 
     Returns
     -------
@@ -522,7 +593,10 @@ def pick_uncertainty(
         (bootstrap spread, NaN for ``"shift"``), ``tau_err_noise_bias_s`` (the
         noise-induced bias, step 4), ``tau_shift_mean_s`` (mean of the shifted re-picks,
         a check that the re-pick reproduces the pick), ``tau_alt_half_s`` (the half-height
-        crossing minus the pick, for :func:`with_shape_bias`).
+        crossing minus the pick, for :func:`with_shape_bias`), ``tau_alt_aic_s`` (the AIC
+        change point minus the pick where a precursor is detected, else NaN; all NaN
+        without ``precursor_error``), ``tau_alt_aic_res_s`` (that change point's
+        one-sample resolution, 1 / (fs sqrt 12)).
 
     Raises
     ------
@@ -558,6 +632,7 @@ def pick_uncertainty(
         n_boot=n_boot,
         interp=interp,
         seed=seed,
+        precursor_error=bool(precursor_error),
     )
     return pd.DataFrame(
         _pick_errors(x, float(fs_Hz), tau, st, noise_power, clipped, before_s, origin, opts)
@@ -565,7 +640,8 @@ def pick_uncertainty(
 
 
 # other onset definitions minus the pick (s): the half-height crossing of the first extremum
-ALT_COLUMNS = ("tau_alt_half_s",)
+ALT_COLUMNS = ("tau_alt_half_s", "tau_alt_aic_s")
+_ALT_EXTRA = ("tau_alt_aic_res_s",)  # the AIC pick's resolution (s)
 _COLUMNS = (
     "tau_err_s",
     "tau_err_shape_s",
@@ -574,6 +650,7 @@ _COLUMNS = (
     "tau_err_noise_bias_s",
     "tau_shift_mean_s",
     *ALT_COLUMNS,
+    *_ALT_EXTRA,
 )
 
 
@@ -671,7 +748,9 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
     mean = np.empty(m)
     t0w = tau * fs - (na_abs - lead)
     bmean = np.empty(m)
-    alt = np.empty((m, 1))
+    # the half-height crossing; with precursor_error the AIC change point, the precursor's
+    # power ratio and its window's length (the kernel measures what fits in ``alt``)
+    alt = np.full((m, len(ALT_COLUMNS) + 2 if opts.get("precursor_error") else 1), np.nan)
     dd = np.empty(m)
     nbias = np.zeros((m, 2))
     half = nb // 2 if interp in ("both", "auto") else nb
@@ -727,7 +806,15 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
         "tau_err_boot_s": boot / fs,
         "tau_err_noise_bias_s": nb_term / fs,
         "tau_shift_mean_s": (na_abs - lead + mean) / fs,
-        **{c: alt[:, q] / fs for q, c in enumerate(ALT_COLUMNS)},
+        "tau_alt_half_s": alt[:, 0] / fs,
+        # the AIC change point only where a precursor arrives before the fitted onset
+        "tau_alt_aic_s": (
+            np.where(alt[:, 2] > _precursor_threshold(alt[:, 3]), alt[:, 1] / fs, np.nan)
+            if alt.shape[1] > 2
+            else np.full(m, np.nan)
+        ),
+        # the AIC index's resolution: a uniform error over one sample
+        "tau_alt_aic_res_s": np.full(m, 1.0 / (fs * np.sqrt(12.0))),
     }
 
 
@@ -773,12 +860,23 @@ def with_pick_uncertainty(
 
 def _error_options(method: str, error_opts: dict) -> dict:
     """The error options with their defaults, checked."""
-    opts = {"error_method": "shift", "n_shift": 4, "n_boot": 40, "interp": "auto", "seed": 0}
+    opts = {
+        "error_method": "shift",
+        "n_shift": 4,
+        "n_boot": 40,
+        "interp": "auto",
+        "seed": 0,
+        "precursor_error": False,
+    }
     bad = sorted(set(error_opts) - set(opts))
     if bad:
         raise ParameterError(f"unknown error option(s) {bad}; known: {sorted(opts)}")
     opts.update(error_opts)
     _check(method, opts["error_method"], opts["n_shift"], opts["n_boot"], opts["interp"])
+    if not isinstance(opts["precursor_error"], (bool, np.bool_)):
+        raise ParameterError(
+            f"precursor_error must be True or False, got {opts['precursor_error']!r}"
+        )
     return {"method": method, **opts}
 
 
@@ -794,7 +892,7 @@ def _noise_power(impacts: pd.DataFrame) -> np.ndarray | None:
 def _with_columns(impacts: pd.DataFrame, res: dict) -> pd.DataFrame:
     out = impacts.copy(deep=False)
     out["tau_err_s"] = res["tau_err_s"]
-    for c in ALT_COLUMNS:
+    for c in ALT_COLUMNS + _ALT_EXTRA:
         out[c] = res[c]
     return out
 
@@ -883,9 +981,13 @@ def with_shape_bias(impacts: pd.DataFrame) -> pd.DataFrame:
     of one variance, ``r^2 / 2`` estimates the pick's own; the part of it beyond the
     error already given (``tau_err_s^2``) is the unexplained per-impact bias, added in
     quadrature: ``tau_err_s`` becomes ``max(tau_err_s, |r| / sqrt(2))``. Nothing is
-    tuned: the scale is the recording's own picks. It catches outliers (an onset the fit
-    models badly, a cycle slip of one definition at low SNR) and leaves an error that
-    already explains the disagreement alone.
+    tuned: the scale is the recording's own picks. With the column ``tau_alt_aic_s``
+    (``precursor_error``: the AIC change point where a precursor precedes the fitted
+    onset, NaN elsewhere) its disagreement ``r_aic`` about its median counts in full,
+    less the AIC's one-sample resolution ``tau_alt_aic_res_s``: the larger of ``r^2 / 2``
+    and ``r_aic^2 - res^2`` is the per-impact bias variance (module docstring, step 5).
+    It catches outliers (an onset the fit models badly, a cycle slip of one definition at
+    low SNR) and leaves an error that already explains the disagreement alone.
     Without the column (method ``"xcorr"``) ``tau_err_s`` is unchanged; the column is
     dropped either way.
 
@@ -907,13 +1009,26 @@ def with_shape_bias(impacts: pd.DataFrame) -> pd.DataFrame:
     [0.0, 1e-06, 0.0]
     """
     have = [c for c in ALT_COLUMNS if c in impacts]
-    out = impacts.drop(columns=have)
-    if len(have) < len(ALT_COLUMNS) or len(impacts) == 0:
+    out = impacts.drop(columns=have + [c for c in _ALT_EXTRA if c in impacts])
+    if not have or len(impacts) == 0:
         return out
-    d = impacts[list(ALT_COLUMNS)].to_numpy(float)
-    r = d - np.nanmedian(d, axis=0)
     err = impacts["tau_err_s"].to_numpy(float)
-    bias = np.sqrt(np.maximum(0.5 * np.nanmean(r**2, axis=1) - err**2, 0.0))
+
+    def dev(c):  # one definition minus the pick, about its recording median (0: none)
+        if c not in impacts:
+            return np.zeros(err.size)
+        d = impacts[c].to_numpy(float)
+        with np.errstate(all="ignore"):
+            r = d - np.nanmedian(d) if np.isfinite(d).any() else d
+        return np.where(np.isfinite(r), r, 0.0)
+
+    r_half, r_aic = dev(ALT_COLUMNS[0]), dev(ALT_COLUMNS[1])
+    q2 = impacts[_ALT_EXTRA[0]].to_numpy(float) ** 2 if _ALT_EXTRA[0] in impacts else 0.0
+    # the half-height crossing: an error of its own as large as the pick's (r^2 / 2); the
+    # AIC change point, where a precursor precedes the fitted onset, is at the arrival:
+    # its disagreement, less its one-sample resolution, is the pick's own error
+    b2 = np.maximum(0.5 * r_half**2, r_aic**2 - q2)
+    bias = np.sqrt(np.maximum(b2 - err**2, 0.0))
     bias = np.where(np.isfinite(bias), bias, 0.0)
     out["tau_err_s"] = np.hypot(err, bias)
     out["tau_err_bias_s"] = bias
