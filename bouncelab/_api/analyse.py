@@ -40,6 +40,12 @@ class TimingErrors:
         disagreement, :class:`acoustics.guided.WindowSearch`). Off by default: on the
         stress set it brings the faint picks' +-1 sigma coverage from 0.47 to 0.72, but it
         over-states the faint picks of two real recordings by ~1.6x.
+    precursor_error : bool
+        Where a significant precursor precedes the fitted onset (a weak first arrival, as
+        in a modal wave field), add the AIC change point's disagreement with the pick
+        (:func:`acoustics.uncertainty.pick_uncertainty`). Off by default: it halves the
+        stress set's eps RMS z (3.31 -> 1.91) but makes eps too conservative on modal
+        scenes and over-states a real trampoline recording.
 
     Examples
     --------
@@ -50,6 +56,7 @@ class TimingErrors:
     error_method: str = "shift"
     n_boot: int = 40  # 40 replicates: the standard deviation to ~11 % (1/sqrt(2(n-1)))
     faint_onset_error: bool = False
+    precursor_error: bool = False
 
     def check(self) -> None:
         """Raise ParameterError (naming the field) for a value out of range."""
@@ -59,16 +66,16 @@ class TimingErrors:
             raise ParameterError(f"n_boot: must be an integer, got {self.n_boot!r}")
         if not 2 <= self.n_boot <= 10_000:
             raise ParameterError(f"n_boot: must be in 2..10000, got {self.n_boot}")
-        if not isinstance(self.faint_onset_error, (bool, np.bool_)):
-            raise ParameterError(
-                f"faint_onset_error: must be True or False, got {self.faint_onset_error!r}"
-            )
+        for name in ("faint_onset_error", "precursor_error"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise ParameterError(f"{name}: must be True or False, got {getattr(self, name)!r}")
 
     def options(self) -> dict:
         """The keyword options of :func:`acoustics.pipeline.analyse_recording`."""
         opts = {"error_method": self.error_method, "n_boot": self.n_boot}
-        if self.faint_onset_error:  # only when on: the settings of a default run are unchanged
-            opts["faint_onset_error"] = True
+        for name in ("faint_onset_error", "precursor_error"):
+            if getattr(self, name):  # only when on: the settings of a default run are unchanged
+                opts[name] = True
         return opts
 
 

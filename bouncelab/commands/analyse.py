@@ -224,6 +224,12 @@ def register(sub):
         "(off by default: calibrated on the stress set only, over-states real recordings)",
     )
     d.add_argument(
+        "--precursor-error",
+        action="store_true",
+        help="add the AIC change point's disagreement where a precursor precedes the "
+        "fitted onset (off by default: over-states eps on modal fields and real recordings)",
+    )
+    d.add_argument(
         "--n-boot",
         type=int,
         default=40,
@@ -284,8 +290,9 @@ def _error_options(args) -> dict:
         "error_method": getattr(args, "error_method", "shift"),
         "n_boot": getattr(args, "n_boot", 40),
     }
-    if getattr(args, "faint_onset_error", False):  # only when on: default settings unchanged
-        opts["faint_onset_error"] = True
+    for name in ("faint_onset_error", "precursor_error"):
+        if getattr(args, name, False):  # only when on: default settings unchanged
+            opts[name] = True
     return opts
 
 
