@@ -87,6 +87,8 @@ TRIM = 0.9  # the background's error power: mean of the lowest 90 % of e^2 ...
 _TRIM_MEAN = float(special.chdtr(3, special.chdtri(1, 1 - TRIM)) / TRIM)  # ... of chi^2_1: 0.623
 MIN_CHAIN = 4  # impacts of a tracked chain before it is walked (two eps)
 SCALES_S = (2.5e-4, 5e-4)  # the test sums e^2 over 0.25 ms (a sharp onset) or 0.5 ms (a soft one)
+# whitened step onset is a few samples, a Hertz contact's force pulse 0.05-0.5 ms (or more)
+PICK_SCALE_S = 2.5e-4  # the onset pick's scale (the first significant 0.25 ms)
 LAG_S = 2.5e-4  # ... starting up to 0.25 ms after the window (a soft onset is heard later)
 ONSET_PFA = 1e-3  # the first 0.25 ms this significant is where the pick is made
 WINDOW_SIGMA = 3.0  # half-width of the search window in units of the predicted scatter
@@ -94,6 +96,9 @@ LOW_BAND_HZ = 80.0  # second band of the test: impacts ringing below the 1 kHz h
 MAX_SKIP = 1  # bounces in a row not heard at all before the walk of a chain gives up ...
 N_ONSET_REPLICATES = 8  # re-picks of a guided onset at twice the background power (its error)
 ONSET_SEED = 9  # their random streams: (ONSET_SEED, the pick's sample index)
+WIDEN = 2.0  # a window that holds nothing is searched again this many times as wide ...
+WIDE_MAX = 0.45  # ... up to this fraction of the predicted flight on either side, where a
+WIDE_PFA = 0.1  # hit needs 0.1 guided_pfa (more positions, less prior that it is there)
 SKIP_PFA = 0.1  # ... across which a hit needs 0.1 guided_pfa, inside its window (it may have ended)
 
 
@@ -189,18 +194,34 @@ def walk_chains(
             if pr is None:
                 break
             tp, half, flight, eps_hat = pr
-            step = _next_member(t, used, tp, half)
-            if step is None and search is not None:
-                hit = _new_hit(search, tp, half, times[-1], resolve_s, found)
-                if hit is not None:
-                    near = _next_member(t, no_used, hit["tau_s"], resolve_s / 2)
-                    if near is None:
-                        found.append(hit)
-                        members.append((hit["tau_s"], ("n", len(found) - 1)))
-                        times.append(hit["tau_s"])
-                        continue
-                    if not used[near]:  # the test re-found a first-pass detection
-                        step = near
+            step, hit = None, None
+            # the predicted window, then (nothing there) one WIDEN times as wide: the
+            # chain's scatter of few ratios, its eps trend and a late pick can put the
+            # bounce outside 3 sigma
+            widths = [half]
+            if min(WIDEN * half, WIDE_MAX * flight) > half:
+                widths.append(min(WIDEN * half, WIDE_MAX * flight))
+            for h in widths:
+                step = _next_member(t, used, tp, h)
+                if step is not None or search is None:
+                    break
+                hit = _new_hit(search, tp, h, times[-1], resolve_s, found)
+                if hit is not None and h > half and hit.get("pfa", 0.0) > WIDE_PFA * _pfa(search):
+                    hit = None  # outside the predicted window: stronger evidence
+                if hit is None:
+                    continue
+                near = _next_member(t, no_used, hit["tau_s"], resolve_s / 2)
+                if near is None:
+                    break  # a new impact
+                hit = None
+                if not used[near]:  # the test re-found a first-pass detection
+                    step = near
+                    break
+            if hit is not None:
+                found.append(hit)
+                members.append((hit["tau_s"], ("n", len(found) - 1)))
+                times.append(hit["tau_s"])
+                continue
             skip, added = 0, False
             later = [j for j in rest if not used[j] and t[j] > times[-1]]
             while step is None and not added and skip < MAX_SKIP:
@@ -383,7 +404,8 @@ class WindowSearch:
         self.pfa = float(pfa)
         self.onset_error = bool(onset_error)
         fs = det.fs_Hz
-        self.m = tuple(max(4, int(round(w * fs))) for w in SCALES_S)
+        self.m = tuple(sorted({max(4, int(round(w * fs))) for w in SCALES_S}))
+        self.m_pick = max(4, int(round(PICK_SCALE_S * fs)))
         self.lag = int(round(LAG_S * fs))
         self.fit_len = max(4 * det.st.lpc_order, int(round(1e-2 * fs)))
         self.lpc_len = max(4 * det.st.lpc_order, int(round(det.st.lpc_window_s * fs)))
@@ -397,7 +419,7 @@ class WindowSearch:
         self.post = int(round(max(det.st.fwd_s, det.st.amplitude_window_s) * fs)) + 8
         self.back = int(round(2e-3 * fs))
         self.gap = int(round(1e-3 * fs))
-        self.thr0 = float(special.chdtri(self.m[0], ONSET_PFA))
+        self.thr0 = float(special.chdtri(self.m_pick, ONSET_PFA))
         self.n_windows = 0
 
     def __call__(self, lo_s: float, hi_s: float, prev_s: float) -> dict | None:
@@ -450,7 +472,7 @@ class WindowSearch:
             return None
         c = np.concatenate([[0.0], np.cumsum(e2 / s2)])
         k0, k1 = a0 - f0, b0 - f0 + self.lag
-        best = (2.0, 0, 0.0, self.m[0])
+        best = (2.0, 0, 0.0, self.m_pick)
         for m in self.m:  # a sharp onset (0.25 ms) or a soft one, spread over 1 ms
             stat = c[k0 + m : k1 + m + 1] - c[k0 : k1 + 1]
             kb = int(np.argmax(stat))
@@ -474,8 +496,8 @@ class WindowSearch:
         )
         # an independent picker: the AIC change point of the signal itself (not of its
         # prediction error) over the 1 ms before the pick to 0.5 ms after it
-        w1 = 4 * self.m[0]
-        ly, hy = max(na - w1, f0), min(na + 2 * self.m[0], y.size)
+        w1 = 4 * self.m_pick
+        ly, hy = max(na - w1, f0), min(na + 2 * self.m_pick, y.size)
         dy = float(onset._aic_kernel(y, ly, hy)) - na if hy - ly > 8 else 0.0
         floor = float(self.floor_at(na / fs + g0 / fs))
         clip = det.clip_level if det.clip_level is not None else det.clip_seen
@@ -504,7 +526,7 @@ class WindowSearch:
 
     def _onset(self, e, c, k0, kb, m) -> int:
         """Sample-level pick (index into ``e``) from the cumulative ``c`` of ``e^2 / s^2``."""
-        m0 = self.m[0]
+        m0 = self.m_pick
         lo = max(k0 - m0, 0)
         s0 = c[lo + m0 : k0 + kb + m + 1] - c[lo : k0 + kb + m - m0 + 1]
         over = np.flatnonzero(s0 > self.thr0)
@@ -526,7 +548,7 @@ class WindowSearch:
         replicates' variance (their noise power is doubled) is the pick's scatter. Both
         are added in quadrature. Seeded by ``key`` (the pick's sample in the recording).
         """
-        blk = self.m[0]
+        blk = self.m_pick
         if nbg < 2 * blk:
             return 0.0
         bg = e[:nbg]

@@ -113,7 +113,7 @@ def classify_file(path: Path, min_snr: float) -> list[dict]:
         near = np.flatnonzero((np.abs(found - t) > 1e-3) & (np.abs(found - t) < 5e-3))
         near = [j for j in near if not used_found[j]]
         cov = [w for w in wins if w[0] <= t <= w[1]]
-        cat = None
+        cat, end_pfa = None, np.nan
         if min(prev_f, next_f) < RESOLVE_S:
             cat = "unresolved"
         elif near:
@@ -141,6 +141,8 @@ def classify_file(path: Path, min_snr: float) -> list[dict]:
                 else:
                     cat = "ended: next outside window"
                 cat += " (next < 10 dB)" if snr[j] < min_snr else ""
+                pj = [min(w[4]) for w in cj if w[4]]
+                end_pfa = min(pj) if pj else np.nan
             elif cov:
                 cat = "window, no fire" if all(np.isnan(w[3]) for w in cov) else "window, other"
             else:
@@ -161,15 +163,19 @@ def classify_file(path: Path, min_snr: float) -> list[dict]:
                 "clipped": bool(truth["clipped"].iloc[i]),
                 "double": bool(truth["double"].iloc[i]),
                 "win_pfa": min(pf) if pf else np.nan,
+                "end_pfa": end_pfa,
                 "off_ms": 1e3 * min((found[j] - t for j in near), key=abs) if near else np.nan,
             }
         )
     n10 = int((snr >= min_snr).sum())
     size = pd.Series(seq).map(pd.Series(seq).value_counts()).to_numpy()
+    fc = sc["false"] & (size >= 3)
+    dist = np.array([np.min(np.abs(tau - v)) for v in found[fc]]) if fc.any() else np.array([])
     n_false = (
         int(sc["false"].sum()),
-        int((sc["false"] & (size >= 3)).sum()),
+        int(fc.sum()),
         int((size >= 3).sum()),
+        int((dist < 5e-3).sum()),
     )
     print(
         f"{path.stem}: {n10} at >= {min_snr:g} dB, missed {len(rows)}, false {n_false}",
@@ -188,9 +194,10 @@ def main(argv=None) -> int:
     paths = sorted(p for p in a.folder.iterdir() if p.suffix in (".wav", ".flac"))
     if a.files:
         paths = paths[: a.files]
-    rows, n_all, fa, fa_c, n_c, prec_ok = [], 0, 0, 0, 0, 0
+    rows, n_all, fa, fa_c, n_c, prec_ok, n_near = [], 0, 0, 0, 0, 0, 0
     for p in paths:
-        r, n10, (nf, nfc, nc) = classify_file(p, a.min_snr)
+        r, n10, (nf, nfc, nc, nnear) = classify_file(p, a.min_snr)
+        n_near += nnear
         rows += r
         n_all += n10
         fa, fa_c, n_c = fa + nf, fa_c + nfc, n_c + nc
@@ -201,7 +208,8 @@ def main(argv=None) -> int:
     print(
         f"{len(df)} missed of {n_all} impacts at local SNR >= {a.min_snr:g} dB "
         f"(recall {1 - len(df) / max(n_all, 1):.3f}); false detections {fa} (in chains "
-        f"{fa_c} of {n_c}: chain precision {1 - fa_c / max(n_c, 1):.4f}, "
+        f"{fa_c} of {n_c}, {n_near} of them 1-5 ms from a true impact: chain precision "
+        f"{1 - fa_c / max(n_c, 1):.4f}, "
         f">= 0.99 on {prec_ok} of {len(paths)} files)"
     )
     if df.empty:

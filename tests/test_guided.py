@@ -210,11 +210,15 @@ def test_walk_stops_below_resolution_and_at_nothing():
 
     out, found = guided.walk_chains(t, lab, search, resolve_s=2.5e-3)
     assert found == [] and (out == 0).all()
-    # the window after the last impact, then those of the MAX_SKIP bounces after it (the
-    # one predicted might not be heard at all); nothing in any of them ends the walk
-    assert len(calls) == 1 + guided.MAX_SKIP
+    # the window after the last impact, the same one WIDEN times as wide, then those of
+    # the MAX_SKIP bounces after it (the one predicted might not be heard at all);
+    # nothing in any of them ends the walk
+    assert len(calls) == 2 + guided.MAX_SKIP
+    (lo0, hi0), (lo1, hi1) = calls[:2]
+    assert lo1 < lo0 and hi1 > hi0
+    assert np.isclose(hi1 - lo1, guided.WIDEN * (hi0 - lo0))
     f = 0.9 * 0.162
-    for k, (lo, hi) in enumerate(calls):
+    for k, (lo, hi) in enumerate([calls[0], *calls[2:]]):
         assert lo < 0.542 + sum(f * 0.9**q for q in range(k + 1)) < hi
 
 
