@@ -50,6 +50,12 @@ guided picks) coverage of +-1 / +-2 sigma and RMS z go from 0.47 / 0.61 / 10.6 t
 goes from 4.8 / 1.7 / 10.9 to 0.63 / 0.65 / 2.2 (below 1 on two files: over-stated
 there, where the ball's own scatter should make it >= 1), hence off by default.
 
+A window that holds nothing (no first-pass detection, no hit of the test) is searched
+again ``WIDEN`` (2) times as wide, at most ``WIDE_MAX`` (0.45) of the predicted flight
+on either side: the scatter of a few flight ratios, the drift of eps along a drop and a
+late pick can put the bounce beyond 3 sigma. A hit of the test there needs
+``WIDE_PFA`` x ``guided_pfa`` (0.1 x; more positions, and the prediction is against it).
+
 A window where the detector's band (``highpass_Hz``) holds nothing is tested again in a
 second band, high-passed at ``LOW_BAND_HZ`` (80 Hz: above mains hum, whose harmonics the
 AR model predicts), for impacts that ring below the 1 kHz high-pass (a basketball, a
