@@ -93,11 +93,14 @@ TRIM = 0.9  # the background's error power: mean of the lowest 90 % of e^2 ...
 _TRIM_MEAN = float(special.chdtr(3, special.chdtri(1, 1 - TRIM)) / TRIM)  # ... of chi^2_1: 0.623
 MIN_CHAIN = 4  # impacts of a tracked chain before it is walked (two eps)
 SCALES_S = (2.5e-4, 5e-4)  # the test sums e^2 over 0.25 ms (a sharp onset) or 0.5 ms (a soft one)
-# whitened step onset is a few samples, a Hertz contact's force pulse 0.05-0.5 ms (or more)
+LOW_SCALES_S = (2.5e-4, 5e-4, 1e-3)  # in the low band also 1 ms: a mode below 1 kHz
+# shows its onset within about half a period (0.5-6 ms at 80 Hz-1 kHz), not 0.5 ms
 PICK_SCALE_S = 2.5e-4  # the onset pick's scale (the first significant 0.25 ms)
 LAG_S = 2.5e-4  # ... starting up to 0.25 ms after the window (a soft onset is heard later)
 ONSET_PFA = 1e-3  # the first 0.25 ms this significant is where the pick is made
 WINDOW_SIGMA = 3.0  # half-width of the search window in units of the predicted scatter
+BACK_LOW_S = 2e-3  # the low band's pick looks 2 ms back from its first significant 0.25 ms
+# (a mode of 80 Hz-1 kHz emerges from the background over a part of its period)
 LOW_BAND_HZ = 80.0  # second band of the test: impacts ringing below the 1 kHz high-pass
 MAX_SKIP = 1  # bounces in a row not heard at all before the walk of a chain gives up ...
 N_ONSET_REPLICATES = 8  # re-picks of a guided onset at twice the background power (its error)
@@ -411,7 +414,9 @@ class WindowSearch:
         self.onset_error = bool(onset_error)
         fs = det.fs_Hz
         self.m = tuple(sorted({max(4, int(round(w * fs))) for w in SCALES_S}))
+        self.m_low = tuple(sorted({max(4, int(round(w * fs))) for w in LOW_SCALES_S}))
         self.m_pick = max(4, int(round(PICK_SCALE_S * fs)))
+        self.back_low = max(self.m_pick, int(round(BACK_LOW_S * fs)))
         self.lag = int(round(LAG_S * fs))
         self.fit_len = max(4 * det.st.lpc_order, int(round(1e-2 * fs)))
         self.lpc_len = max(4 * det.st.lpc_order, int(round(det.st.lpc_window_s * fs)))
@@ -437,10 +442,11 @@ class WindowSearch:
         b = int(np.ceil(hi_s * fs))
         prev = int(round(prev_s * fs))
         fit_lo = max(prev + int(round(1e-3 * fs)), a - self.fit_len, 0)
-        if b + self.lag + self.m[-1] + self.post > self.n or a - fit_lo < 16:
+        m_max = max(self.m[-1], self.m_low[-1])
+        if b + self.lag + m_max + self.post > self.n or a - fit_lo < 16:
             return None
         g0 = max(0, min(fit_lo, prev) - self.lpc_len - self.warm)
-        g1 = min(self.n, b + self.lag + self.m[-1] + self.post)
+        g1 = min(self.n, b + self.lag + m_max + self.post)
         x = np.ascontiguousarray(self.read(g0, g1), dtype=np.float64)
         y = signal.sosfilt(det.sos, x)
         hit = self._test(y, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
@@ -451,10 +457,14 @@ class WindowSearch:
         g0l = max(0, g0 - self.warm_low)
         x_lo = np.concatenate([np.asarray(self.read(g0l, g0), dtype=np.float64), x])
         y_lo = signal.sosfilt(self.sos_low, x_lo)[g0 - g0l :]
-        return self._test(y_lo, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
+        return self._test(y_lo, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0, self.m_low)
 
-    def _test(self, y, x, f0, a0, b0, prev0, g0) -> dict | None:
-        """The test on the band-passed ``y`` (raw ``x``); indices into both, ``g0``: offset."""
+    def _test(self, y, x, f0, a0, b0, prev0, g0, scales=None) -> dict | None:
+        """The test on the band-passed ``y`` (raw ``x``); indices into both, ``g0``: offset.
+
+        ``scales``: the summing lengths in samples (None: the detector band's, ``self.m``;
+        any other: the low band's, whose pick also looks ``back_low`` back).
+        """
         det = self.det
         fs = det.fs_Hz
         gap = min(self.gap, (a0 - f0) // 3)  # fitted before it, the background is tested
@@ -479,10 +489,11 @@ class WindowSearch:
         c = np.concatenate([[0.0], np.cumsum(e2 / s2)])
         k0, k1 = a0 - f0, b0 - f0 + self.lag
         best = (2.0, 0, 0.0, self.m_pick)
-        for m in self.m:  # a sharp onset (0.25 ms) or a soft one, spread over 1 ms
+        scales = self.m if scales is None else scales
+        for m in scales:  # a sharp onset (0.25 ms) or a soft one, spread over 0.5-1 ms
             stat = c[k0 + m : k1 + m + 1] - c[k0 : k1 + 1]
             kb = int(np.argmax(stat))
-            n_tests = len(self.m) * (k1 - k0 + 1.0)  # every position tested (Bonferroni)
+            n_tests = len(scales) * (k1 - k0 + 1.0)  # every position tested (Bonferroni)
             pfa = min(1.0, n_tests * float(special.chdtrc(m, stat[kb])))
             if pfa < best[0]:
                 best = (pfa, kb, float(stat[kb]), m)
@@ -494,9 +505,10 @@ class WindowSearch:
         # detection whose error power alone is significant (one test at ONSET_PFA) marks
         # the first departure (not the loudest part of the impact); the AIC change point of
         # the error around it is the pick
-        na = self._onset(e, c, k0, kb, m) + f0
+        back = None if scales is self.m else self.back_low
+        na = self._onset(e, c, k0, kb, m, back) + f0
         coarse = (
-            self._onset_error(e, a0 - gap - f0, s2, k0, kb, m, na - f0, na + g0)
+            self._onset_error(e, a0 - gap - f0, s2, k0, kb, m, na - f0, na + g0, back)
             if self.onset_error
             else np.nan
         )
@@ -530,18 +542,24 @@ class WindowSearch:
             "tau_alt_onset_s": dy / fs,
         }
 
-    def _onset(self, e, c, k0, kb, m) -> int:
-        """Sample-level pick (index into ``e``) from the cumulative ``c`` of ``e^2 / s^2``."""
+    def _onset(self, e, c, k0, kb, m, back=None) -> int:
+        """Sample-level pick (index into ``e``) from the cumulative ``c`` of ``e^2 / s^2``.
+
+        ``back``: samples before the first significant 0.25 ms where the AIC change point
+        is looked for (None: 0.25 ms).
+        """
         m0 = self.m_pick
         lo = max(k0 - m0, 0)
         s0 = c[lo + m0 : k0 + kb + m + 1] - c[lo : k0 + kb + m - m0 + 1]
         over = np.flatnonzero(s0 > self.thr0)
         first = lo + (int(over[0]) if over.size else kb)
-        lo = max(first - m0, 0)
+        # the AIC change point of the error from 0.25 ms (or ``back``) before it to 0.5 ms
+        # after it
+        lo = max(first - m0, 0) if back is None else max(first - back, 0)
         hi = min(first + 2 * m0, e.size)
         return int(onset._aic_kernel(e, lo, hi)) if hi - lo > 8 else first
 
-    def _onset_error(self, e, nbg, s2, k0, kb, m, k_pick, key) -> float:
+    def _onset_error(self, e, nbg, s2, k0, kb, m, k_pick, key, back=None) -> float:
         """Error of the sample-level pick (samples) measured on this onset (SIMEX).
 
         The onset stage (:meth:`_onset`) is re-run ``N_ONSET_REPLICATES`` times on the
@@ -566,7 +584,7 @@ class WindowSearch:
             extra = bg[(starts[:, None] + np.arange(blk)[None, :]).ravel()[: e.size]]
             eb = e + extra
             cb = np.concatenate([[0.0], np.cumsum(eb * eb / (2.0 * s2))])
-            moves[r] = self._onset(eb, cb, k0, kb, m) - k_pick
+            moves[r] = self._onset(eb, cb, k0, kb, m, back) - k_pick
         mu = float(moves.mean())
         var = float(moves.var(ddof=1))
         bias2 = max(mu * mu - var / N_ONSET_REPLICATES, 0.0)
