@@ -330,3 +330,37 @@ def test_faint_onset_error_option_enlarges_only_the_guided_picks_errors(rng):
     assert np.array_equal(e0[~faint], e1[~faint])
     assert (e1[faint] >= e0[faint]).all() and (e1[faint] > e0[faint]).any()
     assert s1["tau_err"]["faint_onset_error"] and "faint_onset_error" not in s0["tau_err"]
+
+
+def _slow_onset(t, t0, a, f_Hz, T_s, rise_s):
+    """A damped ``f_Hz`` mode whose amplitude rises as 1 - cos over ``rise_s`` from ``t0``."""
+    u = np.clip(t - t0, 0.0, None)
+    w = np.where(u < rise_s, 0.5 * (1 - np.cos(np.pi * u / rise_s)), 1.0)
+    return np.where(t >= t0, a * w * np.sin(2 * np.pi * f_Hz * u) * np.exp(-u / T_s), 0.0)
+
+
+def test_low_band_sums_over_1ms_hear_a_slow_low_onset(monkeypatch):
+    # a 200 Hz impact rising over 2 ms, its peak ~6 dB above white noise: its prediction
+    # error is spread over ~1 ms, so sums over 0.25/0.5 ms rarely reach 1e-3 and the
+    # low band's 1 ms sum does; its pick is where the onset emerges, up to ~the rise
+    # time late (a measured limit, benchmarks/REPORT.md "Issue 9, round 2")
+    def found(scales):
+        monkeypatch.setattr(guided, "LOW_SCALES_S", scales)
+        out = []
+        for seed in range(20):
+            rng = np.random.default_rng(seed)
+            t = np.arange(int(0.4 * FS)) / FS
+            t0 = 0.2 + rng.uniform(0, 1 / FS)
+            x = burst(t, 0.1, 0.5, f_Hz=3000.0, T_s=2e-3)
+            x += _slow_onset(t, t0, 0.02, 200.0, 0.03, 2e-3) + rng.normal(0, 0.01, t.size)
+            det = onset.BlockDetector(fs_Hz=FS)
+            det.process(x, 0, 0, x.size)
+            s = guided.WindowSearch(det, lambda lo, hi, x=x: x[lo:hi], x.size, lambda _: 1e-4, 1e-3)
+            hit = s(t0 - 2e-3, t0 + 2e-3, 0.1)
+            out.append(np.nan if hit is None else hit["tau_s"] - t0)
+        return np.array(out)
+
+    short = found((2.5e-4, 5e-4))
+    long = found((2.5e-4, 5e-4, 1e-3))
+    assert np.isfinite(short).sum() <= 5 < 9 <= np.isfinite(long).sum()
+    assert np.nanmax(np.abs(long)) < 3e-3
