@@ -60,7 +60,11 @@ A window where the detector's band (``highpass_Hz``) holds nothing is tested aga
 second band, high-passed at ``LOW_BAND_HZ`` (80 Hz: above mains hum, whose harmonics the
 AR model predicts), for impacts that ring below the 1 kHz high-pass (a basketball, a
 floor); each band is one test at ``guided_pfa``, so a window's false-alarm probability is
-at most twice it.
+at most twice it (2.2 times with the widened window). A mode below 1 kHz emerges from
+the background over a part of its period, not within 0.5 ms: the low band's test also
+sums over 1 ms (``LOW_SCALES_S``, Bonferroni over the three lengths), and its pick looks
+for the AIC change point from ``BACK_LOW_S`` (2 ms) before the first significant 0.25 ms
+instead of 0.25 ms.
 
 When the window of the next bounce holds nothing, the bounce may not have been heard at
 all: the window of the bounce after it (``tau_i + dtau_i (eps + eps^2)``, twice as wide)
