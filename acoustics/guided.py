@@ -50,11 +50,21 @@ guided picks) coverage of +-1 / +-2 sigma and RMS z go from 0.47 / 0.61 / 10.6 t
 goes from 4.8 / 1.7 / 10.9 to 0.63 / 0.65 / 2.2 (below 1 on two files: over-stated
 there, where the ball's own scatter should make it >= 1), hence off by default.
 
+A window that holds nothing (no first-pass detection, no hit of the test) is searched
+again ``WIDEN`` (2) times as wide, at most ``WIDE_MAX`` (0.45) of the predicted flight
+on either side: the scatter of a few flight ratios, the drift of eps along a drop and a
+late pick can put the bounce beyond 3 sigma. A hit of the test there needs
+``WIDE_PFA`` x ``guided_pfa`` (0.1 x; more positions, and the prediction is against it).
+
 A window where the detector's band (``highpass_Hz``) holds nothing is tested again in a
 second band, high-passed at ``LOW_BAND_HZ`` (80 Hz: above mains hum, whose harmonics the
 AR model predicts), for impacts that ring below the 1 kHz high-pass (a basketball, a
 floor); each band is one test at ``guided_pfa``, so a window's false-alarm probability is
-at most twice it.
+at most twice it (2.2 times with the widened window). A mode below 1 kHz emerges from
+the background over a part of its period, not within 0.5 ms: the low band's test also
+sums over 1 ms (``LOW_SCALES_S``, Bonferroni over the three lengths), and its pick looks
+for the AIC change point from ``BACK_LOW_S`` (2 ms) before the first significant 0.25 ms
+instead of 0.25 ms.
 
 When the window of the next bounce holds nothing, the bounce may not have been heard at
 all: the window of the bounce after it (``tau_i + dtau_i (eps + eps^2)``, twice as wide)
@@ -87,13 +97,21 @@ TRIM = 0.9  # the background's error power: mean of the lowest 90 % of e^2 ...
 _TRIM_MEAN = float(special.chdtr(3, special.chdtri(1, 1 - TRIM)) / TRIM)  # ... of chi^2_1: 0.623
 MIN_CHAIN = 4  # impacts of a tracked chain before it is walked (two eps)
 SCALES_S = (2.5e-4, 5e-4)  # the test sums e^2 over 0.25 ms (a sharp onset) or 0.5 ms (a soft one)
+LOW_SCALES_S = (2.5e-4, 5e-4, 1e-3)  # in the low band also 1 ms: a mode below 1 kHz
+# shows its onset within about half a period (0.5-6 ms at 80 Hz-1 kHz), not 0.5 ms
+PICK_SCALE_S = 2.5e-4  # the onset pick's scale (the first significant 0.25 ms)
 LAG_S = 2.5e-4  # ... starting up to 0.25 ms after the window (a soft onset is heard later)
 ONSET_PFA = 1e-3  # the first 0.25 ms this significant is where the pick is made
 WINDOW_SIGMA = 3.0  # half-width of the search window in units of the predicted scatter
+BACK_LOW_S = 2e-3  # the low band's pick looks 2 ms back from its first significant 0.25 ms
+# (a mode of 80 Hz-1 kHz emerges from the background over a part of its period)
 LOW_BAND_HZ = 80.0  # second band of the test: impacts ringing below the 1 kHz high-pass
 MAX_SKIP = 1  # bounces in a row not heard at all before the walk of a chain gives up ...
 N_ONSET_REPLICATES = 8  # re-picks of a guided onset at twice the background power (its error)
 ONSET_SEED = 9  # their random streams: (ONSET_SEED, the pick's sample index)
+WIDEN = 2.0  # a window that holds nothing is searched again this many times as wide ...
+WIDE_MAX = 0.45  # ... up to this fraction of the predicted flight on either side, where a
+WIDE_PFA = 0.1  # hit needs 0.1 guided_pfa (more positions, less prior that it is there)
 SKIP_PFA = 0.1  # ... across which a hit needs 0.1 guided_pfa, inside its window (it may have ended)
 
 
@@ -189,18 +207,34 @@ def walk_chains(
             if pr is None:
                 break
             tp, half, flight, eps_hat = pr
-            step = _next_member(t, used, tp, half)
-            if step is None and search is not None:
-                hit = _new_hit(search, tp, half, times[-1], resolve_s, found)
-                if hit is not None:
-                    near = _next_member(t, no_used, hit["tau_s"], resolve_s / 2)
-                    if near is None:
-                        found.append(hit)
-                        members.append((hit["tau_s"], ("n", len(found) - 1)))
-                        times.append(hit["tau_s"])
-                        continue
-                    if not used[near]:  # the test re-found a first-pass detection
-                        step = near
+            step, hit = None, None
+            # the predicted window, then (nothing there) one WIDEN times as wide: the
+            # chain's scatter of few ratios, its eps trend and a late pick can put the
+            # bounce outside 3 sigma
+            widths = [half]
+            if min(WIDEN * half, WIDE_MAX * flight) > half:
+                widths.append(min(WIDEN * half, WIDE_MAX * flight))
+            for h in widths:
+                step = _next_member(t, used, tp, h)
+                if step is not None or search is None:
+                    break
+                hit = _new_hit(search, tp, h, times[-1], resolve_s, found)
+                if hit is not None and h > half and hit.get("pfa", 0.0) > WIDE_PFA * _pfa(search):
+                    hit = None  # outside the predicted window: stronger evidence
+                if hit is None:
+                    continue
+                near = _next_member(t, no_used, hit["tau_s"], resolve_s / 2)
+                if near is None:
+                    break  # a new impact
+                hit = None
+                if not used[near]:  # the test re-found a first-pass detection
+                    step = near
+                    break
+            if hit is not None:
+                found.append(hit)
+                members.append((hit["tau_s"], ("n", len(found) - 1)))
+                times.append(hit["tau_s"])
+                continue
             skip, added = 0, False
             later = [j for j in rest if not used[j] and t[j] > times[-1]]
             while step is None and not added and skip < MAX_SKIP:
@@ -383,7 +417,10 @@ class WindowSearch:
         self.pfa = float(pfa)
         self.onset_error = bool(onset_error)
         fs = det.fs_Hz
-        self.m = tuple(max(4, int(round(w * fs))) for w in SCALES_S)
+        self.m = tuple(sorted({max(4, int(round(w * fs))) for w in SCALES_S}))
+        self.m_low = tuple(sorted({max(4, int(round(w * fs))) for w in LOW_SCALES_S}))
+        self.m_pick = max(4, int(round(PICK_SCALE_S * fs)))
+        self.back_low = max(self.m_pick, int(round(BACK_LOW_S * fs)))
         self.lag = int(round(LAG_S * fs))
         self.fit_len = max(4 * det.st.lpc_order, int(round(1e-2 * fs)))
         self.lpc_len = max(4 * det.st.lpc_order, int(round(det.st.lpc_window_s * fs)))
@@ -397,7 +434,7 @@ class WindowSearch:
         self.post = int(round(max(det.st.fwd_s, det.st.amplitude_window_s) * fs)) + 8
         self.back = int(round(2e-3 * fs))
         self.gap = int(round(1e-3 * fs))
-        self.thr0 = float(special.chdtri(self.m[0], ONSET_PFA))
+        self.thr0 = float(special.chdtri(self.m_pick, ONSET_PFA))
         self.n_windows = 0
 
     def __call__(self, lo_s: float, hi_s: float, prev_s: float) -> dict | None:
@@ -409,10 +446,11 @@ class WindowSearch:
         b = int(np.ceil(hi_s * fs))
         prev = int(round(prev_s * fs))
         fit_lo = max(prev + int(round(1e-3 * fs)), a - self.fit_len, 0)
-        if b + self.lag + self.m[-1] + self.post > self.n or a - fit_lo < 16:
+        m_max = max(self.m[-1], self.m_low[-1])
+        if b + self.lag + m_max + self.post > self.n or a - fit_lo < 16:
             return None
         g0 = max(0, min(fit_lo, prev) - self.lpc_len - self.warm)
-        g1 = min(self.n, b + self.lag + self.m[-1] + self.post)
+        g1 = min(self.n, b + self.lag + m_max + self.post)
         x = np.ascontiguousarray(self.read(g0, g1), dtype=np.float64)
         y = signal.sosfilt(det.sos, x)
         hit = self._test(y, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
@@ -423,10 +461,14 @@ class WindowSearch:
         g0l = max(0, g0 - self.warm_low)
         x_lo = np.concatenate([np.asarray(self.read(g0l, g0), dtype=np.float64), x])
         y_lo = signal.sosfilt(self.sos_low, x_lo)[g0 - g0l :]
-        return self._test(y_lo, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
+        return self._test(y_lo, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0, self.m_low)
 
-    def _test(self, y, x, f0, a0, b0, prev0, g0) -> dict | None:
-        """The test on the band-passed ``y`` (raw ``x``); indices into both, ``g0``: offset."""
+    def _test(self, y, x, f0, a0, b0, prev0, g0, scales=None) -> dict | None:
+        """The test on the band-passed ``y`` (raw ``x``); indices into both, ``g0``: offset.
+
+        ``scales``: the summing lengths in samples (None: the detector band's, ``self.m``;
+        any other: the low band's, whose pick also looks ``back_low`` back).
+        """
         det = self.det
         fs = det.fs_Hz
         gap = min(self.gap, (a0 - f0) // 3)  # fitted before it, the background is tested
@@ -450,11 +492,12 @@ class WindowSearch:
             return None
         c = np.concatenate([[0.0], np.cumsum(e2 / s2)])
         k0, k1 = a0 - f0, b0 - f0 + self.lag
-        best = (2.0, 0, 0.0, self.m[0])
-        for m in self.m:  # a sharp onset (0.25 ms) or a soft one, spread over 1 ms
+        best = (2.0, 0, 0.0, self.m_pick)
+        scales = self.m if scales is None else scales
+        for m in scales:  # a sharp onset (0.25 ms) or a soft one, spread over 0.5-1 ms
             stat = c[k0 + m : k1 + m + 1] - c[k0 : k1 + 1]
             kb = int(np.argmax(stat))
-            n_tests = len(self.m) * (k1 - k0 + 1.0)  # every position tested (Bonferroni)
+            n_tests = len(scales) * (k1 - k0 + 1.0)  # every position tested (Bonferroni)
             pfa = min(1.0, n_tests * float(special.chdtrc(m, stat[kb])))
             if pfa < best[0]:
                 best = (pfa, kb, float(stat[kb]), m)
@@ -466,16 +509,17 @@ class WindowSearch:
         # detection whose error power alone is significant (one test at ONSET_PFA) marks
         # the first departure (not the loudest part of the impact); the AIC change point of
         # the error around it is the pick
-        na = self._onset(e, c, k0, kb, m) + f0
+        back = None if scales is self.m else self.back_low
+        na = self._onset(e, c, k0, kb, m, back) + f0
         coarse = (
-            self._onset_error(e, a0 - gap - f0, s2, k0, kb, m, na - f0, na + g0)
+            self._onset_error(e, a0 - gap - f0, s2, k0, kb, m, na - f0, na + g0, back)
             if self.onset_error
             else np.nan
         )
         # an independent picker: the AIC change point of the signal itself (not of its
         # prediction error) over the 1 ms before the pick to 0.5 ms after it
-        w1 = 4 * self.m[0]
-        ly, hy = max(na - w1, f0), min(na + 2 * self.m[0], y.size)
+        w1 = 4 * self.m_pick
+        ly, hy = max(na - w1, f0), min(na + 2 * self.m_pick, y.size)
         dy = float(onset._aic_kernel(y, ly, hy)) - na if hy - ly > 8 else 0.0
         floor = float(self.floor_at(na / fs + g0 / fs))
         clip = det.clip_level if det.clip_level is not None else det.clip_seen
@@ -502,18 +546,24 @@ class WindowSearch:
             "tau_alt_onset_s": dy / fs,
         }
 
-    def _onset(self, e, c, k0, kb, m) -> int:
-        """Sample-level pick (index into ``e``) from the cumulative ``c`` of ``e^2 / s^2``."""
-        m0 = self.m[0]
+    def _onset(self, e, c, k0, kb, m, back=None) -> int:
+        """Sample-level pick (index into ``e``) from the cumulative ``c`` of ``e^2 / s^2``.
+
+        ``back``: samples before the first significant 0.25 ms where the AIC change point
+        is looked for (None: 0.25 ms).
+        """
+        m0 = self.m_pick
         lo = max(k0 - m0, 0)
         s0 = c[lo + m0 : k0 + kb + m + 1] - c[lo : k0 + kb + m - m0 + 1]
         over = np.flatnonzero(s0 > self.thr0)
         first = lo + (int(over[0]) if over.size else kb)
-        lo = max(first - m0, 0)
+        # the AIC change point of the error from 0.25 ms (or ``back``) before it to 0.5 ms
+        # after it
+        lo = max(first - m0, 0) if back is None else max(first - back, 0)
         hi = min(first + 2 * m0, e.size)
         return int(onset._aic_kernel(e, lo, hi)) if hi - lo > 8 else first
 
-    def _onset_error(self, e, nbg, s2, k0, kb, m, k_pick, key) -> float:
+    def _onset_error(self, e, nbg, s2, k0, kb, m, k_pick, key, back=None) -> float:
         """Error of the sample-level pick (samples) measured on this onset (SIMEX).
 
         The onset stage (:meth:`_onset`) is re-run ``N_ONSET_REPLICATES`` times on the
@@ -526,7 +576,7 @@ class WindowSearch:
         replicates' variance (their noise power is doubled) is the pick's scatter. Both
         are added in quadrature. Seeded by ``key`` (the pick's sample in the recording).
         """
-        blk = self.m[0]
+        blk = self.m_pick
         if nbg < 2 * blk:
             return 0.0
         bg = e[:nbg]
@@ -538,7 +588,7 @@ class WindowSearch:
             extra = bg[(starts[:, None] + np.arange(blk)[None, :]).ravel()[: e.size]]
             eb = e + extra
             cb = np.concatenate([[0.0], np.cumsum(eb * eb / (2.0 * s2))])
-            moves[r] = self._onset(eb, cb, k0, kb, m) - k_pick
+            moves[r] = self._onset(eb, cb, k0, kb, m, back) - k_pick
         mu = float(moves.mean())
         var = float(moves.var(ddof=1))
         bias2 = max(mu * mu - var / N_ONSET_REPLICATES, 0.0)
