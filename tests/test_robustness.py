@@ -638,18 +638,48 @@ def test_interrupted_cool_writes_the_curve_so_far(sig, tmp_path):
     assert left == ["T.csv"], left  # no temporaries (.T.csv.*.part*)
 
 
+def _wait_for_growth(proc, d: Path, keep: set, nbytes: int, timeout_s: float) -> None:
+    """Return once a file in ``d`` other than ``keep`` holds more than ``nbytes`` (a
+    temporary being written); fails if the child ends first."""
+    t_end = time.monotonic() + timeout_s
+    while time.monotonic() < t_end:
+        with contextlib.suppress(FileNotFoundError):  # a temporary renamed meanwhile
+            if any(p.stat().st_size > nbytes for p in d.iterdir() if p.name not in keep):
+                return
+        if proc.poll() is not None:
+            break
+        time.sleep(0.02)
+    pytest.fail(f"no temporary of > {nbytes} bytes (exit {proc.poll()}): {sorted(os.listdir(d))}")
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_interrupted_synth_leaves_nothing(sig, tmp_path):
+    """A recording that cannot be finished before the signal (150 drops at 192 kHz: ~370 s
+    of audio, ~140 MB, seconds of rendering) is interrupted once its temporary WAV has
+    grown past 1 MB (rendering under way): exit 130, one line saying so, no recording, no
+    truth table, no temporaries. Under SIGTERM the previous outputs are there and must be
+    left byte for byte."""
     scene = tmp_path / "s.toml"
-    scene.write_text(SYNTH.replace("count = 1", "count = 400").replace("8000", "192000"))
-    proc = _spawn(["synth", str(scene), "--out", str(tmp_path / "r.wav")], tmp_path)
-    time.sleep(4.0)
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=120)
+    scene.write_text(SYNTH.replace("count = 1", "count = 150").replace("8000", "192000"))
+    out, truth = tmp_path / "r.wav", tmp_path / "t.csv"
+    if sig == signal.SIGTERM:
+        out.write_bytes(b"previous recording")
+        truth.write_text("previous truth\n")
+    before = _listing(tmp_path)
+    argv = ["synth", str(scene), "--out", str(out), "--truth", str(truth), "--seed", "3"]
+    proc = _spawn(argv, tmp_path)
+    try:
+        _wait_for_growth(proc, tmp_path, set(before), 1 << 20, 120.0)
+        proc.send_signal(sig)
+        stdout, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
     assert "Traceback" not in err and "internal error" not in err, err
-    assert proc.returncode in (0, 130), err
-    left = sorted(p.name for p in tmp_path.iterdir())
-    assert left in (["r.wav", "s.toml"], ["s.toml"]), left
+    assert proc.returncode == 130, err  # bouncelab.cli: 130 = interrupted
+    assert err.strip() == "bouncelab synth: interrupted" and stdout == "", (stdout, err)
+    assert _listing(tmp_path) == before  # nothing half-written, no temporaries
 
 
 # ------------------------------------------------------------------ permissions
