@@ -13,6 +13,7 @@ tool's start-up) stays fast.
 """
 
 import importlib.util
+import re
 import sys
 from importlib import import_module
 from pathlib import Path
@@ -54,7 +55,30 @@ def _check_libraries() -> None:
             )
 
 
-_check_libraries()
+def _started_as_the_tool() -> bool:
+    """Whether this import is the start of the command-line tool: ``python -m bouncelab``
+    (runpy imports this package before ``__main__``; meanwhile ``sys.argv[0]`` is
+    ``"-m"``) or the ``bouncelab`` console script (whose first line imports
+    ``bouncelab.cli``, before it strips ``.exe`` / ``-script.py`` from ``sys.argv[0]``)."""
+    argv0 = sys.argv[0] if sys.argv else ""
+    if argv0 == "-m":
+        args = list(getattr(sys, "orig_argv", ()))
+        for i, arg in enumerate(args):
+            if arg.startswith("-m"):
+                name = arg[2:] or (args[i + 1] if i + 1 < len(args) else "")
+                return name.split(".")[0] == "bouncelab"
+        return False
+    return re.sub(r"(-script\.pyw?|\.exe)?$", "", Path(argv0).name) == "bouncelab"
+
+
+try:
+    _check_libraries()
+except ImportError as exc:
+    if not _started_as_the_tool():
+        raise
+    # the CLI's error handler does not exist yet: its one line and exit 2 (bad input)
+    print(exc, file=sys.stderr)  # the message starts with "bouncelab: "
+    raise SystemExit(2) from None
 
 #: every public API name -> the module ``bouncelab._api.<module>`` that defines it. Add a
 #: line here for each new public name (functions, result and settings types).

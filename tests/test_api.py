@@ -14,6 +14,7 @@ import doctest
 import importlib
 import inspect
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -391,3 +392,55 @@ def test_a_local_module_shadowing_a_library_is_one_clear_error(shadow, tmp_path)
         [sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True, timeout=120
     )
     assert ok.returncode == 0, ok.stderr
+
+
+# what pip (distlib) writes for [project.scripts] bouncelab = "bouncelab.cli:main"
+CONSOLE_SCRIPT = """# -*- coding: utf-8 -*-
+import re
+import sys
+from bouncelab.cli import main
+if __name__ == '__main__':
+    sys.argv[0] = re.sub(r'(-script\\.pyw|\\.exe)?$', '', sys.argv[0])
+    sys.exit(main())
+"""
+
+
+@pytest.mark.parametrize("how", ["python -m", "console script"])
+@pytest.mark.parametrize("shadow", ["model.py", "dsmc.py"])
+def test_the_tool_started_beside_a_shadowing_module_says_one_line(how, shadow, tmp_path):
+    """The shadowing check runs on importing the package, before the CLI's error handler
+    exists: the tool still prints one line (no traceback) and exits 2."""
+    work = tmp_path / "work"
+    work.mkdir()
+    (work / shadow).write_text("x = 1\n")
+    if how == "python -m":
+        start, path = ["-m", "bouncelab"], str(REPO)  # -m puts the working folder first
+    else:
+        script = tmp_path / "bin" / "bouncelab"
+        script.parent.mkdir()
+        script.write_text(CONSOLE_SCRIPT)
+        start, path = [str(script)], f"{work}{os.pathsep}{REPO}"  # a PYTHONPATH with it
+    env = {**os.environ, "PYTHONPATH": path}
+    res = subprocess.run(
+        [sys.executable, *start, "budget", "--help"],
+        cwd=work,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    lines = res.stderr.splitlines()
+    assert res.returncode == 2 and res.stdout == "" and len(lines) == 1, res.stderr
+    name = shadow.removesuffix(".py")
+    assert lines[0].startswith(f"bouncelab: {work / shadow} shadows bouncelab's library")
+    assert f"library {name!r}" in lines[0] and "rename" in lines[0]
+    (work / shadow).unlink()
+    ok = subprocess.run(
+        [sys.executable, *start, "budget", "--help"],
+        cwd=work,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert ok.returncode == 0 and "usage: bouncelab budget" in ok.stdout, ok.stderr
