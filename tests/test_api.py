@@ -11,6 +11,7 @@ folder is refused with one clear ImportError.
 from __future__ import annotations
 
 import doctest
+import functools
 import importlib
 import inspect
 import json
@@ -421,7 +422,8 @@ def test_the_tool_started_beside_a_shadowing_module_says_one_line(how, shadow, t
         script.write_text(CONSOLE_SCRIPT)
         start, path = [str(script)], f"{work}{os.pathsep}{REPO}"  # a PYTHONPATH with it
     env = {**os.environ, "PYTHONPATH": path}
-    res = subprocess.run(
+    run = functools.partial(
+        subprocess.run,
         [sys.executable, *start, "budget", "--help"],
         cwd=work,
         env=env,
@@ -429,18 +431,12 @@ def test_the_tool_started_beside_a_shadowing_module_says_one_line(how, shadow, t
         text=True,
         timeout=120,
     )
+    res = run()
     lines = res.stderr.splitlines()
     assert res.returncode == 2 and res.stdout == "" and len(lines) == 1, res.stderr
     name = shadow.removesuffix(".py")
     assert lines[0].startswith(f"bouncelab: {work / shadow} shadows bouncelab's library")
     assert f"library {name!r}" in lines[0] and "rename" in lines[0]
     (work / shadow).unlink()
-    ok = subprocess.run(
-        [sys.executable, *start, "budget", "--help"],
-        cwd=work,
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    ok = run()
     assert ok.returncode == 0 and "usage: bouncelab budget" in ok.stdout, ok.stderr

@@ -584,6 +584,21 @@ class _Terminal:
         os.close(self.master)
 
 
+def _interrupt_when(proc, sig, ready):
+    """Send ``sig`` to ``proc`` once ``ready()`` returns (it fails the test if the child
+    ends first): (what ``ready`` returned, stdout, stderr); the child is killed whatever
+    happens."""
+    try:
+        got = ready()
+        proc.send_signal(sig)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+    return got, stdout, stderr
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_interrupted_cool_writes_the_curve_so_far(sig, tmp_path):
     """A run that cannot finish before the signal (12 decades at eps = 0.999 and 20000
@@ -608,13 +623,9 @@ def test_interrupted_cool_writes_the_curve_so_far(sig, tmp_path):
     term.start()
     try:
         # running: the bar has shown T falling (a cold numba cache compiles first)
-        text = term.wait_for(proc, re.compile(r"T = 0\.9[0-8]"), 240.0)
-        proc.send_signal(sig)
-        stdout, _ = proc.communicate(timeout=120)
+        running = functools.partial(term.wait_for, proc, re.compile(r"T = 0\.9[0-8]"), 240.0)
+        text, stdout, _ = _interrupt_when(proc, sig, running)
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
         term.close()
     last = list(re.finditer(r"T = ([-+.0-9e]+), tau = ([-+.0-9e]+)", text))[-1]
     text = term.text()
@@ -668,14 +679,8 @@ def test_interrupted_synth_leaves_nothing(sig, tmp_path):
     before = _listing(tmp_path)
     argv = ["synth", str(scene), "--out", str(out), "--truth", str(truth), "--seed", "3"]
     proc = _spawn(argv, tmp_path)
-    try:
-        _wait_for_growth(proc, tmp_path, set(before), 1 << 20, 120.0)
-        proc.send_signal(sig)
-        stdout, err = proc.communicate(timeout=120)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.communicate()
+    rendering = functools.partial(_wait_for_growth, proc, tmp_path, set(before), 1 << 20, 120.0)
+    _, stdout, err = _interrupt_when(proc, sig, rendering)
     assert "Traceback" not in err and "internal error" not in err, err
     assert proc.returncode == 130, err  # bouncelab.cli: 130 = interrupted
     assert err.strip() == "bouncelab synth: interrupted" and stdout == "", (stdout, err)
