@@ -622,8 +622,10 @@ def test_interrupted_cool_writes_the_curve_so_far(sig, tmp_path):
     )
     term.start()
     try:
-        # running: the bar has shown T falling (a cold numba cache compiles first)
-        running = functools.partial(term.wait_for, proc, re.compile(r"T = 0\.9[0-8]"), 240.0)
+        # running: the bar has shown T below 0.99 (a cold numba cache compiles first). Any
+        # such T: under load the bar is redrawn rarely and may jump past 0.90-0.98.
+        below = re.compile(r"T = (0\.[0-8]\d*|0\.9(?:[0-8]\d*)?(?!\d)|\d(\.\d+)?e-\d+)")
+        running = functools.partial(term.wait_for, proc, below, 240.0)
         text, stdout, _ = _interrupt_when(proc, sig, running)
     finally:
         term.close()
