@@ -142,8 +142,9 @@ def in_target(c1, c2, rms) -> bool:
     return 0.60 <= c1 <= 0.76 and 0.92 <= c2 <= 0.98 and 0.8 <= rms <= 1.25
 
 
-def run_synthetic(args, tmp: Path) -> list[dict]:
-    rows = []
+def synthetic_recordings(args, tmp: Path):
+    """Yield ``(name, fs, field, snr, wav, csv)`` for every sample-scene variant of the table,
+    each rendered to ``tmp`` (the same two files, overwritten for the next variant)."""
     for name in args.scenes:
         for fs in args.rates:
             for field in args.fields:
@@ -157,14 +158,20 @@ def run_synthetic(args, tmp: Path) -> list[dict]:
                         truth_path=csv,
                         impacts=impacts,
                     )
-                    t0 = time.perf_counter()
-                    table, summ = analyse_recording(wav, **args.error_opts)
-                    el = time.perf_counter() - t0
-                    r = z_scores(table, pd.read_csv(csv))
-                    row = _row(r, name, fs, field, snr)
-                    row["x_real_time"] = summ["duration_s"] / el
-                    rows.append(row)
-                    print(_line(row), flush=True)
+                    yield name, fs, field, snr, wav, csv
+
+
+def run_synthetic(args, tmp: Path) -> list[dict]:
+    rows = []
+    for name, fs, field, snr, wav, csv in synthetic_recordings(args, tmp):
+        t0 = time.perf_counter()
+        table, summ = analyse_recording(wav, **args.error_opts)
+        el = time.perf_counter() - t0
+        r = z_scores(table, pd.read_csv(csv))
+        row = _row(r, name, fs, field, snr)
+        row["x_real_time"] = summ["duration_s"] / el
+        rows.append(row)
+        print(_line(row), flush=True)
     return rows
 
 
@@ -236,23 +243,11 @@ def diagnose(table: pd.DataFrame, truth: pd.DataFrame, x: np.ndarray, fs_Hz: flo
 def run_diagnose(args, tmp: Path) -> None:
     """The diagnosis table (``--diagnose``): per scene, what the pick errors are."""
     print(DIAG_HEADER)
-    for name in args.scenes:
-        for fs in args.rates:
-            for field in args.fields:
-                for snr in args.snr:
-                    scene, impacts = scene_variant(name, fs, field, snr, args.drops, args.seed)
-                    wav, csv = tmp / "rec.wav", tmp / "truth.csv"
-                    synthesise_scene(
-                        scene,
-                        rng=np.random.default_rng(args.seed),
-                        out_path=wav,
-                        truth_path=csv,
-                        impacts=impacts,
-                    )
-                    table, _ = analyse_recording(wav, **args.error_opts)
-                    x, _ = sf.read(str(wav), always_2d=True)
-                    row = diagnose(table, pd.read_csv(csv), x[:, 0], fs)
-                    print(f"| {name} | {fs / 1000:g} | {field} | {snr:.0f} | {row} |", flush=True)
+    for name, fs, field, snr, wav, csv in synthetic_recordings(args, tmp):
+        table, _ = analyse_recording(wav, **args.error_opts)
+        x, _ = sf.read(str(wav), always_2d=True)
+        row = diagnose(table, pd.read_csv(csv), x[:, 0], fs)
+        print(f"| {name} | {fs / 1000:g} | {field} | {snr:.0f} | {row} |", flush=True)
 
 
 def run_stress(args) -> list[dict]:
