@@ -690,8 +690,11 @@ def test_interrupted_synth_leaves_nothing(sig, tmp_path):
 
 
 # ------------------------------------------------------------------ permissions
-# Root ignores mode bits, so as root the CLI runs as the unprivileged user 65534 (nobody),
-# through setpriv or runuser; not as root, mode bits (chmod) deny the access to ourselves.
+# Root ignores mode bits through its capabilities CAP_DAC_OVERRIDE and CAP_DAC_READ_SEARCH.
+# As root the CLI runs with those two dropped from its bounding set (setpriv), so that mode
+# bits deny root like any owner; where that is not possible, as the unprivileged user 65534
+# (nobody) through setpriv or runuser. Not as root, mode bits deny the access to ourselves.
+DAC_CAPS = "-dac_override,-dac_read_search"
 NOBODY = 65534
 _IMPORTS = "import bouncelab, numba, numpy, pandas, scipy, soundfile, matplotlib, tqdm"
 
@@ -702,6 +705,19 @@ def _drop_privileges() -> list[str] | None:
         return ["setpriv", f"--reuid={NOBODY}", f"--regid={NOBODY}", "--clear-groups"]
     if shutil.which("runuser"):
         return ["runuser", "-u", "nobody", "--"]
+    return None
+
+
+@functools.cache
+def _without_dac_override() -> list[str] | None:
+    """The command prefix that runs a program as root without the capabilities that
+    override mode bits, or None if setpriv cannot do it here."""
+    if not shutil.which("setpriv"):
+        return None
+    prefix = ["setpriv", f"--bounding-set={DAC_CAPS}"]
+    with contextlib.suppress(OSError, subprocess.SubprocessError):
+        if subprocess.run([*prefix, "true"], capture_output=True, timeout=30).returncode == 0:
+            return prefix
     return None
 
 
@@ -762,7 +778,8 @@ def unprivileged(base):
         shutil.copy(d / "c.json", d / "secret.json")
         for p in d.iterdir():
             os.chmod(p, 0o644 if p.is_file() else 0o755)
-        if root:
+        prefix = _without_dac_override() if root else []
+        if prefix is None:  # root, and its mode-bit override cannot be dropped: be nobody
             prefix = _drop_privileges()
             if prefix is None:
                 pytest.skip("running as root and neither setpriv nor runuser is installed")
@@ -770,8 +787,7 @@ def unprivileged(base):
                 os.chown(d / sub, NOBODY, NOBODY)  # ro stays root's, 0755
             for p in d.glob("secret.*"):
                 os.chmod(p, 0o600)  # root's
-        else:
-            prefix = []
+        else:  # mode bits deny this user (root without CAP_DAC_OVERRIDE, or not root)
             os.chmod(d / "ro", 0o555)
             for p in d.glob("secret.*"):
                 os.chmod(p, 0o000)
