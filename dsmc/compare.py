@@ -399,23 +399,22 @@ def compare_with_theory(run, cor, *, window_decades: float = 2.0) -> tuple[dict,
                 f"T0/(1+tau/tau0)^k fitted over the last {window:g} decades of T "
                 f"({f['n_points']} points), T0 fixed"
             )
-            if not math.isfinite(k_th) or not np.all(np.isfinite(T_th)):
-                raise FitError("; ".join(notes))
-            fk = cooling.fit_cooling(run_.tau, run_.T, T0=T0, window_decades=window, k=k_th)
-            ft = cooling.fit_cooling(run_.tau, T_th, T0=T0, window_decades=window)
-            ftk = cooling.fit_cooling(run_.tau, T_th, T0=T0, window_decades=window, k=k_th)
-            out.update(
-                tau0_fixed_k=fk["tau0"],
-                tau0_fixed_k_err=fk["tau0_err"],
-                k_theory_window=ft["k"],
-                tau0_theory_window=ft["tau0"],
-                tau0_fixed_k_theory_window=ftk["tau0"],
-            )
-            if abs(ft["k"] - k_th) > 0.02:
-                notes.append(
-                    f"the theory curve's exponent over this window ({ft['k']:.4f}) is "
-                    f"not yet the asymptotic {k_th:.4f}: compare k with k_theory_window"
+            if math.isfinite(k_th) and np.all(np.isfinite(T_th)):  # else: notes say why
+                fk = cooling.fit_cooling(run_.tau, run_.T, T0=T0, window_decades=window, k=k_th)
+                ft = cooling.fit_cooling(run_.tau, T_th, T0=T0, window_decades=window)
+                ftk = cooling.fit_cooling(run_.tau, T_th, T0=T0, window_decades=window, k=k_th)
+                out.update(
+                    tau0_fixed_k=fk["tau0"],
+                    tau0_fixed_k_err=fk["tau0_err"],
+                    k_theory_window=ft["k"],
+                    tau0_theory_window=ft["tau0"],
+                    tau0_fixed_k_theory_window=ftk["tau0"],
                 )
+                if abs(ft["k"] - k_th) > 0.02:
+                    notes.append(
+                        f"the theory curve's exponent over this window ({ft['k']:.4f}) is "
+                        f"not yet the asymptotic {k_th:.4f}: compare k with k_theory_window"
+                    )
         except FitError as exc:
             notes.append(str(exc))
     if cor.kind == "stochastic":
@@ -434,11 +433,8 @@ def compare_with_theory(run, cor, *, window_decades: float = 2.0) -> tuple[dict,
                 f"typical normal speeds {g_lo:.3g}..{g_hi:.3g} leave the calibrated range "
                 f"V = {lo:g}..{hi:g} m/s: the laws are {how}"
             )
-    if notes:  # each reason once (theory, exponent and fit can fail for the same one)
-        parts = []
-        for note in notes:
-            parts += [p for p in note.split("; ") if p and p not in parts]
-        out["fit_note"] = "; ".join([out["fit_note"], *parts]).strip("; ")
+    if notes:  # each reason once (the exponent and its ALD limit can fail for the same one)
+        out["fit_note"] = "; ".join([out["fit_note"], *dict.fromkeys(notes)]).strip("; ")
     out.update(
         T_final=float(run_.T[-1]),
         tau_final=float(run_.tau[-1]),
