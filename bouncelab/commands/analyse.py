@@ -285,15 +285,15 @@ def _detector_options(args) -> dict:
 
 
 def _error_options(args) -> dict:
-    """Options of the timing-error stage (acoustics/uncertainty.py)."""
-    opts = {
-        "error_method": getattr(args, "error_method", "shift"),
-        "n_boot": getattr(args, "n_boot", 40),
-    }
-    for name in ("faint_onset_error", "precursor_error"):
-        if getattr(args, name, False):  # only when on: default settings unchanged
-            opts[name] = True
-    return opts
+    """Options of the timing-error stage (acoustics/uncertainty.py), as the API builds them."""
+    from bouncelab._api.analyse import TimingErrors
+
+    return TimingErrors(
+        error_method=args.error_method,
+        n_boot=args.n_boot,
+        faint_onset_error=args.faint_onset_error,
+        precursor_error=args.precursor_error,
+    ).options()
 
 
 def _settings(args):
