@@ -242,23 +242,42 @@ class OutputPlan:
             self.check()
         if path in self._tmp:
             return self._tmp[path]
+        # writers that are atomic themselves add a second temporary name beside this one
+        short = len(os.fsencode(path.name)) + 2 * _TMP_EXTRA > 255
+        name = "bouncelab" if short else path.name
+        # Other processes may create (or, aborting, remove) the same folders meanwhile
+        # (the workers of an archive run share ``.tables/``): a folder that appears
+        # between the check and the mkdir is not an error and is not ours to remove,
+        # and one removed before mkstemp is made again.
+        for attempt in range(3):
+            self._make_parents(path.parent)
+            try:
+                fd, tmp = tempfile.mkstemp(
+                    prefix=f".{name}.", suffix=".part" + path.suffix, dir=path.parent
+                )
+                break
+            except FileNotFoundError:
+                if attempt == 2:
+                    raise
+        os.close(fd)
+        self._tmp[path] = Path(tmp)
+        return self._tmp[path]
+
+    def _make_parents(self, folder: Path) -> None:
+        """Create ``folder`` and its missing ancestors; remember those this plan made."""
         missing = []
-        p = path.parent
+        p = folder
         while not p.exists():
             missing.append(p)
             p = p.parent
         for d in reversed(missing):
-            d.mkdir()
+            try:
+                d.mkdir()
+            except FileExistsError:
+                if not d.is_dir():
+                    raise
+                continue  # made by another process meanwhile: theirs, not ours
             self._made_dirs.append(d)
-        # writers that are atomic themselves add a second temporary name beside this one
-        short = len(os.fsencode(path.name)) + 2 * _TMP_EXTRA > 255
-        name = "bouncelab" if short else path.name
-        fd, tmp = tempfile.mkstemp(
-            prefix=f".{name}.", suffix=".part" + path.suffix, dir=path.parent
-        )
-        os.close(fd)
-        self._tmp[path] = Path(tmp)
-        return self._tmp[path]
 
     def commit(self) -> None:
         """Move every written temporary onto its name (outputs never written are skipped)."""
