@@ -88,7 +88,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy import signal, special
 
-from acoustics import onset
+from acoustics import lowfreq, onset
 
 __all__ = ["walk_chains", "WindowSearch", "first_pass_pfa", "GUIDED_COLUMNS"]
 
@@ -103,6 +103,7 @@ PICK_SCALE_S = 2.5e-4  # the onset pick's scale (the first significant 0.25 ms)
 LAG_S = 2.5e-4  # ... starting up to 0.25 ms after the window (a soft onset is heard later)
 ONSET_PFA = 1e-3  # the first 0.25 ms this significant is where the pick is made
 WINDOW_SIGMA = 3.0  # half-width of the search window in units of the predicted scatter
+MIN_HALF_S = 5e-4  # ... at least 0.5 ms (a search's min_half_s where its picks scatter more)
 BACK_LOW_S = 2e-3  # the low band's pick looks 2 ms back from its first significant 0.25 ms
 # (a mode of 80 Hz-1 kHz emerges from the background over a part of its period)
 LOW_BAND_HZ = 80.0  # second band of the test: impacts ringing below the 1 kHz high-pass
@@ -126,8 +127,10 @@ def first_pass_pfa(trigger_ratio: np.ndarray, n_samples: int) -> np.ndarray:
         return special.chdtrc(n_samples, n_samples * np.maximum(r, 0.0))
 
 
-def _predict(times: list, resolve_s: float):
+def _predict(times: list, resolve_s: float, min_half_s: float = MIN_HALF_S):
     """``(tau_pred, half_window_s, flight_pred_s, eps_hat)`` of the next impact, or None.
+
+    ``min_half_s``: the narrowest half-window (the timing scatter of the picks).
 
     Plain Python on at most 12 times (called once per step of a walk: numpy's per-call
     cost would dominate).
@@ -148,7 +151,7 @@ def _predict(times: list, resolve_s: float):
     flight = eps_hat * d[-1]
     if flight < resolve_s:
         return None
-    half = min(max(WINDOW_SIGMA * sig * flight, 5e-4), 0.3 * flight)
+    half = min(max(WINDOW_SIGMA * sig * flight, min_half_s), 0.3 * flight)
     return times[-1] + flight, half, flight, eps_hat
 
 
@@ -203,7 +206,7 @@ def walk_chains(
         _walk_back(t, used, members, [t[j] for j in m])
         times = [c[0] for c in members]  # the members and the unheard bounces between them
         while True:
-            pr = _predict(times, resolve_s)
+            pr = _predict(times, resolve_s, getattr(search, "min_half_s", MIN_HALF_S))
             if pr is None:
                 break
             tp, half, flight, eps_hat = pr
@@ -436,6 +439,13 @@ class WindowSearch:
         self.gap = int(round(1e-3 * fs))
         self.thr0 = float(special.chdtri(self.m_pick, ONSET_PFA))
         self.n_windows = 0
+        self.low = None  # impacts that ring below 1 kHz: the test at a rate scaled to them
+        if det.st.highpass_Hz < lowfreq.LOW_PATH_HZ:
+            self.low = lowfreq.LowBandTest(
+                highpass_Hz=det.st.highpass_Hz, fs_Hz=fs, lpc_order=det.st.lpc_order
+            )
+            self.post = max(self.post, self.low.max_scale + 8)
+            self.min_half_s = max(MIN_HALF_S, self.low.min_half_s)
 
     def __call__(self, lo_s: float, hi_s: float, prev_s: float) -> dict | None:
         det = self.det
@@ -453,6 +463,8 @@ class WindowSearch:
         g1 = min(self.n, b + self.lag + m_max + self.post)
         x = np.ascontiguousarray(self.read(g0, g1), dtype=np.float64)
         y = signal.sosfilt(det.sos, x)
+        if self.low is not None:  # the detector's band is below 1 kHz: test it resolved
+            return self._low_test(y, x, a - g0, b - g0, prev - g0, g0)
         hit = self._test(y, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
         if hit is not None or self.sos_low is None:
             return hit
@@ -463,6 +475,22 @@ class WindowSearch:
         y_lo = signal.sosfilt(self.sos_low, x_lo)[g0 - g0l :]
         return self._test(y_lo, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0, self.m_low)
 
+    def _low_test(self, y, x, a0, b0, prev0, g0) -> dict | None:
+        """The test of a band below 1 kHz at its reduced rate (:mod:`acoustics.lowfreq`),
+        the background fitted from 1 ms after the previous impact; indices into ``y``."""
+        f0 = max(prev0 + self.gap, 0)
+        gap = min(self.gap, (a0 - f0) // 3)
+        out = self.low(y, f0, a0, b0, g0, gap, self.lag)
+        if out is None:
+            return None
+        t, err, flag, pfa, s_max, m = out
+        self.dbg = ("low", round(s_max, 1), m, pfa)
+        if pfa > self.pfa:
+            return None
+        na = int(np.clip(np.floor(t), f0, y.size - 1))
+        timed = (np.array([t]), np.array([err]), None, np.array([flag]))
+        return self._hit(y, x, f0, na, prev0, g0, pfa, s_max / m, 0.0, timed)
+
     def _test(self, y, x, f0, a0, b0, prev0, g0, scales=None) -> dict | None:
         """The test on the band-passed ``y`` (raw ``x``); indices into both, ``g0``: offset.
 
@@ -470,7 +498,6 @@ class WindowSearch:
         any other: the low band's, whose pick also looks ``back_low`` back).
         """
         det = self.det
-        fs = det.fs_Hz
         gap = min(self.gap, (a0 - f0) // 3)  # fitted before it, the background is tested
         p = min(det.st.lpc_order, (a0 - gap - f0) // 4)
         if p < 2 or f0 < p:
@@ -516,6 +543,15 @@ class WindowSearch:
             if self.onset_error
             else np.nan
         )
+        return self._hit(y, x, f0, na, prev0, g0, pfa, s_max / m, coarse)
+
+    def _hit(self, y, x, f0, na, prev0, g0, pfa, ratio, coarse, timed=None) -> dict:
+        """The impact at the sample-level pick ``na`` (index into ``y``), timed by the
+        detector's sub-sample picker (or ``timed``: its ``(t, err, None, flag)``, the
+        onset amplitude then the amplitude); ``ratio``: the test's statistic per sample
+        summed, ``coarse``: the onset stage's own error (samples)."""
+        det = self.det
+        fs = det.fs_Hz
         # an independent picker: the AIC change point of the signal itself (not of its
         # prediction error) over the 1 ms before the pick to 0.5 ms after it
         w1 = 4 * self.m_pick
@@ -523,11 +559,12 @@ class WindowSearch:
         dy = float(onset._aic_kernel(y, ly, hy)) - na if hy - ly > 8 else 0.0
         floor = float(self.floor_at(na / fs + g0 / fs))
         clip = det.clip_level if det.clip_level is not None else det.clip_seen
-        tt, err, amp0, flag = det.pick(
-            y, x, np.array([na]), np.array([prev0]), np.array([floor]), clip
-        )
+        if timed is None:
+            timed = det.pick(y, x, np.array([na]), np.array([prev0]), np.array([floor]), clip)
+        tt, err, amp0, flag = timed
         namp = int(round(det.st.amplitude_window_s * fs))
         amp, clipped = onset._peak_kernel(y, x, np.array([na], dtype=np.int64), namp, clip)
+        amp0 = amp if amp0 is None else amp0
         flag = int(flag[0]) | int(clipped[0])
         return {
             "tau_s": (tt[0] + g0) / fs,
@@ -535,7 +572,7 @@ class WindowSearch:
             "amplitude": float(amp[0]),
             "snr_dB": float(10 * np.log10(max(amp[0] ** 2, 1e-300) / max(floor, 1e-300))),
             "onset_amplitude": float(amp0[0]),
-            "trigger_ratio": s_max / m,
+            "trigger_ratio": ratio,
             "clipped": bool(flag & 1),
             "tail_removed": bool(flag & 2),
             "pick_failed": bool(flag & 4),

@@ -141,6 +141,12 @@ __all__ = [
 METHODS = ("aic", "threshold", "xcorr")
 TAIL_TRIGGER_ORDER = 4  # AR order of the in-tail trigger (2 modes; the fit uses lpc_order)
 HIGH_SHARE = 0.1  # choose_highpass keeps the default when this share of the impacts is above
+MEDIAN_FRAMES = 256  # choose_highpass: the background spectrum is the median of 256 frames
+SEEN_SHARE = 0.5  # ... or when half of its onset frames are seen above the default (their
+# excess there above the background's power there; noise alone: 0.72 of it, the positive
+# part of its scatter about the median). Measured: 0.58-1.0 of the onset frames on the 17
+# stress files with < 10 % of the excess above 1 kHz, all found as well or better at 1 kHz;
+# 0-0.32 for 80-200 Hz rings with a smooth 2 ms rise at 25-50 dB, which 1 kHz misses
 
 
 @dataclass(frozen=True)
@@ -148,7 +154,7 @@ class DetectorSettings:
     """Tuned defaults of the detector, each with its physical meaning (all SI)."""
 
     highpass_Hz: float = 1000.0  # removes DC, hum (50/60 Hz + harmonics), rumble; order 4
-    adaptive_highpass: bool = False  # lower it for impacts that ring low (choose_highpass)
+    adaptive_highpass: bool = True  # lower it for impacts not heard above it (choose_highpass)
     hop_s: float = 2.5e-4  # trigger grid; sample-level pick follows, so only speed matters
     fwd_s: float = 5e-4  # forward window: an onset reaches its first peaks within 0.5 ms
     back_s: float = 1e-3  # back window: what precedes the onset (noise or the previous tail)
@@ -685,11 +691,35 @@ def choose_highpass(x: np.ndarray, *, fs_Hz: float, default_Hz: float = 1000.0) 
 
     Frames of ~20 ms (half overlap) whose power rises 4x over the frame two before and
     exceeds 4x the median frame power are onset frames; their power spectrum minus the
-    median spectrum of all frames (the stationary background: noise, hum, rumble) is the
+    median spectrum of 256 frames spread evenly over ``x`` (the stationary background:
+    noise, hum, rumble) is the
     impacts' excess spectrum. If at least 10 % of the excess lies above ``default_Hz``
     the default is kept (the impacts ring high: a 1 kHz high-pass removes only hum and
-    rumble); otherwise (a basketball on a floor rings at ~100 Hz) the cutoff is half the
+    rumble); so it is if at least half of the onset frames have more excess power above
+    ``default_Hz`` than the background has there (a sharp onset is broadband: the
+    detector sees it at the default even when the impact rings at 100 Hz). Otherwise (a
+    basketball on a floor rings at ~100 Hz, with a smooth rise) the cutoff is half the
     frequency below which 10 % of the excess lies, at least 20 Hz.
+
+    Examples
+    --------
+    A 120 Hz ring with a smooth 2 ms rise every 0.25 s, 40 dB above the noise, and the
+    same ring starting with a jump (phase pi/2: broadband):
+
+    >>> import numpy as np
+    >>> fs = 48000.0
+    >>> t = np.arange(int(2.0 * fs)) / fs
+    >>> def drop(phase, rise_s):
+    ...     x = 1e-2 * np.random.default_rng(0).normal(size=t.size)
+    ...     for t0 in np.arange(0.1, 1.9, 0.25):
+    ...         u = np.clip(t - t0, 0.0, None)
+    ...         env = np.exp(-u / 0.03) * (1 - np.exp(-u / rise_s) if rise_s else 1.0)
+    ...         x += np.where(t > t0, env * np.sin(2 * np.pi * 120 * u + phase), 0.0)
+    ...     return x
+    >>> choose_highpass(drop(0.0, 2e-3), fs_Hz=fs) < 100.0
+    True
+    >>> choose_highpass(drop(np.pi / 2, 0.0), fs_Hz=fs)
+    1000.0
     """
     x = np.asarray(x, dtype=np.float64)
     nfft = 1 << int(np.ceil(np.log2(max(0.02 * fs_Hz, 16))))
@@ -697,19 +727,39 @@ def choose_highpass(x: np.ndarray, *, fs_Hz: float, default_Hz: float = 1000.0) 
     nfr = (x.size - nfft) // hop + 1
     if nfr < 8:
         return float(default_Hz)
-    idx = np.arange(nfft)[None, :] + hop * np.arange(nfr)[:, None]
-    fr = x[idx]
-    fr = fr - fr.mean(axis=1, keepdims=True)
-    spec = np.abs(np.fft.rfft(fr * np.hanning(nfft), axis=1)) ** 2
-    f = np.fft.rfftfreq(nfft, 1 / fs_Hz)
-    p = spec.sum(axis=1)
+    # frame powers (mean removed) from cumulative sums: no spectrum of every frame
+    c1 = np.concatenate([[0.0], np.cumsum(x)])
+    c2 = np.concatenate([[0.0], np.cumsum(x * x)])
+    lo = hop * np.arange(nfr)
+    s1 = c1[lo + nfft] - c1[lo]
+    p = c2[lo + nfft] - c2[lo] - s1 * s1 / nfft
     rise = np.zeros(nfr, dtype=bool)
     rise[2:] = (p[2:] > 4 * p[:-2]) & (p[2:] > 4 * np.median(p))
     if rise.sum() < 2:
         return float(default_Hz)
-    exc = np.maximum(spec[rise] - np.median(spec, axis=0), 0.0).sum(axis=0)
+    # spectra of the onset frames and of at most MEDIAN_FRAMES evenly spread frames,
+    # whose median is the stationary background's spectrum
+    frames = np.lib.stride_tricks.sliding_window_view(x, nfft)[::hop][:nfr]
+    win = np.hanning(nfft)
+
+    def spectra(k):
+        fr = frames[k]
+        return np.abs(np.fft.rfft((fr - fr.mean(axis=1, keepdims=True)) * win, axis=1)) ** 2
+
+    f = np.fft.rfftfreq(nfft, 1 / fs_Hz)
+    sub = np.unique(np.linspace(0, nfr - 1, min(nfr, MEDIAN_FRAMES)).astype(np.int64))
+    med = np.median(spectra(sub), axis=0)
+    above = np.maximum(spectra(np.flatnonzero(rise)) - med, 0.0)
+    exc = above.sum(axis=0)
     tot = exc.sum()
-    if not tot > 0 or exc[f >= default_Hz].sum() >= HIGH_SHARE * tot:
+    hi = f >= default_Hz
+    if not tot > 0 or exc[hi].sum() >= HIGH_SHARE * tot:
+        return float(default_Hz)
+    # an onset frame is *seen* above the default when its excess there exceeds the
+    # background's power there: impacts with a sharp onset are detected at the default
+    # even if most of their energy rings low (a step onset is broadband)
+    seen = above[:, hi].sum(axis=1) > med[hi].sum()
+    if seen.mean() >= SEEN_SHARE:
         return float(default_Hz)
     f10 = f[np.searchsorted(np.cumsum(exc) / tot, 0.1)]
     return float(np.clip(0.5 * f10, 20.0, default_Hz))

@@ -659,7 +659,7 @@ def plan_recording(
     if not (np.isfinite(block_s) and block_s > 0):
         raise ParameterError(f"block_s must be > 0, got {block_s!r}")
     if channel is not None:
-        ch = channel
+        ch = io._check_channel(channel, info.n_channels, info.path)
     else:  # select_channel reads the file; a mono file has one choice
         ch = 0 if info.n_channels == 1 else io.select_channel(path)
     if settings.adaptive_highpass:

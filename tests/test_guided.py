@@ -146,22 +146,61 @@ def test_low_frequency_impacts_are_seen_by_the_adaptive_highpass(rng):
     # 1 kHz high-pass removes entirely; choose_highpass sees where its energy is
     x, times, _ = _drop(rng, f_Hz=120.0, T_s=0.03, dyn_dB=20.0, snr_dB=40.0, rise_s=2e-3)
     assert onset.choose_highpass(x, fs_Hz=FS) < 100.0
-    off, _ = analyse_signal(x, fs_Hz=FS)
+    off, _ = analyse_signal(x, fs_Hz=FS, adaptive_highpass=False)
     assert len(_sequences(off)) == 0  # the failure mode: nothing found at 1 kHz
-    tab, summ = analyse_signal(x, fs_Hz=FS, adaptive_highpass=True)
+    tab, summ = analyse_signal(x, fs_Hz=FS)  # adaptive by default
     assert summ["detector"]["highpass_Hz"] < 100.0
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="not met: with the adaptive high-pass the 0.5 ms trigger and the onset picker "
-    "find only ~1/3 of the 120 Hz impacts (measured recall 0.32, precision 0.64)",
-)
 def test_low_frequency_impacts_are_all_found(rng):
+    # the first pass finds the first ~10 of 28 (the loud ones, out of quiet); the guided
+    # test at the band's reduced rate (acoustics.lowfreq) finds those inside the ring-down
     x, times, _ = _drop(rng, f_Hz=120.0, T_s=0.03, dyn_dB=20.0, snr_dB=40.0, rise_s=2e-3)
     tab, _ = analyse_signal(x, fs_Hz=FS, adaptive_highpass=True)
-    rec, prec, _ = match(_sequences(tab)["tau_s"].to_numpy(), times, tol_s=1e-3)
+    rec, prec, err = match(_sequences(tab)["tau_s"].to_numpy(), times, tol_s=1e-3)
     assert rec >= 0.9 and prec >= 0.9
+    # tau of a slow onset: the onset model's arrival, measured 0.1-0.3 ms late
+    assert -2e-4 < np.median(err) < 4e-4
+
+
+@pytest.mark.parametrize(
+    ("f_Hz", "snr_dB", "rise_s"),
+    [(80.0, 40.0, 2e-3), (200.0, 40.0, 2e-3), (120.0, 30.0, 2e-3), (150.0, 25.0, 1e-3)],
+)
+def test_low_frequency_rings_at_several_snr(f_Hz, snr_dB, rise_s, rng):
+    # default options: the high-pass is lowered (nothing is heard above 1 kHz) and the
+    # walk's test runs at the band's reduced rate (measured recall 0.93-1.0, precision
+    # 0.93-1.0 over three seeds each)
+    x, times, _ = _drop(rng, f_Hz=f_Hz, T_s=0.03, dyn_dB=20.0, snr_dB=snr_dB, rise_s=rise_s)
+    tab, summ = analyse_signal(x, fs_Hz=FS)
+    assert summ["detector"]["highpass_Hz"] < 100.0
+    rec, prec, _ = match(_sequences(tab)["tau_s"].to_numpy(), times, tol_s=1e-3)
+    assert rec >= 0.9 and prec >= 0.9, (rec, prec)
+    assert tab["sequence"].nunique() == 1
+
+
+def test_low_frequency_drop_with_hum_finds_the_impacts_not_the_hum(rng):
+    # 50 Hz mains hum 20 dB above the noise passes the lowered high-pass; the guided
+    # test's background model predicts it (a stationary tone), so it neither hides the
+    # impacts nor is one: nothing is found in the 0.2 s of hum after the drop
+    x, times, amps = _drop(rng, f_Hz=120.0, T_s=0.03, dyn_dB=20.0, snr_dB=40.0, rise_s=2e-3)
+    noise = amps.min() / 10 ** (40.0 / 20)
+    x = x + 10 * noise * np.sin(2 * np.pi * 50.0 * np.arange(x.size) / FS + 0.3)
+    tab, summ = analyse_signal(x, fs_Hz=FS)
+    assert summ["detector"]["highpass_Hz"] < 100.0
+    rec, prec, _ = match(_sequences(tab)["tau_s"].to_numpy(), times, tol_s=1e-3)
+    assert rec >= 0.9 and prec >= 0.9, (rec, prec)
+    assert (tab["tau_s"] < times[-1] + 0.01).all()
+
+
+def test_highpass_stays_at_1kHz_for_a_low_ring_with_a_sharp_onset(rng):
+    # a 120 Hz ring that starts with a jump is broadband: the 1 kHz detector sees its onset
+    # (and times it at the jump), so the adaptive high-pass keeps 1 kHz
+    x, times, _ = _drop(rng, f_Hz=120.0, T_s=0.03, dyn_dB=20.0, snr_dB=40.0)
+    tab, summ = analyse_signal(x, fs_Hz=FS)
+    assert summ["detector"]["highpass_Hz"] == 1000.0
+    rec, prec, _ = match(_sequences(tab)["tau_s"].to_numpy(), times, tol_s=1e-3)
+    assert rec >= 0.9 and prec >= 0.9, (rec, prec)
 
 
 def test_highpass_stays_at_1kHz_for_impacts_that_ring_high(rng):

@@ -255,7 +255,15 @@ def register(sub):
         action="store_true",
         dest="adaptive_highpass",
         default=None,
-        help="lower the high-pass for impacts that ring below 1 kHz (from the first 30 s)",
+        help="lower the high-pass for impacts not heard above it, chosen on the first 30 s "
+        "(the default)",
+    )
+    d.add_argument(
+        "--fixed-highpass",
+        action="store_false",
+        dest="adaptive_highpass",
+        default=None,
+        help="keep the high-pass at --highpass-Hz whatever the recording",
     )
     p.add_argument("--json", action="store_true", help="print the summaries as JSON on stdout")
     p.add_argument(
