@@ -66,6 +66,13 @@ sums over 1 ms (``LOW_SCALES_S``, Bonferroni over the three lengths), and its pi
 for the AIC change point from ``BACK_LOW_S`` (2 ms) before the first significant 0.25 ms
 instead of 0.25 ms.
 
+When the detector's own high-pass is below 1 kHz (``adaptive_highpass`` lowered it: the
+impacts are not heard above 1 kHz), the test of each window is that of
+:mod:`acoustics.lowfreq` instead: the same test on the band low-passed and reduced to 64
+times the high-pass (at 48 kHz a 120 Hz ring with a smooth rise is predicted to the noise
+by the full-rate model), timed there by the onset model fitted with the tail, and the
+narrowest window is 1/16 of the high-pass period instead of 0.5 ms.
+
 When the window of the next bounce holds nothing, the bounce may not have been heard at
 all: the window of the bounce after it (``tau_i + dtau_i (eps + eps^2)``, twice as wide)
 is searched, in the first pass's detections and by the test (``MAX_SKIP`` = 1 such
@@ -137,6 +144,8 @@ def _predict(times: list, resolve_s: float, min_half_s: float = MIN_HALF_S):
     """
     tt = times[-12:]
     d = [b - a for a, b in zip(tt[:-1], tt[1:], strict=True)]
+    if min(d, default=1.0) <= 0.0:
+        return None  # unheard bounces piled up at one time (_unheard's 50): no prediction
     lr = [math.log(b / a) for a, b in zip(d[:-1], d[1:], strict=True)]
     if not lr:
         return None

@@ -141,7 +141,8 @@ __all__ = [
 METHODS = ("aic", "threshold", "xcorr")
 TAIL_TRIGGER_ORDER = 4  # AR order of the in-tail trigger (2 modes; the fit uses lpc_order)
 HIGH_SHARE = 0.1  # choose_highpass keeps the default when this share of the impacts is above
-MEDIAN_FRAMES = 256  # choose_highpass: the background spectrum is the median of 256 frames
+MEDIAN_FRAMES = 128  # choose_highpass: the background spectrum is the median of 128 frames
+# spread over the probe, the impacts' from at most 128 onset frames spread over it
 SEEN_SHARE = 0.5  # ... or when half of its onset frames are seen above the default (their
 # excess there above the background's power there; noise alone: 0.72 of it, the positive
 # part of its scatter about the median). Measured: 0.58-1.0 of the onset frames on the 17
@@ -691,8 +692,8 @@ def choose_highpass(x: np.ndarray, *, fs_Hz: float, default_Hz: float = 1000.0) 
 
     Frames of ~20 ms (half overlap) whose power rises 4x over the frame two before and
     exceeds 4x the median frame power are onset frames; their power spectrum minus the
-    median spectrum of 256 frames spread evenly over ``x`` (the stationary background:
-    noise, hum, rumble) is the
+    median spectrum of 128 frames spread evenly over ``x`` (the stationary background:
+    noise, hum, rumble; and at most 128 onset frames, spread evenly) is the
     impacts' excess spectrum. If at least 10 % of the excess lies above ``default_Hz``
     the default is kept (the impacts ring high: a 1 kHz high-pass removes only hum and
     rumble); so it is if at least half of the onset frames have more excess power above
@@ -727,17 +728,17 @@ def choose_highpass(x: np.ndarray, *, fs_Hz: float, default_Hz: float = 1000.0) 
     nfr = (x.size - nfft) // hop + 1
     if nfr < 8:
         return float(default_Hz)
-    # frame powers (mean removed) from cumulative sums: no spectrum of every frame
-    c1 = np.concatenate([[0.0], np.cumsum(x)])
-    c2 = np.concatenate([[0.0], np.cumsum(x * x)])
-    lo = hop * np.arange(nfr)
-    s1 = c1[lo + nfft] - c1[lo]
-    p = c2[lo + nfft] - c2[lo] - s1 * s1 / nfft
+    # frame powers (mean removed) from the sums over half-frames: no spectrum of every frame
+    blk = x[: (nfr + 1) * hop].reshape(nfr + 1, hop)
+    b1 = blk.sum(axis=1)
+    b2 = np.einsum("ij,ij->i", blk, blk)
+    s1 = b1[:-1] + b1[1:]
+    p = b2[:-1] + b2[1:] - s1 * s1 / nfft
     rise = np.zeros(nfr, dtype=bool)
     rise[2:] = (p[2:] > 4 * p[:-2]) & (p[2:] > 4 * np.median(p))
     if rise.sum() < 2:
         return float(default_Hz)
-    # spectra of the onset frames and of at most MEDIAN_FRAMES evenly spread frames,
+    # spectra of at most MEDIAN_FRAMES onset frames and as many evenly spread frames,
     # whose median is the stationary background's spectrum
     frames = np.lib.stride_tricks.sliding_window_view(x, nfft)[::hop][:nfr]
     win = np.hanning(nfft)
@@ -749,7 +750,9 @@ def choose_highpass(x: np.ndarray, *, fs_Hz: float, default_Hz: float = 1000.0) 
     f = np.fft.rfftfreq(nfft, 1 / fs_Hz)
     sub = np.unique(np.linspace(0, nfr - 1, min(nfr, MEDIAN_FRAMES)).astype(np.int64))
     med = np.median(spectra(sub), axis=0)
-    above = np.maximum(spectra(np.flatnonzero(rise)) - med, 0.0)
+    on = np.flatnonzero(rise)
+    on = on[np.unique(np.linspace(0, on.size - 1, min(on.size, MEDIAN_FRAMES)).astype(np.int64))]
+    above = np.maximum(spectra(on) - med, 0.0)
     exc = above.sum(axis=0)
     tot = exc.sum()
     hi = f >= default_Hz
