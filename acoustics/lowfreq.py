@@ -34,7 +34,8 @@ impacts"). This module runs the same test where the band is resolved, not oversa
    which comes out 0.03-0.32 ms after the start of the envelope (``rise_s`` 1-2 ms,
    80-200 Hz). The first pass's picks of the same impacts (out of quiet, at the
    full rate) are 0.01-0.36 ms late; both are far below the 1 ms the chain needs, and
-   ``tau_err_s`` is the uncertainty stage's as for every guided pick.
+   ``tau_err_s`` is the uncertainty stage's as for every guided pick (the onset stage's
+   own error of :mod:`acoustics.guided`, ``tau_err_onset_s``, is not measured here: 0).
 
 Only used when the detector's high-pass is below 1 kHz; a recording whose impacts ring
 high never reaches it.
