@@ -89,6 +89,7 @@ import numpy as np
 from scipy import signal, special
 
 from acoustics import onset
+from acoustics.refine import PRE_RING_GUIDED
 
 __all__ = ["walk_chains", "WindowSearch", "first_pass_pfa", "GUIDED_COLUMNS"]
 
@@ -524,7 +525,7 @@ class WindowSearch:
         floor = float(self.floor_at(na / fs + g0 / fs))
         clip = det.clip_level if det.clip_level is not None else det.clip_seen
         tt, err, amp0, flag = det.pick(
-            y, x, np.array([na]), np.array([prev0]), np.array([floor]), clip
+            y, x, np.array([na]), np.array([prev0]), np.array([floor]), clip, PRE_RING_GUIDED
         )
         namp = int(round(det.st.amplitude_window_s * fs))
         amp, clipped = onset._peak_kernel(y, x, np.array([na], dtype=np.int64), namp, clip)

@@ -109,6 +109,7 @@ from acoustics.linear_prediction import (  # noqa: F401 (re-exported)
     _levinson,
 )
 from acoustics.refine import (  # noqa: F401 (re-exported)
+    PRE_RING,
     _peak_kernel,
     _refine_kernel,
     _xcorr_kernel,
@@ -422,7 +423,7 @@ class BlockDetector:
         )
         return df
 
-    def pick(self, y, x, ons, prev, floor_s, clip):
+    def pick(self, y, x, ons, prev, floor_s, clip, pre_ring=None):
         """Sub-sample onsets of sample-level picks (the method's picker, any caller).
 
         Parameters
@@ -436,6 +437,9 @@ class BlockDetector:
             Noise power per sample at each pick.
         clip : float
             ``|x|`` at which the recording clips (0: none).
+        pre_ring : float, optional
+            The picker's first-lobe share (:func:`acoustics.refine.refine_onsets`;
+            default :data:`acoustics.refine.PRE_RING`).
 
         Returns
         -------
@@ -455,6 +459,7 @@ class BlockDetector:
             fit_window_s=self.st.fwd_s,
             lpc_order=self.st.lpc_order,
             lpc_window_s=self.st.lpc_window_s,
+            pre_ring=PRE_RING if pre_ring is None else pre_ring,
         )
 
     def finalize(self, impacts: pd.DataFrame) -> pd.DataFrame:

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from acoustics import guided, io, onset, sequence, uncertainty
+from acoustics import guided, io, onset, refine, sequence, uncertainty
 from model.constants import G_MPS2
 from model.errors import AudioError, ParameterError
 
@@ -349,6 +349,7 @@ def _guided_errors(new, t_first, det, read, n_samples, method, err_opts) -> pd.D
         before_s=before,
         method=method,
         settings=det.st,
+        pre_ring=refine.PRE_RING_GUIDED,
         **err_opts,
     )
 

@@ -11,13 +11,15 @@ Stage 4 of the detection chain (:mod:`acoustics.characteristic` -> :mod:`acousti
       linear predictor (AR model of order ``lpc_order``, Levinson-Durbin, fitted on the
       ``lpc_window_s`` before the onset and run forward across it on its own
       predictions: a sum of damped modes is exactly linearly predictable). On the
-      residual, the first half-wave of the new impact (to one sample past its first
-      extremum) is fitted by ``r(t) = H(t - t0) [c1 (t - t0) + c2 (t - t0)^2]`` in least
-      squares (:func:`acoustics.changepoint.onset_model_fit`), ``t0`` continuous: a grid
-      of 0.25 sample, then 0.05 sample around the best, then a parabola through the three
-      best fine points. The model is linear in amplitude, so in the noise-free limit
-      ``t0`` does not depend on the amplitude (a constant offset that depends on the
-      waveform only cancels in the seed paper's Eq. (2)). Clipped samples end the fit.
+      residual, the first half-wave of the new impact (its first lobe that exceeds both
+      4 sigma of the noise and ``PRE_RING`` = 0.2 of the window's peak, to one sample
+      past its extremum) is fitted by ``r(t) = H(t - t0) [c1 (t - t0) + c2 (t - t0)^2]``
+      in least squares (:func:`acoustics.changepoint.onset_model_fit`), ``t0``
+      continuous: a grid of 0.25 sample, then 0.05 sample around the best, then a
+      parabola through the three best fine points. The model is linear in amplitude,
+      so in the noise-free limit ``t0`` does not depend on the amplitude (a constant
+      offset that depends on the waveform only cancels in the seed paper's Eq. (2)).
+      Clipped samples end the fit.
       The error is the least-squares standard error of ``t0`` (Jacobian of the model)
       with the noise of the window before (the prediction-error power where a tail was
       removed) or the fit's residual variance RSS/(N - 3) if larger, capped at the fit
@@ -53,6 +55,20 @@ __all__ = ["refine_onsets", "xcorr_delay", "peak_amplitude", "REFINE_METHODS", "
 REFINE_METHODS = ("aic", "threshold")
 FLAG_BITS = {"clipped": 1, "tail_removed": 2, "pick_failed": 4}
 K_PRE_S = 2e-5  # 20 us: samples before the rise that the fit and the search look back
+# The first lobe of an impact is the first that exceeds 4 sigma and this share of the
+# window's peak. A soft onset (a contact of 0.1-0.5 ms driving several modes) can have a
+# first lobe at 0.15-0.3 of a later peak; 0.3 (before) skipped it and fitted the later
+# lobe, a whole lobe (100-300 us) late (benchmarks/REPORT.md, "Issues 9/10: timing on the
+# stress set"). Below ~0.2 the lobe can be the ringing of a band limit before a sharp
+# onset (a windowed sinc rings at up to 9 % of a jump, 2x margin): 0.1 was measured to
+# pick that ringing in the error stage's sub-sample-shifted copies (tau_err_s 4x over-
+# stated on the 44.1 kHz sample scenes).
+PRE_RING = 0.2
+# The guided pass's picks (acoustics.guided) keep 0.3: they are made in the residual of a
+# loud ring-down, where 0.2 moved picks of a real recording by up to 0.8 ms and ended a
+# drop's walk early (eepsmedia_pingpong.wav: 5 bounces lost); on the stress set their
+# errors are the same with either (REPORT.md)
+PRE_RING_GUIDED = 0.3
 
 
 def refine_onsets(
@@ -68,6 +84,7 @@ def refine_onsets(
     fit_window_s: float = 5e-4,
     lpc_order: int = 16,
     lpc_window_s: float = 3e-3,
+    pre_ring: float = PRE_RING,
 ):
     """Sub-sample onsets of sample-level picks (the detector's picker).
 
@@ -97,6 +114,9 @@ def refine_onsets(
         Order of the tail predictor (16: eight damped modes).
     lpc_window_s : float
         Fitting window of the tail predictor, s (3 ms; at least ``4 lpc_order`` samples).
+    pre_ring : float
+        The first lobe fitted is the first above 4 sigma and this share of the window's
+        peak (:data:`PRE_RING`; the guided pass uses :data:`PRE_RING_GUIDED`).
 
     Returns
     -------
@@ -144,7 +164,7 @@ def refine_onsets(
     flag = np.zeros(ons.size, dtype=np.int64)
     _refine_kernel(
         y, x, ons, prev, floor, float(clip_level), REFINE_METHODS.index(method), w_post,
-        k_pre, int(lpc_order), lpc_len, t, err, amp0, flag,
+        k_pre, int(lpc_order), lpc_len, t, err, amp0, flag, float(pre_ring),
     )  # fmt: skip
     return t, err, amp0, flag
 
@@ -360,6 +380,7 @@ def _refine_kernel(
     out_err,
     out_amp,
     out_flag,
+    pre_ring,
 ):
     """Sub-sample onset of each sample-level pick ``onsets[j]`` (see module docstring).
 
@@ -430,7 +451,9 @@ def _refine_kernel(
             v = abs(r[i])
             if v > amax:
                 amax = v
-        thr = 0.3 * amax
+        # the first lobe of the impact: above the noise (4 sigma) and PRE_RING of the
+        # window's peak (its largest lobe may come later: a soft onset, a mode mix)
+        thr = pre_ring * amax
         if thr < 4.0 * sig:
             thr = 4.0 * sig
         i0 = -1

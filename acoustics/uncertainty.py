@@ -112,7 +112,7 @@ import numpy as np
 import pandas as pd
 from scipy import signal, stats
 
-from acoustics import onset
+from acoustics import onset, refine
 from model.errors import ParameterError
 
 __all__ = [
@@ -333,6 +333,7 @@ def _uncertainty_kernel(
     k_pre,
     p,
     lpc_len,
+    pre_ring,
     shifts,
     boot_delta,
     boot_u,
@@ -402,11 +403,11 @@ def _uncertainty_kernel(
         # ends one sample past the first extremum.)
         if out_alt.shape[1] > 0:  # (once per pick, not per onset model)
             onset._refine_kernel(
-                y, x, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
+                y, x, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f, pre_ring
             )
             t_ref = t[0]
             onset._refine_kernel(
-                y, x, ons, pv, fl, clip[j], 1, w_post, k_pre, p, lpc_len, t, e, a, f
+                y, x, ons, pv, fl, clip[j], 1, w_post, k_pre, p, lpc_len, t, e, a, f, pre_ring
             )
             out_alt[j, 0] = t[0] - t_ref
         # how well the onset model reproduces this onset: two half-sample delays against
@@ -428,7 +429,7 @@ def _uncertainty_kernel(
             if clip[j] > 0.0:
                 _delay(x, t0w[j], shifts[s], causal, xb)
             onset._refine_kernel(
-                yb, xb, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
+                yb, xb, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f, pre_ring
             )
             d = t[0] - shifts[s]
             s1 += d
@@ -438,7 +439,22 @@ def _uncertainty_kernel(
             if s < nq:  # the same shifted window with the local background added once more
                 _add_background(yb, bg, shift_u[j, s], block, np.sqrt(floor[j]))
                 onset._refine_kernel(
-                    yb, xb, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
+                    yb,
+                    xb,
+                    ons,
+                    pv,
+                    fl,
+                    clip[j],
+                    meth,
+                    w_post,
+                    k_pre,
+                    p,
+                    lpc_len,
+                    t,
+                    e,
+                    a,
+                    f,
+                    pre_ring,
                 )
                 dq = t[0] - shifts[s] - d
                 q1 += dq
@@ -463,7 +479,7 @@ def _uncertainty_kernel(
                 _delay(x, t0w[j], boot_delta[j, b], causal, xb)
             _add_background(yb, bg, boot_u[j, b], block, sig)
             onset._refine_kernel(
-                yb, xb, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
+                yb, xb, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f, pre_ring
             )
             d = t[0] - boot_delta[j, b]
             s1 += d
@@ -754,7 +770,8 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
     dd = np.empty(m)
     nbias = np.zeros((m, 2))
     half = nb // 2 if interp in ("both", "auto") else nb
-    geo = (prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len)
+    pre_ring = float(opts.get("pre_ring", refine.PRE_RING))
+    geo = (prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len, pre_ring)
 
     def run(causal, sh, bd, bu, outs, nb_out, su=shift_u):
         # the noise-doubled re-picks (su) run with the first onset model only
@@ -906,6 +923,7 @@ def with_pick_uncertainty_read(
     before_s: np.ndarray,
     method: str = "aic",
     settings: onset.DetectorSettings | None = None,
+    pre_ring: float | None = None,
     **error_opts,
 ) -> pd.DataFrame:
     """:func:`with_pick_uncertainty` for picks scattered over a long recording, in one call.
@@ -933,6 +951,10 @@ def with_pick_uncertainty_read(
         Time of the previous pick, s (NaN: none).
     method, settings, **error_opts
         As :func:`with_pick_uncertainty`.
+    pre_ring : float, optional
+        The first-lobe share the picks were made with (default
+        :data:`acoustics.refine.PRE_RING`; the guided pass's
+        :data:`acoustics.refine.PRE_RING_GUIDED`): the re-picks use the same.
 
     Returns
     -------
@@ -943,6 +965,8 @@ def with_pick_uncertainty_read(
         return impacts
     fs = float(fs_Hz)
     opts = _error_options(method, error_opts)
+    if pre_ring is not None:
+        opts["pre_ring"] = float(pre_ring)
     st = (settings or onset.DetectorSettings()).validate(fs)
     geom = _geometry(st, fs)
     lead, warm, L = geom["lead"], geom["warm"], geom["L"]

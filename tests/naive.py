@@ -286,9 +286,12 @@ def refine_onset(y, x, na, prev, floor, clip, method, w_post, k_pre, p, lpc_len)
 
     The steps of the module docstring of :mod:`acoustics.refine`: the window, the tail
     predictor (a Toeplitz solve, then run forward on its own predictions), the first
-    extremum, then the half-height crossing ("threshold") or the onset-model fit
-    (``onset_model_fit`` on the same grid of t0 and the same parabola, "aic").
+    lobe above 4 sigma and ``refine.PRE_RING`` of the window's peak and its extremum, then the
+    half-height crossing ("threshold") or the onset-model fit (``onset_model_fit`` on the
+    same grid of t0 and the same parabola, "aic").
     """
+    from acoustics.refine import PRE_RING as pre_ring
+
     n = len(y)
     sig2, flag = floor, 0
     g0 = max(na - k_pre - 2, 1)
@@ -313,7 +316,7 @@ def refine_onset(y, x, na, prev, floor, clip, method, w_post, k_pre, p, lpc_len)
     sig = math.sqrt(sig2)
     ia = na - g0
     amax = float(np.abs(r[ia:]).max()) if ia < m else 0.0
-    thr = max(0.3 * amax, 4 * sig)
+    thr = max(pre_ring * amax, 4 * sig)
     start = max(ia - k_pre, 0)
     over = [i for i in range(start, m) if abs(r[i]) >= thr]
     if not over:

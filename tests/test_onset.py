@@ -186,6 +186,97 @@ def test_smooth_rise_consistent_offset(rng):
     assert np.std(err) < 2e-6
 
 
+def contact_train(rng, *, force, Tc_s, f_Hz, T_s, amp, phase, fs_Hz=96000.0, n=30, snr_dB=45.0):
+    """Impacts whose contact force ``force(t / Tc)`` (0 <= t <= Tc) drives damped modes
+    (``f_Hz``, ``T_s``, ``amp``, ``phase``): the response is the force convolved with the
+    modes' impulse responses, evaluated at the sample times (no band limit, as
+    benchmarks/stress_gen.py renders a contact). 50 ms apart, random sub-sample
+    positions, white noise at ``snr_dB`` below the peak. Returns ``(x, tau_s)``."""
+    over = 32  # the convolution integral on a grid 32x finer than the samples
+    ds = 1.0 / (fs_Hz * over)
+    s = (np.arange(int(Tc_s / ds)) + 0.5) * ds
+    F = force(s / Tc_s)
+    L = int(0.02 * fs_Hz)
+    x = np.zeros(int((n + 1) * 0.05 * fs_Hz))
+    tau = np.arange(1, n + 1) * 0.05 + rng.uniform(0, 1 / fs_Hz, n)
+    for t0 in tau:
+        i0 = int(np.ceil(t0 * fs_Hz))
+        v = (np.arange(i0, i0 + L) - t0 * fs_Hz)[:, None] / fs_Hz - s[None, :]
+        h = sum(
+            a * np.exp(-v / T) * np.sin(2 * np.pi * f * v + p)
+            for f, T, a, p in zip(f_Hz, T_s, amp, phase, strict=True)
+        )
+        x[i0 : i0 + L] += (np.where(v >= 0, h, 0.0) @ F) * ds / Tc_s
+    x += np.abs(x).max() * 10 ** (-snr_dB / 20) * rng.standard_normal(x.size)
+    return x, tau
+
+
+def _picks_and_z(x, tau, fs_Hz):
+    from acoustics.pipeline import detect_with_errors
+
+    det = detect_with_errors(x, fs_Hz=fs_Hz)
+    t = det["tau_s"].to_numpy()
+    j = np.abs(t[:, None] - tau[None, :]).argmin(axis=0)
+    off = t[j] - tau
+    return off, (off - np.median(off)) / det["tau_err_s"].to_numpy()[j]
+
+
+def test_soft_onset_is_timed_at_its_first_lobe(rng):
+    """A half-sine contact of 160 us driving a 2.5 kHz and a 384 Hz mode (a stress-set
+    impact, benchmarks/REPORT.md "Issues 9/10: timing on the stress set"): the first lobe
+    of the high-passed onset is a fifth of the peak that follows. The pick is made on that
+    first lobe: every impact within 15 us of the recording's median offset (the fit of the
+    larger, later lobe put the pick at the zero crossing before it: before the first-lobe
+    share was 0.2, 15 of the 60 picks were off by more than 15 us, up to 152 us late), and
+    tau_err_s covers the scatter: RMS z in [0.7, 1.6] over 60 picks."""
+    offs, zs = [], []
+    for k in range(2):
+        x, tau = contact_train(
+            np.random.default_rng((7, k)),
+            force=lambda u: np.sin(np.pi * u),
+            Tc_s=1.6e-4,
+            f_Hz=(384.0, 2514.0),
+            T_s=(0.01, 0.01),
+            amp=(0.3, 1.0),
+            phase=(1.0, 4.0),
+        )
+        off, z = _picks_and_z(x, tau, 96000.0)
+        offs.append(off - np.median(off))
+        zs.append(z)
+    off, z = np.concatenate(offs), np.concatenate(zs)
+    assert np.abs(off).max() < 15e-6
+    assert 0.7 < np.sqrt(np.mean(z**2)) < 1.6
+
+
+@pytest.mark.parametrize("Tc_s", [5e-5, 2e-4])
+def test_hertz_onset_constant_offset_and_calibrated_scatter(Tc_s):
+    """A Hertz contact (force rising as t^(3/2): sin^(3/2) of the contact time) exciting a
+    3 kHz mode emerges slowly: the pick is late by an offset set by the contact time
+    (measured 23 us for 50 us, 52 us for 200 us; it cancels in Eq. (2) while the contact
+    time stays the same), its scatter about that offset is small and covered by
+    tau_err_s: over 60 picks at 45 dB, |z| <= 2 for >= 85 % (0.95 expected; binomial
+    sigma 0.03) and RMS z in [0.7, 1.4]."""
+    offs, zs = [], []
+    for k in range(2):
+        x, tau = contact_train(
+            np.random.default_rng((11, k)),
+            force=lambda u: np.sin(np.pi * u) ** 1.5,
+            Tc_s=Tc_s,
+            f_Hz=(3000.0,),
+            T_s=(0.005,),
+            amp=(1.0,),
+            phase=(0.0,),
+        )
+        off, z = _picks_and_z(x, tau, 96000.0)
+        offs.append(off)
+        zs.append(z)
+    off, z = np.concatenate(offs), np.concatenate(zs)
+    assert 0.1 * Tc_s < np.median(off) < 0.5 * Tc_s + 15e-6
+    assert np.std(off) < 5e-6
+    assert np.mean(np.abs(z) <= 2) >= 0.85
+    assert 0.7 < np.sqrt(np.mean(z**2)) < 1.4
+
+
 # ----------------------------------------------------------------- hard cases
 
 

@@ -420,7 +420,7 @@ def test_refine_kernel_matches_naive(rng, method):
         err, amp, flag = np.empty(ons.size), np.empty(ons.size), np.zeros(ons.size, np.int64)
         refine._refine_kernel(
             y, x, ons, np.array(prev, dtype=np.int64), np.full(ons.size, floor), clip,
-            method, w_post, k_pre, p, lpc_len, t, err, amp, flag,
+            method, w_post, k_pre, p, lpc_len, t, err, amp, flag, refine.PRE_RING,
         )  # fmt: skip
         for j in range(ons.size):
             ref = naive.refine_onset(
