@@ -96,6 +96,7 @@ import numpy as np
 from scipy import signal, special
 
 from acoustics import lowfreq, onset
+from acoustics.refine import PRE_RING_GUIDED
 
 __all__ = ["walk_chains", "WindowSearch", "first_pass_pfa", "GUIDED_COLUMNS"]
 
@@ -569,7 +570,9 @@ class WindowSearch:
         floor = float(self.floor_at(na / fs + g0 / fs))
         clip = det.clip_level if det.clip_level is not None else det.clip_seen
         if timed is None:
-            timed = det.pick(y, x, np.array([na]), np.array([prev0]), np.array([floor]), clip)
+            timed = det.pick(
+                y, x, np.array([na]), np.array([prev0]), np.array([floor]), clip, PRE_RING_GUIDED
+            )
         tt, err, amp0, flag = timed
         namp = int(round(det.st.amplitude_window_s * fs))
         amp, clipped = onset._peak_kernel(y, x, np.array([na], dtype=np.int64), namp, clip)
