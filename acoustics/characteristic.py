@@ -33,7 +33,14 @@ from scipy import ndimage, signal
 from acoustics.linear_prediction import _autocorr, _autocorr4, _hop_error, _hop_error4, _levinson
 from model.errors import ParameterError
 
-__all__ = ["highpass", "highpass_energy", "noise_floor", "prediction_error_power", "FRAME_HOPS"]
+__all__ = [
+    "highpass",
+    "highpass_energy",
+    "noise_floor",
+    "prediction_error_power",
+    "sos_filter",
+    "FRAME_HOPS",
+]
 
 FRAME_HOPS = 64  # hops per noise-floor frame (16 ms at the default hop of 0.25 ms)
 
@@ -67,6 +74,44 @@ def highpass(x: np.ndarray, *, fs_Hz: float, cutoff_Hz: float = 1000.0) -> np.nd
     True
     """
     return signal.sosfilt(_highpass_sos(cutoff_Hz, fs_Hz), x)  # design cached per rate
+
+
+def sos_filter(x: np.ndarray, sos: np.ndarray) -> np.ndarray:
+    """``scipy.signal.sosfilt(sos, x)`` of one channel from rest, the same arithmetic.
+
+    For the many short windows of the guided pass (:mod:`acoustics.guided`), without
+    scipy's per-call checks and copies.
+
+    Parameters
+    ----------
+    x : ndarray, shape (n,)
+        Signal, any unit.
+    sos : ndarray, shape (n_sections, 6)
+        Second-order sections with ``a0 = 1`` (:func:`_highpass_sos`).
+
+    Returns
+    -------
+    y : ndarray, shape (n,)
+        The filtered signal, equal bit for bit to ``scipy.signal.sosfilt(sos, x)``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from scipy import signal
+    >>> x = np.random.default_rng(0).normal(size=500)
+    >>> sos = _highpass_sos(1000.0, 48000.0)
+    >>> bool(np.array_equal(sos_filter(x, sos), signal.sosfilt(sos, x)))
+    True
+    """
+    x = np.ascontiguousarray(x, dtype=np.float64)
+    sos = np.ascontiguousarray(sos, dtype=np.float64)
+    if x.ndim != 1 or sos.ndim != 2 or sos.shape[1] != 6:
+        raise ParameterError(
+            f"need x of shape (n,) and sos of shape (k, 6), got {x.shape} and {sos.shape}"
+        )
+    y = np.empty(x.size)
+    _sos_kernel(x, sos, y)
+    return y
 
 
 @functools.lru_cache(maxsize=32)
@@ -287,6 +332,38 @@ def prediction_error_power(
 
 
 # --------------------------------------------------------------------------- kernels
+
+
+@numba.njit(cache=True)
+def _sos_kernel(x, sos, y):
+    """Biquad cascade, direct form II transposed from rest (scipy's ``_sosfilt``)."""
+    ns = sos.shape[0]
+    if ns == 2:  # the detector's order 4: coefficients and states in registers
+        b00, b01, b02, a01, a02 = sos[0, 0], sos[0, 1], sos[0, 2], sos[0, 4], sos[0, 5]
+        b10, b11, b12, a11, a12 = sos[1, 0], sos[1, 1], sos[1, 2], sos[1, 4], sos[1, 5]
+        u1 = 0.0
+        u2 = 0.0
+        w1 = 0.0
+        w2 = 0.0
+        for i in range(x.shape[0]):
+            v = x[i]
+            o = b00 * v + u1
+            u1 = b01 * v - a01 * o + u2
+            u2 = b02 * v - a02 * o
+            v = b10 * o + w1
+            w1 = b11 * o - a11 * v + w2
+            w2 = b12 * o - a12 * v
+            y[i] = v
+        return
+    z = np.zeros((ns, 2))
+    for i in range(x.shape[0]):
+        v = x[i]
+        for s in range(ns):
+            o = sos[s, 0] * v + z[s, 0]
+            z[s, 0] = sos[s, 1] * v - sos[s, 4] * o + z[s, 1]
+            z[s, 1] = sos[s, 2] * v - sos[s, 5] * o
+            v = o
+        y[i] = v
 
 
 @numba.njit(cache=True)

@@ -86,9 +86,10 @@ import statistics
 from collections.abc import Callable
 
 import numpy as np
-from scipy import signal, special
+from scipy import special
 
 from acoustics import onset
+from acoustics.characteristic import sos_filter
 
 __all__ = ["walk_chains", "WindowSearch", "first_pass_pfa", "GUIDED_COLUMNS"]
 
@@ -452,7 +453,7 @@ class WindowSearch:
         g0 = max(0, min(fit_lo, prev) - self.lpc_len - self.warm)
         g1 = min(self.n, b + self.lag + m_max + self.post)
         x = np.ascontiguousarray(self.read(g0, g1), dtype=np.float64)
-        y = signal.sosfilt(det.sos, x)
+        y = sos_filter(x, det.sos)  # scipy's sosfilt, the same values
         hit = self._test(y, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
         if hit is not None or self.sos_low is None:
             return hit
@@ -460,7 +461,7 @@ class WindowSearch:
         # its filter warmed up on the longer stretch before that its lower cut-off needs
         g0l = max(0, g0 - self.warm_low)
         x_lo = np.concatenate([np.asarray(self.read(g0l, g0), dtype=np.float64), x])
-        y_lo = signal.sosfilt(self.sos_low, x_lo)[g0 - g0l :]
+        y_lo = sos_filter(x_lo, self.sos_low)[g0 - g0l :]
         return self._test(y_lo, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0, self.m_low)
 
     def _test(self, y, x, f0, a0, b0, prev0, g0, scales=None) -> dict | None:

@@ -154,12 +154,52 @@ def prediction_errors(y: np.ndarray, a: np.ndarray, *, lo: int, hi: int) -> np.n
 
 @numba.njit(cache=True)
 def _autocorr(y, s0, s1, p, ac):
-    """``ac[lag] = sum(y[i] * y[i - lag] for i in s0 + lag .. s1 - 1)``, lag 0..p."""
-    for lag in range(p + 1):
-        acc = 0.0
-        for i in range(s0 + lag, s1):
-            acc += y[i] * y[i - lag]
-        ac[lag] = acc
+    """``ac[lag] = sum(y[i] * y[i - lag] for i in s0 + lag .. s1 - 1)``, lag 0..p.
+
+    Four lags per pass over the window (four independent sums, each in the order of
+    one sum per lag: the same values, in a quarter of the dependent additions).
+    """
+    for l0 in range(0, p + 1, 4):
+        nl = min(4, p + 1 - l0)
+        c0 = 0.0
+        c1 = 0.0
+        c2 = 0.0
+        c3 = 0.0
+        # lag l0 + q starts at sample s0 + l0 + q: the first three samples of the block
+        # feed only the lags that have started
+        i = s0 + l0
+        for q in range(3):
+            if i >= s1:
+                break
+            yi = y[i]
+            c0 += yi * y[i - l0]
+            if q >= 1 and nl > 1:
+                c1 += yi * y[i - l0 - 1]
+            if q >= 2 and nl > 2:
+                c2 += yi * y[i - l0 - 2]
+            i += 1
+        if nl == 4:
+            for i in range(s0 + l0 + 3, s1):
+                yi = y[i]
+                c0 += yi * y[i - l0]
+                c1 += yi * y[i - l0 - 1]
+                c2 += yi * y[i - l0 - 2]
+                c3 += yi * y[i - l0 - 3]
+        else:
+            for i in range(s0 + l0 + 3, s1):
+                yi = y[i]
+                c0 += yi * y[i - l0]
+                if nl > 1:
+                    c1 += yi * y[i - l0 - 1]
+                if nl > 2:
+                    c2 += yi * y[i - l0 - 2]
+        ac[l0] = c0
+        if nl > 1:
+            ac[l0 + 1] = c1
+        if nl > 2:
+            ac[l0 + 2] = c2
+        if nl > 3:
+            ac[l0 + 3] = c3
 
 
 @numba.njit(cache=True)

@@ -45,7 +45,7 @@ import numba
 import numpy as np
 
 from acoustics.changepoint import _fit_rss
-from acoustics.linear_prediction import _levinson
+from acoustics.linear_prediction import _autocorr, _levinson
 from model.errors import ParameterError
 
 __all__ = ["refine_onsets", "xcorr_delay", "peak_amplitude", "REFINE_METHODS", "FLAG_BITS"]
@@ -400,11 +400,7 @@ def _refine_kernel(
         if method == 0 and npre >= 4 * p and pre_pow > 4.0 * sig2:
             # autocorrelation of the pre-window (autocorrelation method: stable predictor)
             ac = np.zeros(p + 1)
-            for lag in range(p + 1):
-                acc = 0.0
-                for i in range(pre_lo + lag, g0):
-                    acc += y[i] * y[i - lag]
-                ac[lag] = acc
+            _autocorr(y, pre_lo, g0, p, ac)
             a, perr = _levinson(ac, p)
             # run the predictor forward from the pre-window across the onset window
             hist = np.empty(p + m)

@@ -112,7 +112,7 @@ import numpy as np
 import pandas as pd
 from scipy import signal, stats
 
-from acoustics import onset
+from acoustics import onset, streams
 from model.errors import ParameterError
 
 __all__ = [
@@ -138,7 +138,12 @@ PRECURSOR_PFA = 1e-3  # false-alarm probability of the precursor test per pick
 @numba.njit(cache=True)
 def _frac_delay(y, delta, half, out):
     """``out[n] = y(n - delta)`` by a Blackman-windowed sinc of ``2 half + 1`` taps."""
-    n = y.shape[0]
+    _apply_taps(y, _sinc_taps(delta, half), half, out)
+
+
+@numba.njit(cache=True)
+def _sinc_taps(delta, half):
+    """The ``2 half + 1`` taps of :func:`_frac_delay` for the delay ``delta`` (sum 1)."""
     h = np.empty(2 * half + 1)
     s = 0.0
     for k in range(-half, half + 1):
@@ -149,14 +154,41 @@ def _frac_delay(y, delta, half, out):
         s += v
     for k in range(2 * half + 1):
         h[k] /= s
+    return h
+
+
+@numba.njit(cache=True)
+def _apply_taps(y, h, half, out):
+    """``out[i] = sum_k h[k + half] y[i - k]`` (k = -half .. half, in that order) inside,
+    ``y`` copied within ``half`` of the ends. Four outputs per pass over the taps (four
+    independent sums, each in the order of one sum per output: the same values)."""
+    n = y.shape[0]
     for i in range(n):
         if i < half or i >= n - half:
             out[i] = y[i]
-            continue
+    i = half
+    while i + 3 < n - half:
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        for k in range(-half, half + 1):
+            hk = h[k + half]
+            a0 += hk * y[i - k]
+            a1 += hk * y[i + 1 - k]
+            a2 += hk * y[i + 2 - k]
+            a3 += hk * y[i + 3 - k]
+        out[i] = a0
+        out[i + 1] = a1
+        out[i + 2] = a2
+        out[i + 3] = a3
+        i += 4
+    while i < n - half:
         acc = 0.0
         for k in range(-half, half + 1):
             acc += h[k + half] * y[i - k]
         out[i] = acc
+        i += 1
 
 
 @numba.njit(cache=True)
@@ -231,6 +263,16 @@ def _delay(y, t0, delta, causal, out):
         _causal_delay(y, t0, delta, out)
     else:
         _frac_delay(y, delta, SHIFT_HALF, out)
+
+
+@numba.njit(cache=True)
+def _delay_taps(y, t0, delta, causal, h, out):
+    """:func:`_delay` with the sinc taps of ``delta`` given (``_sinc_taps(delta,
+    SHIFT_HALF)``, computed once for a delay every pick uses; unused when causal)."""
+    if causal:
+        _causal_delay(y, t0, delta, out)
+    else:
+        _apply_taps(y, h, SHIFT_HALF, out)
 
 
 @numba.njit(cache=True)
@@ -344,14 +386,20 @@ def _uncertainty_kernel(
     out_bmean,
     out_alt,
     out_dd,
-    shift_u,
+    shift_st,
+    n_noisy,
+    nu,
     out_nb,
 ):
     """Per window j (onset at ``na``): shape spread, mean LS error, bootstrap spread,
     and the half-height crossing of the unshifted window minus its own pick
     (``out_alt``, samples); ``out_dd``: how far two half-sample delays by the onset
-    model land from the exact one-sample shift of the recorded onset (sum of squares)."""
+    model land from the exact one-sample shift of the recorded onset (sum of squares).
+    The first ``n_noisy`` shifts are re-picked with the local background added, drawn
+    from pick j's stream ``shift_st[j]`` (:mod:`acoustics.streams`), ``nu`` uniforms per
+    shift (of which only those :func:`_add_background` reads are drawn)."""
     m, L = Y.shape
+    ub = np.zeros(nu)
     ons = np.empty(1, dtype=np.int64)
     pv = np.empty(1, dtype=np.int64)
     fl = np.empty(1)
@@ -365,6 +413,11 @@ def _uncertainty_kernel(
     ns = shifts.shape[0]
     nb = boot_delta.shape[1]
     ons[0] = na
+    # the sinc taps of the delays every pick uses (half a sample, the shifts), once
+    h_half = _sinc_taps(0.5, SHIFT_HALF)
+    h_shift = np.empty((ns, 2 * SHIFT_HALF + 1))
+    for s in range(ns):
+        h_shift[s] = _sinc_taps(shifts[s], SHIFT_HALF)
     for j in range(m):
         pv[0] = prev[j]
         fl[0] = floor[j]
@@ -411,8 +464,8 @@ def _uncertainty_kernel(
             out_alt[j, 0] = t[0] - t_ref
         # how well the onset model reproduces this onset: two half-sample delays against
         # the exact one-sample shift of the recorded samples, over the fit's support
-        _delay(y, t0w[j], 0.5, causal, yb)
-        _delay(yb, t0w[j] + 0.5, 0.5, causal, yc)
+        _delay_taps(y, t0w[j], 0.5, causal, h_half, yb)
+        _delay_taps(yb, t0w[j] + 0.5, 0.5, causal, h_half, yc)
         acc = 0.0
         for i in range(na - k_pre - 2, na + w_post):
             acc += (yc[i] - y[i - 1]) ** 2
@@ -422,11 +475,15 @@ def _uncertainty_kernel(
         se = 0.0
         q1 = 0.0
         q2 = 0.0
-        nq = shift_u.shape[1]
+        nq = n_noisy
+        # the uniforms _add_background reads: one per block, or two per sample (white)
+        n_u = (L - 1) // block + 1 if nbg >= 2 * block else 2 * L
+        if n_u > nu:
+            n_u = nu
         for s in range(ns):
-            _delay(y, t0w[j], shifts[s], causal, yb)
+            _delay_taps(y, t0w[j], shifts[s], causal, h_shift[s], yb)
             if clip[j] > 0.0:
-                _delay(x, t0w[j], shifts[s], causal, xb)
+                _delay_taps(x, t0w[j], shifts[s], causal, h_shift[s], xb)
             onset._refine_kernel(
                 yb, xb, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
             )
@@ -436,7 +493,8 @@ def _uncertainty_kernel(
             es = e[0] if e[0] < e_cross else e_cross
             se += es * es
             if s < nq:  # the same shifted window with the local background added once more
-                _add_background(yb, bg, shift_u[j, s], block, np.sqrt(floor[j]))
+                streams._uniforms_at(shift_st[j], s * nu, ub, n_u)
+                _add_background(yb, bg, ub, block, np.sqrt(floor[j]))
                 onset._refine_kernel(
                     yb, xb, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f
                 )
@@ -719,12 +777,13 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
     shifts = (np.arange(n_shift) + 0.5) / n_shift - (0.0 if interp == "causal" else 0.5)
     block = max(2, int(round(BLOCK_S * fs)))
     nu = max(2 * L, L // block + 1)
-    # one resample of the local background per shift (the noise-doubled re-picks)
-    shift_u = np.empty((m, n_shift, nu))
-    for j in range(m):
-        shift_u[j] = np.random.default_rng((int(seed), int(origins[j] + na_abs[j]), 1)).random(
-            (n_shift, nu)
-        )
+    # one resample of the local background per shift (the noise-doubled re-picks): pick
+    # j's stream is default_rng((seed, its sample index, 1)), nu uniforms per shift, drawn
+    # in the kernel (acoustics.streams: the same numbers, without a Generator per pick)
+    keys = np.asarray(origins, dtype=np.int64) + np.asarray(na_abs, dtype=np.int64)
+    shift_st = streams.stream_states((int(seed),), keys, (1,))
+    if shift_st is None:  # a negative sample index: numpy's own error
+        np.random.default_rng((int(seed), int(keys.min()), 1))
     if error_method == "bootstrap":
         nb = n_boot
         boot_delta = np.empty((m, nb))
@@ -756,9 +815,12 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
     half = nb // 2 if interp in ("both", "auto") else nb
     geo = (prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len)
 
-    def run(causal, sh, bd, bu, outs, nb_out, su=shift_u):
-        # the noise-doubled re-picks (su) run with the first onset model only
-        _uncertainty_kernel(Y, Xr, lead, t0w, causal, *geo, sh, bd, bu, block, *outs, su, nb_out)
+    def run(causal, sh, bd, bu, outs, nb_out, n_noisy=n_shift):
+        # the noise-doubled re-picks (n_noisy shifts) run with the first onset model only
+        _uncertainty_kernel(
+            Y, Xr, lead, t0w, causal, *geo, sh, bd, bu, block, *outs, shift_st, n_noisy, nu,
+            nb_out,
+        )  # fmt: skip
 
     run(
         interp == "causal",
@@ -782,7 +844,7 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
             boot_u[:, half:],
             (shape2, stat, boot2, mean2, bmean2, np.empty((m, 0)), dd2),
             np.zeros((m, 2)),
-            shift_u[:, :0],
+            0,
         )
         if interp == "auto":
             w = _model_weight(dd, dd2)
