@@ -252,7 +252,7 @@ def _guided_pass(
     floor = amp**2 / 10 ** (imp["snr_dB"].to_numpy() / 10)
 
     def floor_at(tau_s: float) -> float:
-        j = int(np.clip(np.searchsorted(t, tau_s), 1, t.size - 1))
+        j = min(max(int(np.searchsorted(t, tau_s)), 1), t.size - 1)  # np.clip's value
         return float(floor[j - 1] if tau_s - t[j - 1] < t[j] - tau_s else floor[j])
 
     onset_err = bool((err_opts or {}).get("faint_onset_error", False))

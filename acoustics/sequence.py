@@ -267,13 +267,27 @@ def _first_arrivals(
     up to ``min(window_s, 0.3 x flight before it)`` earlier and is not itself in the
     chain, it is the impact and the chain member its echo.
     """
+    return _first_arrivals_kernel(
+        np.asarray(ch, dtype=np.int64),
+        np.asarray(t, dtype=np.float64),
+        np.asarray(a, dtype=np.float64),
+        np.asarray(alive, dtype=np.bool_),
+        float(window_s),
+        float(frac),
+    )
+
+
+@numba.njit(cache=True)
+def _first_arrivals_kernel(ch, t, a, alive, window_s, frac):
+    """:func:`_first_arrivals` on checked arrays (a copy of ``ch``, the members replaced)."""
     ch = ch.copy()
-    in_chain = np.zeros(t.size, dtype=bool)
-    in_chain[ch] = True
+    in_chain = np.zeros(t.size, dtype=np.bool_)
+    for q in range(ch.size):
+        in_chain[ch[q]] = True
     for q in range(ch.size):
         j = ch[q]
         w = window_s if q == 0 else min(window_s, 0.3 * (t[j] - t[ch[q - 1]]))
-        k0 = np.searchsorted(t, t[j] - w, side="left")
+        k0 = np.searchsorted(t, t[j] - w)  # side "left"
         for k in range(k0, j):
             if alive[k] and not in_chain[k] and a[k] >= frac * a[j]:
                 in_chain[j] = False
@@ -283,6 +297,26 @@ def _first_arrivals(
     return ch
 
 
+@numba.njit(cache=True)
+def _median(v):
+    """``numpy.median`` of a 1-D float array, the same value, without its per-call cost.
+
+    The middle of the sorted values, or the mean of the two middle ones, summed and
+    divided as ``numpy.mean`` does (``(0 + ((0 + a) + b)) / 2``: the same sign of a zero);
+    NaN if a value is NaN (or none is given).
+    """
+    n = v.shape[0]
+    if n == 0:
+        return np.nan
+    for i in range(n):
+        if np.isnan(v[i]):
+            return np.nan
+    s = np.sort(v)
+    if n % 2 == 1:
+        return (0.0 + (0.0 + s[n // 2])) / 1.0
+    return (0.0 + ((0.0 + s[n // 2 - 1]) + s[n // 2])) / 2.0
+
+
 def _merge_missed(chains: list, t: np.ndarray, log_tol: float, min_length: int) -> list:
     """Join consecutive chains that one missed impact between them explains."""
     out: list = []
@@ -290,7 +324,7 @@ def _merge_missed(chains: list, t: np.ndarray, log_tol: float, min_length: int) 
         if out and len(out[-1]) >= min_length and len(c) >= min_length:
             p = out[-1]
             dp = np.diff(t[p])
-            rho = float(np.median(dp[1:] / dp[:-1]))
+            rho = float(_median(dp[1:] / dp[:-1]))
             gap = t[c[0]] - t[p[-1]]
             d_next = t[c[1]] - t[c[0]]
             ok1 = abs(np.log(gap / dp[-1] / (rho * (1 + rho)))) < log_tol
@@ -304,10 +338,10 @@ def _merge_missed(chains: list, t: np.ndarray, log_tol: float, min_length: int) 
 
 def _plausible(t: np.ndarray, max_eps_mad: float) -> bool:
     eps = np.diff(t)[1:] / np.diff(t)[:-1]
-    med = float(np.median(eps))
+    med = float(_median(eps))
     if med > 1.2 or abs(med - 1.0) < 2e-3:  # flights that do not shrink: a periodic sound
         return False
-    return eps.size < 2 or float(np.median(np.abs(eps - med))) <= max_eps_mad * (
+    return eps.size < 2 or float(_median(np.abs(eps - med))) <= max_eps_mad * (
         1.0 if eps.size > 2 else 0.5
     )
 
@@ -402,11 +436,10 @@ def track_sequences(
         )
         if ch.size >= min_length:  # second pass: reward flight ratios near the chain's median
             lr = np.log(np.diff(ts[ch])[1:] / np.diff(ts[ch])[:-1])
-            rho = float(np.exp(np.median(lr)))
+            rho = float(np.exp(_median(lr)))
             # tolerance from the chain's own scatter (robust: 5 x the MAD-sigma of ln r)
-            tol = float(
-                np.clip(5 * 1.4826 * np.median(np.abs(lr - np.median(lr))), MIN_LOG_TOL, log_tol)
-            )
+            mad = 5 * 1.4826 * _median(np.abs(lr - _median(lr)))
+            tol = float(min(max(mad, MIN_LOG_TOL), log_tol))  # (np.clip's value, NaN kept)
             ch = _chain_kernel(
                 ts,
                 ws,

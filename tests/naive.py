@@ -422,3 +422,48 @@ def window_statistic(y, f0, a0, b0, p_max, gap_max, scales, lag, trim):
         if pfa < best[0]:
             best = (pfa, s_max, m)
     return p, best[1], best[2], best[0]
+
+
+# ----------------------------------------------------------- acoustics.uncertainty
+
+
+def apply_taps(y, h, half):
+    """``uncertainty._apply_taps``: one sum per output, taps k = -half .. half in order."""
+    n = len(y)
+    out = np.array(y, dtype=float)
+    for i in range(half, n - half):
+        acc = 0.0
+        for k in range(-half, half + 1):
+            acc += h[k + half] * y[i - k]
+        out[i] = acc
+    return out
+
+
+def sinc_taps(delta, half):
+    """``uncertainty._sinc_taps``: Blackman-windowed sinc taps of a delay, summing to 1."""
+    u = np.arange(-half, half + 1) - delta
+    h = np.sinc(u) * (
+        0.42 + 0.5 * np.cos(np.pi * u / (half + 1)) + 0.08 * np.cos(2 * np.pi * u / (half + 1))
+    )
+    return h / h.sum()
+
+
+# ----------------------------------------------------------- acoustics.sequence
+
+
+def first_arrivals(ch, t, a, alive, window_s=0.015, frac=0.5):
+    """``sequence._first_arrivals`` as it was written in Python (before its kernel)."""
+    ch = np.array(ch, dtype=np.int64)
+    in_chain = np.zeros(len(t), dtype=bool)
+    in_chain[ch] = True
+    for q in range(ch.size):
+        j = ch[q]
+        w = window_s if q == 0 else min(window_s, 0.3 * (t[j] - t[ch[q - 1]]))
+        k0 = np.searchsorted(t, t[j] - w, side="left")
+        for k in range(k0, j):
+            if alive[k] and not in_chain[k] and a[k] >= frac * a[j]:
+                in_chain[j] = False
+                in_chain[k] = True
+                ch[q] = k
+                break
+    return ch

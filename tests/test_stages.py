@@ -590,3 +590,74 @@ def test_warm_up_loads_the_stage_kernels():
         refine._peak_kernel,
     ):
         assert kernel.signatures, kernel
+
+
+# ------------------------------------------------ kernels of the speed-up (issues 9/10)
+
+
+@pytest.mark.parametrize("p", [2, 3, 4, 5, 7, 8, 16, 17, 20, 64])
+@pytest.mark.parametrize("length", [0, 1, 2, 3, 5, 64, 144, 300])
+def test_autocorr_four_lags_per_pass_equals_naive(p, length):
+    """``_autocorr`` (four lags per pass) sums every lag in the naive order: equal."""
+    y = np.random.default_rng(p * 1000 + length).normal(size=length + 80)
+    ac = np.zeros(p + 1)
+    _autocorr(y, 70, 70 + length, p, ac)
+    ref = naive.autocorrelation(y, 70, 70 + length, p)
+    assert np.array_equal(ac, np.asarray(ref, dtype=float))
+
+
+@pytest.mark.parametrize("cut_Hz, fs", [(1000.0, 48000.0), (80.0, 48000.0), (20.0, 8000.0)])
+@pytest.mark.parametrize("n", [1, 7, 4800])
+def test_sos_filter_equals_scipy(rng, cut_Hz, fs, n):
+    from scipy import signal
+
+    sos = characteristic._highpass_sos(cut_Hz, fs)
+    x = rng.normal(size=n) * 10.0 ** rng.uniform(-6, 0)
+    assert np.array_equal(characteristic.sos_filter(x, sos), signal.sosfilt(sos, x))
+    band = signal.butter(3, [300.0, 3000.0], btype="band", fs=48000.0, output="sos")
+    assert np.array_equal(characteristic.sos_filter(x, band), signal.sosfilt(band, x))
+
+
+@pytest.mark.parametrize("n", [1, 33, 34, 35, 36, 37, 229])
+@pytest.mark.parametrize("delta", [0.0, 0.125, 0.5, 0.875])
+def test_sinc_delay_equals_naive(rng, n, delta):
+    """Four outputs per pass over the taps: each summed in the naive order (equal); the
+    taps as numpy computes them to 1e-12."""
+    from acoustics import uncertainty
+
+    half = uncertainty.SHIFT_HALF
+    y = rng.normal(size=n)
+    h = uncertainty._sinc_taps(delta, half)
+    close(h, naive.sinc_taps(delta, half), 1e-12)
+    out = np.empty(n)
+    uncertainty._apply_taps(y, h, half, out)
+    assert np.array_equal(out, naive.apply_taps(y, h, half))
+    uncertainty._frac_delay(y, delta, half, out)
+    assert np.array_equal(out, naive.apply_taps(y, h, half))
+
+
+def test_median_equals_numpy(rng):
+    from acoustics import sequence
+
+    for n in list(range(1, 30)) * 20:
+        v = rng.normal(size=n) * 10.0 ** rng.uniform(-300, 300)
+        if rng.random() < 0.3:
+            v[rng.integers(0, n, 2)] = rng.choice([0.0, -0.0])
+        if rng.random() < 0.05:
+            v[:] = -0.0
+        if rng.random() < 0.05:
+            v[rng.integers(0, n)] = np.nan
+        a, b = np.median(v), sequence._median(v)
+        assert (np.isnan(a) and np.isnan(b)) or np.float64(a).tobytes() == np.float64(b).tobytes()
+
+
+def test_first_arrivals_equals_naive(rng):
+    from acoustics import sequence
+
+    for _ in range(200):
+        t = np.sort(rng.uniform(0, 2.0, 60))
+        a = 10.0 ** rng.uniform(-2, 0, 60)
+        alive = rng.random(60) < 0.9
+        ch = np.sort(rng.choice(60, 12, replace=False))
+        got = sequence._first_arrivals(ch, t, a, alive, window_s=0.05)
+        assert np.array_equal(got, naive.first_arrivals(ch, t, a, alive, window_s=0.05))
