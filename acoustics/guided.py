@@ -85,6 +85,7 @@ import math
 import statistics
 from collections.abc import Callable
 
+import numba
 import numpy as np
 from scipy import special
 
@@ -377,6 +378,93 @@ def _next_member(t, used, tp, half):
     return min(cand, key=lambda j: abs(t[j] - tp))
 
 
+@numba.njit(cache=True)
+def _error_power(e, trim, trim_mean):
+    """``(s2, c)``: the mean of the lowest ``trim`` share of ``e^2`` over ``trim_mean`` and
+    ``[0, cumsum(e^2 / s2)]`` (empty where ``s2`` is 0), as numpy computes them
+    (``np.sort(e2)[:k].mean()``: numpy's pairwise sum; ``np.cumsum``: in order)."""
+    n = e.shape[0]
+    e2 = e * e
+    k = int(trim * n)
+    s2 = (0.0 + _pairwise_sum(np.sort(e2), 0, k)) / k / trim_mean if k > 0 else 0.0
+    if not s2 > 0:
+        return s2, np.zeros(0)
+    c = np.empty(n + 1)
+    c[0] = 0.0
+    if n:
+        c[1] = e2[0] / s2
+    for i in range(1, n):
+        c[i + 1] = c[i] + e2[i] / s2
+    return s2, c
+
+
+@numba.njit(cache=True)
+def _pairwise_sum(a, lo, n):
+    """``a[lo:lo + n]`` summed in numpy's order (``pairwise_sum`` of its add reduction:
+    blocks of <= 128 with 8 accumulators, larger ranges split in two halves whose sums
+    are added; a mean adds the sum to 0). The halves are walked with a stack (numba
+    does not cache recursive functions)."""
+    s_lo = np.empty(64, dtype=np.int64)
+    s_n = np.empty(64, dtype=np.int64)
+    s_stage = np.empty(64, dtype=np.int64)
+    vals = np.empty(64)
+    top = 0
+    nv = 0
+    s_lo[0], s_n[0], s_stage[0] = lo, n, 0
+    while top >= 0:
+        b, m, stage = s_lo[top], s_n[top], s_stage[top]
+        if m <= 128:
+            vals[nv] = _block_sum(a, b, m)
+            nv += 1
+            top -= 1
+            continue
+        m2 = m // 2
+        m2 -= m2 % 8
+        if stage == 0:  # the first half
+            s_stage[top] = 1
+            top += 1
+            s_lo[top], s_n[top], s_stage[top] = b, m2, 0
+        elif stage == 1:  # then the second
+            s_stage[top] = 2
+            top += 1
+            s_lo[top], s_n[top], s_stage[top] = b + m2, m - m2, 0
+        else:  # both summed: their sum
+            vals[nv - 2] = vals[nv - 2] + vals[nv - 1]
+            nv -= 1
+            top -= 1
+    return vals[0]
+
+
+@numba.njit(cache=True)
+def _block_sum(a, lo, n):
+    """numpy's ``pairwise_sum`` of at most 128 values: in order below 8, else 8
+    accumulators, combined as ((0+1)+(2+3))+((4+5)+(6+7)), then the rest in order."""
+    if n < 8:
+        res = -0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        j = lo + i
+        r0 += a[j]
+        r1 += a[j + 1]
+        r2 += a[j + 2]
+        r3 += a[j + 3]
+        r4 += a[j + 4]
+        r5 += a[j + 5]
+        r6 += a[j + 6]
+        r7 += a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
+
+
 class WindowSearch:
     """The guided test in one window of a recording (module docstring).
 
@@ -484,14 +572,12 @@ class WindowSearch:
         # the prediction error (FIR: lfilter's own path for a = 1, without its overhead)
         yy = y[f0 - p :]
         e = np.convolve(np.concatenate(([1.0], -coef[1:])), yy)[p : yy.size]
-        e2 = e * e  # e[k] is the error at y[f0 + k]
         # the background's error power: mean of the lowest 90 % of e^2 (robust to the
-        # onset inside the window), over the fit, the gap, the window and what follows
-        z = np.sort(e2)[: int(TRIM * e2.size)]
-        s2 = float(z.mean()) / _TRIM_MEAN if z.size else 0.0
+        # onset inside the window), over the fit, the gap, the window and what follows;
+        # c: the cumulative sum of e^2 / s2 from 0 (e[k] is the error at y[f0 + k])
+        s2, c = _error_power(e, TRIM, _TRIM_MEAN)
         if not s2 > 0:
             return None
-        c = np.concatenate([[0.0], np.cumsum(e2 / s2)])
         k0, k1 = a0 - f0, b0 - f0 + self.lag
         best = (2.0, 0, 0.0, self.m_pick)
         scales = self.m if scales is None else scales

@@ -281,12 +281,18 @@ class _ChunkedReader:
 
     The guided pass reads a few hundred short, overlapping, mostly increasing windows;
     each chunk is decoded once instead of once per window (memory: ``keep * chunk``
-    samples, whatever the recording's length).
+    samples, whatever the recording's length). ``preload``: ``(start, x)``, samples
+    ``[start, start + len(x))`` decoded already (the first pass's last block), from which
+    the windows inside it are read without decoding them again (the same values: the
+    samples are lossless).
     """
 
-    def __init__(self, read, n_samples: int, *, chunk: int = 1 << 16, keep: int = 8):
+    def __init__(self, read, n_samples: int, *, chunk: int = 1 << 16, keep: int = 8, preload=None):
         self._read, self.n, self.chunk, self.keep = read, int(n_samples), int(chunk), int(keep)
         self._cache: dict[int, np.ndarray] = {}
+        self._pre_lo, self._pre = 0, np.zeros(0)
+        if preload is not None:
+            self._pre_lo, self._pre = int(preload[0]), np.asarray(preload[1], dtype=np.float64)
 
     def _get(self, k: int) -> np.ndarray:
         c = self._cache.pop(k, None)
@@ -302,6 +308,8 @@ class _ChunkedReader:
         lo, hi = max(0, int(lo)), min(self.n, int(hi))
         if hi <= lo:
             return np.zeros(0)
+        if self._pre_lo <= lo and hi <= self._pre_lo + self._pre.size:
+            return self._pre[lo - self._pre_lo : hi - self._pre_lo].copy()
         k0, k1 = lo // self.chunk, (hi - 1) // self.chunk
         if k0 == k1:
             return self._get(k0)[lo - k0 * self.chunk : hi - k0 * self.chunk].copy()
@@ -554,8 +562,8 @@ def analyse_recording(
         **detector_opts,
     )
     det = plan.detector()
-    parts, n_total = [], 0
-    for _k, part, n_end, _last in detect_blocks(plan, det):
+    parts, n_total, last_block = [], 0, []
+    for _k, part, n_end, _last in detect_blocks(plan, det, keep=last_block):
         parts.append(part)
         n_total = max(n_total, n_end)
     return finish_recording(
@@ -567,6 +575,7 @@ def analyse_recording(
         launch_speed_from_dtau=launch_speed_from_dtau,
         speed_variants=speed_variants,
         t0=t0,
+        samples=last_block[0] if last_block else None,
     )
 
 
@@ -684,7 +693,9 @@ def plan_recording(
     )
 
 
-def detect_blocks(plan: RecordingPlan, det: RecordingDetector, first: int = 0, stop=None):
+def detect_blocks(
+    plan: RecordingPlan, det: RecordingDetector, first: int = 0, stop=None, *, keep=None
+):
     """Detect block by block from block ``first`` (to ``stop`` or the end) with ``det``.
 
     Yields ``(k, impacts, n_end, is_last)`` per block ``k``: the impacts triggered in its
@@ -695,6 +706,8 @@ def detect_blocks(plan: RecordingPlan, det: RecordingDetector, first: int = 0, s
     (:class:`RecordingDetector`) from block to block, so blocks must
     come in order; started at ``first > 0`` with a fresh detector, the result equals the
     serial one only where the state agrees (see :mod:`bouncelab.archive`).
+    ``keep``: a list that holds ``(start, samples)`` of the latest block (for
+    :func:`finish_recording`'s ``samples``).
     """
     blocks = io.iter_blocks(
         plan.path,
@@ -722,6 +735,8 @@ def detect_blocks(plan: RecordingPlan, det: RecordingDetector, first: int = 0, s
         )
         if len(part):
             det.last_pick_s = float(part["tau_s"].iloc[-1])
+        if keep is not None:
+            keep[:] = [(start, x)]
         yield k, part, start + x.size, last
 
 
@@ -735,12 +750,16 @@ def finish_recording(
     launch_speed_from_dtau=None,
     speed_variants=(),
     t0: float | None = None,
+    samples=None,
 ) -> tuple[pd.DataFrame, dict]:
     """Impact table and summary from the per-block detections of :func:`detect_blocks`.
 
     ``det`` is the detector after the last block, ``n_total`` the frames decoded,
     ``t0`` the :func:`time.perf_counter` at the start (for ``elapsed_s``); the speed
-    options as :func:`analyse_recording`.
+    options as :func:`analyse_recording`. ``samples``: ``(start, x)``, samples of the
+    analysed channel decoded already (the last block, ``detect_blocks(..., keep=)``); the
+    guided pass reads its windows inside them from there instead of decoding them again
+    (lossless recordings only; the result is the same).
     """
     t0 = time.perf_counter() if t0 is None else t0
     settings, info, cut = plan.settings, plan.info, plan.cut
@@ -752,7 +771,7 @@ def finish_recording(
     # same result however the blocks were detected (serially or in segments)
     with io.SegmentReader(plan.path, plan.channel, info) as seg_read:
         # lossless samples are the same however they are read: read them in chunks once
-        read = _ChunkedReader(seg_read, n_total) if plan.exact_reads else seg_read
+        read = _ChunkedReader(seg_read, n_total, preload=samples) if plan.exact_reads else seg_read
         imp, labels = _guided_pass(
             imp, det, read, n_total, plan.seq_opts, method=plan.method, err_opts=plan.err_opts
         )

@@ -661,3 +661,16 @@ def test_first_arrivals_equals_naive(rng):
         ch = np.sort(rng.choice(60, 12, replace=False))
         got = sequence._first_arrivals(ch, t, a, alive, window_s=0.05)
         assert np.array_equal(got, naive.first_arrivals(ch, t, a, alive, window_s=0.05))
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 8, 9, 127, 128, 129, 300, 1960, 5000])
+def test_guided_error_power_equals_numpy(rng, n):
+    """``guided._error_power``: numpy's trimmed mean (pairwise sum) and cumsum, equal."""
+    e = rng.normal(size=n) * 10.0 ** rng.uniform(-8, 2)
+    s2, c = guided._error_power(e, guided.TRIM, guided._TRIM_MEAN)
+    e2 = e * e
+    z = np.sort(e2)[: int(guided.TRIM * e2.size)]
+    s2_ref = float(z.mean()) / guided._TRIM_MEAN if z.size else 0.0
+    assert s2 == s2_ref
+    if s2_ref > 0:
+        assert np.array_equal(c, np.concatenate([[0.0], np.cumsum(e2 / s2_ref)]))
