@@ -82,7 +82,6 @@ joins the pieces of a drop that the tracker split at a missed impact.
 from __future__ import annotations
 
 import math
-import statistics
 from collections.abc import Callable
 
 import numba
@@ -134,16 +133,16 @@ def _predict(times: list, resolve_s: float):
     Plain Python on at most 12 times (called once per step of a walk: numpy's per-call
     cost would dominate).
     """
-    tt = times[-12:]
+    tt = [float(v) for v in times[-12:]]  # (numpy scalars: the same values, slower)
     d = [b - a for a, b in zip(tt[:-1], tt[1:], strict=True)]
     lr = [math.log(b / a) for a, b in zip(d[:-1], d[1:], strict=True)]
     if not lr:
         return None
-    eps_hat = math.exp(statistics.median(lr[-5:]))
+    eps_hat = math.exp(_median(lr[-5:]))
     tail = lr[-20:]
     if len(tail) >= 3:
-        med = statistics.median(tail)
-        sig = 1.4826 * statistics.median([abs(v - med) for v in tail])
+        med = _median(tail)
+        sig = 1.4826 * _median([abs(v - med) for v in tail])
     else:
         sig = 0.05
     sig = max(sig, 0.01)
@@ -152,6 +151,13 @@ def _predict(times: list, resolve_s: float):
         return None
     half = min(max(WINDOW_SIGMA * sig * flight, 5e-4), 0.3 * flight)
     return times[-1] + flight, half, flight, eps_hat
+
+
+def _median(v: list) -> float:
+    """``statistics.median`` of a short list of floats (the same value, less overhead)."""
+    v = sorted(v)
+    i = len(v) // 2
+    return v[i] if len(v) % 2 else (v[i - 1] + v[i]) / 2
 
 
 def walk_chains(
@@ -201,6 +207,7 @@ def walk_chains(
             continue
         members = [(t[j], ("d", int(j))) for j in m[:3]]
         rest = [int(j) for j in m[3:]]
+        rest_a = np.asarray(rest, dtype=np.int64)
         used[m[:3]] = True
         _walk_back(t, used, members, [t[j] for j in m])
         times = [c[0] for c in members]  # the members and the unheard bounces between them
@@ -238,7 +245,7 @@ def walk_chains(
                 times.append(hit["tau_s"])
                 continue
             skip, added = 0, False
-            later = [j for j in rest if not used[j] and t[j] > times[-1]]
+            later = _first_later(rest_a, used, t, float(times[-1]))  # [j] or []
             while step is None and not added and skip < MAX_SKIP:
                 # a bounce not heard at all: the one after it, with a wider window, in
                 # the first pass's detections and then by the test (prev: the last heard)
@@ -370,12 +377,41 @@ def _walk_back(t, used, members: list, chain_t: list) -> None:
         back.append(-t[j])
 
 
+def _first_later(rest, used, t, after_s) -> list:
+    """``[j for j in rest if not used[j] and t[j] > after_s][:1]``: the walk uses only the
+    first of these."""
+    j = _first_later_kernel(rest, used, t, after_s)
+    return [] if j < 0 else [int(j)]
+
+
+@numba.njit(cache=True)
+def _first_later_kernel(rest, used, t, after_s):
+    for j in rest:
+        if not used[j] and t[j] > after_s:
+            return j
+    return -1
+
+
 def _next_member(t, used, tp, half):
-    lo, hi = np.searchsorted(t, [tp - half, tp + half])
-    cand = [j for j in range(lo, hi) if not used[j]]
-    if not cand:
-        return None
-    return min(cand, key=lambda j: abs(t[j] - tp))
+    """The unused detection in ``tp +- half`` nearest to ``tp`` (the first of equals), or
+    None (``t`` sorted)."""
+    j = _nearest_unused(t, used, float(tp - half), float(tp + half), float(tp))
+    return None if j < 0 else int(j)
+
+
+@numba.njit(cache=True)
+def _nearest_unused(t, used, lo_s, hi_s, tp):
+    lo = np.searchsorted(t, lo_s)  # side "left", as the bounds were searched before
+    hi = np.searchsorted(t, hi_s)
+    best = -1
+    bd = 0.0
+    for j in range(lo, hi):
+        if not used[j]:
+            d = abs(t[j] - tp)
+            if best < 0 or d < bd:
+                best = j
+                bd = d
+    return best
 
 
 @numba.njit(cache=True)
