@@ -88,6 +88,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 import pandas as pd
 
@@ -379,16 +380,10 @@ class BlockDetector:
         # stage 3: sample-level AIC pick around each trigger (back .. forward window)
         ons = np.empty(trig.size, dtype=np.int64)
         prev = np.empty(trig.size, dtype=np.int64)
-        last = self._last_onset - start
-        for j, k in enumerate(trig):
-            lo = max(int(k - g["nb"]) * hop, 0, int(last) + 4)
-            hi = min(int(k + g["nf"]) * hop, n)
-            if src[j] >= 0:  # inside a ring-down: the prediction error spikes at the onset
-                ons[j] = max(int(src[j]) - 1, lo)
-            else:
-                ons[j] = aic_pick(y, lo, hi) if hi - lo > 8 else k * hop
-            prev[j] = last
-            last = ons[j]
+        _sample_picks(
+            y, np.asarray(trig, dtype=np.int64), np.asarray(src, dtype=np.int64),
+            int(g["nb"]), int(g["nf"]), hop, int(self._last_onset - start), ons, prev,
+        )  # fmt: skip
         if self.clip_level is None:
             # a flat top: >= 3 samples within 0.1 % of the peak value
             clip = 0.999 * peak if n_top >= 3 else 0.0
@@ -517,6 +512,25 @@ class BlockDetector:
         t[ok] = tx
         err[ok] = lerr[ok]
         flag[~ok] |= 8
+
+
+@numba.njit(cache=True)
+def _sample_picks(y, trig, src, nb, nf, hop, last, ons, prev):
+    """Stage 3 of :meth:`BlockDetector.process`: per trigger hop ``trig[j]`` the AIC pick
+    (:func:`acoustics.changepoint.aic_pick`) from the back window to the forward window,
+    after the previous pick + 4; inside a ring-down (``src[j] >= 0``) the sample before
+    the predictor's error spike. ``prev[j]``: the pick before (``last`` for the first)."""
+    n = y.shape[0]
+    for j in range(trig.shape[0]):
+        k = trig[j]
+        lo = max((k - nb) * hop, 0, last + 4)
+        hi = min((k + nf) * hop, n)
+        if src[j] >= 0:  # inside a ring-down: the prediction error spikes at the onset
+            ons[j] = max(src[j] - 1, lo)
+        else:
+            ons[j] = _aic_kernel(y, lo, hi) if hi - lo > 8 else k * hop
+        prev[j] = last
+        last = ons[j]
 
 
 def _empty_table() -> pd.DataFrame:

@@ -361,6 +361,17 @@ def _add_background(yb, bg, u, block, sig):
 
 
 @numba.njit(cache=True)
+def _gather_windows(x, starts, out):
+    """``out[j, i] = x[starts[j] + i]`` where that is inside ``x`` (``out`` zeroed)."""
+    n = x.shape[0]
+    for j in range(out.shape[0]):
+        for i in range(out.shape[1]):
+            k = starts[j] + i
+            if 0 <= k < n:
+                out[j, i] = x[k]
+
+
+@numba.njit(cache=True)
 def _uncertainty_kernel(
     Y,
     X,
@@ -735,9 +746,8 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
     m = tau.size
     na_abs = np.floor(tau * fs).astype(np.int64)
     # windows of the raw signal, zero outside it (the detector's filter starts from rest)
-    idx = (na_abs - lead - warm)[:, None] + np.arange(warm + L)[None, :]
-    inside = (idx >= 0) & (idx < x.size)
-    Xw = np.where(inside, x[np.clip(idx, 0, max(x.size - 1, 0))], 0.0)
+    Xw = np.zeros((m, warm + L))
+    _gather_windows(x, na_abs - lead - warm, Xw)
     prev_abs = np.empty(m, dtype=np.int64)
     prev_abs[1:] = np.floor(tau[:-1] * fs).astype(np.int64)
     prev_abs[0] = -(10**15) if before_s is None else int(np.floor(before_s * fs))

@@ -467,3 +467,29 @@ def first_arrivals(ch, t, a, alive, window_s=0.015, frac=0.5):
                 ch[q] = k
                 break
     return ch
+
+
+def sample_picks(y, trig, src, nb, nf, hop, last):
+    """``onset._sample_picks``: the loop of ``BlockDetector.process`` as it was written."""
+    n = len(y)
+    ons, prev = [], []
+    for j, k in enumerate(trig):
+        lo = max(int(k - nb) * hop, 0, int(last) + 4)
+        hi = min(int(k + nf) * hop, n)
+        if src[j] >= 0:
+            o = max(int(src[j]) - 1, lo)
+        else:
+            o = aic_pick(y, lo, hi) if hi - lo > 8 else k * hop
+        prev.append(last)
+        ons.append(o)
+        last = o
+    return np.array(ons, dtype=np.int64), np.array(prev, dtype=np.int64)
+
+
+def next_member(t, used, tp, half):
+    """``guided._next_member`` as it was written (numpy bounds, Python minimum)."""
+    lo, hi = np.searchsorted(t, [tp - half, tp + half])
+    cand = [j for j in range(lo, hi) if not used[j]]
+    if not cand:
+        return None
+    return min(cand, key=lambda j: abs(t[j] - tp))

@@ -674,3 +674,47 @@ def test_guided_error_power_equals_numpy(rng, n):
     assert s2 == s2_ref
     if s2_ref > 0:
         assert np.array_equal(c, np.concatenate([[0.0], np.cumsum(e2 / s2_ref)]))
+
+
+def test_sample_picks_equal_naive(rng):
+    y = rng.normal(size=6000) * np.repeat(10.0 ** rng.uniform(-2, 0, 60), 100)
+    hop = 12
+    trig = np.sort(rng.choice(np.arange(5, 490), 40, replace=False)).astype(np.int64)
+    src = np.where(rng.random(40) < 0.3, trig * hop + rng.integers(0, 12, 40), -1)
+    for last in (-(10**15), 100, 3000):
+        ons = np.empty(40, dtype=np.int64)
+        prev = np.empty(40, dtype=np.int64)
+        onset._sample_picks(y, trig, src, 4, 2, hop, last, ons, prev)
+        ref_ons, ref_prev = naive.sample_picks(y, trig, src, 4, 2, hop, last)
+        assert np.array_equal(ons, ref_ons) and np.array_equal(prev, ref_prev)
+
+
+def test_gather_windows_equals_fancy_indexing(rng):
+    from acoustics import uncertainty
+
+    x = rng.normal(size=500)
+    starts = np.array([-50, -3, 0, 10, 480, 499, 520], dtype=np.int64)
+    out = np.zeros((starts.size, 40))
+    uncertainty._gather_windows(x, starts, out)
+    idx = starts[:, None] + np.arange(40)[None, :]
+    ref = np.where((idx >= 0) & (idx < x.size), x[np.clip(idx, 0, x.size - 1)], 0.0)
+    assert np.array_equal(out, ref)
+
+
+def test_walk_searches_equal_naive(rng):
+    for _ in range(300):
+        t = np.sort(rng.uniform(0, 1, 50))
+        t[rng.integers(0, 49)] = t[rng.integers(0, 49)]  # ties
+        t.sort()
+        used = rng.random(50) < 0.4
+        tp, half = rng.uniform(-0.1, 1.1), rng.uniform(0.0, 0.2)
+        assert guided._next_member(t, used, tp, half) == naive.next_member(t, used, tp, half)
+        rest = np.sort(rng.choice(50, 20, replace=False)).astype(np.int64)
+        after = rng.uniform(0, 1)
+        ref = [int(j) for j in rest if not used[j] and t[j] > after][:1]
+        assert guided._first_later(rest, used, t, after) == ref
+    for n in range(1, 12):
+        v = list(rng.normal(size=n))
+        import statistics
+
+        assert guided._median(v) == statistics.median(v)
