@@ -601,7 +601,7 @@ class WindowSearch:
         if p < 2 or f0 < p:
             return None
         seg = y[f0 : a0 - gap]
-        ac = np.array([seg[q:] @ seg[: seg.size - q] for q in range(p + 1)])
+        ac = np.array([np.dot(seg[q:], seg[: seg.size - q]) for q in range(p + 1)])  # (BLAS, as @)
         if not ac[0] > 0:
             return None
         coef, _ = onset._levinson(ac, p)

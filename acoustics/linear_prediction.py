@@ -236,7 +236,6 @@ def _autocorr4(y, s0, s1, ac):
 def _levinson(r, p):
     """AR coefficients a[1..p] (x[n] ~ sum a_j x[n-j]) and the prediction-error power."""
     a = np.zeros(p + 1)
-    tmp = np.zeros(p + 1)
     err = r[0]
     if err <= 0.0:
         return a, 0.0
@@ -245,10 +244,16 @@ def _levinson(r, p):
         for j in range(1, i):
             acc -= a[j] * r[i - j]
         k = acc / err
-        for j in range(1, i):
-            tmp[j] = a[j] - k * a[i - j]
-        for j in range(1, i):
-            a[j] = tmp[j]
+        # a[j] - k a[i - j] for j = 1 .. i - 1, in place: j and i - j updated together
+        # from their old values (the same operations as through a copy)
+        for j in range(1, i // 2 + 1):
+            aj = a[j]
+            ai = a[i - j]
+            if j == i - j:
+                a[j] = aj - k * ai
+            else:
+                a[j] = aj - k * ai
+                a[i - j] = ai - k * aj
         a[i] = k
         err *= 1.0 - k * k
         if err <= 0.0:

@@ -110,9 +110,10 @@ from __future__ import annotations
 import numba
 import numpy as np
 import pandas as pd
-from scipy import signal, stats
+from scipy import stats
 
 from acoustics import onset, streams
+from acoustics.characteristic import _sos_kernel
 from model.errors import ParameterError
 
 __all__ = [
@@ -358,6 +359,15 @@ def _add_background(yb, bg, u, block, sig):
             u1 = u[(2 * i) % u.shape[0]]
             u2 = u[(2 * i + 1) % u.shape[0]]
             yb[i] += sig * np.sqrt(-2.0 * np.log(1.0 - u1)) * np.cos(2 * np.pi * u2)
+
+
+@numba.njit(cache=True)
+def _sos_rows(X, sos):
+    """``scipy.signal.sosfilt(sos, X, axis=1)`` (each row from rest, the same values)."""
+    Y = np.empty_like(X)
+    for j in range(X.shape[0]):
+        _sos_kernel(X[j], sos, Y[j])
+    return Y
 
 
 @numba.njit(cache=True)
@@ -767,7 +777,7 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
     w_post, k_pre, p, lpc_len = (geom[k] for k in ("w_post", "k_pre", "p", "lpc_len"))
     lead, warm, L = geom["lead"], geom["warm"], geom["L"]
     sos = onset._highpass_sos(st.highpass_Hz, fs)
-    Y = np.ascontiguousarray(signal.sosfilt(sos, Xw, axis=1)[:, warm:])
+    Y = np.ascontiguousarray(_sos_rows(Xw, sos)[:, warm:])  # scipy's sosfilt per row
     Xr = np.ascontiguousarray(Xw[:, warm:])
     prev = np.maximum(prev_abs - (na_abs - lead), -(10**9))
     if noise_power is None:

@@ -493,3 +493,26 @@ def next_member(t, used, tp, half):
     if not cand:
         return None
     return min(cand, key=lambda j: abs(t[j] - tp))
+
+
+def levinson_recursion(r, p):
+    """``linear_prediction._levinson`` as it was written (through a copy of ``a``)."""
+    a = np.zeros(p + 1)
+    tmp = np.zeros(p + 1)
+    err = float(r[0])
+    if err <= 0.0:
+        return a, 0.0
+    for i in range(1, p + 1):
+        acc = float(r[i])
+        for j in range(1, i):
+            acc -= a[j] * r[i - j]
+        k = acc / err
+        for j in range(1, i):
+            tmp[j] = a[j] - k * a[i - j]
+        a[1:i] = tmp[1:i]
+        a[i] = k
+        err *= 1.0 - k * k
+        if err <= 0.0:
+            err = 1e-300
+            break
+    return a, err

@@ -718,3 +718,22 @@ def test_walk_searches_equal_naive(rng):
         import statistics
 
         assert guided._median(v) == statistics.median(v)
+
+
+@pytest.mark.parametrize("p", [1, 2, 3, 4, 5, 16, 17, 33])
+def test_levinson_in_place_equals_the_recursion_through_a_copy(rng, p):
+    for _ in range(20):
+        y = rng.normal(size=200) * 10.0 ** rng.uniform(-5, 5)
+        r = naive.autocorrelation(y, 0, 200, p)
+        a, err = linear_prediction._levinson(np.asarray(r, dtype=float), p)
+        a_ref, err_ref = naive.levinson_recursion(np.asarray(r, dtype=float), p)
+        assert np.array_equal(a, a_ref) and err == err_ref
+
+
+def test_sos_rows_equal_scipy(rng):
+    from scipy import signal
+
+    from acoustics import uncertainty
+
+    X = rng.normal(size=(7, 469))
+    assert np.array_equal(uncertainty._sos_rows(X, SOS), signal.sosfilt(SOS, X, axis=1))
