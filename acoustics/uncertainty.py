@@ -410,6 +410,8 @@ def _uncertainty_kernel(
     shift_st,
     n_noisy,
     nu,
+    bg_sig2,
+    reuse_sig2,
     out_nb,
 ):
     """Per window j (onset at ``na``): shape spread, mean LS error, bootstrap spread,
@@ -418,7 +420,10 @@ def _uncertainty_kernel(
     model land from the exact one-sample shift of the recorded onset (sum of squares).
     The first ``n_noisy`` shifts are re-picked with the local background added, drawn
     from pick j's stream ``shift_st[j]`` (:mod:`acoustics.streams`), ``nu`` uniforms per
-    shift (of which only those :func:`_add_background` reads are drawn)."""
+    shift (of which only those :func:`_add_background` reads are drawn). ``bg_sig2[j]``:
+    the local background's power of pick j, written here, or with ``reuse_sig2`` (no
+    re-pick adds the background: ``n_noisy`` and ``boot_delta`` empty) read from a
+    previous call on the same windows instead of measuring the background again."""
     m, L = Y.shape
     ub = np.zeros(nu)
     ons = np.empty(1, dtype=np.int64)
@@ -444,15 +449,21 @@ def _uncertainty_kernel(
         fl[0] = floor[j]
         y = Y[j]
         x = X[j]
-        bg = _background(y, na, prev[j], floor[j], k_pre, p, lpc_len)
-        nbg = bg.shape[0]
-        sig2 = floor[j]
-        if nbg >= 8:
-            acc = 0.0
-            for i in range(nbg):
-                acc += bg[i] * bg[i]
-            if acc / nbg > sig2:
-                sig2 = acc / nbg
+        if reuse_sig2:
+            bg = np.zeros(0)
+            nbg = 0
+            sig2 = bg_sig2[j]
+        else:
+            bg = _background(y, na, prev[j], floor[j], k_pre, p, lpc_len)
+            nbg = bg.shape[0]
+            sig2 = floor[j]
+            if nbg >= 8:
+                acc = 0.0
+                for i in range(nbg):
+                    acc += bg[i] * bg[i]
+                if acc / nbg > sig2:
+                    sig2 = acc / nbg
+            bg_sig2[j] = sig2
         if out_alt.shape[1] > 2:
             # Maeda's AIC change point of the window as recorded, 1 ms before the pick to
             # the fit window's end: a sample-level picker that sees a weak arrival the
@@ -835,11 +846,13 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
     half = nb // 2 if interp in ("both", "auto") else nb
     geo = (prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len)
 
-    def run(causal, sh, bd, bu, outs, nb_out, n_noisy=n_shift):
+    bg_sig2 = np.empty(m)  # the local background's power, measured by the first run
+
+    def run(causal, sh, bd, bu, outs, nb_out, n_noisy=n_shift, reuse=False):
         # the noise-doubled re-picks (n_noisy shifts) run with the first onset model only
         _uncertainty_kernel(
             Y, Xr, lead, t0w, causal, *geo, sh, bd, bu, block, *outs, shift_st, n_noisy, nu,
-            nb_out,
+            bg_sig2, reuse, nb_out,
         )  # fmt: skip
 
     run(
@@ -865,6 +878,7 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
             (shape2, stat, boot2, mean2, bmean2, np.empty((m, 0)), dd2),
             np.zeros((m, 2)),
             0,
+            nb == 0,  # no bootstrap: only the background's power is needed, measured already
         )
         if interp == "auto":
             w = _model_weight(dd, dd2)
