@@ -22,6 +22,7 @@ Tolerances, two tiers:
 from __future__ import annotations
 
 import doctest
+import os
 
 import naive
 import numpy as np
@@ -574,24 +575,6 @@ def test_window_statistic_matches_naive(rng):
     assert special.chdtrc(1, 0.0) == 1.0  # (scipy's chi^2 tail used by both)
 
 
-def test_warm_up_loads_the_stage_kernels():
-    """bouncelab._warm (the process pool's forkserver) loads every kernel the detector
-    calls from Python (the kernels those call are compiled into them)."""
-    from bouncelab import _warm
-
-    _warm._warm()  # raises if a kernel it checks was not compiled or loaded
-    for kernel in (
-        characteristic._hp_energy_kernel,
-        characteristic._prediction_error_kernel,
-        trigger._trigger_kernel,
-        trigger._residual_trigger_kernel,
-        changepoint._aic_kernel,
-        refine._refine_kernel,
-        refine._peak_kernel,
-    ):
-        assert kernel.signatures, kernel
-
-
 # ------------------------------------------------ kernels of the speed-up (issues 9/10)
 
 
@@ -737,3 +720,28 @@ def test_sos_rows_equal_scipy(rng):
 
     X = rng.normal(size=(7, 469))
     assert np.array_equal(uncertainty._sos_rows(X, SOS), signal.sosfilt(SOS, X, axis=1))
+
+
+def test_warm_up_loads_the_stage_kernels(monkeypatch):
+    """bouncelab._warm (the process pool's forkserver) loads every kernel the detector
+    calls from Python (the kernels those call are compiled into them)."""
+    # importing _warm sets NUMBA_NUM_THREADS=1 where unset (for the forkserver): undone
+    # after the test, else numba refuses to compile anything later in this process once
+    # its threads run with the default count
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        if var not in os.environ:
+            monkeypatch.setenv(var, "1")  # records "unset": restored after the test
+            monkeypatch.delenv(var)
+    from bouncelab import _warm
+
+    _warm._warm()  # raises if a kernel it checks was not compiled or loaded
+    for kernel in (
+        characteristic._hp_energy_kernel,
+        characteristic._prediction_error_kernel,
+        trigger._trigger_kernel,
+        trigger._residual_trigger_kernel,
+        changepoint._aic_kernel,
+        refine._refine_kernel,
+        refine._peak_kernel,
+    ):
+        assert kernel.signatures, kernel
