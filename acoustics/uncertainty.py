@@ -110,9 +110,10 @@ from __future__ import annotations
 import numba
 import numpy as np
 import pandas as pd
-from scipy import signal, stats
+from scipy import stats
 
-from acoustics import onset, refine
+from acoustics import onset, refine, streams
+from acoustics.characteristic import _sos_kernel
 from model.errors import ParameterError
 
 __all__ = [
@@ -138,7 +139,12 @@ PRECURSOR_PFA = 1e-3  # false-alarm probability of the precursor test per pick
 @numba.njit(cache=True)
 def _frac_delay(y, delta, half, out):
     """``out[n] = y(n - delta)`` by a Blackman-windowed sinc of ``2 half + 1`` taps."""
-    n = y.shape[0]
+    _apply_taps(y, _sinc_taps(delta, half), half, out)
+
+
+@numba.njit(cache=True)
+def _sinc_taps(delta, half):
+    """The ``2 half + 1`` taps of :func:`_frac_delay` for the delay ``delta`` (sum 1)."""
     h = np.empty(2 * half + 1)
     s = 0.0
     for k in range(-half, half + 1):
@@ -149,14 +155,41 @@ def _frac_delay(y, delta, half, out):
         s += v
     for k in range(2 * half + 1):
         h[k] /= s
+    return h
+
+
+@numba.njit(cache=True)
+def _apply_taps(y, h, half, out):
+    """``out[i] = sum_k h[k + half] y[i - k]`` (k = -half .. half, in that order) inside,
+    ``y`` copied within ``half`` of the ends. Four outputs per pass over the taps (four
+    independent sums, each in the order of one sum per output: the same values)."""
+    n = y.shape[0]
     for i in range(n):
         if i < half or i >= n - half:
             out[i] = y[i]
-            continue
+    i = half
+    while i + 3 < n - half:
+        a0 = 0.0
+        a1 = 0.0
+        a2 = 0.0
+        a3 = 0.0
+        for k in range(-half, half + 1):
+            hk = h[k + half]
+            a0 += hk * y[i - k]
+            a1 += hk * y[i + 1 - k]
+            a2 += hk * y[i + 2 - k]
+            a3 += hk * y[i + 3 - k]
+        out[i] = a0
+        out[i + 1] = a1
+        out[i + 2] = a2
+        out[i + 3] = a3
+        i += 4
+    while i < n - half:
         acc = 0.0
         for k in range(-half, half + 1):
             acc += h[k + half] * y[i - k]
         out[i] = acc
+        i += 1
 
 
 @numba.njit(cache=True)
@@ -231,6 +264,16 @@ def _delay(y, t0, delta, causal, out):
         _causal_delay(y, t0, delta, out)
     else:
         _frac_delay(y, delta, SHIFT_HALF, out)
+
+
+@numba.njit(cache=True)
+def _delay_taps(y, t0, delta, causal, h, out):
+    """:func:`_delay` with the sinc taps of ``delta`` given (``_sinc_taps(delta,
+    SHIFT_HALF)``, computed once for a delay every pick uses; unused when causal)."""
+    if causal:
+        _causal_delay(y, t0, delta, out)
+    else:
+        _apply_taps(y, h, SHIFT_HALF, out)
 
 
 @numba.njit(cache=True)
@@ -319,6 +362,26 @@ def _add_background(yb, bg, u, block, sig):
 
 
 @numba.njit(cache=True)
+def _sos_rows(X, sos):
+    """``scipy.signal.sosfilt(sos, X, axis=1)`` (each row from rest, the same values)."""
+    Y = np.empty_like(X)
+    for j in range(X.shape[0]):
+        _sos_kernel(X[j], sos, Y[j])
+    return Y
+
+
+@numba.njit(cache=True)
+def _gather_windows(x, starts, out):
+    """``out[j, i] = x[starts[j] + i]`` where that is inside ``x`` (``out`` zeroed)."""
+    n = x.shape[0]
+    for j in range(out.shape[0]):
+        for i in range(out.shape[1]):
+            k = starts[j] + i
+            if 0 <= k < n:
+                out[j, i] = x[k]
+
+
+@numba.njit(cache=True)
 def _uncertainty_kernel(
     Y,
     X,
@@ -345,14 +408,25 @@ def _uncertainty_kernel(
     out_bmean,
     out_alt,
     out_dd,
-    shift_u,
+    shift_st,
+    n_noisy,
+    nu,
+    bg_sig2,
+    reuse_sig2,
     out_nb,
 ):
     """Per window j (onset at ``na``): shape spread, mean LS error, bootstrap spread,
     and the half-height crossing of the unshifted window minus its own pick
     (``out_alt``, samples); ``out_dd``: how far two half-sample delays by the onset
-    model land from the exact one-sample shift of the recorded onset (sum of squares)."""
+    model land from the exact one-sample shift of the recorded onset (sum of squares).
+    The first ``n_noisy`` shifts are re-picked with the local background added, drawn
+    from pick j's stream ``shift_st[j]`` (:mod:`acoustics.streams`), ``nu`` uniforms per
+    shift (of which only those :func:`_add_background` reads are drawn). ``bg_sig2[j]``:
+    the local background's power of pick j, written here, or with ``reuse_sig2`` (no
+    re-pick adds the background: ``n_noisy`` and ``boot_delta`` empty) read from a
+    previous call on the same windows instead of measuring the background again."""
     m, L = Y.shape
+    ub = np.zeros(nu)
     ons = np.empty(1, dtype=np.int64)
     pv = np.empty(1, dtype=np.int64)
     fl = np.empty(1)
@@ -366,20 +440,31 @@ def _uncertainty_kernel(
     ns = shifts.shape[0]
     nb = boot_delta.shape[1]
     ons[0] = na
+    # the sinc taps of the delays every pick uses (half a sample, the shifts), once
+    h_half = _sinc_taps(0.5, SHIFT_HALF)
+    h_shift = np.empty((ns, 2 * SHIFT_HALF + 1))
+    for s in range(ns):
+        h_shift[s] = _sinc_taps(shifts[s], SHIFT_HALF)
     for j in range(m):
         pv[0] = prev[j]
         fl[0] = floor[j]
         y = Y[j]
         x = X[j]
-        bg = _background(y, na, prev[j], floor[j], k_pre, p, lpc_len)
-        nbg = bg.shape[0]
-        sig2 = floor[j]
-        if nbg >= 8:
-            acc = 0.0
-            for i in range(nbg):
-                acc += bg[i] * bg[i]
-            if acc / nbg > sig2:
-                sig2 = acc / nbg
+        if reuse_sig2:
+            bg = np.zeros(0)
+            nbg = 0
+            sig2 = bg_sig2[j]
+        else:
+            bg = _background(y, na, prev[j], floor[j], k_pre, p, lpc_len)
+            nbg = bg.shape[0]
+            sig2 = floor[j]
+            if nbg >= 8:
+                acc = 0.0
+                for i in range(nbg):
+                    acc += bg[i] * bg[i]
+                if acc / nbg > sig2:
+                    sig2 = acc / nbg
+            bg_sig2[j] = sig2
         if out_alt.shape[1] > 2:
             # Maeda's AIC change point of the window as recorded, 1 ms before the pick to
             # the fit window's end: a sample-level picker that sees a weak arrival the
@@ -412,8 +497,8 @@ def _uncertainty_kernel(
             out_alt[j, 0] = t[0] - t_ref
         # how well the onset model reproduces this onset: two half-sample delays against
         # the exact one-sample shift of the recorded samples, over the fit's support
-        _delay(y, t0w[j], 0.5, causal, yb)
-        _delay(yb, t0w[j] + 0.5, 0.5, causal, yc)
+        _delay_taps(y, t0w[j], 0.5, causal, h_half, yb)
+        _delay_taps(yb, t0w[j] + 0.5, 0.5, causal, h_half, yc)
         acc = 0.0
         for i in range(na - k_pre - 2, na + w_post):
             acc += (yc[i] - y[i - 1]) ** 2
@@ -423,11 +508,15 @@ def _uncertainty_kernel(
         se = 0.0
         q1 = 0.0
         q2 = 0.0
-        nq = shift_u.shape[1]
+        nq = n_noisy
+        # the uniforms _add_background reads: one per block, or two per sample (white)
+        n_u = (L - 1) // block + 1 if nbg >= 2 * block else 2 * L
+        if n_u > nu:
+            n_u = nu
         for s in range(ns):
-            _delay(y, t0w[j], shifts[s], causal, yb)
+            _delay_taps(y, t0w[j], shifts[s], causal, h_shift[s], yb)
             if clip[j] > 0.0:
-                _delay(x, t0w[j], shifts[s], causal, xb)
+                _delay_taps(x, t0w[j], shifts[s], causal, h_shift[s], xb)
             onset._refine_kernel(
                 yb, xb, ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, a, f, pre_ring
             )
@@ -437,7 +526,8 @@ def _uncertainty_kernel(
             es = e[0] if e[0] < e_cross else e_cross
             se += es * es
             if s < nq:  # the same shifted window with the local background added once more
-                _add_background(yb, bg, shift_u[j, s], block, np.sqrt(floor[j]))
+                streams._uniforms_at(shift_st[j], s * nu, ub, n_u)
+                _add_background(yb, bg, ub, block, np.sqrt(floor[j]))
                 onset._refine_kernel(
                     yb,
                     xb,
@@ -693,9 +783,8 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
     m = tau.size
     na_abs = np.floor(tau * fs).astype(np.int64)
     # windows of the raw signal, zero outside it (the detector's filter starts from rest)
-    idx = (na_abs - lead - warm)[:, None] + np.arange(warm + L)[None, :]
-    inside = (idx >= 0) & (idx < x.size)
-    Xw = np.where(inside, x[np.clip(idx, 0, max(x.size - 1, 0))], 0.0)
+    Xw = np.zeros((m, warm + L))
+    _gather_windows(x, na_abs - lead - warm, Xw)
     prev_abs = np.empty(m, dtype=np.int64)
     prev_abs[1:] = np.floor(tau[:-1] * fs).astype(np.int64)
     prev_abs[0] = -(10**15) if before_s is None else int(np.floor(before_s * fs))
@@ -715,7 +804,7 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
     w_post, k_pre, p, lpc_len = (geom[k] for k in ("w_post", "k_pre", "p", "lpc_len"))
     lead, warm, L = geom["lead"], geom["warm"], geom["L"]
     sos = onset._highpass_sos(st.highpass_Hz, fs)
-    Y = np.ascontiguousarray(signal.sosfilt(sos, Xw, axis=1)[:, warm:])
+    Y = np.ascontiguousarray(_sos_rows(Xw, sos)[:, warm:])  # scipy's sosfilt per row
     Xr = np.ascontiguousarray(Xw[:, warm:])
     prev = np.maximum(prev_abs - (na_abs - lead), -(10**9))
     if noise_power is None:
@@ -735,12 +824,13 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
     shifts = (np.arange(n_shift) + 0.5) / n_shift - (0.0 if interp == "causal" else 0.5)
     block = max(2, int(round(BLOCK_S * fs)))
     nu = max(2 * L, L // block + 1)
-    # one resample of the local background per shift (the noise-doubled re-picks)
-    shift_u = np.empty((m, n_shift, nu))
-    for j in range(m):
-        shift_u[j] = np.random.default_rng((int(seed), int(origins[j] + na_abs[j]), 1)).random(
-            (n_shift, nu)
-        )
+    # one resample of the local background per shift (the noise-doubled re-picks): pick
+    # j's stream is default_rng((seed, its sample index, 1)), nu uniforms per shift, drawn
+    # in the kernel (acoustics.streams: the same numbers, without a Generator per pick)
+    keys = np.asarray(origins, dtype=np.int64) + np.asarray(na_abs, dtype=np.int64)
+    shift_st = streams.stream_states((int(seed),), keys, (1,))
+    if shift_st is None:  # a negative sample index: numpy's own error
+        np.random.default_rng((int(seed), int(keys.min()), 1))
     if error_method == "bootstrap":
         nb = n_boot
         boot_delta = np.empty((m, nb))
@@ -773,9 +863,14 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
     pre_ring = float(opts.get("pre_ring", refine.PRE_RING))
     geo = (prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len, pre_ring)
 
-    def run(causal, sh, bd, bu, outs, nb_out, su=shift_u):
-        # the noise-doubled re-picks (su) run with the first onset model only
-        _uncertainty_kernel(Y, Xr, lead, t0w, causal, *geo, sh, bd, bu, block, *outs, su, nb_out)
+    bg_sig2 = np.empty(m)  # the local background's power, measured by the first run
+
+    def run(causal, sh, bd, bu, outs, nb_out, n_noisy=n_shift, reuse=False):
+        # the noise-doubled re-picks (n_noisy shifts) run with the first onset model only
+        _uncertainty_kernel(
+            Y, Xr, lead, t0w, causal, *geo, sh, bd, bu, block, *outs, shift_st, n_noisy, nu,
+            bg_sig2, reuse, nb_out,
+        )  # fmt: skip
 
     run(
         interp == "causal",
@@ -799,7 +894,8 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
             boot_u[:, half:],
             (shape2, stat, boot2, mean2, bmean2, np.empty((m, 0)), dd2),
             np.zeros((m, 2)),
-            shift_u[:, :0],
+            0,
+            nb == 0,  # no bootstrap: only the background's power is needed, measured already
         )
         if interp == "auto":
             w = _model_weight(dd, dd2)

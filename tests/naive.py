@@ -425,3 +425,97 @@ def window_statistic(y, f0, a0, b0, p_max, gap_max, scales, lag, trim):
         if pfa < best[0]:
             best = (pfa, s_max, m)
     return p, best[1], best[2], best[0]
+
+
+# ----------------------------------------------------------- acoustics.uncertainty
+
+
+def apply_taps(y, h, half):
+    """``uncertainty._apply_taps``: one sum per output, taps k = -half .. half in order."""
+    n = len(y)
+    out = np.array(y, dtype=float)
+    for i in range(half, n - half):
+        acc = 0.0
+        for k in range(-half, half + 1):
+            acc += h[k + half] * y[i - k]
+        out[i] = acc
+    return out
+
+
+def sinc_taps(delta, half):
+    """``uncertainty._sinc_taps``: Blackman-windowed sinc taps of a delay, summing to 1."""
+    u = np.arange(-half, half + 1) - delta
+    h = np.sinc(u) * (
+        0.42 + 0.5 * np.cos(np.pi * u / (half + 1)) + 0.08 * np.cos(2 * np.pi * u / (half + 1))
+    )
+    return h / h.sum()
+
+
+# ----------------------------------------------------------- acoustics.sequence
+
+
+def first_arrivals(ch, t, a, alive, window_s=0.015, frac=0.5):
+    """``sequence._first_arrivals`` as it was written in Python (before its kernel)."""
+    ch = np.array(ch, dtype=np.int64)
+    in_chain = np.zeros(len(t), dtype=bool)
+    in_chain[ch] = True
+    for q in range(ch.size):
+        j = ch[q]
+        w = window_s if q == 0 else min(window_s, 0.3 * (t[j] - t[ch[q - 1]]))
+        k0 = np.searchsorted(t, t[j] - w, side="left")
+        for k in range(k0, j):
+            if alive[k] and not in_chain[k] and a[k] >= frac * a[j]:
+                in_chain[j] = False
+                in_chain[k] = True
+                ch[q] = k
+                break
+    return ch
+
+
+def sample_picks(y, trig, src, nb, nf, hop, last):
+    """``onset._sample_picks``: the loop of ``BlockDetector.process`` as it was written."""
+    n = len(y)
+    ons, prev = [], []
+    for j, k in enumerate(trig):
+        lo = max(int(k - nb) * hop, 0, int(last) + 4)
+        hi = min(int(k + nf) * hop, n)
+        if src[j] >= 0:
+            o = max(int(src[j]) - 1, lo)
+        else:
+            o = aic_pick(y, lo, hi) if hi - lo > 8 else k * hop
+        prev.append(last)
+        ons.append(o)
+        last = o
+    return np.array(ons, dtype=np.int64), np.array(prev, dtype=np.int64)
+
+
+def next_member(t, used, tp, half):
+    """``guided._next_member`` as it was written (numpy bounds, Python minimum)."""
+    lo, hi = np.searchsorted(t, [tp - half, tp + half])
+    cand = [j for j in range(lo, hi) if not used[j]]
+    if not cand:
+        return None
+    return min(cand, key=lambda j: abs(t[j] - tp))
+
+
+def levinson_recursion(r, p):
+    """``linear_prediction._levinson`` as it was written (through a copy of ``a``)."""
+    a = np.zeros(p + 1)
+    tmp = np.zeros(p + 1)
+    err = float(r[0])
+    if err <= 0.0:
+        return a, 0.0
+    for i in range(1, p + 1):
+        acc = float(r[i])
+        for j in range(1, i):
+            acc -= a[j] * r[i - j]
+        k = acc / err
+        for j in range(1, i):
+            tmp[j] = a[j] - k * a[i - j]
+        a[1:i] = tmp[1:i]
+        a[i] = k
+        err *= 1.0 - k * k
+        if err <= 0.0:
+            err = 1e-300
+            break
+    return a, err

@@ -22,6 +22,7 @@ Tolerances, two tiers:
 from __future__ import annotations
 
 import doctest
+import os
 
 import naive
 import numpy as np
@@ -574,9 +575,163 @@ def test_window_statistic_matches_naive(rng):
     assert special.chdtrc(1, 0.0) == 1.0  # (scipy's chi^2 tail used by both)
 
 
-def test_warm_up_loads_the_stage_kernels():
+# ------------------------------------------------ kernels of the speed-up (issues 9/10)
+
+
+@pytest.mark.parametrize("p", [2, 3, 4, 5, 7, 8, 16, 17, 20, 64])
+@pytest.mark.parametrize("length", [0, 1, 2, 3, 5, 64, 144, 300])
+def test_autocorr_four_lags_per_pass_equals_naive(p, length):
+    """``_autocorr`` (four lags per pass) sums every lag in the naive order: equal."""
+    y = np.random.default_rng(p * 1000 + length).normal(size=length + 80)
+    ac = np.zeros(p + 1)
+    _autocorr(y, 70, 70 + length, p, ac)
+    ref = naive.autocorrelation(y, 70, 70 + length, p)
+    assert np.array_equal(ac, np.asarray(ref, dtype=float))
+
+
+@pytest.mark.parametrize("cut_Hz, fs", [(1000.0, 48000.0), (80.0, 48000.0), (20.0, 8000.0)])
+@pytest.mark.parametrize("n", [1, 7, 4800])
+def test_sos_filter_equals_scipy(rng, cut_Hz, fs, n):
+    from scipy import signal
+
+    sos = characteristic._highpass_sos(cut_Hz, fs)
+    x = rng.normal(size=n) * 10.0 ** rng.uniform(-6, 0)
+    assert np.array_equal(characteristic.sos_filter(x, sos), signal.sosfilt(sos, x))
+    band = signal.butter(3, [300.0, 3000.0], btype="band", fs=48000.0, output="sos")
+    assert np.array_equal(characteristic.sos_filter(x, band), signal.sosfilt(band, x))
+
+
+@pytest.mark.parametrize("n", [1, 33, 34, 35, 36, 37, 229])
+@pytest.mark.parametrize("delta", [0.0, 0.125, 0.5, 0.875])
+def test_sinc_delay_equals_naive(rng, n, delta):
+    """Four outputs per pass over the taps: each summed in the naive order (equal); the
+    taps as numpy computes them to 1e-12."""
+    from acoustics import uncertainty
+
+    half = uncertainty.SHIFT_HALF
+    y = rng.normal(size=n)
+    h = uncertainty._sinc_taps(delta, half)
+    close(h, naive.sinc_taps(delta, half), 1e-12)
+    out = np.empty(n)
+    uncertainty._apply_taps(y, h, half, out)
+    assert np.array_equal(out, naive.apply_taps(y, h, half))
+    uncertainty._frac_delay(y, delta, half, out)
+    assert np.array_equal(out, naive.apply_taps(y, h, half))
+
+
+def test_median_equals_numpy(rng):
+    from acoustics import sequence
+
+    for n in list(range(1, 30)) * 20:
+        v = rng.normal(size=n) * 10.0 ** rng.uniform(-300, 300)
+        if rng.random() < 0.3:
+            v[rng.integers(0, n, 2)] = rng.choice([0.0, -0.0])
+        if rng.random() < 0.05:
+            v[:] = -0.0
+        if rng.random() < 0.05:
+            v[rng.integers(0, n)] = np.nan
+        a, b = np.median(v), sequence._median(v)
+        assert (np.isnan(a) and np.isnan(b)) or np.float64(a).tobytes() == np.float64(b).tobytes()
+
+
+def test_first_arrivals_equals_naive(rng):
+    from acoustics import sequence
+
+    for _ in range(200):
+        t = np.sort(rng.uniform(0, 2.0, 60))
+        a = 10.0 ** rng.uniform(-2, 0, 60)
+        alive = rng.random(60) < 0.9
+        ch = np.sort(rng.choice(60, 12, replace=False))
+        got = sequence._first_arrivals(ch, t, a, alive, window_s=0.05)
+        assert np.array_equal(got, naive.first_arrivals(ch, t, a, alive, window_s=0.05))
+
+
+@pytest.mark.parametrize("n", [0, 1, 7, 8, 9, 127, 128, 129, 300, 1960, 5000])
+def test_guided_error_power_equals_numpy(rng, n):
+    """``guided._error_power``: numpy's trimmed mean (pairwise sum) and cumsum, equal."""
+    e = rng.normal(size=n) * 10.0 ** rng.uniform(-8, 2)
+    s2, c = guided._error_power(e, guided.TRIM, guided._TRIM_MEAN)
+    e2 = e * e
+    z = np.sort(e2)[: int(guided.TRIM * e2.size)]
+    s2_ref = float(z.mean()) / guided._TRIM_MEAN if z.size else 0.0
+    assert s2 == s2_ref
+    if s2_ref > 0:
+        assert np.array_equal(c, np.concatenate([[0.0], np.cumsum(e2 / s2_ref)]))
+
+
+def test_sample_picks_equal_naive(rng):
+    y = rng.normal(size=6000) * np.repeat(10.0 ** rng.uniform(-2, 0, 60), 100)
+    hop = 12
+    trig = np.sort(rng.choice(np.arange(5, 490), 40, replace=False)).astype(np.int64)
+    src = np.where(rng.random(40) < 0.3, trig * hop + rng.integers(0, 12, 40), -1)
+    for last in (-(10**15), 100, 3000):
+        ons = np.empty(40, dtype=np.int64)
+        prev = np.empty(40, dtype=np.int64)
+        onset._sample_picks(y, trig, src, 4, 2, hop, last, ons, prev)
+        ref_ons, ref_prev = naive.sample_picks(y, trig, src, 4, 2, hop, last)
+        assert np.array_equal(ons, ref_ons) and np.array_equal(prev, ref_prev)
+
+
+def test_gather_windows_equals_fancy_indexing(rng):
+    from acoustics import uncertainty
+
+    x = rng.normal(size=500)
+    starts = np.array([-50, -3, 0, 10, 480, 499, 520], dtype=np.int64)
+    out = np.zeros((starts.size, 40))
+    uncertainty._gather_windows(x, starts, out)
+    idx = starts[:, None] + np.arange(40)[None, :]
+    ref = np.where((idx >= 0) & (idx < x.size), x[np.clip(idx, 0, x.size - 1)], 0.0)
+    assert np.array_equal(out, ref)
+
+
+def test_walk_searches_equal_naive(rng):
+    for _ in range(300):
+        t = np.sort(rng.uniform(0, 1, 50))
+        t[rng.integers(0, 49)] = t[rng.integers(0, 49)]  # ties
+        t.sort()
+        used = rng.random(50) < 0.4
+        tp, half = rng.uniform(-0.1, 1.1), rng.uniform(0.0, 0.2)
+        assert guided._next_member(t, used, tp, half) == naive.next_member(t, used, tp, half)
+        rest = np.sort(rng.choice(50, 20, replace=False)).astype(np.int64)
+        after = rng.uniform(0, 1)
+        ref = [int(j) for j in rest if not used[j] and t[j] > after][:1]
+        assert guided._first_later(rest, used, t, after) == ref
+    for n in range(1, 12):
+        v = list(rng.normal(size=n))
+        import statistics
+
+        assert guided._median(v) == statistics.median(v)
+
+
+@pytest.mark.parametrize("p", [1, 2, 3, 4, 5, 16, 17, 33])
+def test_levinson_in_place_equals_the_recursion_through_a_copy(rng, p):
+    for _ in range(20):
+        y = rng.normal(size=200) * 10.0 ** rng.uniform(-5, 5)
+        r = naive.autocorrelation(y, 0, 200, p)
+        a, err = linear_prediction._levinson(np.asarray(r, dtype=float), p)
+        a_ref, err_ref = naive.levinson_recursion(np.asarray(r, dtype=float), p)
+        assert np.array_equal(a, a_ref) and err == err_ref
+
+
+def test_sos_rows_equal_scipy(rng):
+    from scipy import signal
+
+    from acoustics import uncertainty
+
+    X = rng.normal(size=(7, 469))
+    assert np.array_equal(uncertainty._sos_rows(X, SOS), signal.sosfilt(SOS, X, axis=1))
+
+
+def test_warm_up_loads_the_stage_kernels(monkeypatch):
     """bouncelab._warm (the process pool's forkserver) loads every kernel the detector
     calls from Python (the kernels those call are compiled into them)."""
+    # importing _warm sets NUMBA_NUM_THREADS=1 where unset (for the forkserver): undone
+    # after the test, else numba refuses to compile anything later in this process once
+    # its threads run with the default count
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        if var not in os.environ:
+            monkeypatch.setenv(var, "1")  # records "unset": restored after the test
+            monkeypatch.delenv(var)
     from bouncelab import _warm
 
     _warm._warm()  # raises if a kernel it checks was not compiled or loaded
