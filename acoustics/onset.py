@@ -719,7 +719,8 @@ def choose_highpass(x: np.ndarray, *, fs_Hz: float, default_Hz: float = 1000.0) 
     ``default_Hz`` than the background has there (a sharp onset is broadband: the
     detector sees it at the default even when the impact rings at 100 Hz). Otherwise (a
     basketball on a floor rings at ~100 Hz, with a smooth rise) the cutoff is half the
-    frequency below which 10 % of the excess lies, at least 20 Hz.
+    frequency below which 10 % of the excess lies, at least 20 Hz. A ``x`` with NaN or
+    infinite samples keeps the default (the detector then names the bad samples).
 
     Examples
     --------
@@ -742,6 +743,8 @@ def choose_highpass(x: np.ndarray, *, fs_Hz: float, default_Hz: float = 1000.0) 
     1000.0
     """
     x = np.asarray(x, dtype=np.float64)
+    if not np.isfinite(x).all():
+        return float(default_Hz)  # the detector names the bad samples; nothing to choose
     nfft = 1 << int(np.ceil(np.log2(max(0.02 * fs_Hz, 16))))
     hop = nfft // 2
     nfr = (x.size - nfft) // hop + 1

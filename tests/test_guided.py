@@ -403,3 +403,15 @@ def test_low_band_sums_over_1ms_hear_a_slow_low_onset(monkeypatch):
     long = found((2.5e-4, 5e-4, 1e-3))
     assert np.isfinite(short).sum() <= 5 < 9 <= np.isfinite(long).sum()
     assert np.nanmax(np.abs(long)) < 3e-3
+
+
+def test_highpass_choice_keeps_the_default_quietly_on_non_finite_samples(rng):
+    # the detector names NaN/inf samples in one line; the choice before it must not
+    # print a RuntimeWarning on top (seen on the CLI's stderr)
+    import warnings
+
+    x, _, _ = _drop(rng, f_Hz=120.0, T_s=0.03, dyn_dB=20.0, snr_dB=40.0, rise_s=2e-3)
+    x[1000] = np.inf
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert onset.choose_highpass(x, fs_Hz=FS) == 1000.0
