@@ -2,18 +2,24 @@ r"""Blocked, parallel DSMC of the homogeneous cooling state for 1e6-1e8 particle
 
 The physics is that of :mod:`dsmc.kernel` (Eq. (35): an accepted collision of pair ``ij``
 with unit vector ``e`` has the joint density ``|e . v12|`` over pairs and the sphere;
-rescaling to ``T = 1`` at every output; :func:`dsmc.kernel.collide_accepted` is the shared
-collision step; the azimuth of ``e`` comes from Marsaglia's disk rejection instead of
-cos/sin). What changes is *which* pairs are candidates, where the velocities live, and how
-the density ``|e . v12| = |v12| |z|`` (``z = e . ghat``) is sampled: the serial kernel draws
-``z`` uniform on [-1, 1] and accepts with probability ``|v12| |z| / g_max``; this one
-accepts with probability ``|v12| / g_max`` and then draws ``z`` with density ``|z|`` on
-[-1, 1] (``z = sign(w) sqrt(|w|)``, ``w`` uniform; the acceptance number and ``w`` share
-one 64-bit draw, 32 bits each). The joint law of ``(pair, e)`` is the same, the acceptance
+rescaling to ``T = 1`` at every output). What changes is *which* pairs are candidates, where
+the velocities live, and how the density ``|e . v12| = |v12| |z|`` (``z = e . ghat``) is
+sampled: the serial kernel draws ``z`` uniform on [-1, 1] and accepts with probability
+``|v12| |z| / g_max``; this one accepts with probability ``|v12| / g_max`` and then draws
+``e`` with density ``|e . ghat|`` by Malley's method (:func:`_collide_disk`): a point
+``(a, c)`` uniform in the unit disk (Marsaglia's rejection), ``q = a^2 + c^2``, projected up
+onto the hemisphere about ``ghat``, ``e = sqrt(1 - q) ghat + a t1 + c t2`` with the
+orthonormal basis ``(t1, t2)`` of the plane normal to ``ghat`` (Duff et al. 2017). Then
+``z = sqrt(1 - q)`` has density ``2 z`` on [0, 1] and the azimuth is uniform: the law of
+``|z|`` and the azimuth of the serial kernel's accepted pairs; ``e`` and ``-e`` give the same
+collision, so the sign of ``z`` is not drawn. ``g_n = |g| z``, the change of ``sum |v|^2`` is
+``-(1 - eps^2)/2 |g|^2 (1 - q)``, and the whole collision costs two square roots and one
+division (the basis is used scaled by ``|g|``; round 2's step, ``z = sign(w) sqrt(|w|)``
+and :func:`dsmc.kernel.collide_accepted`, cost four square roots, six divisions and a
+second load of both particles). The joint law of ``(pair, e)`` is the same, the acceptance
 doubles (``<|v12|>/g_max = sqrt(8/pi)/7 = 0.228`` against ``<|v12||z|>/g_max = 0.114``) and
 so does the time increment per candidate, ``dtau = 2/(N n sigma^2 pi g_max)``: the
-collision rate and Haff's prefactor are unchanged, with half the candidates (measured: 23 %
-less CPU per accepted collision, 142 -> 109 ns in one run on the shared machine).
+collision rate and Haff's prefactor are unchanged, with half the candidates.
 
 Blocks. The particles are split into ``nb`` contiguous blocks of ``B ~ block_size`` particles
 (default 2^15: 384 kB of float32 velocities, inside the 2 MB L2 cache of a core). For a
@@ -56,27 +62,28 @@ machine); ``bench_dsmc.py --part phases``.
 Storage. Velocities are float32, AoS ``(N, 3)`` (12 bytes per particle, one 16-byte read per
 particle of a pair), plus a second array of the same size for the reshuffle copy: 24 bytes
 per particle, 2.4 GB at N = 1e8. The acceptance test of a candidate is made in float32
-(differences of the stored values, the acceptance number rounded to float32: a relative
-error ~1e-7 of a probability, immaterial; a pair with ``|v12|`` within 1e-7 of its threshold
-is decided either way). Every accepted collision is computed in float64 from the stored
-values and rounded once on store (relative 6e-8 per component, unbiased). The energy is kept
-in a float64 *ledger*: the exact change ``-(1 - eps^2)(m/4) g_n^2`` of every collision,
-summed from the last output on. At every output one pass over the gas (:func:`_output_rows`,
-blocks in parallel, in place or into the reshuffle buffer) removes the mean velocity left by
-the previous output, rescales to ``T ~ 1`` (factor from the ledger) and sums ``v`` and
-``|v|^2`` before, ``v``, ``|v|^2`` and ``|v|^4`` after (float64): the energy of the peculiar
-velocities at the output time is exact, its relative difference from the ledger is recorded
-(``extra["energy_drift_max"]``: the rounding of one output interval, a random walk of ~1e-9,
-tested < 1e-7) and the ledger restarts from it; the reported ``T`` is the stored one, as in
-the serial kernel. (A ledger never resynchronised would not do: the rounding errors are
-absolute, do not dissipate, and grow relative to ``T`` as ``T`` falls.) float32 is safe over
-any number of decades because the velocities are rescaled to ``T = 1`` at every output (the
-factor actually applied, measured from the peculiar energies before and after, is kept in
-float64: the true peculiar energy is unchanged by the pass, rounding included; the mean the
-pass's own rounding leaves, ~1e-11 v_T, goes at the next output) and because the dissipation
-per collision, ``(1 - eps^2)/2 g_n^2``, is >= 1e-3 of ``g_n^2`` for every law here, far
-above the 6e-8 rounding (``eps = 1``: ``T`` stays constant to float32 precision, not to
-1e-12). The velocity statistics (``a2``) come from the stored velocities.
+(differences of the stored values; the acceptance number ``u = (k + 1/2) 2^-24`` from 24
+random bits, exact in float32: a relative error ~1e-7 of a probability, immaterial; a pair
+with ``|v12|`` within 1e-7 of its threshold is decided either way). Every accepted collision
+is computed in float64 from the stored values and rounded once on store (relative 6e-8 per
+component, unbiased). The energy is kept in a float64 *ledger*: the exact change ``-(1 -
+eps^2)(m/4) g_n^2`` of every collision, summed from the last output on. At every output one
+pass over the gas (:func:`_output_rows`, blocks in parallel, in place or into the reshuffle
+buffer) removes the mean velocity left by the previous output, rescales to ``T ~ 1`` (factor
+from the ledger) and sums ``v`` and ``|v|^2`` before, ``v``, ``|v|^2`` and ``|v|^4`` after
+(float64): the energy of the peculiar velocities at the output time is exact, its relative
+difference from the ledger is recorded (``extra["energy_drift_max"]``: the rounding of one
+output interval, a random walk of ~1e-9, tested < 1e-7) and the ledger restarts from it; the
+reported ``T`` is the stored one, as in the serial kernel. (A ledger never resynchronised
+would not do: the rounding errors are absolute, do not dissipate, and grow relative to ``T``
+as ``T`` falls.) float32 is safe over any number of decades because the velocities are
+rescaled to ``T = 1`` at every output (the factor actually applied, measured from the
+peculiar energies before and after, is kept in float64: the true peculiar energy is
+unchanged by the pass, rounding included; the mean the pass's own rounding leaves, ~1e-11
+v_T, goes at the next output) and because the dissipation per collision, ``(1 - eps^2)/2
+g_n^2``, is >= 1e-3 of ``g_n^2`` for every law here, far above the 6e-8 rounding (``eps =
+1``: ``T`` stays constant to float32 precision, not to 1e-12). The velocity statistics
+(``a2``) come from the stored velocities.
 
 Random numbers and reproducibility. One xoshiro256** stream per block (and one for the
 reshuffle's rotations), the ``4 (nb + 1)`` state words drawn by SplitMix64 from one 64-bit
@@ -125,7 +132,7 @@ from dsmc.kernel import (
     I_CAND,
     I_VIOL,
     _rotl,
-    collide_accepted,
+    cor_value,
     next_u64,
 )
 from model.errors import ParameterError
@@ -137,6 +144,7 @@ RESHUFFLE_EVERY = 1.0  # collisions per particle between reshuffles (module docs
 F_LEDGER, F_DRIFT, F_SINCE, F_MX, F_MY, F_MZ = 5, 6, 7, 8, 9, 10
 N_FSTATE = 11
 _M32 = np.uint64(0xFFFFFFFF)
+_M24 = np.uint64(0xFFFFFF)
 _TWO_M32 = 2.0**-32
 
 
@@ -220,47 +228,54 @@ def _block_candidates(
 ):
     """``n_cand`` candidates among particles ``lo .. lo+n-1``; results into ``res[b]``.
 
-    ``shuffle``: then shuffle the block in place (:func:`_fisher_yates`, the block's own
-    stream continued), the first half of a reshuffle, while the block is still in cache.
+    Per candidate one 64-bit draw for the pair (two 32-bit indices) and one for the
+    acceptance number (its lower 24 bits; the upper 32 are the COR number of the
+    stochastic law). An accepted pair draws a point ``(a, c)`` uniform in the unit disk
+    (Marsaglia's rejection) and collides along ``e = sqrt(1 - q) ghat + a t1 + c t2``
+    (:func:`_collide_disk`). ``shuffle``: then shuffle the block in place
+    (:func:`_fisher_yates`, the block's own stream continued), the first half of a
+    reshuffle, while the block is still in cache.
     """
     gmax2 = gmax * gmax
-    gmax32 = np.float32(gmax)
+    ug_unit = np.float32(gmax * 2.0**-24)  # g_max times the acceptance number's unit
     acc = 0
     viol = 0
     ratio_max = 0.0
     dsum = 0.0
     s0, s1, s2, s3 = rs[0], rs[1], rs[2], rs[3]  # the stream in registers for the loop
+    # unsigned indices: no negative-index wraparound code in the loop
+    ulo = np.uint64(lo)
+    un = np.uint64(n)
+    un1 = np.uint64(max(n - 1, 1))
     if n >= 2:
         for _ in range(n_cand):
             r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
-            i = lo + _index(r64 >> np.uint64(32), n)
-            j = lo + _index(r64 & _M32, n - 1)
-            j += np.int64(j >= i)
+            i = ulo + (((r64 >> np.uint64(32)) * un) >> np.uint64(32))
+            j = ulo + (((r64 & _M32) * un1) >> np.uint64(32))
+            j += np.uint64(j >= i)
+            xi, yi, zi = v[i, 0], v[i, 1], v[i, 2]
+            xj, yj, zj = v[j, 0], v[j, 1], v[j, 2]
             # the acceptance test |v12| > u g_max in float32 (its relative error 1e-7 is
-            # immaterial for a probability); an accepted pair is recomputed in float64 below
-            hx = v[i, 0] - v[j, 0]
-            hy = v[i, 1] - v[j, 1]
-            hz = v[i, 2] - v[j, 2]
+            # immaterial for a probability); an accepted pair is recomputed in float64.
+            # u = (k + 1/2) 2^-24 from 24 bits, exact in float32, never 0 or 1
+            hx = xi - xj
+            hy = yi - yj
+            hz = zi - zj
             h2 = hx * hx + hy * hy + hz * hz
-            # the acceptance number and w (z = e . ghat below) from one 64-bit draw (32 bits
-            # each, offset by half a step: never exactly 0 or 1)
             r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
-            ug32 = np.float32(_lo(r64)) * gmax32
+            ug32 = (np.float32(np.int32(r64 & _M24)) + np.float32(0.5)) * ug_unit
             if h2 <= ug32 * ug32:
                 continue
-            # z with density |z|/1 on [-1, 1]: sign of w, |z| = sqrt(|w|), w uniform
-            w = _hi(r64) * 2.0 - 1.0
-            z = math.copysign(math.sqrt(abs(w)), w)
-            gx = np.float64(v[i, 0]) - np.float64(v[j, 0])
-            gy = np.float64(v[i, 1]) - np.float64(v[j, 1])
-            gz = np.float64(v[i, 2]) - np.float64(v[j, 2])
+            gx = np.float64(xi) - np.float64(xj)
+            gy = np.float64(yi) - np.float64(yj)
+            gz = np.float64(zi) - np.float64(zj)
             g2 = gx * gx + gy * gy + gz * gz
             if g2 > gmax2:
                 viol += 1
                 ratio_max = max(ratio_max, math.sqrt(g2) / vT)
             acc += 1
-            # azimuth of e: (cos, sin) from a point uniform in the unit disk (Marsaglia's
-            # rejection, 4/pi draws on average, no trigonometry); then the COR number
+            ueps = _hi(r64)  # the COR number (stochastic law only)
+            # (a, c) uniform in the unit disk: Marsaglia's rejection, 4/pi draws on average
             while True:
                 r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
                 a = 2.0 * _hi(r64) - 1.0
@@ -268,29 +283,16 @@ def _block_candidates(
                 q = a * a + c * c
                 if q < 1.0:
                     break
-            ueps = 0.5
-            if kind == 2:
-                r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
-                ueps = _hi(r64)
-            dsum += collide_accepted(
-                v,
-                i,
-                j,
-                gx,
-                gy,
-                gz,
-                g2,
-                z,
-                (a * a - c * c) / q,
-                2.0 * a * c / q,
-                ueps,
-                scale,
-                kind,
-                eps_c,
-                beta,
-                codes,
-                params,
+            dx, dy, dz, d2 = _collide_disk(
+                gx, gy, gz, g2, a, c, q, ueps, scale, kind, eps_c, beta, codes, params
             )
+            v[i, 0] = np.float64(xi) - dx
+            v[i, 1] = np.float64(yi) - dy
+            v[i, 2] = np.float64(zi) - dz
+            v[j, 0] = np.float64(xj) + dx
+            v[j, 1] = np.float64(yj) + dy
+            v[j, 2] = np.float64(zj) + dz
+            dsum += d2
     if shuffle:
         s0, s1, s2, s3 = _fisher_yates(v, lo, n, s0, s1, s2, s3)
     rs[0], rs[1], rs[2], rs[3] = s0, s1, s2, s3
@@ -298,6 +300,45 @@ def _block_candidates(
     res[b, 1] = viol
     res[b, 2] = ratio_max
     res[b, 3] = dsum
+
+
+@njit(cache=True)
+def _collide_disk(gx, gy, gz, g2, a, c, q, ueps, scale, kind, eps_c, beta, codes, params):
+    """Eq. (35) for ``g = v_i - v_j`` along ``e = z ghat + a t1 + c t2``, ``z = sqrt(1 - q)``.
+
+    ``(a, c)`` uniform in the unit disk, ``q = a^2 + c^2``; ``(t1, t2)`` the orthonormal
+    basis of the plane normal to ``ghat`` of Duff et al. (2017). Then ``e`` is a unit vector
+    in the hemisphere about ``ghat`` with density ``e . ghat / pi`` (Malley's method: the
+    disk point projected up), i.e. ``|e . ghat|`` on the sphere with ``e`` and ``-e``
+    identified, which give the same collision; ``g_n = e . g = |g| z``. The basis is used
+    scaled by ``|g|`` (``|g| t1``, ``|g| t2``: one square root and one division, no
+    normalisation of ``g``). Returns ``(dx, dy, dz, d2)``: the change ``-d`` of ``v_i``
+    (``+d`` of ``v_j``), ``d = (1 + eps)/2 g_n e``, and the exact change of
+    ``sum |v|^2``, ``-(1 - eps^2)/2 g_n^2 = -(1 - eps^2)/2 |g|^2 (1 - q)``. njit.
+    """
+    g = math.sqrt(g2)
+    sg = 1.0 if gz >= 0.0 else -1.0
+    ia = -1.0 / (sg * g + gz)  # |sg g + gz| >= |g| > 0
+    xy = gx * gy * ia
+    t1x = g + sg * gx * gx * ia  # |g| t1
+    t1y = sg * xy
+    t1z = -sg * gx
+    t2x = xy  # |g| t2
+    t2y = sg * g + gy * gy * ia
+    t2z = -gy
+    z2 = 1.0 - q
+    z = math.sqrt(z2)
+    if kind == 0:
+        eps = eps_c
+    else:
+        eps = cor_value(kind, eps_c, beta, codes, params, g * z * scale, ueps)
+    h = 0.5 * (1.0 + eps)
+    hz2 = h * z2
+    hz = h * z
+    dx = hz2 * gx + hz * (a * t1x + c * t2x)
+    dy = hz2 * gy + hz * (a * t1y + c * t2y)
+    dz = hz2 * gz + hz * (a * t1z + c * t2z)
+    return dx, dy, dz, -0.5 * (1.0 - eps * eps) * g2 * z2
 
 
 @njit(cache=True)
