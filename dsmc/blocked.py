@@ -865,11 +865,36 @@ def make_stepper(threads=None, block_size=None, reshuffle_every=None):
     return stepper
 
 
+@njit(cache=True)
+def _center32(v, mx, my, mz):
+    """``v - m`` in place (float64, rounded once); returns ``sum |v - m|^2`` of the float64
+    differences (before the rounding)."""
+    s2 = 0.0
+    for p in range(v.shape[0]):
+        x = np.float64(v[p, 0]) - mx
+        y = np.float64(v[p, 1]) - my
+        z = np.float64(v[p, 2]) - mz
+        s2 += x * x + y * y + z * z
+        v[p, 0] = x
+        v[p, 1] = y
+        v[p, 2] = z
+    return s2
+
+
+@njit(cache=True)
+def _scale32(v, f):
+    """``v f`` in place (float64, rounded once)."""
+    for p in range(v.shape[0]):
+        for c in range(3):
+            v[p, c] = np.float64(v[p, c]) * f
+
+
 def maxwellian32(n_particles, *, T0=1.0, m=1.0, rng, chunk=1 << 20):
     """float32 velocities (N, 3) of a Maxwellian, zero mean, ``m <v^2>/3 = T0`` to float32.
 
     As :func:`dsmc.cooling.maxwellian`, built in chunks of ``chunk`` particles so that
-    N = 1e8 needs no float64 copy (1.2 GB instead of 2.4 GB plus temporaries).
+    N = 1e8 needs no float64 copy (1.2 GB instead of 2.4 GB plus temporaries); the mean
+    removal and the scaling are one numba pass each (no temporaries).
     """
     N = int(n_particles)
     v = np.empty((N, 3), dtype=np.float32)
@@ -879,14 +904,8 @@ def maxwellian32(n_particles, *, T0=1.0, m=1.0, rng, chunk=1 << 20):
         mean += x.sum(axis=0)
         v[a : a + len(x)] = x
     mean /= N
-    s2 = 0.0
-    for a in range(0, N, chunk):
-        x = v[a : a + chunk].astype(np.float64) - mean
-        s2 += float(np.sum(x * x))
-        v[a : a + chunk] = x
-    f = math.sqrt(3.0 * N * T0 / m / s2)
-    for a in range(0, N, chunk):
-        v[a : a + chunk] = v[a : a + chunk].astype(np.float64) * f
+    s2 = _center32(v, mean[0], mean[1], mean[2])
+    _scale32(v, math.sqrt(3.0 * N * T0 / m / s2))
     return v
 
 
