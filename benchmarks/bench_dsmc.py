@@ -24,7 +24,9 @@
    collision per particle in the block kernel (N/2 collisions, ``blocked._blocks_par``),
    the same followed by the in-block shuffle (a reshuffle's first half, done in cache),
    that shuffle alone on a cold gas (as before round 2), the transpose (its second half),
-   one output pass, and the output pass fused with the transpose; per thread count:
+   the transpose made by the next step's blocks followed by their candidates and shuffle
+   (round 3: what a run does between reshuffles), one output pass, and the output pass fused
+   with the transpose; per thread count:
    where a run's time goes (Amdahl).
 2. Physics of the blocking (eps = 0.5, N = 1e5, 4 decades): Haff's tau0 (with the Sonine
    factor) and the late-time Sonine coefficient a2 for block sizes and reshuffle
@@ -255,11 +257,20 @@ def phase_table(N=1_000_000, reps=5):
     def shuffle_cold():
         blocked._shuffle_par(gas.v, gas.bounds, gas.rs)
 
+    def gather_collide():  # a reshuffle's copy made by the next step's blocks (+ shuffle)
+        blocked._new_bounds(gas.bounds, gas.new_bounds, 1)
+        blocked._gather_blocks_par(
+            gas.v, gas.buf, gas.bounds, gas.new_bounds, 1, gas.rs, ncand, 7.0 * vT, vT, 1.0,
+            kind, eps_c, beta, codes, params, res, True,
+        )  # fmt: skip
+        return res[:, 0].sum()
+
     parts = (
         ("1 coll/particle", collide),
         ("  + shuffle", lambda: collide(True)),
         ("shuffle alone", shuffle_cold),
         ("transpose", transpose),
+        ("transp.+coll+sh.", gather_collide),
         ("output pass", output),
         ("output+transp.", out_transpose),
     )

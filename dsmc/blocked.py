@@ -42,7 +42,11 @@ whole gas it cost 5-7 ms at N = 1e6, a random pass over memory). When the output
 comes first and at least half the interval will have passed by then, the reshuffle is made
 at that output, and (2) is fused with the output pass (:func:`_output_transpose_par`: one
 pass instead of two); the intervals are then between ``reshuffle_every/2`` and
-``reshuffle_every``, never longer. Two particles that shared a
+``reshuffle_every``, never longer. Otherwise (2) is left to the next step: each new block
+copies its chunks and runs its candidates at once, while the copy is in its core's cache
+(:func:`_gather_blocks_par`; the same numbers as a transpose followed by the step, and
+~3 ms less CPU per reshuffle at N = 1e6 on the shared machine: the copy's reads and the
+step's first touches of its block from L3 are one pass). Two particles that shared a
 block share the next one with probability ``~1/nb``, as for a uniform permutation of all
 ``N``. Why every collision per particle is enough: within a step a block is an isolated
 DSMC of ``B_b`` particles, so it differs from the whole gas only by effects of relative
@@ -54,10 +58,9 @@ reshuffles: 3e-5 for ``M = 1``, ``B = 2^15``) and the spread of block temperatur
 reshuffling they accumulate: each block keeps its momentum for ever, so ``T`` cannot fall
 below ``~T0/B`` — the tests run such a configuration and see Haff's law and ``a2`` fail.
 The benchmark's blocking table shows tau0 and a2 unchanged for ``M`` = 0.25, 1, 4 and
-blocks of 256-2^15. A reshuffle now costs the transpose, 2-3 ms of CPU at N = 1e6 (about
-0.04 collisions per particle: ~60 ms each), or nothing beyond the output pass when fused
-with it, plus the in-cache shuffle (within the noise of the collision step on the shared
-machine); ``bench_dsmc.py --part phases``.
+blocks of 256-2^15. A reshuffle costs the in-cache shuffle and the copy, a few ms of CPU at
+N = 1e6 (a collision per particle is ~40 ms), or the shuffle alone when the copy is fused
+with an output pass; ``bench_dsmc.py --part phases``.
 
 Storage. Velocities are float32, AoS ``(N, 3)`` (12 bytes per particle, one 16-byte read per
 particle of a pair), plus a second array of the same size for the reshuffle copy: 24 bytes
@@ -489,6 +492,44 @@ def _blocks_par(
         )
 
 
+@njit(cache=True, parallel=True)
+def _gather_blocks_par(
+    v, buf, bounds, new_bounds, rot, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes,
+    params, res, shuffle,
+):  # fmt: skip
+    """A reshuffle's transpose (:func:`_transpose_par`, ``new_bounds`` already made) fused
+    with the next step: new block ``q`` copies its chunks from ``v`` into ``buf`` and runs
+    its candidates there at once (:func:`_block_candidates`), while it is in cache."""
+    nb = bounds.shape[0] - 1
+    for q in prange(nb):
+        dst = new_bounds[q]
+        for a in range(nb):
+            src, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], (q - a - rot) % nb, nb)
+            for p in range(m):
+                buf[dst + p, 0] = v[src + p, 0]
+                buf[dst + p, 1] = v[src + p, 1]
+                buf[dst + p, 2] = v[src + p, 2]
+            dst += m
+        _block_candidates(
+            buf,
+            new_bounds[q],
+            new_bounds[q + 1] - new_bounds[q],
+            ncand[q],
+            rs[q],
+            gmax,
+            vT,
+            scale,
+            kind,
+            eps_c,
+            beta,
+            codes,
+            params,
+            res,
+            q,
+            shuffle,
+        )
+
+
 # Numba's cache keys a compiled function by its module, name and line, not by its flags:
 # two dispatchers of one Python function (one parallel=True, one not) share a cache entry
 # and the second loads the first's machine code. The blocked kernel once lost its
@@ -548,6 +589,8 @@ def _run_blocked(
     rs_g = rs[nb]
     swapped = 0
     filled = 0
+    pending = False  # a reshuffle's transpose still to make (by the next step's blocks)
+    rot = 0
     acc_per_shuffle = 0.5 * reshuffle_every * N
     can_shuffle = reshuffle_every > 0 and nb > 1
     for k in range(tau_out.shape[0]):
@@ -578,13 +621,23 @@ def _run_blocked(
                 K = int(need) + 1
                 shuffle = can_shuffle and since + K * p_acc >= 0.5 * acc_per_shuffle
                 at_output = shuffle
+            blk = new_bounds if pending else bounds  # this step's blocks
             for b in range(nb):  # ceil(K B_b / N) candidates in block b
-                ncand[b] = (K * (bounds[b + 1] - bounds[b]) + N - 1) // N
+                ncand[b] = (K * (blk[b + 1] - blk[b]) + N - 1) // N
             if nb == 1:
                 _block_candidates(
                     v, 0, N, ncand[0], rs[0], gmax, vT, scale, kind, eps_c, beta, codes,
                     params, res, 0, False,
                 )  # fmt: skip
+            elif pending:  # the transpose, each new block gathered just before its step
+                _gather_blocks_par(
+                    v, buf, bounds, new_bounds, rot, rs, ncand, gmax, vT, scale, kind, eps_c,
+                    beta, codes, params, res, shuffle,
+                )  # fmt: skip
+                v, buf = buf, v
+                bounds, new_bounds = new_bounds, bounds
+                swapped += 1
+                pending = False
             else:
                 _blocks_par(
                     v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes, params,
@@ -605,13 +658,17 @@ def _run_blocked(
             tau += done * dt
             ledger += scale * scale * dsum
             since += acc
-            if shuffle and not at_output:  # the chunks to their new blocks
+            if shuffle and not at_output:  # the chunks to their new blocks: at the next step
                 rot = np.int64(next_u64(rs_g) % np.uint64(nb))
-                _transpose_par(v, buf, bounds, new_bounds, rot)
-                v, buf = buf, v
-                bounds, new_bounds = new_bounds, bounds
-                swapped += 1
+                _new_bounds(bounds, new_bounds, rot)
+                pending = True
                 since = 0.0
+        if pending:  # no step followed in this interval: the transpose alone
+            _transpose_par(v, buf, bounds, new_bounds, rot)
+            v, buf = buf, v
+            bounds, new_bounds = new_bounds, bounds
+            swapped += 1
+            pending = False
         if capped:
             fstate[F_CAPPED] = 1.0
             break
