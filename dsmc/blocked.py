@@ -434,20 +434,28 @@ def _shuffle_par(v, bounds, rs):
         )
 
 
+@njit(cache=True)
+def _gather_block(v, buf, bounds, new_bounds, rot, q):
+    """New block ``q`` of a skewed transpose: its chunks, one from every old block ``a`` in
+    order of ``a``, copied from ``v`` into ``buf`` (``new_bounds`` made by
+    :func:`_new_bounds`)."""
+    nb = bounds.shape[0] - 1
+    dst = new_bounds[q]
+    for a in range(nb):
+        src, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], (q - a - rot) % nb, nb)
+        for p in range(m):
+            buf[dst + p, 0] = v[src + p, 0]
+            buf[dst + p, 1] = v[src + p, 1]
+            buf[dst + p, 2] = v[src + p, 2]
+        dst += m
+
+
 @njit(cache=True, parallel=True)
 def _transpose_par(v, buf, bounds, new_bounds, rot):
     """Second half of a reshuffle: the skewed transpose of chunks from ``v`` into ``buf``."""
-    nb = bounds.shape[0] - 1
     _new_bounds(bounds, new_bounds, rot)
-    for q in prange(nb):
-        dst = new_bounds[q]
-        for a in range(nb):
-            src, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], (q - a - rot) % nb, nb)
-            for p in range(m):
-                buf[dst + p, 0] = v[src + p, 0]
-                buf[dst + p, 1] = v[src + p, 1]
-                buf[dst + p, 2] = v[src + p, 2]
-            dst += m
+    for q in prange(bounds.shape[0] - 1):
+        _gather_block(v, buf, bounds, new_bounds, rot, q)
 
 
 @njit(cache=True, parallel=True)
@@ -466,30 +474,26 @@ def _output_transpose_par(v, buf, bounds, new_bounds, rot, mx, my, mz, f, out):
             dst += m
 
 
+@njit(cache=True)
+def _step_block(v, bounds, b, ncand, rs, gmax, vT, scale, law, res, shuffle):
+    """:func:`_block_candidates` on block ``b`` of ``bounds``; ``law`` = ``(kind, eps_c,
+    beta, codes, params)``."""
+    lo, n = bounds[b], bounds[b + 1] - bounds[b]
+    kind, eps_c, beta, codes, params = law
+    _block_candidates(
+        v, lo, n, ncand[b], rs[b], gmax, vT, scale, kind, eps_c, beta, codes, params, res, b,
+        shuffle,
+    )  # fmt: skip
+
+
 @njit(cache=True, parallel=True)
 def _blocks_par(
     v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes, params, res, shuffle
 ):
     """:func:`_block_candidates` on every block, in parallel (numba ``prange``)."""
+    law = (kind, eps_c, beta, codes, params)
     for b in prange(bounds.shape[0] - 1):
-        _block_candidates(
-            v,
-            bounds[b],
-            bounds[b + 1] - bounds[b],
-            ncand[b],
-            rs[b],
-            gmax,
-            vT,
-            scale,
-            kind,
-            eps_c,
-            beta,
-            codes,
-            params,
-            res,
-            b,
-            shuffle,
-        )
+        _step_block(v, bounds, b, ncand, rs, gmax, vT, scale, law, res, shuffle)
 
 
 @njit(cache=True, parallel=True)
@@ -498,36 +502,12 @@ def _gather_blocks_par(
     params, res, shuffle,
 ):  # fmt: skip
     """A reshuffle's transpose (:func:`_transpose_par`, ``new_bounds`` already made) fused
-    with the next step: new block ``q`` copies its chunks from ``v`` into ``buf`` and runs
-    its candidates there at once (:func:`_block_candidates`), while it is in cache."""
-    nb = bounds.shape[0] - 1
-    for q in prange(nb):
-        dst = new_bounds[q]
-        for a in range(nb):
-            src, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], (q - a - rot) % nb, nb)
-            for p in range(m):
-                buf[dst + p, 0] = v[src + p, 0]
-                buf[dst + p, 1] = v[src + p, 1]
-                buf[dst + p, 2] = v[src + p, 2]
-            dst += m
-        _block_candidates(
-            buf,
-            new_bounds[q],
-            new_bounds[q + 1] - new_bounds[q],
-            ncand[q],
-            rs[q],
-            gmax,
-            vT,
-            scale,
-            kind,
-            eps_c,
-            beta,
-            codes,
-            params,
-            res,
-            q,
-            shuffle,
-        )
+    with the next step: new block ``q`` copies its chunks from ``v`` into ``buf``
+    (:func:`_gather_block`) and runs its candidates there at once, while it is in cache."""
+    law = (kind, eps_c, beta, codes, params)
+    for q in prange(bounds.shape[0] - 1):
+        _gather_block(v, buf, bounds, new_bounds, rot, q)
+        _step_block(buf, new_bounds, q, ncand, rs, gmax, vT, scale, law, res, shuffle)
 
 
 # Numba's cache keys a compiled function by its module, name and line, not by its flags:
