@@ -22,7 +22,7 @@ so does the time increment per candidate, ``dtau = 2/(N n sigma^2 pi g_max)``: t
 collision rate and Haff's prefactor are unchanged, with half the candidates.
 
 Blocks. The particles are split into ``nb`` contiguous blocks of ``B ~ block_size`` particles
-(default 2^15: 384 kB of float32 velocities, inside the 2 MB L2 cache of a core). For a
+(default 2^15: 384 kB of float32 velocities, inside the 512 kB L2 cache of a core). For a
 time ``Dtau`` every block runs its own candidates, pairs drawn uniformly *within* the block:
 a block of ``B_b`` particles is a gas of the same density ``n`` in the volume ``B_b/n``, so
 its candidates come at the rate ``B_b n sigma^2 pi g_max`` and it gets
@@ -140,7 +140,7 @@ from dsmc.kernel import (
 )
 from model.errors import ParameterError
 
-BLOCK_SIZE = 2**15  # particles per block: 384 kB of float32 (N, 3), inside a 2 MB L2 cache
+BLOCK_SIZE = 2**15  # particles per block: 384 kB of float32 (N, 3), inside a 512 kB L2 cache
 RESHUFFLE_EVERY = 1.0  # collisions per particle between reshuffles (module docstring)
 # extra fstate slots: energy ledger, max drift, collisions since the last reshuffle, and the
 # mean velocity (stored units) that the next output removes
