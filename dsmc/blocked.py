@@ -2,21 +2,27 @@ r"""Blocked, parallel DSMC of the homogeneous cooling state for 1e6-1e8 particle
 
 The physics is that of :mod:`dsmc.kernel` (Eq. (35): an accepted collision of pair ``ij``
 with unit vector ``e`` has the joint density ``|e . v12|`` over pairs and the sphere;
-rescaling to ``T = 1`` at every output; :func:`dsmc.kernel.collide_accepted` is the shared
-collision step; the azimuth of ``e`` comes from Marsaglia's disk rejection instead of
-cos/sin). What changes is *which* pairs are candidates, where the velocities live, and how
-the density ``|e . v12| = |v12| |z|`` (``z = e . ghat``) is sampled: the serial kernel draws
-``z`` uniform on [-1, 1] and accepts with probability ``|v12| |z| / g_max``; this one
-accepts with probability ``|v12| / g_max`` and then draws ``z`` with density ``|z|`` on
-[-1, 1] (``z = sign(w) sqrt(|w|)``, ``w`` uniform; the acceptance number and ``w`` share
-one 64-bit draw, 32 bits each). The joint law of ``(pair, e)`` is the same, the acceptance
+rescaling to ``T = 1`` at every output). What changes is *which* pairs are candidates, where
+the velocities live, and how the density ``|e . v12| = |v12| |z|`` (``z = e . ghat``) is
+sampled: the serial kernel draws ``z`` uniform on [-1, 1] and accepts with probability
+``|v12| |z| / g_max``; this one accepts with probability ``|v12| / g_max`` and then draws
+``e`` with density ``|e . ghat|`` by Malley's method (:func:`_collide_disk`): a point
+``(a, c)`` uniform in the unit disk (Marsaglia's rejection), ``q = a^2 + c^2``, projected up
+onto the hemisphere about ``ghat``, ``e = sqrt(1 - q) ghat + a t1 + c t2`` with the
+orthonormal basis ``(t1, t2)`` of the plane normal to ``ghat`` (Duff et al. 2017). Then
+``z = sqrt(1 - q)`` has density ``2 z`` on [0, 1] and the azimuth is uniform: the law of
+``|z|`` and the azimuth of the serial kernel's accepted pairs; ``e`` and ``-e`` give the same
+collision, so the sign of ``z`` is not drawn. ``g_n = |g| z``, the change of ``sum |v|^2`` is
+``-(1 - eps^2)/2 |g|^2 (1 - q)``, and the whole collision costs two square roots and one
+division (the basis is used scaled by ``|g|``; round 2's step, ``z = sign(w) sqrt(|w|)``
+and :func:`dsmc.kernel.collide_accepted`, cost four square roots, six divisions and a
+second load of both particles). The joint law of ``(pair, e)`` is the same, the acceptance
 doubles (``<|v12|>/g_max = sqrt(8/pi)/7 = 0.228`` against ``<|v12||z|>/g_max = 0.114``) and
 so does the time increment per candidate, ``dtau = 2/(N n sigma^2 pi g_max)``: the
-collision rate and Haff's prefactor are unchanged, with half the candidates (measured: 23 %
-less CPU per accepted collision, 142 -> 109 ns in one run on the shared machine).
+collision rate and Haff's prefactor are unchanged, with half the candidates.
 
 Blocks. The particles are split into ``nb`` contiguous blocks of ``B ~ block_size`` particles
-(default 2^15: 384 kB of float32 velocities, inside the 2 MB L2 cache of a core). For a
+(default 2^15: 384 kB of float32 velocities, inside the 512 kB L2 cache of a core). For a
 time ``Dtau`` every block runs its own candidates, pairs drawn uniformly *within* the block:
 a block of ``B_b`` particles is a gas of the same density ``n`` in the volume ``B_b/n``, so
 its candidates come at the rate ``B_b n sigma^2 pi g_max`` and it gets
@@ -36,7 +42,11 @@ whole gas it cost 5-7 ms at N = 1e6, a random pass over memory). When the output
 comes first and at least half the interval will have passed by then, the reshuffle is made
 at that output, and (2) is fused with the output pass (:func:`_output_transpose_par`: one
 pass instead of two); the intervals are then between ``reshuffle_every/2`` and
-``reshuffle_every``, never longer. Two particles that shared a
+``reshuffle_every``, never longer. Otherwise (2) is left to the next step: each new block
+copies its chunks and runs its candidates at once, while the copy is in its core's cache
+(:func:`_gather_blocks_par`; the same numbers as a transpose followed by the step, and
+~3 ms less CPU per reshuffle at N = 1e6 on the shared machine: the copy's reads and the
+step's first touches of its block from L3 are one pass). Two particles that shared a
 block share the next one with probability ``~1/nb``, as for a uniform permutation of all
 ``N``. Why every collision per particle is enough: within a step a block is an isolated
 DSMC of ``B_b`` particles, so it differs from the whole gas only by effects of relative
@@ -48,35 +58,35 @@ reshuffles: 3e-5 for ``M = 1``, ``B = 2^15``) and the spread of block temperatur
 reshuffling they accumulate: each block keeps its momentum for ever, so ``T`` cannot fall
 below ``~T0/B`` — the tests run such a configuration and see Haff's law and ``a2`` fail.
 The benchmark's blocking table shows tau0 and a2 unchanged for ``M`` = 0.25, 1, 4 and
-blocks of 256-2^15. A reshuffle now costs the transpose, 2-3 ms of CPU at N = 1e6 (about
-0.04 collisions per particle: ~60 ms each), or nothing beyond the output pass when fused
-with it, plus the in-cache shuffle (within the noise of the collision step on the shared
-machine); ``bench_dsmc.py --part phases``.
+blocks of 256-2^15. A reshuffle costs the in-cache shuffle and the copy, a few ms of CPU at
+N = 1e6 (a collision per particle is ~40 ms), or the shuffle alone when the copy is fused
+with an output pass; ``bench_dsmc.py --part phases``.
 
 Storage. Velocities are float32, AoS ``(N, 3)`` (12 bytes per particle, one 16-byte read per
 particle of a pair), plus a second array of the same size for the reshuffle copy: 24 bytes
 per particle, 2.4 GB at N = 1e8. The acceptance test of a candidate is made in float32
-(differences of the stored values, the acceptance number rounded to float32: a relative
-error ~1e-7 of a probability, immaterial; a pair with ``|v12|`` within 1e-7 of its threshold
-is decided either way). Every accepted collision is computed in float64 from the stored
-values and rounded once on store (relative 6e-8 per component, unbiased). The energy is kept
-in a float64 *ledger*: the exact change ``-(1 - eps^2)(m/4) g_n^2`` of every collision,
-summed from the last output on. At every output one pass over the gas (:func:`_output_rows`,
-blocks in parallel, in place or into the reshuffle buffer) removes the mean velocity left by
-the previous output, rescales to ``T ~ 1`` (factor from the ledger) and sums ``v`` and
-``|v|^2`` before, ``v``, ``|v|^2`` and ``|v|^4`` after (float64): the energy of the peculiar
-velocities at the output time is exact, its relative difference from the ledger is recorded
-(``extra["energy_drift_max"]``: the rounding of one output interval, a random walk of ~1e-9,
-tested < 1e-7) and the ledger restarts from it; the reported ``T`` is the stored one, as in
-the serial kernel. (A ledger never resynchronised would not do: the rounding errors are
-absolute, do not dissipate, and grow relative to ``T`` as ``T`` falls.) float32 is safe over
-any number of decades because the velocities are rescaled to ``T = 1`` at every output (the
-factor actually applied, measured from the peculiar energies before and after, is kept in
-float64: the true peculiar energy is unchanged by the pass, rounding included; the mean the
-pass's own rounding leaves, ~1e-11 v_T, goes at the next output) and because the dissipation
-per collision, ``(1 - eps^2)/2 g_n^2``, is >= 1e-3 of ``g_n^2`` for every law here, far
-above the 6e-8 rounding (``eps = 1``: ``T`` stays constant to float32 precision, not to
-1e-12). The velocity statistics (``a2``) come from the stored velocities.
+(differences of the stored values; the acceptance number ``u = (k + 1/2) 2^-24`` from 24
+random bits, exact in float32: a relative error ~1e-7 of a probability, immaterial; a pair
+with ``|v12|`` within 1e-7 of its threshold is decided either way). Every accepted collision
+is computed in float64 from the stored values and rounded once on store (relative 6e-8 per
+component, unbiased). The energy is kept in a float64 *ledger*: the exact change ``-(1 -
+eps^2)(m/4) g_n^2`` of every collision, summed from the last output on. At every output one
+pass over the gas (:func:`_output_rows`, blocks in parallel, in place or into the reshuffle
+buffer) removes the mean velocity left by the previous output, rescales to ``T ~ 1`` (factor
+from the ledger) and sums ``v`` and ``|v|^2`` before, ``v``, ``|v|^2`` and ``|v|^4`` after
+(float64): the energy of the peculiar velocities at the output time is exact, its relative
+difference from the ledger is recorded (``extra["energy_drift_max"]``: the rounding of one
+output interval, a random walk of ~1e-9, tested < 1e-7) and the ledger restarts from it; the
+reported ``T`` is the stored one, as in the serial kernel. (A ledger never resynchronised
+would not do: the rounding errors are absolute, do not dissipate, and grow relative to ``T``
+as ``T`` falls.) float32 is safe over any number of decades because the velocities are
+rescaled to ``T = 1`` at every output (the factor actually applied, measured from the
+peculiar energies before and after, is kept in float64: the true peculiar energy is
+unchanged by the pass, rounding included; the mean the pass's own rounding leaves, ~1e-11
+v_T, goes at the next output) and because the dissipation per collision, ``(1 - eps^2)/2
+g_n^2``, is >= 1e-3 of ``g_n^2`` for every law here, far above the 6e-8 rounding (``eps =
+1``: ``T`` stays constant to float32 precision, not to 1e-12). The velocity statistics
+(``a2``) come from the stored velocities.
 
 Random numbers and reproducibility. One xoshiro256** stream per block (and one for the
 reshuffle's rotations), the ``4 (nb + 1)`` state words drawn by SplitMix64 from one 64-bit
@@ -125,18 +135,19 @@ from dsmc.kernel import (
     I_CAND,
     I_VIOL,
     _rotl,
-    collide_accepted,
+    cor_value,
     next_u64,
 )
 from model.errors import ParameterError
 
-BLOCK_SIZE = 2**15  # particles per block: 384 kB of float32 (N, 3), inside a 2 MB L2 cache
+BLOCK_SIZE = 2**15  # particles per block: 384 kB of float32 (N, 3), inside a 512 kB L2 cache
 RESHUFFLE_EVERY = 1.0  # collisions per particle between reshuffles (module docstring)
 # extra fstate slots: energy ledger, max drift, collisions since the last reshuffle, and the
 # mean velocity (stored units) that the next output removes
 F_LEDGER, F_DRIFT, F_SINCE, F_MX, F_MY, F_MZ = 5, 6, 7, 8, 9, 10
 N_FSTATE = 11
 _M32 = np.uint64(0xFFFFFFFF)
+_M24 = np.uint64(0xFFFFFF)
 _TWO_M32 = 2.0**-32
 
 
@@ -220,47 +231,54 @@ def _block_candidates(
 ):
     """``n_cand`` candidates among particles ``lo .. lo+n-1``; results into ``res[b]``.
 
-    ``shuffle``: then shuffle the block in place (:func:`_fisher_yates`, the block's own
-    stream continued), the first half of a reshuffle, while the block is still in cache.
+    Per candidate one 64-bit draw for the pair (two 32-bit indices) and one for the
+    acceptance number (its lower 24 bits; the upper 32 are the COR number of the
+    stochastic law). An accepted pair draws a point ``(a, c)`` uniform in the unit disk
+    (Marsaglia's rejection) and collides along ``e = sqrt(1 - q) ghat + a t1 + c t2``
+    (:func:`_collide_disk`). ``shuffle``: then shuffle the block in place
+    (:func:`_fisher_yates`, the block's own stream continued), the first half of a
+    reshuffle, while the block is still in cache.
     """
     gmax2 = gmax * gmax
-    gmax32 = np.float32(gmax)
+    ug_unit = np.float32(gmax * 2.0**-24)  # g_max times the acceptance number's unit
     acc = 0
     viol = 0
     ratio_max = 0.0
     dsum = 0.0
     s0, s1, s2, s3 = rs[0], rs[1], rs[2], rs[3]  # the stream in registers for the loop
+    # unsigned indices: no negative-index wraparound code in the loop
+    ulo = np.uint64(lo)
+    un = np.uint64(n)
+    un1 = np.uint64(max(n - 1, 1))
     if n >= 2:
         for _ in range(n_cand):
             r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
-            i = lo + _index(r64 >> np.uint64(32), n)
-            j = lo + _index(r64 & _M32, n - 1)
-            j += np.int64(j >= i)
+            i = ulo + (((r64 >> np.uint64(32)) * un) >> np.uint64(32))
+            j = ulo + (((r64 & _M32) * un1) >> np.uint64(32))
+            j += np.uint64(j >= i)
+            xi, yi, zi = v[i, 0], v[i, 1], v[i, 2]
+            xj, yj, zj = v[j, 0], v[j, 1], v[j, 2]
             # the acceptance test |v12| > u g_max in float32 (its relative error 1e-7 is
-            # immaterial for a probability); an accepted pair is recomputed in float64 below
-            hx = v[i, 0] - v[j, 0]
-            hy = v[i, 1] - v[j, 1]
-            hz = v[i, 2] - v[j, 2]
+            # immaterial for a probability); an accepted pair is recomputed in float64.
+            # u = (k + 1/2) 2^-24 from 24 bits, exact in float32, never 0 or 1
+            hx = xi - xj
+            hy = yi - yj
+            hz = zi - zj
             h2 = hx * hx + hy * hy + hz * hz
-            # the acceptance number and w (z = e . ghat below) from one 64-bit draw (32 bits
-            # each, offset by half a step: never exactly 0 or 1)
             r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
-            ug32 = np.float32(_lo(r64)) * gmax32
+            ug32 = (np.float32(np.int32(r64 & _M24)) + np.float32(0.5)) * ug_unit
             if h2 <= ug32 * ug32:
                 continue
-            # z with density |z|/1 on [-1, 1]: sign of w, |z| = sqrt(|w|), w uniform
-            w = _hi(r64) * 2.0 - 1.0
-            z = math.copysign(math.sqrt(abs(w)), w)
-            gx = np.float64(v[i, 0]) - np.float64(v[j, 0])
-            gy = np.float64(v[i, 1]) - np.float64(v[j, 1])
-            gz = np.float64(v[i, 2]) - np.float64(v[j, 2])
+            gx = np.float64(xi) - np.float64(xj)
+            gy = np.float64(yi) - np.float64(yj)
+            gz = np.float64(zi) - np.float64(zj)
             g2 = gx * gx + gy * gy + gz * gz
             if g2 > gmax2:
                 viol += 1
                 ratio_max = max(ratio_max, math.sqrt(g2) / vT)
             acc += 1
-            # azimuth of e: (cos, sin) from a point uniform in the unit disk (Marsaglia's
-            # rejection, 4/pi draws on average, no trigonometry); then the COR number
+            ueps = _hi(r64)  # the COR number (stochastic law only)
+            # (a, c) uniform in the unit disk: Marsaglia's rejection, 4/pi draws on average
             while True:
                 r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
                 a = 2.0 * _hi(r64) - 1.0
@@ -268,29 +286,16 @@ def _block_candidates(
                 q = a * a + c * c
                 if q < 1.0:
                     break
-            ueps = 0.5
-            if kind == 2:
-                r64, s0, s1, s2, s3 = _xo(s0, s1, s2, s3)
-                ueps = _hi(r64)
-            dsum += collide_accepted(
-                v,
-                i,
-                j,
-                gx,
-                gy,
-                gz,
-                g2,
-                z,
-                (a * a - c * c) / q,
-                2.0 * a * c / q,
-                ueps,
-                scale,
-                kind,
-                eps_c,
-                beta,
-                codes,
-                params,
+            dx, dy, dz, d2 = _collide_disk(
+                gx, gy, gz, g2, a, c, q, ueps, scale, kind, eps_c, beta, codes, params
             )
+            v[i, 0] = np.float64(xi) - dx
+            v[i, 1] = np.float64(yi) - dy
+            v[i, 2] = np.float64(zi) - dz
+            v[j, 0] = np.float64(xj) + dx
+            v[j, 1] = np.float64(yj) + dy
+            v[j, 2] = np.float64(zj) + dz
+            dsum += d2
     if shuffle:
         s0, s1, s2, s3 = _fisher_yates(v, lo, n, s0, s1, s2, s3)
     rs[0], rs[1], rs[2], rs[3] = s0, s1, s2, s3
@@ -298,6 +303,45 @@ def _block_candidates(
     res[b, 1] = viol
     res[b, 2] = ratio_max
     res[b, 3] = dsum
+
+
+@njit(cache=True)
+def _collide_disk(gx, gy, gz, g2, a, c, q, ueps, scale, kind, eps_c, beta, codes, params):
+    """Eq. (35) for ``g = v_i - v_j`` along ``e = z ghat + a t1 + c t2``, ``z = sqrt(1 - q)``.
+
+    ``(a, c)`` uniform in the unit disk, ``q = a^2 + c^2``; ``(t1, t2)`` the orthonormal
+    basis of the plane normal to ``ghat`` of Duff et al. (2017). Then ``e`` is a unit vector
+    in the hemisphere about ``ghat`` with density ``e . ghat / pi`` (Malley's method: the
+    disk point projected up), i.e. ``|e . ghat|`` on the sphere with ``e`` and ``-e``
+    identified, which give the same collision; ``g_n = e . g = |g| z``. The basis is used
+    scaled by ``|g|`` (``|g| t1``, ``|g| t2``: one square root and one division, no
+    normalisation of ``g``). Returns ``(dx, dy, dz, d2)``: the change ``-d`` of ``v_i``
+    (``+d`` of ``v_j``), ``d = (1 + eps)/2 g_n e``, and the exact change of
+    ``sum |v|^2``, ``-(1 - eps^2)/2 g_n^2 = -(1 - eps^2)/2 |g|^2 (1 - q)``. njit.
+    """
+    g = math.sqrt(g2)
+    sg = 1.0 if gz >= 0.0 else -1.0
+    ia = -1.0 / (sg * g + gz)  # |sg g + gz| >= |g| > 0
+    xy = gx * gy * ia
+    t1x = g + sg * gx * gx * ia  # |g| t1
+    t1y = sg * xy
+    t1z = -sg * gx
+    t2x = xy  # |g| t2
+    t2y = sg * g + gy * gy * ia
+    t2z = -gy
+    z2 = 1.0 - q
+    z = math.sqrt(z2)
+    if kind == 0:
+        eps = eps_c
+    else:
+        eps = cor_value(kind, eps_c, beta, codes, params, g * z * scale, ueps)
+    h = 0.5 * (1.0 + eps)
+    hz2 = h * z2
+    hz = h * z
+    dx = hz2 * gx + hz * (a * t1x + c * t2x)
+    dy = hz2 * gy + hz * (a * t1y + c * t2y)
+    dz = hz2 * gz + hz * (a * t1z + c * t2z)
+    return dx, dy, dz, -0.5 * (1.0 - eps * eps) * g2 * z2
 
 
 @njit(cache=True)
@@ -390,20 +434,28 @@ def _shuffle_par(v, bounds, rs):
         )
 
 
+@njit(cache=True)
+def _gather_block(v, buf, bounds, new_bounds, rot, q):
+    """New block ``q`` of a skewed transpose: its chunks, one from every old block ``a`` in
+    order of ``a``, copied from ``v`` into ``buf`` (``new_bounds`` made by
+    :func:`_new_bounds`)."""
+    nb = bounds.shape[0] - 1
+    dst = new_bounds[q]
+    for a in range(nb):
+        src, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], (q - a - rot) % nb, nb)
+        for p in range(m):
+            buf[dst + p, 0] = v[src + p, 0]
+            buf[dst + p, 1] = v[src + p, 1]
+            buf[dst + p, 2] = v[src + p, 2]
+        dst += m
+
+
 @njit(cache=True, parallel=True)
 def _transpose_par(v, buf, bounds, new_bounds, rot):
     """Second half of a reshuffle: the skewed transpose of chunks from ``v`` into ``buf``."""
-    nb = bounds.shape[0] - 1
     _new_bounds(bounds, new_bounds, rot)
-    for q in prange(nb):
-        dst = new_bounds[q]
-        for a in range(nb):
-            src, m = _chunk(bounds[a], bounds[a + 1] - bounds[a], (q - a - rot) % nb, nb)
-            for p in range(m):
-                buf[dst + p, 0] = v[src + p, 0]
-                buf[dst + p, 1] = v[src + p, 1]
-                buf[dst + p, 2] = v[src + p, 2]
-            dst += m
+    for q in prange(bounds.shape[0] - 1):
+        _gather_block(v, buf, bounds, new_bounds, rot, q)
 
 
 @njit(cache=True, parallel=True)
@@ -422,30 +474,40 @@ def _output_transpose_par(v, buf, bounds, new_bounds, rot, mx, my, mz, f, out):
             dst += m
 
 
+@njit(cache=True)
+def _step_block(v, bounds, b, ncand, rs, gmax, vT, scale, law, res, shuffle):
+    """:func:`_block_candidates` on block ``b`` of ``bounds``; ``law`` = ``(kind, eps_c,
+    beta, codes, params)``."""
+    lo, n = bounds[b], bounds[b + 1] - bounds[b]
+    kind, eps_c, beta, codes, params = law
+    _block_candidates(
+        v, lo, n, ncand[b], rs[b], gmax, vT, scale, kind, eps_c, beta, codes, params, res, b,
+        shuffle,
+    )  # fmt: skip
+
+
 @njit(cache=True, parallel=True)
 def _blocks_par(
     v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes, params, res, shuffle
 ):
     """:func:`_block_candidates` on every block, in parallel (numba ``prange``)."""
+    law = (kind, eps_c, beta, codes, params)
     for b in prange(bounds.shape[0] - 1):
-        _block_candidates(
-            v,
-            bounds[b],
-            bounds[b + 1] - bounds[b],
-            ncand[b],
-            rs[b],
-            gmax,
-            vT,
-            scale,
-            kind,
-            eps_c,
-            beta,
-            codes,
-            params,
-            res,
-            b,
-            shuffle,
-        )
+        _step_block(v, bounds, b, ncand, rs, gmax, vT, scale, law, res, shuffle)
+
+
+@njit(cache=True, parallel=True)
+def _gather_blocks_par(
+    v, buf, bounds, new_bounds, rot, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes,
+    params, res, shuffle,
+):  # fmt: skip
+    """A reshuffle's transpose (:func:`_transpose_par`, ``new_bounds`` already made) fused
+    with the next step: new block ``q`` copies its chunks from ``v`` into ``buf``
+    (:func:`_gather_block`) and runs its candidates there at once, while it is in cache."""
+    law = (kind, eps_c, beta, codes, params)
+    for q in prange(bounds.shape[0] - 1):
+        _gather_block(v, buf, bounds, new_bounds, rot, q)
+        _step_block(buf, new_bounds, q, ncand, rs, gmax, vT, scale, law, res, shuffle)
 
 
 # Numba's cache keys a compiled function by its module, name and line, not by its flags:
@@ -507,6 +569,8 @@ def _run_blocked(
     rs_g = rs[nb]
     swapped = 0
     filled = 0
+    pending = False  # a reshuffle's transpose still to make (by the next step's blocks)
+    rot = 0
     acc_per_shuffle = 0.5 * reshuffle_every * N
     can_shuffle = reshuffle_every > 0 and nb > 1
     for k in range(tau_out.shape[0]):
@@ -537,13 +601,23 @@ def _run_blocked(
                 K = int(need) + 1
                 shuffle = can_shuffle and since + K * p_acc >= 0.5 * acc_per_shuffle
                 at_output = shuffle
+            blk = new_bounds if pending else bounds  # this step's blocks
             for b in range(nb):  # ceil(K B_b / N) candidates in block b
-                ncand[b] = (K * (bounds[b + 1] - bounds[b]) + N - 1) // N
+                ncand[b] = (K * (blk[b + 1] - blk[b]) + N - 1) // N
             if nb == 1:
                 _block_candidates(
                     v, 0, N, ncand[0], rs[0], gmax, vT, scale, kind, eps_c, beta, codes,
                     params, res, 0, False,
                 )  # fmt: skip
+            elif pending:  # the transpose, each new block gathered just before its step
+                _gather_blocks_par(
+                    v, buf, bounds, new_bounds, rot, rs, ncand, gmax, vT, scale, kind, eps_c,
+                    beta, codes, params, res, shuffle,
+                )  # fmt: skip
+                v, buf = buf, v
+                bounds, new_bounds = new_bounds, bounds
+                swapped += 1
+                pending = False
             else:
                 _blocks_par(
                     v, bounds, rs, ncand, gmax, vT, scale, kind, eps_c, beta, codes, params,
@@ -564,13 +638,17 @@ def _run_blocked(
             tau += done * dt
             ledger += scale * scale * dsum
             since += acc
-            if shuffle and not at_output:  # the chunks to their new blocks
+            if shuffle and not at_output:  # the chunks to their new blocks: at the next step
                 rot = np.int64(next_u64(rs_g) % np.uint64(nb))
-                _transpose_par(v, buf, bounds, new_bounds, rot)
-                v, buf = buf, v
-                bounds, new_bounds = new_bounds, bounds
-                swapped += 1
+                _new_bounds(bounds, new_bounds, rot)
+                pending = True
                 since = 0.0
+        if pending:  # no step followed in this interval: the transpose alone
+            _transpose_par(v, buf, bounds, new_bounds, rot)
+            v, buf = buf, v
+            bounds, new_bounds = new_bounds, bounds
+            swapped += 1
+            pending = False
         if capped:
             fstate[F_CAPPED] = 1.0
             break
@@ -824,11 +902,36 @@ def make_stepper(threads=None, block_size=None, reshuffle_every=None):
     return stepper
 
 
+@njit(cache=True)
+def _center32(v, mx, my, mz):
+    """``v - m`` in place (float64, rounded once); returns ``sum |v - m|^2`` of the float64
+    differences (before the rounding)."""
+    s2 = 0.0
+    for p in range(v.shape[0]):
+        x = np.float64(v[p, 0]) - mx
+        y = np.float64(v[p, 1]) - my
+        z = np.float64(v[p, 2]) - mz
+        s2 += x * x + y * y + z * z
+        v[p, 0] = x
+        v[p, 1] = y
+        v[p, 2] = z
+    return s2
+
+
+@njit(cache=True)
+def _scale32(v, f):
+    """``v f`` in place (float64, rounded once)."""
+    for p in range(v.shape[0]):
+        for c in range(3):
+            v[p, c] = np.float64(v[p, c]) * f
+
+
 def maxwellian32(n_particles, *, T0=1.0, m=1.0, rng, chunk=1 << 20):
     """float32 velocities (N, 3) of a Maxwellian, zero mean, ``m <v^2>/3 = T0`` to float32.
 
     As :func:`dsmc.cooling.maxwellian`, built in chunks of ``chunk`` particles so that
-    N = 1e8 needs no float64 copy (1.2 GB instead of 2.4 GB plus temporaries).
+    N = 1e8 needs no float64 copy (1.2 GB instead of 2.4 GB plus temporaries); the mean
+    removal and the scaling are one numba pass each (no temporaries).
     """
     N = int(n_particles)
     v = np.empty((N, 3), dtype=np.float32)
@@ -838,14 +941,8 @@ def maxwellian32(n_particles, *, T0=1.0, m=1.0, rng, chunk=1 << 20):
         mean += x.sum(axis=0)
         v[a : a + len(x)] = x
     mean /= N
-    s2 = 0.0
-    for a in range(0, N, chunk):
-        x = v[a : a + chunk].astype(np.float64) - mean
-        s2 += float(np.sum(x * x))
-        v[a : a + chunk] = x
-    f = math.sqrt(3.0 * N * T0 / m / s2)
-    for a in range(0, N, chunk):
-        v[a : a + chunk] = v[a : a + chunk].astype(np.float64) * f
+    s2 = _center32(v, mean[0], mean[1], mean[2])
+    _scale32(v, math.sqrt(3.0 * N * T0 / m / s2))
     return v
 
 
