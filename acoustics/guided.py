@@ -66,6 +66,32 @@ sums over 1 ms (``LOW_SCALES_S``, Bonferroni over the three lengths), and its pi
 for the AIC change point from ``BACK_LOW_S`` (2 ms) before the first significant 0.25 ms
 instead of 0.25 ms.
 
+Where neither band's test fires, the window is searched by a matched filter
+(:mod:`acoustics.matched`): a template learned from the chain's own loud impacts (the
+most isolated ``TEMPLATE_N`` of its first ``TEMPLATE_FROM`` first-pass detections, at
+least ``TEMPLATE_ISOLATION_DB`` above their lead-in, aligned on their sub-sample picks
+and averaged; in the widest band tested, learned once per chain when first needed,
+:meth:`WindowSearch.begin_chain`) is whitened by the window's AR prediction-error filter
+and correlated with the window's prediction error over ``MF_LENGTHS_S`` (1, 2, 3 ms). A
+soft onset spread over a millisecond on modes below 1 kHz, in a noise the AR model
+cannot predict, is diluted among the chi^2 sums' ``m`` degrees of freedom (48 at 48 kHz
+for 1 ms) but not in a correlation with its own waveform. The statistic is the
+normalised correlation, Student's t under a white Gaussian background, divided by the
+square root of its mean square over the lead-in's positions (the background's own
+inflation of it, never below 1); one-sided, Bonferroni over the positions (from the end
+of the AR fit, where a late prediction puts the onset, to the window's end) and the
+template lengths, accepted at ``MF_PFA`` x ``guided_pfa``. So a
+window's false-alarm probability is at most 3 x ``guided_pfa`` (3.3 x with the widened
+window). A hit says where the impact is; its sample-level pick is the template's best
+start and its time ``tau_s`` comes from the detector's sub-sample picker around it, as
+for the other guided picks (``faint``, ``pfa`` the matched filter's). The same
+template also re-picks every hit of the AR tests: where it is significant (at
+``guided_pfa``) between the end of the background's fit and 0.25 ms after the AR pick,
+its best start is the sample-level pick (the prediction error of a soft onset emerges
+from the background later than the wave arrives; measured on the stress set, seed 1:
+1343 guided AR hits, within 1 ms of the truth 99.2 % instead of 98.7 % for the strongest
+and 97.1 % instead of 86.7 % at pfa 1e-4-1, benchmarks/REPORT.md "Issue 9, round 3").
+
 When the window of the next bounce holds nothing, the bounce may not have been heard at
 all: the window of the bounce after it (``tau_i + dtau_i (eps + eps^2)``, twice as wide)
 is searched, in the first pass's detections and by the test (``MAX_SKIP`` = 1 such
@@ -88,7 +114,7 @@ from collections.abc import Callable
 import numpy as np
 from scipy import signal, special
 
-from acoustics import onset
+from acoustics import matched, onset
 
 __all__ = ["walk_chains", "WindowSearch", "first_pass_pfa", "GUIDED_COLUMNS"]
 
@@ -113,6 +139,15 @@ WIDEN = 2.0  # a window that holds nothing is searched again this many times as 
 WIDE_MAX = 0.45  # ... up to this fraction of the predicted flight on either side, where a
 WIDE_PFA = 0.1  # hit needs 0.1 guided_pfa (more positions, less prior that it is there)
 SKIP_PFA = 0.1  # ... across which a hit needs 0.1 guided_pfa, inside its window (it may have ended)
+MF_LENGTHS_S = (1e-3, 2e-3, 3e-3)  # matched-filter template lengths (a mode below 1 kHz
+# needs a part of its period; the window's prediction error is read 3.25 ms past its end)
+MF_PFA = 1.0  # the matched filter is one more test of a window, at MF_PFA x guided_pfa
+TEMPLATE_FROM = 8  # the template is learned from the chain's first 8 detections (loud,
+# long flights: isolated) ...
+TEMPLATE_N = 4  # ... averaging the 4 most isolated ...
+TEMPLATE_ISOLATION_DB = 30.0  # ... whose peak is at least 30 dB above their lead-in
+TEMPLATE_LEAD_S = 5e-3  # the lead-in (the previous ring-down plus the noise) measured
+TEMPLATE_WARM_S = 0.02  # the band filter's warm-up before a template impact's lead-in
 
 
 def first_pass_pfa(trigger_ratio: np.ndarray, n_samples: int) -> np.ndarray:
@@ -201,6 +236,8 @@ def walk_chains(
         rest = [int(j) for j in m[3:]]
         used[m[:3]] = True
         _walk_back(t, used, members, [t[j] for j in m])
+        if hasattr(search, "begin_chain"):
+            search.begin_chain(np.sort([c[0] for c in members] + [t[j] for j in rest]))
         times = [c[0] for c in members]  # the members and the unheard bounces between them
         while True:
             pr = _predict(times, resolve_s)
@@ -397,6 +434,9 @@ class WindowSearch:
     onset_error : bool
         Measure each hit's onset-stage error (``tau_err_onset_s``, ``tau_alt_onset_s``;
         module docstring); NaN if false.
+    matched_filter : bool
+        Where neither band's test fires, correlate the window with the chain's template
+        (:mod:`acoustics.matched`; the walk calls :meth:`begin_chain`).
     """
 
     def __init__(
@@ -409,6 +449,7 @@ class WindowSearch:
         *,
         low_band_Hz: float | None = LOW_BAND_HZ,
         onset_error: bool = True,
+        matched_filter: bool = True,
     ):
         self.det = det
         self.read = read
@@ -436,6 +477,52 @@ class WindowSearch:
         self.gap = int(round(1e-3 * fs))
         self.thr0 = float(special.chdtri(self.m_pick, ONSET_PFA))
         self.n_windows = 0
+        self.matched = bool(matched_filter)
+        self.mf_len = tuple(sorted({max(8, int(round(w * fs))) for w in MF_LENGTHS_S}))
+        self.n_matched = 0  # windows where only the matched filter found the impact
+        self._chain_t = None
+        self._tmpl = {}
+        self._ar = None
+        self._n_ext = 0  # samples read past the AR test's for the matched filter
+
+    def begin_chain(self, tau_s: np.ndarray) -> None:
+        """The walk starts a chain whose first-pass detections are ``tau_s`` (s): the
+        matched filter's template is learned from them when first needed."""
+        self._chain_t = np.asarray(tau_s, dtype=float)[:TEMPLATE_FROM]
+        self._tmpl = {}  # per band, learned when first needed
+
+    def _template(self, low: bool) -> np.ndarray | None:
+        """The chain's template in the low band (``low``) or the detector's (None: no
+        clean impact), learned once per chain (:func:`acoustics.matched.build_template`)."""
+        if low in self._tmpl:
+            return self._tmpl[low]
+        fs = self.det.fs_Hz
+        lead = int(round(TEMPLATE_LEAD_S * fs))
+        warm = int(round(TEMPLATE_WARM_S * fs))
+        n_len = self.mf_len[-1]
+        if "raw" not in self._tmpl:  # the raw samples, read once for both bands
+            segs, fracs = [], []
+            for tau in self._chain_t:
+                n0 = int(math.floor(tau * fs))
+                lo, hi = n0 - lead - warm, n0 + n_len + matched.SINC_HALF + 2
+                if lo >= 0 and hi <= self.n:
+                    segs.append(np.asarray(self.read(lo, hi), dtype=np.float64))
+                    fracs.append(tau * fs - n0)
+            self._tmpl["raw"] = (np.array(segs), fracs)
+        raw, fracs = self._tmpl["raw"]
+        tmpl = None
+        if fracs:
+            sos = self.sos_low if low else self.det.sos
+            tmpl = matched.build_template(
+                list(signal.sosfilt(sos, raw, axis=-1)[:, warm:]),
+                fracs,
+                lead,
+                n_len,
+                min_isolation=10 ** (TEMPLATE_ISOLATION_DB / 10),
+                n_max=TEMPLATE_N,
+            )
+        self._tmpl[low] = tmpl
+        return tmpl
 
     def __call__(self, lo_s: float, hi_s: float, prev_s: float) -> dict | None:
         det = self.det
@@ -451,17 +538,73 @@ class WindowSearch:
             return None
         g0 = max(0, min(fit_lo, prev) - self.lpc_len - self.warm)
         g1 = min(self.n, b + self.lag + m_max + self.post)
-        x = np.ascontiguousarray(self.read(g0, g1), dtype=np.float64)
+        # the matched filter's longest template reads past the AR test's samples (which
+        # alone set the test's background power: its result does not depend on this)
+        n_mf = b + self.mf_len[-1] + 1
+        self._n_ext = min(self.n, n_mf) - g1 if self.matched else 0
+        self._n_ext = max(self._n_ext, 0)
+        x = np.ascontiguousarray(self.read(g0, g1 + self._n_ext), dtype=np.float64)
         y = signal.sosfilt(det.sos, x)
         hit = self._test(y, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
-        if hit is not None or self.sos_low is None:
+        if hit is not None:
             return hit
-        # then the low band (impacts that ring below the high-pass): a second test at pfa,
-        # its filter warmed up on the longer stretch before that its lower cut-off needs
-        g0l = max(0, g0 - self.warm_low)
-        x_lo = np.concatenate([np.asarray(self.read(g0l, g0), dtype=np.float64), x])
-        y_lo = signal.sosfilt(self.sos_low, x_lo)[g0 - g0l :]
-        return self._test(y_lo, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0, self.m_low)
+        if self.sos_low is not None:
+            # then the low band (impacts that ring below the high-pass): a second test at
+            # pfa, its filter warmed up on the longer stretch before that its lower cut-off
+            # needs
+            g0l = max(0, g0 - self.warm_low)
+            x_lo = np.concatenate([np.asarray(self.read(g0l, g0), dtype=np.float64), x])
+            y_lo = signal.sosfilt(self.sos_low, x_lo)[g0 - g0l :]
+            hit = self._test(y_lo, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0, self.m_low)
+            if hit is not None:
+                return hit
+        return self._matched() if self.matched else None
+
+    def _scan(self, low, e, coef, nbg, k0, k1) -> tuple | None:
+        """``(pfa, start, length)`` of the chain's template (band ``low``) whitened by the
+        prediction-error filter ``coef`` in ``e``, starts ``k0..k1`` (None: no template
+        or no room)."""
+        tmpl = self._template(low)
+        if tmpl is None:
+            return None
+        lengths = tuple(L for L in self.mf_len if k1 + L <= e.size)
+        if not lengths or k1 < k0:
+            return None
+        w = np.convolve(tmpl, np.concatenate(([1.0], -coef[1:])))[: lengths[-1]]
+        pfa, k, L, _ = matched.scan(e, w, k0, k1, lengths, n_background=nbg)
+        return pfa, k, L
+
+    def _matched(self) -> dict | None:
+        """The matched-filter test in the widest band's window (module docstring of
+        :mod:`acoustics.matched`), at ``MF_PFA`` x ``pfa``; its hit is timed like the
+        others, from the AIC change point of ``e`` within ``MF_BACK_S`` of its start."""
+        if self._ar is None or self._chain_t is None:
+            return None
+        y, x, e, c, s2, coef, f0, a0, b0, prev0, g0, nbg = self._ar
+        # template starts from the end of the AR fit (the background tested between it
+        # and the window: a late prediction puts the onset there) to the window's end
+        res = self._scan(self.sos_low is not None, e, coef, nbg, nbg, b0 - f0)
+        if res is None:
+            return None
+        pfa, k, L = res
+        self.dbg_mf = pfa
+        if pfa > MF_PFA * self.pfa:
+            return None
+        self.n_matched += 1
+        low = self.sos_low is not None
+
+        def pick(ee):  # the onset stage on the error ee: the template's best start
+            r = self._scan(low, ee, coef, nbg, nbg, b0 - f0)
+            return k if r is None else r[1]
+
+        na = k + f0
+        coarse = (
+            self._onset_error(e, nbg, s2, 0, 0, 0, k, na + g0, pick=pick)
+            if self.onset_error
+            else np.nan
+        )
+        ratio = float(c[k + L] - c[k]) / L
+        return self._hit(y, x, na, f0, g0, prev0, pfa, ratio, coarse, "matched")
 
     def _test(self, y, x, f0, a0, b0, prev0, g0, scales=None) -> dict | None:
         """The test on the band-passed ``y`` (raw ``x``); indices into both, ``g0``: offset.
@@ -470,7 +613,7 @@ class WindowSearch:
         any other: the low band's, whose pick also looks ``back_low`` back).
         """
         det = self.det
-        fs = det.fs_Hz
+        self._ar = None
         gap = min(self.gap, (a0 - f0) // 3)  # fitted before it, the background is tested
         p = min(det.st.lpc_order, (a0 - gap - f0) // 4)
         if p < 2 or f0 < p:
@@ -486,11 +629,13 @@ class WindowSearch:
         e2 = e * e  # e[k] is the error at y[f0 + k]
         # the background's error power: mean of the lowest 90 % of e^2 (robust to the
         # onset inside the window), over the fit, the gap, the window and what follows
-        z = np.sort(e2)[: int(TRIM * e2.size)]
+        n_e = e2.size - self._n_ext  # the matched filter's extra samples left out
+        z = np.sort(e2[:n_e])[: int(TRIM * n_e)]
         s2 = float(z.mean()) / _TRIM_MEAN if z.size else 0.0
         if not s2 > 0:
             return None
         c = np.concatenate([[0.0], np.cumsum(e2 / s2)])
+        self._ar = (y, x, e, c, s2, coef, f0, a0, b0, prev0, g0, a0 - gap - f0)
         k0, k1 = a0 - f0, b0 - f0 + self.lag
         best = (2.0, 0, 0.0, self.m_pick)
         scales = self.m if scales is None else scales
@@ -510,12 +655,42 @@ class WindowSearch:
         # the first departure (not the loudest part of the impact); the AIC change point of
         # the error around it is the pick
         back = None if scales is self.m else self.back_low
-        na = self._onset(e, c, k0, kb, m, back) + f0
+        nbg = a0 - gap - f0
+        test = "ar" if scales is self.m else "ar_low"
+        pick = None
+        k_ar = self._onset(e, c, k0, kb, m, back)
+        if self.matched and self._chain_t is not None:
+            # the chain's template, where it is significant between the end of the
+            # background's fit and 0.25 ms after this pick, starts the impact (the
+            # prediction error of a soft onset emerges from the background later than
+            # the wave arrives)
+            low = scales is not self.m
+
+            def pick(ee, k_ar=k_ar):
+                r = self._scan(low, ee, coef, nbg, nbg, k_ar + self.m_pick)
+                return k_ar if r is None or r[0] > self.pfa else r[1]
+
+            k_new = pick(e)
+            if k_new != k_ar:
+                test += "+matched"
+            else:
+                pick = None
+            k_ar = k_new
+        na = k_ar + f0
         coarse = (
-            self._onset_error(e, a0 - gap - f0, s2, k0, kb, m, na - f0, na + g0, back)
+            self._onset_error(e, nbg, s2, k0, kb, m, na - f0, na + g0, back, pick=pick)
             if self.onset_error
             else np.nan
         )
+        return self._hit(y, x, na, f0, g0, prev0, pfa, s_max / m, coarse, test)
+
+    def _hit(self, y, x, na, f0, g0, prev0, pfa, ratio, coarse, test) -> dict:
+        """The impact at the sample-level pick ``na`` (index into ``y``), timed by the
+        detector's own sub-sample picker; ``ratio``: the test's statistic per degree of
+        freedom, ``coarse``: the onset stage's own error (samples), ``test``: which test
+        found it ("ar", "ar_low" or "matched")."""
+        det = self.det
+        fs = det.fs_Hz
         # an independent picker: the AIC change point of the signal itself (not of its
         # prediction error) over the 1 ms before the pick to 0.5 ms after it
         w1 = 4 * self.m_pick
@@ -535,7 +710,7 @@ class WindowSearch:
             "amplitude": float(amp[0]),
             "snr_dB": float(10 * np.log10(max(amp[0] ** 2, 1e-300) / max(floor, 1e-300))),
             "onset_amplitude": float(amp0[0]),
-            "trigger_ratio": s_max / m,
+            "trigger_ratio": ratio,
             "clipped": bool(flag & 1),
             "tail_removed": bool(flag & 2),
             "pick_failed": bool(flag & 4),
@@ -544,6 +719,7 @@ class WindowSearch:
             "faint": True,
             "tau_err_onset_s": coarse / fs,
             "tau_alt_onset_s": dy / fs,
+            "test": test,
         }
 
     def _onset(self, e, c, k0, kb, m, back=None) -> int:
@@ -563,7 +739,7 @@ class WindowSearch:
         hi = min(first + 2 * m0, e.size)
         return int(onset._aic_kernel(e, lo, hi)) if hi - lo > 8 else first
 
-    def _onset_error(self, e, nbg, s2, k0, kb, m, k_pick, key, back=None) -> float:
+    def _onset_error(self, e, nbg, s2, k0, kb, m, k_pick, key, back=None, *, pick=None) -> float:
         """Error of the sample-level pick (samples) measured on this onset (SIMEX).
 
         The onset stage (:meth:`_onset`) is re-run ``N_ONSET_REPLICATES`` times on the
@@ -575,6 +751,8 @@ class WindowSearch:
         a faint onset emerges from the background later than it starts. Half the
         replicates' variance (their noise power is doubled) is the pick's scatter. Both
         are added in quadrature. Seeded by ``key`` (the pick's sample in the recording).
+        ``pick``: ``pick(e)`` -> the onset stage's pick on the error ``e`` (None: that of
+        the AR test, :meth:`_onset`).
         """
         blk = self.m_pick
         if nbg < 2 * blk:
@@ -588,7 +766,8 @@ class WindowSearch:
             extra = bg[(starts[:, None] + np.arange(blk)[None, :]).ravel()[: e.size]]
             eb = e + extra
             cb = np.concatenate([[0.0], np.cumsum(eb * eb / (2.0 * s2))])
-            moves[r] = self._onset(eb, cb, k0, kb, m, back) - k_pick
+            k_r = self._onset(eb, cb, k0, kb, m, back) if pick is None else pick(eb)
+            moves[r] = k_r - k_pick
         mu = float(moves.mean())
         var = float(moves.var(ddof=1))
         bias2 = max(mu * mu - var / N_ONSET_REPLICATES, 0.0)

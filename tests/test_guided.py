@@ -364,3 +364,61 @@ def test_low_band_sums_over_1ms_hear_a_slow_low_onset(monkeypatch):
     long = found((2.5e-4, 5e-4, 1e-3))
     assert np.isfinite(short).sum() <= 5 < 9 <= np.isfinite(long).sum()
     assert np.nanmax(np.abs(long)) < 3e-3
+
+
+def _soft_drop(rng, a_faint, t0):
+    """Four loud soft-onset 400 Hz impacts (the chain's template) and a faint one at t0,
+    in white noise of RMS 0.01."""
+    t = np.arange(int((t0 + 0.2) * FS)) / FS
+    loud = np.array([0.1, 0.3, 0.5, 0.7])
+    x = sum(_slow_onset(t, v, 0.5, 400.0, 0.02, 1e-3) for v in loud)
+    x = x + _slow_onset(t, t0, a_faint, 400.0, 0.02, 1e-3) + rng.normal(0.0, 0.01, t.size)
+    det = onset.BlockDetector(fs_Hz=FS)
+    det.process(x, 0, 0, x.size)
+    return x, det, loud
+
+
+def test_matched_filter_hears_a_soft_low_bounce_the_ar_test_misses():
+    # a 400 Hz bounce rising over 1 ms whose peak is at the white noise's RMS (0 dB):
+    # its prediction error is spread over ~1 ms, diluted in the chi^2 sums of the AR
+    # test; the chain's own loud bounces give the waveform, and the correlation with it
+    # (one degree of freedom) finds it, timed by the picker near the template's start
+    got = {False: [], True: []}
+    for seed in range(12):
+        rng = np.random.default_rng(seed)
+        t0 = 0.9 + rng.uniform(0, 1 / FS)
+        x, det, loud = _soft_drop(rng, 0.01, t0)
+        for mf in (False, True):
+            s = guided.WindowSearch(
+                det, lambda lo, hi, x=x: x[lo:hi], x.size, lambda _: 1e-4, 1e-3, matched_filter=mf
+            )
+            s.begin_chain(loud)
+            hit = s(t0 - 2e-3, t0 + 2e-3, loud[-1])
+            got[mf].append(np.nan if hit is None else hit["tau_s"] - t0)
+            if hit is not None and hit["test"] == "matched":
+                assert hit["faint"] and hit["pfa"] <= guided.MF_PFA * 1e-3
+    ar, mf = np.array(got[False]), np.array(got[True])
+    assert np.isfinite(ar).sum() <= 3 and np.isfinite(mf).sum() >= 10
+    near = np.abs(mf[np.isfinite(mf) & ~np.isfinite(ar)])
+    assert near.size >= 8 and near.max() < 5e-4
+
+
+def test_matched_filter_keeps_its_false_alarm_rate(rng):
+    """Windows of background alone (white noise; the template learned from four loud
+    bounces before): the matched filter accepts a window at most at its stated rate
+    MF_PFA x pfa (Bonferroni over positions: below it), within the binomial error, and a
+    window's three tests together at most at 3 x pfa."""
+    x, det, loud = _soft_drop(rng, 0.0, 4.0)
+    pfa = 0.01
+    s = guided.WindowSearch(det, lambda lo, hi: x[lo:hi], x.size, lambda _: 1e-4, pfa)
+    s.begin_chain(loud)
+    n = hits = by_mf = 0
+    for c in np.arange(0.85, 4.0, 0.006):  # 1 ms windows, each after 10 ms of lead-in
+        n += 1
+        hit = s(c - 5e-4, c + 5e-4, c - 0.02)
+        hits += hit is not None
+        by_mf += hit is not None and hit["test"] == "matched"
+    assert s._template(True) is not None and n > 500
+    bound = guided.MF_PFA * pfa
+    assert by_mf / n <= bound + 3 * np.sqrt(bound * (1 - bound) / n), (by_mf, n)
+    assert hits / n <= 3 * pfa + 3 * np.sqrt(3 * pfa / n), (hits, n)
