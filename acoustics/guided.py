@@ -85,12 +85,15 @@ window's false-alarm probability is at most 3 x ``guided_pfa`` (3.3 x with the w
 window). A hit says where the impact is; its sample-level pick is the template's best
 start and its time ``tau_s`` comes from the detector's sub-sample picker around it, as
 for the other guided picks (``faint``, ``pfa`` the matched filter's). The same
-template also re-picks every hit of the AR tests: where it is significant (at
-``guided_pfa``) between the end of the background's fit and 0.25 ms after the AR pick,
-its best start is the sample-level pick (the prediction error of a soft onset emerges
-from the background later than the wave arrives; measured on the stress set, seed 1:
-1343 guided AR hits, within 1 ms of the truth 99.2 % instead of 98.7 % for the strongest
-and 97.1 % instead of 86.7 % at pfa 1e-4-1, benchmarks/REPORT.md "Issue 9, round 3").
+template also re-picks the weak hits of the AR tests (pfa above ``REPICK_PFA`` x
+``guided_pfa``; a clear onset keeps the first pass's convention): where it is
+significant (at ``guided_pfa``) from ``REPICK_BACK_S`` (2 ms) before the AR pick to
+0.25 ms after it, its best start is the sample-level pick (the prediction error of a
+soft onset emerges from the background later than the wave arrives; measured on the
+stress set, seed 1: of 990 guided AR hits at pfa 1e-30-1e-3, 516 re-picked, 99.2 %
+instead of 93.7 % within 1 ms of the truth; a re-pick of every AR hit also moved the
+real recordings' strong faint picks by up to 1.3 ms, benchmarks/REPORT.md "Issue 9,
+round 3").
 
 When the window of the next bounce holds nothing, the bounce may not have been heard at
 all: the window of the bounce after it (``tau_i + dtau_i (eps + eps^2)``, twice as wide)
@@ -141,6 +144,9 @@ WIDE_PFA = 0.1  # hit needs 0.1 guided_pfa (more positions, less prior that it i
 SKIP_PFA = 0.1  # ... across which a hit needs 0.1 guided_pfa, inside its window (it may have ended)
 MF_LENGTHS_S = (1e-3, 2e-3, 3e-3)  # matched-filter template lengths (a mode below 1 kHz
 # needs a part of its period; the window's prediction error is read 3.25 ms past its end)
+REPICK_PFA = 1e-27  # an AR hit weaker than 1e-27 guided_pfa (1e-30 at the default) is
+# re-picked from the template's start (a clear onset keeps the first pass's convention) ...
+REPICK_BACK_S = 2e-3  # ... if the template is significant up to 2 ms before its pick
 MF_PFA = 1.0  # the matched filter is one more test of a window, at MF_PFA x guided_pfa
 TEMPLATE_FROM = 8  # the template is learned from the chain's first 8 detections (loud,
 # long flights: isolated) ...
@@ -479,6 +485,7 @@ class WindowSearch:
         self.n_windows = 0
         self.matched = bool(matched_filter)
         self.mf_len = tuple(sorted({max(8, int(round(w * fs))) for w in MF_LENGTHS_S}))
+        self.rp_back = int(round(REPICK_BACK_S * fs))
         self.n_matched = 0  # windows where only the matched filter found the impact
         self._chain_t = None
         self._tmpl = {}
@@ -563,7 +570,7 @@ class WindowSearch:
     def _scan(self, low, e, coef, nbg, k0, k1) -> tuple | None:
         """``(pfa, start, length)`` of the chain's template (band ``low``) whitened by the
         prediction-error filter ``coef`` in ``e``, starts ``k0..k1`` (None: no template
-        or no room)."""
+        or no room; a pfa above ``MF_PFA * pfa`` is a lower bound)."""
         tmpl = self._template(low)
         if tmpl is None:
             return None
@@ -571,13 +578,15 @@ class WindowSearch:
         if not lengths or k1 < k0:
             return None
         w = np.convolve(tmpl, np.concatenate(([1.0], -coef[1:])))[: lengths[-1]]
-        pfa, k, L, _ = matched.scan(e, w, k0, k1, lengths, n_background=nbg)
+        pfa, k, L, _ = matched.scan(
+            e, w, k0, k1, lengths, n_background=nbg, pfa_max=max(MF_PFA, 1.0) * self.pfa
+        )
         return pfa, k, L
 
     def _matched(self) -> dict | None:
         """The matched-filter test in the widest band's window (module docstring of
         :mod:`acoustics.matched`), at ``MF_PFA`` x ``pfa``; its hit is timed like the
-        others, from the AIC change point of ``e`` within ``MF_BACK_S`` of its start."""
+        others, by the detector's sub-sample picker from the template's best start."""
         if self._ar is None or self._chain_t is None:
             return None
         y, x, e, c, s2, coef, f0, a0, b0, prev0, g0, nbg = self._ar
@@ -659,15 +668,16 @@ class WindowSearch:
         test = "ar" if scales is self.m else "ar_low"
         pick = None
         k_ar = self._onset(e, c, k0, kb, m, back)
-        if self.matched and self._chain_t is not None:
-            # the chain's template, where it is significant between the end of the
-            # background's fit and 0.25 ms after this pick, starts the impact (the
+        if self.matched and self._chain_t is not None and pfa > REPICK_PFA * self.pfa:
+            # a weak hit: the chain's template, where it is significant from
+            # REPICK_BACK_S before this pick to 0.25 ms after it, starts the impact (the
             # prediction error of a soft onset emerges from the background later than
             # the wave arrives)
             low = scales is not self.m
+            lo_r = max(nbg, k_ar - self.rp_back)
 
             def pick(ee, k_ar=k_ar):
-                r = self._scan(low, ee, coef, nbg, nbg, k_ar + self.m_pick)
+                r = self._scan(low, ee, coef, nbg, lo_r, k_ar + self.m_pick)
                 return k_ar if r is None or r[0] > self.pfa else r[1]
 
             k_new = pick(e)

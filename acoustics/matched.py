@@ -165,6 +165,7 @@ def scan(
     lengths: tuple,
     *,
     n_background: int = 0,
+    pfa_max: float = 1.0,
 ) -> tuple[float, int, int, float]:
     """Best matched-filter position of ``w_full``'s leading parts in ``e[k0:k1]``.
 
@@ -187,6 +188,10 @@ def scan(
         the previous impact's ring-down) inflates the statistic; the window's ``t`` is
         divided by ``sqrt(max(1, kappa))``. A length with fewer than ``MIN_BACKGROUND``
         positions in the lead-in is not tried (0: no correction, every length tried).
+    pfa_max : float
+        Where the uncorrected probability already exceeds it, the correction (which can
+        only raise it) is not computed: the returned probability is then a lower bound,
+        above ``pfa_max`` all the same.
 
     Returns
     -------
@@ -221,13 +226,14 @@ def scan(
         nb = n_background - L + 1  # template positions inside the lead-in
         if not wn > 0 or (n_background and nb < MIN_BACKGROUND):
             continue
+        tw = _t_stat(r, c[k0 + L : k1 + L + 1] - c[k0 : k1 + 1], wn, L)
+        j = int(np.argmax(tw))
         kappa = 1.0
-        if n_background:
+        p_raw = len(lengths) * n_pos * float(special.stdtr(L - 1, -tw[j]))
+        if n_background and p_raw <= pfa_max:
             rb = np.correlate(e[:n_background], w, mode="valid")
             tb = _t_stat(rb, c[L : n_background + 1] - c[:nb], wn, L)
             kappa = max(1.0, float(np.mean(tb * tb)))
-        tw = _t_stat(r, c[k0 + L : k1 + L + 1] - c[k0 : k1 + 1], wn, L)
-        j = int(np.argmax(tw))
         t = float(tw[j]) / np.sqrt(kappa)
         p = float(special.stdtr(L - 1, -t))  # one-sided: P(T >= t)
         if p < best[0]:
