@@ -66,6 +66,13 @@ sums over 1 ms (``LOW_SCALES_S``, Bonferroni over the three lengths), and its pi
 for the AIC change point from ``BACK_LOW_S`` (2 ms) before the first significant 0.25 ms
 instead of 0.25 ms.
 
+When the detector's own high-pass is below 1 kHz (``adaptive_highpass`` lowered it: the
+impacts are not heard above 1 kHz), the test of each window is that of
+:mod:`acoustics.lowfreq` instead: the same test on the band low-passed and reduced to 64
+times the high-pass (at 48 kHz a 120 Hz ring with a smooth rise is predicted to the noise
+by the full-rate model), timed there by the onset model fitted with the tail, and the
+narrowest window is 1/16 of the high-pass period instead of 0.5 ms.
+
 Where neither band's test fires, the window is searched by a matched filter
 (:mod:`acoustics.matched`): a template learned from the chain's own loud impacts (the
 most isolated ``TEMPLATE_N`` of its first ``TEMPLATE_FROM`` first-pass detections, at
@@ -117,7 +124,8 @@ from collections.abc import Callable
 import numpy as np
 from scipy import signal, special
 
-from acoustics import matched, onset
+from acoustics import lowfreq, matched, onset
+from acoustics.refine import PRE_RING_GUIDED
 
 __all__ = ["walk_chains", "WindowSearch", "first_pass_pfa", "GUIDED_COLUMNS"]
 
@@ -132,6 +140,7 @@ PICK_SCALE_S = 2.5e-4  # the onset pick's scale (the first significant 0.25 ms)
 LAG_S = 2.5e-4  # ... starting up to 0.25 ms after the window (a soft onset is heard later)
 ONSET_PFA = 1e-3  # the first 0.25 ms this significant is where the pick is made
 WINDOW_SIGMA = 3.0  # half-width of the search window in units of the predicted scatter
+MIN_HALF_S = 5e-4  # ... at least 0.5 ms (a search's min_half_s where its picks scatter more)
 BACK_LOW_S = 2e-3  # the low band's pick looks 2 ms back from its first significant 0.25 ms
 # (a mode of 80 Hz-1 kHz emerges from the background over a part of its period)
 LOW_BAND_HZ = 80.0  # second band of the test: impacts ringing below the 1 kHz high-pass
@@ -167,14 +176,18 @@ def first_pass_pfa(trigger_ratio: np.ndarray, n_samples: int) -> np.ndarray:
         return special.chdtrc(n_samples, n_samples * np.maximum(r, 0.0))
 
 
-def _predict(times: list, resolve_s: float):
+def _predict(times: list, resolve_s: float, min_half_s: float = MIN_HALF_S):
     """``(tau_pred, half_window_s, flight_pred_s, eps_hat)`` of the next impact, or None.
+
+    ``min_half_s``: the narrowest half-window (the timing scatter of the picks).
 
     Plain Python on at most 12 times (called once per step of a walk: numpy's per-call
     cost would dominate).
     """
     tt = times[-12:]
     d = [b - a for a, b in zip(tt[:-1], tt[1:], strict=True)]
+    if min(d, default=1.0) <= 0.0:
+        return None  # unheard bounces piled up at one time (_unheard's 50): no prediction
     lr = [math.log(b / a) for a, b in zip(d[:-1], d[1:], strict=True)]
     if not lr:
         return None
@@ -189,7 +202,7 @@ def _predict(times: list, resolve_s: float):
     flight = eps_hat * d[-1]
     if flight < resolve_s:
         return None
-    half = min(max(WINDOW_SIGMA * sig * flight, 5e-4), 0.3 * flight)
+    half = min(max(WINDOW_SIGMA * sig * flight, min_half_s), 0.3 * flight)
     return times[-1] + flight, half, flight, eps_hat
 
 
@@ -246,7 +259,7 @@ def walk_chains(
             search.begin_chain(np.sort([c[0] for c in members] + [t[j] for j in rest]))
         times = [c[0] for c in members]  # the members and the unheard bounces between them
         while True:
-            pr = _predict(times, resolve_s)
+            pr = _predict(times, resolve_s, getattr(search, "min_half_s", MIN_HALF_S))
             if pr is None:
                 break
             tp, half, flight, eps_hat = pr
@@ -483,6 +496,13 @@ class WindowSearch:
         self.gap = int(round(1e-3 * fs))
         self.thr0 = float(special.chdtri(self.m_pick, ONSET_PFA))
         self.n_windows = 0
+        self.low = None  # impacts that ring below 1 kHz: the test at a rate scaled to them
+        if det.st.highpass_Hz < lowfreq.LOW_PATH_HZ:
+            self.low = lowfreq.LowBandTest(
+                highpass_Hz=det.st.highpass_Hz, fs_Hz=fs, lpc_order=det.st.lpc_order
+            )
+            self.post = max(self.post, self.low.max_scale + 8)
+            self.min_half_s = max(MIN_HALF_S, self.low.min_half_s)
         self.matched = bool(matched_filter)
         self.mf_len = tuple(sorted({max(8, int(round(w * fs))) for w in MF_LENGTHS_S}))
         self.rp_back = int(round(REPICK_BACK_S * fs))
@@ -548,10 +568,12 @@ class WindowSearch:
         # the matched filter's longest template reads past the AR test's samples (which
         # alone set the test's background power: its result does not depend on this)
         n_mf = b + self.mf_len[-1] + 1
-        self._n_ext = min(self.n, n_mf) - g1 if self.matched else 0
+        self._n_ext = min(self.n, n_mf) - g1 if self.matched and self.low is None else 0
         self._n_ext = max(self._n_ext, 0)
         x = np.ascontiguousarray(self.read(g0, g1 + self._n_ext), dtype=np.float64)
         y = signal.sosfilt(det.sos, x)
+        if self.low is not None:  # the detector's band is below 1 kHz: test it resolved
+            return self._low_test(y, x, a - g0, b - g0, prev - g0, g0)
         hit = self._test(y, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
         if hit is not None:
             return hit
@@ -613,7 +635,23 @@ class WindowSearch:
             else np.nan
         )
         ratio = float(c[k + L] - c[k]) / L
-        return self._hit(y, x, na, f0, g0, prev0, pfa, ratio, coarse, "matched")
+        return self._hit(y, x, f0, na, prev0, g0, pfa, ratio, coarse, test="matched")
+
+    def _low_test(self, y, x, a0, b0, prev0, g0) -> dict | None:
+        """The test of a band below 1 kHz at its reduced rate (:mod:`acoustics.lowfreq`),
+        the background fitted from 1 ms after the previous impact; indices into ``y``."""
+        f0 = max(prev0 + self.gap, 0)
+        gap = min(self.gap, (a0 - f0) // 3)
+        out = self.low(y, f0, a0, b0, g0, gap, self.lag)
+        if out is None:
+            return None
+        t, err, flag, pfa, s_max, m = out
+        self.dbg = ("low", round(s_max, 1), m, pfa)
+        if pfa > self.pfa:
+            return None
+        na = int(np.clip(np.floor(t), f0, y.size - 1))
+        timed = (np.array([t]), np.array([err]), None, np.array([flag]))
+        return self._hit(y, x, f0, na, prev0, g0, pfa, s_max / m, 0.0, timed, test="low")
 
     def _test(self, y, x, f0, a0, b0, prev0, g0, scales=None) -> dict | None:
         """The test on the band-passed ``y`` (raw ``x``); indices into both, ``g0``: offset.
@@ -692,13 +730,14 @@ class WindowSearch:
             if self.onset_error
             else np.nan
         )
-        return self._hit(y, x, na, f0, g0, prev0, pfa, s_max / m, coarse, test)
+        return self._hit(y, x, f0, na, prev0, g0, pfa, s_max / m, coarse, test=test)
 
-    def _hit(self, y, x, na, f0, g0, prev0, pfa, ratio, coarse, test) -> dict:
+    def _hit(self, y, x, f0, na, prev0, g0, pfa, ratio, coarse, timed=None, test="ar") -> dict:
         """The impact at the sample-level pick ``na`` (index into ``y``), timed by the
-        detector's own sub-sample picker; ``ratio``: the test's statistic per degree of
-        freedom, ``coarse``: the onset stage's own error (samples), ``test``: which test
-        found it ("ar", "ar_low" or "matched")."""
+        detector's sub-sample picker (or ``timed``: its ``(t, err, None, flag)``, the
+        onset amplitude then the amplitude); ``ratio``: the test's statistic per sample
+        summed, ``coarse``: the onset stage's own error (samples), ``test``: which test
+        found it ("ar", "ar_low", "low", "matched"; "+matched": re-picked)."""
         det = self.det
         fs = det.fs_Hz
         # an independent picker: the AIC change point of the signal itself (not of its
@@ -708,11 +747,14 @@ class WindowSearch:
         dy = float(onset._aic_kernel(y, ly, hy)) - na if hy - ly > 8 else 0.0
         floor = float(self.floor_at(na / fs + g0 / fs))
         clip = det.clip_level if det.clip_level is not None else det.clip_seen
-        tt, err, amp0, flag = det.pick(
-            y, x, np.array([na]), np.array([prev0]), np.array([floor]), clip
-        )
+        if timed is None:
+            timed = det.pick(
+                y, x, np.array([na]), np.array([prev0]), np.array([floor]), clip, PRE_RING_GUIDED
+            )
+        tt, err, amp0, flag = timed
         namp = int(round(det.st.amplitude_window_s * fs))
         amp, clipped = onset._peak_kernel(y, x, np.array([na], dtype=np.int64), namp, clip)
+        amp0 = amp if amp0 is None else amp0
         flag = int(flag[0]) | int(clipped[0])
         return {
             "tau_s": (tt[0] + g0) / fs,

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from acoustics import guided, io, onset, sequence, uncertainty
+from acoustics import guided, io, onset, refine, sequence, uncertainty
 from model.constants import G_MPS2
 from model.errors import AudioError, ParameterError
 
@@ -349,6 +349,7 @@ def _guided_errors(new, t_first, det, read, n_samples, method, err_opts) -> pd.D
         before_s=before,
         method=method,
         settings=det.st,
+        pre_ring=refine.PRE_RING_GUIDED,
         **err_opts,
     )
 
@@ -659,7 +660,7 @@ def plan_recording(
     if not (np.isfinite(block_s) and block_s > 0):
         raise ParameterError(f"block_s must be > 0, got {block_s!r}")
     if channel is not None:
-        ch = channel
+        ch = io._check_channel(channel, info.n_channels, info.path)
     else:  # select_channel reads the file; a mono file has one choice
         ch = 0 if info.n_channels == 1 else io.select_channel(path)
     if settings.adaptive_highpass:
