@@ -118,13 +118,14 @@ joins the pieces of a drop that the tracker split at a missed impact.
 from __future__ import annotations
 
 import math
-import statistics
 from collections.abc import Callable
 
+import numba
 import numpy as np
 from scipy import signal, special
 
 from acoustics import lowfreq, matched, onset
+from acoustics.characteristic import sos_filter
 from acoustics.refine import PRE_RING_GUIDED
 
 __all__ = ["walk_chains", "WindowSearch", "first_pass_pfa", "GUIDED_COLUMNS"]
@@ -184,18 +185,18 @@ def _predict(times: list, resolve_s: float, min_half_s: float = MIN_HALF_S):
     Plain Python on at most 12 times (called once per step of a walk: numpy's per-call
     cost would dominate).
     """
-    tt = times[-12:]
+    tt = [float(v) for v in times[-12:]]  # (numpy scalars: the same values, slower)
     d = [b - a for a, b in zip(tt[:-1], tt[1:], strict=True)]
     if min(d, default=1.0) <= 0.0:
         return None  # unheard bounces piled up at one time (_unheard's 50): no prediction
     lr = [math.log(b / a) for a, b in zip(d[:-1], d[1:], strict=True)]
     if not lr:
         return None
-    eps_hat = math.exp(statistics.median(lr[-5:]))
+    eps_hat = math.exp(_median(lr[-5:]))
     tail = lr[-20:]
     if len(tail) >= 3:
-        med = statistics.median(tail)
-        sig = 1.4826 * statistics.median([abs(v - med) for v in tail])
+        med = _median(tail)
+        sig = 1.4826 * _median([abs(v - med) for v in tail])
     else:
         sig = 0.05
     sig = max(sig, 0.01)
@@ -204,6 +205,13 @@ def _predict(times: list, resolve_s: float, min_half_s: float = MIN_HALF_S):
         return None
     half = min(max(WINDOW_SIGMA * sig * flight, min_half_s), 0.3 * flight)
     return times[-1] + flight, half, flight, eps_hat
+
+
+def _median(v: list) -> float:
+    """``statistics.median`` of a short list of floats (the same value, less overhead)."""
+    v = sorted(v)
+    i = len(v) // 2
+    return v[i] if len(v) % 2 else (v[i - 1] + v[i]) / 2
 
 
 def walk_chains(
@@ -253,6 +261,7 @@ def walk_chains(
             continue
         members = [(t[j], ("d", int(j))) for j in m[:3]]
         rest = [int(j) for j in m[3:]]
+        rest_a = np.asarray(rest, dtype=np.int64)
         used[m[:3]] = True
         _walk_back(t, used, members, [t[j] for j in m])
         if hasattr(search, "begin_chain"):
@@ -292,7 +301,7 @@ def walk_chains(
                 times.append(hit["tau_s"])
                 continue
             skip, added = 0, False
-            later = [j for j in rest if not used[j] and t[j] > times[-1]]
+            later = _first_later(rest_a, used, t, float(times[-1]))  # [j] or []
             while step is None and not added and skip < MAX_SKIP:
                 # a bounce not heard at all: the one after it, with a wider window, in
                 # the first pass's detections and then by the test (prev: the last heard)
@@ -424,12 +433,128 @@ def _walk_back(t, used, members: list, chain_t: list) -> None:
         back.append(-t[j])
 
 
+def _first_later(rest, used, t, after_s) -> list:
+    """``[j for j in rest if not used[j] and t[j] > after_s][:1]``: the walk uses only the
+    first of these."""
+    j = _first_later_kernel(rest, used, t, after_s)
+    return [] if j < 0 else [int(j)]
+
+
+@numba.njit(cache=True)
+def _first_later_kernel(rest, used, t, after_s):
+    for j in rest:
+        if not used[j] and t[j] > after_s:
+            return j
+    return -1
+
+
 def _next_member(t, used, tp, half):
-    lo, hi = np.searchsorted(t, [tp - half, tp + half])
-    cand = [j for j in range(lo, hi) if not used[j]]
-    if not cand:
-        return None
-    return min(cand, key=lambda j: abs(t[j] - tp))
+    """The unused detection in ``tp +- half`` nearest to ``tp`` (the first of equals), or
+    None (``t`` sorted)."""
+    j = _nearest_unused(t, used, float(tp - half), float(tp + half), float(tp))
+    return None if j < 0 else int(j)
+
+
+@numba.njit(cache=True)
+def _nearest_unused(t, used, lo_s, hi_s, tp):
+    lo = np.searchsorted(t, lo_s)  # side "left", as the bounds were searched before
+    hi = np.searchsorted(t, hi_s)
+    best = -1
+    bd = 0.0
+    for j in range(lo, hi):
+        if not used[j]:
+            d = abs(t[j] - tp)
+            if best < 0 or d < bd:
+                best = j
+                bd = d
+    return best
+
+
+@numba.njit(cache=True)
+def _error_power(e, trim, trim_mean):
+    """``(s2, c)``: the mean of the lowest ``trim`` share of ``e^2`` over ``trim_mean`` and
+    ``[0, cumsum(e^2 / s2)]`` (empty where ``s2`` is 0), as numpy computes them
+    (``np.sort(e2)[:k].mean()``: numpy's pairwise sum; ``np.cumsum``: in order)."""
+    n = e.shape[0]
+    e2 = e * e
+    k = int(trim * n)
+    s2 = (0.0 + _pairwise_sum(np.sort(e2), 0, k)) / k / trim_mean if k > 0 else 0.0
+    if not s2 > 0:
+        return s2, np.zeros(0)
+    c = np.empty(n + 1)
+    c[0] = 0.0
+    if n:
+        c[1] = e2[0] / s2
+    for i in range(1, n):
+        c[i + 1] = c[i] + e2[i] / s2
+    return s2, c
+
+
+@numba.njit(cache=True)
+def _pairwise_sum(a, lo, n):
+    """``a[lo:lo + n]`` summed in numpy's order (``pairwise_sum`` of its add reduction:
+    blocks of <= 128 with 8 accumulators, larger ranges split in two halves whose sums
+    are added; a mean adds the sum to 0). The halves are walked with a stack (numba
+    does not cache recursive functions)."""
+    s_lo = np.empty(64, dtype=np.int64)
+    s_n = np.empty(64, dtype=np.int64)
+    s_stage = np.empty(64, dtype=np.int64)
+    vals = np.empty(64)
+    top = 0
+    nv = 0
+    s_lo[0], s_n[0], s_stage[0] = lo, n, 0
+    while top >= 0:
+        b, m, stage = s_lo[top], s_n[top], s_stage[top]
+        if m <= 128:
+            vals[nv] = _block_sum(a, b, m)
+            nv += 1
+            top -= 1
+            continue
+        m2 = m // 2
+        m2 -= m2 % 8
+        if stage == 0:  # the first half
+            s_stage[top] = 1
+            top += 1
+            s_lo[top], s_n[top], s_stage[top] = b, m2, 0
+        elif stage == 1:  # then the second
+            s_stage[top] = 2
+            top += 1
+            s_lo[top], s_n[top], s_stage[top] = b + m2, m - m2, 0
+        else:  # both summed: their sum
+            vals[nv - 2] = vals[nv - 2] + vals[nv - 1]
+            nv -= 1
+            top -= 1
+    return vals[0]
+
+
+@numba.njit(cache=True)
+def _block_sum(a, lo, n):
+    """numpy's ``pairwise_sum`` of at most 128 values: in order below 8, else 8
+    accumulators, combined as ((0+1)+(2+3))+((4+5)+(6+7)), then the rest in order."""
+    if n < 8:
+        res = -0.0
+        for i in range(lo, lo + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[lo], a[lo + 1], a[lo + 2], a[lo + 3]
+    r4, r5, r6, r7 = a[lo + 4], a[lo + 5], a[lo + 6], a[lo + 7]
+    i = 8
+    while i < n - (n % 8):
+        j = lo + i
+        r0 += a[j]
+        r1 += a[j + 1]
+        r2 += a[j + 2]
+        r3 += a[j + 3]
+        r4 += a[j + 4]
+        r5 += a[j + 5]
+        r6 += a[j + 6]
+        r7 += a[j + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[lo + i]
+        i += 1
+    return res
 
 
 class WindowSearch:
@@ -571,7 +696,7 @@ class WindowSearch:
         self._n_ext = min(self.n, n_mf) - g1 if self.matched and self.low is None else 0
         self._n_ext = max(self._n_ext, 0)
         x = np.ascontiguousarray(self.read(g0, g1 + self._n_ext), dtype=np.float64)
-        y = signal.sosfilt(det.sos, x)
+        y = sos_filter(x, det.sos)  # scipy's sosfilt, the same values
         if self.low is not None:  # the detector's band is below 1 kHz: test it resolved
             return self._low_test(y, x, a - g0, b - g0, prev - g0, g0)
         hit = self._test(y, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
@@ -583,7 +708,7 @@ class WindowSearch:
             # needs
             g0l = max(0, g0 - self.warm_low)
             x_lo = np.concatenate([np.asarray(self.read(g0l, g0), dtype=np.float64), x])
-            y_lo = signal.sosfilt(self.sos_low, x_lo)[g0 - g0l :]
+            y_lo = sos_filter(x_lo, self.sos_low)[g0 - g0l :]
             hit = self._test(y_lo, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0, self.m_low)
             if hit is not None:
                 return hit
@@ -666,22 +791,23 @@ class WindowSearch:
         if p < 2 or f0 < p:
             return None
         seg = y[f0 : a0 - gap]
-        ac = np.array([seg[q:] @ seg[: seg.size - q] for q in range(p + 1)])
+        ac = np.array([np.dot(seg[q:], seg[: seg.size - q]) for q in range(p + 1)])  # (BLAS, as @)
         if not ac[0] > 0:
             return None
         coef, _ = onset._levinson(ac, p)
         # the prediction error (FIR: lfilter's own path for a = 1, without its overhead)
         yy = y[f0 - p :]
         e = np.convolve(np.concatenate(([1.0], -coef[1:])), yy)[p : yy.size]
-        e2 = e * e  # e[k] is the error at y[f0 + k]
         # the background's error power: mean of the lowest 90 % of e^2 (robust to the
         # onset inside the window), over the fit, the gap, the window and what follows
-        n_e = e2.size - self._n_ext  # the matched filter's extra samples left out
-        z = np.sort(e2[:n_e])[: int(TRIM * n_e)]
-        s2 = float(z.mean()) / _TRIM_MEAN if z.size else 0.0
+        # (not the matched filter's extra samples); c: the cumulative sum of e^2 / s2
+        # from 0 (e[k] is the error at y[f0 + k]), on over the extra samples
+        n_e = e.size - self._n_ext
+        s2, c = _error_power(e[:n_e], TRIM, _TRIM_MEAN)
         if not s2 > 0:
             return None
-        c = np.concatenate([[0.0], np.cumsum(e2 / s2)])
+        if self._n_ext:
+            c = np.concatenate([c, c[-1] + np.cumsum(e[n_e:] ** 2 / s2)])
         self._ar = (y, x, e, c, s2, coef, f0, a0, b0, prev0, g0, a0 - gap - f0)
         k0, k1 = a0 - f0, b0 - f0 + self.lag
         best = (2.0, 0, 0.0, self.m_pick)

@@ -461,3 +461,15 @@ def test_matched_filter_keeps_its_false_alarm_rate(rng):
     bound = guided.MF_PFA * pfa
     assert by_mf / n <= bound + 3 * np.sqrt(bound * (1 - bound) / n), (by_mf, n)
     assert hits / n <= 3 * pfa + 3 * np.sqrt(3 * pfa / n), (hits, n)
+
+
+def test_highpass_choice_keeps_the_default_quietly_on_non_finite_samples(rng):
+    # the detector names NaN/inf samples in one line; the choice before it must not
+    # print a RuntimeWarning on top (seen on the CLI's stderr)
+    import warnings
+
+    x, _, _ = _drop(rng, f_Hz=120.0, T_s=0.03, dyn_dB=20.0, snr_dB=40.0, rise_s=2e-3)
+    x[1000] = np.inf
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert onset.choose_highpass(x, fs_Hz=FS) == 1000.0
