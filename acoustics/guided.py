@@ -73,6 +73,35 @@ times the high-pass (at 48 kHz a 120 Hz ring with a smooth rise is predicted to 
 by the full-rate model), timed there by the onset model fitted with the tail, and the
 narrowest window is 1/16 of the high-pass period instead of 0.5 ms.
 
+Where neither band's test fires, the window is searched by a matched filter
+(:mod:`acoustics.matched`): a template learned from the chain's own loud impacts (the
+most isolated ``TEMPLATE_N`` of its first ``TEMPLATE_FROM`` first-pass detections, at
+least ``TEMPLATE_ISOLATION_DB`` above their lead-in, aligned on their sub-sample picks
+and averaged; in the widest band tested, learned once per chain when first needed,
+:meth:`WindowSearch.begin_chain`) is whitened by the window's AR prediction-error filter
+and correlated with the window's prediction error over ``MF_LENGTHS_S`` (1, 2, 3 ms). A
+soft onset spread over a millisecond on modes below 1 kHz, in a noise the AR model
+cannot predict, is diluted among the chi^2 sums' ``m`` degrees of freedom (48 at 48 kHz
+for 1 ms) but not in a correlation with its own waveform. The statistic is the
+normalised correlation, Student's t under a white Gaussian background, divided by the
+square root of its mean square over the lead-in's positions (the background's own
+inflation of it, never below 1); one-sided, Bonferroni over the positions (from the end
+of the AR fit, where a late prediction puts the onset, to the window's end) and the
+template lengths, accepted at ``MF_PFA`` x ``guided_pfa``. So a
+window's false-alarm probability is at most 3 x ``guided_pfa`` (3.3 x with the widened
+window). A hit says where the impact is; its sample-level pick is the template's best
+start and its time ``tau_s`` comes from the detector's sub-sample picker around it, as
+for the other guided picks (``faint``, ``pfa`` the matched filter's). The same
+template also re-picks the weak hits of the AR tests (pfa above ``REPICK_PFA`` x
+``guided_pfa``; a clear onset keeps the first pass's convention): where it is
+significant (at ``guided_pfa``) from ``REPICK_BACK_S`` (2 ms) before the AR pick to
+0.25 ms after it, its best start is the sample-level pick (the prediction error of a
+soft onset emerges from the background later than the wave arrives; measured on the
+stress set, seed 1: of 990 guided AR hits at pfa 1e-30-1e-3, 516 re-picked, 99.2 %
+instead of 93.7 % within 1 ms of the truth; a re-pick of every AR hit also moved the
+real recordings' strong faint picks by up to 1.3 ms, benchmarks/REPORT.md "Issue 9,
+round 3").
+
 When the window of the next bounce holds nothing, the bounce may not have been heard at
 all: the window of the bounce after it (``tau_i + dtau_i (eps + eps^2)``, twice as wide)
 is searched, in the first pass's detections and by the test (``MAX_SKIP`` = 1 such
@@ -93,9 +122,9 @@ from collections.abc import Callable
 
 import numba
 import numpy as np
-from scipy import special
+from scipy import signal, special
 
-from acoustics import lowfreq, onset
+from acoustics import lowfreq, matched, onset
 from acoustics.characteristic import sos_filter
 from acoustics.refine import PRE_RING_GUIDED
 
@@ -123,6 +152,18 @@ WIDEN = 2.0  # a window that holds nothing is searched again this many times as 
 WIDE_MAX = 0.45  # ... up to this fraction of the predicted flight on either side, where a
 WIDE_PFA = 0.1  # hit needs 0.1 guided_pfa (more positions, less prior that it is there)
 SKIP_PFA = 0.1  # ... across which a hit needs 0.1 guided_pfa, inside its window (it may have ended)
+MF_LENGTHS_S = (1e-3, 2e-3, 3e-3)  # matched-filter template lengths (a mode below 1 kHz
+# needs a part of its period; the window's prediction error is read 3.25 ms past its end)
+REPICK_PFA = 1e-27  # an AR hit weaker than 1e-27 guided_pfa (1e-30 at the default) is
+# re-picked from the template's start (a clear onset keeps the first pass's convention) ...
+REPICK_BACK_S = 2e-3  # ... if the template is significant up to 2 ms before its pick
+MF_PFA = 1.0  # the matched filter is one more test of a window, at MF_PFA x guided_pfa
+TEMPLATE_FROM = 8  # the template is learned from the chain's first 8 detections (loud,
+# long flights: isolated) ...
+TEMPLATE_N = 4  # ... averaging the 4 most isolated ...
+TEMPLATE_ISOLATION_DB = 30.0  # ... whose peak is at least 30 dB above their lead-in
+TEMPLATE_LEAD_S = 5e-3  # the lead-in (the previous ring-down plus the noise) measured
+TEMPLATE_WARM_S = 0.02  # the band filter's warm-up before a template impact's lead-in
 
 
 def first_pass_pfa(trigger_ratio: np.ndarray, n_samples: int) -> np.ndarray:
@@ -223,6 +264,8 @@ def walk_chains(
         rest_a = np.asarray(rest, dtype=np.int64)
         used[m[:3]] = True
         _walk_back(t, used, members, [t[j] for j in m])
+        if hasattr(search, "begin_chain"):
+            search.begin_chain(np.sort([c[0] for c in members] + [t[j] for j in rest]))
         times = [c[0] for c in members]  # the members and the unheard bounces between them
         while True:
             pr = _predict(times, resolve_s, getattr(search, "min_half_s", MIN_HALF_S))
@@ -535,6 +578,9 @@ class WindowSearch:
     onset_error : bool
         Measure each hit's onset-stage error (``tau_err_onset_s``, ``tau_alt_onset_s``;
         module docstring); NaN if false.
+    matched_filter : bool
+        Where neither band's test fires, correlate the window with the chain's template
+        (:mod:`acoustics.matched`; the walk calls :meth:`begin_chain`).
     """
 
     def __init__(
@@ -547,6 +593,7 @@ class WindowSearch:
         *,
         low_band_Hz: float | None = LOW_BAND_HZ,
         onset_error: bool = True,
+        matched_filter: bool = True,
     ):
         self.det = det
         self.read = read
@@ -581,6 +628,53 @@ class WindowSearch:
             )
             self.post = max(self.post, self.low.max_scale + 8)
             self.min_half_s = max(MIN_HALF_S, self.low.min_half_s)
+        self.matched = bool(matched_filter)
+        self.mf_len = tuple(sorted({max(8, int(round(w * fs))) for w in MF_LENGTHS_S}))
+        self.rp_back = int(round(REPICK_BACK_S * fs))
+        self.n_matched = 0  # windows where only the matched filter found the impact
+        self._chain_t = None
+        self._tmpl = {}
+        self._ar = None
+        self._n_ext = 0  # samples read past the AR test's for the matched filter
+
+    def begin_chain(self, tau_s: np.ndarray) -> None:
+        """The walk starts a chain whose first-pass detections are ``tau_s`` (s): the
+        matched filter's template is learned from them when first needed."""
+        self._chain_t = np.asarray(tau_s, dtype=float)[:TEMPLATE_FROM]
+        self._tmpl = {}  # per band, learned when first needed
+
+    def _template(self, low: bool) -> np.ndarray | None:
+        """The chain's template in the low band (``low``) or the detector's (None: no
+        clean impact), learned once per chain (:func:`acoustics.matched.build_template`)."""
+        if low in self._tmpl:
+            return self._tmpl[low]
+        fs = self.det.fs_Hz
+        lead = int(round(TEMPLATE_LEAD_S * fs))
+        warm = int(round(TEMPLATE_WARM_S * fs))
+        n_len = self.mf_len[-1]
+        if "raw" not in self._tmpl:  # the raw samples, read once for both bands
+            segs, fracs = [], []
+            for tau in self._chain_t:
+                n0 = int(math.floor(tau * fs))
+                lo, hi = n0 - lead - warm, n0 + n_len + matched.SINC_HALF + 2
+                if lo >= 0 and hi <= self.n:
+                    segs.append(np.asarray(self.read(lo, hi), dtype=np.float64))
+                    fracs.append(tau * fs - n0)
+            self._tmpl["raw"] = (np.array(segs), fracs)
+        raw, fracs = self._tmpl["raw"]
+        tmpl = None
+        if fracs:
+            sos = self.sos_low if low else self.det.sos
+            tmpl = matched.build_template(
+                list(signal.sosfilt(sos, raw, axis=-1)[:, warm:]),
+                fracs,
+                lead,
+                n_len,
+                min_isolation=10 ** (TEMPLATE_ISOLATION_DB / 10),
+                n_max=TEMPLATE_N,
+            )
+        self._tmpl[low] = tmpl
+        return tmpl
 
     def __call__(self, lo_s: float, hi_s: float, prev_s: float) -> dict | None:
         det = self.det
@@ -596,19 +690,77 @@ class WindowSearch:
             return None
         g0 = max(0, min(fit_lo, prev) - self.lpc_len - self.warm)
         g1 = min(self.n, b + self.lag + m_max + self.post)
-        x = np.ascontiguousarray(self.read(g0, g1), dtype=np.float64)
+        # the matched filter's longest template reads past the AR test's samples (which
+        # alone set the test's background power: its result does not depend on this)
+        n_mf = b + self.mf_len[-1] + 1
+        self._n_ext = min(self.n, n_mf) - g1 if self.matched and self.low is None else 0
+        self._n_ext = max(self._n_ext, 0)
+        x = np.ascontiguousarray(self.read(g0, g1 + self._n_ext), dtype=np.float64)
         y = sos_filter(x, det.sos)  # scipy's sosfilt, the same values
         if self.low is not None:  # the detector's band is below 1 kHz: test it resolved
             return self._low_test(y, x, a - g0, b - g0, prev - g0, g0)
         hit = self._test(y, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
-        if hit is not None or self.sos_low is None:
+        if hit is not None:
             return hit
-        # then the low band (impacts that ring below the high-pass): a second test at pfa,
-        # its filter warmed up on the longer stretch before that its lower cut-off needs
-        g0l = max(0, g0 - self.warm_low)
-        x_lo = np.concatenate([np.asarray(self.read(g0l, g0), dtype=np.float64), x])
-        y_lo = sos_filter(x_lo, self.sos_low)[g0 - g0l :]
-        return self._test(y_lo, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0, self.m_low)
+        if self.sos_low is not None:
+            # then the low band (impacts that ring below the high-pass): a second test at
+            # pfa, its filter warmed up on the longer stretch before that its lower cut-off
+            # needs
+            g0l = max(0, g0 - self.warm_low)
+            x_lo = np.concatenate([np.asarray(self.read(g0l, g0), dtype=np.float64), x])
+            y_lo = sos_filter(x_lo, self.sos_low)[g0 - g0l :]
+            hit = self._test(y_lo, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0, self.m_low)
+            if hit is not None:
+                return hit
+        return self._matched() if self.matched else None
+
+    def _scan(self, low, e, coef, nbg, k0, k1) -> tuple | None:
+        """``(pfa, start, length)`` of the chain's template (band ``low``) whitened by the
+        prediction-error filter ``coef`` in ``e``, starts ``k0..k1`` (None: no template
+        or no room; a pfa above ``MF_PFA * pfa`` is a lower bound)."""
+        tmpl = self._template(low)
+        if tmpl is None:
+            return None
+        lengths = tuple(L for L in self.mf_len if k1 + L <= e.size)
+        if not lengths or k1 < k0:
+            return None
+        w = np.convolve(tmpl, np.concatenate(([1.0], -coef[1:])))[: lengths[-1]]
+        pfa, k, L, _ = matched.scan(
+            e, w, k0, k1, lengths, n_background=nbg, pfa_max=max(MF_PFA, 1.0) * self.pfa
+        )
+        return pfa, k, L
+
+    def _matched(self) -> dict | None:
+        """The matched-filter test in the widest band's window (module docstring of
+        :mod:`acoustics.matched`), at ``MF_PFA`` x ``pfa``; its hit is timed like the
+        others, by the detector's sub-sample picker from the template's best start."""
+        if self._ar is None or self._chain_t is None:
+            return None
+        y, x, e, c, s2, coef, f0, a0, b0, prev0, g0, nbg = self._ar
+        # template starts from the end of the AR fit (the background tested between it
+        # and the window: a late prediction puts the onset there) to the window's end
+        res = self._scan(self.sos_low is not None, e, coef, nbg, nbg, b0 - f0)
+        if res is None:
+            return None
+        pfa, k, L = res
+        self.dbg_mf = pfa
+        if pfa > MF_PFA * self.pfa:
+            return None
+        self.n_matched += 1
+        low = self.sos_low is not None
+
+        def pick(ee):  # the onset stage on the error ee: the template's best start
+            r = self._scan(low, ee, coef, nbg, nbg, b0 - f0)
+            return k if r is None else r[1]
+
+        na = k + f0
+        coarse = (
+            self._onset_error(e, nbg, s2, 0, 0, 0, k, na + g0, pick=pick)
+            if self.onset_error
+            else np.nan
+        )
+        ratio = float(c[k + L] - c[k]) / L
+        return self._hit(y, x, f0, na, prev0, g0, pfa, ratio, coarse, test="matched")
 
     def _low_test(self, y, x, a0, b0, prev0, g0) -> dict | None:
         """The test of a band below 1 kHz at its reduced rate (:mod:`acoustics.lowfreq`),
@@ -624,7 +776,7 @@ class WindowSearch:
             return None
         na = int(np.clip(np.floor(t), f0, y.size - 1))
         timed = (np.array([t]), np.array([err]), None, np.array([flag]))
-        return self._hit(y, x, f0, na, prev0, g0, pfa, s_max / m, 0.0, timed)
+        return self._hit(y, x, f0, na, prev0, g0, pfa, s_max / m, 0.0, timed, test="low")
 
     def _test(self, y, x, f0, a0, b0, prev0, g0, scales=None) -> dict | None:
         """The test on the band-passed ``y`` (raw ``x``); indices into both, ``g0``: offset.
@@ -633,6 +785,7 @@ class WindowSearch:
         any other: the low band's, whose pick also looks ``back_low`` back).
         """
         det = self.det
+        self._ar = None
         gap = min(self.gap, (a0 - f0) // 3)  # fitted before it, the background is tested
         p = min(det.st.lpc_order, (a0 - gap - f0) // 4)
         if p < 2 or f0 < p:
@@ -646,11 +799,16 @@ class WindowSearch:
         yy = y[f0 - p :]
         e = np.convolve(np.concatenate(([1.0], -coef[1:])), yy)[p : yy.size]
         # the background's error power: mean of the lowest 90 % of e^2 (robust to the
-        # onset inside the window), over the fit, the gap, the window and what follows;
-        # c: the cumulative sum of e^2 / s2 from 0 (e[k] is the error at y[f0 + k])
-        s2, c = _error_power(e, TRIM, _TRIM_MEAN)
+        # onset inside the window), over the fit, the gap, the window and what follows
+        # (not the matched filter's extra samples); c: the cumulative sum of e^2 / s2
+        # from 0 (e[k] is the error at y[f0 + k]), on over the extra samples
+        n_e = e.size - self._n_ext
+        s2, c = _error_power(e[:n_e], TRIM, _TRIM_MEAN)
         if not s2 > 0:
             return None
+        if self._n_ext:
+            c = np.concatenate([c, c[-1] + np.cumsum(e[n_e:] ** 2 / s2)])
+        self._ar = (y, x, e, c, s2, coef, f0, a0, b0, prev0, g0, a0 - gap - f0)
         k0, k1 = a0 - f0, b0 - f0 + self.lag
         best = (2.0, 0, 0.0, self.m_pick)
         scales = self.m if scales is None else scales
@@ -670,19 +828,42 @@ class WindowSearch:
         # the first departure (not the loudest part of the impact); the AIC change point of
         # the error around it is the pick
         back = None if scales is self.m else self.back_low
-        na = self._onset(e, c, k0, kb, m, back) + f0
+        nbg = a0 - gap - f0
+        test = "ar" if scales is self.m else "ar_low"
+        pick = None
+        k_ar = self._onset(e, c, k0, kb, m, back)
+        if self.matched and self._chain_t is not None and pfa > REPICK_PFA * self.pfa:
+            # a weak hit: the chain's template, where it is significant from
+            # REPICK_BACK_S before this pick to 0.25 ms after it, starts the impact (the
+            # prediction error of a soft onset emerges from the background later than
+            # the wave arrives)
+            low = scales is not self.m
+            lo_r = max(nbg, k_ar - self.rp_back)
+
+            def pick(ee, k_ar=k_ar):
+                r = self._scan(low, ee, coef, nbg, lo_r, k_ar + self.m_pick)
+                return k_ar if r is None or r[0] > self.pfa else r[1]
+
+            k_new = pick(e)
+            if k_new != k_ar:
+                test += "+matched"
+            else:
+                pick = None
+            k_ar = k_new
+        na = k_ar + f0
         coarse = (
-            self._onset_error(e, a0 - gap - f0, s2, k0, kb, m, na - f0, na + g0, back)
+            self._onset_error(e, nbg, s2, k0, kb, m, na - f0, na + g0, back, pick=pick)
             if self.onset_error
             else np.nan
         )
-        return self._hit(y, x, f0, na, prev0, g0, pfa, s_max / m, coarse)
+        return self._hit(y, x, f0, na, prev0, g0, pfa, s_max / m, coarse, test=test)
 
-    def _hit(self, y, x, f0, na, prev0, g0, pfa, ratio, coarse, timed=None) -> dict:
+    def _hit(self, y, x, f0, na, prev0, g0, pfa, ratio, coarse, timed=None, test="ar") -> dict:
         """The impact at the sample-level pick ``na`` (index into ``y``), timed by the
         detector's sub-sample picker (or ``timed``: its ``(t, err, None, flag)``, the
         onset amplitude then the amplitude); ``ratio``: the test's statistic per sample
-        summed, ``coarse``: the onset stage's own error (samples)."""
+        summed, ``coarse``: the onset stage's own error (samples), ``test``: which test
+        found it ("ar", "ar_low", "low", "matched"; "+matched": re-picked)."""
         det = self.det
         fs = det.fs_Hz
         # an independent picker: the AIC change point of the signal itself (not of its
@@ -716,6 +897,7 @@ class WindowSearch:
             "faint": True,
             "tau_err_onset_s": coarse / fs,
             "tau_alt_onset_s": dy / fs,
+            "test": test,
         }
 
     def _onset(self, e, c, k0, kb, m, back=None) -> int:
@@ -735,7 +917,7 @@ class WindowSearch:
         hi = min(first + 2 * m0, e.size)
         return int(onset._aic_kernel(e, lo, hi)) if hi - lo > 8 else first
 
-    def _onset_error(self, e, nbg, s2, k0, kb, m, k_pick, key, back=None) -> float:
+    def _onset_error(self, e, nbg, s2, k0, kb, m, k_pick, key, back=None, *, pick=None) -> float:
         """Error of the sample-level pick (samples) measured on this onset (SIMEX).
 
         The onset stage (:meth:`_onset`) is re-run ``N_ONSET_REPLICATES`` times on the
@@ -747,6 +929,8 @@ class WindowSearch:
         a faint onset emerges from the background later than it starts. Half the
         replicates' variance (their noise power is doubled) is the pick's scatter. Both
         are added in quadrature. Seeded by ``key`` (the pick's sample in the recording).
+        ``pick``: ``pick(e)`` -> the onset stage's pick on the error ``e`` (None: that of
+        the AR test, :meth:`_onset`).
         """
         blk = self.m_pick
         if nbg < 2 * blk:
@@ -760,7 +944,8 @@ class WindowSearch:
             extra = bg[(starts[:, None] + np.arange(blk)[None, :]).ravel()[: e.size]]
             eb = e + extra
             cb = np.concatenate([[0.0], np.cumsum(eb * eb / (2.0 * s2))])
-            moves[r] = self._onset(eb, cb, k0, kb, m, back) - k_pick
+            k_r = self._onset(eb, cb, k0, kb, m, back) if pick is None else pick(eb)
+            moves[r] = k_r - k_pick
         mu = float(moves.mean())
         var = float(moves.var(ddof=1))
         bias2 = max(mu * mu - var / N_ONSET_REPLICATES, 0.0)
