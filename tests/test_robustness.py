@@ -601,14 +601,15 @@ def _interrupt_when(proc, sig, ready):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_interrupted_cool_writes_the_curve_so_far(sig, tmp_path):
-    """A run that cannot finish before the signal (12 decades at eps = 0.999 and 20000
-    particles: ~4e8 collisions, minutes) is interrupted once its progress bar shows it
+    """A run that cannot finish before the signal (12 decades at eps = 0.999 and 10^5
+    particles: ~2e9 collisions, minutes at the blocked kernel's 1e7/s; 20000 particles
+    ran to its end under load before the signal came) is interrupted once its progress bar shows it
     cooling: exit 130, the curve so far (every output time the bar showed, tau strictly
     increasing, T falling but above the target), the summary and a line saying so, no
     temporaries. stderr is a terminal (a pty) so that the progress bar is drawn."""
     decades = 12
     out = tmp_path / "T.csv"
-    argv = ["cool", "--cor", "constant:0.999", "--particles", "20000", "--decades", str(decades)]
+    argv = ["cool", "--cor", "constant:0.999", "--particles", "100000", "--decades", str(decades)]
     argv += ["--force", "--seed", "2", "--out", str(out), "--json"]
     term = _Terminal()
     proc = subprocess.Popen(
