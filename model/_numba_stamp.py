@@ -44,14 +44,14 @@ def _cache_dirs(package: Path) -> list[Path]:
     """Where numba keeps the package's cache: ``__pycache__`` folders in the tree, or
     their images under ``NUMBA_CACHE_DIR`` when that is set."""
     trees = sorted({p.parent for p in package.rglob("*.py") if "__pycache__" not in p.parts})
-    if os.environ.get("NUMBA_CACHE_DIR"):
+    cache_dir = os.environ.get("NUMBA_CACHE_DIR")
+    if cache_dir:  # as numba reads it when it is imported in this process
         try:
             from numba.core.caching import _CacheLocator
-            from numba.core.config import CACHE_DIR
         except ImportError:  # pragma: no cover - numba's layout changed
             return []
         sub = _CacheLocator.get_suitable_cache_subpath
-        return [Path(CACHE_DIR) / sub(str(t / "x.py")) for t in trees]
+        return [Path(cache_dir) / sub(str(t / "x.py")) for t in trees]
     return [t / "__pycache__" for t in trees]
 
 

@@ -70,7 +70,8 @@ def test_a_changed_callee_is_compiled_again(tmp_path):
     assert _run(tmp_path, stamp=True) == "3"
 
 
-def test_refresh_removes_only_numba_files_and_only_on_a_change(tmp_path):
+def test_refresh_removes_only_numba_files_and_only_on_a_change(tmp_path, monkeypatch):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     pkg = tmp_path / "p"
     (pkg / "__pycache__").mkdir(parents=True)
     (pkg / "__init__.py").write_text("")
@@ -91,7 +92,8 @@ def test_refresh_removes_only_numba_files_and_only_on_a_change(tmp_path):
     assert not (cache / "a.f-3.py311.nbi").exists()
 
 
-def test_a_change_below_counts_and_a_read_only_tree_is_left_alone(tmp_path):
+def test_a_change_below_counts_and_a_read_only_tree_is_left_alone(tmp_path, monkeypatch):
+    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     lib, low = tmp_path / "lib", tmp_path / "low"
     for d in (lib, low):
         (d / "__pycache__").mkdir(parents=True)
@@ -103,3 +105,19 @@ def test_a_change_below_counts_and_a_read_only_tree_is_left_alone(tmp_path):
     assert not (lib / "__pycache__" / "k.nbi").exists()
     # a folder it cannot write: no error (an installed, read-only package)
     assert not _numba_stamp.refresh_cache(tmp_path / "missing" / "__init__.py")
+
+
+def test_under_numba_cache_dir_its_image_of_the_package_is_refreshed(tmp_path, monkeypatch):
+    # numba then caches into NUMBA_CACHE_DIR/<folder>_<sha1 of the folder>, not __pycache__
+    from numba.core.caching import _CacheLocator
+
+    pkg, cache_root = tmp_path / "p", tmp_path / "cache"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(cache_root))
+    image = cache_root / _CacheLocator.get_suitable_cache_subpath(str(pkg / "__init__.py"))
+    image.mkdir(parents=True)
+    (image / "k.nbi").write_bytes(b"x")
+    assert _numba_stamp.refresh_cache(pkg / "__init__.py")
+    assert not (image / "k.nbi").exists() and (image / _numba_stamp.STAMP_NAME).is_file()
+    assert not (pkg / "__pycache__").exists()  # nothing written beside the sources
