@@ -157,6 +157,8 @@ MF_LENGTHS_S = (1e-3, 2e-3, 3e-3)  # matched-filter template lengths (a mode bel
 REPICK_PFA = 1e-27  # an AR hit weaker than 1e-27 guided_pfa (1e-30 at the default) is
 # re-picked from the template's start (a clear onset keeps the first pass's convention) ...
 REPICK_BACK_S = 2e-3  # ... if the template is significant up to 2 ms before its pick
+MF_INSIDE_Z = 3.0  # a matched hit is rejected where the window's samples fall this many
+# sigma short of an impact at its start
 MF_PFA = 1.0  # the matched filter is one more test of a window, at MF_PFA x guided_pfa
 TEMPLATE_FROM = 8  # the template is learned from the chain's first 8 detections (loud,
 # long flights: isolated) ...
@@ -739,15 +741,29 @@ class WindowSearch:
         y, x, e, c, s2, coef, f0, a0, b0, prev0, g0, nbg = self._ar
         # template starts from the end of the AR fit (the background tested between it
         # and the window: a late prediction puts the onset there) to the window's end
-        res = self._scan(self.sos_low is not None, e, coef, nbg, nbg, b0 - f0)
+        low = self.sos_low is not None
+        res = self._scan(low, e, coef, nbg, nbg, b0 - f0)
         if res is None:
             return None
         pfa, k, L = res
         self.dbg_mf = pfa
         if pfa > MF_PFA * self.pfa:
             return None
+        # the window holds the impact unless the samples the AR tests read (to the last
+        # sum's end past the window) contradict one starting at k: their correlation with
+        # the template's first n_in samples is a |w_in|^2 + N(0, s2 |w_in|^2) for
+        # e = a w + noise (a from the whole template); more than MF_INSIDE_Z sigma below
+        # that, it is the edge of an impact beyond the window, which a long template
+        # starting in the window overlaps (a ring below 1 kHz resembles its own shifts)
+        w = np.convolve(self._template(low), np.concatenate(([1.0], -coef[1:])))[:L]
+        reach = b0 - f0 + self.lag + (self.m_low if low else self.m)[-1]
+        n_in = int(np.clip(reach - k, 0, L))
+        a_hat = float(w @ e[k : k + L]) / float(w @ w)
+        w2_in = float(w[:n_in] @ w[:n_in])
+        r_in = float(w[:n_in] @ e[k : k + n_in])
+        if r_in < a_hat * w2_in - MF_INSIDE_Z * math.sqrt(s2 * w2_in):
+            return None
         self.n_matched += 1
-        low = self.sos_low is not None
 
         def pick(ee):  # the onset stage on the error ee: the template's best start
             r = self._scan(low, ee, coef, nbg, nbg, b0 - f0)

@@ -442,6 +442,22 @@ def test_matched_filter_hears_a_soft_low_bounce_the_ar_test_misses():
     assert near.size >= 8 and near.max() < 5e-4
 
 
+def test_matched_filter_does_not_hit_before_a_loud_bounce_past_the_window():
+    # a window ending 1.2-2 ms before a loud 400 Hz bounce: a long template starting in
+    # the window overlaps the bounce's first period and its ring resembles its own shifts,
+    # so the correlation is significant there, but it is larger still where the template
+    # starts past the window: the bounce lies beyond it and the window holds nothing
+    # (before this was checked: a matched hit ~2.1 ms early in each of these 36 windows)
+    for seed in range(12):
+        rng = np.random.default_rng(seed)
+        t0 = 0.9 + rng.uniform(0, 1 / FS)
+        x, det, loud = _soft_drop(rng, 0.5, t0)
+        s = guided.WindowSearch(det, lambda lo, hi, x=x: x[lo:hi], x.size, lambda _: 1e-4, 1e-3)
+        s.begin_chain(loud)
+        for d_s in (1.2e-3, 1.6e-3, 2.0e-3):
+            assert s(t0 - d_s - 2e-3, t0 - d_s, loud[-1]) is None, (seed, d_s)
+
+
 def test_matched_filter_keeps_its_false_alarm_rate(rng):
     """Windows of background alone (white noise; the template learned from four loud
     bounces before): the matched filter accepts a window at most at its stated rate
