@@ -152,8 +152,15 @@ _TWO_M32 = 2.0**-32
 
 
 def n_blocks(n_particles, block_size=BLOCK_SIZE):
-    """Number of blocks: ``ceil(N/block_size)``, at most ``sqrt(N)`` (chunks >= 1 particle)."""
+    """Number of blocks: ``ceil(N/block_size)`` rounded up to an even number if > 1, at most
+    ``sqrt(N)`` (chunks >= 1 particle).
+
+    Even: the blocks of a step split evenly between two threads (31 blocks for N = 1e6 left
+    one thread 16 and the other 15, the two-thread wall clock 1/32 longer than balanced);
+    the count does not depend on the thread count, so neither do the results.
+    """
     nb = -(-int(n_particles) // int(block_size))
+    nb += nb % 2 if nb > 1 else 0
     return max(1, min(nb, math.isqrt(int(n_particles))))
 
 

@@ -91,7 +91,7 @@ def test_reshuffle_is_a_permutation_that_mixes_blocks():
 def test_same_results_for_any_thread_count_and_run_to_run():
     cor = laws.stochastic()
     runs = [_run(cor, 30_000, seed=5, threads=t, block_size=2048, decades=1.5) for t in THREADS * 2]
-    assert runs[0].extra["n_blocks"] == 15 and runs[0].extra["reshuffles"] > 5
+    assert runs[0].extra["n_blocks"] == 16 and runs[0].extra["reshuffles"] > 5
     for r in runs[1:]:
         np.testing.assert_array_equal(r.T, runs[0].T)
         np.testing.assert_array_equal(r.extra["a2"], runs[0].extra["a2"])
@@ -328,7 +328,7 @@ def test_threads_setting_is_restored():
 
 @pytest.mark.slow
 def test_full_size_blocked_haff_default_blocks():
-    """N = 1e6 with the default 2^15 blocks (31 blocks), 5 decades: tau0 and a2."""
+    """N = 1e6 with the default 2^15 blocks (32 blocks), 5 decades: tau0 and a2."""
     for eps in (0.9, 0.5):
         res = _run(laws.constant(eps), 1_000_000, seed=1, block_size=None, decades=5)
         lt = cooling.linear_tau0(
