@@ -25,14 +25,16 @@ STAMP_NAME = "bouncelab-numba-sources.txt"
 _CACHE_SUFFIXES = (".nbi", ".nbc")
 
 
-def sources_stamp(folders) -> str:
-    """sha256 of the (path, mtime_ns, size) of every ``*.py`` under ``folders``."""
+def _sources(folder: Path) -> list[Path]:
+    """Every ``*.py`` under ``folder`` (not in ``__pycache__``), sorted."""
+    return sorted(p for p in folder.rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def sources_stamp(sources: dict[Path, list[Path]]) -> str:
+    """sha256 of the (path, mtime_ns, size) of the files of each folder in ``sources``."""
     h = hashlib.sha256()
-    for folder in folders:
-        folder = Path(folder)
-        for p in sorted(folder.rglob("*.py")):
-            if "__pycache__" in p.parts:
-                continue
+    for folder, files in sources.items():
+        for p in files:
             with contextlib.suppress(OSError):
                 st = p.stat()
                 rel = p.relative_to(folder.parent)
@@ -40,10 +42,10 @@ def sources_stamp(folders) -> str:
     return h.hexdigest()
 
 
-def _cache_dirs(package: Path) -> list[Path]:
-    """Where numba keeps the package's cache: ``__pycache__`` folders in the tree, or
-    their images under ``NUMBA_CACHE_DIR`` when that is set."""
-    trees = sorted({p.parent for p in package.rglob("*.py") if "__pycache__" not in p.parts})
+def _cache_dirs(files: list[Path]) -> list[Path]:
+    """Where numba keeps the cache of the kernels in ``files``: the ``__pycache__``
+    folders beside them, or their images under ``NUMBA_CACHE_DIR`` when that is set."""
+    trees = sorted({p.parent for p in files})
     cache_dir = os.environ.get("NUMBA_CACHE_DIR")
     if cache_dir:  # as numba reads it when it is imported in this process
         try:
@@ -71,9 +73,9 @@ def refresh_cache(init_file: str | os.PathLike, *below: str) -> bool:
         True if cache files were removed (the stamp differed or was absent).
     """
     package = Path(os.path.abspath(init_file)).parent
-    folders = [package, *(package.parent / name for name in below)]
-    stamp = sources_stamp(folders)
-    dirs = _cache_dirs(package)
+    sources = {f: _sources(f) for f in (package, *(package.parent / name for name in below))}
+    stamp = sources_stamp(sources)
+    dirs = _cache_dirs(sources[package])
     if not dirs:
         return False
     stamp_file = dirs[0] / STAMP_NAME
