@@ -211,7 +211,8 @@ def fig11_eps_histograms(
         ax.text(0.5, 0.5, "no speed window with >= 20 impacts", ha="center", transform=ax.transAxes)
     ax.set_xlabel("coefficient of restitution ε")
     ax.set_ylabel("probability density")
-    ax.legend(fontsize=7)
+    if drawn:
+        ax.legend(fontsize=7)
     ax.set_title(title or "ε histograms and analytic p_ε, Eqs. (28)–(32) (cf. Fig. 11)")
     fig.tight_layout()
     return fig
