@@ -334,26 +334,38 @@ def prediction_error_power(
 # --------------------------------------------------------------------------- kernels
 
 
+@numba.njit(cache=True, inline="always")
+def _sos2_coefficients(sos):
+    """The ten coefficients of a two-section cascade (``a0 = 1``) as a tuple."""
+    return (
+        sos[0, 0], sos[0, 1], sos[0, 2], sos[0, 4], sos[0, 5],
+        sos[1, 0], sos[1, 1], sos[1, 2], sos[1, 4], sos[1, 5],
+    )  # fmt: skip
+
+
+@numba.njit(cache=True, inline="always")
+def _sos2_step(v, c, u1, u2, w1, w2):
+    """One sample through two biquads (direct form II transposed, scipy's ``_sosfilt``
+    arithmetic): ``(output, u1, u2, w1, w2)`` with the sections' states ``u`` and ``w``."""
+    b00, b01, b02, a01, a02, b10, b11, b12, a11, a12 = c
+    o = b00 * v + u1
+    u1 = b01 * v - a01 * o + u2
+    u2 = b02 * v - a02 * o
+    v = b10 * o + w1
+    w1 = b11 * o - a11 * v + w2
+    w2 = b12 * o - a12 * v
+    return v, u1, u2, w1, w2
+
+
 @numba.njit(cache=True)
 def _sos_kernel(x, sos, y):
     """Biquad cascade, direct form II transposed from rest (scipy's ``_sosfilt``)."""
     ns = sos.shape[0]
     if ns == 2:  # the detector's order 4: coefficients and states in registers
-        b00, b01, b02, a01, a02 = sos[0, 0], sos[0, 1], sos[0, 2], sos[0, 4], sos[0, 5]
-        b10, b11, b12, a11, a12 = sos[1, 0], sos[1, 1], sos[1, 2], sos[1, 4], sos[1, 5]
-        u1 = 0.0
-        u2 = 0.0
-        w1 = 0.0
-        w2 = 0.0
+        c = _sos2_coefficients(sos)
+        u1 = u2 = w1 = w2 = 0.0
         for i in range(x.shape[0]):
-            v = x[i]
-            o = b00 * v + u1
-            u1 = b01 * v - a01 * o + u2
-            u2 = b02 * v - a02 * o
-            v = b10 * o + w1
-            w1 = b11 * o - a11 * v + w2
-            w2 = b12 * o - a12 * v
-            y[i] = v
+            y[i], u1, u2, w1, w2 = _sos2_step(x[i], c, u1, u2, w1, w2)
         return
     z = np.zeros((ns, 2))
     for i in range(x.shape[0]):
@@ -376,12 +388,8 @@ def _hp_energy_kernel(x, sos, hop, y, e_hop):
     n = x.shape[0]
     nh = e_hop.shape[0]
     # two second-order sections (order 4), coefficients and states in scalars
-    b00, b01, b02, a01, a02 = sos[0, 0], sos[0, 1], sos[0, 2], sos[0, 4], sos[0, 5]
-    b10, b11, b12, a11, a12 = sos[1, 0], sos[1, 1], sos[1, 2], sos[1, 4], sos[1, 5]
-    u1 = 0.0
-    u2 = 0.0
-    w1 = 0.0
-    w2 = 0.0
+    c = _sos2_coefficients(sos)
+    u1 = u2 = w1 = w2 = 0.0
     peak = 0.0
     n_top = 0
     top = 0.0  # 0.999 * peak
@@ -399,12 +407,7 @@ def _hp_energy_kernel(x, sos, hop, y, e_hop):
                     top = 0.999 * av
                 else:
                     n_top += 1
-            o = b00 * v + u1
-            u1 = b01 * v - a01 * o + u2
-            u2 = b02 * v - a02 * o
-            v = b10 * o + w1
-            w1 = b11 * o - a11 * v + w2
-            w2 = b12 * o - a12 * v
+            v, u1, u2, w1, w2 = _sos2_step(v, c, u1, u2, w1, w2)
             y[i] = v
             acc += v * v
         if k < nh:
