@@ -12,7 +12,10 @@ with ``eps_hat`` the median of the chain's last five flight ratios and its scatt
 robust (MAD) scatter ``s`` of the chain's last twenty log-ratios (at least 0.01); the
 window is ``tau_pred +- 3 s eps_hat dtau_i`` (at least 0.5 ms, at most 0.3 of the
 flight). :func:`walk_chains` walks each chain forward from its start: a first-pass
-detection in the window around the prediction is the next impact; otherwise the
+detection in the window around the prediction is the next impact (the one nearest the
+prediction, or an earlier one in the window at least half as loud up to 15 ms and 0.3
+flights before it: the first arrival, the tracker's rule; a clipped impact is detected again
+where the waveform leaves the clip, and that later detection may lie nearer); otherwise the
 window is searched again by :class:`WindowSearch`, a test whose threshold comes from
 the local background itself.
 
@@ -127,6 +130,7 @@ from scipy import signal, special
 from acoustics import lowfreq, matched, onset
 from acoustics.characteristic import sos_filter
 from acoustics.refine import PRE_RING_GUIDED
+from acoustics.sequence import FIRST_ARRIVAL_FRAC, FIRST_ARRIVAL_S
 
 __all__ = ["walk_chains", "WindowSearch", "first_pass_pfa", "GUIDED_COLUMNS"]
 
@@ -222,6 +226,7 @@ def walk_chains(
     search: Callable | None,
     *,
     resolve_s: float,
+    amplitude: np.ndarray | None = None,
 ) -> tuple[np.ndarray, list]:
     """Walk every tracked chain forward; new sequence labels and the impacts found anew.
 
@@ -237,6 +242,14 @@ def walk_chains(
         detections are followed.
     resolve_s : float
         Shortest flight the detector resolves: the walk stops below it.
+    amplitude : ndarray, optional
+        Peak amplitudes of the detections. Given, a first-pass detection the walk takes
+        gives way to an earlier unused one in the same window at least
+        ``FIRST_ARRIVAL_FRAC`` as loud up to ``FIRST_ARRIVAL_S`` and 0.3 predicted
+        flights before it: the first arrival
+        of an impact, as in :func:`acoustics.sequence.track_sequences` (a clipped impact
+        is also detected where it leaves the clip, and that later detection may lie
+        nearer the predicted time).
 
     Returns
     -------
@@ -283,6 +296,7 @@ def walk_chains(
                 widths.append(min(WIDEN * half, WIDE_MAX * flight))
             for h in widths:
                 step = _next_member(t, used, tp, h)
+                win_lo = tp - h
                 if step is not None or search is None:
                     break
                 hit = _new_hit(search, tp, h, times[-1], resolve_s, found)
@@ -311,6 +325,7 @@ def walk_chains(
                 tp2 = times[-1] + flight * sum(eps_hat**q for q in range(skip + 1))
                 half2 = (skip + 1) * half
                 step = _next_member(t, used, tp2, half2)
+                win_lo = tp2 - half2
                 if step is None and later and t[later[0]] < tp2 - half2:
                     break  # the tracker's chain goes on before this window
                 if step is None and search is not None:
@@ -339,6 +354,9 @@ def walk_chains(
                 if not later:
                     break
                 step = later[0]
+                win_lo = t[step]  # the tracker's own member: its rule was applied there
+            if amplitude is not None:
+                step = _first_arrival(t, amplitude, used, step, max(win_lo, t[step] - 0.3 * flight))
             used[step] = True
             members.append((t[step], ("d", int(step))))
             times.extend(_unheard(times[-1], flight, eps_hat, t[step]))
@@ -368,6 +386,15 @@ def walk_chains(
         rank[np.argsort(first, kind="stable")] = np.arange(uniq.size)
         all_lab[ok] = rank[np.searchsorted(uniq, all_lab[ok])]
     return all_lab, found
+
+
+def _first_arrival(t, a, used, j: int, lo_s: float) -> int:
+    """The earliest unused detection at least ``FIRST_ARRIVAL_FRAC`` x ``a[j]`` from
+    ``max(lo_s, t[j] - FIRST_ARRIVAL_S)`` to detection ``j``, else ``j``."""
+    for k in range(int(np.searchsorted(t, max(lo_s, t[j] - FIRST_ARRIVAL_S))), j):
+        if not used[k] and a[k] >= FIRST_ARRIVAL_FRAC * a[j]:
+            return k
+    return j
 
 
 def _gap_eps(times: list, t_next: float, eps_hat: float, skip: int) -> float:

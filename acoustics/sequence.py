@@ -79,6 +79,8 @@ PRIOR_EPS = 0.9  # first-pass prior of the chain search (any bouncing ball: 0.5 
 PRIOR_LOG_TOL = 1.0  # ... with a wide tolerance in ln(ratio) below 0.9 (eps down to 0.3)
 PRIOR_LOG_TOL_UP = 0.1  # ... and a narrow one above (equal flights: a machine, not a ball)
 ECHO_S = 0.03  # detections within 30 ms after an impact may be its echoes (skipped freely)
+FIRST_ARRIVAL_S = 0.015  # an earlier detection up to 15 ms (and 0.3 flights) before a member
+FIRST_ARRIVAL_FRAC = 0.5  # ... at least half as loud is the impact, the member its echo
 MIN_LOG_TOL = 0.1  # second pass: tolerance in ln(ratio) at least 10 % (eps drifts with V)
 FLAGS = ("missed?", "double?", "unresolved", "end", "isolated", "short", "eps>1")
 
@@ -257,8 +259,8 @@ def _first_arrivals(
     a: np.ndarray,
     alive: np.ndarray,
     *,
-    window_s: float = 0.015,
-    frac: float = 0.5,
+    window_s: float = FIRST_ARRIVAL_S,
+    frac: float = FIRST_ARRIVAL_FRAC,
 ) -> np.ndarray:
     """Replace each chain member by the earliest comparable detection just before it.
 

@@ -279,6 +279,30 @@ def test_walk_searches_across_an_unheard_bounce():
     assert (out == 0).all()
 
 
+def test_walk_takes_the_first_arrival_not_the_detection_nearest_the_prediction():
+    # a clipped impact is detected at its onset and again 2-4 ms later, where the
+    # waveform leaves the clip (stress_001026: the chain took the later, weaker one, 3.8
+    # ms late, because it lay nearer the predicted time); the walk takes the first arrival
+    # at least half as loud, as the tracker does, and the later one stays out of the drop
+    flights = 0.2 * np.cumprod([1.0, 0.86, 0.93, 0.87])
+    t = np.concatenate([[0.0], np.cumsum(flights)])
+    tp, half, _, _ = guided._predict(list(t), 2.5e-3)
+    onset, late = tp - 0.9 * half, tp + 0.5 * half
+    tau = np.concatenate([t, [onset, late]])
+    lab = np.array([0, 0, 0, 0, 0, -1, -1])
+    amp = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.1])
+    out, found = guided.walk_chains(tau, lab, None, resolve_s=2.5e-3, amplitude=amp)
+    assert found == []
+    np.testing.assert_array_equal(out, [0, 0, 0, 0, 0, 0, -1])
+    # without amplitudes the nearest detection is taken (the rule needs them)
+    out, _ = guided.walk_chains(tau, lab, None, resolve_s=2.5e-3)
+    np.testing.assert_array_equal(out, [0, 0, 0, 0, 0, -1, 0])
+    # an earlier detection less than half as loud does not replace the nearest one
+    amp2 = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 0.3, 1.0])
+    out, _ = guided.walk_chains(tau, lab, None, resolve_s=2.5e-3, amplitude=amp2)
+    np.testing.assert_array_equal(out, [0, 0, 0, 0, 0, -1, 0])
+
+
 def test_chain_goes_on_across_a_bounce_not_heard_at_all(rng):
     # bounce 8 makes no sound at all: the walk predicts across it and goes on from the
     # predicted time (not from the doubled flight), so the rest of the drop stays in it
