@@ -13,9 +13,9 @@ robust (MAD) scatter ``s`` of the chain's last twenty log-ratios (at least 0.01)
 window is ``tau_pred +- 3 s eps_hat dtau_i`` (at least 0.5 ms, at most 0.3 of the
 flight). :func:`walk_chains` walks each chain forward from its start: a first-pass
 detection in the window around the prediction is the next impact (the one nearest the
-prediction, or an earlier one in the window at least half as loud up to 15 ms and 0.3
-flights before it: the first arrival, the tracker's rule; a clipped impact is detected again
-where the waveform leaves the clip, and that later detection may lie nearer); otherwise the
+prediction, or an earlier clipped one in the window at least half as loud up to 15 ms and
+0.3 flights before it: a clipped impact is detected again where the waveform leaves the
+clip, and that later detection may lie nearer); otherwise the
 window is searched again by :class:`WindowSearch`, a test whose threshold comes from
 the local background itself.
 
@@ -227,6 +227,7 @@ def walk_chains(
     *,
     resolve_s: float,
     amplitude: np.ndarray | None = None,
+    clipped: np.ndarray | None = None,
 ) -> tuple[np.ndarray, list]:
     """Walk every tracked chain forward; new sequence labels and the impacts found anew.
 
@@ -242,14 +243,14 @@ def walk_chains(
         detections are followed.
     resolve_s : float
         Shortest flight the detector resolves: the walk stops below it.
-    amplitude : ndarray, optional
-        Peak amplitudes of the detections. Given, a first-pass detection the walk takes
-        gives way to an earlier unused one in the same window at least
-        ``FIRST_ARRIVAL_FRAC`` as loud up to ``FIRST_ARRIVAL_S`` and 0.3 predicted
-        flights before it: the first arrival
-        of an impact, as in :func:`acoustics.sequence.track_sequences` (a clipped impact
-        is also detected where it leaves the clip, and that later detection may lie
-        nearer the predicted time).
+    amplitude, clipped : ndarray, optional
+        Peak amplitudes of the detections and whether each one clipped. Both given, a
+        first-pass detection the walk takes gives way to an earlier unused clipped one in
+        the same window at least ``FIRST_ARRIVAL_FRAC`` as loud up to
+        ``FIRST_ARRIVAL_S`` and 0.3 predicted flights before it: a clipped impact is
+        detected again where the waveform leaves the clip, and that later detection may
+        lie nearer the predicted time. (Not any earlier detection, as the tracker's
+        first-arrival rule: a click a few ms before an impact would replace it.)
 
     Returns
     -------
@@ -355,8 +356,9 @@ def walk_chains(
                     break
                 step = later[0]
                 win_lo = t[step]  # the tracker's own member: its rule was applied there
-            if amplitude is not None:
-                step = _first_arrival(t, amplitude, used, step, max(win_lo, t[step] - 0.3 * flight))
+            if amplitude is not None and clipped is not None:
+                lo_s = max(win_lo, t[step] - 0.3 * flight)
+                step = _first_arrival(t, amplitude, clipped, used, step, lo_s)
             used[step] = True
             members.append((t[step], ("d", int(step))))
             times.extend(_unheard(times[-1], flight, eps_hat, t[step]))
@@ -388,11 +390,11 @@ def walk_chains(
     return all_lab, found
 
 
-def _first_arrival(t, a, used, j: int, lo_s: float) -> int:
-    """The earliest unused detection at least ``FIRST_ARRIVAL_FRAC`` x ``a[j]`` from
-    ``max(lo_s, t[j] - FIRST_ARRIVAL_S)`` to detection ``j``, else ``j``."""
+def _first_arrival(t, a, clipped, used, j: int, lo_s: float) -> int:
+    """The earliest unused clipped detection at least ``FIRST_ARRIVAL_FRAC`` x ``a[j]``
+    from ``max(lo_s, t[j] - FIRST_ARRIVAL_S)`` to detection ``j``, else ``j``."""
     for k in range(int(np.searchsorted(t, max(lo_s, t[j] - FIRST_ARRIVAL_S))), j):
-        if not used[k] and a[k] >= FIRST_ARRIVAL_FRAC * a[j]:
+        if clipped[k] and not used[k] and a[k] >= FIRST_ARRIVAL_FRAC * a[j]:
             return k
     return j
 

@@ -259,7 +259,14 @@ def _guided_pass(
     search = guided.WindowSearch(
         det, read, n_samples, floor_at, st.guided_pfa, onset_error=onset_err
     )
-    lab, found = guided.walk_chains(t, labels, search, resolve_s=st.min_interval_s, amplitude=amp)
+    lab, found = guided.walk_chains(
+        t,
+        labels,
+        search,
+        resolve_s=st.min_interval_s,
+        amplitude=amp,
+        clipped=imp["clipped"].to_numpy(bool),
+    )
     if found:
         new = pd.DataFrame(found)
         if det.method == "xcorr" and det._xcorr_diffs:

@@ -279,11 +279,11 @@ def test_walk_searches_across_an_unheard_bounce():
     assert (out == 0).all()
 
 
-def test_walk_takes_the_first_arrival_not_the_detection_nearest_the_prediction():
+def test_walk_takes_a_clipped_onset_not_its_clip_exit_nearest_the_prediction():
     # a clipped impact is detected at its onset and again 2-4 ms later, where the
     # waveform leaves the clip (stress_001026: the chain took the later, weaker one, 3.8
-    # ms late, because it lay nearer the predicted time); the walk takes the first arrival
-    # at least half as loud, as the tracker does, and the later one stays out of the drop
+    # ms late, because it lay nearer the predicted time); the walk takes the clipped
+    # onset, and the later detection stays out of the drop
     flights = 0.2 * np.cumprod([1.0, 0.86, 0.93, 0.87])
     t = np.concatenate([[0.0], np.cumsum(flights)])
     tp, half, _, _ = guided._predict(list(t), 2.5e-3)
@@ -291,15 +291,18 @@ def test_walk_takes_the_first_arrival_not_the_detection_nearest_the_prediction()
     tau = np.concatenate([t, [onset, late]])
     lab = np.array([0, 0, 0, 0, 0, -1, -1])
     amp = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.1])
-    out, found = guided.walk_chains(tau, lab, None, resolve_s=2.5e-3, amplitude=amp)
+    clipped = np.array([False] * 5 + [True, False])
+    kw = dict(resolve_s=2.5e-3, amplitude=amp)
+    out, found = guided.walk_chains(tau, lab, None, **kw, clipped=clipped)
     assert found == []
     np.testing.assert_array_equal(out, [0, 0, 0, 0, 0, 0, -1])
-    # without amplitudes the nearest detection is taken (the rule needs them)
-    out, _ = guided.walk_chains(tau, lab, None, resolve_s=2.5e-3)
-    np.testing.assert_array_equal(out, [0, 0, 0, 0, 0, -1, 0])
-    # an earlier detection less than half as loud does not replace the nearest one
-    amp2 = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 0.3, 1.0])
-    out, _ = guided.walk_chains(tau, lab, None, resolve_s=2.5e-3, amplitude=amp2)
+    # an earlier detection that did not clip (a click a few ms before an impact) does not
+    # replace the nearest one, nor does a clipped one less than half as loud
+    for amp_c, clip_c in ((amp, np.zeros(7, bool)), (np.r_[amp[:5], 0.04, 0.1], clipped)):
+        out, _ = guided.walk_chains(tau, lab, None, **{**kw, "amplitude": amp_c}, clipped=clip_c)
+        np.testing.assert_array_equal(out, [0, 0, 0, 0, 0, -1, 0])
+    # without the flags the nearest detection is taken
+    out, _ = guided.walk_chains(tau, lab, None, **kw)
     np.testing.assert_array_equal(out, [0, 0, 0, 0, 0, -1, 0])
 
 
