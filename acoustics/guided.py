@@ -50,6 +50,15 @@ guided picks) coverage of +-1 / +-2 sigma and RMS z go from 0.47 / 0.61 / 10.6 t
 goes from 4.8 / 1.7 / 10.9 to 0.63 / 0.65 / 2.2 (below 1 on two files: over-stated
 there, where the ball's own scatter should make it >= 1), hence off by default.
 
+With ``repick_error`` the whole pick is made again (:meth:`WindowSearch._repicks`,
+``tau_repick_move_s`` and ``tau_repick_var_s2``): ``N_REPICK`` copies of the window with a
+realisation of the background added (white innovations at the test's background error
+power through the AR model's synthesis filter: the background's spectrum and level), each
+picked from scratch, the sample-level stage then the sub-sample picker; the mean and the
+variance of the re-picks' moves. :mod:`acoustics.pipeline` adds them to ``tau_err_s`` when
+asked (analyse option ``faint_repick_error``, off by default;
+:func:`acoustics.pipeline._with_repick_error` says what it estimates).
+
 A window that holds nothing (no first-pass detection, no hit of the test) is searched
 again ``WIDEN`` (2) times as wide, at most ``WIDE_MAX`` (0.45) of the predicted flight
 on either side: the scatter of a few flight ratios, the drift of eps along a drop and a
@@ -148,6 +157,8 @@ LOW_BAND_HZ = 80.0  # second band of the test: impacts ringing below the 1 kHz h
 MAX_SKIP = 1  # bounces in a row not heard at all before the walk of a chain gives up ...
 N_ONSET_REPLICATES = 8  # re-picks of a guided onset at twice the background power (its error)
 ONSET_SEED = 9  # their random streams: (ONSET_SEED, the pick's sample index)
+N_REPICK = 16  # parametric re-picks of a guided pick from scratch, at twice the background
+REPICK_SEED = 10  # power (its timing error); random streams (REPICK_SEED, the pick's sample)
 WIDEN = 2.0  # a window that holds nothing is searched again this many times as wide ...
 WIDE_MAX = 0.45  # ... up to this fraction of the predicted flight on either side, where a
 WIDE_PFA = 0.1  # hit needs 0.1 guided_pfa (more positions, less prior that it is there)
@@ -596,6 +607,7 @@ class WindowSearch:
         low_band_Hz: float | None = LOW_BAND_HZ,
         onset_error: bool = True,
         matched_filter: bool = True,
+        repick_error: bool = False,
     ):
         self.det = det
         self.read = read
@@ -603,6 +615,7 @@ class WindowSearch:
         self.floor_at = floor_at
         self.pfa = float(pfa)
         self.onset_error = bool(onset_error)
+        self.repick_error = bool(repick_error)
         fs = det.fs_Hz
         self.m = tuple(sorted({max(4, int(round(w * fs))) for w in SCALES_S}))
         self.m_low = tuple(sorted({max(4, int(round(w * fs))) for w in LOW_SCALES_S}))
@@ -776,7 +789,8 @@ class WindowSearch:
             else np.nan
         )
         ratio = float(c[k + L] - c[k]) / L
-        return self._hit(y, x, f0, na, prev0, g0, pfa, ratio, coarse, test="matched")
+        rp = (e, coef, s2, lambda ee: pick(ee)) if self.repick_error else None
+        return self._hit(y, x, f0, na, prev0, g0, pfa, ratio, coarse, test="matched", repick=rp)
 
     def _low_test(self, y, x, a0, b0, prev0, g0) -> dict | None:
         """The test of a band below 1 kHz at its reduced rate (:mod:`acoustics.lowfreq`),
@@ -872,14 +886,28 @@ class WindowSearch:
             if self.onset_error
             else np.nan
         )
-        return self._hit(y, x, f0, na, prev0, g0, pfa, s_max / m, coarse, test=test)
+        rp = None
+        if self.repick_error:
 
-    def _hit(self, y, x, f0, na, prev0, g0, pfa, ratio, coarse, timed=None, test="ar") -> dict:
+            def sample_pick(ee, k0=k0, kb=kb, m=m, back=back, pick=pick):
+                if pick is not None:
+                    return pick(ee)
+                cb = np.concatenate([[0.0], np.cumsum(ee * ee / (2.0 * s2))])
+                return self._onset(ee, cb, k0, kb, m, back)
+
+            rp = (e, coef, s2, sample_pick)
+        return self._hit(y, x, f0, na, prev0, g0, pfa, s_max / m, coarse, test=test, repick=rp)
+
+    def _hit(
+        self, y, x, f0, na, prev0, g0, pfa, ratio, coarse, timed=None, test="ar", repick=None
+    ) -> dict:
         """The impact at the sample-level pick ``na`` (index into ``y``), timed by the
         detector's sub-sample picker (or ``timed``: its ``(t, err, None, flag)``, the
         onset amplitude then the amplitude); ``ratio``: the test's statistic per sample
         summed, ``coarse``: the onset stage's own error (samples), ``test``: which test
-        found it ("ar", "ar_low", "low", "matched"; "+matched": re-picked)."""
+        found it ("ar", "ar_low", "low", "matched"; "+matched": re-picked); ``repick``:
+        ``(e, coef, s2, sample_pick)`` for the parametric re-picks (:meth:`_repicks`;
+        None: not measured, NaN)."""
         det = self.det
         fs = det.fs_Hz
         # an independent picker: the AIC change point of the signal itself (not of its
@@ -898,6 +926,9 @@ class WindowSearch:
         amp, clipped = onset._peak_kernel(y, x, np.array([na], dtype=np.int64), namp, clip)
         amp0 = amp if amp0 is None else amp0
         flag = int(flag[0]) | int(clipped[0])
+        move, var = np.nan, np.nan
+        if repick is not None:
+            move, var = self._repicks(y, x, prev0, floor, clip, float(tt[0]), na + g0, f0, *repick)
         return {
             "tau_s": (tt[0] + g0) / fs,
             "tau_err_s": err[0] / fs,
@@ -914,7 +945,35 @@ class WindowSearch:
             "tau_err_onset_s": coarse / fs,
             "tau_alt_onset_s": dy / fs,
             "test": test,
+            "tau_repick_move_s": move / fs,
+            "tau_repick_var_s2": var / fs**2,
         }
+
+    def _repicks(self, y, x, prev0, floor, clip, t0, key, f0, e, coef, s2, sample_pick):
+        """Mean and variance of the pick's move (samples, samples^2) when the pick is
+        made again from scratch on copies of the window at twice the background power.
+
+        Each of ``N_REPICK`` copies is ``y`` plus a realisation of the background as the
+        test measured it: white Gaussian innovations ``w`` of power ``s2`` (the test's
+        background error power) through the AR model's synthesis filter ``1 / A(z)``
+        (``coef``: the background's spectrum), so the copy's prediction error is exactly
+        ``e + w``. The sample-level stage runs on it (``sample_pick(e + w)``: the first
+        significant 0.25 ms and its change point, with the threshold at the doubled power,
+        or the template's best start), then the detector's sub-sample picker on the copy
+        (noise power ``2 floor``); the move is its pick less ``t0``. Seeded by ``key``
+        (the pick's sample in the recording).
+        """
+        rng = np.random.default_rng((REPICK_SEED, int(key)))
+        a = np.concatenate(([1.0], -coef[1:]))
+        fl, prev = np.array([2.0 * floor]), np.array([prev0])
+        moves = np.empty(N_REPICK)
+        for r in range(N_REPICK):
+            w = rng.standard_normal(y.size) * math.sqrt(s2)
+            yb = y + signal.lfilter([1.0], a, w)
+            k_r = min(max(int(sample_pick(e + w[f0:])) + f0, 0), y.size - 1)
+            t_r = self.det.pick(yb, x, np.array([k_r]), prev, fl, clip, PRE_RING_GUIDED)[0]
+            moves[r] = float(t_r[0]) - t0
+        return float(moves.mean()), float(moves.var(ddof=1))
 
     def _onset(self, e, c, k0, kb, m, back=None) -> int:
         """Sample-level pick (index into ``e``) from the cumulative ``c`` of ``e^2 / s^2``.

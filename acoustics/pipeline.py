@@ -58,8 +58,9 @@ TABLE_COLUMNS = [
 
 _ERROR_OPTS = (
     *("error_method", "n_shift", "n_boot", "interp", "seed", "faint_onset_error"),
-    "precursor_error",
+    *("faint_repick_error", "precursor_error"),
 )
+_GUIDED_ERROR_OPTS = ("faint_onset_error", "faint_repick_error")  # the guided pass's own
 _SEQUENCE_OPTS = (
     "split",
     "eps_range",
@@ -72,7 +73,7 @@ _SEQUENCE_OPTS = (
 
 def _stage_opts(err_opts: dict) -> dict:
     """The options of :func:`acoustics.uncertainty.with_pick_uncertainty` among ``err_opts``."""
-    return {k: v for k, v in err_opts.items() if k != "faint_onset_error"}
+    return {k: v for k, v in err_opts.items() if k not in _GUIDED_ERROR_OPTS}
 
 
 def _split_opts(opts: dict) -> tuple[dict, dict, dict]:
@@ -256,8 +257,15 @@ def _guided_pass(
         return float(floor[j - 1] if tau_s - t[j - 1] < t[j] - tau_s else floor[j])
 
     onset_err = bool((err_opts or {}).get("faint_onset_error", False))
+    repick_err = bool((err_opts or {}).get("faint_repick_error", False))
     search = guided.WindowSearch(
-        det, read, n_samples, floor_at, st.guided_pfa, onset_error=onset_err
+        det,
+        read,
+        n_samples,
+        floor_at,
+        st.guided_pfa,
+        onset_error=onset_err,
+        repick_error=repick_err,
     )
     lab, found = guided.walk_chains(t, labels, search, resolve_s=st.min_interval_s)
     if found:
@@ -268,6 +276,8 @@ def _guided_pass(
         new = _guided_errors(new, t, det, read, n_samples, method, _stage_opts(err_opts))
         if err_opts.get("faint_onset_error", False):
             new["tau_err_s"] = _with_onset_error(new)
+        if repick_err:
+            new["tau_err_s"] = _with_repick_error(new)
         imp = pd.concat([imp, new[imp.columns]], ignore_index=True)
         order = np.argsort(imp["tau_s"].to_numpy(), kind="stable")
         imp = imp.iloc[order].reset_index(drop=True)
@@ -329,6 +339,38 @@ def _with_onset_error(new: pd.DataFrame) -> np.ndarray:
     r = new["tau_alt_onset_s"].to_numpy(float)
     r = r - np.median(r)
     return np.sqrt(new["tau_err_s"] ** 2 + new["tau_err_onset_s"] ** 2 + 0.5 * r**2)
+
+
+def _with_repick_error(new: pd.DataFrame) -> np.ndarray:
+    """``tau_err_s`` of the guided picks with the error of their whole pick added.
+
+    What is estimated: the error of the guided pick as a whole, its sample-level stage
+    (where the onset emerges from the AR prediction error, or the template's best start)
+    included, which the error stage (a re-fit of the sub-sample pick about the same
+    sample) does not see. Each pick is made again from scratch on
+    :data:`acoustics.guided.N_REPICK` copies of its window with a realisation of the
+    locally measured background added (its AR spectrum and level; parametric bootstrap,
+    :meth:`acoustics.guided.WindowSearch._repicks`), at twice the background power. Half
+    the re-picks' variance ``v`` is the scatter at the recorded level (a pick's variance
+    grows with the noise power); their mean move ``m`` is the noise-induced bias at the
+    recorded level (SIMEX with the linear extrapolant: the pick moves as much from no
+    noise to the recorded noise as from it to twice it), its square less its own variance
+    ``v / N_REPICK``. Both are added in quadrature:
+    ``sqrt(tau_err_s^2 + v / 2 + max(m^2 - v / N_REPICK, 0))``. Why it should be
+    calibrated: the copies are draws of the same background the pick saw, so a pick that
+    a noise realisation can move by a lobe (a soft onset near the threshold) moves in the
+    copies as well; nothing in it is fitted to a recording. What it does not see: a pick
+    late by a lobe for a reason the noise does not change (the definition of the onset
+    in the prediction error of a slow rise); measured in benchmarks/REPORT.md (issue 10).
+    Rows without re-picks (the low band's test at a reduced rate) keep ``tau_err_s``.
+    """
+    te = new["tau_err_s"].to_numpy(float)
+    if "tau_repick_move_s" not in new:
+        return te
+    m = new["tau_repick_move_s"].to_numpy(float)
+    v = new["tau_repick_var_s2"].to_numpy(float)
+    add = 0.5 * v + np.maximum(m * m - v / guided.N_REPICK, 0.0)
+    return np.where(np.isfinite(add), np.sqrt(te**2 + np.nan_to_num(add)), te)
 
 
 GUIDED_ERR_BEFORE_S = 0.05  # samples read before a guided pick for its error (> warm-up + 3 ms)
@@ -442,7 +484,9 @@ def analyse_signal(
         (default False): add to the guided (``faint``) picks' ``tau_err_s`` their onset
         stage's own error (:func:`_with_onset_error`; measured in benchmarks/REPORT.md,
         issue 10: calibrates them better on the stress generator, over-states them
-        ~1.6x on two of the three real recordings).
+        ~1.6x on two of the three real recordings); ``faint_repick_error`` (default
+        False): add to them the error of the whole guided pick, re-made from scratch on
+        copies with the local background added (:func:`_with_repick_error`).
 
     Returns
     -------
@@ -500,8 +544,9 @@ def _error_summary(err_opts: dict) -> dict:
         out.update(n_boot=err_opts.get("n_boot", 40), seed=err_opts.get("seed", 0))
     else:
         out.update(n_shift=err_opts.get("n_shift", 4))
-    if err_opts.get("faint_onset_error", False):
-        out["faint_onset_error"] = True
+    for name in _GUIDED_ERROR_OPTS:
+        if err_opts.get(name, False):
+            out[name] = True
     if err_opts.get("precursor_error", False):
         out["precursor_error"] = True
     return out

@@ -422,6 +422,11 @@ def main(argv=None):
         help="add the guided picks' onset-stage error (analyse option faint_onset_error)",
     )
     ap.add_argument(
+        "--faint-repick-error",
+        action="store_true",
+        help="add the guided picks' re-picks from scratch (analyse option faint_repick_error)",
+    )
+    ap.add_argument(
         "--precursor-error",
         action="store_true",
         help="add the AIC precursor term (analyse option precursor_error, issue 10 round 2)",
@@ -434,6 +439,8 @@ def main(argv=None):
     }
     if args.faint_onset_error:
         args.error_opts["faint_onset_error"] = True
+    if args.faint_repick_error:
+        args.error_opts["faint_repick_error"] = True
     if args.precursor_error:
         args.error_opts["precursor_error"] = True
     if args.speed:

@@ -70,18 +70,19 @@ def write_files(folder: Path, dur_s: float = 60.0, fs: int = 48000) -> dict:
     return out
 
 
-def time_file(path: Path, repeats: int) -> dict:
-    """Best of ``repeats`` of decoding alone and of ``analyse_recording``, back to back."""
+def time_file(path: Path, repeats: int, **opts) -> dict:
+    """Best of ``repeats`` of decoding alone and of ``analyse_recording(path, **opts)``,
+    back to back."""
     info = sf.info(path)
     dur = info.frames / info.samplerate
-    tab, summ = pipeline.analyse_recording(path)  # warm-up (numba caches, imports)
+    tab, summ = pipeline.analyse_recording(path, **opts)  # warm-up (numba caches, imports)
     t_dec, t_ana = [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
         sf.read(path, dtype="float64")
         t_dec.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        pipeline.analyse_recording(path)
+        pipeline.analyse_recording(path, **opts)
         t_ana.append(time.perf_counter() - t0)
     d, a = min(t_dec), min(t_ana)
     return {
@@ -116,6 +117,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--profile", action="store_true")
+    ap.add_argument(
+        "--faint-repick-error",
+        action="store_true",
+        help="also time analyse with the option faint_repick_error (each file twice)",
+    )
     a = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         files = write_files(Path(tmp))
@@ -125,13 +131,17 @@ def main(argv=None) -> int:
             f"{'file':16s} {'fs kHz':>6s} {'impacts':>7s} {'faint':>5s} {'windows':>7s} "
             f"{'decode xRT':>10s} {'analyse xRT':>11s} {'analyse/decode':>14s}"
         )
+        runs = [("", {})]
+        if a.faint_repick_error:
+            runs.append((" +repick", {"faint_repick_error": True}))
         for name, path in files.items():
-            r = time_file(path, a.repeats)
-            print(
-                f"{name:16s} {r['fs_Hz'] / 1e3:6.1f} {r['impacts']:7d} {r['faint']:5d} "
-                f"{r['windows']:7d} {r['decode_x_rt']:10.0f} {r['analyse_x_rt']:11.0f} "
-                f"{r['ratio']:14.1f}"
-            )
+            for tag, opts in runs:
+                r = time_file(path, a.repeats, **opts)
+                print(
+                    f"{name + tag:16s} {r['fs_Hz'] / 1e3:6.1f} {r['impacts']:7d} {r['faint']:5d} "
+                    f"{r['windows']:7d} {r['decode_x_rt']:10.0f} {r['analyse_x_rt']:11.0f} "
+                    f"{r['ratio']:14.1f}"
+                )
         if a.profile:
             profile(files["stress seed 1"])
     return 0

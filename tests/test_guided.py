@@ -4,6 +4,7 @@ small generated signal (damped sinusoids built here, exactly known onsets)."""
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import pytest
 from test_onset import bouncing_times, burst, match
 
@@ -489,3 +490,61 @@ def test_highpass_choice_keeps_the_default_quietly_on_non_finite_samples(rng):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         assert onset.choose_highpass(x, fs_Hz=FS) == 1000.0
+
+
+def _soft_onset_in_a_ringdown(seed, a_faint, *, repick_error=True):
+    """A 2.5 kHz impact rising over 0.3 ms (peak ``a_faint``) at ~0.2 s inside the
+    ring-down of a loud 3 kHz impact at 0.1 s (0.07 left at 0.2 s), white noise of RMS
+    0.01; the window search run on it directly: ``(hit, t0)``."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(int(0.4 * FS)) / FS
+    t0 = 0.2 + rng.uniform(0, 1 / FS)
+    x = burst(t, 0.1, 0.5, f_Hz=3000.0, T_s=0.05)
+    x = x + _slow_onset(t, t0, a_faint, 2500.0, 0.01, 3e-4) + rng.normal(0.0, 0.01, t.size)
+    det = onset.BlockDetector(fs_Hz=FS)
+    det.process(x, 0, 0, x.size)
+    s = guided.WindowSearch(
+        det, lambda lo, hi: x[lo:hi], x.size, lambda _: 1e-4, 1e-3, repick_error=repick_error
+    )
+    return s(t0 - 2e-3, t0 + 2e-3, 0.1), t0
+
+
+@pytest.mark.parametrize("n", [24, pytest.param(60, marks=pytest.mark.slow)])
+def test_repick_error_covers_a_soft_onset_emerging_from_a_ringdown(n):
+    # the guided pick of a soft onset (peak 0.14, twice the ring-down left, 14 x the
+    # noise) is where it emerges from the prediction error: it scatters over lobes
+    # (robust std 230 µs at 2.5 kHz), which the sub-sample picker's own error (µs) does
+    # not see (60 seeds: RMS z 17.0); the re-picks from scratch on copies with the
+    # background added do (60 seeds: +-1 / +-2 sigma 0.78 / 0.98, RMS z 0.87; at peak 0.1
+    # 0.78 / 0.98 / 0.78; at 0.2 over-stated, 0.98 / 1.00 / 0.38)
+    a_faint = 0.14
+    rows = []
+    for seed in range(n):
+        hit, t0 = _soft_onset_in_a_ringdown(seed, a_faint)
+        assert hit is not None and hit["faint"]
+        rows.append({**hit, "dt_s": hit["tau_s"] - t0})
+    tab = pd.DataFrame(rows)
+    dt = tab["dt_s"].to_numpy() - np.median(tab["dt_s"])
+    z0 = dt / tab["tau_err_s"].to_numpy()
+    z = dt / pipeline._with_repick_error(tab)
+    assert np.sqrt(np.mean(z0**2)) > 4.0  # the picker's own error alone: far too small
+    assert 0.6 <= np.sqrt(np.mean(z**2)) <= 1.3
+    assert np.mean(np.abs(z) <= 2) >= 0.9
+    again, _ = _soft_onset_in_a_ringdown(3, a_faint)
+    assert again["tau_repick_move_s"] == rows[3]["tau_repick_move_s"]  # seeded by the pick
+    off, _ = _soft_onset_in_a_ringdown(3, a_faint, repick_error=False)
+    assert off["tau_s"] == again["tau_s"] and np.isnan(off["tau_repick_var_s2"])
+
+
+def test_faint_repick_error_option_enlarges_only_the_guided_picks_errors(rng):
+    x, times = _four_mode_drop(rng, weak={8: 10 ** (-15 / 20)})
+    base, s0 = analyse_signal(x, fs_Hz=FS)
+    more, s1 = analyse_signal(x, fs_Hz=FS, faint_repick_error=True)
+    faint = base["flag"].str.contains("faint").to_numpy()
+    assert faint.any()
+    keep = [c for c in base.columns if c not in ("tau_err_s", "eps_err", "V_err_mps")]
+    pd.testing.assert_frame_equal(base[keep], more[keep])
+    e0, e1 = base["tau_err_s"].to_numpy(), more["tau_err_s"].to_numpy()
+    assert np.array_equal(e0[~faint], e1[~faint])
+    assert (e1[faint] >= e0[faint]).all() and (e1[faint] > e0[faint]).any()
+    assert s1["tau_err"]["faint_repick_error"] and "faint_repick_error" not in s0["tau_err"]

@@ -40,6 +40,14 @@ class TimingErrors:
         disagreement, :class:`acoustics.guided.WindowSearch`). Off by default: on the
         stress set it brings the faint picks' +-1 sigma coverage from 0.47 to 0.72, but it
         over-states the faint picks of two real recordings by ~1.6x.
+    faint_repick_error : bool
+        Add to the ``tau_err_s`` of guided (``faint``) picks the error of their whole pick:
+        16 re-picks from scratch (the sample-level stage included) of copies with the
+        local background (its AR spectrum and level) added, half their variance plus their
+        mean move squared (:func:`acoustics.pipeline._with_repick_error`). Off by default:
+        on the stress set it brings the faint picks' +-1 sigma / +-2 sigma / RMS z from
+        0.57 / 0.75 / 5.24 to 0.77 / 0.92 / 1.40 (target 0.60-0.76, 0.92-0.98, 0.8-1.25),
+        and one real recording's faint picks come out over-stated (RMS z 0.83).
     precursor_error : bool
         Where a significant precursor precedes the fitted onset (a weak first arrival, as
         in a modal wave field), add the AIC change point's disagreement with the pick
@@ -56,6 +64,7 @@ class TimingErrors:
     error_method: str = "shift"
     n_boot: int = 40  # 40 replicates: the standard deviation to ~11 % (1/sqrt(2(n-1)))
     faint_onset_error: bool = False
+    faint_repick_error: bool = False
     precursor_error: bool = False
 
     def check(self) -> None:
@@ -66,14 +75,14 @@ class TimingErrors:
             raise ParameterError(f"n_boot: must be an integer, got {self.n_boot!r}")
         if not 2 <= self.n_boot <= 10_000:
             raise ParameterError(f"n_boot: must be in 2..10000, got {self.n_boot}")
-        for name in ("faint_onset_error", "precursor_error"):
+        for name in ("faint_onset_error", "faint_repick_error", "precursor_error"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ParameterError(f"{name}: must be True or False, got {getattr(self, name)!r}")
 
     def options(self) -> dict:
         """The keyword options of :func:`acoustics.pipeline.analyse_recording`."""
         opts = {"error_method": self.error_method, "n_boot": self.n_boot}
-        for name in ("faint_onset_error", "precursor_error"):
+        for name in ("faint_onset_error", "faint_repick_error", "precursor_error"):
             if getattr(self, name):  # only when on: the settings of a default run are unchanged
                 opts[name] = True
         return opts

@@ -224,6 +224,12 @@ def register(sub):
         "(off by default: calibrated on the stress set only, over-states real recordings)",
     )
     d.add_argument(
+        "--faint-repick-error",
+        action="store_true",
+        help="add the guided (faint) picks' re-picks from scratch on copies with the local "
+        "background added to their tau_err_s (off by default: not yet calibrated everywhere)",
+    )
+    d.add_argument(
         "--precursor-error",
         action="store_true",
         help="add the AIC change point's disagreement where a precursor precedes the "
@@ -300,6 +306,7 @@ def _error_options(args) -> dict:
         error_method=args.error_method,
         n_boot=args.n_boot,
         faint_onset_error=args.faint_onset_error,
+        faint_repick_error=args.faint_repick_error,
         precursor_error=args.precursor_error,
     ).options()
 
