@@ -960,19 +960,25 @@ class WindowSearch:
         ``e + w``. The sample-level stage runs on it (``sample_pick(e + w)``: the first
         significant 0.25 ms and its change point, with the threshold at the doubled power,
         or the template's best start), then the detector's sub-sample picker on the copy
-        (noise power ``2 floor``); the move is its pick less ``t0``. Seeded by ``key``
-        (the pick's sample in the recording).
+        (noise power ``2 floor``; the copies side by side in one call, each followed by
+        zeros); the move is its pick less ``t0``. Seeded by ``key`` (the pick's sample in
+        the recording).
         """
         rng = np.random.default_rng((REPICK_SEED, int(key)))
-        a = np.concatenate(([1.0], -coef[1:]))
-        fl, prev = np.array([2.0 * floor]), np.array([prev0])
-        moves = np.empty(N_REPICK)
-        for r in range(N_REPICK):
-            w = rng.standard_normal(y.size) * math.sqrt(s2)
-            yb = y + signal.lfilter([1.0], a, w)
-            k_r = min(max(int(sample_pick(e + w[f0:])) + f0, 0), y.size - 1)
-            t_r = self.det.pick(yb, x, np.array([k_r]), prev, fl, clip, PRE_RING_GUIDED)[0]
-            moves[r] = float(t_r[0]) - t0
+        n, det = y.size, self.det
+        w = rng.standard_normal((N_REPICK, n)) * math.sqrt(s2)
+        # the copies side by side, each followed by zeros (the picker's window past its end)
+        span = n + int(round(det.st.fwd_s * det.fs_Hz)) + 8
+        off = np.arange(N_REPICK, dtype=np.int64) * span
+        yb = np.zeros((N_REPICK, span))
+        yb[:, :n] = y + signal.lfilter([1.0], np.concatenate(([1.0], -coef[1:])), w, axis=-1)
+        xb = np.zeros((N_REPICK, span))
+        xb[:, :n] = x[:n]
+        k = np.array([sample_pick(e + w[r, f0:]) for r in range(N_REPICK)], dtype=np.int64)
+        k = np.clip(k + f0, 0, n - 1) + off
+        fl = np.full(N_REPICK, 2.0 * floor)
+        t = det.pick(yb.ravel(), xb.ravel(), k, prev0 + off, fl, clip, PRE_RING_GUIDED)[0]
+        moves = t - off - t0
         return float(moves.mean()), float(moves.var(ddof=1))
 
     def _onset(self, e, c, k0, kb, m, back=None) -> int:
