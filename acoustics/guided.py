@@ -47,11 +47,12 @@ disagreement with an independent picker on the same samples (the AIC change poin
 the band-passed signal itself from 1 ms before the pick to 0.5 ms after it).
 :mod:`acoustics.pipeline` adds both to ``tau_err_s`` when asked (analyse option
 ``faint_onset_error``, off by default). Nothing in it is fitted to a recording.
-Measured (benchmarks/REPORT.md, issue 10): on the stress generator (20 files, 498
-guided picks) coverage of +-1 / +-2 sigma and RMS z go from 0.47 / 0.61 / 10.6 to
-0.72 / 0.83 / 2.50; on the real recordings the faint picks' RMS z about a smooth eps(V)
-goes from 4.8 / 1.7 / 10.9 to 0.63 / 0.65 / 2.2 (below 1 on two files: over-stated
-there, where the ball's own scatter should make it >= 1), hence off by default.
+Measured (benchmarks/REPORT.md, issue 10, re-run in session 4 on the code of that day):
+on the stress generator (20 files, 703 guided picks) coverage of +-1 / +-2 sigma and RMS
+z go from 0.57 / 0.75 / 5.24 to 0.81 / 0.92 / 1.78; on the real recordings the faint
+picks' RMS z about a smooth eps(V) goes from 2.89 / 1.72 / 7.46 to 0.90 / 0.62 / 3.09
+(below 1 on two files: over-stated there, where the ball's own scatter should make it
+>= 1), hence off by default.
 
 With ``repick_error`` the whole pick is made again (:meth:`WindowSearch._repicks`,
 ``tau_repick_move_s`` and ``tau_repick_var_s2``): ``N_REPICK`` copies of the window with a
