@@ -454,10 +454,12 @@ def main(argv=None):
         cool = cool_table()
         for th, target in ((1, 1e7), (2, 2e7)):
             w, c, eff = cool[th]
-            short = rates.get((1_000_000, f"blocked-{th}"), (math.nan,) * 3)
+            short = rates.get((1_000_000, f"blocked-{th}"))
+            # the ratio to the short run only when the speed part ran (else there is none)
+            vs = f" = {c / short[1]:.2f}x the short run's (per CPU s)" if short else ""
             print(
                 f"production-like, {th} thread(s): {w:.3g} accepted/s wall, {c:.3g} per CPU "
-                f"second = {c / short[1]:.2f}x the short run's (per CPU s); target "
+                f"second (parallel efficiency {eff:.2f}){vs}; target "
                 f"{target:.0e}/s: {'met' if w >= target else 'NOT met'} (wall)"
             )
         if len(cool) == 2:

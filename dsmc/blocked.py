@@ -293,9 +293,14 @@ def _block_candidates(
                 q = a * a + c * c
                 if q < 1.0:
                     break
-            dx, dy, dz, d2 = _collide_disk(
-                gx, gy, gz, g2, a, c, q, ueps, scale, kind, eps_c, beta, codes, params
-            )
+            g = math.sqrt(g2)
+            z2 = 1.0 - q
+            z = math.sqrt(z2)
+            if kind == 0:
+                eps = eps_c
+            else:  # a call (the laws' arrays stay out of the inlined collision)
+                eps = cor_value(kind, eps_c, beta, codes, params, g * z * scale, ueps)
+            dx, dy, dz, d2 = _collide_disk(gx, gy, gz, g2, g, a, c, z2, z, eps)
             v[i, 0] = np.float64(xi) - dx
             v[i, 1] = np.float64(yi) - dy
             v[i, 2] = np.float64(zi) - dz
@@ -312,21 +317,24 @@ def _block_candidates(
     res[b, 3] = dsum
 
 
-@njit(cache=True)
-def _collide_disk(gx, gy, gz, g2, a, c, q, ueps, scale, kind, eps_c, beta, codes, params):
+@njit(cache=True, inline="always")
+def _collide_disk(gx, gy, gz, g2, g, a, c, z2, z, eps):
     """Eq. (35) for ``g = v_i - v_j`` along ``e = z ghat + a t1 + c t2``, ``z = sqrt(1 - q)``.
 
-    ``(a, c)`` uniform in the unit disk, ``q = a^2 + c^2``; ``(t1, t2)`` the orthonormal
-    basis of the plane normal to ``ghat`` of Duff et al. (2017). Then ``e`` is a unit vector
-    in the hemisphere about ``ghat`` with density ``e . ghat / pi`` (Malley's method: the
-    disk point projected up), i.e. ``|e . ghat|`` on the sphere with ``e`` and ``-e``
-    identified, which give the same collision; ``g_n = e . g = |g| z``. The basis is used
-    scaled by ``|g|`` (``|g| t1``, ``|g| t2``: one square root and one division, no
-    normalisation of ``g``). Returns ``(dx, dy, dz, d2)``: the change ``-d`` of ``v_i``
-    (``+d`` of ``v_j``), ``d = (1 + eps)/2 g_n e``, and the exact change of
-    ``sum |v|^2``, ``-(1 - eps^2)/2 g_n^2 = -(1 - eps^2)/2 |g|^2 (1 - q)``. njit.
+    ``(a, c)`` uniform in the unit disk, ``q = a^2 + c^2``, ``z2 = 1 - q``; ``(t1, t2)`` the
+    orthonormal basis of the plane normal to ``ghat`` of Duff et al. (2017). Then ``e`` is a
+    unit vector in the hemisphere about ``ghat`` with density ``e . ghat / pi`` (Malley's
+    method: the disk point projected up), i.e. ``|e . ghat|`` on the sphere with ``e`` and
+    ``-e`` identified, which give the same collision; ``g_n = e . g = |g| z``. The basis is
+    used scaled by ``|g|`` (``|g| t1``, ``|g| t2``: one division, no normalisation of
+    ``g``; ``g = |g|`` and ``z`` come from the caller, which also computes the COR ``eps``
+    of the collision). Returns ``(dx, dy, dz, d2)``: the change ``-d`` of ``v_i`` (``+d`` of
+    ``v_j``), ``d = (1 + eps)/2 g_n e``, and the exact change of ``sum |v|^2``,
+    ``-(1 - eps^2)/2 g_n^2 = -(1 - eps^2)/2 |g|^2 (1 - q)``. njit, inlined into the caller
+    (``inline="always"``; scalars only: arrays passed to an inlined function are
+    reference-counted at every call). As a call it cost ~10 % of the collision step: LLVM
+    did not inline it, and the call spilled and reloaded the loop's state.
     """
-    g = math.sqrt(g2)
     sg = 1.0 if gz >= 0.0 else -1.0
     ia = -1.0 / (sg * g + gz)  # |sg g + gz| >= |g| > 0
     xy = gx * gy * ia
@@ -336,12 +344,6 @@ def _collide_disk(gx, gy, gz, g2, a, c, q, ueps, scale, kind, eps_c, beta, codes
     t2x = xy  # |g| t2
     t2y = sg * g + gy * gy * ia
     t2z = -gy
-    z2 = 1.0 - q
-    z = math.sqrt(z2)
-    if kind == 0:
-        eps = eps_c
-    else:
-        eps = cor_value(kind, eps_c, beta, codes, params, g * z * scale, ueps)
     h = 0.5 * (1.0 + eps)
     hz2 = h * z2
     hz = h * z
