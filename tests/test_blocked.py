@@ -185,6 +185,30 @@ def test_float32_collision_rounds_once(rng):
         np.testing.assert_array_equal(v, v64.astype(np.float32))
 
 
+def test_disk_collision_is_malleys_unit_vector_and_inlined(rng):
+    # e = (d / (h |g| z)) is a unit vector with e . ghat = z, and d2 is the exact change of
+    # |v_i|^2 + |v_j|^2; _collide_disk takes scalars only and is inlined into the candidate
+    # loop (as a call it cost ~10 % of the collision step, REPORT "Issue 15, round 5")
+    assert blocked._collide_disk.targetoptions.get("inline") == "always"
+    for _ in range(2000):
+        vi, vj = rng.standard_normal(3), rng.standard_normal(3)
+        g = vi - vj
+        while True:
+            a, c = rng.uniform(-1, 1, 2)
+            if a * a + c * c < 1.0:
+                break
+        eps = rng.uniform(-0.5, 1.0)
+        g2 = float(g @ g)
+        z2 = 1.0 - (a * a + c * c)
+        gabs, z = np.sqrt(g2), np.sqrt(z2)
+        dx, dy, dz, d2 = blocked._collide_disk(g[0], g[1], g[2], g2, gabs, a, c, z2, z, eps)
+        d = np.array([dx, dy, dz])
+        e = d / (0.5 * (1.0 + eps) * gabs * z)
+        assert abs(e @ e - 1.0) < 1e-12 and abs(e @ g / gabs - z) < 1e-12
+        de = (vi - d) @ (vi - d) + (vj + d) @ (vj + d) - vi @ vi - vj @ vj
+        assert abs(de - d2) <= 1e-12 * (vi @ vi + vj @ vj)
+
+
 @pytest.mark.parametrize("eps", [0.9, 0.3, -0.4])
 def test_energy_ledger_matches_stored_float32_energy(eps):
     res = _run(laws.constant(eps), 20_000, seed=2, block_size=2048, tau_max=3.0, decades=30)
