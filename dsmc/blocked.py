@@ -332,8 +332,9 @@ def _collide_disk(gx, gy, gz, g2, g, a, c, z2, z, eps):
     ``v_j``), ``d = (1 + eps)/2 g_n e``, and the exact change of ``sum |v|^2``,
     ``-(1 - eps^2)/2 g_n^2 = -(1 - eps^2)/2 |g|^2 (1 - q)``. njit, inlined into the caller
     (``inline="always"``; scalars only: arrays passed to an inlined function are
-    reference-counted at every call). As a call it cost ~10 % of the collision step: LLVM
-    did not inline it, and the call spilled and reloaded the loop's state.
+    reference-counted at every call). It was a call (LLVM had not inlined it: ~30 argument
+    words on the stack, the loop's state spilled and reloaded); inlining it cut the
+    collision step's CPU per accepted collision by 17-19 % (benchmarks/REPORT.md, round 5).
     """
     sg = 1.0 if gz >= 0.0 else -1.0
     ia = -1.0 / (sg * g + gz)  # |sg g + gz| >= |g| > 0

@@ -188,7 +188,7 @@ def test_float32_collision_rounds_once(rng):
 def test_disk_collision_is_malleys_unit_vector_and_inlined(rng):
     # e = (d / (h |g| z)) is a unit vector with e . ghat = z, and d2 is the exact change of
     # |v_i|^2 + |v_j|^2; _collide_disk takes scalars only and is inlined into the candidate
-    # loop (as a call it cost ~10 % of the collision step, REPORT "Issue 15, round 5")
+    # loop (inlining cut the collision step by 17-19 %, REPORT "Issue 15, round 5")
     assert blocked._collide_disk.targetoptions.get("inline") == "always"
     for _ in range(2000):
         vi, vj = rng.standard_normal(3), rng.standard_normal(3)
