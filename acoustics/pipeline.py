@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from acoustics import guided, io, onset, refine, sequence, uncertainty
+from acoustics import double, guided, io, onset, refine, sequence, uncertainty
 from model.constants import G_MPS2
 from model.errors import AudioError, ParameterError
 
@@ -54,6 +54,8 @@ TABLE_COLUMNS = [
     "snr_dB",
     "pfa",
     "flag",
+    "double",
+    "double_gap_s",
 ]
 
 _ERROR_OPTS = (
@@ -119,6 +121,7 @@ def finish_table(
     launch_speed_from_dtau=None,
     speed_variants=(),
     labels=None,
+    samples=None,
     **sequence_opts,
 ) -> pd.DataFrame:
     """Impact table (Eq. (2), flags) from detected impacts (``tau_s``, ``tau_err_s``, ...).
@@ -132,6 +135,9 @@ def finish_table(
     Detector column ``pfa`` is carried over too; one found only by the guided search
     (column ``faint``) gets the flag ``faint``.
     ``labels``: sequence labels per impact (:func:`acoustics.guided.walk_chains`).
+    ``samples``: ``(read, n_samples, fs_Hz, sos)``, the analysed channel's reader and the
+    detector's band: the columns ``double`` and ``double_gap_s`` of
+    :func:`acoustics.double.double_contacts` (without it: False and NaN).
     """
     impacts = uncertainty.with_shape_bias(impacts)  # per-impact onset-shape bias (issue 10)
     amp = impacts["amplitude"].to_numpy() if "amplitude" in impacts else None
@@ -162,6 +168,15 @@ def finish_table(
                 cols["flag"] = flag
     if speed_variants and rows.size:
         _add_model_errors(cols, speed_variants, g_mps2)
+    cols["double"], cols["double_gap_s"] = (
+        np.zeros(rows.size, dtype=bool),
+        np.full(rows.size, np.nan),
+    )
+    if samples is not None and rows.size:
+        read, n_samples, fs_Hz, sos = samples
+        cols["double"], cols["double_gap_s"], _ = double.double_contacts(
+            read, n_samples, fs_Hz, cols["tau_s"], sos
+        )
     out = pd.DataFrame({c: cols[c] for c in TABLE_COLUMNS})
     out.attrs["rejected_tau_s"] = rejected
     return out
@@ -476,6 +491,7 @@ def analyse_signal(
         speed_from_dtau=speed_from_dtau,
         launch_speed_from_dtau=launch_speed_from_dtau,
         speed_variants=speed_variants,
+        samples=(lambda lo, hi: x[lo:hi], x.size, fs_Hz, det.sos),
         **seq_opts,
     )
     summ = _summary(
@@ -776,16 +792,17 @@ def finish_recording(
         imp, labels = _guided_pass(
             imp, det, read, n_total, plan.seq_opts, method=plan.method, err_opts=plan.err_opts
         )
-    tab = finish_table(
-        imp,
-        labels=labels,
-        g_mps2=plan.g_mps2,
-        resolve_s=settings.min_interval_s,
-        speed_from_dtau=speed_from_dtau,
-        launch_speed_from_dtau=launch_speed_from_dtau,
-        speed_variants=speed_variants,
-        **plan.seq_opts,
-    )
+        tab = finish_table(
+            imp,
+            labels=labels,
+            g_mps2=plan.g_mps2,
+            resolve_s=settings.min_interval_s,
+            speed_from_dtau=speed_from_dtau,
+            launch_speed_from_dtau=launch_speed_from_dtau,
+            speed_variants=speed_variants,
+            samples=(read, n_total, info.fs_Hz, det.sos),
+            **plan.seq_opts,
+        )
     summ = _summary(
         tab,
         imp,

@@ -1,15 +1,19 @@
-"""Double contacts: a second onset in the first impact's coda, tested on the stress set.
+"""Double contacts: a second onset after the first contact, tested on the stress set.
 
-Run: ``PYTHONPATH=. python benchmarks/bench_detect_double.py [--files 40] [--seed 1]``.
+Run: ``PYTHONPATH=. python benchmarks/bench_detect_double.py [--files 40] [--seed 1]
+[--ar-coda]``.
 
 For every impact ``analyse`` finds (matched to the stress generator's truth within 1 ms)
-the test :func:`second_onset` is run on the recording around it, and the flag it would
-set is scored against the truth's ``double`` column (a second contact 0.5-3 ms after the
-first): precision and recall per false-alarm level, split by the files' reverberation.
-The real recordings (``/work/shared/real``, every impact a single contact as far as the
-annotation says) give the share of clean impacts flagged.
+the flag is scored against the truth's ``double`` column (a second contact 0.5-3 ms after
+the first): precision and recall per false-alarm level, split by the files'
+reverberation. The real recordings (``/work/shared/real``, every impact a single contact
+as far as the annotation says) give the share of clean impacts flagged.
 
-The test (issue 9, "double contacts a few ms apart"): the high-passed signal around the
+The test scored is :func:`acoustics.double.double_contacts` (template subtraction, the
+table's ``double`` column at its ``PFA``): its false-alarm probability per impact is
+computed again here for the other levels, and the table's own column is checked against
+it. ``--ar-coda`` scores the earlier test :func:`second_onset` instead (not shipped,
+benchmarks/REPORT.md): the high-passed signal around the
 pick is whitened by an AR model fitted on the coda ``CODA_S`` after it (the ring of the
 impact's modes, which a second contact re-excites with the same poles); the second
 contact is where the whitened error ``e`` jumps against the ``PRE_S`` just before it:
@@ -34,7 +38,7 @@ from scipy import signal, special
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import stress_gen  # noqa: E402
 
-from acoustics import onset, pipeline  # noqa: E402
+from acoustics import double, onset, pipeline  # noqa: E402
 
 GAP_S = (4e-4, 3.5e-3)  # second contact 0.4-3.5 ms after the first (contact physics: a few ms)
 M_S = 2.5e-4  # the second onset's burst of innovation
@@ -92,7 +96,16 @@ def _match(found, truth, tol=1e-3):
     return best, ok
 
 
-def run_stress(folder: Path, n_files: int, seed: int) -> pd.DataFrame:
+def _pfa(x, fs, tau_s, sos, ar_coda):
+    """``(pfa, gap_s)`` per impact of the test scored."""
+    if ar_coda:
+        return np.array([second_onset(x, fs, float(t), sos) for t in tau_s]).reshape(-1, 2).T
+    # at pfa 1 every impact tested has its best gap
+    _, gap, p = double.double_contacts(lambda a, b: x[a:b], x.size, fs, tau_s, sos, pfa=1.0)
+    return p, gap
+
+
+def run_stress(folder: Path, n_files: int, seed: int, ar_coda: bool = False) -> pd.DataFrame:
     paths = sorted(folder.glob("stress_*.wav")) + sorted(folder.glob("stress_*.flac"))
     if len(paths) < n_files:
         paths = stress_gen.write_stress_set(folder, n_files, seed)
@@ -105,8 +118,9 @@ def run_stress(folder: Path, n_files: int, seed: int) -> pd.DataFrame:
         sos = onset._highpass_sos(summ["detector"]["highpass_Hz"], fs)
         tt = truth["tau_s"].to_numpy()
         best, ok = _match(tab["tau_s"].to_numpy(), tt)
+        pfa, gaps = _pfa(x, fs, tab["tau_s"].to_numpy(), sos, ar_coda)
         for q in np.flatnonzero(ok):
-            pf, gap = second_onset(x, fs, float(tab["tau_s"].iloc[q]), sos)
+            pf, gap = pfa[q], gaps[q]
             t = truth.iloc[best[q]]
             rows.append(
                 dict(
@@ -119,12 +133,14 @@ def run_stress(folder: Path, n_files: int, seed: int) -> pd.DataFrame:
                     faint="faint" in tab["flag"].iloc[q],
                     pfa=pf,
                     gap_s=gap,
+                    table_double=bool(tab["double"].iloc[q]),
+                    table_gap_s=tab["double_gap_s"].iloc[q],
                 )
             )
     return pd.DataFrame(rows)
 
 
-def run_real(real: Path) -> pd.DataFrame:
+def run_real(real: Path, ar_coda: bool = False) -> pd.DataFrame:
     refs = json.loads((real / "references.json").read_text())["impacts"]
     rows = []
     for name in refs:
@@ -135,29 +151,33 @@ def run_real(real: Path) -> pd.DataFrame:
         x, fs = sf.read(path, dtype="float64", always_2d=True)
         x = x[:, summ["channel"]]
         sos = onset._highpass_sos(summ["detector"]["highpass_Hz"], fs)
-        for t in tab["tau_s"]:
-            pf, gap = second_onset(x, fs, float(t), sos)
-            rows.append(dict(file=name, pfa=pf, gap_s=gap))
+        pfa, gaps = _pfa(x, fs, tab["tau_s"].to_numpy(), sos, ar_coda)
+        for q in range(len(tab)):
+            rows.append(
+                dict(file=name, pfa=pfa[q], gap_s=gaps[q], table_double=bool(tab["double"].iloc[q]))
+            )
     return pd.DataFrame(rows)
 
 
-def table(df: pd.DataFrame, levels=(1e-2, 1e-3, 1e-4, 1e-6, 1e-9)) -> str:
+def table(df: pd.DataFrame, levels=(1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-9)) -> str:
     out = [
         "| pfa <= | flagged | true doubles flagged | precision | recall | "
-        "flagged, reverb files | flagged, dry files | precision dry |",
-        "|---|---|---|---|---|---|---|---|",
+        "singles flagged (share) | flagged, reverb files | flagged, dry files | precision dry |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     nd = int(df["double"].sum())
+    ns = int((~df["double"]).sum())
     for a in levels:
         f = df["pfa"] <= a
         tp = int((f & df["double"]).sum())
+        fs_ = int((f & ~df["double"]).sum())
         fr = f & df["reverb"]
         fd = f & ~df["reverb"]
         tpd = int((fd & df["double"]).sum())
         out.append(
             f"| {a:g} | {int(f.sum())} | {tp} | {tp / max(f.sum(), 1):.3f} | "
-            f"{tp / max(nd, 1):.3f} | {int(fr.sum())} | {int(fd.sum())} | "
-            f"{tpd / max(fd.sum(), 1):.3f} |"
+            f"{tp / max(nd, 1):.3f} | {fs_} ({fs_ / max(ns, 1):.4f}) | {int(fr.sum())} | "
+            f"{int(fd.sum())} | {tpd / max(fd.sum(), 1):.3f} |"
         )
     return "\n".join(out)
 
@@ -165,7 +185,7 @@ def table(df: pd.DataFrame, levels=(1e-2, 1e-3, 1e-4, 1e-6, 1e-9)) -> str:
 def snr_lines(df: pd.DataFrame) -> list[str]:
     """Precision and recall of the flag at high local SNR, and how well it finds the gap."""
     out = []
-    for lo, a in ((20, 1e-3), (30, 1e-6)):
+    for lo, a in ((20, 1e-4), (30, 1e-4), (20, 1e-3), (30, 1e-6)):
         s = df[df["snr_dB"] >= lo]
         f = s["pfa"] <= a
         tp = int((f & s["double"]).sum())
@@ -175,9 +195,13 @@ def snr_lines(df: pd.DataFrame) -> list[str]:
             f"{int(f.sum())} true {tp} precision {tp / max(f.sum(), 1):.2f} "
             f"recall {tp / max(nd, 1):.2f}"
         )
-    t = df[df["double"] & (df["pfa"] <= 1e-3)]
-    gap = 1e6 * float(np.median(np.abs(t["gap_s"] - t["ddt_s"]))) if len(t) else np.nan
-    out.append(f"flagged true doubles: median |gap - true gap| {gap:.1f} us")
+    t = df[df["double"] & (df["pfa"] <= 1e-4)]
+    err = 1e6 * np.abs(t["gap_s"] - t["ddt_s"]).to_numpy()
+    if err.size:
+        out.append(
+            f"flagged true doubles at pfa<=1e-4: |gap - true gap| median {np.median(err):.1f} "
+            f"us, 90 % {np.quantile(err, 0.9):.1f} us, within 50 us {np.mean(err <= 50):.2f}"
+        )
     return out
 
 
@@ -188,22 +212,31 @@ def main(argv=None) -> int:
     ap.add_argument("--folder", type=Path, default=Path("/tmp/bench_double"))
     ap.add_argument("--real", type=Path, default=Path("/work/shared/real"))
     ap.add_argument("--csv", type=Path, default=None)
+    ap.add_argument("--ar-coda", action="store_true", help="score the earlier AR-coda test")
     a = ap.parse_args(argv)
     a.folder.mkdir(parents=True, exist_ok=True)
-    df = run_stress(a.folder, a.files, a.seed)
+    df = run_stress(a.folder, a.files, a.seed, a.ar_coda)
     if a.csv:
         df.to_csv(a.csv, index=False)
     nd = int(df["double"].sum())
     print(f"{len(df)} matched impacts in {df['file'].nunique()} files, {nd} true doubles")
     print(table(df))
     print("\n".join(snr_lines(df)))
+    if not a.ar_coda:
+        col = df["table_double"].to_numpy()
+        print(
+            f"table column double (pfa <= {double.PFA:g}): {int(col.sum())} flagged, "
+            f"{int((col != (df['pfa'] <= double.PFA)).sum())} differ from the test here"
+        )
     if a.real.exists():
-        r = run_real(a.real)
-        for lev in (1e-3, 1e-4, 1e-6):
+        r = run_real(a.real, a.ar_coda)
+        for lev in (1e-2, 1e-3, 1e-4, 1e-6):
             print(
                 f"real recordings: {int((r['pfa'] <= lev).sum())} of {len(r)} impacts "
                 f"flagged at pfa <= {lev:g}"
             )
+        if not a.ar_coda:
+            print(f"real recordings: table column double {int(r['table_double'].sum())}")
     return 0
 
 

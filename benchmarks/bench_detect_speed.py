@@ -43,6 +43,7 @@ STAGES = (
     "_guided_errors",
     "finish_table",
     "track_sequences",
+    "double_contacts",
 )
 
 
