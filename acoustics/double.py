@@ -29,9 +29,9 @@ that lag (the mismatch of single impacts is at the same lags in every impact of 
 recording, just after the first contact ends). The false-alarm probability is
 ``min(1, n_lags P(T_dof >= t))`` (Bonferroni over the lags); an impact is flagged
 ``double`` at ``pfa <= PFA``. Measured (``benchmarks/bench_detect_double.py``): nominal
-1e-4 flags 0.1-0.2 % of single impacts on the stress generator, not 1e-4 (the corrections
-are robust, not exact); precision 0.96-0.97, recall 0.23-0.47 of the doubles (most missed
-doubles are at a local SNR below 20 dB), none of the real recordings' 233 single impacts.
+1e-4 flags 0.3-0.4 % of single impacts on the stress generator, not 1e-4 (the corrections
+are robust, not exact); precision 0.93-0.94, recall 0.29-0.50 of the doubles (0.46-0.77 at
+a local SNR >= 20 dB), none of the real recordings' 233 single impacts.
 
 References
 ----------
@@ -41,8 +41,6 @@ and 9.4 (pre-whitening).
 """
 
 from __future__ import annotations
-
-import math
 
 import numpy as np
 from scipy import signal, special
@@ -62,20 +60,32 @@ N_TEMPLATE = 32  # most isolated impacts the template and subspace are learned f
 ISOLATION_DB = 20.0  # ... whose peak is at least 20 dB above their lead-in
 PFA = 1e-4  # flagged at false-alarm probability <= PFA
 CHI2_1_MEDIAN = 0.4549  # median of chi^2 with one degree of freedom
+CHUNK = 128  # impacts tested together
 
 
 def _segments(read, n_samples, fs_Hz, tau_s, sos):
-    """Aligned band-passed windows ``[pick - LEAD_S, pick + WIN_S)`` (NaN rows: no room)."""
+    """Aligned band-passed windows ``[pick - LEAD_S, pick + WIN_S)`` (NaN rows: no room).
+
+    Each window is filtered from rest ``WARM_S`` before its lead-in and shifted by its
+    pick's sub-sample part with the windowed sinc of
+    :func:`acoustics.matched.fractional_shift` (all rows in one filter call and one sum)."""
     lead, win = round(LEAD_S * fs_Hz), round(WIN_S * fs_Hz)
     warm, h = round(WARM_S * fs_Hz), matched.SINC_HALF
     out = np.full((len(tau_s), lead + win), np.nan)
-    for j, t in enumerate(tau_s):
-        n0 = math.floor(t * fs_Hz)
-        lo, hi = n0 - lead - warm - h, n0 + win + h + 1
-        if lo < 0 or hi > n_samples:
-            continue
-        y = signal.sosfilt(sos, np.asarray(read(lo, hi), dtype=np.float64))[warm:]
-        out[j] = matched.fractional_shift(y, t * fs_Hz - n0)[h : h + lead + win]
+    n0 = np.floor(np.asarray(tau_s) * fs_Hz).astype(np.int64)
+    lo = n0 - lead - warm - h
+    ok = np.flatnonzero((lo >= 0) & (n0 + win + h + 1 <= n_samples))
+    if ok.size == 0:
+        return out, lead
+    L = lead + warm + 2 * h + win + 1
+    raw = np.stack([np.asarray(read(int(lo[j]), int(lo[j]) + L), dtype=np.float64) for j in ok])
+    y = signal.sosfilt(sos, raw, axis=-1)[:, warm:]
+    # out[n] = sum_k y[n + k] sinc(k - frac) w(k - frac), k = -h..h (fractional_shift)
+    k = np.arange(-h, h + 1, dtype=float)
+    u = k[None, :] - (np.asarray(tau_s)[ok] * fs_Hz - n0[ok])[:, None]
+    taps = np.sinc(u) * np.cos(0.5 * np.pi * u / (h + 1)) ** 2
+    yw = np.lib.stride_tricks.sliding_window_view(y, 2 * h + 1, axis=-1)[:, : lead + win]
+    out[ok] = np.einsum("mnk,mk->mn", yw, taps)
     return out, lead
 
 
@@ -98,15 +108,16 @@ def _learn_set(seg, lead):
     return idx, W
 
 
-def _subspace(W):
+def _subspace(W, eig=None):
     """Template ``T`` (the mean of the rows of ``W``) and the subspace rows ``U`` (None:
     ``W`` empty): ``RANK`` leading right singular vectors, from the eigenvectors of the
-    Gram matrix ``W W^T``, and ``T'``, ``n T'``, ``n^2 T''``."""
+    Gram matrix ``W W^T`` (``eig``: its ``eigh``, computed already), and ``T'``, ``n T'``,
+    ``n^2 T''``."""
     if W.shape[0] == 0:
         return None, None
     T = W.mean(axis=0)
     T /= np.linalg.norm(T)
-    lam, v = np.linalg.eigh(W @ W.T)
+    lam, v = np.linalg.eigh(W @ W.T) if eig is None else eig
     keep = np.argsort(-lam, kind="stable")[:RANK]
     keep = keep[lam[keep] > 1e-12 * max(float(lam.max()), 1e-300)]
     vt = (v[:, keep].T @ W) / np.sqrt(lam[keep])[:, None]
@@ -115,39 +126,46 @@ def _subspace(W):
     return T, np.vstack([vt, dT, n * dT, n * n * np.gradient(dT)])
 
 
-def _t_by_lag(s, lead, FB, lags):
-    """Student's t of the whitened template at each lag in the whitened residual, dof.
+def _t_by_lag(S, lead, FB, lags):
+    """Student's t of the whitened template at each lag in each row's whitened residual.
 
-    ``FB``: the spectra (``rfft`` of length ``nf`` >= 2 windows) of the subspace rows and,
-    last, of the template. The delayed templates are never formed: their products with
-    the residual and with the subspace's orthonormal rows are correlations (one FFT
-    each), their energies a cumulative sum."""
+    ``S``: rows of aligned samples (lead-in, then the window); ``FB``: the spectra
+    (``rfft`` of length ``nf`` >= 2 windows) of the subspace rows and, last, of the
+    template, shared by the rows. Returns ``(t, ok, dof)``: t per row and lag, the rows
+    with a whitening filter (a lead-in not all zero), the degrees of freedom. The delayed
+    templates are never formed: their products with the residual and with the subspace's
+    orthonormal rows are correlations (one FFT each), their energies a cumulative sum."""
     guard = max(1, lead // 20)
-    bg = s[: lead - guard]
-    ac = np.array([bg[q:] @ bg[: bg.size - q] for q in range(ORDER + 1)])
-    if not ac[0] > 0:
-        return None, 0
-    coef, _ = _levinson(ac, ORDER)
-    a = np.concatenate(([1.0], -coef[1:]))
-    win = s.size - lead
+    m, win = S.shape[0], S.shape[1] - lead
+    bg = S[:, : lead - guard]
+    ac = np.stack(
+        [np.einsum("ij,ij->i", bg[:, q:], bg[:, : bg.shape[1] - q]) for q in range(ORDER + 1)],
+        axis=1,
+    )
+    ok = ac[:, 0] > 0
+    A = np.zeros((m, ORDER + 1))
+    A[:, 0] = 1.0
+    for i in np.flatnonzero(ok):
+        A[i, 1:] = -_levinson(ac[i], ORDER)[0][1:]
     nf = 2 * (FB.shape[1] - 1)
-    e = np.convolve(a, s)[lead : s.size]  # whitened samples after the pick
-    # the whitened subspace and template: the FIR filter a from rest, as a product of
-    # spectra (nf >= win + ORDER: no wrap-around in the first win samples)
-    B = np.fft.irfft(FB * np.fft.rfft(a, nf), nf, axis=-1)[:, :win]
-    Q, _ = np.linalg.qr(B[:-1].T)
-    Q = Q.T  # orthonormal rows
-    r = e - (Q @ e) @ Q
-    tw = B[-1]
-    # corr[k, d] = sum_n tw[n - d] v_k[n] for v = the rows of Q, then r
-    V = np.fft.rfft(np.vstack([Q, r]), nf, axis=-1)
-    corr = np.fft.irfft(V * np.conj(np.fft.rfft(tw, nf)), nf, axis=-1)[:, lags]
-    c2 = np.cumsum(tw * tw)
-    nt2 = c2[win - 1 - lags] - np.sum(corr[:-1] ** 2, axis=0)  # |delayed template, removed|^2
-    c = corr[-1] / np.sqrt(np.maximum(nt2, 1e-300))
-    dof = win - Q.shape[0] - 1
-    rss = np.maximum(r @ r - c * c, 1e-300)
-    return c / np.sqrt(rss / dof), dof
+    n_e = 1 << int(S.shape[1] + ORDER).bit_length()
+    # the FIR filters A from rest as products of spectra (no wrap-around: nf, n_e long enough)
+    e = np.fft.irfft(np.fft.rfft(S, n_e, axis=-1) * np.fft.rfft(A, n_e, axis=-1), n_e, axis=-1)
+    e = e[:, lead : S.shape[1]]  # whitened samples after the pick
+    B = np.fft.irfft(FB[None] * np.fft.rfft(A, nf, axis=-1)[:, None], nf, axis=-1)[..., :win]
+    Q, _ = np.linalg.qr(np.swapaxes(B[:, :-1], 1, 2))  # (m, win, k): orthonormal columns
+    r = e - np.einsum("mwk,mk->mw", Q, np.einsum("mwk,mw->mk", Q, e))
+    tw = B[:, -1]
+    # corr[:, k, d] = sum_n tw[n - d] v_k[n] for v = the columns of Q, then r
+    V = np.fft.rfft(np.concatenate([np.swapaxes(Q, 1, 2), r[:, None]], axis=1), nf, axis=-1)
+    W = np.conj(np.fft.rfft(tw, nf, axis=-1))[:, None]
+    corr = np.fft.irfft(V * W, nf, axis=-1)[..., lags]
+    c2 = np.cumsum(tw * tw, axis=-1)
+    nt2 = c2[:, win - 1 - lags] - np.sum(corr[:, :-1] ** 2, axis=1)  # delayed template, removed
+    c = corr[:, -1] / np.sqrt(np.maximum(nt2, 1e-300))
+    dof = win - Q.shape[2] - 1
+    rss = np.maximum(np.einsum("mw,mw->m", r, r)[:, None] - c * c, 1e-300)
+    return c / np.sqrt(rss / dof), ok, dof
 
 
 def double_contacts(
@@ -208,30 +226,44 @@ def double_contacts(
     lags = np.arange(round(GAP_S[0] * fs_Hz), round(GAP_S[1] * fs_Hz) + 1)
     nf = 1 << int(2 * (seg.shape[1] - lead) - 1).bit_length()
     FB0 = np.fft.rfft(np.vstack([U0, T0]), nf, axis=-1)
+    valid = np.flatnonzero(np.isfinite(seg[:, 0]))
     rows, ts, dofs = [], [], []
-    for j in np.flatnonzero(np.isfinite(seg[:, 0])):
-        # an impact is never tested against a subspace learned from itself (its own
-        # second contact would be in it)
-        FB = FB0
-        if j in idx:
-            T, U = _subspace(W[idx != j])
-            if T is None:
-                continue
-            FB = np.fft.rfft(np.vstack([U, T]), nf, axis=-1)
-        t, dof = _t_by_lag(seg[j], lead, FB, lags)
-        if t is not None:
-            # each impact's t by its own level over the lags (robust: the median)
-            rows.append(j)
-            ts.append(t / math.sqrt(max(1.0, float(np.median(t * t)) / CHI2_1_MEDIAN)))
-            dofs.append(dof)
+
+    def test(jj, FB):
+        t, ok, dof = _t_by_lag(seg[jj], lead, FB, lags)
+        rows.extend(jj[ok])
+        ts.extend(t[ok])
+        dofs.extend([dof] * int(ok.sum()))
+
+    # an impact is never tested against a subspace learned from itself (its own second
+    # contact would be in it): those the subspace is learned from one by one ...
+    loo = valid[np.isin(valid, idx)]
+    if idx.size > 1 and loo.size:
+        # the Gram matrices without each of them, decomposed in one call
+        G = W @ W.T
+        keep = [np.flatnonzero(idx != j) for j in loo]
+        eigs = np.linalg.eigh(np.stack([G[np.ix_(q, q)] for q in keep]))
+    for i, j in enumerate(loo):
+        T, U = (None, None)
+        if idx.size > 1:
+            T, U = _subspace(W[idx != j], (eigs[0][i], eigs[1][i]))
+        if T is not None:
+            test(np.array([j]), np.fft.rfft(np.vstack([U, T]), nf, axis=-1))
+    # ... the others together (in chunks: bounded memory)
+    rest = valid[~np.isin(valid, idx)]
+    for k in range(0, rest.size, CHUNK):
+        test(rest[k : k + CHUNK], FB0)
     if not rows:
         return dbl, gap, p
+    order = np.argsort(rows, kind="stable")
+    rows, ts, dofs = np.array(rows)[order], [ts[i] for i in order], np.array(dofs)[order]
+    # each impact's t by its own level over the lags (robust: the median)
     tt = np.array(ts)
+    tt /= np.sqrt(np.maximum(1.0, np.median(tt * tt, axis=1) / CHI2_1_MEDIAN))[:, None]
     tt /= np.sqrt(np.maximum(1.0, np.median(tt * tt, axis=0) / CHI2_1_MEDIAN))  # each lag's
     k = np.argmax(tt, axis=1)
     tmax = tt[np.arange(len(rows)), k]
-    rows = np.array(rows)
-    p[rows] = np.minimum(1.0, lags.size * special.stdtr(np.array(dofs), -tmax))
+    p[rows] = np.minimum(1.0, lags.size * special.stdtr(dofs, -tmax))
     dbl[rows] = p[rows] <= pfa
     gap[rows] = np.where(dbl[rows], lags[k] / fs_Hz, np.nan)
     return dbl, gap, p
