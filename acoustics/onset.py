@@ -182,6 +182,7 @@ class DetectorSettings:
     weak_after_s: float = 5e-3  # ... or in the 5 ms after (precursor of a loud onset)
     guided: bool = True  # second pass where each drop's chain predicts the next bounce
     guided_pfa: float = 1e-3  # ... accepting a window's best onset at this false-alarm rate
+    double_contacts: bool = False  # test every impact for a second contact (acoustics.double)
 
     def validate(self, fs_Hz: float) -> DetectorSettings:
         for name in (

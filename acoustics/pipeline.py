@@ -31,6 +31,7 @@ __all__ = [
     "analyse_recording",
     "analyse_signal",
     "TABLE_COLUMNS",
+    "DOUBLE_COLUMNS",
     "finish_table",
     "RecordingPlan",
     "RecordingDetector",
@@ -57,6 +58,7 @@ TABLE_COLUMNS = [
     "double",
     "double_gap_s",
 ]
+DOUBLE_COLUMNS = ("double", "double_gap_s")  # only where the double-contact test ran
 
 _ERROR_OPTS = (
     *("error_method", "n_shift", "n_boot", "interp", "seed", "faint_onset_error"),
@@ -138,7 +140,7 @@ def finish_table(
     ``labels``: sequence labels per impact (:func:`acoustics.guided.walk_chains`).
     ``samples``: ``(read, n_samples, fs_Hz, sos)``, the analysed channel's reader and the
     detector's band: the columns ``double`` and ``double_gap_s`` of
-    :func:`acoustics.double.double_contacts` (without it: False and NaN).
+    :func:`acoustics.double.double_contacts` (without it the table has neither).
     """
     impacts = uncertainty.with_shape_bias(impacts)  # per-impact onset-shape bias (issue 10)
     amp = impacts["amplitude"].to_numpy() if "amplitude" in impacts else None
@@ -169,16 +171,17 @@ def finish_table(
                 cols["flag"] = flag
     if speed_variants and rows.size:
         _add_model_errors(cols, speed_variants, g_mps2)
-    cols["double"], cols["double_gap_s"] = (
-        np.zeros(rows.size, dtype=bool),
-        np.full(rows.size, np.nan),
-    )
-    if samples is not None and rows.size:
-        read, n_samples, fs_Hz, sos = samples
-        cols["double"], cols["double_gap_s"], _ = double.double_contacts(
-            read, n_samples, fs_Hz, cols["tau_s"], sos
+    if samples is not None:
+        cols["double"], cols["double_gap_s"] = (
+            np.zeros(rows.size, dtype=bool),
+            np.full(rows.size, np.nan),
         )
-    out = pd.DataFrame({c: cols[c] for c in TABLE_COLUMNS})
+        if rows.size:
+            read, n_samples, fs_Hz, sos = samples
+            cols["double"], cols["double_gap_s"], _ = double.double_contacts(
+                read, n_samples, fs_Hz, cols["tau_s"], sos
+            )
+    out = pd.DataFrame({c: cols[c] for c in TABLE_COLUMNS if c in cols})
     out.attrs["rejected_tau_s"] = rejected
     return out
 
@@ -542,7 +545,9 @@ def analyse_signal(
         speed_from_dtau=speed_from_dtau,
         launch_speed_from_dtau=launch_speed_from_dtau,
         speed_variants=speed_variants,
-        samples=(lambda lo, hi: x[lo:hi], x.size, fs_Hz, det.sos),
+        samples=(lambda lo, hi: x[lo:hi], x.size, fs_Hz, det.sos)
+        if settings.double_contacts
+        else None,
         **seq_opts,
     )
     summ = _summary(
@@ -852,7 +857,7 @@ def finish_recording(
             speed_from_dtau=speed_from_dtau,
             launch_speed_from_dtau=launch_speed_from_dtau,
             speed_variants=speed_variants,
-            samples=(read, n_total, info.fs_Hz, det.sos),
+            samples=(read, n_total, info.fs_Hz, det.sos) if settings.double_contacts else None,
             **plan.seq_opts,
         )
     summ = _summary(

@@ -747,7 +747,7 @@ def write_table(out: Path, keys: list[str], path: Path) -> int:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from acoustics.pipeline import TABLE_COLUMNS
+    from acoustics.pipeline import DOUBLE_COLUMNS, TABLE_COLUMNS
 
     types = {
         "file": pa.string(),
@@ -766,7 +766,8 @@ def write_table(out: Path, keys: list[str], path: Path) -> int:
                 "drop_id": (inv + n_drops).astype(np.int64),
                 "impact_id": np.arange(n_rows, n_rows + len(t), dtype=np.int64),
             }
-            df = pd.concat([pd.DataFrame(head), t[TABLE_COLUMNS].reset_index(drop=True)], axis=1)
+            cols = [c for c in TABLE_COLUMNS if c in t]  # the double-contact pair if tested
+            df = pd.concat([pd.DataFrame(head), t[cols].reset_index(drop=True)], axis=1)
             n_drops += int(inv.max()) + 1 if len(t) else 0
             n_rows += len(t)
             if writer is None:
@@ -781,6 +782,7 @@ def write_table(out: Path, keys: list[str], path: Path) -> int:
             cols = {
                 c: pd.Series([], dtype=object if c in ("file", "flag") else float)
                 for c in ["file", "drop_id", "impact_id", *TABLE_COLUMNS]
+                if c not in DOUBLE_COLUMNS
             }
             pd.DataFrame(cols).to_parquet(path, index=False)
     finally:

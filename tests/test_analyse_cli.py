@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -137,3 +138,15 @@ def test_duplicate_stems_and_bad_g(tmp_path, good_wav, capsys):
     assert main(["analyse", str(p), str(q), "--out", str(tmp_path / "o")]) == 2
     assert main(["analyse", str(p), "--out", str(tmp_path / "o"), "--g", "-1"]) == 2
     assert main(["analyse", str(p), "--out", str(tmp_path / "o"), "--ratio-min", "0.5"]) == 2
+
+
+def test_double_contacts_option_adds_its_two_columns_and_nothing_else(tmp_path):
+    rec = Path(__file__).resolve().parents[1] / "sample_data" / "rough_steel.wav"
+    for extra, name in (([], "off"), (["--double-contacts"], "on")):
+        assert main(["analyse", str(rec), "--out", str(tmp_path / name), *extra]) == 0
+    off = pd.read_csv(tmp_path / "off" / "rough_steel.csv")
+    on = pd.read_csv(tmp_path / "on" / "rough_steel.csv")
+    assert list(on.columns) == [*off.columns, "double", "double_gap_s"]
+    pd.testing.assert_frame_equal(on[off.columns], off)
+    summ = json.loads((tmp_path / "on" / "rough_steel.json").read_text())
+    assert summ["detector"]["double_contacts"] is True

@@ -5,6 +5,7 @@ flagged."""
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 from test_onset import bouncing_times, burst, match
 
 from acoustics.pipeline import analyse_signal
@@ -30,9 +31,12 @@ def _drop_with_doubles(rng, doubles=DOUBLES):
     return x, times
 
 
+ON = {"double_contacts": True}  # the test is off by default
+
+
 def test_double_contacts_flagged_with_their_gap_and_timed_at_the_first_contact(rng):
     x, times = _drop_with_doubles(rng)
-    tab, _ = analyse_signal(x, fs_Hz=FS)
+    tab, _ = analyse_signal(x, fs_Hz=FS, **ON)
     rec, prec, err = match(tab["tau_s"].to_numpy(), times, tol_s=2e-4)
     assert rec == 1.0 and prec == 1.0  # one impact per double contact
     assert np.max(np.abs(err)) < 1e-4  # tau_s: the first contact (the second is >= 0.9 ms)
@@ -48,7 +52,15 @@ def test_double_contacts_flagged_with_their_gap_and_timed_at_the_first_contact(r
 
 def test_single_contacts_are_not_flagged(rng):
     x, times = _drop_with_doubles(rng, doubles={})
-    tab, _ = analyse_signal(x, fs_Hz=FS)
+    tab, _ = analyse_signal(x, fs_Hz=FS, **ON)
     assert len(tab) == times.size
     assert not tab["double"].any()
     assert tab["double_gap_s"].isna().all()
+
+
+def test_double_contact_test_is_off_by_default_and_changes_no_other_column(rng):
+    x, _ = _drop_with_doubles(rng)
+    off, _ = analyse_signal(x, fs_Hz=FS)
+    on, _ = analyse_signal(x, fs_Hz=FS, **ON)
+    assert "double" not in off and "double_gap_s" not in off
+    pd.testing.assert_frame_equal(on.drop(columns=["double", "double_gap_s"]), off)

@@ -97,8 +97,9 @@ class AnalysisResult:
     impacts : DataFrame
         One row per impact, the columns of the CSV of ``bouncelab analyse``
         (:data:`acoustics.pipeline.TABLE_COLUMNS`: ``sequence, i, tau_s, tau_err_s,
-        dtau_s, V_mps, V_err_mps, eps, eps_err, amplitude, snr_dB, pfa, flag, double,
-        double_gap_s``; NaN where undefined, e.g. the eps of the last impact of a drop).
+        dtau_s, V_mps, V_err_mps, eps, eps_err, amplitude, snr_dB, pfa, flag``, and
+        ``double, double_gap_s`` with ``DetectorSettings(double_contacts=True)``; NaN
+        where undefined, e.g. the eps of the last impact of a drop).
     summary : dict
         The JSON summary of ``bouncelab analyse`` (counts, ``eps_median``, detector
         settings, ``speed_model``, notes, timing).

@@ -271,6 +271,14 @@ def register(sub):
         default=None,
         help="keep the high-pass at --highpass-Hz whatever the recording",
     )
+    d.add_argument(
+        "--double-contacts",
+        action="store_true",
+        dest="double_contacts",
+        default=None,
+        help="test every impact for a second contact 0.4-3.2 ms after it (columns double, "
+        "double_gap_s; analyse takes ~1.6x as long)",
+    )
     p.add_argument("--json", action="store_true", help="print the summaries as JSON on stdout")
     p.add_argument(
         "--allow-truncated",
@@ -291,6 +299,7 @@ def _detector_options(args) -> dict:
         "guided_pfa",
         "guided",
         "adaptive_highpass",
+        "double_contacts",
     ):
         v = getattr(args, name, None)
         if v is not None:
