@@ -112,7 +112,7 @@ def run_stress(folder: Path, n_files: int, seed: int, ar_coda: bool = False) -> 
     rows = []
     for path in sorted(paths)[:n_files]:
         truth, _, params = stress_gen.read_stress_file(path)
-        tab, summ = pipeline.analyse_recording(path)
+        tab, summ = pipeline.analyse_recording(path, double_contacts=True)
         x, fs = sf.read(path, dtype="float64", always_2d=True)
         x = x[:, summ["channel"]]
         sos = onset._highpass_sos(summ["detector"]["highpass_Hz"], fs)
@@ -147,7 +147,7 @@ def run_real(real: Path, ar_coda: bool = False) -> pd.DataFrame:
         path = real / (name if name.endswith(".wav") else name + ".wav")
         if not path.exists():
             continue
-        tab, summ = pipeline.analyse_recording(path)
+        tab, summ = pipeline.analyse_recording(path, double_contacts=True)
         x, fs = sf.read(path, dtype="float64", always_2d=True)
         x = x[:, summ["channel"]]
         sos = onset._highpass_sos(summ["detector"]["highpass_Hz"], fs)
