@@ -489,14 +489,16 @@ def law_power_mean(V, delta, eta):
 
 
 def law_power(V, a, b):
-    """The ``power`` law ``a V^b`` (a width; ``V = 0`` with ``b < 0`` gives inf silently).
+    """The ``power`` law ``a V^b`` (a width; ``V = 0`` with ``b < 0``, or a product beyond
+    the float range, gives inf silently: :func:`validate_calibration` refuses a law that is
+    not finite on its range).
 
     Examples
     --------
     >>> float(law_power(4.0, 0.01, 0.5))
     0.02
     """
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", over="ignore"):
         return a * np.power(V, b)
 
 
