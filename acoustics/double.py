@@ -80,10 +80,8 @@ def _segments(read, n_samples, fs_Hz, tau_s, sos):
     L = lead + warm + 2 * h + win + 1
     raw = np.stack([np.asarray(read(int(lo[j]), int(lo[j]) + L), dtype=np.float64) for j in ok])
     y = signal.sosfilt(sos, raw, axis=-1)[:, warm:]
-    # out[n] = sum_k y[n + k] sinc(k - frac) w(k - frac), k = -h..h (fractional_shift)
-    k = np.arange(-h, h + 1, dtype=float)
-    u = k[None, :] - (np.asarray(tau_s)[ok] * fs_Hz - n0[ok])[:, None]
-    taps = np.sinc(u) * np.cos(0.5 * np.pi * u / (h + 1)) ** 2
+    # out[n] = sum_k y[n + k] h[k], k = -h..h (fractional_shift's taps, a row per pick)
+    taps = matched.shift_taps(np.asarray(tau_s)[ok] * fs_Hz - n0[ok])
     yw = np.lib.stride_tricks.sliding_window_view(y, 2 * h + 1, axis=-1)[:, : lead + win]
     out[ok] = np.einsum("mnk,mk->mn", yw, taps)
     return out, lead

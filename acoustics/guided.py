@@ -363,12 +363,12 @@ def walk_chains(
             if added:
                 continue  # found by the test after the unheard bounces
             if step is None:
-                # the tracker's chain goes on where the prediction did not look
+                # the tracker's chain goes on where the prediction did not look (its own
+                # member: the tracker's first-arrival rule was applied there)
                 if not later:
                     break
                 step = later[0]
-                win_lo = t[step]  # the tracker's own member: its rule was applied there
-            if amplitude is not None and clipped is not None:
+            elif amplitude is not None and clipped is not None:
                 lo_s = max(win_lo, t[step] - 0.3 * flight)
                 step = _first_arrival(t, amplitude, clipped, used, step, lo_s)
             used[step] = True
@@ -920,10 +920,7 @@ class WindowSearch:
         if self.repick_error:
 
             def sample_pick(ee, k0=k0, kb=kb, m=m, back=back, pick=pick):
-                if pick is not None:
-                    return pick(ee)
-                cb = np.concatenate([[0.0], np.cumsum(ee * ee / (2.0 * s2))])
-                return self._onset(ee, cb, k0, kb, m, back)
+                return self._onset_doubled(ee, s2, k0, kb, m, back, pick)
 
             rp = (e, coef, s2, sample_pick)
         return self._hit(y, x, f0, na, prev0, g0, pfa, s_max / m, coarse, test=test, repick=rp)
@@ -1028,6 +1025,15 @@ class WindowSearch:
         hi = min(first + 2 * m0, e.size)
         return int(onset._aic_kernel(e, lo, hi)) if hi - lo > 8 else first
 
+    def _onset_doubled(self, ee, s2, k0, kb, m, back, pick) -> int:
+        """The sample-level pick on a prediction error ``ee`` at twice the background power
+        ``s2`` (a copy with background added): ``pick(ee)``, or :meth:`_onset` with its
+        threshold at the doubled power (None ``pick``)."""
+        if pick is not None:
+            return pick(ee)
+        cb = np.concatenate([[0.0], np.cumsum(ee * ee / (2.0 * s2))])
+        return self._onset(ee, cb, k0, kb, m, back)
+
     def _onset_error(self, e, nbg, s2, k0, kb, m, k_pick, key, back=None, *, pick=None) -> float:
         """Error of the sample-level pick (samples) measured on this onset (SIMEX).
 
@@ -1053,10 +1059,7 @@ class WindowSearch:
         for r in range(N_ONSET_REPLICATES):
             starts = rng.integers(0, nbg - blk + 1, nblk)
             extra = bg[(starts[:, None] + np.arange(blk)[None, :]).ravel()[: e.size]]
-            eb = e + extra
-            cb = np.concatenate([[0.0], np.cumsum(eb * eb / (2.0 * s2))])
-            k_r = self._onset(eb, cb, k0, kb, m, back) if pick is None else pick(eb)
-            moves[r] = k_r - k_pick
+            moves[r] = self._onset_doubled(e + extra, s2, k0, kb, m, back, pick) - k_pick
         mu = float(moves.mean())
         var = float(moves.var(ddof=1))
         bias2 = max(mu * mu - var / N_ONSET_REPLICATES, 0.0)

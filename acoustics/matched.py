@@ -37,7 +37,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import special
 
-__all__ = ["fractional_shift", "build_template", "scan"]
+__all__ = ["fractional_shift", "shift_taps", "build_template", "scan"]
 
 MIN_BACKGROUND = 32  # least template positions in the lead-in to measure the background's
 # inflation of the statistic (kappa) on
@@ -69,11 +69,21 @@ def fractional_shift(x: np.ndarray, frac: float) -> np.ndarray:
     >>> bool(np.allclose(y[20:-20], np.sin(2 * np.pi * 0.05 * (n[20:-20] + 0.3)), atol=1e-3))
     True
     """
-    k = np.arange(-SINC_HALF, SINC_HALF + 1, dtype=float)
-    u = k - frac  # out[n] = sum_k x[n + k] sinc(k - frac)
-    h = np.sinc(u) * np.cos(0.5 * np.pi * u / (SINC_HALF + 1)) ** 2  # Hann-windowed
+    h = shift_taps(frac)  # out[n] = sum_k x[n + k] h[k]
     # np.convolve flips its kernel: convolving with h[::-1] correlates with h
     return np.convolve(x, h[::-1], mode="same")
+
+
+def shift_taps(frac):
+    """The taps of :func:`fractional_shift`, a Hann-windowed sinc.
+
+    ``h[k] = sinc(k - frac) cos^2(pi (k - frac) / (2 SINC_HALF + 2))`` for ``k = -SINC_HALF
+    .. SINC_HALF``; ``frac`` a float (shape ``(2 SINC_HALF + 1,)``) or an array of shifts
+    (one row of taps each).
+    """
+    k = np.arange(-SINC_HALF, SINC_HALF + 1, dtype=float)
+    u = k - np.asarray(frac, dtype=float)[..., None]
+    return np.sinc(u) * np.cos(0.5 * np.pi * u / (SINC_HALF + 1)) ** 2
 
 
 def build_template(
