@@ -13,13 +13,16 @@ with a :class:`acoustics.onset.BlockDetector` carried along) -> :func:`finish_re
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import inspect
 import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+import numba
 import numpy as np
 import pandas as pd
 
@@ -99,6 +102,15 @@ def detect_with_errors(
     :func:`acoustics.uncertainty.pick_uncertainty` (before the clutter is removed, as
     :func:`analyse_recording` does block by block). With ``return_detector`` the
     :class:`~acoustics.onset.BlockDetector` is returned too (for the guided pass)."""
+    imp, det, _ = _detect(x, fs_Hz, method, settings, error_opts)
+    return (imp, det) if return_detector else imp
+
+
+def _detect(x, fs_Hz, method, settings, error_opts, pool=None, threads=1):
+    """:func:`detect_with_errors` -> ``(impacts, detector, pending)``; with a ``pool`` the
+    error stage is submitted to it (``threads`` threads) and the impacts are without
+    their errors, with a column ``_row``, ``pending()`` the table with them (as
+    :func:`finish_recording`'s ``pending``); else ``pending`` is None."""
     settings = settings or onset.DetectorSettings()
     det = onset.BlockDetector(fs_Hz=fs_Hz, method=method, settings=settings)
     x = np.asarray(x, dtype=np.float64)
@@ -107,12 +119,22 @@ def detect_with_errors(
     if not np.isfinite(x).all():
         raise AudioError(f"signal contains {np.count_nonzero(~np.isfinite(x))} NaN/inf samples")
     imp = det.process(x, 0, 0, x.size) if x.size else onset._empty_table()
-    imp = uncertainty.with_pick_uncertainty(
-        imp, x, fs_Hz=fs_Hz, method=method, settings=det.st, **error_opts
+    task = uncertainty._error_task(
+        imp if pool is None else imp.copy(), x, fs_Hz, method, det.st, 0, None, threads, error_opts
     )
+    pending = None
+    if pool is None:
+        imp = task()
+    else:
+        done = pool.submit(task)
+
+        def pending():
+            return [done.result()]
+
+        imp = imp.assign(_row=np.arange(len(imp)))
     imp = det.finalize(imp)
     imp, _ = onset.remove_clutter(imp, det.st)
-    return (imp, det) if return_detector else imp
+    return imp, det, pending
 
 
 def finish_table(
@@ -243,6 +265,8 @@ def _guided_pass(
     *,
     method: str = "aic",
     err_opts: dict | None = None,
+    pending=None,
+    threads: int = 1,
 ) -> tuple[pd.DataFrame, np.ndarray | None]:
     """First-pass impacts plus those of the guided walk (:mod:`acoustics.guided`).
 
@@ -251,7 +275,10 @@ def _guided_pass(
     sequence labels (None: no walk, the tracker of :func:`finish_table` decides). The
     impacts the walk adds get ``tau_err_s`` from the same stage as the first pass
     (:func:`acoustics.uncertainty.with_pick_uncertainty`), on a window of the recording
-    read around each of them (``read(lo, hi)`` returns samples lo..hi).
+    read around each of them (``read(lo, hi)`` returns samples lo..hi), in ``threads``
+    threads. ``pending``: the first pass's timing errors are still being measured (in
+    another thread, while the walk runs); ``imp`` has a column ``_row`` and ``pending()``
+    returns the parts with their errors (:func:`_attach_errors`).
     """
     st = det.st
     attrs = dict(imp.attrs)  # pd.concat below drops attrs the new rows do not share
@@ -261,6 +288,7 @@ def _guided_pass(
     imp["faint"] = np.zeros(len(imp), dtype=bool)
     opts = _impact_options(**seq_opts)
     if not st.guided or opts["split"] != "track" or len(imp) < guided.MIN_CHAIN:
+        imp = _attach_errors(imp, pending)
         imp.attrs = {**attrs, "n_guided_windows": 0}
         return imp, None
     t = imp["tau_s"].to_numpy()
@@ -298,17 +326,40 @@ def _guided_pass(
         if det.method == "xcorr" and det._xcorr_diffs:
             new["tau_s"] += float(np.median(det._xcorr_diffs)) / det.fs_Hz
         err_opts = err_opts or {}
-        new = _guided_errors(new, t, det, read, n_samples, method, _stage_opts(err_opts))
+        new = _guided_errors(
+            new, t, det, read, n_samples, method, _stage_opts(err_opts), threads=threads
+        )
         if err_opts.get("faint_onset_error", False):
             new["tau_err_s"] = _with_onset_error(new)
         if repick_err:
             new["tau_err_s"] = _with_repick_error(new)
+        imp = _attach_errors(imp, pending)
         imp = pd.concat([imp, new[imp.columns]], ignore_index=True)
         order = np.argsort(imp["tau_s"].to_numpy(), kind="stable")
         imp = imp.iloc[order].reset_index(drop=True)
         lab = lab[order]
+    else:
+        imp = _attach_errors(imp, pending)
     imp.attrs = {**attrs, "n_guided_windows": search.n_windows}
     return imp, lab
+
+
+def _attach_errors(imp: pd.DataFrame, pending) -> pd.DataFrame:
+    """``imp`` (rows ``imp["_row"]`` of the first pass's parts, in its order) as it is
+    with the parts' timing errors measured before their rows were selected: the columns
+    of ``pending()`` (the parts with errors, as :func:`detect_blocks` yields them) at those
+    rows, then ``imp``'s own columns (``pfa``, ``faint``), attrs kept. None: ``imp``."""
+    if pending is None:
+        return imp
+    parts = pending()
+    full = pd.concat(parts, ignore_index=True) if parts else onset._empty_table()
+    rows = imp["_row"].to_numpy()
+    out = pd.DataFrame({c: full[c].to_numpy()[rows] for c in full.columns})
+    for c in imp.columns:
+        if c not in out and c != "_row":
+            out[c] = imp[c].to_numpy()
+    out.attrs = dict(imp.attrs)
+    return out
 
 
 class _ChunkedReader:
@@ -402,7 +453,7 @@ GUIDED_ERR_BEFORE_S = 0.05  # samples read before a guided pick for its error (>
 GUIDED_ERR_AFTER_S = 0.01  # and after it (> the 0.5 ms fit window)
 
 
-def _guided_errors(new, t_first, det, read, n_samples, method, err_opts) -> pd.DataFrame:
+def _guided_errors(new, t_first, det, read, n_samples, method, err_opts, threads=1) -> pd.DataFrame:
     """``tau_err_s`` of the guided walk's picks ``new``, all in one call of the error stage.
 
     Each pick sees the recording from ``GUIDED_ERR_BEFORE_S`` before it to
@@ -425,6 +476,7 @@ def _guided_errors(new, t_first, det, read, n_samples, method, err_opts) -> pd.D
         method=method,
         settings=det.st,
         pre_ring=refine.PRE_RING_GUIDED,
+        threads=threads,
         **err_opts,
     )
 
@@ -483,6 +535,7 @@ def analyse_signal(
     speed_from_dtau=None,
     launch_speed_from_dtau=None,
     speed_variants=(),
+    threads: int | None = None,
     **detector_opts,
 ) -> tuple[pd.DataFrame, dict]:
     """Impact table and summary of a signal in memory (whole-signal processing).
@@ -501,6 +554,9 @@ def analyse_signal(
         Drag hook of :func:`acoustics.sequence.impact_table`.
     speed_variants : sequence of (callable, callable)
         The drag hook with one parameter at +1 sigma each (:func:`finish_table`).
+    threads : int, optional
+        Threads of the analysis, as :func:`analyse_recording` (the result does not
+        depend on it).
     **detector_opts
         :class:`acoustics.onset.DetectorSettings` fields, the sequence options
         ``split_factor``, ``max_flight_s``, ``missed_factor``, ``double_factor``, and the
@@ -521,22 +577,29 @@ def analyse_signal(
         ``n_impacts``, ``n_sequences``, ``fs_Hz``, ``duration_s``, detector settings, ...
     """
     t0 = time.perf_counter()
+    n_threads = _threads(threads)
     det_opts, seq_opts, err_opts = _split_opts(dict(detector_opts))
     settings = onset.settings_from_options(**det_opts)
     x = np.asarray(x, dtype=np.float64)
     if x.ndim == 1 and x.size:
         settings = _adapt(settings, x, fs_Hz)
-    imp, det = detect_with_errors(
-        x,
-        fs_Hz=fs_Hz,
-        method=method,
-        settings=settings,
-        return_detector=True,
-        **_stage_opts(err_opts),
-    )
-    imp, labels = _guided_pass(
-        imp, det, lambda lo, hi: x[lo:hi], x.size, seq_opts, method=method, err_opts=err_opts
-    )
+    n_threads = 1 if method == "xcorr" else n_threads  # xcorr: no error stage
+    with ThreadPoolExecutor(1) if n_threads > 1 else contextlib.nullcontext() as pool:
+        # more threads: the first pass's error stage runs while the guided walk does
+        imp, det, pending = _detect(
+            x, fs_Hz, method, settings, _stage_opts(err_opts), pool, max(1, n_threads - 1)
+        )
+        imp, labels = _guided_pass(
+            imp,
+            det,
+            lambda lo, hi: x[lo:hi],
+            x.size,
+            seq_opts,
+            method=method,
+            err_opts=err_opts,
+            pending=pending,
+            threads=n_threads,
+        )
     tab = finish_table(
         imp,
         labels=labels,
@@ -591,6 +654,7 @@ def analyse_recording(
     launch_speed_from_dtau=None,
     speed_variants=(),
     allow_truncated: bool = False,
+    threads: int | None = None,
     **detector_opts,
 ) -> tuple[pd.DataFrame, dict]:
     """Impact table and summary of a recording file, processed block-wise.
@@ -611,6 +675,12 @@ def analyse_recording(
         Nominal block length in seconds for a mono file, divided by the number of
         channels (60 s at 96 kHz = 46 MB of float64 per block plus ~1.3 s of overlap on
         each side); the result does not depend on it.
+    threads : int, optional
+        Threads of the analysis (default: numba's count, all cores unless the variable
+        ``NUMBA_NUM_THREADS`` says otherwise; 1: everything in the calling thread). With
+        more, the timing errors of the first pass's picks are measured while the guided
+        walk runs and the walk's picks' errors in all threads; the result does not
+        depend on it (bit for bit).
 
     Returns
     -------
@@ -626,6 +696,7 @@ def analyse_recording(
         Unknown method or option.
     """
     t0 = time.perf_counter()
+    n_threads = _threads(threads)
     plan = plan_recording(
         path,
         channel=channel,
@@ -637,20 +708,58 @@ def analyse_recording(
     )
     det = plan.detector()
     parts, n_total, last_block = [], 0, []
-    for _k, part, n_end, _last in detect_blocks(plan, det, keep=last_block):
-        parts.append(part)
-        n_total = max(n_total, n_end)
-    return finish_recording(
-        plan,
-        parts,
-        det,
-        n_total,
+    finish = dict(
         speed_from_dtau=speed_from_dtau,
         launch_speed_from_dtau=launch_speed_from_dtau,
         speed_variants=speed_variants,
         t0=t0,
-        samples=last_block[0] if last_block else None,
     )
+    if n_threads == 1 or plan.method == "xcorr":  # xcorr: no error stage
+        for _k, part, n_end, _last in detect_blocks(plan, det, keep=last_block):
+            parts.append(part)
+            n_total = max(n_total, n_end)
+        samples = last_block[0] if last_block else None
+        return finish_recording(plan, parts, det, n_total, samples=samples, **finish)
+    # more threads: each block's error stage runs in a thread of its own while the next
+    # blocks are detected and the guided walk runs (neither reads the errors); the
+    # walk's own picks' errors are measured in all threads after it
+    with ThreadPoolExecutor(1) as pool:
+        done = []
+        for _k, part, x, start, before, n_end, _last in _first_pass(plan, det, keep=last_block):
+            task = uncertainty._error_task(
+                part.copy(),  # its own copy: the other thread writes columns to it
+                x,
+                plan.info.fs_Hz,
+                plan.method,
+                det.st,
+                start,
+                before,
+                n_threads - 1,  # the walk has one
+                _stage_opts(plan.err_opts),
+            )
+            done.append(pool.submit(task))
+            parts.append(part)
+            n_total = max(n_total, n_end)
+        return finish_recording(
+            plan,
+            parts,
+            det,
+            n_total,
+            samples=last_block[0] if last_block else None,
+            pending=lambda: [d.result() for d in done],
+            threads=n_threads,
+            **finish,
+        )
+
+
+def _threads(threads) -> int:
+    """The number of threads of one analysis (None: numba's, all cores unless the
+    variable ``NUMBA_NUM_THREADS`` sets it, as for the DSMC)."""
+    if threads is None:
+        return int(numba.config.NUMBA_NUM_THREADS)
+    if isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) or threads < 1:
+        raise ParameterError(f"threads: must be an integer >= 1, got {threads!r}")
+    return int(threads)
 
 
 @dataclass(frozen=True)
@@ -783,6 +892,25 @@ def detect_blocks(
     ``keep``: a list that holds ``(start, samples)`` of the latest block (for
     :func:`finish_recording`'s ``samples``).
     """
+    for k, part, x, start, before, n_end, last in _first_pass(plan, det, first, stop, keep):
+        part = uncertainty.with_pick_uncertainty(
+            part,
+            x,
+            fs_Hz=plan.info.fs_Hz,
+            method=plan.method,
+            settings=det.st,
+            start=start,
+            before_s=before,
+            **_stage_opts(plan.err_opts),
+        )
+        yield k, part, n_end, last
+
+
+def _first_pass(plan: RecordingPlan, det: RecordingDetector, first=0, stop=None, keep=None):
+    """:func:`detect_blocks` without the error stage: yields ``(k, impacts, x, start,
+    before_s, n_end, is_last)``, the block's samples ``x`` from ``start`` and the last
+    pick before the block's (``det.last_pick_s`` before it: the error stage's
+    ``before_s``)."""
     blocks = io.iter_blocks(
         plan.path,
         channel=plan.channel,
@@ -797,21 +925,12 @@ def detect_blocks(
         core_lo = k * plan.block  # the nominal range of block k; the last one runs to the end
         core_hi = start + x.size if last else core_lo + plan.block
         part = det.process(x, start, core_lo, core_hi)
-        part = uncertainty.with_pick_uncertainty(
-            part,
-            x,
-            fs_Hz=plan.info.fs_Hz,
-            method=plan.method,
-            settings=det.st,
-            start=start,
-            before_s=det.last_pick_s,
-            **_stage_opts(plan.err_opts),
-        )
+        before = det.last_pick_s
         if len(part):
             det.last_pick_s = float(part["tau_s"].iloc[-1])
         if keep is not None:
             keep[:] = [(start, x)]
-        yield k, part, start + x.size, last
+        yield k, part, x, start, before, start + x.size, last
 
 
 def finish_recording(
@@ -825,6 +944,8 @@ def finish_recording(
     speed_variants=(),
     t0: float | None = None,
     samples=None,
+    pending=None,
+    threads: int = 1,
 ) -> tuple[pd.DataFrame, dict]:
     """Impact table and summary from the per-block detections of :func:`detect_blocks`.
 
@@ -833,11 +954,15 @@ def finish_recording(
     options as :func:`analyse_recording`. ``samples``: ``(start, x)``, samples of the
     analysed channel decoded already (the last block, ``detect_blocks(..., keep=)``); the
     guided pass reads its windows inside them from there instead of decoding them again
-    (lossless recordings only; the result is the same).
+    (lossless recordings only; the result is the same). ``pending``: ``parts`` are
+    without their timing errors, ``pending()`` returns them with (:func:`_attach_errors`;
+    waited for after the guided walk); ``threads``: those of the guided picks' errors.
     """
     t0 = time.perf_counter() if t0 is None else t0
     settings, info, cut = plan.settings, plan.info, plan.cut
     imp = pd.concat(parts, ignore_index=True) if parts else onset._empty_table()
+    if pending is not None:
+        imp["_row"] = np.arange(len(imp))
     imp = det.finalize(imp)
     imp = imp[imp["tau_s"].notna()].sort_values("tau_s", kind="stable").reset_index(drop=True)
     imp, _ = onset.remove_clutter(imp, settings)
@@ -847,7 +972,15 @@ def finish_recording(
         # lossless samples are the same however they are read: read them in chunks once
         read = _ChunkedReader(seg_read, n_total, preload=samples) if plan.exact_reads else seg_read
         imp, labels = _guided_pass(
-            imp, det, read, n_total, plan.seq_opts, method=plan.method, err_opts=plan.err_opts
+            imp,
+            det,
+            read,
+            n_total,
+            plan.seq_opts,
+            method=plan.method,
+            err_opts=plan.err_opts,
+            pending=pending,
+            threads=threads,
         )
         tab = finish_table(
             imp,

@@ -107,6 +107,9 @@ Ch. 6 (parametric bootstrap) and Sec. 8.6 (moving-block bootstrap).
 
 from __future__ import annotations
 
+import functools
+from concurrent.futures import ThreadPoolExecutor
+
 import numba
 import numpy as np
 import pandas as pd
@@ -134,6 +137,9 @@ SIMEX_GAIN = 1.0
 BLOCK_S = 2.5e-4  # bootstrap block: a quarter period of a 1 kHz component (the high-pass)
 _PICKERS = {"aic": 0, "threshold": 1}
 PRECURSOR_PFA = 1e-3  # false-alarm probability of the precursor test per pick
+# picks per thread below which the error stage stays on one thread (~60 us per pick against
+# ~0.1 ms to start a thread)
+MIN_ROWS_PER_THREAD = 8
 
 
 @numba.njit(cache=True)
@@ -381,7 +387,7 @@ def _gather_windows(x, starts, out):
                 out[j, i] = x[k]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)  # nogil: row ranges run in threads (_over_rows)
 def _uncertainty_kernel(
     Y,
     X,
@@ -580,6 +586,27 @@ def _uncertainty_kernel(
         out_boot[j] = np.sqrt(v * nb / (nb - 1)) if v > 0.0 and nb > 1 else 0.0
 
 
+def _row_ranges(m: int, threads: int) -> list:
+    """``m`` rows cut into at most ``threads`` contiguous ranges of at least
+    ``MIN_ROWS_PER_THREAD`` rows (one range: one thread)."""
+    n = max(1, min(int(threads), m // MIN_ROWS_PER_THREAD))
+    cuts = (np.arange(n + 1) * m) // n
+    return [slice(int(a), int(b)) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+
+
+def _over_rows(f, ranges: list) -> None:
+    """``f(r)`` for every range ``r``: the first in this thread, the others in threads of
+    their own at the same time (``f`` runs a nogil kernel on its rows only)."""
+    if len(ranges) == 1:
+        f(ranges[0])
+        return
+    with ThreadPoolExecutor(len(ranges) - 1) as pool:
+        done = [pool.submit(f, r) for r in ranges[1:]]
+        f(ranges[0])
+        for d in done:
+            d.result()
+
+
 def _precursor_threshold(n_pre: np.ndarray) -> np.ndarray:
     """Power ratio a noise-only window of ``n_pre`` samples exceeds with probability
     ``PRECURSOR_PFA`` (chi-square with ``n_pre`` degrees of freedom over its mean: white
@@ -776,8 +803,14 @@ def _geometry(st, fs: float) -> dict:
     )
 
 
-def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -> dict:
+def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts, threads=1) -> dict:
     """:func:`pick_uncertainty` on checked input, as a dict of columns (no pandas)."""
+    return _pick_task(x, fs, tau, st, noise_power, clipped, before_s, origin, opts, threads)()
+
+
+def _pick_task(x, fs, tau, st, noise_power, clipped, before_s, origin, opts, threads=1):
+    """:func:`_pick_errors` in two steps: the windows around the picks are copied from
+    ``x`` now; the returned function measures them (``x`` is not needed any more)."""
     g = _geometry(st, fs)
     lead, warm, L = g["lead"], g["warm"], g["L"]
     m = tau.size
@@ -789,13 +822,19 @@ def _pick_errors(x, fs, tau, st, noise_power, clipped, before_s, origin, opts) -
     prev_abs[1:] = np.floor(tau[:-1] * fs).astype(np.int64)
     prev_abs[0] = -(10**15) if before_s is None else int(np.floor(before_s * fs))
     origins = np.full(m, int(origin), dtype=np.int64)
-    return _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clipped, opts, g)
+    return functools.partial(
+        _window_errors, Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clipped, opts,
+        g, threads,
+    )  # fmt: skip
 
 
-def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clipped, opts, geom):
+def _window_errors(
+    Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clipped, opts, geom, threads=1
+):
     """The error stage on the raw windows ``Xw`` (one row per pick: ``warm + L`` samples
     from ``na_abs - lead - warm``); ``tau``, ``na_abs``, ``prev_abs`` on each row's axis,
-    whose first sample is ``origins`` in the recording (the picks' random streams)."""
+    whose first sample is ``origins`` in the recording (the picks' random streams); the
+    picks split over ``threads`` threads (the same values for any number)."""
     method, error_method, interp, seed = (
         opts[k] for k in ("method", "error_method", "interp", "seed")
     )
@@ -861,16 +900,23 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
     nbias = np.zeros((m, 2))
     half = nb // 2 if interp in ("both", "auto") else nb
     pre_ring = float(opts.get("pre_ring", refine.PRE_RING))
-    geo = (prev, floor, clip, _PICKERS[method], w_post, k_pre, p, lpc_len, pre_ring)
+    geo = (_PICKERS[method], w_post, k_pre, p, lpc_len, pre_ring)
 
     bg_sig2 = np.empty(m)  # the local background's power, measured by the first run
+    ranges = _row_ranges(m, threads)
 
     def run(causal, sh, bd, bu, outs, nb_out, n_noisy=n_shift, reuse=False):
-        # the noise-doubled re-picks (n_noisy shifts) run with the first onset model only
-        _uncertainty_kernel(
-            Y, Xr, lead, t0w, causal, *geo, sh, bd, bu, block, *outs, shift_st, n_noisy, nu,
-            bg_sig2, reuse, nb_out,
-        )  # fmt: skip
+        # the noise-doubled re-picks (n_noisy shifts) run with the first onset model only.
+        # Each pick reads and writes only its own rows (its window, its random stream): the
+        # kernel runs on ranges of rows, one per thread, with the values of one call
+        def rows(r):
+            _uncertainty_kernel(
+                Y[r], Xr[r], lead, t0w[r], causal, prev[r], floor[r], clip[r], *geo, sh, bd[r],
+                bu[r], block, *(o[r] for o in outs), shift_st[r], n_noisy, nu, bg_sig2[r],
+                reuse, nb_out[r],
+            )  # fmt: skip
+
+        _over_rows(rows, ranges)
 
     run(
         interp == "causal",
@@ -940,6 +986,7 @@ def with_pick_uncertainty(
     settings: onset.DetectorSettings | None = None,
     start: int = 0,
     before_s: float | None = None,
+    threads: int = 1,
     **error_opts,
 ) -> pd.DataFrame:
     """The detector table ``impacts`` with ``tau_err_s`` replaced by :func:`pick_uncertainty`.
@@ -947,17 +994,30 @@ def with_pick_uncertainty(
     ``x`` holds samples ``[start, start + len(x))`` of the recording (a block), the
     table's ``tau_s`` are on the recording's axis. The detector's noise floor at each
     pick is recovered from its ``amplitude`` and ``snr_dB`` columns. Method ``"xcorr"``
-    keeps the detector's error (its template is not re-run here).
+    keeps the detector's error (its template is not re-run here). ``threads``: the picks
+    are measured in up to this many threads (the same values for any number).
+    """
+    return _error_task(impacts, x, fs_Hz, method, settings, start, before_s, threads, error_opts)()
+
+
+def _error_task(impacts, x, fs_Hz, method, settings, start, before_s, threads, error_opts):
+    """:func:`with_pick_uncertainty` (its arguments, ``error_opts`` a dict) in two steps,
+    to run the second in another thread.
+
+    The options are checked and the windows around the picks copied from ``x`` now; the
+    returned function (no arguments) measures them and returns what
+    :func:`with_pick_uncertainty` returns, the same values (``x`` is not kept: the
+    function may run while the next block is read into another array).
     """
     if method == "xcorr" or len(impacts) == 0:
-        return impacts
+        return lambda: impacts
     fs = float(fs_Hz)
     tau = impacts["tau_s"].to_numpy(float) - start / fs
     noise = _noise_power(impacts)
     clipped = impacts["clipped"].to_numpy(bool) if "clipped" in impacts else None
     opts = _error_options(method, error_opts)
     st = (settings or onset.DetectorSettings()).validate(fs)
-    res = _pick_errors(
+    task = _pick_task(
         np.asarray(x, dtype=np.float64),
         fs,
         tau,
@@ -967,8 +1027,9 @@ def with_pick_uncertainty(
         None if before_s is None else before_s - start / fs,
         start,
         opts,
+        threads,
     )
-    return _with_columns(impacts, res)
+    return lambda: _with_columns(impacts, task())
 
 
 def _error_options(method: str, error_opts: dict) -> dict:
@@ -1020,6 +1081,7 @@ def with_pick_uncertainty_read(
     method: str = "aic",
     settings: onset.DetectorSettings | None = None,
     pre_ring: float | None = None,
+    threads: int = 1,
     **error_opts,
 ) -> pd.DataFrame:
     """:func:`with_pick_uncertainty` for picks scattered over a long recording, in one call.
@@ -1045,7 +1107,7 @@ def with_pick_uncertainty_read(
         First and end sample of the part of the recording each pick may see.
     before_s : ndarray, shape (m,)
         Time of the previous pick, s (NaN: none).
-    method, settings, **error_opts
+    method, settings, threads, **error_opts
         As :func:`with_pick_uncertainty`.
     pre_ring : float, optional
         The first-lobe share the picks were made with (default
@@ -1083,7 +1145,7 @@ def with_pick_uncertainty_read(
             Xw[j, ra - a : ra - a + seg.size] = seg
     clipped = impacts["clipped"].to_numpy(bool) if "clipped" in impacts else None
     res = _window_errors(
-        Xw, fs, tau, na, prev_abs, lo, st, _noise_power(impacts), clipped, opts, geom
+        Xw, fs, tau, na, prev_abs, lo, st, _noise_power(impacts), clipped, opts, geom, threads
     )
     return _with_columns(impacts, res)
 

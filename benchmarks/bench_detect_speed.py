@@ -119,6 +119,12 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--profile", action="store_true")
     ap.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="threads of analyse_recording (default: its own, numba's count)",
+    )
+    ap.add_argument(
         "--faint-repick-error",
         action="store_true",
         help="also time analyse with the option faint_repick_error (each file twice)",
@@ -127,14 +133,18 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         files = write_files(Path(tmp))
         load = os.getloadavg()[0]
-        print(f"load average {load:.1f} on {os.cpu_count()} cores; best of {a.repeats}")
+        thr = "default" if a.threads is None else a.threads
+        print(
+            f"load average {load:.1f} on {os.cpu_count()} cores; best of {a.repeats}; threads {thr}"
+        )
         print(
             f"{'file':16s} {'fs kHz':>6s} {'impacts':>7s} {'faint':>5s} {'windows':>7s} "
             f"{'decode xRT':>10s} {'analyse xRT':>11s} {'analyse/decode':>14s}"
         )
-        runs = [("", {})]
+        base = {} if a.threads is None else {"threads": a.threads}
+        runs = [("", base)]
         if a.faint_repick_error:
-            runs.append((" +repick", {"faint_repick_error": True}))
+            runs.append((" +repick", {**base, "faint_repick_error": True}))
         for name, path in files.items():
             for tag, opts in runs:
                 r = time_file(path, a.repeats, **opts)

@@ -310,6 +310,7 @@ SIGNAL = np.zeros(4410)
             ),
             "ball_radius_err_m",
         ),
+        (lambda: bouncelab.analyse(SIGNAL, fs_Hz=44100.0, threads=0), "threads"),
         (lambda: bouncelab.simulate(SCENE, seed=-1), "seed"),
         (lambda: bouncelab.simulate(3.0), "scene"),
         (lambda: bouncelab.simulate({"ball": SCENE["ball"]}), "[drop]"),

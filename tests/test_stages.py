@@ -745,3 +745,106 @@ def test_warm_up_loads_the_stage_kernels(monkeypatch):
         refine._peak_kernel,
     ):
         assert kernel.signatures, kernel
+
+
+def _bits_equal(a: dict, b: dict) -> bool:
+    """Every column of two dicts of float arrays equal bit for bit (NaN patterns too)."""
+    return a.keys() == b.keys() and all(
+        np.array_equal(np.asarray(a[k]).view(np.int64), np.asarray(b[k]).view(np.int64)) for k in a
+    )
+
+
+@pytest.mark.parametrize(
+    "opts",
+    [
+        {},
+        {"interp": "sinc"},
+        {"interp": "causal", "precursor_error": True},
+        {"error_method": "bootstrap", "n_boot": 6, "seed": 3},
+    ],
+)
+@pytest.mark.parametrize("threads", [2, 3, 7])
+def test_error_stage_in_threads_equals_one_call(opts, threads):
+    """acoustics.uncertainty's kernel run on row ranges in threads (_over_rows) gives the
+    values of one call over all picks, bit for bit (each pick its own rows and stream)."""
+    import soundfile as sf
+
+    from acoustics import uncertainty
+
+    x, fs = sf.read(os.path.join(os.path.dirname(__file__), "..", "sample_data", "rough_steel.wav"))
+    det = onset.BlockDetector(fs_Hz=fs)
+    imp = det.process(x, 0, 0, x.size)
+    assert len(imp) >= threads * uncertainty.MIN_ROWS_PER_THREAD
+    o = uncertainty._error_options("aic", opts)
+    tau = imp["tau_s"].to_numpy()
+    noise = uncertainty._noise_power(imp)
+    clipped = imp["clipped"].to_numpy(bool).copy()
+    clipped[::5] = True  # the clipped path's rows too
+
+    def run(n):
+        return uncertainty._pick_errors(x, fs, tau, det.st, noise, clipped, None, 0, o, n)
+
+    assert len(uncertainty._row_ranges(len(tau), threads)) == threads  # threads did run
+    assert _bits_equal(run(threads), run(1))
+
+
+@pytest.mark.parametrize("m, threads", [(0, 2), (1, 1), (7, 2), (16, 2), (17, 2), (100, 3)])
+def test_row_ranges_cover_the_rows_once(m, threads):
+    from acoustics import uncertainty
+
+    r = uncertainty._row_ranges(m, threads)
+    assert np.array_equal(np.concatenate([np.arange(m)[s] for s in r]), np.arange(m))
+    assert len(r) == max(1, min(threads, m // uncertainty.MIN_ROWS_PER_THREAD))
+
+
+def _tables_equal(a, b) -> bool:
+    """Two tables with the same columns, every value equal bit for bit."""
+    if list(a.columns) != list(b.columns) or len(a) != len(b):
+        return False
+    for c in a.columns:
+        u, v = a[c].to_numpy(), b[c].to_numpy()
+        if u.dtype.kind == "f":
+            if not np.array_equal(u.view(np.int64), v.view(np.int64)):
+                return False
+        elif not np.array_equal(u, v):
+            return False
+    return True
+
+
+def test_analyse_in_threads_equals_one_thread(tmp_path):
+    """acoustics.pipeline with threads (the first pass's error stage while the guided walk
+    runs, the guided picks' errors split): the tables and summaries of one thread, bit for
+    bit, on a stress recording whose walk finds faint impacts (file and signal paths)."""
+    import soundfile as sf
+
+    from acoustics import pipeline
+    from benchmarks.stress_gen import make_stress_recording
+
+    rec = make_stress_recording(1, fs_Hz=48000.0, n_channels=1, n_drops=3)
+    path = tmp_path / "stress.wav"
+    sf.write(path, rec.x, 48000, subtype="FLOAT")
+    runs = {}
+    for n in (1, 2, 3):
+        for kind, f in (
+            ("file", lambda n=n: pipeline.analyse_recording(path, threads=n)),
+            ("signal", lambda n=n: pipeline.analyse_signal(rec.x, fs_Hz=48000.0, threads=n)),
+        ):
+            tab, summ = f()
+            for k in ("elapsed_s", "x_real_time"):
+                summ.pop(k)
+            runs[kind, n] = (tab, summ)
+    assert runs["file", 1][1]["n_faint"] > 0  # the walk found impacts: its errors ran too
+    for kind in ("file", "signal"):
+        for n in (2, 3):
+            assert _tables_equal(runs[kind, n][0], runs[kind, 1][0]), (kind, n)
+            assert runs[kind, n][1] == runs[kind, 1][1], (kind, n)
+
+
+@pytest.mark.parametrize("bad", [0, -1, 1.5, "2", True])
+def test_analyse_threads_must_be_a_positive_integer(bad):
+    from acoustics import pipeline
+
+    x = np.zeros(4800)
+    with pytest.raises(ParameterError, match="threads"):
+        pipeline.analyse_signal(x, fs_Hz=FS, threads=bad)
+    pipeline.analyse_signal(x, fs_Hz=FS, threads=1)  # good input beside the bad

@@ -261,6 +261,7 @@ def analyse(
     errors: TimingErrors | None = None,
     speed: SpeedModel | None = None,
     allow_truncated: bool = False,
+    threads: int | None = None,
 ) -> AnalysisResult:
     """Find the impacts of a recording and the COR of every bounce.
 
@@ -294,6 +295,10 @@ def analyse(
         Eq. (2) (default) or a flight with air drag (:class:`acoustics.speed.SpeedModel`).
     allow_truncated : bool
         Analyse the part present of a WAV cut short (default: an AudioError).
+    threads : int, optional
+        Threads of the analysis (default: numba's count, all cores unless the variable
+        ``NUMBA_NUM_THREADS`` says otherwise; 1: one thread). The result does not depend
+        on it.
 
     Returns
     -------
@@ -351,6 +356,7 @@ def analyse(
         "speed_from_dtau": hooks.speed_from_dtau,
         "launch_speed_from_dtau": hooks.launch_speed_from_dtau,
         "speed_variants": hooks.variants,
+        "threads": threads,
         **dataclasses.asdict(detector),
         **errors.options(),
     }
