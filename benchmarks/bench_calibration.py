@@ -326,7 +326,7 @@ def run_speed(repeats: int = 5) -> None:
     (best of ``repeats``, decoding included, the same process: a ratio, not a timing)."""
     from acoustics import uncertainty
 
-    real_stage = uncertainty.with_pick_uncertainty
+    real_stage = uncertainty._error_task  # what with_pick_uncertainty and the threads run
 
     def best(path, **kw):
         analyse_recording(path, **kw)
@@ -345,10 +345,10 @@ def run_speed(repeats: int = 5) -> None:
         path = ROOT / "sample_data" / f"{name}.wav"
         dur = sf.info(str(path)).duration
         try:
-            uncertainty.with_pick_uncertainty = lambda imp, *a, **k: imp
+            uncertainty._error_task = lambda imp, *a, **k: lambda: imp
             t_off = best(path)
         finally:
-            uncertainty.with_pick_uncertainty = real_stage
+            uncertainty._error_task = real_stage
         t_on = best(path)
         t_boot = best(path, error_method="bootstrap", n_boot=40)
         print(

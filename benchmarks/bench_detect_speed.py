@@ -10,7 +10,9 @@ search and ``tau_err_s`` on) back to back; the best of the repeats of each is ke
 their ratio printed beside the multiples of real time. The machine is shared (wall
 clock swings 2-4x with the load): the ratio of one run is the figure to compare.
 ``--profile`` prints the cumulative time of the stages (cProfile) of one run on the
-stress file.
+stress file (one thread unless ``--threads`` says otherwise: the profiler sees only its
+own thread). ``--threads N``: ``analyse_recording``'s threads (default its own, numba's
+count; the outputs do not depend on it).
 """
 
 from __future__ import annotations
@@ -100,10 +102,10 @@ def time_file(path: Path, repeats: int, **opts) -> dict:
     }
 
 
-def profile(path: Path, n_lines: int = 12) -> None:
-    pr = cProfile.Profile()
+def profile(path: Path, n_lines: int = 12, threads: int | None = 1) -> None:
+    pr = cProfile.Profile()  # of this thread: one thread sees every stage
     pr.enable()
-    pipeline.analyse_recording(path)
+    pipeline.analyse_recording(path, threads=threads)
     pr.disable()
     st = pstats.Stats(pr)
     total = sum(v[3] for k, v in st.stats.items() if k[2] == "analyse_recording")
@@ -154,7 +156,7 @@ def main(argv=None) -> int:
                     f"{r['ratio']:14.1f}"
                 )
         if a.profile:
-            profile(files["stress seed 1"])
+            profile(files["stress seed 1"], threads=1 if a.threads is None else a.threads)
     return 0
 
 
