@@ -367,7 +367,7 @@ def _add_background(yb, bg, u, block, sig):
             yb[i] += sig * np.sqrt(-2.0 * np.log(1.0 - u1)) * np.cos(2 * np.pi * u2)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)  # in the error stage's thread (pipeline.analyse_recording)
 def _sos_rows(X, sos):
     """``scipy.signal.sosfilt(sos, X, axis=1)`` (each row from rest, the same values)."""
     Y = np.empty_like(X)
