@@ -8,7 +8,10 @@ recording ``sample_data/rough_steel.wav`` tiled to 60 s is timed too. Each repea
 decoding (``soundfile.read``) and then ``analyse_recording`` (default options: guided
 search and ``tau_err_s`` on) back to back; the best of the repeats of each is kept and
 their ratio printed beside the multiples of real time. The machine is shared (wall
-clock swings 2-4x with the load): the ratio of one run is the figure to compare.
+clock swings 2-4x with the load): the ratio of one run is the figure to compare. Beside
+them, the best CPU time of ``analyse_recording`` over all its threads and in the calling
+thread alone (with more threads: the work no other thread takes, which sets the wall time
+when every thread has a core).
 ``--profile`` prints the cumulative time of the stages (cProfile) of one run on the
 stress file (one thread unless ``--threads`` says otherwise: the profiler sees only its
 own thread). ``--threads N``: ``analyse_recording``'s threads (default its own, numba's
@@ -79,14 +82,17 @@ def time_file(path: Path, repeats: int, **opts) -> dict:
     info = sf.info(path)
     dur = info.frames / info.samplerate
     tab, summ = pipeline.analyse_recording(path, **opts)  # warm-up (numba caches, imports)
-    t_dec, t_ana = [], []
+    t_dec, t_ana, c_all, c_own = [], [], [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
         sf.read(path, dtype="float64")
         t_dec.append(time.perf_counter() - t0)
+        c0, o0 = time.process_time(), time.thread_time()
         t0 = time.perf_counter()
         pipeline.analyse_recording(path, **opts)
         t_ana.append(time.perf_counter() - t0)
+        c_all.append(time.process_time() - c0)
+        c_own.append(time.thread_time() - o0)
     d, a = min(t_dec), min(t_ana)
     return {
         "duration_s": dur,
@@ -99,6 +105,10 @@ def time_file(path: Path, repeats: int, **opts) -> dict:
         "decode_x_rt": dur / d,
         "analyse_x_rt": dur / a,
         "ratio": a / d,
+        # CPU time of the process (all threads) and of the calling thread alone: the part
+        # no other thread can take, the wall time with a free core for each other thread
+        "cpu_s": min(c_all),
+        "caller_cpu_s": min(c_own),
     }
 
 
@@ -141,7 +151,8 @@ def main(argv=None) -> int:
         )
         print(
             f"{'file':16s} {'fs kHz':>6s} {'impacts':>7s} {'faint':>5s} {'windows':>7s} "
-            f"{'decode xRT':>10s} {'analyse xRT':>11s} {'analyse/decode':>14s}"
+            f"{'decode xRT':>10s} {'analyse xRT':>11s} {'analyse/decode':>14s} "
+            f"{'cpu ms':>7s} {'caller cpu ms':>13s}"
         )
         base = {} if a.threads is None else {"threads": a.threads}
         runs = [("", base)]
@@ -153,7 +164,7 @@ def main(argv=None) -> int:
                 print(
                     f"{name + tag:16s} {r['fs_Hz'] / 1e3:6.1f} {r['impacts']:7d} {r['faint']:5d} "
                     f"{r['windows']:7d} {r['decode_x_rt']:10.0f} {r['analyse_x_rt']:11.0f} "
-                    f"{r['ratio']:14.1f}"
+                    f"{r['ratio']:14.1f} {1e3 * r['cpu_s']:7.1f} {1e3 * r['caller_cpu_s']:13.1f}"
                 )
         if a.profile:
             profile(files["stress seed 1"], threads=1 if a.threads is None else a.threads)
