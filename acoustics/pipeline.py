@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from acoustics import double, guided, io, onset, refine, sequence, uncertainty
+from acoustics import double, guided, io, onset, refine, ringdown, sequence, uncertainty
 from model.constants import G_MPS2
 from model.errors import AudioError, ParameterError
 
@@ -285,14 +285,27 @@ def _guided_pass(
         onset_error=onset_err,
         repick_error=repick_err,
     )
+    clipped = imp["clipped"].to_numpy(bool)
+    click, ring = _clicks(t, labels, imp["snr_dB"].to_numpy(), det, read, n_samples)
+    if ring is not None:  # the guided hits must ring down too
+        search = ringdown.RingChecked(search, *ring)
+    if click.any():  # the drops tracked and walked again without the clicks
+        keep = ~click
+        labels = sequence.track_sequences(
+            t[keep], amp[keep], eps_range=opts["eps_range"], max_flight_s=opts["max_flight_s"]
+        )
+    else:
+        keep = slice(None)
     lab, found = guided.walk_chains(
-        t,
+        t[keep],
         labels,
         search,
         resolve_s=st.min_interval_s,
-        amplitude=amp,
-        clipped=imp["clipped"].to_numpy(bool),
+        amplitude=amp[keep],
+        clipped=clipped[keep],
     )
+    if click.any():
+        lab = _with_clicks(lab, click, t, [f["tau_s"] for f in found])
     if found:
         new = pd.DataFrame(found)
         if det.method == "xcorr" and det._xcorr_diffs:
@@ -309,6 +322,55 @@ def _guided_pass(
         lab = lab[order]
     imp.attrs = {**attrs, "n_guided_windows": search.n_windows}
     return imp, lab
+
+
+def _clicks(t, labels, snr_dB, det, read, n_samples) -> tuple[np.ndarray, tuple | None]:
+    """First-pass detections that do not ring down like the recording's impacts
+    (:mod:`acoustics.ringdown`; the reference: the tracked drops' members at least
+    ``ringdown.REF_SNR_DB`` above their background), and ``(ring, q_ref)`` for the guided
+    hits' test (None: too few reference impacts)."""
+    lab = np.asarray(labels)
+    size = np.bincount(lab[lab >= 0], minlength=1)[np.maximum(lab, 0)] * (lab >= 0)
+    ref = (size >= guided.MIN_CHAIN) & (snr_dB >= ringdown.REF_SNR_DB)
+    none = np.zeros(t.size, dtype=bool)
+    if ref.sum() < ringdown.MIN_REF:
+        return none, None
+    warm_s = max(0.02, 20.0 / det.st.highpass_Hz)  # the band filter's warm-up (as the walk's)
+
+    def ring(tau_s):
+        return ringdown.ring_energies(
+            read, n_samples, tau_s, fs_Hz=det.fs_Hz, sos=det.sos, warm_s=warm_s
+        )
+
+    E_d, R, bg = ring(t)
+    q_ref = ringdown.ring_reference(E_d, R, bg, ref)
+    if not q_ref > 0:
+        return none, None
+    return ringdown.no_ring(E_d, R, q_ref), (ring, q_ref)
+
+
+def _with_clicks(lab: np.ndarray, click: np.ndarray, t: np.ndarray, t_new: list) -> np.ndarray:
+    """Labels of every first-pass detection (then of the walk's new impacts) from those of
+    the walk without the clicks: a click inside a walked drop is rejected (-1), one outside
+    is its own sequence (flagged ``isolated``); sequences renumbered in time order."""
+    nk = int((~click).sum())
+    det_lab = np.full(t.size, -1, dtype=np.int64)
+    det_lab[~click] = lab[:nk]
+    all_lab = np.concatenate([det_lab, lab[nk:]])
+    all_t = np.concatenate([t, np.asarray(t_new, dtype=float)])
+    walked = [u for u in np.unique(lab[lab >= 0]) if (lab == u).sum() >= guided.MIN_CHAIN]
+    spans = [(all_t[all_lab == u].min(), all_t[all_lab == u].max()) for u in walked]
+    nxt = int(all_lab.max(initial=-1)) + 1
+    for j in np.flatnonzero(click):
+        if not any(lo <= t[j] <= hi for lo, hi in spans):
+            all_lab[j] = nxt
+            nxt += 1
+    ok = all_lab >= 0
+    _, inv = np.unique(all_lab[ok], return_inverse=True)
+    first = np.full(int(inv.max(initial=-1)) + 1, np.inf)
+    np.minimum.at(first, inv, all_t[ok])  # each sequence's first time
+    all_lab[ok] = np.argsort(np.argsort(first, kind="stable"), kind="stable")[inv]
+    return all_lab
 
 
 class _ChunkedReader:

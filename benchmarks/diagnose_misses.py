@@ -24,6 +24,17 @@ benchmark's one-to-one match) is put in one category, the first that applies:
 
 Each miss is also tagged with the file's character (low-frequency file: every mode below
 1 kHz; 8 kHz; clipped; double contact).
+
+With ``--false-csv out.csv`` every false member of a sequence of >= 3 (the chain precision's
+false detections) is listed: its time, the nearest true impact and the offset to it (and
+whether that impact is matched by another row), the impact's local SNR, the nearest
+distractor of the generator's truth (kind, offset), where it came from (``first pass``,
+or the guided test that found it: ``ar``, ``ar_low``, ``low``, ``matched``,
+``ar+matched``...) and, for a first-pass detection, who took it (``tracker``: a member of
+the tracker's chain, ``tracker first-arrival`` when the tracker's first-arrival rule put it
+in place of a later member, ``walk``: the guided walk took it at a predicted time, forward
+or back from the chain's start). The
+causes (:func:`false_cause`) are tabulated with counts.
 """
 
 from __future__ import annotations
@@ -38,7 +49,7 @@ import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from acoustics import guided, pipeline  # noqa: E402
+from acoustics import guided, pipeline, sequence  # noqa: E402
 from benchmarks import peers, stress_gen  # noqa: E402
 
 RESOLVE_S = 2.5e-3  # the detector's min_interval_s
@@ -53,9 +64,25 @@ class _Spy:
         self._call = guided.WindowSearch.__call__
         self._test = guided.WindowSearch._test
         self._pass = pipeline._guided_pass
+        self._walk = guided.walk_chains
+        self._fa = sequence._first_arrivals
+        self.found = []  # the walk's new impacts (with the test that found each)
+        self.tracker = None  # (first-pass times, tracker labels)
+        self.replaced = []  # (member time, earlier detection time) of the first-arrival rule
 
     def __enter__(self):
         spy = self
+
+        def walk(t, labels, *a, **k):
+            spy.tracker = (np.asarray(t, float).copy(), np.asarray(labels).copy())
+            lab, found = spy._walk(t, labels, *a, **k)
+            spy.found = list(found)
+            return lab, found
+
+        def first_arrivals(ch, t, *a, **k):
+            out = spy._fa(ch, t, *a, **k)
+            spy.replaced += [(t[j], t[q]) for j, q in zip(ch, out, strict=True) if j != q]
+            return out
 
         def call(ws, lo_s, hi_s, prev_s):
             ws._bands = []
@@ -76,16 +103,99 @@ class _Spy:
         guided.WindowSearch.__call__ = call
         guided.WindowSearch._test = test
         pipeline._guided_pass = gpass
+        guided.walk_chains = walk
+        sequence._first_arrivals = first_arrivals
         return self
 
     def __exit__(self, *exc):
         guided.WindowSearch.__call__ = self._call
         guided.WindowSearch._test = self._test
         pipeline._guided_pass = self._pass
+        guided.walk_chains = self._walk
+        sequence._first_arrivals = self._fa
+
+
+def false_cause(r: dict) -> str:
+    """The cause of one false chain member (a row of :func:`false_members`), the first that
+    applies: ``first-arrival rule`` (the tracker's rule put it in place of a later member),
+    ``distractor (kind)`` (within a distractor's duration, or 1 ms before its onset),
+    ``late pick`` / ``early pick`` (1-5 ms after / before a true impact no row matches),
+    ``extra near an impact`` (1-5 ms from an impact another row matches: a second contact,
+    an echo, the ring), ``other``."""
+    if r["taker"] == "tracker first-arrival":
+        return "first-arrival rule"
+    if r["dist_kind"] and -1.0 <= r["dist_off_ms"] <= max(1.0, 1e3 * r["dist_dur_s"]):
+        return f"distractor ({r['dist_kind']})"
+    if 1.0 <= abs(r["off_ms"]) <= 5.0:
+        if not r["imp_matched"]:
+            return "late pick" if r["off_ms"] > 0 else "early pick"
+        return "extra near an impact"
+    return "other"
+
+
+def false_members(path, tab, spy, truth, dist, sc, fc) -> list[dict]:
+    """Every false member of a sequence of >= 3 of ``tab``: one row each (module docstring)."""
+    tau = truth["tau_s"].to_numpy()
+    snr = truth["local_snr_dB"].to_numpy()
+    found = tab["tau_s"].to_numpy(float)
+    faint = tab["flag"].astype(str).str.contains("faint").to_numpy()
+    g_t = np.array([f["tau_s"] for f in spy.found])
+    g_test = [f.get("test", "?") for f in spy.found]
+    t1, lab1 = spy.tracker if spy.tracker is not None else (np.array([]), np.array([]))
+    moved = np.array([q for _, q in spy.replaced])
+    rows = []
+    for j in np.flatnonzero(fc):
+        v = found[j]
+        i = int(np.argmin(np.abs(tau - v)))
+        r = {
+            "file": path.stem,
+            "tau_s": v,
+            "true_tau_s": tau[i],
+            "off_ms": 1e3 * (v - tau[i]),
+            "imp_snr_dB": snr[i],
+            "imp_matched": bool(sc["matched"][i]),
+            "pfa": float(tab["pfa"].iloc[j]),
+            "amplitude": float(tab["amplitude"].iloc[j]),
+            "true_amplitude": float(truth["amplitude"].iloc[i]),
+            "dist_kind": "",
+            "dist_off_ms": np.nan,
+            "dist_dur_s": np.nan,
+            "dist_dB": np.nan,
+        }
+        if len(dist):
+            d = dist["t_s"].to_numpy()
+            q = int(np.argmin(np.abs(d - v)))
+            r.update(
+                dist_kind=dist["kind"].iloc[q],
+                dist_off_ms=1e3 * (v - d[q]),
+                dist_dur_s=float(dist["duration_s"].iloc[q]),
+                dist_dB=20 * np.log10(dist["peak"].iloc[q] / truth["amplitude"].iloc[i]),
+            )
+        if faint[j]:
+            k = int(np.argmin(np.abs(g_t - v))) if g_t.size else -1
+            r["origin"] = g_test[k] if k >= 0 and abs(g_t[k] - v) < 1e-6 else "guided ?"
+            r["taker"] = "walk"
+        else:
+            r["origin"] = "first pass"
+            k = int(np.argmin(np.abs(t1 - v))) if t1.size else -1
+            # a member of a tracked chain the walk starts from (not a lone detection)
+            in_tracker = (
+                k >= 0
+                and abs(t1[k] - v) < 1e-6
+                and lab1[k] >= 0
+                and np.sum(lab1 == lab1[k]) >= guided.MIN_CHAIN
+            )
+            if in_tracker and moved.size and np.min(np.abs(moved - v)) < 1e-9:
+                r["taker"] = "tracker first-arrival"
+            else:
+                r["taker"] = "tracker" if in_tracker else "walk"
+        r["cause"] = false_cause(r)
+        rows.append(r)
+    return rows
 
 
 def classify_file(path: Path, min_snr: float) -> list[dict]:
-    truth, _, params = stress_gen.read_stress_file(path)
+    truth, distractors, params = stress_gen.read_stress_file(path)
     with _Spy() as spy:
         tab, _ = pipeline.analyse_recording(path)
     tau = truth["tau_s"].to_numpy()
@@ -181,7 +291,7 @@ def classify_file(path: Path, min_snr: float) -> list[dict]:
         f"{path.stem}: {n10} at >= {min_snr:g} dB, missed {len(rows)}, false {n_false}",
         file=sys.stderr,
     )
-    return rows, n10, n_false
+    return rows, n10, n_false, false_members(path, tab, spy, truth, distractors, sc, fc)
 
 
 def main(argv=None) -> int:
@@ -190,13 +300,15 @@ def main(argv=None) -> int:
     ap.add_argument("--min-snr", type=float, default=10.0)
     ap.add_argument("--csv", type=Path, default=None)
     ap.add_argument("--files", type=int, default=None, help="first N files only")
+    ap.add_argument("--false-csv", type=Path, default=None, help="false chain members listed")
     a = ap.parse_args(argv)
     paths = sorted(p for p in a.folder.iterdir() if p.suffix in (".wav", ".flac"))
     if a.files:
         paths = paths[: a.files]
-    rows, n_all, fa, fa_c, n_c, prec_ok, n_near = [], 0, 0, 0, 0, 0, 0
+    rows, n_all, fa, fa_c, n_c, prec_ok, n_near, false_rows = [], 0, 0, 0, 0, 0, 0, []
     for p in paths:
-        r, n10, (nf, nfc, nc, nnear) = classify_file(p, a.min_snr)
+        r, n10, (nf, nfc, nc, nnear), fr = classify_file(p, a.min_snr)
+        false_rows += fr
         n_near += nnear
         rows += r
         n_all += n10
@@ -212,6 +324,13 @@ def main(argv=None) -> int:
         f"{1 - fa_c / max(n_c, 1):.4f}, "
         f">= 0.99 on {prec_ok} of {len(paths)} files)"
     )
+    if a.false_csv:
+        ff = pd.DataFrame(false_rows)
+        ff.to_csv(a.false_csv, index=False, float_format="%.6g")
+        if not ff.empty:
+            ff["from"] = ff["origin"].where(ff["origin"] != "first pass", ff["taker"])
+            print(f"false chain members by cause and origin ({len(ff)}):")
+            print(pd.crosstab(ff["cause"], ff["from"], margins=True).to_string())
     if df.empty:
         return 0
     g = df.groupby("cat")
