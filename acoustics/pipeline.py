@@ -286,8 +286,8 @@ def _guided_pass(
         repick_error=repick_err,
     )
     clipped = imp["clipped"].to_numpy(bool)
-    click, ring = _clicks(t, labels, imp["snr_dB"].to_numpy(), det, read, n_samples)
-    if ring is not None:  # the guided hits must ring down too
+    click, ring = _clicks(t, labels, imp["snr_dB"].to_numpy(), clipped, det, read, n_samples)
+    if ring is not None:  # the guided hits must sound like impacts too
         search = ringdown.RingChecked(search, *ring)
     if click.any():  # the drops tracked and walked again without the clicks
         keep = ~click
@@ -324,29 +324,39 @@ def _guided_pass(
     return imp, lab
 
 
-def _clicks(t, labels, snr_dB, det, read, n_samples) -> tuple[np.ndarray, tuple | None]:
-    """First-pass detections that do not ring down like the recording's impacts
+def _clicks(t, labels, snr_dB, clipped, det, read, n_samples) -> tuple[np.ndarray, tuple | None]:
+    """First-pass detections that do not sound like the recording's impacts: no ring-down
+    (a click) or, unless clipped, not at its modes (a noise burst, speech)
     (:mod:`acoustics.ringdown`; the reference: the tracked drops' members at least
-    ``ringdown.REF_SNR_DB`` above their background), and ``(ring, q_ref)`` for the guided
-    hits' test (None: too few reference impacts)."""
+    ``ringdown.REF_SNR_DB`` above their background, not clipped for the modes), and the
+    arguments of :class:`acoustics.ringdown.RingChecked` for the guided hits' test (None:
+    too few reference impacts)."""
     lab = np.asarray(labels)
     size = np.bincount(lab[lab >= 0], minlength=1)[np.maximum(lab, 0)] * (lab >= 0)
     ref = (size >= guided.MIN_CHAIN) & (snr_dB >= ringdown.REF_SNR_DB)
     none = np.zeros(t.size, dtype=bool)
     if ref.sum() < ringdown.MIN_REF:
         return none, None
-    warm_s = max(0.02, 20.0 / det.st.highpass_Hz)  # the band filter's warm-up (as the walk's)
+    kw = {
+        "fs_Hz": det.fs_Hz,
+        "sos": det.sos,
+        "warm_s": max(0.02, 20.0 / det.st.highpass_Hz),  # the band filter's warm-up
+    }
 
     def ring(tau_s):
-        return ringdown.ring_energies(
-            read, n_samples, tau_s, fs_Hz=det.fs_Hz, sos=det.sos, warm_s=warm_s
-        )
+        return ringdown.ring_energies(read, n_samples, tau_s, **kw)
+
+    def spectra(tau_s):
+        return ringdown.mode_spectra(read, n_samples, tau_s, **kw)
 
     E_d, R, bg = ring(t)
     q_ref = ringdown.ring_reference(E_d, R, bg, ref)
     if not q_ref > 0:
         return none, None
-    return ringdown.no_ring(E_d, R, q_ref), (ring, q_ref)
+    P_on, P_bg = spectra(t)
+    modes = ringdown.mode_reference(P_on, P_bg, ref & ~clipped)
+    flag = ringdown.no_ring(E_d, R, q_ref) | (ringdown.off_modes(P_on, P_bg, modes) & ~clipped)
+    return flag, (ring, q_ref, spectra, modes)
 
 
 def _with_clicks(lab: np.ndarray, click: np.ndarray, t: np.ndarray, t_new: list) -> np.ndarray:

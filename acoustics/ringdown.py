@@ -44,7 +44,15 @@ from collections.abc import Callable
 import numpy as np
 from scipy import signal
 
-__all__ = ["ring_energies", "ring_reference", "no_ring", "RingChecked"]
+__all__ = [
+    "ring_energies",
+    "ring_reference",
+    "no_ring",
+    "mode_spectra",
+    "mode_reference",
+    "off_modes",
+    "RingChecked",
+]
 
 DIRECT_S = 1e-3  # the direct sound: the first millisecond after the onset
 RING_END_S = 4e-3  # the ring-down measured from 1 ms to 4 ms after it (modes of >= 0.3 ms)
@@ -52,6 +60,9 @@ LEAD_S = (3e-3, 2.5e-4)  # the background: from 3 ms to 0.25 ms before the onset
 NO_RING_DB = 15.0  # 15 dB less ring-down than the recording's impacts: not an impact
 REF_SNR_DB = 20.0  # reference impacts: at least 20 dB above their background
 MIN_REF = 3  # ... at least three of them, else no test
+SPEC_S = 4e-3  # the spectrum of the first 4 ms after the onset (the modes' ring) ...
+MODE_SHARE = 0.8  # ... the bins holding 80 % of the reference impacts' are the modes
+SPEC_EXCESS_DB = 10.0  # the spectrum is compared where it is 10 dB above the background's
 
 
 def ring_energies(
@@ -173,9 +184,111 @@ def no_ring(E_d: np.ndarray, R: np.ndarray, q_ref: float) -> np.ndarray:
         return (E_d > 0) & (R < q_ref * E_d * 10 ** (-NO_RING_DB / 10))
 
 
+def mode_spectra(
+    read: Callable,
+    n_samples: int,
+    tau_s: np.ndarray,
+    *,
+    fs_Hz: float,
+    sos: np.ndarray,
+    warm_s: float = 0.02,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Power spectra of the ``SPEC_S`` after each onset and of as long before it.
+
+    Parameters
+    ----------
+    read, n_samples, tau_s, fs_Hz, sos, warm_s
+        As :func:`ring_energies`.
+
+    Returns
+    -------
+    P_on, P_bg : ndarray, shape (n, n_bins)
+        Hann-windowed power spectra (zero-padded to 4 x ``SPEC_S``) of the detector's band
+        from the onset, and from ``SPEC_S + LEAD_S[1]`` to ``LEAD_S[1]`` before it (the
+        background); NaN rows where the windows leave the recording.
+    """
+    t = np.asarray(tau_s, dtype=float).ravel()
+    n_s = max(int(round(SPEC_S * fs_Hz)), 8)
+    gap, warm = int(round(LEAD_S[1] * fs_Hz)), int(round(warm_s * fs_Hz))
+    nfft = 4 * n_s
+    n0 = np.floor(t * fs_Hz).astype(np.int64)
+    ok = (n0 - n_s - gap - warm >= 0) & (n0 + n_s <= n_samples)
+    P_on = np.full((t.size, nfft // 2 + 1), np.nan)
+    P_bg = P_on.copy()
+    if ok.any():
+        seg = np.stack(
+            [np.asarray(read(a - n_s - gap - warm, a + n_s), dtype=np.float64) for a in n0[ok]]
+        )
+        y = signal.sosfilt(sos, seg.reshape(ok.sum(), -1), axis=-1)[:, warm:]
+        w = np.hanning(n_s)
+        P_bg[ok] = np.abs(np.fft.rfft(y[:, :n_s] * w, nfft, axis=-1)) ** 2
+        P_on[ok] = np.abs(np.fft.rfft(y[:, n_s + gap :] * w, nfft, axis=-1)) ** 2
+    return P_on, P_bg
+
+
+def mode_reference(P_on: np.ndarray, P_bg: np.ndarray, ref: np.ndarray) -> tuple | None:
+    """The recording's modes: ``(mask, f_ref)``, the frequency bins that hold
+    ``MODE_SHARE`` of the reference impacts' median excess spectrum and the median share
+    of their own excess energy in them (None with fewer than ``MIN_REF`` references).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> P_bg = np.full((4, 8), 1e-3)
+    >>> P_on = P_bg.copy(); P_on[:3, 2] = 1.0; P_on[3] = 1.0  # three rings at bin 2, noise
+    >>> mask, f_ref = mode_reference(P_on, P_bg, np.array([True, True, True, False]))
+    >>> np.flatnonzero(mask).tolist(), round(f_ref, 3)
+    ([2], 1.0)
+    """
+    ex = np.maximum(P_on - P_bg, 0.0)
+    tot = ex.sum(axis=1)
+    r = np.asarray(ref, dtype=bool) & (tot > 0) & np.isfinite(tot)
+    if r.sum() < MIN_REF:
+        return None
+    R = np.median(ex[r] / tot[r, None], axis=0)
+    order = np.argsort(R)[::-1]
+    cum = np.cumsum(R[order]) / max(R.sum(), 1e-300)
+    mask = np.zeros(R.size, dtype=bool)
+    mask[order[: int(np.searchsorted(cum, MODE_SHARE)) + 1]] = True
+    f_ref = float(np.median(ex[r][:, mask].sum(axis=1) / tot[r]))
+    return mask, f_ref
+
+
+def off_modes(P_on: np.ndarray, P_bg: np.ndarray, modes: tuple | None) -> np.ndarray:
+    """Detections whose sound is not at the recording's modes (a noise burst, speech).
+
+    The share ``f`` of a detection's excess energy (its spectrum less the background's)
+    in the modes' bins is compared with two hypotheses: an impact of this recording
+    (``f_ref``) and a broadband sound (the share of the bins the modes cover, ``c``). A
+    detection is flagged where ``f`` lies below their geometric mean ``sqrt(c f_ref)``
+    (nearer the broadband sound's, in log) and its excess energy is at least
+    ``SPEC_EXCESS_DB`` above the background's (a spectrum measured above the noise).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> P_bg = np.full((5, 8), 1e-3)
+    >>> P_on = P_bg.copy(); P_on[:4, 2] = 1.0; P_on[4] = 1.0  # four rings at bin 2, noise
+    >>> modes = mode_reference(P_on, P_bg, np.array([True, True, True, False, False]))
+    >>> off_modes(P_on, P_bg, modes).tolist()
+    [False, False, False, False, True]
+    """
+    n = P_on.shape[0]
+    if modes is None:
+        return np.zeros(n, dtype=bool)
+    mask, f_ref = modes
+    ex = np.maximum(P_on - P_bg, 0.0)
+    tot = ex.sum(axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        f = ex[:, mask].sum(axis=1) / tot
+        loud = tot >= P_bg.sum(axis=1) * 10 ** (SPEC_EXCESS_DB / 10)
+        return loud & (f < np.sqrt(mask.mean() * f_ref)) & np.isfinite(f)
+
+
 class RingChecked:
-    """A guided search (:class:`acoustics.guided.WindowSearch`) whose hits must ring down
-    like the recording's impacts: a hit :func:`no_ring` flags is not an impact (None).
+    """A guided search (:class:`acoustics.guided.WindowSearch`) whose hits must sound like
+    the recording's impacts: a hit :func:`no_ring` or :func:`off_modes` flags (the latter
+    not for a clipped hit) is not an impact (None).
 
     Parameters
     ----------
@@ -186,21 +299,37 @@ class RingChecked:
         ``ring(tau_s)`` -> ``(E_d, R, bg_r)`` (:func:`ring_energies` on the recording).
     q_ref : float
         The recording's ring fraction (:func:`ring_reference`).
+    spectra : callable, optional
+        ``spectra(tau_s)`` -> ``(P_on, P_bg)`` (:func:`mode_spectra` on the recording).
+    modes : tuple, optional
+        :func:`mode_reference` (None: the modes are not tested).
     """
 
-    def __init__(self, search: Callable, ring: Callable, q_ref: float):
+    def __init__(
+        self,
+        search: Callable,
+        ring: Callable,
+        q_ref: float,
+        spectra: Callable | None = None,
+        modes: tuple | None = None,
+    ):
         self._search, self._ring, self.q_ref = search, ring, float(q_ref)
-        self.n_no_ring = 0  # hits refused
+        self._spectra, self.modes = spectra, modes
+        self.n_refused = 0  # hits refused
 
     def __getattr__(self, name):
         return getattr(self._search, name)
 
     def __call__(self, lo_s: float, hi_s: float, prev_s: float) -> dict | None:
         hit = self._search(lo_s, hi_s, prev_s)
-        if hit is None or not self.q_ref > 0:
+        if hit is None:
             return hit
-        E_d, R, _ = self._ring(np.array([hit["tau_s"]]))
-        if no_ring(E_d, R, self.q_ref)[0]:
-            self.n_no_ring += 1
+        tau = np.array([hit["tau_s"]])
+        E_d, R, _ = self._ring(tau)
+        refuse = bool(no_ring(E_d, R, self.q_ref)[0])
+        if not refuse and self.modes is not None and not hit.get("clipped", False):
+            refuse = bool(off_modes(*self._spectra(tau), self.modes)[0])
+        if refuse:
+            self.n_refused += 1
             return None
         return hit

@@ -76,3 +76,39 @@ def test_click_where_the_drop_predicts_a_bounce_is_not_taken_for_one():
     seq = _sequences(tab)["tau_s"].to_numpy()
     assert match(seq, times)[:2] == (1.0, 1.0)
     assert match(seq, np.array([t_c]))[0] == 0.0
+
+
+def test_noise_burst_where_the_drop_predicts_a_bounce_is_not_taken_for_one():
+    # a broadband burst (5 ms, exponential envelope) where the flights predict the next
+    # bounce after the drop's last: it rings, but not at the plate's mode
+    _, times, amps = _drop(np.random.default_rng(5), T_s=3e-3, snr_dB=40.0)
+    t_b = times[-1] + 0.9 * (times[-1] - times[-2])
+    x, times, _ = _drop(np.random.default_rng(5), T_s=3e-3, snr_dB=40.0)
+    i0 = int(t_b * FS)
+    u = np.arange(int(5e-3 * FS)) / FS
+    x[i0 : i0 + u.size] += (
+        2 * amps[-1] * np.exp(-u / 1.25e-3) * np.random.default_rng(6).standard_normal(u.size)
+    )
+    tab, _ = analyse_signal(x, fs_Hz=FS)
+    seq = _sequences(tab)["tau_s"].to_numpy()
+    assert match(seq, times)[:2] == (1.0, 1.0)
+    assert match(seq, np.array([t_b]), tol_s=5e-3)[0] == 0.0
+
+
+def test_modes_of_the_reference_impacts_and_a_burst_off_them(rng):
+    t = np.arange(int(0.5 * FS)) / FS
+    x = rng.normal(0.0, 1e-4, t.size)
+    imp = [0.05 + 0.05 * k for k in range(5)]
+    for t0 in imp:
+        x += burst(t, t0, 0.1, f_Hz=2200.0, T_s=5e-3, phase=0.4)
+        x += burst(t, t0, 0.05, f_Hz=5300.0, T_s=3e-3, phase=1.3)
+    t_b = 0.4
+    i0 = int(t_b * FS)
+    x[i0 : i0 + 240] += 0.1 * np.exp(-np.arange(240) / 60) * rng.standard_normal(240)
+    sos = onset._highpass_sos(1000.0, FS)
+    P_on, P_bg = ringdown.mode_spectra(
+        lambda a, b: x[a:b], x.size, np.array([*imp, t_b]), fs_Hz=FS, sos=sos
+    )
+    modes = ringdown.mode_reference(P_on, P_bg, np.arange(6) < 5)
+    assert modes is not None and modes[0].mean() < 0.2  # two narrow lines
+    assert ringdown.off_modes(P_on, P_bg, modes).tolist() == [False] * 5 + [True]
