@@ -337,26 +337,20 @@ def _clicks(t, labels, snr_dB, clipped, det, read, n_samples) -> tuple[np.ndarra
     none = np.zeros(t.size, dtype=bool)
     if ref.sum() < ringdown.MIN_REF:
         return none, None
-    kw = {
-        "fs_Hz": det.fs_Hz,
-        "sos": det.sos,
-        "warm_s": max(0.02, 20.0 / det.st.highpass_Hz),  # the band filter's warm-up
-    }
+    warm_s = max(0.02, 20.0 / det.st.highpass_Hz)  # the band filter's warm-up (as the walk's)
 
-    def ring(tau_s):
-        return ringdown.ring_energies(read, n_samples, tau_s, **kw)
+    def measure(tau_s):
+        return ringdown.ring_energies(
+            read, n_samples, tau_s, fs_Hz=det.fs_Hz, sos=det.sos, warm_s=warm_s
+        )
 
-    def spectra(tau_s):
-        return ringdown.mode_spectra(read, n_samples, tau_s, **kw)
-
-    E_d, R, bg = ring(t)
-    q_ref = ringdown.ring_reference(E_d, R, bg, ref)
+    m = measure(t)
+    q_ref = ringdown.ring_reference(m["E_d"], m["R"], m["bg_r"], ref)
     if not q_ref > 0:
         return none, None
-    P_on, P_bg = spectra(t)
-    modes = ringdown.mode_reference(P_on, P_bg, ref & ~clipped)
-    flag = ringdown.no_ring(E_d, R, q_ref) | (ringdown.off_modes(P_on, P_bg, modes) & ~clipped)
-    return flag, (ring, q_ref, spectra, modes)
+    modes = ringdown.mode_reference(m["P_on"], m["P_bg"], ref & ~clipped)
+    off = ringdown.off_modes(m["P_on"], m["P_bg"], modes) & ~clipped
+    return ringdown.no_ring(m["E_d"], m["R"], q_ref) | off, (measure, q_ref, modes)
 
 
 def _with_clicks(lab: np.ndarray, click: np.ndarray, t: np.ndarray, t_new: list) -> np.ndarray:

@@ -48,7 +48,6 @@ __all__ = [
     "ring_energies",
     "ring_reference",
     "no_ring",
-    "mode_spectra",
     "mode_reference",
     "off_modes",
     "RingChecked",
@@ -73,8 +72,8 @@ def ring_energies(
     fs_Hz: float,
     sos: np.ndarray,
     warm_s: float = 0.02,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Direct and ring-down energies of each detection, and the background's in the ring.
+) -> dict:
+    """What each detection sounds like: its direct sound, ring-down and spectrum.
 
     Parameters
     ----------
@@ -93,11 +92,14 @@ def ring_energies(
 
     Returns
     -------
-    E_d, R, bg_r : ndarray, shape (n,)
-        The direct sound's energy less the background's (``E_d``), all the energy in the
-        ring-down window (``R``; module docstring; squared sample units) and the
-        background's energy over a window of that length (``B n_r``); NaN where the
-        windows leave the recording.
+    dict of ndarray
+        ``E_d``, ``R``, ``bg_r``, shape (n,): the direct sound's energy less the
+        background's, all the energy in the ring-down window (module docstring; squared
+        sample units) and the background's energy over a window of that length
+        (``B n_r``); ``P_on``, ``P_bg``, shape (n, n_bins): Hann-windowed power spectra
+        (zero-padded to 4 x ``SPEC_S``) of the ``SPEC_S`` from the onset and of as long
+        before ``LEAD_S[1]`` before it (the background). NaN where the windows leave the
+        recording.
 
     Examples
     --------
@@ -109,28 +111,37 @@ def ring_energies(
     >>> x[2400:7200] += np.sin(2 * np.pi * 3000 * u) * np.exp(-u / 3e-3)  # an impact
     >>> x[7800] += 1.0  # a click
     >>> sos = onset._highpass_sos(1000.0, fs)
-    >>> E_d, R, bg = ring_energies(lambda a, b: x[a:b], x.size, np.array([0.05, 7800 / fs]),
-    ...                            fs_Hz=fs, sos=sos)
-    >>> bool(R[0] / E_d[0] > 0.3), bool(R[1] / E_d[1] < 0.01)
+    >>> s = ring_energies(lambda a, b: x[a:b], x.size, np.array([0.05, 7800 / fs]),
+    ...                   fs_Hz=fs, sos=sos)
+    >>> q = s["R"] / s["E_d"]
+    >>> bool(q[0] > 0.3), bool(q[1] < 0.01)
     (True, True)
     """
     t = np.asarray(tau_s, dtype=float).ravel()
     ms = lambda v: int(round(v * fs_Hz))  # noqa: E731
-    warm, lead, lead_end = ms(warm_s), ms(LEAD_S[0]), ms(LEAD_S[1])
-    n_d, n_end = max(ms(DIRECT_S), 1), max(ms(RING_END_S), 2)
+    warm, lead_end = ms(warm_s), ms(LEAD_S[1])
+    n_d, n_end, n_s = max(ms(DIRECT_S), 1), max(ms(RING_END_S), 2), max(ms(SPEC_S), 8)
+    lead = max(ms(LEAD_S[0]), n_s + lead_end)  # samples read before the onset
+    after = max(n_end, n_s)
     n0 = np.floor(t * fs_Hz).astype(np.int64)
-    ok = (n0 - lead - warm >= 0) & (n0 + n_end <= n_samples)
-    E_d, R, bg = (np.full(t.size, np.nan) for _ in range(3))
+    ok = (n0 - lead - warm >= 0) & (n0 + after <= n_samples)
+    out = {k: np.full(t.size, np.nan) for k in ("E_d", "R", "bg_r")}
+    out["P_on"] = np.full((t.size, 2 * n_s + 1), np.nan)
+    out["P_bg"] = out["P_on"].copy()
     if not ok.any():
-        return E_d, R, bg
-    width = warm + lead + n_end
-    seg = np.stack([np.asarray(read(a - lead - warm, a + n_end), dtype=np.float64) for a in n0[ok]])
-    y2 = signal.sosfilt(sos, seg.reshape(-1, width), axis=-1)[:, warm:] ** 2
-    B = y2[:, : lead - lead_end].mean(axis=1)
-    E_d[ok] = y2[:, lead : lead + n_d].sum(axis=1) - B * n_d
-    R[ok] = y2[:, lead + n_d : lead + n_end].sum(axis=1)
-    bg[ok] = B * (n_end - n_d)
-    return E_d, R, bg
+        return out
+    seg = np.stack([np.asarray(read(a - lead - warm, a + after), dtype=np.float64) for a in n0[ok]])
+    y = signal.sosfilt(sos, seg.reshape(ok.sum(), -1), axis=-1)[:, warm:]
+    y2 = y**2
+    B = y2[:, lead - ms(LEAD_S[0]) : lead - lead_end].mean(axis=1)
+    out["E_d"][ok] = y2[:, lead : lead + n_d].sum(axis=1) - B * n_d
+    out["R"][ok] = y2[:, lead + n_d : lead + n_end].sum(axis=1)
+    out["bg_r"][ok] = B * (n_end - n_d)
+    w = np.hanning(n_s)
+    bg = y[:, lead - lead_end - n_s : lead - lead_end]
+    out["P_bg"][ok] = np.abs(np.fft.rfft(bg * w, 4 * n_s, axis=-1)) ** 2
+    out["P_on"][ok] = np.abs(np.fft.rfft(y[:, lead : lead + n_s] * w, 4 * n_s, axis=-1)) ** 2
+    return out
 
 
 def ring_reference(E_d: np.ndarray, R: np.ndarray, bg_r: np.ndarray, ref: np.ndarray) -> float:
@@ -158,7 +169,7 @@ def no_ring(E_d: np.ndarray, R: np.ndarray, q_ref: float) -> np.ndarray:
     Parameters
     ----------
     E_d, R : ndarray, shape (n,)
-        :func:`ring_energies`.
+        From :func:`ring_energies`.
     q_ref : float
         The recording's ring fraction (:func:`ring_reference`; NaN or <= 0: nothing is
         flagged).
@@ -182,48 +193,6 @@ def no_ring(E_d: np.ndarray, R: np.ndarray, q_ref: float) -> np.ndarray:
         return np.zeros(E_d.size, dtype=bool)
     with np.errstate(invalid="ignore"):
         return (E_d > 0) & (R < q_ref * E_d * 10 ** (-NO_RING_DB / 10))
-
-
-def mode_spectra(
-    read: Callable,
-    n_samples: int,
-    tau_s: np.ndarray,
-    *,
-    fs_Hz: float,
-    sos: np.ndarray,
-    warm_s: float = 0.02,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Power spectra of the ``SPEC_S`` after each onset and of as long before it.
-
-    Parameters
-    ----------
-    read, n_samples, tau_s, fs_Hz, sos, warm_s
-        As :func:`ring_energies`.
-
-    Returns
-    -------
-    P_on, P_bg : ndarray, shape (n, n_bins)
-        Hann-windowed power spectra (zero-padded to 4 x ``SPEC_S``) of the detector's band
-        from the onset, and from ``SPEC_S + LEAD_S[1]`` to ``LEAD_S[1]`` before it (the
-        background); NaN rows where the windows leave the recording.
-    """
-    t = np.asarray(tau_s, dtype=float).ravel()
-    n_s = max(int(round(SPEC_S * fs_Hz)), 8)
-    gap, warm = int(round(LEAD_S[1] * fs_Hz)), int(round(warm_s * fs_Hz))
-    nfft = 4 * n_s
-    n0 = np.floor(t * fs_Hz).astype(np.int64)
-    ok = (n0 - n_s - gap - warm >= 0) & (n0 + n_s <= n_samples)
-    P_on = np.full((t.size, nfft // 2 + 1), np.nan)
-    P_bg = P_on.copy()
-    if ok.any():
-        seg = np.stack(
-            [np.asarray(read(a - n_s - gap - warm, a + n_s), dtype=np.float64) for a in n0[ok]]
-        )
-        y = signal.sosfilt(sos, seg.reshape(ok.sum(), -1), axis=-1)[:, warm:]
-        w = np.hanning(n_s)
-        P_bg[ok] = np.abs(np.fft.rfft(y[:, :n_s] * w, nfft, axis=-1)) ** 2
-        P_on[ok] = np.abs(np.fft.rfft(y[:, n_s + gap :] * w, nfft, axis=-1)) ** 2
-    return P_on, P_bg
 
 
 def mode_reference(P_on: np.ndarray, P_bg: np.ndarray, ref: np.ndarray) -> tuple | None:
@@ -295,26 +264,17 @@ class RingChecked:
     search : callable
         ``search(lo_s, hi_s, prev_s)`` -> dict with ``tau_s`` or None; its other
         attributes are read through.
-    ring : callable
-        ``ring(tau_s)`` -> ``(E_d, R, bg_r)`` (:func:`ring_energies` on the recording).
+    measure : callable
+        ``measure(tau_s)`` -> :func:`ring_energies` on the recording.
     q_ref : float
         The recording's ring fraction (:func:`ring_reference`).
-    spectra : callable, optional
-        ``spectra(tau_s)`` -> ``(P_on, P_bg)`` (:func:`mode_spectra` on the recording).
-    modes : tuple, optional
+    modes : tuple or None
         :func:`mode_reference` (None: the modes are not tested).
     """
 
-    def __init__(
-        self,
-        search: Callable,
-        ring: Callable,
-        q_ref: float,
-        spectra: Callable | None = None,
-        modes: tuple | None = None,
-    ):
-        self._search, self._ring, self.q_ref = search, ring, float(q_ref)
-        self._spectra, self.modes = spectra, modes
+    def __init__(self, search: Callable, measure: Callable, q_ref: float, modes: tuple | None):
+        self._search, self._measure = search, measure
+        self.q_ref, self.modes = float(q_ref), modes
         self.n_refused = 0  # hits refused
 
     def __getattr__(self, name):
@@ -324,11 +284,10 @@ class RingChecked:
         hit = self._search(lo_s, hi_s, prev_s)
         if hit is None:
             return hit
-        tau = np.array([hit["tau_s"]])
-        E_d, R, _ = self._ring(tau)
-        refuse = bool(no_ring(E_d, R, self.q_ref)[0])
-        if not refuse and self.modes is not None and not hit.get("clipped", False):
-            refuse = bool(off_modes(*self._spectra(tau), self.modes)[0])
+        m = self._measure(np.array([hit["tau_s"]]))
+        refuse = bool(no_ring(m["E_d"], m["R"], self.q_ref)[0])
+        if not refuse and not hit.get("clipped", False):
+            refuse = bool(off_modes(m["P_on"], m["P_bg"], self.modes)[0])
         if refuse:
             self.n_refused += 1
             return None

@@ -14,7 +14,8 @@ from acoustics.pipeline import analyse_signal
 
 def _energies(x, tau_s):
     sos = onset._highpass_sos(1000.0, FS)
-    return ringdown.ring_energies(lambda a, b: x[a:b], x.size, np.asarray(tau_s), fs_Hz=FS, sos=sos)
+    m = ringdown.ring_energies(lambda a, b: x[a:b], x.size, np.asarray(tau_s), fs_Hz=FS, sos=sos)
+    return m["E_d"], m["R"], m["bg_r"]
 
 
 def test_click_has_no_ring_down_an_impact_has_one(rng):
@@ -106,9 +107,10 @@ def test_modes_of_the_reference_impacts_and_a_burst_off_them(rng):
     i0 = int(t_b * FS)
     x[i0 : i0 + 240] += 0.1 * np.exp(-np.arange(240) / 60) * rng.standard_normal(240)
     sos = onset._highpass_sos(1000.0, FS)
-    P_on, P_bg = ringdown.mode_spectra(
+    m = ringdown.ring_energies(
         lambda a, b: x[a:b], x.size, np.array([*imp, t_b]), fs_Hz=FS, sos=sos
     )
+    P_on, P_bg = m["P_on"], m["P_bg"]
     modes = ringdown.mode_reference(P_on, P_bg, np.arange(6) < 5)
     assert modes is not None and modes[0].mean() < 0.2  # two narrow lines
     assert ringdown.off_modes(P_on, P_bg, modes).tolist() == [False] * 5 + [True]
