@@ -1,16 +1,16 @@
-"""Does a detection ring down like the recording's impacts? (a click does not)
+"""Does a detection sound like the recording's impacts? (a click, a noise burst do not)
 
 An impact sets the plate (or the floor, the ball) ringing in its modes: after the first
-millisecond of a bounce its sound goes on, decaying over the modes' decay times, which are
-properties of the plate and so the same for every impact of one recording. A click (an
-electrical pop, a tap of a cable, a mouse button) is a pulse of a fraction of a millisecond
-and then nothing, or only the room's diffuse tail, far below it. So the share of a
-detection's energy that comes *after* its first millisecond tells the two apart, measured
-against the same share in the recording's own impacts rather than against a fixed number.
+millisecond of a bounce its sound goes on, decaying over the modes' decay times, at the
+modes' frequencies, both properties of the plate and so the same for every impact of one
+recording. A click (an electrical pop, a tap of a cable, a mouse button) is a pulse of a
+fraction of a millisecond and then nothing, or only the room's diffuse tail, far below
+it; a noise burst (handling, a rustle) or speech rings, but not at the plate's modes.
+Both are measured against the recording's own impacts, not against fixed numbers.
 
-Per detection at onset ``tau`` (the detector's band, ``sos``; the background power ``B``
-per sample from ``LEAD_S`` before the onset, the previous impacts' ring-down plus the
-noise):
+Ring-down. Per detection at onset ``tau`` (the detector's band, ``sos``; the background
+power ``B`` per sample from ``LEAD_S`` before the onset, the previous impacts' ring-down
+plus the noise):
 
     E_d = sum over [tau, tau + DIRECT_S) of y^2 - B n_d      (the direct sound, less the background)
     R = sum over [tau + DIRECT_S, tau + RING_END_S) of y^2   (all that is heard in the ring-down)
@@ -26,11 +26,25 @@ everything recorded in its ring-down window, background included, is ``NO_RING_D
 strong. The background can only add to ``R`` (whatever it does after the onset: the
 previous ring-down decays, the noise goes on), so a faint impact inside a loud
 ring-down is never flagged for want of a ring, and the test needs no estimate of the
-background after the onset. Measured on the stress generator's first-pass detections
-(80 files, benchmarks/REPORT.md "Issue 9, round 5"): flagged 81 of its clicks and 2
-detections inside speech-like chirps, none of the 4585 impacts in tracked drops; on the
-three shared real recordings no reference bounce comes within 5.5 dB of the share of
-ring-down its recording's impacts have.
+background after the onset.
+
+Modes. The power spectrum of the ``SPEC_S`` (4 ms) from the onset less that of as long
+before it is the detection's excess spectrum; the reference impacts' median (normalised)
+excess spectrum defines the modes' bins, the fewest holding ``MODE_SHARE`` (80 %) of it,
+and ``f_ref``, the median share of the references' own excess energy in those bins. A
+detection whose excess is ``SPEC_EXCESS_DB`` above the background's and whose share ``f``
+is nearer (in log) to a broadband sound's, the share ``c`` of the bins the modes cover,
+than to ``f_ref`` (``f < sqrt(c f_ref)``) is not at the modes (:func:`off_modes`).
+Clipped detections are not tested (clipping spreads an impact's energy over harmonics).
+
+Measured (benchmarks/REPORT.md, "Issue 9, round 5: clicks and bursts"), on the first-pass
+detections of the stress generator's kept sets (seeds 1 and 2, 80 files): flagged 82 of
+149 clicks, 87 of 112 noise bursts, 2 of 90 detections inside speech-like chirps, and 4 of
+5018 impacts (three in one file, two modes at 4.4 and 9.1 kHz, found again by the guided
+walk); the lowest ring-down of an impact was 10.6 dB below its recording's. On the three
+shared real recordings, none of their 171 first-pass reference bounces is flagged (the
+lowest ring-down 5.5 dB below its recording's; the lowest mode share 0.39 where the
+threshold is 0.33, in ``eepsmedia_pingpong``).
 
 References
 ----------
@@ -43,6 +57,8 @@ from collections.abc import Callable
 
 import numpy as np
 from scipy import signal
+
+from acoustics.characteristic import sos_filter
 
 __all__ = [
     "ring_energies",
@@ -131,7 +147,10 @@ def ring_energies(
     if not ok.any():
         return out
     seg = np.stack([np.asarray(read(a - lead - warm, a + after), dtype=np.float64) for a in n0[ok]])
-    y = signal.sosfilt(sos, seg.reshape(ok.sum(), -1), axis=-1)[:, warm:]
+    if seg.shape[0] == 1:  # a guided hit: without scipy's per-call cost (the same values)
+        y = sos_filter(seg[0], sos)[None, warm:]
+    else:
+        y = signal.sosfilt(sos, seg, axis=-1)[:, warm:]
     y2 = y**2
     B = y2[:, lead - ms(LEAD_S[0]) : lead - lead_end].mean(axis=1)
     out["E_d"][ok] = y2[:, lead : lead + n_d].sum(axis=1) - B * n_d
