@@ -263,6 +263,9 @@ def walk_chains(
         detected again where the waveform leaves the clip, and that later detection may
         lie nearer the predicted time. (Not any earlier detection, as the tracker's
         first-arrival rule: a click a few ms before an impact would replace it.)
+        ``amplitude`` given, the walk back from a chain's start takes only detections at
+        least ``FIRST_ARRIVAL_FRAC`` as loud as its first member (earlier bounces are
+        faster, so louder).
 
     Returns
     -------
@@ -291,7 +294,7 @@ def walk_chains(
         rest = [int(j) for j in m[3:]]
         rest_a = np.asarray(rest, dtype=np.int64)
         used[m[:3]] = True
-        _walk_back(t, used, members, [t[j] for j in m])
+        _walk_back(t, used, members, [t[j] for j in m], amplitude)
         if hasattr(search, "begin_chain"):
             search.begin_chain(np.sort([c[0] for c in members] + [t[j] for j in rest]))
         times = [c[0] for c in members]  # the members and the unheard bounces between them
@@ -456,11 +459,13 @@ def _unheard(t_last: float, flight: float, eps_hat: float, t_next: float) -> lis
     return out
 
 
-def _walk_back(t, used, members: list, chain_t: list) -> None:
+def _walk_back(t, used, members: list, chain_t: list, a=None) -> None:
     """Prepend the first-pass detections where the chain predicts its earlier impacts.
 
     The prediction is that of :func:`_predict` on the time-reversed chain (flights grow
-    by 1/eps going back); only detections are taken (the earlier impacts are the louder).
+    by 1/eps going back); only detections are taken (the earlier impacts are the louder:
+    with amplitudes ``a``, only one at least ``FIRST_ARRIVAL_FRAC`` as loud as the
+    chain's first member).
     """
     back = [-v for v in reversed(chain_t)]
     while True:
@@ -468,7 +473,9 @@ def _walk_back(t, used, members: list, chain_t: list) -> None:
         if pr is None:
             return
         tp, half = -pr[0], pr[1]
-        j = _next_member(t, used, tp, half)
+        first = members[0][1][1]
+        quiet = used if a is None else used | (a < FIRST_ARRIVAL_FRAC * a[first])
+        j = _next_member(t, quiet, tp, half)
         if j is None:
             return
         used[j] = True

@@ -262,6 +262,20 @@ def test_walk_stops_below_resolution_and_at_nothing():
         assert lo < 0.542 + sum(f * 0.9**q for q in range(k + 1)) < hi
 
 
+def test_walk_back_takes_no_quiet_detection_for_an_earlier_louder_bounce():
+    # a drop's chain (flights 0.2, 0.18, 0.162, 0.1458 s) and a detection where its flights
+    # predict the bounce before the first: going back, bounces are louder (V grows)
+    chain = 0.1 + 0.2 / 0.9 + np.concatenate([[0.0], np.cumsum(0.2 * 0.9 ** np.arange(4))])
+    t = np.concatenate([[0.1], chain])
+    lab = np.array([1, 0, 0, 0, 0, 0])
+    a_chain = np.geomspace(1.0, 0.7, chain.size)
+    for a0, taken in ((1.2, True), (0.6, True), (0.05, False)):
+        out, _ = guided.walk_chains(
+            t, lab, None, resolve_s=2.5e-3, amplitude=np.r_[a0, a_chain], clipped=np.zeros(6, bool)
+        )
+        assert (out[0] == out[1]) == taken, a0
+
+
 def test_walk_searches_across_an_unheard_bounce():
     # a drop of eps 0.9 whose bounce 5 is not heard: the test finds bounce 6 in the
     # window one unheard bounce on, and the walk goes on from there
