@@ -62,7 +62,7 @@ DOUBLE_COLUMNS = ("double", "double_gap_s")  # only where the double-contact tes
 
 _ERROR_OPTS = (
     *("error_method", "n_shift", "n_boot", "interp", "seed", "faint_onset_error"),
-    *("faint_repick_error", "precursor_error"),
+    *("faint_repick_error", "precursor_error", "lobe_error"),
 )
 _GUIDED_ERROR_OPTS = ("faint_onset_error", "faint_repick_error")  # the guided pass's own
 _SEQUENCE_OPTS = (
@@ -416,6 +416,10 @@ def _guided_errors(new, t_first, det, read, n_samples, method, err_opts) -> pd.D
     hi = np.minimum(n_samples, np.ceil((tau + GUIDED_ERR_AFTER_S) * fs)).astype(np.int64)
     k = np.searchsorted(every, tau) - 1  # the previous pick, of either pass
     before = np.where(k >= 0, every[np.maximum(k, 0)], np.nan)
+    # not the lobe-choice term: a guided pick's lobe is chosen by the guided search's own
+    # sample-level stage, which faint_repick_error re-makes (measured: with the term the
+    # faint picks of mth337_atomic_trampoline.wav make the propagated pick error of eps
+    # exceed its whole scatter; benchmarks/REPORT.md, "Issue 10: the lobe-choice term")
     return uncertainty.with_pick_uncertainty_read(
         new.reset_index(drop=True),
         read,
@@ -425,7 +429,7 @@ def _guided_errors(new, t_first, det, read, n_samples, method, err_opts) -> pd.D
         method=method,
         settings=det.st,
         pre_ring=refine.PRE_RING_GUIDED,
-        **err_opts,
+        **{**err_opts, "lobe_error": False},
     )
 
 
@@ -577,6 +581,8 @@ def _error_summary(err_opts: dict) -> dict:
             out[name] = True
     if err_opts.get("precursor_error", False):
         out["precursor_error"] = True
+    if err_opts.get("lobe_error", uncertainty.LOBE_ERROR):
+        out["lobe_error"] = True
     return out
 
 

@@ -81,8 +81,42 @@ How (one stage after detection, applied to any pick, purely local):
    ε's error, propagated as independent, is then over-stated (benchmarks/REPORT.md,
    "Issue 10, round 2").
 
-All parts use only the samples within a few ms of the pick (and, for 5, the median of
-the recording): a faint impact (low local SNR, in a loud ring-down) gets a larger error
+6. **Lobe choice** (``lobe_error=True``, off by default; enters through :func:`with_shape_bias`):
+   which lobe of the onset the sub-sample picker takes as the first is decided by its
+   first-lobe rule inside a fit window that starts at the sample-level pick (the first
+   sample above ``refine.PRE_RING`` of the window's peak). A soft onset whose first lobe
+   sits near that share is taken on some impacts and skipped on others: the pick is then
+   a whole lobe (100-300 µs) late, and the terms above, which re-pick from the refined
+   pick's own sample, cannot see it (the earlier lobe is outside their search). Measured
+   here: the pick re-made by the same picker with its window moved ``LOBE_BACK`` = half a
+   fit window earlier (its length kept), minus the pick re-made at its own sample (both on
+   the window as recorded). That disagreement is a constant for a recording whose impacts
+   all take the same lobe (a shifted window sees the same lobes), so its recording median
+   is removed as for the half-height crossing; what is left, ``r_lobe``, is this impact's
+   lobe choice departing from the recording's usual one, and its square counts in full
+   as the pick's variance (the two definitions are the same rule on the same samples, so
+   the disagreement is not split between two independent errors: where the pick is a
+   lobe late against the recording's usual lobe, ``r_lobe`` is that lobe). Distribution
+   assumed: the true reference point is the recording's usual lobe and this pick's
+   departure from it is at most the measured one, so ``|r_lobe|`` is taken as one
+   standard uncertainty (a two-point ambiguity counted at its full spacing). Why it should
+   be calibrated: the slips the calibration shows (benchmarks/REPORT.md, "Issues 9/10:
+   timing on the stress set") are picks whose first lobe the window's start decides, the
+   moved window is the same decision made from an earlier start, and nothing in the term
+   is fitted to a scene (the window and the rule are the picker's own; one shift of half
+   its window). Off by default: measured on the stress set's first pass, τ RMS z 4.64 ->
+   3.37, while the sample scenes' counts in target do not change (benchmarks/REPORT.md,
+   "Issue 10: the lobe-choice term"). What it does not see: a recording whose
+   impacts are split between lobes evenly and whose moved window changes none of them
+   (each pick's first lobe stays above the share in its own window), and slips that the
+   window's start does not cause (the noise; the guided search's sample-level stage:
+   :mod:`acoustics.pipeline` measures the term on the first pass's picks only, the
+   guided picks' lobe being their search's choice, re-made by ``faint_repick_error``).
+   Whether it is calibrated is measured (``benchmarks/bench_calibration.py
+   --lobe-error``, ``tests/test_uncertainty.py``).
+
+All parts use only the samples within a few ms of the pick (and, for 5 and 6, the median
+of the recording): a faint impact (low local SNR, in a loud ring-down) gets a larger error
 without anything being tuned for it.
 
 Why it should be calibrated: the parts are the ways the pick of a given onset
@@ -134,6 +168,11 @@ SIMEX_GAIN = 1.0
 BLOCK_S = 2.5e-4  # bootstrap block: a quarter period of a 1 kHz component (the high-pass)
 _PICKERS = {"aic": 0, "threshold": 1}
 PRECURSOR_PFA = 1e-3  # false-alarm probability of the precursor test per pick
+# The lobe-choice definition (step 6): the sub-sample picker's window moved this many
+# fit windows earlier (its length kept, so it still ends after the pick): the pick as a
+# sample-level change point half a window earlier would have made it
+LOBE_BACK = 0.5
+LOBE_ERROR = False  # the lobe-choice term's default (analyse option lobe_error): off, REPORT
 
 
 @numba.njit(cache=True)
@@ -379,6 +418,38 @@ def _gather_windows(x, starts, out):
             k = starts[j] + i
             if 0 <= k < n:
                 out[j, i] = x[k]
+
+
+@numba.njit(cache=True)
+def _lobe_kernel(Y, X, na, prev, floor, clip, meth, w_post, k_pre, p, lpc_len, pre_ring, back, out):
+    """``out[j]``: the pick of window j (onset sample ``na``) as recorded, re-made by the
+    sub-sample picker with its window moved ``back`` samples earlier, minus the pick
+    re-made at ``na``; NaN where either found no rise."""
+    ons = np.array([na, na - back], dtype=np.int64)  # the pick's own window, moved
+    pv = np.empty(2, dtype=np.int64)
+    fl = np.empty(2)
+    t, e, amp = np.empty(2), np.empty(2), np.empty(2)
+    f = np.empty(2, dtype=np.int64)
+    for j in range(Y.shape[0]):
+        pv[:] = prev[j]
+        fl[:] = floor[j]
+        onset._refine_kernel(
+            Y[j], X[j], ons, pv, fl, clip[j], meth, w_post, k_pre, p, lpc_len, t, e, amp, f,
+            pre_ring,
+        )  # fmt: skip
+        out[j] = t[1] - t[0]
+        for k in range(2):
+            if (f[k] & 4) != 0 and t[k] == ons[k] and e[k] == k_pre:
+                out[j] = np.nan  # no rise found (the picker's start, its error k_pre)
+
+
+def _lobe_disagreement(Y, Xr, lead, geo) -> np.ndarray:
+    """The lobe-choice definition minus the pick, per window (samples): the pick re-made
+    with the picker's window :data:`LOBE_BACK` fit windows earlier, less the re-pick at
+    the pick's own sample (module docstring, step 6)."""
+    out = np.empty(Y.shape[0])
+    _lobe_kernel(Y, Xr, lead, *geo, int(round(LOBE_BACK * geo[4])), out)
+    return out
 
 
 @numba.njit(cache=True)
@@ -645,6 +716,7 @@ def pick_uncertainty(
     seed: int = 0,
     origin: int = 0,
     precursor_error: bool = False,
+    lobe_error: bool = LOBE_ERROR,
 ) -> pd.DataFrame:
     """1-sigma timing error of each pick, measured on the signal around it.
 
@@ -690,6 +762,9 @@ def pick_uncertainty(
     precursor_error : bool
         Also measure the AIC change point where a precursor precedes the fitted onset
         (module docstring, step 5; default False: measured to over-state a real recording).
+    lobe_error : bool
+        Also measure the lobe-choice definition, for :func:`with_shape_bias` (module
+        docstring, step 6; default :data:`LOBE_ERROR`).
 
     Returns
     -------
@@ -702,7 +777,9 @@ def pick_uncertainty(
         crossing minus the pick, for :func:`with_shape_bias`), ``tau_alt_aic_s`` (the AIC
         change point minus the pick where a precursor is detected, else NaN; all NaN
         without ``precursor_error``), ``tau_alt_aic_res_s`` (that change point's
-        one-sample resolution, 1 / (fs sqrt 12)).
+        one-sample resolution, 1 / (fs sqrt 12)), ``tau_alt_lobe_s`` (the pick re-made with
+        the picker's window half a fit window earlier, minus the pick; NaN without
+        ``lobe_error``).
 
     Raises
     ------
@@ -739,6 +816,7 @@ def pick_uncertainty(
         interp=interp,
         seed=seed,
         precursor_error=bool(precursor_error),
+        lobe_error=bool(lobe_error),
     )
     return pd.DataFrame(
         _pick_errors(x, float(fs_Hz), tau, st, noise_power, clipped, before_s, origin, opts)
@@ -746,7 +824,7 @@ def pick_uncertainty(
 
 
 # other onset definitions minus the pick (s): the half-height crossing of the first extremum
-ALT_COLUMNS = ("tau_alt_half_s", "tau_alt_aic_s")
+ALT_COLUMNS = ("tau_alt_half_s", "tau_alt_aic_s", "tau_alt_lobe_s")
 _ALT_EXTRA = ("tau_alt_aic_res_s",)  # the AIC pick's resolution (s)
 _COLUMNS = (
     "tau_err_s",
@@ -928,6 +1006,10 @@ def _window_errors(Xw, fs, tau, na_abs, prev_abs, origins, st, noise_power, clip
         ),
         # the AIC index's resolution: a uniform error over one sample
         "tau_alt_aic_res_s": np.full(m, 1.0 / (fs * np.sqrt(12.0))),
+        # the lobe-choice definition (the picker's window moved earlier) minus the pick
+        "tau_alt_lobe_s": _lobe_disagreement(Y, Xr, lead, geo) / fs
+        if opts.get("lobe_error")
+        else np.full(m, np.nan),
     }
 
 
@@ -980,16 +1062,16 @@ def _error_options(method: str, error_opts: dict) -> dict:
         "interp": "auto",
         "seed": 0,
         "precursor_error": False,
+        "lobe_error": LOBE_ERROR,
     }
     bad = sorted(set(error_opts) - set(opts))
     if bad:
         raise ParameterError(f"unknown error option(s) {bad}; known: {sorted(opts)}")
     opts.update(error_opts)
     _check(method, opts["error_method"], opts["n_shift"], opts["n_boot"], opts["interp"])
-    if not isinstance(opts["precursor_error"], (bool, np.bool_)):
-        raise ParameterError(
-            f"precursor_error must be True or False, got {opts['precursor_error']!r}"
-        )
+    for name in ("precursor_error", "lobe_error"):
+        if not isinstance(opts[name], (bool, np.bool_)):
+            raise ParameterError(f"{name} must be True or False, got {opts[name]!r}")
     return {"method": method, **opts}
 
 
@@ -1106,6 +1188,10 @@ def with_shape_bias(impacts: pd.DataFrame) -> pd.DataFrame:
     onset, NaN elsewhere) its disagreement ``r_aic`` about its median counts in full,
     less the AIC's one-sample resolution ``tau_alt_aic_res_s``: the larger of ``r^2 / 2``
     and ``r_aic^2 - res^2`` is the per-impact bias variance (module docstring, step 5).
+    With the column ``tau_alt_lobe_s`` (``lobe_error``: the pick re-made with the
+    picker's window half a fit window earlier, minus the pick) its disagreement about its
+    median, ``r_lobe``, counts in full too: the variance is the largest of the three
+    (module docstring, step 6).
     It catches outliers (an onset the fit models badly, a cycle slip of one definition at
     low SNR) and leaves an error that already explains the disagreement alone.
     Without the column (method ``"xcorr"``) ``tau_err_s`` is unchanged; the column is
@@ -1142,12 +1228,14 @@ def with_shape_bias(impacts: pd.DataFrame) -> pd.DataFrame:
             r = d - np.nanmedian(d) if np.isfinite(d).any() else d
         return np.where(np.isfinite(r), r, 0.0)
 
-    r_half, r_aic = dev(ALT_COLUMNS[0]), dev(ALT_COLUMNS[1])
+    r_half, r_aic, r_lobe = (dev(c) for c in ALT_COLUMNS)
     q2 = impacts[_ALT_EXTRA[0]].to_numpy(float) ** 2 if _ALT_EXTRA[0] in impacts else 0.0
     # the half-height crossing: an error of its own as large as the pick's (r^2 / 2); the
     # AIC change point, where a precursor precedes the fitted onset, is at the arrival:
-    # its disagreement, less its one-sample resolution, is the pick's own error
-    b2 = np.maximum(0.5 * r_half**2, r_aic**2 - q2)
+    # its disagreement, less its one-sample resolution, is the pick's own error; the
+    # lobe-choice definition departs from the recording's usual one only where this
+    # pick's lobe choice does (in full: it is made of the pick's own samples and rule)
+    b2 = np.maximum(np.maximum(0.5 * r_half**2, r_aic**2 - q2), r_lobe**2)
     bias = np.sqrt(np.maximum(b2 - err**2, 0.0))
     bias = np.where(np.isfinite(bias), bias, 0.0)
     out["tau_err_s"] = np.hypot(err, bias)

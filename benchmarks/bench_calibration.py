@@ -431,6 +431,11 @@ def main(argv=None):
         action="store_true",
         help="add the AIC precursor term (analyse option precursor_error, issue 10 round 2)",
     )
+    ap.add_argument(
+        "--lobe-error",
+        action="store_true",
+        help="add the first pass's lobe-choice term (analyse option lobe_error, issue 10)",
+    )
     args = ap.parse_args(argv)
     args.error_opts = {
         "error_method": args.error_method,
@@ -443,6 +448,8 @@ def main(argv=None):
         args.error_opts["faint_repick_error"] = True
     if args.precursor_error:
         args.error_opts["precursor_error"] = True
+    if args.lobe_error:
+        args.error_opts["lobe_error"] = True
     if args.speed:
         run_speed()
         return None

@@ -123,6 +123,11 @@ def main(argv=None) -> int:
         action="store_true",
         help="also time analyse with the option faint_repick_error (each file twice)",
     )
+    ap.add_argument(
+        "--lobe-error",
+        action="store_true",
+        help="also time analyse with the option lobe_error (each file twice)",
+    )
     a = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         files = write_files(Path(tmp))
@@ -135,6 +140,8 @@ def main(argv=None) -> int:
         runs = [("", {})]
         if a.faint_repick_error:
             runs.append((" +repick", {"faint_repick_error": True}))
+        if a.lobe_error:
+            runs.append((" +lobe", {"lobe_error": True}))
         for name, path in files.items():
             for tag, opts in runs:
                 r = time_file(path, a.repeats, **opts)

@@ -211,6 +211,21 @@ def contact_train(rng, *, force, Tc_s, f_Hz, T_s, amp, phase, fs_Hz=96000.0, n=3
     return x, tau
 
 
+def soft_onset_train(rng, *, amp=(0.3, 1.0), snr_dB=45.0):
+    """The stress set's soft onset (stress_001025): a 160 us half-sine contact driving a
+    384 Hz and a 2.5 kHz mode (amplitudes ``amp``), 30 impacts at 96 kHz."""
+    return contact_train(
+        rng,
+        force=lambda u: np.sin(np.pi * u),
+        Tc_s=1.6e-4,
+        f_Hz=(384.0, 2514.0),
+        T_s=(0.01, 0.01),
+        amp=amp,
+        phase=(1.0, 4.0),
+        snr_dB=snr_dB,
+    )
+
+
 def _picks_and_z(x, tau, fs_Hz):
     from acoustics.pipeline import detect_with_errors
 
@@ -231,15 +246,7 @@ def test_soft_onset_is_timed_at_its_first_lobe(rng):
     tau_err_s covers the scatter: RMS z in [0.7, 1.6] over 60 picks."""
     offs, zs = [], []
     for k in range(2):
-        x, tau = contact_train(
-            np.random.default_rng((7, k)),
-            force=lambda u: np.sin(np.pi * u),
-            Tc_s=1.6e-4,
-            f_Hz=(384.0, 2514.0),
-            T_s=(0.01, 0.01),
-            amp=(0.3, 1.0),
-            phase=(1.0, 4.0),
-        )
+        x, tau = soft_onset_train(np.random.default_rng((7, k)))
         off, z = _picks_and_z(x, tau, 96000.0)
         offs.append(off - np.median(off))
         zs.append(z)

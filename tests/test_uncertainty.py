@@ -115,6 +115,67 @@ def test_shape_bias_adds_only_the_unexplained_disagreement():
     np.testing.assert_allclose(out["tau_err_s"].iloc[4], np.sqrt(0.5) * 19.9e-6, rtol=1e-12)
 
 
+def _lobe_z(amp, snr_dB, lobe_error):
+    """Two trains of 30 soft onsets (a 160 µs half-sine contact driving a 384 Hz and a
+    2.5 kHz mode, test_onset's stress-set impact, at 96 kHz), picked with the error
+    stage and the recording-level shape bias; returns (pick - truth about the median,
+    z)."""
+    from test_onset import soft_onset_train
+
+    offs, errs = [], []
+    for k in range(2):
+        x, tau = soft_onset_train(np.random.default_rng((7, k)), amp=amp, snr_dB=snr_dB)
+        det = detect_with_errors(x, fs_Hz=96000.0, lobe_error=lobe_error)
+        det = uncertainty.with_shape_bias(det)
+        t = det["tau_s"].to_numpy()
+        j = np.abs(t[:, None] - tau[None, :]).argmin(axis=0)
+        off = t[j] - tau
+        offs.append(off - np.median(off))
+        errs.append(det["tau_err_s"].to_numpy()[j])
+    off, err = np.concatenate(offs), np.concatenate(errs)
+    return off, off / err
+
+
+def test_lobe_choice_covers_a_soft_onset_that_slips_a_lobe():
+    """The 384 Hz mode at 0.4 of the 2.5 kHz one puts the onset's first lobe near the
+    picker's first-lobe share, so at 35 dB the noise makes the pick skip it on some
+    impacts: 13 of the 60 picks a lobe (~130 µs) late, which the sub-sample and noise
+    terms do not see (RMS z 16.7, ±2σ 0.77). The lobe-choice definition (the picker's
+    window moved half a fit window earlier) disagrees with those picks beyond the
+    recording's usual disagreement: with it, measured ±1σ / ±2σ / RMS z 0.80 / 0.98 /
+    0.88; asserted ±2σ >= 0.9 (0.95 expected, binomial sigma 0.03) and RMS z in
+    [0.7, 1.4]. (On main, without the term, this test fails.)"""
+    off, z0 = _lobe_z((0.4, 1.0), 35.0, False)
+    assert np.sum(np.abs(off) > 50e-6) >= 5  # the slips this test is about
+    assert np.sqrt(np.mean(z0**2)) > 5.0
+    _, z = _lobe_z((0.4, 1.0), 35.0, True)
+    assert np.mean(np.abs(z) <= 2) >= 0.9
+    assert 0.7 <= np.sqrt(np.mean(z**2)) <= 1.4
+
+
+def test_lobe_choice_leaves_a_consistent_soft_onset_alone():
+    """At 0.3 of the 2.5 kHz mode every pick takes the same lobe (none more than 50 µs
+    from the median): the lobe-choice definition may sit elsewhere, but by about the same
+    amount on every impact, so almost nothing is added (measured: 1 of the 60 errors
+    changed, by 16 %; RMS z 1.018 both)."""
+    off, z0 = _lobe_z((0.3, 1.0), 35.0, False)
+    assert np.abs(off).max() < 50e-6
+    _, z = _lobe_z((0.3, 1.0), 35.0, True)
+    assert np.mean(z != z0) <= 0.05
+    assert np.sqrt(np.mean(z**2)) >= 0.97 * np.sqrt(np.mean(z0**2))
+
+
+def test_lobe_choice_column():
+    """``tau_alt_lobe_s`` is measured with ``lobe_error`` and NaN without (the default);
+    a sharp onset's lobe choice does not depend on where the window starts (0)."""
+    x, tau = click_train(np.random.default_rng(3), n=10)
+    on = uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=tau, lobe_error=True)
+    off = uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=tau)
+    assert np.isnan(off["tau_alt_lobe_s"]).all()
+    np.testing.assert_allclose(on["tau_alt_lobe_s"], 0.0, atol=1e-9)
+    pd.testing.assert_series_equal(on["tau_err_s"], off["tau_err_s"])
+
+
 def precursor_train(rng, *, n=40, noise=1e-4, gap_s=0.05):
     """Impacts whose weak first arrival (an 11 kHz oscillation at 5 % of the peak, from
     the true time) precedes the main lobe (the 3 kHz damped sinusoid) by a lag that
@@ -231,10 +292,11 @@ def test_bad_options_are_named(rng, kw, msg):
             uncertainty.pick_uncertainty(x, fs_Hz=FS, tau_s=tau, **kw)
 
 
-def test_precursor_error_must_be_a_bool(rng):
+@pytest.mark.parametrize("name", ["precursor_error", "lobe_error"])
+def test_error_switches_must_be_bools(rng, name):
     x, _ = click_train(rng, n=2)
-    with pytest.raises(ParameterError, match="precursor_error"):
-        analyse_signal(x, fs_Hz=FS, precursor_error="yes")
+    with pytest.raises(ParameterError, match=name):
+        analyse_signal(x, fs_Hz=FS, **{name: "yes"})
 
 
 def test_no_picks_is_an_empty_table():

@@ -54,6 +54,14 @@ class TimingErrors:
         (:func:`acoustics.uncertainty.pick_uncertainty`). Off by default: it halves the
         stress set's eps RMS z (3.31 -> 1.91) but makes eps too conservative on modal
         scenes and over-states a real trampoline recording.
+    lobe_error : bool
+        Add to the first pass's ``tau_err_s`` the lobe-choice term: where the pick re-made
+        with the picker's window half a fit window earlier departs from the pick by more
+        than on the recording's other impacts (a soft onset whose first lobe the window's
+        start decides: the pick a whole lobe late), that departure
+        (:func:`acoustics.uncertainty.with_shape_bias`). Off by default: on the stress set
+        it brings the first-pass picks' RMS z from 4.64 to 3.37 (pooled 4.85 to 4.09) but
+        leaves the sample scenes' counts in target as they were (tau 7/54, eps 23/54).
 
     Examples
     --------
@@ -66,6 +74,7 @@ class TimingErrors:
     faint_onset_error: bool = False
     faint_repick_error: bool = False
     precursor_error: bool = False
+    lobe_error: bool = False
 
     def check(self) -> None:
         """Raise ParameterError (naming the field) for a value out of range."""
@@ -75,14 +84,15 @@ class TimingErrors:
             raise ParameterError(f"n_boot: must be an integer, got {self.n_boot!r}")
         if not 2 <= self.n_boot <= 10_000:
             raise ParameterError(f"n_boot: must be in 2..10000, got {self.n_boot}")
-        for name in ("faint_onset_error", "faint_repick_error", "precursor_error"):
+        for name in ("faint_onset_error", "faint_repick_error", "precursor_error", "lobe_error"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise ParameterError(f"{name}: must be True or False, got {getattr(self, name)!r}")
 
     def options(self) -> dict:
         """The keyword options of :func:`acoustics.pipeline.analyse_recording`."""
         opts = {"error_method": self.error_method, "n_boot": self.n_boot}
-        for name in ("faint_onset_error", "faint_repick_error", "precursor_error"):
+        names = ("faint_onset_error", "faint_repick_error", "precursor_error", "lobe_error")
+        for name in names:
             if getattr(self, name):  # only when on: the settings of a default run are unchanged
                 opts[name] = True
         return opts

@@ -236,6 +236,12 @@ def register(sub):
         "fitted onset (off by default: over-states eps on modal fields and real recordings)",
     )
     d.add_argument(
+        "--lobe-error",
+        action="store_true",
+        help="add the lobe-choice term to the first pass's tau_err_s (the pick re-made with "
+        "its window half a fit window earlier; off by default: sample scenes not improved)",
+    )
+    d.add_argument(
         "--n-boot",
         type=int,
         default=40,
@@ -317,6 +323,7 @@ def _error_options(args) -> dict:
         faint_onset_error=args.faint_onset_error,
         faint_repick_error=args.faint_repick_error,
         precursor_error=args.precursor_error,
+        lobe_error=args.lobe_error,
     ).options()
 
 
