@@ -141,6 +141,11 @@ def main(argv=None) -> int:
         action="store_true",
         help="also time analyse with the option faint_repick_error (each file twice)",
     )
+    ap.add_argument(
+        "--lobe-error",
+        action="store_true",
+        help="also time analyse with the option lobe_error (each file twice)",
+    )
     a = ap.parse_args(argv)
     with tempfile.TemporaryDirectory() as tmp:
         files = write_files(Path(tmp))
@@ -158,6 +163,8 @@ def main(argv=None) -> int:
         runs = [("", base)]
         if a.faint_repick_error:
             runs.append((" +repick", {**base, "faint_repick_error": True}))
+        if a.lobe_error:
+            runs.append((" +lobe", {**base, "lobe_error": True}))
         for name, path in files.items():
             for tag, opts in runs:
                 r = time_file(path, a.repeats, **opts)
