@@ -120,12 +120,34 @@ all: the window of the bounce after it (``tau_i + dtau_i (eps + eps^2)``, twice 
 is searched, in the first pass's detections and by the test (``MAX_SKIP`` = 1 such
 bounce). A hit there needs ``SKIP_PFA`` x ``guided_pfa`` (the drop may have ended), must
 lie inside its window, and the flights it implies must shrink (eps < 1); the unheard
-bounce is placed where the flight ratio ``eps_hat`` puts it in the gap. The walk of a
-chain stops when the predicted flight is shorter than the detector resolves
-(``min_interval_s``) or when neither window holds anything and no later first-pass
-detection is in the tracker's chain. Detections that are not at a predicted time
-(clicks, speech, handling, bursts) are skipped: they never end a chain. Walking also
-joins the pieces of a drop that the tracker split at a missed impact.
+bounce is placed where the flight ratio ``eps_hat`` puts it in the gap.
+
+Where the walk would end there (neither window holds anything, no skip hit, no later
+first-pass detection in the tracker's chain), it goes on tentatively (:func:`_tentative`,
+a sequential test over a few predicted windows: track-before-detect). The window of the
+next bounce is searched for its best candidate however weak (:meth:`WindowSearch.best`:
+every test of the window without its threshold, the candidate of least false-alarm
+probability, and the window's own ``p_k``, Bonferroni over its tests); the bounce after
+it is predicted from that candidate and its window searched so, up to ``TBD_STEPS`` (3)
+windows. Each candidate must hold some evidence (``p_k < 1``), lie in its window (to the
+test's reach, 0.25 ms beyond it), be new, and shorten the flight (eps < 1). After window
+``k`` the candidates are kept if the tail probability of Fisher's ``-2 sum ln p_k``
+(chi^2 with ``2 k`` degrees of freedom for independent uniform p-values; the windows'
+are conservative) is at most ``TBD_PFA x guided_pfa / TBD_STEPS``: a chain end followed
+by background alone is continued falsely at most at ``TBD_PFA x guided_pfa`` (1e-3).
+Kept candidates are ``faint`` impacts with their own test's ``pfa`` (above
+``guided_pfa`` where a window alone did not suffice); a candidate at a first-pass
+detection is that detection. A weak bounce where the walk stopped (a window p of
+1e-3-0.3) with louder ones after it is so kept, with them. Measured on the stress sets
+(benchmarks/REPORT.md, "Issue 9: a tentative continuation at a chain's end"): misses at
+>= 10 dB 139 -> 119 (seed 1) and 164 -> 133 (seed 2); the real recordings unchanged.
+
+The walk of a chain stops when the predicted flight is shorter than the detector
+resolves (``min_interval_s``) or when neither window holds anything, no later
+first-pass detection is in the tracker's chain and the tentative continuation keeps
+nothing. Detections that are not at a predicted time (clicks, speech, handling, bursts)
+are skipped: they never end a chain. Walking also joins the pieces of a drop that the
+tracker split at a missed impact.
 """
 
 from __future__ import annotations
@@ -168,6 +190,10 @@ WIDEN = 2.0  # a window that holds nothing is searched again this many times as 
 WIDE_MAX = 0.45  # ... up to this fraction of the predicted flight on either side, where a
 WIDE_PFA = 0.1  # hit needs 0.1 guided_pfa (more positions, less prior that it is there)
 SKIP_PFA = 0.1  # ... across which a hit needs 0.1 guided_pfa, inside its window (it may have ended)
+TBD_STEPS = 3  # where the walk would end, up to 3 windows are searched on tentatively ...
+TBD_PFA = 1.0  # ... and their candidates kept where their evidence together reaches
+# TBD_PFA x guided_pfa (Fisher's method, Bonferroni over the 3 looks): the rate of a chain
+# end on background alone continued falsely
 MF_LENGTHS_S = (1e-3, 2e-3, 3e-3)  # matched-filter template lengths (a mode below 1 kHz
 # needs a part of its period; the window's prediction error is read 3.25 ms past its end)
 REPICK_PFA = 1e-27  # an AR hit weaker than 1e-27 guided_pfa (1e-30 at the default) is
@@ -369,7 +395,20 @@ def walk_chains(
                 # the tracker's chain goes on where the prediction did not look (its own
                 # member: the tracker's first-arrival rule was applied there)
                 if not later:
-                    break
+                    # the walk would end here: the bounces that only several windows'
+                    # evidence together shows
+                    more = _tentative(search, times, t, used, no_used, found, resolve_s)
+                    if not more:
+                        break
+                    for tau, j, hit in more:
+                        if hit is None:
+                            used[j] = True
+                            members.append((tau, ("d", j)))
+                        else:
+                            found.append(hit)
+                            members.append((tau, ("n", len(found) - 1)))
+                        times.append(tau)
+                    continue
                 step = later[0]
             elif amplitude is not None and clipped is not None:
                 lo_s = max(win_lo, t[step] - 0.3 * flight)
@@ -403,6 +442,73 @@ def walk_chains(
         rank[np.argsort(first, kind="stable")] = np.arange(uniq.size)
         all_lab[ok] = rank[np.searchsorted(uniq, all_lab[ok])]
     return all_lab, found
+
+
+def _tentative(search, times, t, used, no_used, found, resolve_s) -> list:
+    """The bounces after the end of a walk that only their windows' evidence combined shows.
+
+    A sequential test (track-before-detect over a few predicted windows). From ``times``
+    (the chain so far), up to ``TBD_STEPS`` windows are searched in turn, each predicted
+    by :func:`_predict` from the chain and the candidates before it (the stop rule
+    holds: a flight below ``resolve_s`` ends it). The window's best candidate however weak
+    (``search.best``: ``p_k``, the window's false-alarm probability) must hold some
+    evidence (``p_k < 1``: a candidate no better than chance in its window, after the
+    correction for its positions and tests, says nothing of where the bounce is), must
+    lie in its window (to the test's reach, ``LAG_S`` beyond either side), must be new (no hit
+    within ``resolve_s`` found already, no used first-pass detection within ``resolve_s /
+    2``; an unused one there is taken instead) and its flight must be shorter than the
+    one before (eps < 1); otherwise the chain ends as before. After window ``k`` the
+    candidates so far are accepted if Fisher's statistic ``X_k = -2 sum_k ln p_k`` has a
+    chi^2 (``2 k`` degrees of freedom) tail probability at most ``alpha / TBD_STEPS``,
+    ``alpha = TBD_PFA x pfa``: for independent uniform ``p_k`` that is its distribution,
+    and the windows' ``p_k`` (Bonferroni over positions and tests) are conservative,
+    which only makes ``X_k`` smaller. So under the background alone after a chain's end
+    the continuation adds a bounce with probability at most ``alpha`` (Bonferroni over
+    the ``TBD_STEPS`` looks).
+
+    Returns
+    -------
+    list of (tau_s, j, hit)
+        The accepted bounces in time order: a first-pass detection ``j`` (``hit`` None)
+        or a new impact ``hit`` (``j`` -1; ``faint``, its ``pfa`` its own test's,
+        ``test`` ending in ``+tbd``); empty where the evidence does not reach the level
+        or a candidate breaks a rule above.
+    """
+    best = getattr(search, "best", None)
+    if best is None or TBD_STEPS < 1:
+        return []
+    level = TBD_PFA * _pfa(search) / TBD_STEPS
+    min_half = getattr(search, "min_half_s", MIN_HALF_S)
+    tt = list(times)
+    out, log_p = [], 0.0
+    for k in range(1, TBD_STEPS + 1):
+        pr = _predict(tt, resolve_s, min_half)
+        if pr is None:
+            return []  # the stop rule: the predicted flight is not resolved
+        tp, half = pr[0], pr[1]
+        hit = best(tp - half, tp + half, tt[-1])
+        if hit is None:
+            return []  # no room for the test (the recording's end)
+        tau = float(hit["tau_s"])
+        j = _next_member(t, no_used, tau, resolve_s / 2)
+        if (
+            not hit["pfa_window"] < 1.0  # no evidence at all where the bounce is
+            or abs(tau - tp) > half + LAG_S
+            or not resolve_s <= tau - tt[-1] < tt[-1] - tt[-2]
+            or any(abs(f["tau_s"] - tau) < resolve_s for f in found[-50:])
+            or (j is not None and used[j])
+        ):
+            return []
+        if j is None:
+            hit["test"] = hit.get("test", "") + "+tbd"
+            out.append((tau, -1, hit))
+        else:
+            out.append((float(t[j]), int(j), None))
+        tt.append(out[-1][0])
+        log_p += math.log(max(float(hit["pfa_window"]), 1e-300))
+        if special.chdtrc(2 * k, -2.0 * log_p) <= level:
+            return out
+    return []
 
 
 def _first_arrival(t, a, clipped, used, j: int, lo_s: float) -> int:
@@ -688,6 +794,8 @@ class WindowSearch:
         self._tmpl = {}
         self._ar = None
         self._n_ext = 0  # samples read past the AR test's for the matched filter
+        self._accept = self.pfa  # the tests' acceptance level (1 in :meth:`best`)
+        self.n_tentative = 0  # windows searched by :meth:`best`
 
     def begin_chain(self, tau_s: np.ndarray) -> None:
         """The walk starts a chain whose first-pass detections are ``tau_s`` (s): the
@@ -729,9 +837,71 @@ class WindowSearch:
         return tmpl
 
     def __call__(self, lo_s: float, hi_s: float, prev_s: float) -> dict | None:
+        """The first of the window's tests to accept at ``pfa`` (module docstring), or None.
+
+        Parameters
+        ----------
+        lo_s, hi_s : float
+            The window, s.
+        prev_s : float
+            The previous impact, s (the background is fitted from 1 ms after it).
+
+        Returns
+        -------
+        dict or None
+            The impact (``tau_s``, the detector's columns, ``pfa`` of the test that found
+            it, ``faint`` True, ``test`` its name), None where no test accepts.
+        """
+        self.n_windows += 1
+        return next((h for _, h in self._tests(lo_s, hi_s, prev_s) if h is not None), None)
+
+    def best(self, lo_s: float, hi_s: float, prev_s: float) -> dict | None:
+        """The window's best candidate however weak, with its false-alarm probability.
+
+        Every test of :meth:`__call__` is made without its acceptance threshold; of their
+        candidates the one of least false-alarm probability is returned, timed as a hit
+        of :meth:`__call__` (its ``pfa``: that test's). ``pfa_window`` is the window's
+        own: the tests' Bonferroni combination ``min(1, W min_i p_i / w_i)`` with weights
+        ``w_i`` their acceptance levels in units of ``pfa`` (1 for each AR test,
+        ``MF_PFA`` for the matched filter) and ``W`` their sum over the tests tried; under
+        the background alone ``P(pfa_window <= u) <= u``. Windows searched so are counted
+        in ``n_tentative``, not ``n_windows``.
+
+        Parameters
+        ----------
+        lo_s, hi_s, prev_s : float
+            As for :meth:`__call__`, s.
+
+        Returns
+        -------
+        dict or None
+            The candidate with ``pfa_window``; None where no test could be made (too
+            little room before the window or after it).
+        """
+        self.n_tentative += 1
+        self._accept = 1.0
+        weights, cands = 0.0, []
+        try:
+            for name, hit in self._tests(lo_s, hi_s, prev_s):
+                w = MF_PFA if name == "matched" else 1.0
+                weights += w
+                if hit is not None:
+                    cands.append((hit["pfa"] / w, hit))
+        finally:
+            self._accept = self.pfa
+        if not cands:
+            return None
+        p, hit = min(cands, key=lambda c: c[0])
+        hit["pfa_window"] = min(1.0, weights * p)
+        return hit
+
+    def _tests(self, lo_s: float, hi_s: float, prev_s: float):
+        """The window's tests in turn, ``(name, hit or None)`` as each is made, at the
+        acceptance level ``_accept`` (nothing when the window has no room): "ar" (the
+        detector's band), "ar_low" (the low band), "matched"; or "low" alone
+        (:mod:`acoustics.lowfreq`, the detector's band below 1 kHz)."""
         det = self.det
         fs = det.fs_Hz
-        self.n_windows += 1
         self.dbg = None
         a = int(np.floor(lo_s * fs))
         b = int(np.ceil(hi_s * fs))
@@ -739,7 +909,7 @@ class WindowSearch:
         fit_lo = max(prev + int(round(1e-3 * fs)), a - self.fit_len, 0)
         m_max = max(self.m[-1], self.m_low[-1])
         if b + self.lag + m_max + self.post > self.n or a - fit_lo < 16:
-            return None
+            return
         g0 = max(0, min(fit_lo, prev) - self.lpc_len - self.warm)
         g1 = min(self.n, b + self.lag + m_max + self.post)
         # the matched filter's longest template reads past the AR test's samples (which
@@ -750,10 +920,9 @@ class WindowSearch:
         x = np.ascontiguousarray(self.read(g0, g1 + self._n_ext), dtype=np.float64)
         y = sos_filter(x, det.sos)  # scipy's sosfilt, the same values
         if self.low is not None:  # the detector's band is below 1 kHz: test it resolved
-            return self._low_test(y, x, a - g0, b - g0, prev - g0, g0)
-        hit = self._test(y, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
-        if hit is not None:
-            return hit
+            yield "low", self._low_test(y, x, a - g0, b - g0, prev - g0, g0)
+            return
+        yield "ar", self._test(y, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0)
         if self.sos_low is not None:
             # then the low band (impacts that ring below the high-pass): a second test at
             # pfa, its filter warmed up on the longer stretch before that its lower cut-off
@@ -761,10 +930,12 @@ class WindowSearch:
             g0l = max(0, g0 - self.warm_low)
             x_lo = np.concatenate([np.asarray(self.read(g0l, g0), dtype=np.float64), x])
             y_lo = sos_filter(x_lo, self.sos_low)[g0 - g0l :]
-            hit = self._test(y_lo, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0, self.m_low)
-            if hit is not None:
-                return hit
-        return self._matched() if self.matched else None
+            yield (
+                "ar_low",
+                self._test(y_lo, x, fit_lo - g0, a - g0, b - g0, prev - g0, g0, self.m_low),
+            )
+        if self.matched:
+            yield "matched", self._matched()
 
     def _scan(self, low, e, coef, nbg, k0, k1) -> tuple | None:
         """``(pfa, start, length)`` of the chain's template (band ``low``) whitened by the
@@ -778,7 +949,7 @@ class WindowSearch:
             return None
         w = np.convolve(tmpl, np.concatenate(([1.0], -coef[1:])))[: lengths[-1]]
         pfa, k, L, _ = matched.scan(
-            e, w, k0, k1, lengths, n_background=nbg, pfa_max=max(MF_PFA, 1.0) * self.pfa
+            e, w, k0, k1, lengths, n_background=nbg, pfa_max=max(MF_PFA, 1.0) * self._accept
         )
         return pfa, k, L
 
@@ -797,7 +968,7 @@ class WindowSearch:
             return None
         pfa, k, L = res
         self.dbg_mf = pfa
-        if pfa > MF_PFA * self.pfa:
+        if pfa > MF_PFA * self._accept:
             return None
         # the window holds the impact unless the samples the AR tests read (to the last
         # sum's end past the window) contradict one starting at k: their correlation with
@@ -839,7 +1010,7 @@ class WindowSearch:
             return None
         t, err, flag, pfa, s_max, m = out
         self.dbg = ("low", round(s_max, 1), m, pfa)
-        if pfa > self.pfa:
+        if pfa > self._accept:
             return None
         na = int(np.clip(np.floor(t), f0, y.size - 1))
         timed = (np.array([t]), np.array([err]), None, np.array([flag]))
@@ -888,7 +1059,7 @@ class WindowSearch:
                 best = (pfa, kb, float(stat[kb]), m)
         pfa, kb, s_max, m = best
         self.dbg = (p, round(s_max, 1), m, pfa)
-        if pfa > self.pfa:
+        if pfa > self._accept:
             return None
         # sample-level pick: the first 0.25 ms from the window start (less 0.25 ms) to the
         # detection whose error power alone is significant (one test at ONSET_PFA) marks

@@ -247,8 +247,9 @@ def _guided_pass(
     """First-pass impacts plus those of the guided walk (:mod:`acoustics.guided`).
 
     Returns the impacts (sorted, with columns ``pfa`` and ``faint``; the ``attrs`` of
-    ``imp`` kept, plus ``n_guided_windows``, the number of windows searched) and their
-    sequence labels (None: no walk, the tracker of :func:`finish_table` decides). The
+    ``imp`` kept, plus ``n_guided_windows``, the number of windows the walk's tests
+    searched, not counting the tentative continuation's, ``WindowSearch.n_tentative``)
+    and their sequence labels (None: no walk, the tracker of :func:`finish_table` decides). The
     impacts the walk adds get ``tau_err_s`` from the same stage as the first pass
     (:func:`acoustics.uncertainty.with_pick_uncertainty`), on a window of the recording
     read around each of them (``read(lo, hi)`` returns samples lo..hi).

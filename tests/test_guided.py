@@ -294,6 +294,81 @@ def test_walk_searches_across_an_unheard_bounce():
     assert (out == 0).all()
 
 
+def test_walk_goes_on_past_sub_threshold_bounces_on_their_combined_evidence(monkeypatch):
+    # bounces 15-17 of a drop fade into the noise (peak ~0-5 dB, then silence) and only
+    # 17 is loud enough for one window's test: the walk stops at 15 (its window holds
+    # nothing at guided_pfa, and the skip across one unheard bounce misses 16), so 15-17
+    # are lost; the tentative continuation takes each window's best candidate however
+    # weak and keeps them on their evidence combined (Fisher's method)
+    weak = {15: 0.0012, 16: 0.0022, 17: 0.0035, **{j: 0.0 for j in range(18, 28)}}
+    lost, kept, combined = [], [], 0
+    pfa = onset.DetectorSettings().guided_pfa
+    for seed in range(8):
+        x, times, _ = _drop(np.random.default_rng(seed), weak=weak)
+        heard = times[:18]
+        got = {}
+        for steps in (0, guided.TBD_STEPS):
+            monkeypatch.setattr(guided, "TBD_STEPS", steps)
+            tab, _ = analyse_signal(x, fs_Hz=FS)
+            seq = _sequences(tab)
+            rec, prec, _ = match(seq["tau_s"].to_numpy(), heard)
+            assert prec == 1.0, (seed, steps)  # nothing false in the drop, either way
+            near = [np.min(np.abs(seq["tau_s"].to_numpy() - v)) < 1e-3 for v in heard[15:]]
+            got[steps] = (all(near), seq)
+        if not any(np.min(np.abs(got[0][1]["tau_s"].to_numpy() - v)) < 1e-3 for v in heard[15:]):
+            lost.append(seed)
+            if got[guided.TBD_STEPS][0]:
+                kept.append(seed)
+                seq = got[guided.TBD_STEPS][1]
+                rows = seq[np.abs(seq["tau_s"].to_numpy()[:, None] - heard[15:]).min(1) < 1e-3]
+                assert rows["flag"].str.contains("faint").all()
+                combined += int((rows["pfa"] > pfa).any())  # not one window alone
+    assert len(lost) >= 3 and len(kept) >= len(lost) - 1, (lost, kept)
+    assert combined >= 1
+
+
+def test_tentative_continuation_keeps_its_false_alarm_rate(rng):
+    """Chains ending in background alone (white noise after four loud bounces, the
+    matched filter's template): the continuation after the end adds bounces at most at
+    its stated rate TBD_PFA x pfa (Fisher's method, Bonferroni over TBD_STEPS looks;
+    below it, the windows' p-values being conservative), within the binomial error; and
+    each window's ``pfa_window`` is super-uniform, P(p <= u) <= u."""
+    n_trials, gap_s = 200, 0.12
+    t = np.arange(int((0.9 + gap_s * (n_trials + 1)) * FS)) / FS
+    loud = np.array([0.1, 0.3, 0.5, 0.7])
+    x = sum(_slow_onset(t, v, 0.5, 400.0, 0.02, 1e-3) for v in loud)
+    x = x + rng.normal(0.0, 0.01, t.size)
+    det = onset.BlockDetector(fs_Hz=FS)
+    det.process(x, 0, 0, x.size)
+    pfa = 0.03
+    s = guided.WindowSearch(det, lambda lo, hi: x[lo:hi], x.size, lambda _: 1e-4, pfa)
+    s.begin_chain(loud)
+    p_win = []
+    best = s.best
+
+    def spy(lo, hi, prev):
+        hit = best(lo, hi, prev)
+        if hit is not None:
+            p_win.append(hit["pfa_window"])
+        return hit
+
+    s.best = spy
+    none = np.zeros(0)
+    added = 0
+    for i in range(n_trials):
+        end = 0.9 + gap_s * (i + 1)
+        flights = 0.05 * np.cumprod(rng.uniform(0.86, 0.94, 3))[::-1]  # the chain's last
+        times = list(end - np.concatenate([np.cumsum(flights)[::-1], [0.0]]))
+        more = guided._tentative(s, times, none, none.astype(bool), none.astype(bool), [], 2.5e-3)
+        added += bool(more)
+    alpha = guided.TBD_PFA * pfa
+    assert s._template(True) is not None and len(p_win) > n_trials
+    assert added / n_trials <= alpha + 3 * np.sqrt(alpha * (1 - alpha) / n_trials), added
+    p_win = np.array(p_win)
+    for u in (0.05, 0.2, 0.5):
+        assert (p_win <= u).mean() <= u + 3 * np.sqrt(u * (1 - u) / p_win.size), (u, p_win)
+
+
 def test_walk_takes_a_clipped_onset_not_its_clip_exit_nearest_the_prediction():
     # a clipped impact is detected at its onset and again 2-4 ms later, where the
     # waveform leaves the clip (stress_001026: the chain took the later, weaker one, 3.8
