@@ -139,8 +139,10 @@ Kept candidates are ``faint`` impacts with their own test's ``pfa`` (above
 ``guided_pfa`` where a window alone did not suffice); a candidate at a first-pass
 detection is that detection. A weak bounce where the walk stopped (a window p of
 1e-3-0.3) with louder ones after it is so kept, with them. Measured on the stress sets
-(benchmarks/REPORT.md, "Issue 9: a tentative continuation at a chain's end"): misses at
->= 10 dB 139 -> 119 (seed 1) and 164 -> 133 (seed 2); the real recordings unchanged.
+(benchmarks/REPORT.md, "Issue 9: a tentative continuation at a chain's end"; with the
+ring-down test of :mod:`acoustics.ringdown` on the candidates too): misses at >= 10 dB 138
+-> 115 (seed 1) and 160 -> 128 (seed 2), false chain members unchanged; the real
+recordings unchanged.
 
 The walk of a chain stops when the predicted flight is shorter than the detector
 resolves (``min_interval_s``) or when neither window holds anything, no later

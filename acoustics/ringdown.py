@@ -300,7 +300,17 @@ class RingChecked:
         return getattr(self._search, name)
 
     def __call__(self, lo_s: float, hi_s: float, prev_s: float) -> dict | None:
-        hit = self._search(lo_s, hi_s, prev_s)
+        return self._checked(self._search(lo_s, hi_s, prev_s))
+
+    def best(self, lo_s: float, hi_s: float, prev_s: float) -> dict | None:
+        """The search's best candidate however weak
+        (:meth:`acoustics.guided.WindowSearch.best`), None where it does not sound like
+        an impact (the walk's tentative continuation then ends)."""
+        return self._checked(self._search.best(lo_s, hi_s, prev_s))
+
+    def _checked(self, hit: dict | None) -> dict | None:
+        """``hit``, or None where it does not ring like the impacts or is not at their
+        modes (counted in ``n_refused``)."""
         if hit is None:
             return hit
         m = self._measure(np.array([hit["tau_s"]]))
