@@ -8,9 +8,14 @@ recording ``sample_data/rough_steel.wav`` tiled to 60 s is timed too. Each repea
 decoding (``soundfile.read``) and then ``analyse_recording`` (default options: guided
 search and ``tau_err_s`` on) back to back; the best of the repeats of each is kept and
 their ratio printed beside the multiples of real time. The machine is shared (wall
-clock swings 2-4x with the load): the ratio of one run is the figure to compare.
+clock swings 2-4x with the load): the ratio of one run is the figure to compare. Beside
+them, the best CPU time of ``analyse_recording`` over all its threads and in the calling
+thread alone (with more threads: the work no other thread takes, which sets the wall time
+when every thread has a core).
 ``--profile`` prints the cumulative time of the stages (cProfile) of one run on the
-stress file.
+stress file (one thread unless ``--threads`` says otherwise: the profiler sees only its
+own thread). ``--threads N``: ``analyse_recording``'s threads (default its own, numba's
+count; the outputs do not depend on it).
 """
 
 from __future__ import annotations
@@ -77,14 +82,17 @@ def time_file(path: Path, repeats: int, **opts) -> dict:
     info = sf.info(path)
     dur = info.frames / info.samplerate
     tab, summ = pipeline.analyse_recording(path, **opts)  # warm-up (numba caches, imports)
-    t_dec, t_ana = [], []
+    t_dec, t_ana, c_all, c_own = [], [], [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
         sf.read(path, dtype="float64")
         t_dec.append(time.perf_counter() - t0)
+        c0, o0 = time.process_time(), time.thread_time()
         t0 = time.perf_counter()
         pipeline.analyse_recording(path, **opts)
         t_ana.append(time.perf_counter() - t0)
+        c_all.append(time.process_time() - c0)
+        c_own.append(time.thread_time() - o0)
     d, a = min(t_dec), min(t_ana)
     return {
         "duration_s": dur,
@@ -97,13 +105,17 @@ def time_file(path: Path, repeats: int, **opts) -> dict:
         "decode_x_rt": dur / d,
         "analyse_x_rt": dur / a,
         "ratio": a / d,
+        # CPU time of the process (all threads) and of the calling thread alone: the part
+        # no other thread can take, the wall time with a free core for each other thread
+        "cpu_s": min(c_all),
+        "caller_cpu_s": min(c_own),
     }
 
 
-def profile(path: Path, n_lines: int = 12) -> None:
-    pr = cProfile.Profile()
+def profile(path: Path, n_lines: int = 12, threads: int | None = 1) -> None:
+    pr = cProfile.Profile()  # of this thread: one thread sees every stage
     pr.enable()
-    pipeline.analyse_recording(path)
+    pipeline.analyse_recording(path, threads=threads)
     pr.disable()
     st = pstats.Stats(pr)
     total = sum(v[3] for k, v in st.stats.items() if k[2] == "analyse_recording")
@@ -119,6 +131,12 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--profile", action="store_true")
     ap.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="threads of analyse_recording (default: its own, numba's count)",
+    )
+    ap.add_argument(
         "--faint-repick-error",
         action="store_true",
         help="also time analyse with the option faint_repick_error (each file twice)",
@@ -132,26 +150,31 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         files = write_files(Path(tmp))
         load = os.getloadavg()[0]
-        print(f"load average {load:.1f} on {os.cpu_count()} cores; best of {a.repeats}")
+        thr = "default" if a.threads is None else a.threads
+        print(
+            f"load average {load:.1f} on {os.cpu_count()} cores; best of {a.repeats}; threads {thr}"
+        )
         print(
             f"{'file':16s} {'fs kHz':>6s} {'impacts':>7s} {'faint':>5s} {'windows':>7s} "
-            f"{'decode xRT':>10s} {'analyse xRT':>11s} {'analyse/decode':>14s}"
+            f"{'decode xRT':>10s} {'analyse xRT':>11s} {'analyse/decode':>14s} "
+            f"{'cpu ms':>7s} {'caller cpu ms':>13s}"
         )
-        runs = [("", {})]
+        base = {} if a.threads is None else {"threads": a.threads}
+        runs = [("", base)]
         if a.faint_repick_error:
-            runs.append((" +repick", {"faint_repick_error": True}))
+            runs.append((" +repick", {**base, "faint_repick_error": True}))
         if a.lobe_error:
-            runs.append((" +lobe", {"lobe_error": True}))
+            runs.append((" +lobe", {**base, "lobe_error": True}))
         for name, path in files.items():
             for tag, opts in runs:
                 r = time_file(path, a.repeats, **opts)
                 print(
                     f"{name + tag:16s} {r['fs_Hz'] / 1e3:6.1f} {r['impacts']:7d} {r['faint']:5d} "
                     f"{r['windows']:7d} {r['decode_x_rt']:10.0f} {r['analyse_x_rt']:11.0f} "
-                    f"{r['ratio']:14.1f}"
+                    f"{r['ratio']:14.1f} {1e3 * r['cpu_s']:7.1f} {1e3 * r['caller_cpu_s']:13.1f}"
                 )
         if a.profile:
-            profile(files["stress seed 1"])
+            profile(files["stress seed 1"], threads=1 if a.threads is None else a.threads)
     return 0
 
 
