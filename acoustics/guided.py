@@ -154,6 +154,7 @@ tracker split at a missed impact.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 
@@ -715,6 +716,16 @@ def _block_sum(a, lo, n):
     return res
 
 
+class _Later:
+    """A test's candidate in :meth:`WindowSearch.best`: its false-alarm probability
+    ``pfa`` and ``finish()`` -> its hit (picked and timed), called only if it is chosen."""
+
+    __slots__ = ("pfa", "finish")
+
+    def __init__(self, pfa: float, finish: Callable):
+        self.pfa, self.finish = pfa, finish
+
+
 class WindowSearch:
     """The guided test in one window of a recording (module docstring).
 
@@ -797,6 +808,7 @@ class WindowSearch:
         self._ar = None
         self._n_ext = 0  # samples read past the AR test's for the matched filter
         self._accept = self.pfa  # the tests' acceptance level (1 in :meth:`best`)
+        self._defer = False  # in :meth:`best`: a candidate's hit timed only once chosen
         self.n_tentative = 0  # windows searched by :meth:`best`
 
     def begin_chain(self, tau_s: np.ndarray) -> None:
@@ -881,19 +893,22 @@ class WindowSearch:
             little room before the window or after it).
         """
         self.n_tentative += 1
-        self._accept = 1.0
+        self._accept, self._defer = 1.0, True
         weights, cands = 0.0, []
         try:
             for name, hit in self._tests(lo_s, hi_s, prev_s):
                 w = MF_PFA if name == "matched" else 1.0
                 weights += w
                 if hit is not None:
-                    cands.append((hit["pfa"] / w, hit))
+                    pfa = hit.pfa if isinstance(hit, _Later) else hit["pfa"]
+                    cands.append((pfa / w, hit))
+            if not cands:
+                return None
+            p, hit = min(cands, key=lambda c: c[0])
+            if isinstance(hit, _Later):  # timed as it would have been in turn
+                hit = hit.finish()
         finally:
-            self._accept = self.pfa
-        if not cands:
-            return None
-        p, hit = min(cands, key=lambda c: c[0])
+            self._accept, self._defer = self.pfa, False
         hit["pfa_window"] = min(1.0, weights * p)
         return hit
 
@@ -987,6 +1002,13 @@ class WindowSearch:
         if r_in < a_hat * w2_in - MF_INSIDE_Z * math.sqrt(s2 * w2_in):
             return None
         self.n_matched += 1
+        finish = functools.partial(self._matched_hit, self._ar, low, pfa, k, L)
+        return _Later(pfa, finish) if self._defer else finish()
+
+    def _matched_hit(self, ar, low, pfa, k, L) -> dict:
+        """The matched filter's hit (:meth:`_matched`: the AR test's arrays ``ar``) at the
+        template's best start ``k`` (length ``L``), picked and timed."""
+        y, x, e, c, s2, coef, f0, a0, b0, prev0, g0, nbg = ar
 
         def pick(ee):  # the onset stage on the error ee: the template's best start
             r = self._scan(low, ee, coef, nbg, nbg, b0 - f0)
@@ -1063,12 +1085,19 @@ class WindowSearch:
         self.dbg = (p, round(s_max, 1), m, pfa)
         if pfa > self._accept:
             return None
+        finish = functools.partial(self._ar_hit, self._ar, scales, pfa, kb, s_max, m)
+        return _Later(pfa, finish) if self._defer else finish()
+
+    def _ar_hit(self, ar, scales, pfa, kb, s_max, m) -> dict:
+        """The AR test's hit (:meth:`_test`: its arrays ``ar``, its detection at ``kb``,
+        scale ``m``), picked and timed."""
+        y, x, e, c, s2, coef, f0, a0, b0, prev0, g0, nbg = ar
+        k0 = a0 - f0
         # sample-level pick: the first 0.25 ms from the window start (less 0.25 ms) to the
         # detection whose error power alone is significant (one test at ONSET_PFA) marks
         # the first departure (not the loudest part of the impact); the AIC change point of
         # the error around it is the pick
         back = None if scales is self.m else self.back_low
-        nbg = a0 - gap - f0
         test = "ar" if scales is self.m else "ar_low"
         pick = None
         k_ar = self._onset(e, c, k0, kb, m, back)
