@@ -53,6 +53,7 @@ Seed paper Sec. 2 (the impact's sound: the plate's damped modes).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 
 import numpy as np
@@ -78,6 +79,25 @@ MIN_REF = 3  # ... at least three of them, else no test
 SPEC_S = 4e-3  # the spectrum of the first 4 ms after the onset (the modes' ring) ...
 MODE_SHARE = 0.8  # ... the bins holding 80 % of the reference impacts' are the modes
 SPEC_EXCESS_DB = 10.0  # the spectrum is compared where it is 10 dB above the background's
+
+
+@functools.lru_cache(maxsize=8)
+def _geometry(fs_Hz: float, warm_s: float) -> tuple:
+    """The windows of :func:`ring_energies` in samples: ``(warm, lead, after, n_d, n_end,
+    n_s, lead_end, n_lead)``."""
+    ms = lambda v: int(round(v * fs_Hz))  # noqa: E731
+    warm, lead_end = ms(warm_s), ms(LEAD_S[1])
+    n_d, n_end, n_s = max(ms(DIRECT_S), 1), max(ms(RING_END_S), 2), max(ms(SPEC_S), 8)
+    lead = max(ms(LEAD_S[0]), n_s + lead_end)  # samples read before the onset
+    return warm, lead, max(n_end, n_s), n_d, n_end, n_s, lead_end, ms(LEAD_S[0])
+
+
+@functools.lru_cache(maxsize=8)
+def _hann(n: int) -> np.ndarray:
+    """``np.hanning(n)``, made once (read-only)."""
+    w = np.hanning(n)
+    w.flags.writeable = False
+    return w
 
 
 def ring_energies(
@@ -134,11 +154,7 @@ def ring_energies(
     (True, True)
     """
     t = np.asarray(tau_s, dtype=float).ravel()
-    ms = lambda v: int(round(v * fs_Hz))  # noqa: E731
-    warm, lead_end = ms(warm_s), ms(LEAD_S[1])
-    n_d, n_end, n_s = max(ms(DIRECT_S), 1), max(ms(RING_END_S), 2), max(ms(SPEC_S), 8)
-    lead = max(ms(LEAD_S[0]), n_s + lead_end)  # samples read before the onset
-    after = max(n_end, n_s)
+    warm, lead, after, n_d, n_end, n_s, lead_end, n_lead = _geometry(fs_Hz, warm_s)
     n0 = np.floor(t * fs_Hz).astype(np.int64)
     ok = (n0 - lead - warm >= 0) & (n0 + after <= n_samples)
     out = {k: np.full(t.size, np.nan) for k in ("E_d", "R", "bg_r")}
@@ -146,20 +162,29 @@ def ring_energies(
     out["P_bg"] = out["P_on"].copy()
     if not ok.any():
         return out
-    seg = np.stack([np.asarray(read(a - lead - warm, a + after), dtype=np.float64) for a in n0[ok]])
-    if seg.shape[0] == 1:  # a guided hit: without scipy's per-call cost (the same values)
-        y = sos_filter(seg[0], sos)[None, warm:]
+    if t.size == 1:  # a guided hit: without scipy's per-call cost (the same values)
+        a = int(n0[0])
+        x = np.asarray(read(a - lead - warm, a + after), dtype=np.float64)
+        y = sos_filter(x, sos)[None, warm:]
     else:
+        seg = np.stack(
+            [np.asarray(read(a - lead - warm, a + after), dtype=np.float64) for a in n0[ok]]
+        )
         y = signal.sosfilt(sos, seg, axis=-1)[:, warm:]
     y2 = y**2
-    B = y2[:, lead - ms(LEAD_S[0]) : lead - lead_end].mean(axis=1)
+    B = y2[:, lead - n_lead : lead - lead_end].mean(axis=1)
     out["E_d"][ok] = y2[:, lead : lead + n_d].sum(axis=1) - B * n_d
     out["R"][ok] = y2[:, lead + n_d : lead + n_end].sum(axis=1)
     out["bg_r"][ok] = B * (n_end - n_d)
-    w = np.hanning(n_s)
-    bg = y[:, lead - lead_end - n_s : lead - lead_end]
-    out["P_bg"][ok] = np.abs(np.fft.rfft(bg * w, 4 * n_s, axis=-1)) ** 2
-    out["P_on"][ok] = np.abs(np.fft.rfft(y[:, lead : lead + n_s] * w, 4 * n_s, axis=-1)) ** 2
+    # both spectra (the background's rows, then the onset's) in one transform
+    k = y.shape[0]
+    w = _hann(n_s)
+    z = np.empty((2 * k, n_s))
+    np.multiply(y[:, lead - lead_end - n_s : lead - lead_end], w, out=z[:k])
+    np.multiply(y[:, lead : lead + n_s], w, out=z[k:])
+    P = np.abs(np.fft.rfft(z, 4 * n_s, axis=-1)) ** 2
+    out["P_bg"][ok] = P[:k]
+    out["P_on"][ok] = P[k:]
     return out
 
 
