@@ -167,7 +167,7 @@ from acoustics.characteristic import sos_filter
 from acoustics.refine import PRE_RING_GUIDED
 from acoustics.sequence import FIRST_ARRIVAL_FRAC, FIRST_ARRIVAL_S
 
-__all__ = ["walk_chains", "WindowSearch", "first_pass_pfa", "GUIDED_COLUMNS"]
+__all__ = ["walk_chains", "renumber_in_time", "WindowSearch", "first_pass_pfa", "GUIDED_COLUMNS"]
 
 GUIDED_COLUMNS = ("pfa", "faint")
 TRIM = 0.9  # the background's error power: mean of the lowest 90 % of e^2 ...
@@ -434,17 +434,31 @@ def walk_chains(
             continue  # inside a drop but not in it: rejected
         if lab[j] >= 0:
             out_det[j] = off + lab[j]
-    # renumber in time order of each sequence's first impact
     all_lab = np.concatenate([out_det, out_new])
     all_t = np.concatenate([t, [f["tau_s"] for f in found]])
-    ok = all_lab >= 0
+    return renumber_in_time(all_lab, all_t), found
+
+
+def renumber_in_time(labels: np.ndarray, tau_s: np.ndarray) -> np.ndarray:
+    """Sequence labels (-1: none) renumbered 0, 1, ... in the time order of each
+    sequence's first impact (ties: the lower old label first); ``labels`` is changed in
+    place and returned.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> renumber_in_time(np.array([5, -1, 2, 5, 2]), np.array([0.1, 0.2, 0.3, 0.4, 0.5]))
+    array([ 0, -1,  1,  0,  1])
+    """
+    ok = labels >= 0
     if ok.any():
-        uniq = np.unique(all_lab[ok])
-        first = np.array([all_t[all_lab == u].min() for u in uniq])
-        rank = np.empty(uniq.size, dtype=np.int64)
+        uniq, inv = np.unique(labels[ok], return_inverse=True)
+        first = np.full(uniq.size, np.inf)
+        np.minimum.at(first, inv, tau_s[ok])  # each sequence's first time
+        rank = np.empty(uniq.size, dtype=labels.dtype)
         rank[np.argsort(first, kind="stable")] = np.arange(uniq.size)
-        all_lab[ok] = rank[np.searchsorted(uniq, all_lab[ok])]
-    return all_lab, found
+        labels[ok] = rank[inv]
+    return labels
 
 
 def _tentative(search, times, t, used, no_used, found, resolve_s) -> list:
@@ -1021,7 +1035,7 @@ class WindowSearch:
             else np.nan
         )
         ratio = float(c[k + L] - c[k]) / L
-        rp = (e, coef, s2, lambda ee: pick(ee)) if self.repick_error else None
+        rp = (e, coef, s2, pick) if self.repick_error else None
         return self._hit(y, x, f0, na, prev0, g0, pfa, ratio, coarse, test="matched", repick=rp)
 
     def _low_test(self, y, x, a0, b0, prev0, g0) -> dict | None:

@@ -401,8 +401,7 @@ def _clicks(t, labels, snr_dB, clipped, det, read, n_samples) -> tuple[np.ndarra
     if not q_ref > 0:
         return none, None
     modes = ringdown.mode_reference(m["P_on"], m["P_bg"], ref & ~clipped)
-    off = ringdown.off_modes(m["P_on"], m["P_bg"], modes) & ~clipped
-    return ringdown.no_ring(m["E_d"], m["R"], q_ref) | off, (measure, q_ref, modes)
+    return ringdown.not_impacts(m, q_ref, modes, clipped), (measure, q_ref, modes)
 
 
 def _with_clicks(lab: np.ndarray, click: np.ndarray, t: np.ndarray, t_new: list) -> np.ndarray:
@@ -421,12 +420,7 @@ def _with_clicks(lab: np.ndarray, click: np.ndarray, t: np.ndarray, t_new: list)
         if not any(lo <= t[j] <= hi for lo, hi in spans):
             all_lab[j] = nxt
             nxt += 1
-    ok = all_lab >= 0
-    _, inv = np.unique(all_lab[ok], return_inverse=True)
-    first = np.full(int(inv.max(initial=-1)) + 1, np.inf)
-    np.minimum.at(first, inv, all_t[ok])  # each sequence's first time
-    all_lab[ok] = np.argsort(np.argsort(first, kind="stable"), kind="stable")[inv]
-    return all_lab
+    return guided.renumber_in_time(all_lab, all_t)
 
 
 class _ChunkedReader:

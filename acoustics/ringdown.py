@@ -67,6 +67,7 @@ __all__ = [
     "no_ring",
     "mode_reference",
     "off_modes",
+    "not_impacts",
     "RingChecked",
 ]
 
@@ -298,6 +299,17 @@ def off_modes(P_on: np.ndarray, P_bg: np.ndarray, modes: tuple | None) -> np.nda
         return loud & (f < np.sqrt(mask.mean() * f_ref)) & np.isfinite(f)
 
 
+def not_impacts(m: dict, q_ref: float, modes: tuple | None, clipped: np.ndarray) -> np.ndarray:
+    """Detections that do not sound like the recording's impacts: :func:`no_ring`, or
+    :func:`off_modes` unless ``clipped`` (clipping spreads an impact over harmonics).
+
+    ``m``: :func:`ring_energies` of the detections; ``q_ref``: :func:`ring_reference`;
+    ``modes``: :func:`mode_reference`; ``clipped``: bool per detection.
+    """
+    off = off_modes(m["P_on"], m["P_bg"], modes) & ~np.asarray(clipped, dtype=bool)
+    return no_ring(m["E_d"], m["R"], q_ref) | off
+
+
 class RingChecked:
     """A guided search (:class:`acoustics.guided.WindowSearch`) whose hits must sound like
     the recording's impacts: a hit :func:`no_ring` or :func:`off_modes` flags (the latter
@@ -339,10 +351,8 @@ class RingChecked:
         if hit is None:
             return hit
         m = self._measure(np.array([hit["tau_s"]]))
-        refuse = bool(no_ring(m["E_d"], m["R"], self.q_ref)[0])
-        if not refuse and not hit.get("clipped", False):
-            refuse = bool(off_modes(m["P_on"], m["P_bg"], self.modes)[0])
-        if refuse:
+        clipped = np.array([bool(hit.get("clipped", False))])
+        if not_impacts(m, self.q_ref, self.modes, clipped)[0]:
             self.n_refused += 1
             return None
         return hit
